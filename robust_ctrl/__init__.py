@@ -1,0 +1,1 @@
+"""robust_ctrl: robust trajectory tracking of manipulators on Pinocchio."""

@@ -1,0 +1,118 @@
+"""The paper's adaptive PD-SMC (eq. 42-45, Theorem 2), in both readings."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from robust_ctrl._validation import FloatArray, as_gain, as_vector
+from robust_ctrl.controllers.base import (
+    Controller,
+    TrackingState,
+    check_ratio_condition,
+)
+from robust_ctrl.controllers.pd import PAPER_KD, PAPER_KP
+from robust_ctrl.controllers.switching import PAPER_BOUNDARY_LAYER, saturation
+
+Adaptation = Literal["additive", "switching_gain"]
+
+#: Adaptation rate of Section 6, L = 100 I.
+PAPER_ADAPTATION_RATE = 100.0
+#: Initial estimate of Section 6, rho_hat(0) = [0.01, 0.01, 0.06, 0.02].
+PAPER_RHO0 = (0.01, 0.01, 0.06, 0.02)
+#: Default reading of eq. (44): the additive law, the one eq. (42) writes and
+#: the only one Theorem 2's cancellation closes for (NOTES.md).
+DEFAULT_ADAPTATION: Adaptation = "additive"
+
+
+class AdaptivePDSMC(Controller):
+    """Adaptive PD sliding-mode control, model free and bound free.
+
+    ``adaptation="additive"`` (default, eq. 42-44 with the sign the proof needs):
+
+        tau = kp e + kd de + rho_hat                       (eq. 42)
+        d rho_hat / dt = + L S                             (eq. 44 [open] sign)
+
+    The paper prints ``-L^T S``, which is the law for rho_tilde = rho - rho_hat
+    (eq. 43), not for rho_hat: with ``-`` the estimate moves away from rho.
+
+    ``adaptation="switching_gain"`` (the reading of proof line (54) and of the
+    boundary layer listed for this method in Section 6):
+
+        tau = kp e + kd de + rho_hat ⊙ sat(S, phi)
+        d rho_hat / dt = L |S|
+
+    Either way rho_hat advances once per control period by forward Euler,
+    ``rho_hat(t) = rho_hat(t - T) + T d rho_hat / dt`` (the discrete eq. 45).
+
+    Args:
+        nv: Degrees of freedom.
+        kp: Proportional gain, shape (nv,) or scalar, in N m / rad; > 0.
+        kd: Derivative gain, shape (nv,) or scalar, in N m s / rad; > 0.
+        adaptation_rate: L (diagonal), shape (nv,) or scalar; > 0; in
+            N m s / rad per s (additive) or N m s / rad per s (switching).
+        rho0: rho_hat(0), shape (nv,), in N m; zeros when None. Section 6
+            uses :data:`PAPER_RHO0`.
+        adaptation: ``"additive"`` or ``"switching_gain"``.
+        phi: Boundary-layer width of the switching-gain reading, in rad / s.
+        gamma: Sliding-surface slope in 1 / s; kp / kd when None (eq. 36).
+
+    Warns:
+        GainConditionWarning: If ``kp / kd != gamma``.
+    """
+
+    def __init__(
+        self,
+        nv: int,
+        kp: ArrayLike = PAPER_KP,
+        kd: ArrayLike = PAPER_KD,
+        adaptation_rate: ArrayLike = PAPER_ADAPTATION_RATE,
+        rho0: ArrayLike | None = None,
+        adaptation: Adaptation = DEFAULT_ADAPTATION,
+        phi: ArrayLike = PAPER_BOUNDARY_LAYER,
+        gamma: ArrayLike | None = None,
+    ) -> None:
+        if adaptation not in ("additive", "switching_gain"):
+            raise ValueError(
+                f"adaptation must be 'additive' or 'switching_gain', got {adaptation!r}"
+            )
+        self.nv = nv
+        self.kp = as_gain("kp", kp, nv)
+        self.kd = as_gain("kd", kd, nv)
+        self.L = as_gain("adaptation_rate", adaptation_rate, nv)
+        self.rho0 = np.zeros(nv) if rho0 is None else as_vector("rho0", rho0, nv)
+        self.phi = as_gain("phi", phi, nv)
+        self.gamma = self.kp / self.kd if gamma is None else as_gain("gamma", gamma, nv)
+        check_ratio_condition(self.kp, self.kd, self.gamma)
+        self.adaptation: Adaptation = adaptation
+        self.reset()
+
+    def reset(self) -> None:
+        """Return rho_hat to rho0."""
+        self.rho_hat = self.rho0.copy()
+
+    def compute(self, x: TrackingState) -> FloatArray:
+        """Adaptive PD-SMC torque, shape (nv,)."""
+        pd = self.kp * x.e + self.kd * x.de
+        if self.adaptation == "additive":
+            return pd + self.rho_hat  # eq. (42)
+        return pd + self.rho_hat * saturation(self.sliding_variable(x), self.phi)
+
+    def advance(self, x: TrackingState, dt: float) -> None:
+        """One forward-Euler step of the adaptation law (eq. 44-45)."""
+        S = self.sliding_variable(x)
+        if self.adaptation == "additive":
+            self.rho_hat += dt * self.L * S
+        else:
+            self.rho_hat += dt * self.L * np.abs(S)
+
+    @property
+    def state(self) -> FloatArray:
+        """rho_hat, shape (nv,), in N m."""
+        return self.rho_hat.copy()
+
+    def velocity_gain(self, x: TrackingState) -> FloatArray:
+        """diag(kd)."""
+        return np.diag(self.kd)

@@ -1,0 +1,46 @@
+"""Computed-torque (inverse-dynamics) control on the nominal model."""
+
+from __future__ import annotations
+
+from numpy.typing import ArrayLike
+
+from robust_ctrl._validation import FloatArray, as_gain
+from robust_ctrl.controllers.base import Controller, TrackingState
+from robust_ctrl.nominal import NominalModel
+
+#: Outer-loop gains putting a double pole at -5 / s (the paper's gamma).
+DEFAULT_CT_KP = 25.0
+DEFAULT_CT_KD = 10.0
+
+
+class ComputedTorqueController(Controller):
+    """``tau = M_o (ddq_d + kd de + kp e) + C_o dq + G_o + F_o``.
+
+    With exact model knowledge the error obeys ``ddot e + kd de + kp e = 0``.
+
+    Args:
+        nominal: The nominal model (never the plant's).
+        kp: Outer-loop stiffness, shape (nv,) or scalar, in 1 / s^2; > 0.
+        kd: Outer-loop damping, shape (nv,) or scalar, in 1 / s; > 0.
+    """
+
+    def __init__(
+        self,
+        nominal: NominalModel,
+        kp: ArrayLike = DEFAULT_CT_KP,
+        kd: ArrayLike = DEFAULT_CT_KD,
+    ) -> None:
+        self.nominal = nominal
+        self.nv = nominal.nv
+        self.kp = as_gain("kp", kp, self.nv)
+        self.kd = as_gain("kd", kd, self.nv)
+        self.gamma = self.kp / self.kd
+
+    def compute(self, x: TrackingState) -> FloatArray:
+        """Computed torque, shape (nv,)."""
+        ddq = x.reference.ddq + self.kd * x.de + self.kp * x.e
+        return self.nominal.inverse_dynamics_with_friction(x.q, x.dq, ddq)
+
+    def velocity_gain(self, x: TrackingState) -> FloatArray:
+        """M_o(q) diag(kd)."""
+        return self.nominal.mass_matrix(x.q) * self.kd

@@ -1,0 +1,42 @@
+"""Switching functions of sliding-mode control: sgn, sat (eq. 27), tanh."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from robust_ctrl._validation import FloatArray
+
+Switching = Literal["sign", "sat", "tanh"]
+SWITCHINGS = ("sign", "sat", "tanh")
+
+#: Boundary-layer width of Section 6, phi = 0.02 (rad / s, units of S).
+PAPER_BOUNDARY_LAYER = 0.02
+
+
+def check_switching(switching: str) -> None:
+    """Raise ValueError unless ``switching`` is one of :data:`SWITCHINGS`."""
+    if switching not in SWITCHINGS:
+        raise ValueError(f"switching must be one of {SWITCHINGS}, got {switching!r}")
+
+
+def saturation(S: FloatArray, phi: FloatArray) -> FloatArray:
+    """sat(S, phi): sgn(S) if |S| > phi else S / phi, elementwise (eq. 27)."""
+    return np.clip(S / phi, -1.0, 1.0)
+
+
+def switch(switching: Switching, S: FloatArray, phi: FloatArray) -> FloatArray:
+    """Evaluate the chosen switching function on S, shape (nv,), unitless.
+
+    Args:
+        switching: ``"sign"`` (eq. 25), ``"sat"`` (eq. 27) or ``"tanh"``
+            (``tanh(S / phi)``, a smooth boundary layer).
+        S: Sliding variable, shape (nv,).
+        phi: Boundary-layer width, shape (nv,); unused by ``"sign"``.
+    """
+    if switching == "sign":
+        return np.sign(S)
+    if switching == "sat":
+        return saturation(S, phi)
+    return np.tanh(S / phi)

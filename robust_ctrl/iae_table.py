@@ -1,0 +1,213 @@
+"""The IAE benchmark: Table 3 of the paper beside our numbers."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from robust_ctrl.bounds import mismatch_along_reference, rho_along_reference
+from robust_ctrl.metrics import TrackingMetrics
+from robust_ctrl.nominal import NominalModel
+from robust_ctrl.paper import CONTROLLER_NAMES, TABLE_3, PaperScenario, paper_reference
+from robust_ctrl.simulation import SimulationDiverged, SimulationLog
+
+#: Rows of a log replayed through bare ``pin.aba`` to time it.
+_ABA_TIMING_ROWS = 4000
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One controller's outcome in the benchmark.
+
+    Attributes:
+        metrics: Metrics per joint, None if the run diverged.
+        diverged: The divergence message, or "".
+        wall_time: Wall-clock time of the run, in s.
+        us_per_step: Wall time per physics step, in µs.
+        aba_ratio: ``us_per_step`` over the time of that step's bare
+            ``pin.aba`` calls (4 for RK4, 1 for Euler).
+    """
+
+    metrics: TrackingMetrics | None
+    diverged: str
+    wall_time: float
+    us_per_step: float
+    aba_ratio: float
+
+
+def _aba_time(log: SimulationLog, model: pin.Model) -> float:
+    """Seconds per bare pin.aba call on states of ``log``."""
+    data = model.createData()
+    rows = np.linspace(0, log.t.shape[0] - 1, _ABA_TIMING_ROWS).astype(int)
+    q, dq, tau = log.q[rows], log.dq[rows], log.tau[rows]
+    start = time.perf_counter()
+    for i in range(rows.shape[0]):
+        pin.aba(model, data, q[i], dq[i], tau[i])
+    return (time.perf_counter() - start) / rows.shape[0]
+
+
+def run_benchmark(
+    scenario: PaperScenario, names: tuple[str, ...] = CONTROLLER_NAMES
+) -> dict[str, RunResult]:
+    """Run the named controllers on the scenario's plant.
+
+    Args:
+        scenario: Stated conditions.
+        names: Controller keys (see :data:`~robust_ctrl.paper.CONTROLLER_NAMES`).
+
+    Returns:
+        One :class:`RunResult` per name, in order.
+
+    Raises:
+        ValueError: If a name is not a benchmark controller.
+    """
+    unknown = [n for n in names if n not in CONTROLLER_NAMES]
+    if unknown:
+        raise ValueError(
+            f"unknown controllers {unknown}; choose from {CONTROLLER_NAMES}"
+        )
+    nominal = scenario.nominal_robot()
+    true_model = scenario.true_robot(nominal).model
+    plant = scenario.plant(nominal)
+    controllers = scenario.controllers(nominal)
+    steps = round(scenario.duration / scenario.physics_step)
+    calls = 4 if scenario.integrator == "rk4" else 1
+    results = {}
+    for name in names:
+        start = time.perf_counter()
+        try:
+            log = scenario.run(controllers[name], plant)
+            diverged = ""
+        except SimulationDiverged as error:
+            log, diverged = error.log, str(error)
+        wall = time.perf_counter() - start
+        us_per_step = 1e6 * wall / steps
+        aba = _aba_time(log, true_model) if log.t.shape[0] > 1 else np.nan
+        metrics = None if diverged else TrackingMetrics.from_log(log.t, log.e, log.tau)
+        results[name] = RunResult(
+            metrics, diverged, wall, us_per_step, us_per_step / (1e6 * calls * aba)
+        )
+    return results
+
+
+def uncertainty_bounds(scenario: PaperScenario) -> dict[str, list[float]]:
+    """Max |mismatch| (SMC's k bound) and max |rho| (PD-SMC's) per joint, N m."""
+    nominal = scenario.nominal_robot()
+    plant = scenario.plant(nominal)
+    times = np.linspace(0.0, scenario.duration, 601)
+    mismatch = mismatch_along_reference(
+        plant, NominalModel(nominal), paper_reference(), times
+    )
+    rho = rho_along_reference(plant, paper_reference(), times)
+    return {
+        "smc_mismatch": np.abs(mismatch).max(axis=0).tolist(),
+        "rho": np.abs(rho).max(axis=0).tolist(),
+    }
+
+
+def to_json(scenario: PaperScenario, results: dict[str, RunResult]) -> dict:
+    """The benchmark as plain data (the ``--json`` schema)."""
+    out: dict[str, dict] = {}
+    for name, r in results.items():
+        entry: dict[str, object] = {
+            "diverged": r.diverged,
+            "wall_time_s": r.wall_time,
+            "us_per_step": r.us_per_step,
+            "aba_ratio": r.aba_ratio,
+        }
+        if r.metrics is not None:
+            for field in (
+                "iae",
+                "ise",
+                "itae",
+                "rms",
+                "max_error",
+                "energy",
+                "peak_torque",
+                "tv",
+            ):
+                entry[field] = getattr(r.metrics, field).tolist()
+        out[name] = entry
+    return {
+        "conditions": {**scenario.conditions(), "bounds": uncertainty_bounds(scenario)},
+        "results": out,
+        "paper": {"table_3_iae": {k: list(v) for k, v in TABLE_3.items()}},
+    }
+
+
+def _row(label: str, values, fmt: str = "{:>10.4g}") -> str:
+    return f"{label:<22}" + "".join(fmt.format(v) for v in values)
+
+
+def format_report(scenario: PaperScenario, results: dict[str, RunResult]) -> str:
+    """Human-readable tables: IAE beside Table 3, TV, energy, speed, conditions."""
+    conditions = scenario.conditions()
+    bounds = uncertainty_bounds(scenario)
+    lines = ["Conditions (every [open] point of the paper, as chosen):"]
+    lines += [f"  {k} = {v}" for k, v in conditions.items()]
+    lines.append(
+        "  bound of |true - nominal| along q_d (SMC k must exceed): "
+        + np.array2string(np.array(bounds["smc_mismatch"]), precision=3)
+    )
+    lines.append(
+        "  bound of |rho| along q_d (PD-SMC k must exceed):        "
+        + np.array2string(np.array(bounds["rho"]), precision=3)
+    )
+    header = _row("", ["link 1", "link 2", "link 3", "link 4"], "{:>10}")
+    for title, field in (
+        ("IAE (eq. 71), rad s (link 3: m s)", "iae"),
+        ("Chattering: total variation of tau, N m", "tv"),
+        ("Control energy ∫tau² dt, N² m² s", "energy"),
+    ):
+        lines += ["", title, header]
+        for name, r in results.items():
+            if r.metrics is None:
+                lines.append(f"{name:<22}diverged: {r.diverged}")
+            else:
+                lines.append(_row(name, getattr(r.metrics, field)))
+        if field == "iae":
+            lines.append(_row("paper: proposed", TABLE_3["proposed"]))
+            lines.append(_row("paper: SMC", TABLE_3["smc"]))
+    lines += [
+        "",
+        "Proposed / SMC IAE ratio per link",
+        _row("paper (Table 3)", np.divide(TABLE_3["proposed"], TABLE_3["smc"])),
+    ]
+    ours = {k: r.metrics.iae for k, r in results.items() if r.metrics is not None}
+    for adaptive in ("adaptive_additive", "adaptive_switching"):
+        for smc in ("smc_sgn", "smc_sat"):
+            if adaptive in ours and smc in ours:
+                label = f"{adaptive.removeprefix('adaptive_')} / {smc}"
+                lines.append(_row(label, ours[adaptive] / ours[smc]))
+    lines += [
+        "",
+        _verdict(ours),
+        "",
+        "Speed",
+        f"{'':<22}{'wall s':>10}{'µs/step':>10}{'/ aba':>10}",
+    ]
+    for name, r in results.items():
+        lines.append(
+            f"{name:<22}{r.wall_time:>10.2f}{r.us_per_step:>10.1f}{r.aba_ratio:>10.1f}"
+        )
+    return "\n".join(lines)
+
+
+def _verdict(ours: dict[str, np.ndarray]) -> str:
+    if "adaptive_additive" not in ours or "smc_sgn" not in ours:
+        return "Table 3: not compared (a run is missing or diverged)."
+    paper = np.array(TABLE_3["proposed"]) < np.array(TABLE_3["smc"])
+    here = ours["adaptive_additive"] < ours["smc_sgn"]
+    scale = ours["adaptive_additive"] / np.array(TABLE_3["proposed"])
+    same_order = bool(np.all(here == paper))
+    return (
+        "Table 3 reproduced: "
+        + ("yes" if same_order and np.all(abs(np.log10(scale)) < 0.3) else "NO")
+        + ". The paper has the proposed law beat SMC "
+        f"on every link; here the default adaptive law beats SMC (sgn) on links "
+        f"{[i + 1 for i in np.flatnonzero(here)]} and our proposed-law IAE is "
+        f"{np.array2string(scale, precision=2)} times the paper's."
+    )

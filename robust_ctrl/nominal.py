@@ -1,0 +1,36 @@
+"""The nominal model: what a model-based controller is allowed to know."""
+
+from __future__ import annotations
+
+from robust_ctrl._validation import FloatArray
+from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.friction import JointFriction
+from robust_ctrl.model import RobotModel
+
+
+class NominalModel(RigidBodyDynamics):
+    """Nominal dynamics M_o, C_o, G_o plus nominal friction F_o (eq. 2-4).
+
+    Controllers get this object, never the plant's.
+
+    Args:
+        robot: The nominal robot (e.g. Table 2, unperturbed).
+        friction: Nominal friction F_o; the model's own when None. Pass
+            ``JointFriction.none(nv)`` for a controller that ignores friction.
+    """
+
+    def __init__(self, robot: RobotModel, friction: JointFriction | None = None):
+        super().__init__(robot)
+        self.friction = (
+            friction if friction is not None else JointFriction.from_model(robot)
+        )
+        if self.friction.nv != self.nv:
+            raise ValueError(
+                f"friction must have nv = {self.nv} entries, got {self.friction.nv}"
+            )
+
+    def inverse_dynamics_with_friction(
+        self, q: FloatArray, dq: FloatArray, ddq: FloatArray
+    ) -> FloatArray:
+        """``M_o ddq + C_o dq + G_o + F_o(dq)`` by RNEA, shape (nv,), in N m."""
+        return self.inverse_dynamics(q, dq, ddq) + self.friction.torque(dq)

@@ -1,0 +1,184 @@
+"""The paper's Section 6 experiment, with every [open] choice as an option.
+
+Reference (eq. 67-70), Table 2's SCARA, 15 % uncertainty on links 1-3,
+Section 6's gains, 6 s, IAE (eq. 71); Table 3 for comparison.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Literal
+
+import numpy as np
+
+from robust_ctrl._validation import FloatArray
+from robust_ctrl.controllers.adaptive_pd_smc import PAPER_RHO0, AdaptivePDSMC
+from robust_ctrl.controllers.base import Controller
+from robust_ctrl.controllers.computed_torque import ComputedTorqueController
+from robust_ctrl.controllers.pd import PDController, PIDController
+from robust_ctrl.controllers.pd_smc import DEFAULT_PD_SMC_GAIN, PDSlidingModeController
+from robust_ctrl.controllers.smc import DEFAULT_SMC_GAIN, SlidingModeController
+from robust_ctrl.friction import CoulombModel, JointFriction
+from robust_ctrl.model import RobotModel
+from robust_ctrl.nominal import NominalModel
+from robust_ctrl.plant import Plant
+from robust_ctrl.reference import Sinusoid
+from robust_ctrl.robots.scara import load_scara
+from robust_ctrl.simulation import (
+    DEFAULT_COULOMB_SIGN,
+    DEFAULT_PERIOD,
+    CoulombSign,
+    Integrator,
+    SimulationLog,
+    simulate,
+)
+from robust_ctrl.uncertainty import (
+    PAPER_UNCERTAINTY_LEVEL,
+    PAPER_UNCERTAINTY_SIGN,
+    paper_uncertainty,
+)
+
+InitialState = Literal["on_reference", "at_rest_on_reference", "at_rest_at_zero"]
+
+#: Table 3 of the paper: IAE per link.
+TABLE_3 = {
+    "proposed": (0.0122, 0.0176, 0.0031, 0.0017),
+    "smc": (0.0142, 0.0197, 0.0052, 0.0030),
+}
+#: Simulated time of Figures 3-6, in s.
+PAPER_DURATION = 6.0
+#: The paper does not state the initial state ([open]). Starting on the
+#: reference is the only choice under which IAE values of a hundredth (Table
+#: 3's scale) are possible at all for a 6 s run; it also isolates tracking
+#: under uncertainty from the reaching transient.
+DEFAULT_INITIAL_STATE: InitialState = "on_reference"
+
+#: Benchmark controller keys, in table order.
+CONTROLLER_NAMES = (
+    "smc_sgn",
+    "smc_sat",
+    "pd_smc",
+    "adaptive_additive",
+    "adaptive_switching",
+    "pd",
+    "pid",
+    "computed_torque",
+)
+
+
+def paper_reference() -> Sinusoid:
+    """q_d of eq. (67)-(70): offsets (-0.2, 0.3, -0.3, 0.1), amplitude 0.1, 1 rad/s.
+
+    q_d1 = -0.2 + 0.1 sin t; q_d2..4 use cos t = sin(t + pi/2).
+    """
+    return Sinusoid(
+        offset=[-0.2, 0.3, -0.3, 0.1],
+        amplitude=[0.1, 0.1, 0.1, 0.1],
+        frequency=1.0,
+        phase=[0.0, np.pi / 2, np.pi / 2, np.pi / 2],
+    )
+
+
+@dataclass(frozen=True)
+class PaperScenario:
+    """Section 6 under stated conditions.
+
+    Attributes:
+        uncertainty_sign: +1 (true arm 15 % heavier and more frictional) or -1.
+        uncertainty_level: Relative size of the perturbation.
+        initial_state: ``"on_reference"`` (q_d(0), dq_d(0)),
+            ``"at_rest_on_reference"`` (q_d(0), 0) or ``"at_rest_at_zero"``.
+        duration: Simulated time, in s.
+        control_period: Zero-order-hold period, in s.
+        physics_step: Integration step, in s.
+        integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
+        coulomb_sign: ``"per_stage"`` or ``"per_step"`` (see simulate()).
+        coulomb_model: ``"sign"`` (the paper's) or ``"smooth"``.
+        smc_gain: SMC switching gain k, in N m ([open] in the paper).
+        pd_smc_gain: PD-SMC switching gain k, in N m ([open] in the paper).
+    """
+
+    uncertainty_sign: int = PAPER_UNCERTAINTY_SIGN
+    uncertainty_level: float = PAPER_UNCERTAINTY_LEVEL
+    initial_state: InitialState = DEFAULT_INITIAL_STATE
+    duration: float = PAPER_DURATION
+    control_period: float = DEFAULT_PERIOD
+    physics_step: float = DEFAULT_PERIOD
+    integrator: Integrator = "rk4"
+    coulomb_sign: CoulombSign = DEFAULT_COULOMB_SIGN
+    coulomb_model: CoulombModel = "sign"
+    smc_gain: float = DEFAULT_SMC_GAIN
+    pd_smc_gain: float = DEFAULT_PD_SMC_GAIN
+
+    def __post_init__(self) -> None:
+        if self.initial_state not in (
+            "on_reference",
+            "at_rest_on_reference",
+            "at_rest_at_zero",
+        ):
+            raise ValueError(
+                "initial_state must be 'on_reference', 'at_rest_on_reference' or "
+                f"'at_rest_at_zero', got {self.initial_state!r}"
+            )
+
+    def nominal_robot(self) -> RobotModel:
+        """Table 2's SCARA."""
+        return load_scara()
+
+    def true_robot(self, nominal: RobotModel) -> RobotModel:
+        """The perturbed SCARA the controllers actually face."""
+        return paper_uncertainty(nominal, self.uncertainty_sign, self.uncertainty_level)
+
+    def plant(self, nominal: RobotModel) -> Plant:
+        """Pinocchio plant of the true robot, with its friction."""
+        return Plant.from_model(self.true_robot(nominal), self.coulomb_model)
+
+    def initial_conditions(self) -> tuple[FloatArray, FloatArray]:
+        """(q0, dq0), each shape (4,)."""
+        start = paper_reference().sample(0.0)
+        if self.initial_state == "on_reference":
+            return start.q, start.dq
+        if self.initial_state == "at_rest_on_reference":
+            return start.q, np.zeros(4)
+        return np.zeros(4), np.zeros(4)
+
+    def controllers(self, nominal: RobotModel) -> dict[str, Controller]:
+        """Every benchmark controller with Section 6's gains, by key."""
+        model = NominalModel(
+            nominal, JointFriction.from_model(nominal, self.coulomb_model)
+        )
+        return {
+            "smc_sgn": SlidingModeController(model, k=self.smc_gain, switching="sign"),
+            "smc_sat": SlidingModeController(model, k=self.smc_gain, switching="sat"),
+            "pd_smc": PDSlidingModeController(4, k=self.pd_smc_gain),
+            "adaptive_additive": AdaptivePDSMC(
+                4, rho0=PAPER_RHO0, adaptation="additive"
+            ),
+            "adaptive_switching": AdaptivePDSMC(
+                4, rho0=PAPER_RHO0, adaptation="switching_gain"
+            ),
+            "pd": PDController(4),
+            "pid": PIDController(4),
+            "computed_torque": ComputedTorqueController(model),
+        }
+
+    def run(self, controller: Controller, plant: Plant) -> SimulationLog:
+        """Simulate one controller on ``plant`` under these conditions."""
+        q0, dq0 = self.initial_conditions()
+        return simulate(
+            plant,
+            controller,
+            paper_reference(),
+            self.duration,
+            q0=q0,
+            dq0=dq0,
+            control_period=self.control_period,
+            physics_step=self.physics_step,
+            integrator=self.integrator,
+            coulomb_sign=self.coulomb_sign,
+        )
+
+    def conditions(self) -> dict[str, object]:
+        """The stated conditions as plain data (for tables and JSON)."""
+        q0, dq0 = self.initial_conditions()
+        return {**asdict(self), "q0": q0.tolist(), "dq0": dq0.tolist()}

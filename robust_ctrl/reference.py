@@ -1,0 +1,236 @@
+"""Reference trajectories q_d(t), dq_d(t), ddq_d(t).
+
+A reference on a model with ``nq != nv`` (continuous joints) is built on the
+tangent space at an offset configuration: ``q_d(t) = integrate(q_o, x(t))``
+with ``x(t)`` in R^nv, so ``dq_d = dx/dt`` and ``ddq_d = d2x/dt2`` exactly
+for Pinocchio's one-dimensional joints (their exponential map is additive).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from robust_ctrl._validation import FloatArray, as_positive, as_vector
+
+
+@dataclass(frozen=True)
+class ReferencePoint:
+    """The desired state at one instant.
+
+    Attributes:
+        q: Desired configuration q_d, shape (nq,).
+        dq: Desired velocity dq_d, shape (nv,).
+        ddq: Desired acceleration ddq_d, shape (nv,).
+    """
+
+    q: FloatArray
+    dq: FloatArray
+    ddq: FloatArray
+
+
+class Reference(ABC):
+    """A trajectory in the configuration space of one model.
+
+    Args:
+        origin: Offset configuration q_o, shape (nq,).
+        model: Pinocchio model, needed when ``nq != nv``; None for a
+            Euclidean configuration space (``nq == nv``).
+    """
+
+    def __init__(self, origin: ArrayLike, nv: int, model: pin.Model | None = None):
+        origin = np.asarray(origin, dtype=float)
+        nq = model.nq if model is not None else nv
+        self.origin = as_vector("origin", origin, nq)
+        if model is not None and model.nv != nv:
+            raise ValueError(f"reference has nv = {nv}, model has nv = {model.nv}")
+        if model is None and origin.shape != (nv,):
+            raise ValueError("a model is needed for a reference with nq != nv")
+        self.model = model
+        self.nq = nq
+        self.nv = nv
+
+    @abstractmethod
+    def tangent(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Offset x(t) from the origin and its two derivatives, each (nv,)."""
+
+    def sample(self, t: float) -> ReferencePoint:
+        """Evaluate the reference at time ``t`` (s).
+
+        Raises:
+            ValueError: If the trajectory evaluates to NaN or inf.
+        """
+        x, dx, ddx = self.tangent(t)
+        q = (
+            self.origin + x
+            if self.model is None
+            else pin.integrate(self.model, self.origin, x)
+        )
+        if not (
+            np.all(np.isfinite(q))
+            and np.all(np.isfinite(dx))
+            and np.all(np.isfinite(ddx))
+        ):
+            raise ValueError(f"reference is not finite at t = {t} s")
+        return ReferencePoint(q, dx, ddx)
+
+
+class Sinusoid(Reference):
+    """``q_d = q_o ⊕ a ⊙ sin(w t + phi)`` per joint (paper eq. 67-70 generalised).
+
+    Args:
+        offset: q_o, shape (nq,).
+        amplitude: a, shape (nv,), in rad (m for prismatic joints).
+        frequency: w, shape (nv,) or scalar, in rad / s.
+        phase: phi, shape (nv,) or scalar, in rad.
+        model: Needed when ``nq != nv``.
+    """
+
+    def __init__(
+        self,
+        offset: ArrayLike,
+        amplitude: ArrayLike,
+        frequency: ArrayLike = 1.0,
+        phase: ArrayLike = 0.0,
+        model: pin.Model | None = None,
+    ) -> None:
+        amplitude = np.asarray(amplitude, dtype=float)
+        nv = amplitude.shape[0] if amplitude.ndim == 1 else -1
+        if nv < 0:
+            raise ValueError(f"amplitude must be a vector, got shape {amplitude.shape}")
+        super().__init__(offset, nv, model)
+        self.amplitude = as_vector("amplitude", amplitude, nv)
+        self.frequency = as_vector(
+            "frequency",
+            np.broadcast_to(frequency, (nv,)) if np.ndim(frequency) == 0 else frequency,
+            nv,
+        )
+        self.phase = as_vector(
+            "phase", np.broadcast_to(phase, (nv,)) if np.ndim(phase) == 0 else phase, nv
+        )
+
+    def tangent(self, t: float):
+        """A sin(w t + phi) and its derivatives."""
+        angle = self.frequency * t + self.phase
+        s, c = np.sin(angle), np.cos(angle)
+        w = self.frequency
+        return self.amplitude * s, self.amplitude * w * c, -self.amplitude * w * w * s
+
+
+class Quintic(Reference):
+    """Point-to-point move with a quintic time law (zero end velocity and acceleration).
+
+    Args:
+        start: Initial configuration, shape (nq,).
+        goal: Final configuration, shape (nq,).
+        duration: Move time, in s; > 0. The reference holds ``goal`` afterwards.
+        model: Needed when ``nq != nv``.
+    """
+
+    def __init__(
+        self,
+        start: ArrayLike,
+        goal: ArrayLike,
+        duration: float,
+        model: pin.Model | None = None,
+    ) -> None:
+        start = np.asarray(start, dtype=float)
+        nv = model.nv if model is not None else start.shape[0]
+        super().__init__(start, nv, model)
+        goal = as_vector("goal", goal, self.nq)
+        self.duration = as_positive("duration", duration)
+        self.displacement = (
+            goal - self.origin
+            if model is None
+            else pin.difference(model, self.origin, goal)
+        )
+
+    def tangent(self, t: float):
+        """s(t) times the displacement, s = 10 u^3 - 15 u^4 + 6 u^5."""
+        T = self.duration
+        u = min(max(t / T, 0.0), 1.0)
+        s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+        ds = 30.0 * u * u * (1.0 - u) ** 2 / T
+        dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / T**2
+        return s * self.displacement, ds * self.displacement, dds * self.displacement
+
+
+class SampledTrajectory(Reference):
+    """A natural cubic spline through sampled configurations.
+
+    q, dq, ddq come from one C2 piecewise cubic, so they are consistent; the
+    reference holds the last sample after the last time.
+
+    Args:
+        times: Strictly increasing sample times, shape (T,), T >= 2, in s.
+        positions: Configurations, shape (T, nq).
+        model: Needed when ``nq != nv``; samples are then taken relative to
+            the first one with ``pin.difference``.
+    """
+
+    def __init__(
+        self, times: ArrayLike, positions: ArrayLike, model: pin.Model | None = None
+    ) -> None:
+        times = np.asarray(times, dtype=float)
+        positions = np.asarray(positions, dtype=float)
+        if times.ndim != 1 or times.shape[0] < 2:
+            raise ValueError(f"times must have shape (T,), T >= 2, got {times.shape}")
+        if not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0.0):
+            raise ValueError("times must be finite and strictly increasing")
+        nq = model.nq if model is not None else positions.shape[-1]
+        if positions.shape != (times.shape[0], nq):
+            raise ValueError(
+                f"positions must have shape ({times.shape[0]}, {nq}), "
+                f"got {positions.shape}"
+            )
+        nv = model.nv if model is not None else nq
+        super().__init__(positions[0], nv, model)
+        if model is None:
+            offsets = positions - positions[0]
+        else:
+            offsets = np.array(
+                [pin.difference(model, positions[0], p) for p in positions]
+            )
+        if not np.all(np.isfinite(offsets)):
+            raise ValueError("positions must be finite")
+        self.times = times
+        self.offsets = offsets
+        self.second_derivatives = _natural_spline_moments(times, offsets)
+
+    def tangent(self, t: float):
+        """Spline value and derivatives at t, clamped to the sampled span."""
+        times, y, m = self.times, self.offsets, self.second_derivatives
+        if t >= times[-1]:
+            return y[-1].copy(), np.zeros(self.nv), np.zeros(self.nv)
+        t = max(t, times[0])
+        i = int(np.searchsorted(times, t, side="right")) - 1
+        h = times[i + 1] - times[i]
+        a, b = (times[i + 1] - t) / h, (t - times[i]) / h
+        value = (
+            a * y[i]
+            + b * y[i + 1]
+            + ((a**3 - a) * m[i] + (b**3 - b) * m[i + 1]) * h * h / 6
+        )
+        slope = (y[i + 1] - y[i]) / h + (
+            -(3 * a * a - 1) * m[i] + (3 * b * b - 1) * m[i + 1]
+        ) * h / 6
+        return value, slope, a * m[i] + b * m[i + 1]
+
+
+def _natural_spline_moments(times: FloatArray, values: FloatArray) -> FloatArray:
+    """Second derivatives at the knots of the natural cubic spline, (T, nv)."""
+    n = times.shape[0]
+    h = np.diff(times)
+    system = np.zeros((n, n))
+    rhs = np.zeros_like(values)
+    system[0, 0] = system[-1, -1] = 1.0
+    for i in range(1, n - 1):
+        system[i, i - 1 : i + 2] = (h[i - 1] / 6, (h[i - 1] + h[i]) / 3, h[i] / 6)
+        rhs[i] = (values[i + 1] - values[i]) / h[i] - (values[i] - values[i - 1]) / h[
+            i - 1
+        ]
+    return np.linalg.solve(system, rhs)

@@ -1,0 +1,1 @@
+"""Robot descriptions shipped with robust_ctrl."""

@@ -1,0 +1,205 @@
+"""Model perturbations: build the *true* plant model from the nominal one."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+
+from robust_ctrl._validation import FloatArray, as_gain, as_vector
+from robust_ctrl.model import RobotModel
+
+InertiaScaling = Literal["none", "with_mass"]
+
+#: Relative size of the paper's model uncertainty (Section 6: "15 %").
+PAPER_UNCERTAINTY_LEVEL = 0.15
+#: Links the paper perturbs (Section 6: "Link1, Link2 and Link3"), 0-based.
+PAPER_UNCERTAIN_LINKS = (0, 1, 2)
+#: Direction of the paper's perturbation, which it does not state: +1 makes
+#: the true arm heavier and more frictional than the nominal one (the harder
+#: case for a controller tuned on the nominal model).
+PAPER_UNCERTAINTY_SIGN = +1
+
+
+def _dof_joints(model: pin.Model) -> list[int]:
+    return [j for j in range(1, model.njoints) if model.joints[j].nv > 0]
+
+
+def scale_links(
+    robot: RobotModel,
+    mass: FloatArray | None = None,
+    viscous: FloatArray | None = None,
+    coulomb: FloatArray | None = None,
+    *,
+    inertia_scaling: InertiaScaling = "none",
+) -> RobotModel:
+    """Return a copy of ``robot`` with per-link factors applied.
+
+    Link ``i`` is the body moved by the ``i``-th joint that has degrees of
+    freedom (for the SCARA, link i of the paper).
+
+    Args:
+        robot: Nominal robot; left unchanged.
+        mass: Factors on each link's mass, shape (n_links,); > 0. The centre
+            of mass stays where it is.
+        viscous: Factors on ``model.damping``, shape (nv,); >= 0.
+        coulomb: Factors on ``model.friction``, shape (nv,); >= 0.
+        inertia_scaling: ``"none"`` keeps each rotational inertia about the
+            centre of mass (the paper perturbs masses only); ``"with_mass"``
+            scales it by the mass factor (a uniform change of density).
+
+    Returns:
+        The perturbed robot (a deep copy of the dynamics).
+
+    Raises:
+        ValueError: On a wrong shape or a non-positive mass factor.
+    """
+    if inertia_scaling not in ("none", "with_mass"):
+        raise ValueError(
+            f"inertia_scaling must be 'none' or 'with_mass', got {inertia_scaling!r}"
+        )
+    perturbed = robot.copy()
+    model = perturbed.model
+    joints = _dof_joints(model)
+    if mass is not None:
+        factors = as_gain("mass", mass, len(joints))
+        for joint_id, factor in zip(joints, factors, strict=True):
+            body = model.inertias[joint_id]
+            rotational = body.inertia * (
+                factor if inertia_scaling == "with_mass" else 1.0
+            )
+            model.inertias[joint_id] = pin.Inertia(
+                body.mass * factor, body.lever, rotational
+            )
+    if viscous is not None:
+        model.damping = model.damping * as_gain(
+            "viscous", viscous, model.nv, allow_zero=True
+        )
+    if coulomb is not None:
+        model.friction = model.friction * as_gain(
+            "coulomb", coulomb, model.nv, allow_zero=True
+        )
+    return perturbed
+
+
+def paper_uncertainty(
+    robot: RobotModel,
+    sign: int = PAPER_UNCERTAINTY_SIGN,
+    level: float = PAPER_UNCERTAINTY_LEVEL,
+    links: tuple[int, ...] = PAPER_UNCERTAIN_LINKS,
+    *,
+    inertia_scaling: InertiaScaling = "none",
+) -> RobotModel:
+    """The paper's case: mass, viscous and Coulomb friction times (1 ± level).
+
+    Args:
+        robot: Nominal robot.
+        sign: +1 or -1, the direction of the change (not stated in the paper).
+        level: Relative change, in [0, 1).
+        links: 0-based links to perturb; links 1-3 of the paper by default.
+        inertia_scaling: See :func:`scale_links`.
+
+    Returns:
+        The perturbed robot.
+
+    Raises:
+        ValueError: If ``sign`` is not ±1, ``level`` is outside [0, 1), or a
+            link index is out of range.
+    """
+    if sign not in (-1, 1):
+        raise ValueError(f"sign must be +1 or -1, got {sign!r}")
+    if not 0.0 <= level < 1.0:
+        raise ValueError(f"level must be in [0, 1), got {level!r}")
+    n_links = len(_dof_joints(robot.model))
+    if robot.nv != n_links:
+        raise ValueError(
+            "paper_uncertainty needs one degree of freedom per joint; "
+            "use scale_links for this model"
+        )
+    factors = np.ones(n_links)
+    for link in links:
+        if not 0 <= link < n_links:
+            raise ValueError(f"links must be in [0, {n_links}), got {link}")
+        factors[link] = 1.0 + sign * level
+    return scale_links(
+        robot, factors, factors, factors, inertia_scaling=inertia_scaling
+    )
+
+
+def random_link_scaling(
+    robot: RobotModel,
+    rng: np.random.Generator,
+    level: float = PAPER_UNCERTAINTY_LEVEL,
+    *,
+    inertia_scaling: InertiaScaling = "with_mass",
+) -> RobotModel:
+    """Draw independent uniform factors in [1 - level, 1 + level] per link.
+
+    Args:
+        robot: Nominal robot.
+        rng: Source of randomness (seed it for a reproducible draw).
+        level: Half-width of the uniform draw, in [0, 1).
+        inertia_scaling: See :func:`scale_links`; density-consistent by default.
+
+    Returns:
+        The perturbed robot.
+    """
+    if not 0.0 <= level < 1.0:
+        raise ValueError(f"level must be in [0, 1), got {level!r}")
+    n_links = len(_dof_joints(robot.model))
+    low, high = 1.0 - level, 1.0 + level
+    return scale_links(
+        robot,
+        rng.uniform(low, high, n_links),
+        rng.uniform(low, high, robot.nv),
+        rng.uniform(low, high, robot.nv),
+        inertia_scaling=inertia_scaling,
+    )
+
+
+def add_payload(
+    robot: RobotModel,
+    frame: str,
+    mass: float,
+    com: FloatArray | None = None,
+    rotational_inertia: FloatArray | None = None,
+) -> RobotModel:
+    """Return a copy of ``robot`` carrying a rigid payload at ``frame``.
+
+    Args:
+        robot: Robot to load; left unchanged.
+        frame: Name of the frame the payload is fixed to.
+        mass: Payload mass, in kg; > 0.
+        com: Payload centre of mass in the frame, shape (3,), in m; origin
+            when None.
+        rotational_inertia: Inertia about the payload's centre of mass, shape
+            (3, 3), in kg m^2; a point mass when None.
+
+    Returns:
+        The loaded robot.
+
+    Raises:
+        ValueError: If ``frame`` does not exist or the payload is not physical.
+    """
+    if not robot.model.existFrame(frame):
+        names = [f.name for f in robot.model.frames]
+        raise ValueError(f"frame {frame!r} does not exist; frames are {names}")
+    if not np.isfinite(mass) or mass <= 0.0:
+        raise ValueError(f"mass must be > 0, got {mass!r}")
+    lever = np.zeros(3) if com is None else as_vector("com", com, 3)
+    inertia = (
+        np.zeros((3, 3))
+        if rotational_inertia is None
+        else np.asarray(rotational_inertia, dtype=float)
+    )
+    if inertia.shape != (3, 3) or not np.allclose(inertia, inertia.T):
+        raise ValueError("rotational_inertia must be a symmetric (3, 3) matrix")
+    if np.linalg.eigvalsh(inertia).min() < 0.0:
+        raise ValueError("rotational_inertia must be positive semi-definite")
+    loaded = robot.copy()
+    model = loaded.model
+    placement = model.frames[model.getFrameId(frame)].placement
+    joint_id = model.frames[model.getFrameId(frame)].parentJoint
+    model.appendBodyToJoint(joint_id, pin.Inertia(mass, lever, inertia), placement)
+    return loaded

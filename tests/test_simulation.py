@@ -1,0 +1,269 @@
+import numpy as np
+import pytest
+
+from robust_ctrl.controllers.adaptive_pd_smc import PAPER_RHO0, AdaptivePDSMC
+from robust_ctrl.controllers.computed_torque import ComputedTorqueController
+from robust_ctrl.controllers.pd import PDController
+from robust_ctrl.controllers.pd_smc import PDSlidingModeController
+from robust_ctrl.controllers.smc import SlidingModeController
+from robust_ctrl.friction import JointFriction
+from robust_ctrl.metrics import integral_absolute_error
+from robust_ctrl.nominal import NominalModel
+from robust_ctrl.paper import paper_reference
+from robust_ctrl.plant import Plant
+from robust_ctrl.reference import Sinusoid
+from robust_ctrl.robots.closed_form import ClosedFormScara
+from robust_ctrl.robots.scara import TABLE_2
+from robust_ctrl.sensor import Sensor
+from robust_ctrl.simulation import (
+    ControlPeriodWarning,
+    SimulationDiverged,
+    largest_stable_period,
+    simulate,
+)
+from robust_ctrl.uncertainty import paper_uncertainty
+
+E0 = np.array([0.05, -0.04, 0.03, 0.02])
+
+
+def perturbed_plants(scara):
+    true = paper_uncertainty(scara)
+    f = (1.15, 1.15, 1.15, 1.0)
+    oracle = ClosedFormScara(TABLE_2.scaled(mass=f, viscous=f, coulomb=f))
+    return Plant.from_model(true), Plant(oracle, JointFriction.from_model(true))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["pd", "computed_torque", "adaptive_additive"])
+def test_pinocchio_and_closed_form_plants_give_same_iae(scara, name):
+    pinocchio_plant, oracle_plant = perturbed_plants(scara)
+    make = {
+        "pd": lambda: PDController(4),
+        "computed_torque": lambda: ComputedTorqueController(NominalModel(scara)),
+        "adaptive_additive": lambda: AdaptivePDSMC(4, rho0=PAPER_RHO0),
+    }[name]
+    iae = [
+        integral_absolute_error(log.t, log.e)
+        for log in (
+            simulate(plant, make(), paper_reference(), 2.0)
+            for plant in (pinocchio_plant, oracle_plant)
+        )
+    ]
+    np.testing.assert_allclose(iae[0], iae[1], rtol=0, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_switching_laws_agree_across_plants_to_stated_tolerance(scara):
+    # sgn amplifies round-off (1e-16) into different switching instants; the
+    # IAE still agrees to 1 % on a 1 s run.
+    pinocchio_plant, oracle_plant = perturbed_plants(scara)
+    for make in (
+        lambda: SlidingModeController(NominalModel(scara)),
+        lambda: PDSlidingModeController(4),
+    ):
+        iae = [
+            integral_absolute_error(log.t, log.e)
+            for log in (
+                simulate(plant, make(), paper_reference(), 1.0)
+                for plant in (pinocchio_plant, oracle_plant)
+            )
+        ]
+        np.testing.assert_allclose(iae[0], iae[1], rtol=1e-2)
+
+
+def exact_knowledge(scara):
+    return Plant.from_model(scara), NominalModel(scara)
+
+
+def zoh_errors(plant, make, q0, dq0, expected, periods=(1e-4, 5e-5)):
+    """Max |e - expected| per joint at each control period."""
+    out = []
+    for period in periods:
+        log = simulate(
+            plant, make(), paper_reference(), 1.0, q0=q0, dq0=dq0, control_period=period
+        )
+        out.append(np.abs(log.e - expected(log.t)).max(axis=0))
+    return out
+
+
+def test_computed_torque_with_exact_model_follows_analytic_error(scara):
+    # e'' + kd e' + kp e = 0 with kp = 25, kd = 10, de(0) = 0:
+    # e(t) = e0 (1 + 5 t) exp(-5 t). The only departure is zero-order hold,
+    # first order in the control period: halving it halves the error.
+    plant, nominal = exact_knowledge(scara)
+    start = paper_reference().sample(0.0)
+    coarse, fine = zoh_errors(
+        plant,
+        lambda: ComputedTorqueController(nominal),
+        start.q - E0,
+        start.dq,
+        lambda t: E0[None, :] * ((1 + 5 * t) * np.exp(-5 * t))[:, None],
+    )
+    assert np.all(coarse < 1e-4)
+    np.testing.assert_allclose(coarse / fine, 2.0, rtol=0.02)
+
+
+def test_smc_with_exact_model_slides_at_rate_gamma(scara):
+    # Start on the surface S = 0 (de0 = -gamma e0): eq. (23) keeps dS/dt = 0, so
+    # e(t) = e0 exp(-gamma t) (eq. 13), up to zero-order hold.
+    plant, nominal = exact_knowledge(scara)
+    start = paper_reference().sample(0.0)
+    coarse, fine = zoh_errors(
+        plant,
+        lambda: SlidingModeController(nominal, gamma=5.0, k=0.1, switching="sat"),
+        start.q - E0,
+        start.dq + 5.0 * E0,
+        lambda t: E0[None, :] * np.exp(-5.0 * t)[:, None],
+    )
+    assert np.all(coarse < 1e-5)
+    np.testing.assert_allclose(coarse / fine, 2.0, rtol=0.02)
+
+
+def test_pd_at_1ms_warns_and_diverges_with_time_and_joint(scara):
+    plant = Plant.from_model(scara)
+    with pytest.warns(ControlPeriodWarning, match="stability limit"):
+        with pytest.raises(SimulationDiverged, match="joint4") as caught:
+            simulate(
+                plant, PDController(4), paper_reference(), 6.0, control_period=1e-3
+            )
+    assert caught.value.joint == 3
+    assert 0.0 < caught.value.time < 6.0
+    assert caught.value.log.t.shape[0] == caught.value.log.q.shape[0] >= 1
+    assert np.all(np.isfinite(caught.value.log.q))
+
+
+def test_stability_estimate_matches_joint_4_by_hand(scara):
+    # joint 4 dominates: (kd + v) times the largest eigenvalue of M^-1 kd.
+    plant = Plant.from_model(scara)
+    ref = paper_reference()
+    from robust_ctrl.controllers.base import TrackingState
+
+    r = ref.sample(0.0)
+    x = TrackingState(0.0, r.q, r.dq, r, np.zeros(4), np.zeros(4))
+    limit = largest_stable_period(plant, PDController(4), [x])
+    M_inv = np.linalg.inv(ClosedFormScara().mass_matrix(r.q))
+    assert limit == pytest.approx(
+        2.0 / (65.0 * np.linalg.eigvalsh(M_inv).max()), rel=1e-9
+    )
+    assert 5e-4 < limit < 1e-3
+
+
+def test_rerun_after_reset_is_bit_identical(scara):
+    plant = Plant.from_model(paper_uncertainty(scara))
+    controller = AdaptivePDSMC(4, rho0=PAPER_RHO0)
+    first = simulate(plant, controller, paper_reference(), 0.3)
+    second = simulate(plant, controller, paper_reference(), 0.3)
+    np.testing.assert_array_equal(first.q, second.q)
+    np.testing.assert_array_equal(first.controller_state, second.controller_state)
+
+
+def test_log_shapes_and_contents(scara):
+    plant = Plant.from_model(scara)
+    log = simulate(plant, AdaptivePDSMC(4, rho0=PAPER_RHO0), paper_reference(), 0.01)
+    assert log.t.shape == (101,)
+    for name in (
+        "q",
+        "dq",
+        "q_ref",
+        "dq_ref",
+        "ddq_ref",
+        "e",
+        "de",
+        "tau",
+        "S",
+        "controller_state",
+    ):
+        assert getattr(log, name).shape == (101, 4), name
+    np.testing.assert_allclose(log.S, 5.0 * log.e + log.de)
+    np.testing.assert_array_equal(log.controller_state[0], PAPER_RHO0)
+
+
+def test_delay_shifts_the_torque_by_whole_periods(scara):
+    plant = Plant.from_model(scara)
+    ref = paper_reference()
+    start = ref.sample(0.0)
+    log = simulate(plant, PDController(4), ref, 0.02, q0=start.q - E0, delay=3)
+    pd = 300.0 * log.e + 60.0 * log.de
+    np.testing.assert_allclose(log.tau[3:], pd[:-3], atol=1e-12)
+    np.testing.assert_allclose(log.tau[:3], np.repeat(pd[:1], 3, axis=0), atol=1e-12)
+
+
+def test_filtered_velocity_tracks_true_velocity(scara):
+    from robust_ctrl.dynamics import RigidBodyDynamics
+
+    dynamics = RigidBodyDynamics(scara)
+    sensor = Sensor(velocity="filtered_difference", cutoff_hz=50.0).start(
+        dynamics, 1e-4
+    )
+    t = np.arange(2000) * 1e-4
+    estimates = []
+    for ti in t:
+        q = np.full(4, np.sin(ti))
+        estimates.append(sensor.measure(q, np.full(4, np.cos(ti)))[1])
+    # first-order filter lag at 1 rad/s: about 1 / (2 pi 50) s
+    np.testing.assert_allclose(
+        np.array(estimates)[-1], np.cos(t[-1] - 1 / (2 * np.pi * 50)), atol=1e-3
+    )
+
+
+def test_sensor_noise_is_seeded_and_quantized(scara):
+    plant = Plant.from_model(scara)
+    sensor = Sensor(
+        position_noise=1e-4, velocity_noise=1e-3, encoder_resolution=1e-4, seed=3
+    )
+    runs = [
+        simulate(plant, PDController(4), paper_reference(), 0.05, sensor=sensor)
+        for _ in range(2)
+    ]
+    np.testing.assert_array_equal(runs[0].tau, runs[1].tau)
+    noiseless = simulate(plant, PDController(4), paper_reference(), 0.05)
+    assert not np.allclose(runs[0].tau, noiseless.tau)
+
+
+def test_rk4_on_smooth_friction_converges_at_fourth_order(scara):
+    # With the Lipschitz (tanh) friction taken at every stage, halving the
+    # physics step cuts the difference about 16x (fourth order).
+    plant = Plant.from_model(paper_uncertainty(scara), coulomb_model="smooth")
+    q = [
+        simulate(
+            plant,
+            PDController(4),
+            paper_reference(),
+            0.3,
+            physics_step=h,
+            coulomb_sign="per_stage",
+        ).q
+        for h in (1e-4, 5e-5, 2.5e-5)
+    ]
+    coarse, fine = np.abs(q[0] - q[1]).max(), np.abs(q[1] - q[2]).max()
+    assert coarse < 1e-8
+    assert coarse / fine > 12.0
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"control_period": 1e-4, "physics_step": 3e-5}, "whole multiple"),
+        ({"q0": np.zeros(3)}, r"q0 must have shape \(4,\)"),
+        ({"dq0": np.array([0, 0, np.nan, 0])}, "dq0 must be finite"),
+        ({"delay": -1}, "delay"),
+        ({"control_period": 0.0}, "control_period"),
+        ({"integrator": "euler"}, "integrator"),
+        ({"coulomb_sign": "sometimes"}, "coulomb_sign"),
+    ],
+)
+def test_bad_simulation_arguments_are_refused(scara, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        simulate(
+            Plant.from_model(scara), PDController(4), paper_reference(), 0.01, **kwargs
+        )
+
+
+def test_reference_of_wrong_size_or_nan_is_refused(scara):
+    plant = Plant.from_model(scara)
+    with pytest.raises(ValueError, match="reference has"):
+        simulate(plant, PDController(4), Sinusoid(np.zeros(3), np.ones(3)), 0.01)
+    with pytest.raises(ValueError, match="amplitude must be finite"):
+        Sinusoid(np.zeros(4), [0.1, np.nan, 0.1, 0.1])
+    with pytest.raises(ValueError, match="controller has nv"):
+        simulate(plant, PDController(3), paper_reference(), 0.01)
