@@ -10,8 +10,7 @@ import pinocchio as pin
 
 from robust_ctrl.bounds import mismatch_along_reference, rho_along_reference
 from robust_ctrl.metrics import TrackingMetrics
-from robust_ctrl.nominal import NominalModel
-from robust_ctrl.paper import CONTROLLER_NAMES, TABLE_3, PaperScenario, paper_reference
+from robust_ctrl.paper import CONTROLLER_NAMES, TABLE_3, PaperScenario
 from robust_ctrl.simulation import SimulationDiverged, SimulationLog
 
 #: Rows of a log replayed through bare ``pin.aba`` to time it.
@@ -69,17 +68,15 @@ def run_benchmark(
         raise ValueError(
             f"unknown controllers {unknown}; choose from {CONTROLLER_NAMES}"
         )
-    nominal = scenario.nominal_robot()
-    true_model = scenario.true_robot(nominal).model
-    plant = scenario.plant(nominal)
-    controllers = scenario.controllers(nominal)
+    problem = scenario.problem()
+    true_model = problem.true.model
     steps = round(scenario.duration / scenario.physics_step)
     calls = 4 if scenario.integrator == "rk4" else 1
     results = {}
     for name in names:
         start = time.perf_counter()
         try:
-            log = scenario.run(controllers[name], plant)
+            log = problem.run(name)
             diverged = ""
         except SimulationDiverged as error:
             log, diverged = error.log, str(error)
@@ -95,13 +92,13 @@ def run_benchmark(
 
 def uncertainty_bounds(scenario: PaperScenario) -> dict[str, list[float]]:
     """Max |mismatch| (SMC's k bound) and max |rho| (PD-SMC's) per joint, N m."""
-    nominal = scenario.nominal_robot()
-    plant = scenario.plant(nominal)
+    problem = scenario.problem()
+    plant = problem.plant()
     times = np.linspace(0.0, scenario.duration, 601)
     mismatch = mismatch_along_reference(
-        plant, NominalModel(nominal), paper_reference(), times
+        plant, problem.nominal_model(), problem.reference, times
     )
-    rho = rho_along_reference(plant, paper_reference(), times)
+    rho = rho_along_reference(plant, problem.reference, times)
     return {
         "smc_mismatch": np.abs(mismatch).max(axis=0).tolist(),
         "rho": np.abs(rho).max(axis=0).tolist(),
@@ -197,17 +194,19 @@ def format_report(scenario: PaperScenario, results: dict[str, RunResult]) -> str
 
 
 def _verdict(ours: dict[str, np.ndarray]) -> str:
+    """Whether Table 3's ordering and scale (within 2x) hold here."""
     if "adaptive_additive" not in ours or "smc_sgn" not in ours:
         return "Table 3: not compared (a run is missing or diverged)."
-    paper = np.array(TABLE_3["proposed"]) < np.array(TABLE_3["smc"])
-    here = ours["adaptive_additive"] < ours["smc_sgn"]
+    paper_wins = np.array(TABLE_3["proposed"]) < np.array(TABLE_3["smc"])
+    wins = ours["adaptive_additive"] < ours["smc_sgn"]
     scale = ours["adaptive_additive"] / np.array(TABLE_3["proposed"])
-    same_order = bool(np.all(here == paper))
+    reproduced = bool(
+        np.all(wins == paper_wins) and np.all(np.abs(np.log10(scale)) < 0.3)
+    )
+    links = [int(i) + 1 for i in np.flatnonzero(wins)]
     return (
-        "Table 3 reproduced: "
-        + ("yes" if same_order and np.all(abs(np.log10(scale)) < 0.3) else "NO")
-        + ". The paper has the proposed law beat SMC "
-        f"on every link; here the default adaptive law beats SMC (sgn) on links "
-        f"{[i + 1 for i in np.flatnonzero(here)]} and our proposed-law IAE is "
+        f"Table 3 reproduced: {'yes' if reproduced else 'NO'}. The paper has the "
+        "proposed law beat SMC on every link; here the default adaptive law beats "
+        f"SMC (sgn) on {f'links {links}' if links else 'no link'}, and its IAE is "
         f"{np.array2string(scale, precision=2)} times the paper's."
     )

@@ -124,6 +124,29 @@ class RobotModel:
             raise ValueError(f"xml is not a valid URDF: {error}") from error
         return cls(model, visual, collision, name)
 
+    @classmethod
+    def from_example_robot_data(cls, name: str) -> RobotModel:
+        """Load a robot shipped by ``example-robot-data`` (e.g. "ur5", "panda").
+
+        Args:
+            name: The loader's robot name.
+
+        Returns:
+            The robot model with its meshes.
+
+        Raises:
+            ValueError: If example-robot-data has no such robot.
+        """
+        import example_robot_data
+
+        try:
+            wrapper = example_robot_data.load(name)
+        except (ValueError, KeyError, RuntimeError) as error:
+            raise ValueError(
+                f"example-robot-data has no robot {name!r}: {error}"
+            ) from error
+        return cls(wrapper.model, wrapper.visual_model, wrapper.collision_model, name)
+
     @property
     def nq(self) -> int:
         """Size of a configuration vector q."""

@@ -6,22 +6,19 @@ Section 6's gains, 6 s, IAE (eq. 71); Table 3 for comparison.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import asdict, dataclass
 from typing import Literal
 
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
-from robust_ctrl.controllers.adaptive_pd_smc import PAPER_RHO0, AdaptivePDSMC
-from robust_ctrl.controllers.base import Controller
-from robust_ctrl.controllers.computed_torque import ComputedTorqueController
-from robust_ctrl.controllers.pd import PDController, PIDController
-from robust_ctrl.controllers.pd_smc import DEFAULT_PD_SMC_GAIN, PDSlidingModeController
-from robust_ctrl.controllers.smc import DEFAULT_SMC_GAIN, SlidingModeController
-from robust_ctrl.friction import CoulombModel, JointFriction
-from robust_ctrl.model import RobotModel
-from robust_ctrl.nominal import NominalModel
-from robust_ctrl.plant import Plant
+from robust_ctrl.controllers.factory import CONTROLLER_NAMES
+from robust_ctrl.controllers.pd_smc import DEFAULT_PD_SMC_GAIN
+from robust_ctrl.controllers.smc import DEFAULT_SMC_GAIN
+from robust_ctrl.friction import CoulombModel
+from robust_ctrl.gains import Gains
+from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.reference import Sinusoid
 from robust_ctrl.robots.scara import load_scara
 from robust_ctrl.simulation import (
@@ -29,8 +26,6 @@ from robust_ctrl.simulation import (
     DEFAULT_PERIOD,
     CoulombSign,
     Integrator,
-    SimulationLog,
-    simulate,
 )
 from robust_ctrl.uncertainty import (
     PAPER_UNCERTAINTY_LEVEL,
@@ -48,22 +43,12 @@ TABLE_3 = {
 #: Simulated time of Figures 3-6, in s.
 PAPER_DURATION = 6.0
 #: The paper does not state the initial state ([open]). Starting on the
-#: reference is the only choice under which IAE values of a hundredth (Table
-#: 3's scale) are possible at all for a 6 s run; it also isolates tracking
-#: under uncertainty from the reaching transient.
+#: reference keeps the reaching transient out of the IAE: an initial error of
+#: 0.1 rad decaying at gamma = 5 alone costs 0.1 / 5 = 0.02 rad s, more than
+#: any entry of Table 3.
 DEFAULT_INITIAL_STATE: InitialState = "on_reference"
 
-#: Benchmark controller keys, in table order.
-CONTROLLER_NAMES = (
-    "smc_sgn",
-    "smc_sat",
-    "pd_smc",
-    "adaptive_additive",
-    "adaptive_switching",
-    "pd",
-    "pid",
-    "computed_torque",
-)
+__all__ = ["CONTROLLER_NAMES", "TABLE_3", "PaperScenario", "paper_reference"]
 
 
 def paper_reference() -> Sinusoid:
@@ -121,18 +106,6 @@ class PaperScenario:
                 f"'at_rest_at_zero', got {self.initial_state!r}"
             )
 
-    def nominal_robot(self) -> RobotModel:
-        """Table 2's SCARA."""
-        return load_scara()
-
-    def true_robot(self, nominal: RobotModel) -> RobotModel:
-        """The perturbed SCARA the controllers actually face."""
-        return paper_uncertainty(nominal, self.uncertainty_sign, self.uncertainty_level)
-
-    def plant(self, nominal: RobotModel) -> Plant:
-        """Pinocchio plant of the true robot, with its friction."""
-        return Plant.from_model(self.true_robot(nominal), self.coulomb_model)
-
     def initial_conditions(self) -> tuple[FloatArray, FloatArray]:
         """(q0, dq0), each shape (4,)."""
         start = paper_reference().sample(0.0)
@@ -142,40 +115,37 @@ class PaperScenario:
             return start.q, np.zeros(4)
         return np.zeros(4), np.zeros(4)
 
-    def controllers(self, nominal: RobotModel) -> dict[str, Controller]:
-        """Every benchmark controller with Section 6's gains, by key."""
-        model = NominalModel(
-            nominal, JointFriction.from_model(nominal, self.coulomb_model)
+    def gains(self) -> Gains:
+        """Section 6's gains with this scenario's robust gains."""
+        return dataclasses.replace(
+            Gains.paper(),
+            smc_k=np.full(4, self.smc_gain),
+            pd_smc_k=np.full(4, self.pd_smc_gain),
         )
-        return {
-            "smc_sgn": SlidingModeController(model, k=self.smc_gain, switching="sign"),
-            "smc_sat": SlidingModeController(model, k=self.smc_gain, switching="sat"),
-            "pd_smc": PDSlidingModeController(4, k=self.pd_smc_gain),
-            "adaptive_additive": AdaptivePDSMC(
-                4, rho0=PAPER_RHO0, adaptation="additive"
-            ),
-            "adaptive_switching": AdaptivePDSMC(
-                4, rho0=PAPER_RHO0, adaptation="switching_gain"
-            ),
-            "pd": PDController(4),
-            "pid": PIDController(4),
-            "computed_torque": ComputedTorqueController(model),
-        }
 
-    def run(self, controller: Controller, plant: Plant) -> SimulationLog:
-        """Simulate one controller on ``plant`` under these conditions."""
+    def problem(self) -> TrackingProblem:
+        """The scenario as a :class:`TrackingProblem`.
+
+        Torques are not limited: the paper states no limits.
+        """
+        nominal = load_scara()
         q0, dq0 = self.initial_conditions()
-        return simulate(
-            plant,
-            controller,
-            paper_reference(),
-            self.duration,
-            q0=q0,
-            dq0=dq0,
+        return TrackingProblem(
+            nominal=nominal,
+            true=paper_uncertainty(
+                nominal, self.uncertainty_sign, self.uncertainty_level
+            ),
+            reference=paper_reference(),
+            gains=self.gains(),
+            duration=self.duration,
             control_period=self.control_period,
             physics_step=self.physics_step,
             integrator=self.integrator,
             coulomb_sign=self.coulomb_sign,
+            coulomb_model=self.coulomb_model,
+            effort_limits=False,
+            q0=q0,
+            dq0=dq0,
         )
 
     def conditions(self) -> dict[str, object]:

@@ -13,13 +13,24 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike
 
-from robust_ctrl._validation import FloatArray, as_gain, as_vector
+from robust_ctrl._validation import FloatArray, as_vector
 from robust_ctrl.dynamics import RigidBodyDynamics
 from robust_ctrl.friction import CoulombModel, JointFriction
 from robust_ctrl.model import RobotModel
 
 #: External disturbance tau_d(t, q, dq) -> shape (nv,), in N m (eq. 1).
 Disturbance = Callable[[float, FloatArray, FloatArray], FloatArray]
+
+
+def _effort_limit(value: ArrayLike, nv: int) -> FloatArray:
+    limit = np.asarray(value, dtype=float)
+    limit = np.full(nv, float(limit)) if limit.shape == () else limit
+    if limit.shape != (nv,) or np.any(np.isnan(limit)) or np.any(limit <= 0.0):
+        raise ValueError(
+            f"effort_limit must be a scalar or shape ({nv},) with entries > 0 "
+            f"(inf for none), got {value!r}"
+        )
+    return limit
 
 
 class ForwardDynamics(Protocol):
@@ -47,7 +58,8 @@ class Plant:
             of the *perturbed* model).
         friction: Joint friction; none when None.
         disturbance: tau_d(t, q, dq), shape (nv,), in N m; none when None.
-        effort_limit: Actuator limits, shape (nv,) or scalar, in N m; > 0.
+        effort_limit: Actuator limits, shape (nv,) or scalar, in N m; > 0
+            (inf leaves a joint unlimited).
             None applies torques unlimited (the paper states no limits).
 
     Raises:
@@ -73,9 +85,7 @@ class Plant:
             )
         self.disturbance = disturbance
         self.effort_limit = (
-            None
-            if effort_limit is None
-            else as_gain("effort_limit", effort_limit, self.nv)
+            None if effort_limit is None else _effort_limit(effort_limit, self.nv)
         )
 
     @classmethod

@@ -44,12 +44,15 @@ class Reference(ABC):
 
     def __init__(self, origin: ArrayLike, nv: int, model: pin.Model | None = None):
         origin = np.asarray(origin, dtype=float)
-        nq = model.nq if model is not None else nv
-        self.origin = as_vector("origin", origin, nq)
         if model is not None and model.nv != nv:
             raise ValueError(f"reference has nv = {nv}, model has nv = {model.nv}")
-        if model is None and origin.shape != (nv,):
-            raise ValueError("a model is needed for a reference with nq != nv")
+        if model is None and origin.ndim == 1 and origin.shape[0] > nv:
+            raise ValueError(
+                f"origin has {origin.shape[0]} entries for {nv} velocities: a model "
+                "is needed for a reference with nq != nv (pass model=)"
+            )
+        nq = model.nq if model is not None else nv
+        self.origin = as_vector("origin", origin, nq)
         self.model = model
         self.nq = nq
         self.nv = nv
@@ -119,6 +122,45 @@ class Sinusoid(Reference):
         s, c = np.sin(angle), np.cos(angle)
         w = self.frequency
         return self.amplitude * s, self.amplitude * w * c, -self.amplitude * w * w * s
+
+
+def default_reference(
+    model: pin.Model, amplitude: float = 0.1, frequency: float = 1.0
+) -> Sinusoid:
+    """The paper's sinusoid generalised to any fixed-base model.
+
+    Joint 1 follows ``a sin(w t)``, the others ``a cos(w t)`` (as eq. 67-70)
+    around the middle of each joint's range where the range is finite and
+    narrower than 4 pi, around the neutral configuration otherwise
+    (continuous joints). The amplitude shrinks to a quarter of a narrow range.
+
+    Args:
+        model: The robot's Pinocchio model.
+        amplitude: a, in rad (m for prismatic joints); > 0.
+        frequency: w, in rad / s; > 0.
+
+    Returns:
+        The reference.
+    """
+    amplitude = as_positive("amplitude", amplitude)
+    frequency = as_positive("frequency", frequency)
+    origin = pin.neutral(model)
+    amplitudes = np.full(model.nv, amplitude)
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        if joint.nq != joint.nv:
+            continue
+        for k in range(joint.nq):
+            lo = model.lowerPositionLimit[joint.idx_q + k]
+            up = model.upperPositionLimit[joint.idx_q + k]
+            if np.isfinite(lo) and np.isfinite(up) and 0.0 < up - lo < 4.0 * np.pi:
+                origin[joint.idx_q + k] = 0.5 * (lo + up)
+                amplitudes[joint.idx_v + k] = min(amplitude, 0.25 * (up - lo))
+    phase = np.full(model.nv, np.pi / 2)
+    phase[0] = 0.0
+    return Sinusoid(
+        origin, amplitudes, frequency, phase, model if model.nq != model.nv else None
+    )
 
 
 class Quintic(Reference):

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Literal
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from robust_ctrl._validation import FloatArray, as_gain, as_vector
 from robust_ctrl.model import RobotModel
@@ -26,11 +28,26 @@ def _dof_joints(model: pin.Model) -> list[int]:
     return [j for j in range(1, model.njoints) if model.joints[j].nv > 0]
 
 
+Factors = ArrayLike | Mapping[str, float]
+
+
+def _factors(name: str, value: Factors, names: list[str], allow_zero: bool):
+    """Factors as an array over ``names``; a mapping gives some by name."""
+    if isinstance(value, Mapping):
+        unknown = sorted(set(value) - set(names))
+        if unknown:
+            raise ValueError(
+                f"{name}: joint {unknown[0]!r} does not exist; joints are {names}"
+            )
+        value = [value.get(n, 1.0) for n in names]
+    return as_gain(name, value, len(names), allow_zero=allow_zero)
+
+
 def scale_links(
     robot: RobotModel,
-    mass: FloatArray | None = None,
-    viscous: FloatArray | None = None,
-    coulomb: FloatArray | None = None,
+    mass: Factors | None = None,
+    viscous: Factors | None = None,
+    coulomb: Factors | None = None,
     *,
     inertia_scaling: InertiaScaling = "none",
 ) -> RobotModel:
@@ -41,10 +58,12 @@ def scale_links(
 
     Args:
         robot: Nominal robot; left unchanged.
-        mass: Factors on each link's mass, shape (n_links,); > 0. The centre
-            of mass stays where it is.
-        viscous: Factors on ``model.damping``, shape (nv,); >= 0.
-        coulomb: Factors on ``model.friction``, shape (nv,); >= 0.
+        mass: Factors on each link's mass, shape (n_links,), or a mapping
+            from joint name to factor (others 1); > 0. The centre of mass
+            stays where it is.
+        viscous: Factors on ``model.damping``, shape (nv,) or a mapping from
+            degree-of-freedom name (:attr:`RobotModel.dof_names`); >= 0.
+        coulomb: Factors on ``model.friction``, like ``viscous``; >= 0.
         inertia_scaling: ``"none"`` keeps each rotational inertia about the
             centre of mass (the paper perturbs masses only); ``"with_mass"``
             scales it by the mass factor (a uniform change of density).
@@ -53,7 +72,8 @@ def scale_links(
         The perturbed robot (a deep copy of the dynamics).
 
     Raises:
-        ValueError: On a wrong shape or a non-positive mass factor.
+        ValueError: On a wrong shape, an unknown joint name or a non-positive
+            mass factor.
     """
     if inertia_scaling not in ("none", "with_mass"):
         raise ValueError(
@@ -63,7 +83,7 @@ def scale_links(
     model = perturbed.model
     joints = _dof_joints(model)
     if mass is not None:
-        factors = as_gain("mass", mass, len(joints))
+        factors = _factors("mass", mass, [model.names[j] for j in joints], False)
         for joint_id, factor in zip(joints, factors, strict=True):
             body = model.inertias[joint_id]
             rotational = body.inertia * (
@@ -73,12 +93,12 @@ def scale_links(
                 body.mass * factor, body.lever, rotational
             )
     if viscous is not None:
-        model.damping = model.damping * as_gain(
-            "viscous", viscous, model.nv, allow_zero=True
+        model.damping = model.damping * _factors(
+            "viscous", viscous, robot.dof_names, True
         )
     if coulomb is not None:
-        model.friction = model.friction * as_gain(
-            "coulomb", coulomb, model.nv, allow_zero=True
+        model.friction = model.friction * _factors(
+            "coulomb", coulomb, robot.dof_names, True
         )
     return perturbed
 

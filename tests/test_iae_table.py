@@ -50,8 +50,7 @@ def test_benchmark_iae_is_the_metric_of_the_scenario_run(tmp_path):
     scenario = PaperScenario(
         uncertainty_sign=-1, initial_state="at_rest_at_zero", duration=0.05
     )
-    nominal = scenario.nominal_robot()
-    log = scenario.run(scenario.controllers(nominal)["pd"], scenario.plant(nominal))
+    log = scenario.problem().run("pd")
     got = json.loads(out.read_text())["results"]["pd"]["iae"]
     np.testing.assert_allclose(got, integral_absolute_error(log.t, log.e), rtol=1e-12)
 

@@ -1,0 +1,133 @@
+"""Any Pinocchio robot: example-robot-data arms through the generic entry points."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from robust_ctrl.controllers.factory import CONTROLLER_NAMES, make_controller
+from robust_ctrl.gains import Gains
+from robust_ctrl.model import RobotModel, UnsupportedModelError
+from robust_ctrl.paper import PaperScenario, paper_reference
+from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.reference import Sinusoid
+from robust_ctrl.uncertainty import add_payload, paper_uncertainty, scale_links
+
+ROBOTS = ("ur5", "panda", "double_pendulum_continuous")
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def problem(request):
+    robot = RobotModel.from_example_robot_data(request.param)
+    return TrackingProblem.for_robot(robot, duration=0.5)
+
+
+def test_every_controller_closes_the_loop_on_the_nominal_plant(problem):
+    limit = problem.plant().effort_limit
+    for name in CONTROLLER_NAMES:
+        log = problem.run(name)  # raises SimulationDiverged otherwise
+        assert np.abs(log.e).max() < 0.5, name
+        if limit is not None:
+            assert np.all(np.abs(log.tau) <= limit), name
+
+
+def test_computed_torque_with_exact_model_tracks_to_discretization_error(problem):
+    # Started on the reference, exact knowledge leaves only zero-order hold:
+    # the error is first order in the control period.
+    errors = []
+    for period in (problem.control_period, problem.control_period / 2):
+        p = TrackingProblem.for_robot(
+            problem.nominal, duration=0.5, control_period=period, effort_limits=False
+        )
+        errors.append(np.abs(p.run("computed_torque").e).max())
+    assert errors[0] < 1e-3
+    assert errors[0] / errors[1] == pytest.approx(2.0, rel=0.1)
+
+
+def test_errors_match_pin_difference_when_nq_differs_from_nv():
+    robot = RobotModel.from_example_robot_data("double_pendulum_continuous")
+    assert (robot.nq, robot.nv) == (4, 2)
+    log = TrackingProblem.for_robot(robot, duration=0.2).run("pd_smc")
+    assert log.q.shape[1] == 4 and log.e.shape[1] == 2
+    for k in range(0, log.t.shape[0], 50):
+        np.testing.assert_allclose(
+            log.e[k], pin.difference(robot.model, log.q[k], log.q_ref[k]), atol=1e-15
+        )
+    norms = log.q[:, 0] ** 2 + log.q[:, 1] ** 2
+    np.testing.assert_allclose(norms, 1.0, atol=1e-12)
+
+
+def test_payload_and_mass_mismatch_on_ur5_is_felt_by_computed_torque():
+    robot = RobotModel.from_example_robot_data("ur5")
+    true = add_payload(scale_links(robot, mass=np.full(6, 1.15)), "tool0", 2.0)
+    exact = TrackingProblem.for_robot(robot, duration=0.5).run("computed_torque")
+    mismatched = TrackingProblem.for_robot(robot, true=true, duration=0.5)
+    for name in CONTROLLER_NAMES:
+        mismatched.run(name)  # closes the loop despite the mismatch
+    felt = np.abs(mismatched.run("computed_torque").e).max()
+    assert felt > 100 * np.abs(exact.e).max()
+
+
+def test_scara_generic_path_is_bit_identical_to_scara_path():
+    from pathlib import Path
+
+    scenario = PaperScenario(duration=0.2)
+    specific = scenario.problem().run("adaptive_additive")
+    urdf = Path(__file__).resolve().parents[1] / "urdf" / "scara.urdf"
+    robot = RobotModel.from_urdf(urdf)
+    generic = TrackingProblem.for_robot(
+        robot,
+        true=paper_uncertainty(robot),
+        reference=paper_reference(),
+        gains=Gains.paper(),
+        duration=0.2,
+        control_period=1e-4,
+        effort_limits=False,
+    ).run("adaptive_additive")
+    np.testing.assert_array_equal(specific.q, generic.q)
+    np.testing.assert_array_equal(specific.tau, generic.tau)
+
+
+def test_scaled_gains_follow_the_inertia_and_eq_36():
+    robot = RobotModel.from_example_robot_data("ur5")
+    problem = TrackingProblem.for_robot(robot, duration=0.1)
+    g = problem.gains
+    np.testing.assert_allclose(g.kp / g.kd, 5.0)
+    M = pin.crba(robot.model, robot.model.createData(), problem.reference.origin)
+    np.testing.assert_allclose(g.kd, 20.0 * np.diag(M))
+    np.testing.assert_allclose(g.adaptation_rate / g.kd, 100.0 / 60.0)
+
+
+def test_floating_base_robot_is_refused():
+    with pytest.raises(UnsupportedModelError, match="floating-base"):
+        RobotModel.from_example_robot_data("solo12")
+
+
+def test_unknown_robot_joint_and_wrong_sizes_are_refused(scara):
+    with pytest.raises(ValueError, match="no robot 'r2d2'"):
+        RobotModel.from_example_robot_data("r2d2")
+    with pytest.raises(ValueError, match="joint 'elbow' does not exist"):
+        scale_links(scara, mass={"elbow": 1.1})
+    robot = RobotModel.from_example_robot_data("ur5")
+    with pytest.raises(ValueError, match=r"reference has \(nq, nv\) = \(4, 4\)"):
+        TrackingProblem.for_robot(robot, reference=paper_reference())
+    with pytest.raises(ValueError, match="gains are for nv = 4"):
+        TrackingProblem.for_robot(robot, gains=Gains.paper())
+    with pytest.raises(ValueError, match="true model joints"):
+        TrackingProblem.for_robot(robot, true=scara)
+    with pytest.raises(ValueError, match="unknown controller 'lqr'"):
+        TrackingProblem.for_robot(robot, duration=0.1).controller("lqr")
+    with pytest.raises(ValueError, match=r"amplitude must have shape|reference has"):
+        TrackingProblem.for_robot(robot, reference=Sinusoid(np.zeros(5), np.ones(5)))
+
+
+def test_named_mass_factor_changes_only_that_link(scara):
+    robot = scale_links(scara, mass={"joint3": 2.0})
+    masses = [robot.model.inertias[j].mass for j in range(1, 5)]
+    np.testing.assert_allclose(masses, [15.0, 12.0, 6.0, 3.0])
+
+
+def test_make_controller_refuses_mismatched_gains(scara):
+    from robust_ctrl.nominal import NominalModel
+
+    with pytest.raises(ValueError, match="gains are for nv = 6"):
+        make_controller("pd", NominalModel(scara), Gains.uniform(6))
