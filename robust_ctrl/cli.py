@@ -8,7 +8,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from robust_ctrl.iae_table import format_report, run_benchmark, to_json
+from robust_ctrl.iae_table import format_report, run_benchmark, save_figures, to_json
 from robust_ctrl.paper import CONTROLLER_NAMES, PaperScenario
 from robust_ctrl.robots.scara import write_scara_urdf
 
@@ -92,6 +92,12 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--json", type=Path, metavar="PATH", help="also write the results as JSON"
     )
+    bench.add_argument(
+        "--plot",
+        type=Path,
+        metavar="DIR",
+        help="save Figure 7 and the per-link Figures 3-6 as PNG files in DIR",
+    )
     urdf = commands.add_parser("urdf", help="write the SCARA URDF (Table 2)")
     urdf.add_argument("path", type=Path)
     return parser
@@ -103,9 +109,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "urdf":
         print(write_scara_urdf(args.path))
         return 0
-    if args.json is not None and not args.json.parent.exists():
+    if args.json is not None and not args.json.parent.is_dir():
         print(f"--json: folder {args.json.parent} does not exist", file=sys.stderr)
         return 2
+    if args.plot is not None:
+        try:
+            args.plot.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            print(f"--plot: cannot create {args.plot}: {error}", file=sys.stderr)
+            return 2
     scenario = PaperScenario(
         uncertainty_sign=args.sign,
         uncertainty_level=args.level,
@@ -119,10 +131,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         smc_gain=args.smc_gain,
         pd_smc_gain=args.pd_smc_gain,
     )
-    results = run_benchmark(scenario, tuple(args.controllers))
+    results = run_benchmark(
+        scenario, tuple(args.controllers), keep_logs=bool(args.plot)
+    )
     print(format_report(scenario, results))
     if args.json is not None:
         args.json.write_text(json.dumps(to_json(scenario, results), indent=2))
+    if args.plot is not None:
+        for path in save_figures(results, args.plot):
+            print(f"wrote {path}")
     return 0
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -28,6 +29,7 @@ class RunResult:
         us_per_step: Wall time per physics step, in µs.
         aba_ratio: ``us_per_step`` over the time of that step's bare
             ``pin.aba`` calls (4 for RK4, 1 for Euler).
+        log: The run (partial if it diverged), when kept.
     """
 
     metrics: TrackingMetrics | None
@@ -35,6 +37,7 @@ class RunResult:
     wall_time: float
     us_per_step: float
     aba_ratio: float
+    log: SimulationLog | None = None
 
 
 def _aba_time(log: SimulationLog, model: pin.Model) -> float:
@@ -49,13 +52,16 @@ def _aba_time(log: SimulationLog, model: pin.Model) -> float:
 
 
 def run_benchmark(
-    scenario: PaperScenario, names: tuple[str, ...] = CONTROLLER_NAMES
+    scenario: PaperScenario,
+    names: tuple[str, ...] = CONTROLLER_NAMES,
+    keep_logs: bool = False,
 ) -> dict[str, RunResult]:
     """Run the named controllers on the scenario's plant.
 
     Args:
         scenario: Stated conditions.
         names: Controller keys (see :data:`~robust_ctrl.paper.CONTROLLER_NAMES`).
+        keep_logs: Keep each run's log in its result (about 24 MB per 6 s run).
 
     Returns:
         One :class:`RunResult` per name, in order.
@@ -85,7 +91,12 @@ def run_benchmark(
         aba = _aba_time(log, true_model) if log.t.shape[0] > 1 else np.nan
         metrics = None if diverged else TrackingMetrics.from_log(log.t, log.e, log.tau)
         results[name] = RunResult(
-            metrics, diverged, wall, us_per_step, us_per_step / (1e6 * calls * aba)
+            metrics,
+            diverged,
+            wall,
+            us_per_step,
+            us_per_step / (1e6 * calls * aba),
+            log if keep_logs else None,
         )
     return results
 
@@ -210,3 +221,37 @@ def _verdict(ours: dict[str, np.ndarray]) -> str:
         f"SMC (sgn) on {f'links {links}' if links else 'no link'}, and its IAE is "
         f"{np.array2string(scale, precision=2)} times the paper's."
     )
+
+
+def save_figures(results: dict[str, RunResult], folder: Path) -> list[Path]:
+    """Figure 7 (IAE bars) and Figures 3-6 (per link) as PNG files in ``folder``.
+
+    The per-link panels compare SMC (sgn) with the default adaptive law when
+    both ran, every kept run otherwise.
+
+    Args:
+        results: Benchmark results run with ``keep_logs=True``.
+        folder: Existing folder to write into.
+
+    Returns:
+        The files written.
+    """
+    from robust_ctrl.visualization.plots import iae_bars, link_figure
+
+    iae = {name: r.metrics.iae for name, r in results.items() if r.metrics is not None}
+    iae.update({f"paper {k}": np.array(v) for k, v in TABLE_3.items()})
+    written = [folder / "fig7_iae.png"]
+    iae_bars(iae).savefig(written[0], dpi=120)
+    logs = {
+        name: r.log
+        for name, r in results.items()
+        if r.log is not None and r.metrics is not None
+    }
+    pair = ("smc_sgn", "adaptive_additive")
+    if all(name in logs for name in pair):
+        logs = {name: logs[name] for name in pair}
+    for joint in range(4):
+        path = folder / f"fig{joint + 3}_link{joint + 1}.png"
+        link_figure(logs, joint, "m" if joint == 2 else "rad").savefig(path, dpi=120)
+        written.append(path)
+    return written

@@ -1,3 +1,6 @@
+import os
+import time
+
 import numpy as np
 import pytest
 
@@ -19,3 +22,32 @@ def random_states(rng, n, nq=4):
     q = rng.uniform([-2.6, -2.6, -0.42, -6.0], [2.6, 2.6, 0.0, 6.0], size=(n, nq))
     dq = rng.uniform(-3.0, 3.0, size=(n, nq))
     return q, dq
+
+
+def _meshcat_processes():
+    pids = set()
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                cmdline = f.read().replace(b"\0", b" ")
+            with open(f"/proc/{entry}/stat") as f:
+                zombie = f.read().split(")")[1].split()[0] == "Z"
+        except OSError:
+            continue
+        if not zombie and (
+            b"meshcat_server" in cmdline or b"meshcat.servers" in cmdline
+        ):
+            pids.add(int(entry))
+    return pids
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_meshcat_server_outlives_the_tests():
+    before = _meshcat_processes()
+    yield
+    deadline = time.monotonic() + 5.0
+    while (left := _meshcat_processes() - before) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not left, f"meshcat server processes left running: {sorted(left)}"

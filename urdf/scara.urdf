@@ -3,18 +3,18 @@
   <link name="base_link">
     <visual name="base_link_visual">
       <geometry>
-        <cylinder radius="0.12" length="0.45"/>
+        <cylinder radius="0.12" length="0.7"/>
       </geometry>
-      <origin xyz="0.0 0.0 0.225" rpy="0.0 -0.0 0.0"/>
+      <origin xyz="0.0 0.0 0.35" rpy="0.0 -0.0 0.0"/>
       <material name="base_link_color">
         <color rgba="0.3 0.3 0.3 1.0"/>
       </material>
     </visual>
     <collision name="base_link_collision">
       <geometry>
-        <cylinder radius="0.12" length="0.45"/>
+        <cylinder radius="0.12" length="0.7"/>
       </geometry>
-      <origin xyz="0.0 0.0 0.225" rpy="0.0 -0.0 0.0"/>
+      <origin xyz="0.0 0.0 0.35" rpy="0.0 -0.0 0.0"/>
     </collision>
   </link>
   <link name="link1">
@@ -109,7 +109,7 @@
   <joint name="joint1" type="revolute">
     <parent link="base_link"/>
     <child link="link1"/>
-    <origin xyz="0.0 0.0 0.45" rpy="0.0 -0.0 0.0"/>
+    <origin xyz="0.0 0.0 0.7" rpy="0.0 -0.0 0.0"/>
     <axis xyz="0.0 0.0 1.0"/>
     <limit effort="300.0" velocity="6.0" lower="-2.6" upper="2.6"/>
     <dynamics damping="5.0" friction="10.0"/>

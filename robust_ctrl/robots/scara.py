@@ -156,7 +156,7 @@ class ScaraParameters:
 TABLE_2 = ScaraParameters()
 
 #: Height of joint 1 above the floor, in m; irrelevant to the dynamics.
-_BASE_HEIGHT = 0.45
+_BASE_HEIGHT = 0.7
 #: Vertical offset of joint 2 above link 1, in m; irrelevant to the dynamics.
 _ELBOW_RISE = 0.08
 #: Quill half-length: joint 4 sits this far below the prismatic frame, in m.

@@ -1,0 +1,1 @@
+"""Meshcat 3D playback and the paper's figures."""
