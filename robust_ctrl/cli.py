@@ -1,16 +1,23 @@
-"""Command line: ``robust-ctrl benchmark`` and ``robust-ctrl urdf``."""
+"""Command line: ``robust-ctrl benchmark | montecarlo | urdf``."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from robust_ctrl.iae_table import format_report, run_benchmark, save_figures, to_json
+from robust_ctrl.montecarlo import UncertaintyDistribution, check_writable, run_campaign
 from robust_ctrl.paper import CONTROLLER_NAMES, PaperScenario
 from robust_ctrl.robots.scara import write_scara_urdf
+
+#: Controllers of a campaign unless told: the paper's three and a baseline.
+CAMPAIGN_CONTROLLERS = ("smc_sgn", "pd_smc", "adaptive_additive", "computed_torque")
+#: How long to wait for a Dask scheduler, in s.
+SCHEDULER_TIMEOUT = 5
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -98,9 +105,147 @@ def _parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="save Figure 7 and the per-link Figures 3-6 as PNG files in DIR",
     )
+    mc = commands.add_parser(
+        "montecarlo", help="robustness campaign over random plants (Section 6 base)"
+    )
+    mc.add_argument("--runs", type=int, required=True, help="number of draws")
+    mc.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="process-pool size (default: the CPU count)",
+    )
+    mc.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on this Dask scheduler (e.g. tcp://127.0.0.1:8786)",
+    )
+    mc.add_argument("--out", type=Path, required=True, help="CSV table to write")
+    mc.add_argument("--seed", type=int, default=0)
+    mc.add_argument(
+        "--controllers",
+        nargs="+",
+        default=list(CAMPAIGN_CONTROLLERS),
+        choices=CONTROLLER_NAMES,
+        metavar="NAME",
+    )
+    mc.add_argument("--duration", type=float, default=defaults.duration)
+    mc.add_argument(
+        "--mass",
+        type=float,
+        default=0.15,
+        help="half-width of the uniform mass factors (default %(default)s)",
+    )
+    mc.add_argument(
+        "--friction",
+        type=float,
+        default=0.15,
+        help="half-width of the friction factors (default %(default)s)",
+    )
+    mc.add_argument(
+        "--payload",
+        type=float,
+        default=0.0,
+        help="largest payload at tool0 in kg (default %(default)s)",
+    )
+    mc.add_argument(
+        "--disturbance",
+        type=float,
+        default=0.0,
+        help="largest sinusoidal disturbance per joint in N m",
+    )
+    mc.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        help="encoder noise standard deviation in rad",
+    )
+    mc.add_argument(
+        "--initial-error",
+        type=float,
+        default=0.0,
+        help="half-width of a uniform initial position error in rad",
+    )
+    mc.add_argument(
+        "--plot",
+        type=Path,
+        metavar="PNG",
+        help="save the IAE distributions per controller and joint",
+    )
+    mc.add_argument("--no-progress", action="store_true")
     urdf = commands.add_parser("urdf", help="write the SCARA URDF (Table 2)")
     urdf.add_argument("path", type=Path)
     return parser
+
+
+def _montecarlo(args: argparse.Namespace) -> int:
+    if args.runs < 1:
+        print(f"--runs must be >= 1, got {args.runs}", file=sys.stderr)
+        return 2
+    if args.workers < 1:
+        print(f"--workers must be >= 1, got {args.workers}", file=sys.stderr)
+        return 2
+    try:
+        check_writable(args.out)
+        distribution = UncertaintyDistribution(
+            mass=args.mass,
+            friction=args.friction,
+            payload_frame="tool0" if args.payload > 0 else None,
+            payload_mass=args.payload,
+            disturbance=args.disturbance,
+            position_noise=args.noise,
+            initial_error=args.initial_error,
+        )
+    except (OSError, ValueError) as error:
+        print(error, file=sys.stderr)
+        return 2
+    base = PaperScenario(duration=args.duration).problem()
+    client = None
+    if args.scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            print(
+                "--scheduler needs Dask: pip install 'robust_ctrl[dask]'",
+                file=sys.stderr,
+            )
+            return 2
+        try:
+            client = Client(args.scheduler, timeout=SCHEDULER_TIMEOUT)
+        except (OSError, TimeoutError) as error:
+            print(
+                f"--scheduler: cannot reach {args.scheduler} within "
+                f"{SCHEDULER_TIMEOUT} s: {error}",
+                file=sys.stderr,
+            )
+            return 2
+    try:
+        result = run_campaign(
+            base,
+            distribution,
+            tuple(args.controllers),
+            args.runs,
+            args.seed,
+            executor=client.get_executor() if client else None,
+            workers=None if client else args.workers,
+            out=args.out,
+            progress=not args.no_progress,
+        )
+    finally:
+        if client is not None:
+            client.close()
+    print(result.format_summary())
+    print(
+        f"wrote {args.out} ({len(result.rows)} rows, {len(result.failures())} "
+        "diverged or failed)"
+    )
+    if args.plot is not None:
+        from robust_ctrl.visualization.plots import campaign_figure
+
+        values = {name: result.values(name) for name in result.controllers}
+        campaign_figure(values).savefig(args.plot, dpi=120)
+        print(f"wrote {args.plot}")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -109,6 +254,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "urdf":
         print(write_scara_urdf(args.path))
         return 0
+    if args.command == "montecarlo":
+        return _montecarlo(args)
     if args.json is not None and not args.json.parent.is_dir():
         print(f"--json: folder {args.json.parent} does not exist", file=sys.stderr)
         return 2

@@ -145,3 +145,29 @@ def lyapunov_figure(t: FloatArray, V: Mapping[str, FloatArray]) -> Figure:
     axis.set_ylabel("V (J)")
     axis.legend()
     return figure
+
+
+def campaign_figure(values: Mapping[str, FloatArray], metric: str = "IAE") -> Figure:
+    """Distribution of a metric per controller (box plots), one panel per joint.
+
+    Args:
+        values: Controller -> metric over finished runs, shape (runs, nv)
+            (``CampaignResult.values``).
+        metric: Axis label.
+
+    Returns:
+        A figure with nv axes, one box per controller in each.
+    """
+    if not values:
+        raise ValueError("values must hold at least one controller")
+    arrays = {name: np.asarray(v, dtype=float) for name, v in values.items()}
+    nv = next(iter(arrays.values())).shape[1]
+    figure = Figure(figsize=(3.0 * nv, 3.5), layout="constrained")
+    axes = figure.subplots(1, nv, squeeze=False)[0]
+    for joint, axis in enumerate(axes):
+        axis.boxplot([a[:, joint] for a in arrays.values()], tick_labels=list(arrays))
+        axis.set_title(f"joint {joint + 1}")
+        axis.set_yscale("log")
+        axis.tick_params(axis="x", rotation=45)
+    axes[0].set_ylabel(metric)
+    return figure
