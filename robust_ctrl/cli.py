@@ -100,6 +100,12 @@ def _parser() -> argparse.ArgumentParser:
         "--json", type=Path, metavar="PATH", help="also write the results as JSON"
     )
     bench.add_argument(
+        "--one-by-one",
+        action="store_true",
+        help="run the controllers one after another instead of batched "
+        "(same numbers, for timing)",
+    )
+    bench.add_argument(
         "--plot",
         type=Path,
         metavar="DIR",
@@ -278,14 +284,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         smc_gain=args.smc_gain,
         pd_smc_gain=args.pd_smc_gain,
     )
-    results = run_benchmark(
-        scenario, tuple(args.controllers), keep_logs=bool(args.plot)
+    result = run_benchmark(
+        scenario,
+        tuple(args.controllers),
+        keep_logs=bool(args.plot),
+        batched=not args.one_by_one,
     )
-    print(format_report(scenario, results))
+    print(format_report(result))
     if args.json is not None:
-        args.json.write_text(json.dumps(to_json(scenario, results), indent=2))
+        args.json.write_text(json.dumps(to_json(result), indent=2))
     if args.plot is not None:
-        for path in save_figures(results, args.plot):
+        for path in save_figures(result, args.plot):
             print(f"wrote {path}")
     return 0
 

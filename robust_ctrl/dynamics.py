@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pinocchio as pin
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.model import RobotModel
+
+#: Batch rows per thread of ``pin.abaInParallel`` (measured: below 16 rows a
+#: second thread costs more than it saves on the SCARA).
+BATCH_PER_THREAD = 16
 
 
 class RigidBodyDynamics:
@@ -17,19 +23,52 @@ class RigidBodyDynamics:
 
     Args:
         robot: The robot whose dynamics to evaluate.
+        parallel_batches: Evaluate batches with ``pin.abaInParallel``
+            (see :meth:`acceleration_batch`).
     """
 
-    def __init__(self, robot: RobotModel) -> None:
+    def __init__(self, robot: RobotModel, parallel_batches: bool = False) -> None:
         self.robot = robot
+        self.parallel_batches = parallel_batches
         self.model = robot.model
         self.data = robot.model.createData()
         self.nq = robot.nq
         self.nv = robot.nv
         self.dof_names = robot.dof_names
+        # every joint one-dimensional and not a circle (continuous joints have
+        # nq = 2): q + v is then exactly pin.integrate
+        self.euclidean = all(
+            self.model.joints[j].nq == self.model.joints[j].nv
+            for j in range(1, self.model.njoints)
+        ) and all(self.model.joints[j].nv <= 1 for j in range(1, self.model.njoints))
+        self._pool: pin.ModelPool | None = None
 
     def acceleration(self, q: FloatArray, dq: FloatArray, tau: FloatArray):
         """Forward dynamics by ABA, shape (nv,), in rad / s^2."""
         return pin.aba(self.model, self.data, q, dq, tau)
+
+    def acceleration_batch(self, Q: FloatArray, V: FloatArray, tau: FloatArray):
+        """ABA on a batch of states, each array (B, n), result (B, nv).
+
+        Row by row through ``pin.aba`` unless ``parallel_batches``: then one
+        ``pin.abaInParallel`` call, on as many threads as the batch fills
+        (:data:`BATCH_PER_THREAD` rows each). Measured on the SCARA, 8 rows:
+        the parallel call makes a whole batched run 7 % faster, but its
+        results differ from ``pin.aba`` in the last bits (1e-13 relative),
+        which sgn switching amplifies; row by row keeps a batched run
+        bit-identical to the same run alone.
+        """
+        if not self.parallel_batches or Q.shape[0] == 1:
+            out = np.empty((Q.shape[0], self.nv))
+            for b in range(Q.shape[0]):
+                out[b] = pin.aba(self.model, self.data, Q[b], V[b], tau[b])
+            return out
+        threads = min(os.cpu_count() or 1, max(1, Q.shape[0] // BATCH_PER_THREAD))
+        if self._pool is None or self._pool.size() < threads:
+            self._pool = pin.ModelPool(self.model, threads)
+        out = np.empty((Q.shape[0], self.nv))
+        pin.abaInParallel(threads, self._pool, Q.T, V.T, tau.T, out.T)
+        return out
 
     def inverse_dynamics(self, q: FloatArray, dq: FloatArray, ddq: FloatArray):
         """Inverse dynamics by RNEA, shape (nv,), in N m."""

@@ -18,28 +18,6 @@ from robust_ctrl.simulation import SimulationDiverged, SimulationLog
 _ABA_TIMING_ROWS = 4000
 
 
-@dataclass(frozen=True)
-class RunResult:
-    """One controller's outcome in the benchmark.
-
-    Attributes:
-        metrics: Metrics per joint, None if the run diverged.
-        diverged: The divergence message, or "".
-        wall_time: Wall-clock time of the run, in s.
-        us_per_step: Wall time per physics step, in µs.
-        aba_ratio: ``us_per_step`` over the time of that step's bare
-            ``pin.aba`` calls (4 for RK4, 1 for Euler).
-        log: The run (partial if it diverged), when kept.
-    """
-
-    metrics: TrackingMetrics | None
-    diverged: str
-    wall_time: float
-    us_per_step: float
-    aba_ratio: float
-    log: SimulationLog | None = None
-
-
 def _aba_time(log: SimulationLog, model: pin.Model) -> float:
     """Seconds per bare pin.aba call on states of ``log``."""
     data = model.createData()
@@ -51,20 +29,80 @@ def _aba_time(log: SimulationLog, model: pin.Model) -> float:
     return (time.perf_counter() - start) / rows.shape[0]
 
 
+@dataclass(frozen=True)
+class RunResult:
+    """One controller's outcome in the benchmark.
+
+    Attributes:
+        metrics: Metrics per joint, None if the run diverged.
+        diverged: The divergence message, or "".
+        log: The run (partial if it diverged), when kept.
+    """
+
+    metrics: TrackingMetrics | None
+    diverged: str
+    log: SimulationLog | None = None
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Wall time of the benchmark against its bare ABA calls.
+
+    Attributes:
+        wall_time: Wall-clock time of all runs, in s.
+        runs: Number of runs.
+        steps: Physics steps per run.
+        aba_calls_per_step: 4 for RK4, 1 for semi-implicit Euler.
+        aba_call: Time of one bare ``pin.aba`` call from Python, in s.
+        batched: Whether the runs advanced together (``simulate_many``).
+    """
+
+    wall_time: float
+    runs: int
+    steps: int
+    aba_calls_per_step: int
+    aba_call: float
+    batched: bool
+
+    @property
+    def us_per_run_step(self) -> float:
+        """Wall time per physics step of one run, in µs."""
+        return 1e6 * self.wall_time / (self.runs * self.steps)
+
+    @property
+    def aba_ratio(self) -> float:
+        """Wall time over the time of the bare ABA calls it needed."""
+        return self.wall_time / (
+            self.runs * self.steps * self.aba_calls_per_step * self.aba_call
+        )
+
+
+@dataclass(frozen=True)
+class BenchmarkResult:
+    """Every run of the benchmark, its conditions and its timing."""
+
+    scenario: PaperScenario
+    runs: dict[str, RunResult]
+    timing: Timing
+
+
 def run_benchmark(
     scenario: PaperScenario,
     names: tuple[str, ...] = CONTROLLER_NAMES,
     keep_logs: bool = False,
-) -> dict[str, RunResult]:
+    batched: bool = True,
+) -> BenchmarkResult:
     """Run the named controllers on the scenario's plant.
 
     Args:
         scenario: Stated conditions.
         names: Controller keys (see :data:`~robust_ctrl.paper.CONTROLLER_NAMES`).
         keep_logs: Keep each run's log in its result (about 24 MB per 6 s run).
+        batched: Advance all runs together through one batched physics
+            (``pin.abaInParallel``); the numbers are the same either way.
 
     Returns:
-        One :class:`RunResult` per name, in order.
+        The runs, in the order of ``names``, and the timing.
 
     Raises:
         ValueError: If a name is not a benchmark controller.
@@ -75,30 +113,38 @@ def run_benchmark(
             f"unknown controllers {unknown}; choose from {CONTROLLER_NAMES}"
         )
     problem = scenario.problem()
-    true_model = problem.true.model
-    steps = round(scenario.duration / scenario.physics_step)
-    calls = 4 if scenario.integrator == "rk4" else 1
-    results = {}
-    for name in names:
-        start = time.perf_counter()
-        try:
-            log = problem.run(name)
-            diverged = ""
-        except SimulationDiverged as error:
-            log, diverged = error.log, str(error)
-        wall = time.perf_counter() - start
-        us_per_step = 1e6 * wall / steps
-        aba = _aba_time(log, true_model) if log.t.shape[0] > 1 else np.nan
-        metrics = None if diverged else TrackingMetrics.from_log(log.t, log.e, log.tau)
-        results[name] = RunResult(
-            metrics,
-            diverged,
-            wall,
-            us_per_step,
-            us_per_step / (1e6 * calls * aba),
-            log if keep_logs else None,
-        )
-    return results
+    start = time.perf_counter()
+    if batched:
+        outcomes = problem.run_many(names)
+    else:
+        outcomes = []
+        for name in names:
+            try:
+                outcomes.append(problem.run(name))
+            except SimulationDiverged as error:
+                outcomes.append(error)
+    wall = time.perf_counter() - start
+    runs = {}
+    for name, outcome in zip(names, outcomes, strict=True):
+        if isinstance(outcome, SimulationDiverged):
+            runs[name] = RunResult(
+                None, str(outcome), outcome.log if keep_logs else None
+            )
+        else:
+            metrics = TrackingMetrics.from_log(outcome.t, outcome.e, outcome.tau)
+            runs[name] = RunResult(metrics, "", outcome if keep_logs else None)
+    logs = [o.log if isinstance(o, SimulationDiverged) else o for o in outcomes]
+    timing = Timing(
+        wall_time=wall,
+        runs=len(names),
+        steps=round(scenario.duration / scenario.physics_step),
+        aba_calls_per_step=4 if scenario.integrator == "rk4" else 1,
+        aba_call=_aba_time(
+            max(logs, key=lambda log: log.t.shape[0]), problem.true.model
+        ),
+        batched=batched,
+    )
+    return BenchmarkResult(scenario, runs, timing)
 
 
 def uncertainty_bounds(scenario: PaperScenario) -> dict[str, list[float]]:
@@ -116,16 +162,11 @@ def uncertainty_bounds(scenario: PaperScenario) -> dict[str, list[float]]:
     }
 
 
-def to_json(scenario: PaperScenario, results: dict[str, RunResult]) -> dict:
+def to_json(result: BenchmarkResult) -> dict:
     """The benchmark as plain data (the ``--json`` schema)."""
     out: dict[str, dict] = {}
-    for name, r in results.items():
-        entry: dict[str, object] = {
-            "diverged": r.diverged,
-            "wall_time_s": r.wall_time,
-            "us_per_step": r.us_per_step,
-            "aba_ratio": r.aba_ratio,
-        }
+    for name, r in result.runs.items():
+        entry: dict[str, object] = {"diverged": r.diverged}
         if r.metrics is not None:
             for field in (
                 "iae",
@@ -139,10 +180,21 @@ def to_json(scenario: PaperScenario, results: dict[str, RunResult]) -> dict:
             ):
                 entry[field] = getattr(r.metrics, field).tolist()
         out[name] = entry
+    timing = result.timing
     return {
-        "conditions": {**scenario.conditions(), "bounds": uncertainty_bounds(scenario)},
+        "conditions": {
+            **result.scenario.conditions(),
+            "bounds": uncertainty_bounds(result.scenario),
+        },
         "results": out,
         "paper": {"table_3_iae": {k: list(v) for k, v in TABLE_3.items()}},
+        "timing": {
+            "wall_time_s": timing.wall_time,
+            "batched": timing.batched,
+            "us_per_run_step": timing.us_per_run_step,
+            "aba_call_us": 1e6 * timing.aba_call,
+            "aba_ratio": timing.aba_ratio,
+        },
     }
 
 
@@ -150,8 +202,9 @@ def _row(label: str, values, fmt: str = "{:>10.4g}") -> str:
     return f"{label:<22}" + "".join(fmt.format(v) for v in values)
 
 
-def format_report(scenario: PaperScenario, results: dict[str, RunResult]) -> str:
+def format_report(result: BenchmarkResult) -> str:
     """Human-readable tables: IAE beside Table 3, TV, energy, speed, conditions."""
+    scenario, results = result.scenario, result.runs
     conditions = scenario.conditions()
     bounds = uncertainty_bounds(scenario)
     lines = ["Conditions (every [open] point of the paper, as chosen):"]
@@ -195,12 +248,15 @@ def format_report(scenario: PaperScenario, results: dict[str, RunResult]) -> str
         _verdict(ours),
         "",
         "Speed",
-        f"{'':<22}{'wall s':>10}{'µs/step':>10}{'/ aba':>10}",
     ]
-    for name, r in results.items():
-        lines.append(
-            f"{name:<22}{r.wall_time:>10.2f}{r.us_per_step:>10.1f}{r.aba_ratio:>10.1f}"
-        )
+    t = result.timing
+    lines.append(
+        f"  {t.runs} runs x {t.steps} steps, "
+        f"{'batched' if t.batched else 'one by one'}: {t.wall_time:.2f} s wall, "
+        f"{t.us_per_run_step:.1f} µs per run-step; bare pin.aba "
+        f"{1e6 * t.aba_call:.2f} µs per call, {t.aba_calls_per_step} per step: "
+        f"wall time = {t.aba_ratio:.1f} x the ABA calls alone"
+    )
     return "\n".join(lines)
 
 
@@ -223,14 +279,14 @@ def _verdict(ours: dict[str, np.ndarray]) -> str:
     )
 
 
-def save_figures(results: dict[str, RunResult], folder: Path) -> list[Path]:
+def save_figures(result: BenchmarkResult, folder: Path) -> list[Path]:
     """Figure 7 (IAE bars) and Figures 3-6 (per link) as PNG files in ``folder``.
 
     The per-link panels compare SMC (sgn) with the default adaptive law when
     both ran, every kept run otherwise.
 
     Args:
-        results: Benchmark results run with ``keep_logs=True``.
+        result: A benchmark run with ``keep_logs=True``.
         folder: Existing folder to write into.
 
     Returns:
@@ -238,13 +294,14 @@ def save_figures(results: dict[str, RunResult], folder: Path) -> list[Path]:
     """
     from robust_ctrl.visualization.plots import iae_bars, link_figure
 
-    iae = {name: r.metrics.iae for name, r in results.items() if r.metrics is not None}
+    runs = result.runs
+    iae = {name: r.metrics.iae for name, r in runs.items() if r.metrics is not None}
     iae.update({f"paper {k}": np.array(v) for k, v in TABLE_3.items()})
     written = [folder / "fig7_iae.png"]
     iae_bars(iae).savefig(written[0], dpi=120)
     logs = {
         name: r.log
-        for name, r in results.items()
+        for name, r in runs.items()
         if r.log is not None and r.metrics is not None
     }
     pair = ("smc_sgn", "adaptive_additive")

@@ -39,9 +39,13 @@ class ForwardDynamics(Protocol):
     nq: int
     nv: int
     dof_names: list[str]
+    euclidean: bool  # integrate(q, v) == q + v and difference(a, b) == b - a
 
     def acceleration(self, q: FloatArray, dq: FloatArray, tau: FloatArray):
         """Frictionless forward dynamics, shape (nv,)."""
+
+    def acceleration_batch(self, Q: FloatArray, V: FloatArray, tau: FloatArray):
+        """Frictionless forward dynamics of a batch, arrays (B, n) -> (B, nv)."""
 
     def integrate(self, q: FloatArray, v: FloatArray) -> FloatArray:
         """Configuration reached from q along tangent v, shape (nq,)."""

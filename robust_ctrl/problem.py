@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,9 +29,11 @@ from robust_ctrl.simulation import (
     DEFAULT_COULOMB_SIGN,
     CoulombSign,
     Integrator,
+    SimulationDiverged,
     SimulationLog,
     largest_stable_period,
     simulate,
+    simulate_many,
 )
 
 #: Fraction of the estimated stability limit used for the default period.
@@ -195,6 +198,32 @@ class TrackingProblem:
             largest_stable_period(plant, self.controller(n), states) for n in names
         )
         return min(MAX_DEFAULT_PERIOD, _round_down_125(PERIOD_SAFETY * limit))
+
+    def run_many(
+        self, controllers: Sequence[str | Controller]
+    ) -> list[SimulationLog | SimulationDiverged]:
+        """Simulate several controllers in lockstep on the true plant.
+
+        Same numbers as :meth:`run` for each, with one batched physics.
+
+        Returns:
+            Per controller its log, or the :class:`SimulationDiverged` that
+            ended it.
+        """
+        laws = [self.controller(c) if isinstance(c, str) else c for c in controllers]
+        return simulate_many(
+            self.plant(),
+            laws,
+            self.reference,
+            self.duration,
+            q0=self.q0,
+            dq0=self.dq0,
+            control_period=self.control_period,
+            physics_step=self.physics_step,
+            integrator=self.integrator,
+            coulomb_sign=self.coulomb_sign,
+            sensor=self.sensor,
+        )
 
     def run(self, controller: str | Controller) -> SimulationLog:
         """Simulate one controller (by key or instance) on the true plant.

@@ -61,6 +61,36 @@ class Reference(ABC):
     def tangent(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Offset x(t) from the origin and its two derivatives, each (nv,)."""
 
+    def _configuration(self, x: FloatArray) -> FloatArray:
+        if self.model is None:
+            return self.origin + x
+        return pin.integrate(self.model, self.origin, x)
+
+    def tangent_many(self, times: FloatArray):
+        """:meth:`tangent` at each time, arrays (T, nv); subclasses vectorise it."""
+        rows = [self.tangent(float(t)) for t in times]
+        return tuple(np.array([row[i] for row in rows]) for i in range(3))
+
+    def sample_many(
+        self, times: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """q_d (T, nq), dq_d (T, nv) and ddq_d (T, nv) at times of shape (T,).
+
+        Raises:
+            ValueError: If the trajectory is not finite somewhere.
+        """
+        x, dx, ddx = self.tangent_many(np.asarray(times, dtype=float))
+        q = (
+            self.origin + x
+            if self.model is None
+            else np.array([self._configuration(row) for row in x])
+        )
+        for name, values in (("q", q), ("dq", dx), ("ddq", ddx)):
+            if not np.all(np.isfinite(values)):
+                k = int(np.flatnonzero(~np.all(np.isfinite(values), axis=1))[0])
+                raise ValueError(f"reference {name} is not finite at t = {times[k]} s")
+        return q, dx, ddx
+
     def sample(self, t: float) -> ReferencePoint:
         """Evaluate the reference at time ``t`` (s).
 
@@ -68,11 +98,7 @@ class Reference(ABC):
             ValueError: If the trajectory evaluates to NaN or inf.
         """
         x, dx, ddx = self.tangent(t)
-        q = (
-            self.origin + x
-            if self.model is None
-            else pin.integrate(self.model, self.origin, x)
-        )
+        q = self._configuration(x)
         if not (
             np.all(np.isfinite(q))
             and np.all(np.isfinite(dx))
@@ -119,6 +145,13 @@ class Sinusoid(Reference):
     def tangent(self, t: float):
         """A sin(w t + phi) and its derivatives."""
         angle = self.frequency * t + self.phase
+        s, c = np.sin(angle), np.cos(angle)
+        w = self.frequency
+        return self.amplitude * s, self.amplitude * w * c, -self.amplitude * w * w * s
+
+    def tangent_many(self, times: FloatArray):
+        """Vectorised :meth:`tangent`, arrays (T, nv)."""
+        angle = np.outer(times, self.frequency) + self.phase
         s, c = np.sin(angle), np.cos(angle)
         w = self.frequency
         return self.amplitude * s, self.amplitude * w * c, -self.amplitude * w * w * s

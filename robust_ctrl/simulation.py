@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from robust_ctrl._validation import FloatArray, as_positive, as_vector
 from robust_ctrl.controllers.base import Controller, TrackingState
 from robust_ctrl.plant import Plant
-from robust_ctrl.reference import Reference
+from robust_ctrl.reference import Reference, ReferencePoint
 from robust_ctrl.sensor import Sensor
 
 Integrator = Literal["rk4", "semi_implicit_euler"]
@@ -111,59 +113,69 @@ class SimulationLog:
         return SimulationLog(**fields, gamma=self.gamma)
 
 
-def _rk4_step(
-    plant: Plant,
-    t: float,
-    q: FloatArray,
-    dq: FloatArray,
-    tau: FloatArray,
-    h: float,
-    hold_sign: bool,
-) -> tuple[FloatArray, FloatArray]:
-    sign_from = dq if hold_sign else None
-    integrate = plant.dynamics.integrate
-    a1 = _acceleration(plant, t, q, dq, tau, sign_from)
-    v2 = dq + 0.5 * h * a1
-    a2 = _acceleration(
-        plant, t + 0.5 * h, integrate(q, 0.5 * h * dq), v2, tau, sign_from
-    )
-    v3 = dq + 0.5 * h * a2
-    a3 = _acceleration(
-        plant, t + 0.5 * h, integrate(q, 0.5 * h * v2), v3, tau, sign_from
-    )
-    v4 = dq + h * a3
-    a4 = _acceleration(plant, t + h, integrate(q, h * v3), v4, tau, sign_from)
-    q_next = integrate(q, (h / 6.0) * (dq + 2.0 * v2 + 2.0 * v3 + v4))
-    return q_next, dq + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+class _Physics:
+    """Fixed-step integration of a batch of states under held torques.
 
+    States are (B, nq) and (B, nv) arrays, one row per run, all on the same
+    plant; the Coulomb sign is taken per stage or held per step.
+    """
 
-def _euler_step(
-    plant: Plant,
-    t: float,
-    q: FloatArray,
-    dq: FloatArray,
-    tau: FloatArray,
-    h: float,
-    hold_sign: bool,
-) -> tuple[FloatArray, FloatArray]:
-    dq_next = dq + h * _acceleration(plant, t, q, dq, tau, None)
-    return plant.dynamics.integrate(q, h * dq_next), dq_next
+    def __init__(
+        self,
+        plant: Plant,
+        step: float,
+        integrator: Integrator,
+        coulomb_sign: CoulombSign,
+    ) -> None:
+        self.dynamics = plant.dynamics
+        self.h = step
+        self.rk4 = integrator == "rk4"
+        self.hold_sign = coulomb_sign == "per_step"
+        self.viscous = plant.friction.viscous
+        self.coulomb = plant.friction.coulomb
+        self.direction = plant.friction.coulomb_direction
+        self.disturbance = plant.disturbance
+        self.forward = plant.dynamics.acceleration_batch
+        self.euclidean = plant.dynamics.euclidean
 
+    def integrate(self, Q: FloatArray, V: FloatArray) -> FloatArray:
+        """Configurations reached from Q along V (row by row on Lie groups)."""
+        if self.euclidean:
+            return Q + V
+        return np.array(
+            [self.dynamics.integrate(q, v) for q, v in zip(Q, V, strict=True)]
+        )
 
-def _acceleration(
-    plant: Plant,
-    t: float,
-    q: FloatArray,
-    dq: FloatArray,
-    tau: FloatArray,
-    sign_from: FloatArray | None,
-) -> FloatArray:
-    # The unchecked twin of Plant.acceleration: states are checked once per
-    # control period by the loop, not at every stage.
-    applied = tau - plant.friction.torque(dq, sign_from)
-    if plant.disturbance is not None:
-        applied = applied - plant.disturbance(t, q, dq)
-    return plant.dynamics.acceleration(q, dq, applied)
+    def acceleration(self, t: float, Q: FloatArray, V: FloatArray, torque: FloatArray):
+        """Accelerations of a batch; ``torque`` is tau minus any held Coulomb term."""
+        applied = torque - self.viscous * V
+        if not self.hold_sign:
+            applied -= self.coulomb * self.direction(V)
+        if self.disturbance is not None:
+            applied -= np.array(
+                [self.disturbance(t, q, v) for q, v in zip(Q, V, strict=True)]
+            )
+        return self.forward(Q, V, applied)
+
+    def step(self, t: float, Q: FloatArray, V: FloatArray, tau: FloatArray):
+        """One physics step of every run; returns the new (Q, V)."""
+        h = self.h
+        torque = tau
+        if self.hold_sign:
+            torque = tau - self.coulomb * self.direction(V)
+        if not self.rk4:  # semi-implicit Euler
+            V_next = V + h * self.acceleration(t, Q, V, torque)
+            return self.integrate(Q, h * V_next), V_next
+        half, sixth = 0.5 * h, h / 6.0
+        a1 = self.acceleration(t, Q, V, torque)
+        V2 = V + half * a1
+        a2 = self.acceleration(t + half, self.integrate(Q, half * V), V2, torque)
+        V3 = V + half * a2
+        a3 = self.acceleration(t + half, self.integrate(Q, half * V2), V3, torque)
+        V4 = V + h * a3
+        a4 = self.acceleration(t + h, self.integrate(Q, h * V3), V4, torque)
+        Q_next = self.integrate(Q, sixth * (V + 2.0 * (V2 + V3) + V4))
+        return Q_next, V + sixth * (a1 + 2.0 * (a2 + a3) + a4)
 
 
 def largest_stable_period(
@@ -192,31 +204,12 @@ def largest_stable_period(
     return np.inf if fastest == 0.0 else 2.0 / fastest
 
 
-def _first_bad_joint(q: FloatArray, dq: FloatArray, limit: float) -> int | None:
-    bad = ~np.isfinite(dq) | (np.abs(dq) > limit)
-    if q.shape == dq.shape:
-        bad |= ~np.isfinite(q)
-    elif not np.all(np.isfinite(q)):
-        return 0
-    return int(np.flatnonzero(bad)[0]) if np.any(bad) else None
-
-
 def simulate(
     plant: Plant,
     controller: Controller,
     reference: Reference,
     duration: float,
-    *,
-    q0: FloatArray | None = None,
-    dq0: FloatArray | None = None,
-    control_period: float = DEFAULT_PERIOD,
-    physics_step: float | None = None,
-    integrator: Integrator = "rk4",
-    coulomb_sign: CoulombSign = DEFAULT_COULOMB_SIGN,
-    sensor: Sensor | None = None,
-    delay: int = 0,
-    check_period: bool = True,
-    divergence_speed: float = DEFAULT_DIVERGENCE_SPEED,
+    **options: Any,
 ) -> SimulationLog:
     """Run one closed loop from t = 0 to ``duration``.
 
@@ -230,6 +223,56 @@ def simulate(
         controller: The law under test; :meth:`Controller.reset` is called first.
         reference: Desired trajectory.
         duration: Simulated time, in s; > 0.
+        **options: As for :func:`simulate_many`: q0, dq0, control_period,
+            physics_step, integrator, coulomb_sign, sensor, delay,
+            check_period, divergence_speed.
+
+    Returns:
+        The log.
+
+    Raises:
+        ValueError: On inconsistent arguments (sizes, periods, names).
+        SimulationDiverged: If the state becomes non-finite or faster than
+            ``divergence_speed``; carries the time, joint and partial log.
+
+    Warns:
+        ControlPeriodWarning: If the control period is likely unstable.
+    """
+    (outcome,) = simulate_many(plant, [controller], reference, duration, **options)
+    if isinstance(outcome, SimulationDiverged):
+        raise outcome
+    return outcome
+
+
+def simulate_many(
+    plant: Plant,
+    controllers: Sequence[Controller],
+    reference: Reference,
+    duration: float,
+    *,
+    q0: FloatArray | None = None,
+    dq0: FloatArray | None = None,
+    control_period: float = DEFAULT_PERIOD,
+    physics_step: float | None = None,
+    integrator: Integrator = "rk4",
+    coulomb_sign: CoulombSign = DEFAULT_COULOMB_SIGN,
+    sensor: Sensor | None = None,
+    delay: int = 0,
+    check_period: bool = True,
+    divergence_speed: float = DEFAULT_DIVERGENCE_SPEED,
+) -> list[SimulationLog | SimulationDiverged]:
+    """Run several controllers, each in its own closed loop, on one plant.
+
+    The runs advance in lockstep so that the physics of all of them is one
+    batched computation (``pin.abaInParallel`` on a Pinocchio plant); each
+    run is exactly what :func:`simulate` gives for it alone. A run that
+    diverges stops there and does not disturb the others.
+
+    Args:
+        plant: The true robot.
+        controllers: One law per run; each is reset first.
+        reference: Desired trajectory, shared.
+        duration: Simulated time, in s; > 0.
         q0: Initial configuration, shape (nq,); the reference's at t = 0 when None.
         dq0: Initial velocity, shape (nv,); the reference's at t = 0 when None.
         control_period: Zero-order-hold period, in s; > 0.
@@ -239,19 +282,19 @@ def simulate(
             ``"semi_implicit_euler"``.
         coulomb_sign: ``"per_stage"``: sgn(dq) at every RK4 stage;
             ``"per_step"``: held from the start of each physics step.
-        sensor: Measurement model; exact measurement when None.
+        sensor: Measurement model (one noise stream per run, same seed);
+            exact measurement when None.
         delay: Whole control periods between measurement and actuation; >= 0.
         check_period: Warn when ``control_period`` exceeds the estimated
             stability limit (:func:`largest_stable_period`) along the reference.
         divergence_speed: |dq| that counts as divergence, in rad / s; > 0.
 
     Returns:
-        The log.
+        Per controller, its log, or the :class:`SimulationDiverged` that
+        ended it (which carries the partial log).
 
     Raises:
         ValueError: On inconsistent arguments (sizes, periods, names).
-        SimulationDiverged: If the state becomes non-finite or faster than
-            ``divergence_speed``; carries the time, joint and partial log.
 
     Warns:
         ControlPeriodWarning: If the control period is likely unstable.
@@ -281,104 +324,171 @@ def simulate(
         raise ValueError(f"delay must be a whole number of periods >= 0, got {delay!r}")
     divergence_speed = as_positive("divergence_speed", divergence_speed)
     nq, nv = plant.nq, plant.nv
-    if controller.nv != nv:
-        raise ValueError(f"controller has nv = {controller.nv}, plant has nv = {nv}")
+    if not controllers:
+        raise ValueError("controllers must hold at least one controller")
+    for controller in controllers:
+        if controller.nv != nv:
+            raise ValueError(
+                f"controller has nv = {controller.nv}, plant has nv = {nv}"
+            )
     if reference.nq != nq or reference.nv != nv:
         raise ValueError(
             f"reference has (nq, nv) = ({reference.nq}, {reference.nv}), "
             f"plant has ({nq}, {nv})"
         )
-    start = reference.sample(0.0)
-    q = as_vector("q0", start.q if q0 is None else q0, nq).copy()
-    dq = as_vector("dq0", start.dq if dq0 is None else dq0, nv).copy()
-
     n = round(duration / control_period)
     times = np.arange(n + 1) * control_period
-    references = [reference.sample(float(t)) for t in times]
-    difference = plant.dynamics.difference
+    q_ref, dq_ref, ddq_ref = reference.sample_many(times)
+    start = as_vector("q0", q_ref[0] if q0 is None else q0, nq)
+    start_velocity = as_vector("dq0", dq_ref[0] if dq0 is None else dq0, nv)
+    dynamics = plant.dynamics
 
-    def observe(t: float, q_m: FloatArray, dq_m: FloatArray, k: int) -> TrackingState:
-        r = references[k]
-        return TrackingState(t, q_m, dq_m, r, difference(q_m, r.q), r.dq - dq_m)
+    def difference(Q: FloatArray, target: FloatArray) -> FloatArray:
+        if dynamics.euclidean:
+            return target - Q
+        return np.array([dynamics.difference(q, target) for q in Q])
+
+    def reference_state(k: int) -> TrackingState:
+        r = ReferencePoint(q_ref[k], dq_ref[k], ddq_ref[k])
+        return TrackingState(float(times[k]), r.q, r.dq, r, np.zeros(nv), np.zeros(nv))
 
     if check_period:
-        checks = [
-            observe(float(times[k]), references[k].q, references[k].dq, k)
-            for k in range(0, n + 1, max(1, n // 20))
-        ]
+        checks = [reference_state(k) for k in range(0, n + 1, max(1, n // 20))]
+        for controller in controllers:
+            controller.reset()
+            limit = largest_stable_period(plant, controller, checks)
+            if control_period > limit:
+                warnings.warn(
+                    f"control_period = {control_period} s exceeds the estimated "
+                    f"zero-order-hold stability limit {limit:.3g} s for "
+                    f"{type(controller).__name__} on this model; the run will "
+                    "likely diverge",
+                    ControlPeriodWarning,
+                    stacklevel=3,
+                )
+
+    runs = len(controllers)
+    for controller in controllers:
         controller.reset()
-        limit = largest_stable_period(plant, controller, checks)
-        if control_period > limit:
-            warnings.warn(
-                f"control_period = {control_period} s exceeds the estimated "
-                f"zero-order-hold stability limit {limit:.3g} s for these gains "
-                "on this model; the run will likely diverge",
-                ControlPeriodWarning,
-                stacklevel=2,
-            )
-
-    controller.reset()
-    log = {
-        name: np.empty((n + 1, size))
-        for name, size in (
-            ("q", nq),
-            ("dq", nv),
-            ("q_ref", nq),
-            ("dq_ref", nv),
-            ("ddq_ref", nv),
-            ("e", nv),
-            ("de", nv),
-            ("tau", nv),
-            ("S", nv),
-            ("controller_state", controller.state.shape[0]),
-        )
+    gammas = [c.gamma.copy() for c in controllers]
+    trajectory = {
+        name: np.empty((runs, n + 1, width))
+        for name, width in (("q", nq), ("dq", nv), ("tau", nv))
     }
-    step_fn = _rk4_step if integrator == "rk4" else _euler_step
-    hold_sign = coulomb_sign == "per_step"
-    measuring = sensor.start(plant.dynamics, control_period) if sensor else None
-    pending: deque[TrackingState] = deque(maxlen=delay + 1)
+    states = [np.empty((n + 1, c.state.shape[0])) for c in controllers]
+    stateful = [c.state.shape[0] > 0 for c in controllers]
+    Q = np.tile(start, (runs, 1))
+    V = np.tile(start_velocity, (runs, 1))
+    tau: FloatArray = np.zeros((runs, nv))
+    physics = _Physics(plant, step, integrator, coulomb_sign)
+    sensors = (
+        [sensor.start(dynamics, control_period) for _ in controllers]
+        if sensor
+        else None
+    )
+    queued = sensors is not None or delay > 0
+    pending: list[deque[TrackingState]] = [deque(maxlen=delay + 1) for _ in controllers]
+    active = list(range(runs))
+    rows = [n + 1] * runs
+    outcomes: list[SimulationDiverged | None] = [None] * runs
 
-    def partial(rows: int) -> SimulationLog:
-        return SimulationLog(
-            t=times[:rows],
-            gamma=controller.gamma.copy(),
-            **{k: v[:rows] for k, v in log.items()},
+    def partial(b: int, count: int) -> SimulationLog:
+        q, dq = trajectory["q"][b, :count], trajectory["dq"][b, :count]
+        e = (
+            difference(q, q_ref[:count])
+            if dynamics.euclidean
+            else np.array(
+                [
+                    dynamics.difference(a, z)
+                    for a, z in zip(q, q_ref[:count], strict=True)
+                ]
+            ).reshape(count, nv)
         )
+        de = dq_ref[:count] - dq
+        return SimulationLog(
+            t=times[:count],
+            q=q,
+            dq=dq,
+            q_ref=q_ref[:count],
+            dq_ref=dq_ref[:count],
+            ddq_ref=ddq_ref[:count],
+            e=e,
+            de=de,
+            tau=trajectory["tau"][b, :count],
+            S=gammas[b] * e + de,
+            controller_state=states[b][:count],
+            gamma=gammas[b],
+        )
+
+    def stop(b: int, count: int, message: str, t: float, joint: int) -> None:
+        active.remove(b)
+        rows[b] = count
+        outcomes[b] = SimulationDiverged(message, t, joint, partial(b, count))
+        Q[b], V[b], tau[b] = start, 0.0, 0.0  # keep the batch finite
 
     for k in range(n + 1):
         t = float(times[k])
-        truth = observe(t, q, dq, k)
-        q_m, dq_m = measuring.measure(q, dq) if measuring else (q, dq)
-        pending.append(observe(t, q_m, dq_m, k) if measuring else truth)
-        measured = pending[0]
-        tau = plant.saturate(controller.compute(measured))
-        if tau.shape != (nv,) or not np.all(np.isfinite(tau)):
-            raise SimulationDiverged(
-                f"controller returned a non-finite or mis-shaped torque {tau} at "
-                f"t = {t:.6g} s",
-                t,
-                0,
-                partial(k),
-            )
-        r = truth.reference
-        log["q"][k], log["dq"][k], log["q_ref"][k] = q, dq, r.q
-        log["dq_ref"][k], log["ddq_ref"][k] = r.dq, r.ddq
-        log["e"][k], log["de"][k], log["tau"][k] = truth.e, truth.de, tau
-        log["S"][k] = controller.gamma * truth.e + truth.de
-        log["controller_state"][k] = controller.state
+        r = ReferencePoint(q_ref[k], dq_ref[k], ddq_ref[k])
+        E = difference(Q, r.q)
+        DE = r.dq - V
+        for b in tuple(active):
+            measured = TrackingState(t, Q[b], V[b], r, E[b], DE[b])
+            if queued:
+                if sensors is not None:
+                    q_m, dq_m = sensors[b].measure(Q[b], V[b])
+                    measured = TrackingState(
+                        t, q_m, dq_m, r, dynamics.difference(q_m, r.q), r.dq - dq_m
+                    )
+                pending[b].append(measured)
+                measured = pending[b][0]
+            torque = controllers[b].compute(measured)
+            if torque.shape != (nv,) or not math.isfinite(torque.sum()):
+                stop(
+                    b,
+                    k,
+                    "controller returned a non-finite or mis-shaped torque "
+                    f"{torque} at t = {t:.6g} s",
+                    t,
+                    0,
+                )
+                continue
+            tau[b] = torque
+            if stateful[b]:
+                states[b][k] = controllers[b].state
+            if k < n:
+                controllers[b].advance(measured, control_period)
+        if not active:
+            break
+        tau = plant.saturate(tau)
+        trajectory["q"][:, k], trajectory["dq"][:, k], trajectory["tau"][:, k] = (
+            Q,
+            V,
+            tau,
+        )
         if k == n:
             break
-        controller.advance(measured, control_period)
         for i in range(substeps):
-            q, dq = step_fn(plant, t + i * step, q, dq, tau, step, hold_sign)
-        joint = _first_bad_joint(q, dq, divergence_speed)
-        if joint is not None:
-            raise SimulationDiverged(
+            Q, V = physics.step(t + i * step, Q, V, tau)
+        # NaN fails every comparison, so one reduction catches both; a finite
+        # V after a step implies finite stages, hence a finite Q
+        if np.abs(V).max() <= divergence_speed:
+            continue
+        for b in tuple(active):
+            fine = np.abs(V[b]) <= divergence_speed
+            if fine.all():
+                continue
+            joint = int(np.flatnonzero(~fine)[0])
+            stop(
+                b,
+                k + 1,
                 f"simulation diverged at t = {t + control_period:.6g} s on "
-                f"{plant.dynamics.dof_names[joint]!r} (index {joint}, dq = "
-                f"{dq[joint]:.3g}, limit {divergence_speed:g})",
+                f"{dynamics.dof_names[joint]!r} (index {joint}, "
+                f"dq = {V[b, joint]:.3g}, limit {divergence_speed:g})",
                 t + control_period,
                 joint,
-                partial(k + 1),
             )
-    return SimulationLog(t=times, gamma=controller.gamma.copy(), **log)
+    results: list[SimulationLog | SimulationDiverged] = []
+    for b in range(runs):
+        failure = outcomes[b]
+        results.append(partial(b, rows[b]) if failure is None else failure)
+    return results

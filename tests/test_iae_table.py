@@ -20,7 +20,8 @@ def test_benchmark_json_has_the_documented_schema(tmp_path, capsys):
     assert "paper: proposed" in report and "0.0122" in report
     assert "Table 3 reproduced:" in report
     data = json.loads(out.read_text())
-    assert set(data) == {"conditions", "results", "paper"}
+    assert set(data) == {"conditions", "results", "paper", "timing"}
+    assert data["timing"]["batched"] is True and data["timing"]["aba_ratio"] > 1.0
     assert set(data["results"]) == set(CONTROLLER_NAMES)
     for entry in data["results"].values():
         for field in ("iae", "tv", "energy"):
@@ -88,3 +89,15 @@ def test_urdf_command_writes_the_checked_in_file(tmp_path):
     target = tmp_path / "scara.urdf"
     assert main(["urdf", str(target)]) == 0
     assert target.read_text() == (ROOT / "urdf" / "scara.urdf").read_text()
+
+
+def test_batched_and_one_by_one_benchmarks_agree_to_the_bit():
+    from robust_ctrl.iae_table import run_benchmark
+
+    scenario = PaperScenario(duration=0.05)
+    batched = run_benchmark(scenario, batched=True)
+    alone = run_benchmark(scenario, batched=False)
+    for name in CONTROLLER_NAMES:
+        np.testing.assert_array_equal(
+            batched.runs[name].metrics.iae, alone.runs[name].metrics.iae
+        )

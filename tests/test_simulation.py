@@ -26,6 +26,13 @@ from robust_ctrl.uncertainty import paper_uncertainty
 E0 = np.array([0.05, -0.04, 0.03, 0.02])
 
 
+@pytest.fixture(scope="module")
+def scenario_problem():
+    from robust_ctrl.paper import PaperScenario
+
+    return PaperScenario().problem()
+
+
 def perturbed_plants(scara):
     true = paper_uncertainty(scara)
     f = (1.15, 1.15, 1.15, 1.0)
@@ -267,3 +274,36 @@ def test_reference_of_wrong_size_or_nan_is_refused(scara):
         Sinusoid(np.zeros(4), [0.1, np.nan, 0.1, 0.1])
     with pytest.raises(ValueError, match="controller has nv"):
         simulate(plant, PDController(3), paper_reference(), 0.01)
+
+
+def test_batched_runs_equal_single_runs_to_the_bit(scenario_problem):
+    from robust_ctrl.simulation import simulate_many
+
+    problem = scenario_problem
+    names = ("smc_sgn", "pd_smc", "adaptive_switching", "computed_torque")
+    batch = simulate_many(
+        problem.plant(), [problem.controller(n) for n in names], problem.reference, 0.1
+    )
+    for name, log in zip(names, batch):
+        alone = simulate(
+            problem.plant(), problem.controller(name), problem.reference, 0.1
+        )
+        np.testing.assert_array_equal(log.q, alone.q)
+        np.testing.assert_array_equal(log.tau, alone.tau)
+        np.testing.assert_array_equal(log.S, alone.S)
+
+
+def test_a_diverging_run_does_not_disturb_the_batch(scenario_problem):
+    from robust_ctrl.simulation import simulate_many
+
+    problem = scenario_problem
+    plant = problem.plant()
+    stable, unstable = PDController(4), PDController(4, kd=[60, 60, 60, 2000])
+    with pytest.warns(ControlPeriodWarning):
+        outcomes = simulate_many(
+            plant, [stable, unstable, PDController(4)], problem.reference, 0.3
+        )
+    assert isinstance(outcomes[1], SimulationDiverged) and outcomes[1].joint == 3
+    alone = simulate(plant, PDController(4), problem.reference, 0.3)
+    for log in (outcomes[0], outcomes[2]):
+        np.testing.assert_array_equal(log.q, alone.q)

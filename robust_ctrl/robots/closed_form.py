@@ -67,6 +67,7 @@ class ClosedFormScara:
         self.coefficients = inertia_coefficients(params)
         self.nq = self.nv = N_JOINTS
         self.dof_names = [f"joint{i + 1}" for i in range(N_JOINTS)]
+        self.euclidean = True
         self._viscous = np.asarray(params.viscous)
         self._coulomb = np.asarray(params.coulomb)
 
@@ -129,6 +130,12 @@ class ClosedFormScara:
         tau = as_vector("tau", tau, N_JOINTS)
         rhs = tau - self.coriolis_matrix(q, dq) @ dq - self.gravity(q)
         return np.linalg.solve(self.mass_matrix(q), rhs)
+
+    def acceleration_batch(self, Q: FloatArray, V: FloatArray, tau: FloatArray):
+        """:meth:`acceleration` row by row, arrays (B, 4)."""
+        return np.array(
+            [self.acceleration(q, v, t) for q, v, t in zip(Q, V, tau, strict=True)]
+        )
 
     def integrate(self, q: FloatArray, v: FloatArray) -> FloatArray:
         """Configuration update q + v (every SCARA joint is Euclidean)."""
