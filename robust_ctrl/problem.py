@@ -32,7 +32,6 @@ from robust_ctrl.simulation import (
     SimulationDiverged,
     SimulationLog,
     largest_stable_period,
-    simulate,
     simulate_many,
 )
 
@@ -231,17 +230,7 @@ class TrackingProblem:
         Raises:
             SimulationDiverged: If the run diverges.
         """
-        law = self.controller(controller) if isinstance(controller, str) else controller
-        return simulate(
-            self.plant(),
-            law,
-            self.reference,
-            self.duration,
-            q0=self.q0,
-            dq0=self.dq0,
-            control_period=self.control_period,
-            physics_step=self.physics_step,
-            integrator=self.integrator,
-            coulomb_sign=self.coulomb_sign,
-            sensor=self.sensor,
-        )
+        (outcome,) = self.run_many([controller])
+        if isinstance(outcome, SimulationDiverged):
+            raise outcome
+        return outcome
