@@ -9,7 +9,7 @@ for Pinocchio's one-dimensional joints (their exponential map is additive).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -18,9 +18,8 @@ from numpy.typing import ArrayLike
 from robust_ctrl._validation import FloatArray, as_positive, as_vector
 
 
-@dataclass(frozen=True)
-class ReferencePoint:
-    """The desired state at one instant.
+class ReferencePoint(NamedTuple):
+    """The desired state at one instant (an immutable record).
 
     Attributes:
         q: Desired configuration q_d, shape (nq,).

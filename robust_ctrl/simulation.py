@@ -117,7 +117,9 @@ class _Physics:
     """Fixed-step integration of a batch of states under held torques.
 
     States are (B, nq) and (B, nv) arrays, one row per run, all on the same
-    plant; the Coulomb sign is taken per stage or held per step.
+    plant; the Coulomb sign is taken per stage or held per step. A batch of
+    one is integrated on its row as plain vectors (``pin.aba`` directly),
+    which spares the per-stage bookkeeping of a batch.
     """
 
     def __init__(
@@ -126,6 +128,7 @@ class _Physics:
         step: float,
         integrator: Integrator,
         coulomb_sign: CoulombSign,
+        runs: int,
     ) -> None:
         self.dynamics = plant.dynamics
         self.h = step
@@ -135,30 +138,46 @@ class _Physics:
         self.coulomb = plant.friction.coulomb
         self.direction = plant.friction.coulomb_direction
         self.disturbance = plant.disturbance
-        self.forward = plant.dynamics.acceleration_batch
+        self.single = runs == 1
+        self.forward = (
+            plant.dynamics.acceleration
+            if self.single
+            else plant.dynamics.acceleration_batch
+        )
         self.euclidean = plant.dynamics.euclidean
 
     def integrate(self, Q: FloatArray, V: FloatArray) -> FloatArray:
         """Configurations reached from Q along V (row by row on Lie groups)."""
         if self.euclidean:
             return Q + V
+        if self.single:
+            return self.dynamics.integrate(Q, V)
         return np.array(
             [self.dynamics.integrate(q, v) for q, v in zip(Q, V, strict=True)]
         )
 
     def acceleration(self, t: float, Q: FloatArray, V: FloatArray, torque: FloatArray):
-        """Accelerations of a batch; ``torque`` is tau minus any held Coulomb term."""
+        """Accelerations; ``torque`` is tau minus any held Coulomb term."""
         applied = torque - self.viscous * V
         if not self.hold_sign:
             applied -= self.coulomb * self.direction(V)
         if self.disturbance is not None:
-            applied -= np.array(
-                [self.disturbance(t, q, v) for q, v in zip(Q, V, strict=True)]
-            )
+            if self.single:
+                applied -= self.disturbance(t, Q, V)
+            else:
+                applied -= np.array(
+                    [self.disturbance(t, q, v) for q, v in zip(Q, V, strict=True)]
+                )
         return self.forward(Q, V, applied)
 
     def step(self, t: float, Q: FloatArray, V: FloatArray, tau: FloatArray):
-        """One physics step of every run; returns the new (Q, V)."""
+        """One physics step of every run, arrays (B, n); returns the new (Q, V)."""
+        if self.single:
+            q, v = self._step(t, Q[0], V[0], tau[0])
+            return q[None], v[None]
+        return self._step(t, Q, V, tau)
+
+    def _step(self, t: float, Q: FloatArray, V: FloatArray, tau: FloatArray):
         h = self.h
         torque = tau
         if self.hold_sign:
@@ -375,12 +394,13 @@ def simulate_many(
         name: np.empty((runs, n + 1, width))
         for name, width in (("q", nq), ("dq", nv), ("tau", nv))
     }
+    log_q, log_dq, log_tau = trajectory["q"], trajectory["dq"], trajectory["tau"]
     states = [np.empty((n + 1, c.state.shape[0])) for c in controllers]
     stateful = [c.state.shape[0] > 0 for c in controllers]
     Q = np.tile(start, (runs, 1))
     V = np.tile(start_velocity, (runs, 1))
     tau: FloatArray = np.zeros((runs, nv))
-    physics = _Physics(plant, step, integrator, coulomb_sign)
+    physics = _Physics(plant, step, integrator, coulomb_sign, runs)
     sensors = (
         [sensor.start(dynamics, control_period) for _ in controllers]
         if sensor
@@ -460,11 +480,7 @@ def simulate_many(
         if not active:
             break
         tau = plant.saturate(tau)
-        trajectory["q"][:, k], trajectory["dq"][:, k], trajectory["tau"][:, k] = (
-            Q,
-            V,
-            tau,
-        )
+        log_q[:, k], log_dq[:, k], log_tau[:, k] = Q, V, tau
         if k == n:
             break
         for i in range(substeps):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import warnings
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -12,9 +12,11 @@ from robust_ctrl._validation import FloatArray
 from robust_ctrl.reference import ReferencePoint
 
 
-@dataclass(frozen=True)
-class TrackingState:
+class TrackingState(NamedTuple):
     """What a controller sees at one control instant.
+
+    An immutable record (a NamedTuple: made once per control period per run,
+    so it must be cheap to create).
 
     Attributes:
         t: Time, in s.
