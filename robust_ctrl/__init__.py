@@ -1,1 +1,66 @@
 """robust_ctrl: robust trajectory tracking of manipulators on Pinocchio."""
+
+from robust_ctrl.controllers.adaptive_pd_smc import AdaptivePDSMC
+from robust_ctrl.controllers.base import Controller, TrackingState
+from robust_ctrl.controllers.computed_torque import ComputedTorqueController
+from robust_ctrl.controllers.factory import CONTROLLER_NAMES, make_controller
+from robust_ctrl.controllers.pd import PDController, PIDController
+from robust_ctrl.controllers.pd_smc import PDSlidingModeController
+from robust_ctrl.controllers.smc import SlidingModeController
+from robust_ctrl.friction import JointFriction
+from robust_ctrl.gains import Gains
+from robust_ctrl.metrics import TrackingMetrics, integral_absolute_error
+from robust_ctrl.model import RobotModel, UnsupportedModelError
+from robust_ctrl.nominal import NominalModel
+from robust_ctrl.paper import PaperScenario, paper_reference
+from robust_ctrl.plant import Plant
+from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.reference import (
+    Quintic,
+    ReferencePoint,
+    SampledTrajectory,
+    Sinusoid,
+    default_reference,
+)
+from robust_ctrl.robots.scara import ScaraParameters, load_scara
+from robust_ctrl.simulation import (
+    SimulationDiverged,
+    SimulationLog,
+    simulate,
+    simulate_many,
+)
+
+__all__ = [
+    "CONTROLLER_NAMES",
+    "AdaptivePDSMC",
+    "ComputedTorqueController",
+    "Controller",
+    "Gains",
+    "JointFriction",
+    "NominalModel",
+    "PDController",
+    "PDSlidingModeController",
+    "PIDController",
+    "PaperScenario",
+    "Plant",
+    "Quintic",
+    "ReferencePoint",
+    "RobotModel",
+    "SampledTrajectory",
+    "ScaraParameters",
+    "SimulationDiverged",
+    "SimulationLog",
+    "Sinusoid",
+    "SlidingModeController",
+    "TrackingMetrics",
+    "TrackingProblem",
+    "TrackingState",
+    "UnsupportedModelError",
+    "default_reference",
+    "integral_absolute_error",
+    "load_scara",
+    "make_controller",
+    "paper_reference",
+    "simulate",
+    "simulate_many",
+]

@@ -29,8 +29,9 @@ DEFAULT_PERIOD = 1e-4
 #: every RK4 stage. sgn(dq) is discontinuous, so RK4's stages straddle its jump
 #: whenever dq crosses zero within a step; with the sign taken per stage the
 #: plant's friction over a step is not h sgn(dq_k), which a sampled-data
-#: controller sees, and even computed torque with the exact model then keeps
-#: errors of tenths of a radian (per step: 1e-6 rad). Held per step is also
+#: controller sees, and even computed torque with the exact model, started at
+#: rest at q = 0, keeps errors of tenths of a radian (per step: 1e-6 rad),
+#: and PD-SMC's joint-4 IAE grows 17x in the paper's scenario. Held per step is also
 #: what MuJoCo's RK4 does with qfrc_applied, which the speed benchmark uses.
 DEFAULT_COULOMB_SIGN: CoulombSign = "per_step"
 #: |dq| beyond which a run is declared diverged, in rad / s (m / s).
@@ -283,9 +284,10 @@ def simulate_many(
     """Run several controllers, each in its own closed loop, on one plant.
 
     The runs advance in lockstep so that the physics of all of them is one
-    batched computation (``pin.abaInParallel`` on a Pinocchio plant); each
-    run is exactly what :func:`simulate` gives for it alone. A run that
-    diverges stops there and does not disturb the others.
+    batched computation (the plant's ``acceleration_batch``), which halves
+    the time per run on the SCARA; each run is bit for bit what
+    :func:`simulate` gives for it alone. A run that diverges stops there and
+    does not disturb the others.
 
     Args:
         plant: The true robot.
