@@ -1,7 +1,8 @@
 """Monte Carlo robustness campaigns over plants, disturbances and noise.
 
-One seed fixes every draw; each draw is simulated for every controller on
-any ``concurrent.futures.Executor`` (a process pool by default, a Dask
+One seed fixes every draw; each draw is simulated for every controller (in
+one batch, :func:`~robust_ctrl.simulation.simulate_many`) on any
+``concurrent.futures.Executor`` (a process pool by default, a Dask
 ``distributed`` client's executor for clusters). A run that diverges or fails
 becomes a row saying so; rows are appended to the output file as they
 finish, so an interrupted campaign keeps what it did. The finished table is
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.disturbance import SinusoidalDisturbance
@@ -29,7 +31,7 @@ from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.model import RobotModel
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.sensor import Sensor
-from robust_ctrl.simulation import SimulationDiverged
+from robust_ctrl.simulation import SimulationDiverged, SimulationLog
 from robust_ctrl.uncertainty import InertiaScaling, add_payload, scale_links
 
 #: Metrics stored per joint in every row.
@@ -171,7 +173,7 @@ def _problem_for(
         true=true,
         disturbance=draw.disturbance,
         sensor=sensor,
-        q0=base.plant().dynamics.integrate(q0, draw.initial_error),
+        q0=pin.integrate(base.nominal.model, q0, draw.initial_error),
     )
 
 
@@ -181,13 +183,25 @@ def run_draw(
     draw: Draw,
     controllers: Sequence[str],
 ) -> list[dict[str, object]]:
-    """Simulate every controller on one draw; one row per controller.
+    """Simulate every controller on one draw (batched); one row per controller.
 
-    Never raises for a run: divergence and errors become rows.
+    Never raises: a divergence, or any error while building or running the
+    draw, becomes the row's status and message. Warnings raised during the
+    draw (e.g. an unstable control period) are kept in every row's message.
     """
-    rows = []
     nv = base.nominal.nv
-    for name in controllers:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            outcomes: list[SimulationLog | SimulationDiverged | str] = list(
+                _problem_for(base, distribution, draw).run_many(controllers)
+            )
+        except Exception as error:
+            # one bad draw must not stop the others: record it and go on
+            outcomes = [f"{type(error).__name__}: {error}"] * len(controllers)
+    notes = [str(w.message) for w in caught]
+    rows = []
+    for name, outcome in zip(controllers, outcomes, strict=True):
         row: dict[str, object] = {
             "draw": draw.index,
             "controller": name,
@@ -198,28 +212,20 @@ def run_draw(
         }
         row.update({f"mass_{i + 1}": float(f) for i, f in enumerate(draw.mass)})
         row["payload"] = draw.payload
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                log = _problem_for(base, distribution, draw).run(name)
-                metrics = TrackingMetrics.from_log(log.t, log.e, log.tau)
-                for metric in ROW_METRICS:
-                    values = getattr(metrics, metric)
-                    row.update(
-                        {f"{metric}_{j + 1}": float(values[j]) for j in range(nv)}
-                    )
-            except SimulationDiverged as error:
-                row.update(
-                    status="diverged",
-                    diverged_time=error.time,
-                    diverged_joint=error.joint,
-                    message=str(error),
-                )
-            except Exception as error:
-                # whatever else a run raises is recorded too: one bad draw
-                # must not stop the others
-                row.update(status="failed", message=f"{type(error).__name__}: {error}")
-        notes = [str(w.message) for w in caught]
+        if isinstance(outcome, str):
+            row.update(status="failed", message=outcome)
+        elif isinstance(outcome, SimulationDiverged):
+            row.update(
+                status="diverged",
+                diverged_time=outcome.time,
+                diverged_joint=outcome.joint,
+                message=str(outcome),
+            )
+        else:
+            metrics = TrackingMetrics.from_log(outcome.t, outcome.e, outcome.tau)
+            for metric in ROW_METRICS:
+                values = getattr(metrics, metric)
+                row.update({f"{metric}_{j + 1}": float(values[j]) for j in range(nv)})
         if notes:
             row["message"] = "; ".join(filter(None, [str(row["message"]), *notes]))
         rows.append(row)
