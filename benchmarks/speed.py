@@ -34,6 +34,8 @@ from robust_ctrl.robots.scara import TABLE_2, scara_urdf_string
 from robust_ctrl.simulation import simulate_many
 
 REPEATS = 3
+#: Draws of the throughput campaign: enough that pool start-up is amortised.
+DRAWS = 24
 
 
 def best_of(function, repeats: int = REPEATS) -> float:
@@ -186,7 +188,9 @@ def main() -> None:
             )
 
     if not args.skip_campaign:
-        print("\n4. Campaign throughput (8 draws x 2 controllers)")
+        # one worker process per pool start: its import of Pinocchio is part of
+        # the cost a user pays, amortised over the draws
+        print(f"\n4. Campaign throughput ({DRAWS} draws x 2 controllers)")
         base = PaperScenario(duration=args.duration / 2).problem()
         dist = UncertaintyDistribution()
         controllers = ("smc_sgn", "adaptive_additive")
@@ -194,11 +198,11 @@ def main() -> None:
         for workers in (1, 2):
             walls[workers] = best_of(
                 lambda w=workers: run_campaign(
-                    base, dist, controllers, 8, seed=0, workers=w
+                    base, dist, controllers, DRAWS, seed=0, workers=w
                 ),
                 1,
             )
-            print(f"  {workers} worker(s): {8 / walls[workers]:.2f} draws/s")
+            print(f"  {workers} worker(s): {DRAWS / walls[workers]:.2f} draws/s")
         print(f"  2 vs 1 workers: {walls[1] / walls[2]:.2f}x (target >= 1.8x)")
         try:
             from distributed import Client, LocalCluster
@@ -219,14 +223,14 @@ def main() -> None:
                         base,
                         dist,
                         controllers,
-                        8,
+                        DRAWS,
                         seed=0,
                         executor=client.get_executor(),
                     ),
                     1,
                 )
             print(
-                f"  Dask LocalCluster, 2 workers: {8 / wall:.2f} draws/s "
+                f"  Dask LocalCluster, 2 workers: {DRAWS / wall:.2f} draws/s "
                 f"({walls[1] / wall:.2f}x one worker)"
             )
 
