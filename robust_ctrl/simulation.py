@@ -120,7 +120,9 @@ class _Physics:
     States are (B, nq) and (B, nv) arrays, one row per run, all on the same
     plant; the Coulomb sign is taken per stage or held per step. A batch of
     one is integrated on its row as plain vectors (``pin.aba`` directly),
-    which spares the per-stage bookkeeping of a batch.
+    which spares the per-stage bookkeeping of a batch. The accelerations are
+    :meth:`Plant.acceleration`'s, without its per-call checks (the loop
+    checks states once per period); a test holds the two together.
     """
 
     def __init__(

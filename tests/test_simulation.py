@@ -307,3 +307,29 @@ def test_a_diverging_run_does_not_disturb_the_batch(scenario_problem):
     alone = simulate(plant, PDController(4), problem.reference, 0.3)
     for log in (outcomes[0], outcomes[2]):
         np.testing.assert_array_equal(log.q, alone.q)
+
+
+def test_simulator_step_is_rk4_on_plant_acceleration(scara):
+    # The loop's batched physics is an unchecked twin of Plant.acceleration:
+    # one control period must equal classic RK4 on it, Coulomb sign held.
+    plant = Plant.from_model(paper_uncertainty(scara))
+    ref = paper_reference()
+    start = ref.sample(0.0)
+    q0, dq0 = start.q - E0, start.dq + 0.3
+    log = simulate(plant, PDController(4), ref, 1e-4, q0=q0, dq0=dq0)
+    tau, h = log.tau[0], 1e-4
+
+    def f(t, q, dq):
+        return plant.acceleration(t, q, dq, tau, coulomb_velocity=dq0)
+
+    k1 = f(0, q0, dq0)
+    k2 = f(h / 2, q0 + h / 2 * dq0, dq0 + h / 2 * k1)
+    v2 = dq0 + h / 2 * k1
+    k3 = f(h / 2, q0 + h / 2 * v2, dq0 + h / 2 * k2)
+    v3 = dq0 + h / 2 * k2
+    k4 = f(h, q0 + h * v3, dq0 + h * k3)
+    v4 = dq0 + h * k3
+    q1 = q0 + h / 6 * (dq0 + 2 * v2 + 2 * v3 + v4)
+    dq1 = dq0 + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    np.testing.assert_allclose(log.q[1], q1, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(log.dq[1], dq1, rtol=0, atol=1e-13)
