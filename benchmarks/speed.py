@@ -120,17 +120,7 @@ def main() -> None:
 
     print("\n2. Eight controllers on one plant")
 
-    def batch():
-        return simulate_many(
-            problem.plant(),
-            [problem.controller(n) for n in CONTROLLER_NAMES],
-            problem.reference,
-            args.duration,
-            q0=problem.q0,
-            dq0=problem.dq0,
-        )
-
-    batched = best_of(batch)
+    batched = best_of(lambda: problem.run_many(CONTROLLER_NAMES))
     sequential = best_of(lambda: [problem.run(n) for n in CONTROLLER_NAMES], 1)
     runs = len(CONTROLLER_NAMES)
     print(
@@ -236,17 +226,7 @@ def main() -> None:
 
     print("\n5. The whole IAE benchmark (8 controllers x 6 s, batched)")
     full = PaperScenario().problem()
-    wall = best_of(
-        lambda: simulate_many(
-            full.plant(),
-            [full.controller(n) for n in CONTROLLER_NAMES],
-            full.reference,
-            full.duration,
-            q0=full.q0,
-            dq0=full.dq0,
-        ),
-        1,
-    )
+    wall = best_of(lambda: full.run_many(CONTROLLER_NAMES), 1)
     calls = 4 * round(full.duration / full.physics_step) * len(CONTROLLER_NAMES)
     print(
         f"  {wall:.1f} s for {calls / 1e6:.2f} M ABA calls ({calls * aba:.1f} s of bare "

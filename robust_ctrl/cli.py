@@ -9,9 +9,10 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from robust_ctrl.controllers.factory import CONTROLLER_NAMES
 from robust_ctrl.iae_table import format_report, run_benchmark, save_figures, to_json
 from robust_ctrl.montecarlo import UncertaintyDistribution, check_writable, run_campaign
-from robust_ctrl.paper import CONTROLLER_NAMES, PaperScenario
+from robust_ctrl.paper import PaperScenario
 from robust_ctrl.robots.scara import write_scara_urdf
 
 #: Controllers of a campaign unless told: the paper's three and a baseline.

@@ -10,8 +10,10 @@ import numpy as np
 import pinocchio as pin
 
 from robust_ctrl.bounds import mismatch_along_reference, rho_along_reference
+from robust_ctrl.controllers.factory import CONTROLLER_NAMES
 from robust_ctrl.metrics import TrackingMetrics
-from robust_ctrl.paper import CONTROLLER_NAMES, TABLE_3, PaperScenario
+from robust_ctrl.paper import TABLE_3, PaperScenario
+from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.simulation import SimulationDiverged, SimulationLog
 
 #: Rows of a log replayed through bare ``pin.aba`` to time it.
@@ -79,11 +81,19 @@ class Timing:
 
 @dataclass(frozen=True)
 class BenchmarkResult:
-    """Every run of the benchmark, its conditions and its timing."""
+    """Every run of the benchmark, its conditions, bounds and timing.
+
+    Attributes:
+        scenario: The stated conditions.
+        runs: Controller key -> outcome.
+        timing: Wall time against the bare ABA calls.
+        bounds: :func:`uncertainty_bounds` of the scenario, N m per joint.
+    """
 
     scenario: PaperScenario
     runs: dict[str, RunResult]
     timing: Timing
+    bounds: dict[str, list[float]]
 
 
 def run_benchmark(
@@ -96,7 +106,7 @@ def run_benchmark(
 
     Args:
         scenario: Stated conditions.
-        names: Controller keys (see :data:`~robust_ctrl.paper.CONTROLLER_NAMES`).
+        names: Controller keys (``CONTROLLER_NAMES``).
         keep_logs: Keep each run's log in its result (about 24 MB per 6 s run).
         batched: Advance all runs together through one batched physics
             (``pin.abaInParallel``); the numbers are the same either way.
@@ -144,14 +154,13 @@ def run_benchmark(
         ),
         batched=batched,
     )
-    return BenchmarkResult(scenario, runs, timing)
+    return BenchmarkResult(scenario, runs, timing, uncertainty_bounds(problem))
 
 
-def uncertainty_bounds(scenario: PaperScenario) -> dict[str, list[float]]:
+def uncertainty_bounds(problem: TrackingProblem) -> dict[str, list[float]]:
     """Max |mismatch| (SMC's k bound) and max |rho| (PD-SMC's) per joint, N m."""
-    problem = scenario.problem()
     plant = problem.plant()
-    times = np.linspace(0.0, scenario.duration, 601)
+    times = np.linspace(0.0, problem.duration, 601)
     mismatch = mismatch_along_reference(
         plant, problem.nominal_model(), problem.reference, times
     )
@@ -184,7 +193,7 @@ def to_json(result: BenchmarkResult) -> dict:
     return {
         "conditions": {
             **result.scenario.conditions(),
-            "bounds": uncertainty_bounds(result.scenario),
+            "bounds": result.bounds,
         },
         "results": out,
         "paper": {"table_3_iae": {k: list(v) for k, v in TABLE_3.items()}},
@@ -206,7 +215,7 @@ def format_report(result: BenchmarkResult) -> str:
     """Human-readable tables: IAE beside Table 3, TV, energy, speed, conditions."""
     scenario, results = result.scenario, result.runs
     conditions = scenario.conditions()
-    bounds = uncertainty_bounds(scenario)
+    bounds = result.bounds
     lines = ["Conditions (every [open] point of the paper, as chosen):"]
     lines += [f"  {k} = {v}" for k, v in conditions.items()]
     lines.append(

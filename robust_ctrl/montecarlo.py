@@ -26,6 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from robust_ctrl._validation import FloatArray
+from robust_ctrl.controllers.factory import CONTROLLER_NAMES
 from robust_ctrl.disturbance import SinusoidalDisturbance
 from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.model import RobotModel
@@ -400,8 +401,6 @@ def run_campaign(
         OSError: If ``out`` cannot be written (before any run starts).
         KeyboardInterrupt: Re-raised after the finished rows are saved.
     """
-    from robust_ctrl.controllers.factory import CONTROLLER_NAMES
-
     unknown = [c for c in controllers if c not in CONTROLLER_NAMES]
     if unknown or not controllers:
         raise ValueError(

@@ -13,7 +13,6 @@ from typing import Literal
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
-from robust_ctrl.controllers.factory import CONTROLLER_NAMES
 from robust_ctrl.controllers.pd_smc import DEFAULT_PD_SMC_GAIN
 from robust_ctrl.controllers.smc import DEFAULT_SMC_GAIN
 from robust_ctrl.friction import CoulombModel
@@ -47,8 +46,6 @@ PAPER_DURATION = 6.0
 #: 0.1 rad decaying at gamma = 5 alone costs 0.1 / 5 = 0.02 rad s, more than
 #: any entry of Table 3.
 DEFAULT_INITIAL_STATE: InitialState = "on_reference"
-
-__all__ = ["CONTROLLER_NAMES", "TABLE_3", "PaperScenario", "paper_reference"]
 
 
 def paper_reference() -> Sinusoid:

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from robust_ctrl._validation import FloatArray, as_positive
-from robust_ctrl.controllers.base import Controller, TrackingState
+from robust_ctrl.controllers.base import Controller
 from robust_ctrl.controllers.factory import CONTROLLER_NAMES, make_controller
 from robust_ctrl.friction import CoulombModel, JointFriction
 from robust_ctrl.gains import Gains
@@ -185,16 +185,10 @@ class TrackingProblem:
     def recommended_period(self, names: tuple[str, ...] = CONTROLLER_NAMES) -> float:
         """:data:`PERIOD_SAFETY` times the smallest stability limit over ``names``."""
         plant = self.plant()
-        states = []
-        for t in np.linspace(0.0, 2.0 * np.pi, 12):
-            r = self.reference.sample(float(t))
-            states.append(
-                TrackingState(
-                    float(t), r.q, r.dq, r, np.zeros(plant.nv), np.zeros(plant.nv)
-                )
-            )
+        times = np.linspace(0.0, 2.0 * np.pi, 12)
         limit = min(
-            largest_stable_period(plant, self.controller(n), states) for n in names
+            largest_stable_period(plant, self.controller(n), self.reference, times)
+            for n in names
         )
         return min(MAX_DEFAULT_PERIOD, _round_down_125(PERIOD_SAFETY * limit))
 

@@ -201,8 +201,8 @@ class _Physics:
 
 
 def largest_stable_period(
-    plant: Plant, controller: Controller, states: list[TrackingState]
-):
+    plant: Plant, controller: Controller, reference: Reference, times: FloatArray
+) -> float:
     """Estimate the largest stable zero-order-hold control period, in s.
 
     The fastest closed-loop velocity mode at a state is the largest eigenvalue
@@ -213,13 +213,17 @@ def largest_stable_period(
     Args:
         plant: The plant.
         controller: The controller.
-        states: States to check (e.g. along the reference).
+        reference: The trajectory; the states checked lie on it (e = de = 0).
+        times: Where to check, shape (k,), in s.
 
     Returns:
         ``2 / max lambda`` over the states.
     """
     fastest = 0.0
-    for x in states:
+    zero = np.zeros(plant.nv)
+    for t in times:
+        r = reference.sample(float(t))
+        x = TrackingState(float(t), r.q, r.dq, r, zero, zero)
         gain = controller.velocity_gain(x) + np.diag(plant.friction.viscous)
         modes = np.linalg.eigvals(plant.inverse_mass_matrix(x.q) @ gain)
         fastest = max(fastest, float(np.max(np.abs(modes))))
@@ -366,20 +370,20 @@ def simulate_many(
     start_velocity = as_vector("dq0", dq_ref[0] if dq0 is None else dq0, nv)
     dynamics = plant.dynamics
 
-    def difference(Q: FloatArray, target: FloatArray) -> FloatArray:
+    def difference(Q: FloatArray, targets: FloatArray) -> FloatArray:
+        """Targets ⊖ Q row by row; ``targets`` is one row or one per row of Q."""
         if dynamics.euclidean:
-            return target - Q
-        return np.array([dynamics.difference(q, target) for q in Q])
-
-    def reference_state(k: int) -> TrackingState:
-        r = ReferencePoint(q_ref[k], dq_ref[k], ddq_ref[k])
-        return TrackingState(float(times[k]), r.q, r.dq, r, np.zeros(nv), np.zeros(nv))
+            return targets - Q
+        rows = np.broadcast_to(targets, Q.shape)
+        return np.array(
+            [dynamics.difference(q, z) for q, z in zip(Q, rows, strict=True)]
+        ).reshape(Q.shape[0], nv)
 
     if check_period:
-        checks = [reference_state(k) for k in range(0, n + 1, max(1, n // 20))]
+        checks = times[:: max(1, n // 20)]
         for controller in controllers:
             controller.reset()
-            limit = largest_stable_period(plant, controller, checks)
+            limit = largest_stable_period(plant, controller, reference, checks)
             if control_period > limit:
                 warnings.warn(
                     f"control_period = {control_period} s exceeds the estimated "
@@ -418,16 +422,7 @@ def simulate_many(
 
     def partial(b: int, count: int) -> SimulationLog:
         q, dq = trajectory["q"][b, :count], trajectory["dq"][b, :count]
-        e = (
-            difference(q, q_ref[:count])
-            if dynamics.euclidean
-            else np.array(
-                [
-                    dynamics.difference(a, z)
-                    for a, z in zip(q, q_ref[:count], strict=True)
-                ]
-            ).reshape(count, nv)
-        )
+        e = difference(q, q_ref[:count])
         de = dq_ref[:count] - dq
         return SimulationLog(
             t=times[:count],

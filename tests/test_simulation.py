@@ -143,11 +143,8 @@ def test_stability_estimate_matches_joint_4_by_hand(scara):
     # joint 4 dominates: (kd + v) times the largest eigenvalue of M^-1 kd.
     plant = Plant.from_model(scara)
     ref = paper_reference()
-    from robust_ctrl.controllers.base import TrackingState
-
     r = ref.sample(0.0)
-    x = TrackingState(0.0, r.q, r.dq, r, np.zeros(4), np.zeros(4))
-    limit = largest_stable_period(plant, PDController(4), [x])
+    limit = largest_stable_period(plant, PDController(4), ref, np.array([0.0]))
     M_inv = np.linalg.inv(ClosedFormScara().mass_matrix(r.q))
     assert limit == pytest.approx(
         2.0 / (65.0 * np.linalg.eigvalsh(M_inv).max()), rel=1e-9
