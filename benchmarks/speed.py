@@ -2,14 +2,20 @@
 
     python benchmarks/speed.py [--duration 2] [--skip-mujoco] [--skip-campaign]
 
-1. One closed-loop step against the bare ``pin.aba`` calls it makes.
-2. Eight controllers batched through ``pin.abaInParallel`` against eight
-   sequential runs.
+Both physics engines run side by side: ``python`` (numpy around ``pin.aba``)
+and ``native`` (the compiled ``robust_ctrl._stepper``), after a check that
+they give the same trajectory.
+
+1. One closed-loop step against the bare ``pin.aba`` calls it makes, and
+   the same without the controller's own Python work.
+2. Eight controllers on one plant: sequential, batched row by row, through
+   ``pin.abaInParallel``, natively on one and two threads.
 3. MuJoCo (``pip install 'robust_ctrl[bench]'``) stepping the same URDF with the
    same Python controller and RK4 at the same step, checked to follow the same
    trajectory before it is timed.
 4. Campaign throughput on 1 and 2 worker processes, and through Dask.
-5. The whole IAE benchmark against the bare ABA calls it needs.
+5. The whole IAE benchmark against the bare ABA calls it needs: its
+   simulations, and the ``robust-ctrl benchmark`` command end to end.
 
 Timings are the best of a few repeats; the machine is shared and noisy, so
 only ratios measured in the same run are meaningful.
@@ -18,11 +24,15 @@ only ratios measured in the same run are meaningful.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import subprocess
+import sys
 import time
 
 import numpy as np
 import pinocchio as pin
 
+from robust_ctrl import physics
 from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.controllers.factory import CONTROLLER_NAMES
 from robust_ctrl.dynamics import RigidBodyDynamics
@@ -97,64 +107,110 @@ def mujoco_run(problem, controller, duration):
     return log, time.perf_counter() - start
 
 
+def controller_work(problem, name: str, steps: int) -> float:
+    """Seconds per period of a controller's own compute + advance."""
+    controller = problem.controller(name)
+    r = problem.reference.sample(0.1)
+    q, dq = r.q + 0.01, r.dq - 0.02
+    x = TrackingState(0.1, q, dq, r, r.q - q, r.dq - dq)
+
+    def loop():
+        for _ in range(steps):
+            controller.compute(x)
+            controller.advance(x, problem.control_period)
+
+    return best_of(loop) / steps
+
+
+def run_with(problem, names, engine: str, threads_from: int | None = None):
+    """Wall time of ``problem.run_many(names)`` on an engine."""
+    saved = physics.NATIVE_RUNS_PER_THREAD
+    if threads_from is not None:  # the module's batch-to-threads rule
+        physics.NATIVE_RUNS_PER_THREAD = threads_from
+    try:
+        staged = dataclasses.replace(problem, engine=engine)
+        return best_of(lambda: staged.run_many(names))
+    finally:
+        physics.NATIVE_RUNS_PER_THREAD = saved
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=2.0)
     parser.add_argument("--skip-mujoco", action="store_true")
     parser.add_argument("--skip-campaign", action="store_true")
     args = parser.parse_args()
+    if not physics.native_available():
+        print("native engine not built: only the Python engine is timed")
+    engines = ("python", "native") if physics.native_available() else ("python",)
     scenario = PaperScenario(duration=args.duration)
     problem = scenario.problem()
     steps = round(args.duration / problem.physics_step)
     aba = aba_call_time(problem.true.model)
     print(f"bare pin.aba call from Python: {aba * 1e6:.2f} µs")
 
+    names = list(CONTROLLER_NAMES)
+    logs = {e: dataclasses.replace(problem, engine=e).run_many(names) for e in engines}
+    gap = max(
+        float(np.abs(a.q - b.q).max())
+        for a, b in zip(logs["python"], logs[engines[-1]], strict=True)
+    )
+    print(f"engines agree: max |q_python - q_native| over 8 runs = {gap:.1e} rad")
+
     print("\n1. One closed loop (RK4, 4 ABA calls per step)")
     for name in ("pd", "adaptive_additive", "smc_sgn"):
-        wall = best_of(lambda name=name: problem.run(name))
-        per_step = wall / steps
-        print(
-            f"  {name:<20}{per_step * 1e6:8.1f} µs/step   {per_step / (4 * aba):5.1f}x "
-            "its ABA calls (target <= 2x)"
+        own = controller_work(problem, name, 20000)
+        for engine in engines:
+            per_step = run_with(problem, [name], engine) / steps
+            print(
+                f"  {name:<18} {engine:<7}{per_step * 1e6:7.1f} µs/step = "
+                f"{per_step / (4 * aba):4.1f}x its ABA calls (target <= 2x); "
+                f"without the controller's own {own * 1e6:.1f} µs: "
+                f"{(per_step - own) / (4 * aba):4.1f}x"
+            )
+
+    print("\n2. Eight controllers on one plant (per run-step)")
+    runs = len(names)
+    per = steps * runs
+    rows = {
+        "sequential, native": best_of(
+            lambda: [
+                dataclasses.replace(problem, engine="native").run(n) for n in names
+            ],
+            1,
         )
-
-    print("\n2. Eight controllers on one plant")
-
-    batched = best_of(lambda: problem.run_many(CONTROLLER_NAMES))
-    sequential = best_of(lambda: [problem.run(n) for n in CONTROLLER_NAMES], 1)
-    runs = len(CONTROLLER_NAMES)
-    print(
-        f"  sequential {sequential / (steps * runs) * 1e6:6.1f} µs per run-step, batched "
-        f"{batched / (steps * runs) * 1e6:6.1f}: {sequential / batched:.2f}x faster"
-    )
-    print(
-        f"  batched per run-step is {batched / (steps * runs) / (4 * aba):.1f}x the "
-        "bare ABA calls of one run-step"
-    )
+        if "native" in engines
+        else None,
+        "batched, python row by row": run_with(problem, names, "python"),
+    }
     plant = problem.plant()
     parallel_plant = Plant(
         RigidBodyDynamics(problem.true, parallel_batches=True), plant.friction
     )
-    parallel = best_of(
+    rows["batched, python pin.abaInParallel"] = best_of(
         lambda: simulate_many(
             parallel_plant,
-            [problem.controller(n) for n in CONTROLLER_NAMES],
+            [problem.controller(n) for n in names],
             problem.reference,
             args.duration,
             q0=problem.q0,
             dq0=problem.dq0,
+            engine="python",
         )
     )
-    print(
-        f"  batched through pin.abaInParallel: {parallel / (steps * runs) * 1e6:6.1f} µs "
-        f"per run-step, {batched / parallel:.2f}x the row-by-row batch (not the "
-        "default: its last bits differ from pin.aba)"
-    )
+    if "native" in engines:
+        rows["batched, native 1 thread"] = run_with(problem, names, "native", runs + 1)
+        rows["batched, native 2 threads"] = run_with(problem, names, "native", 4)
+    for label, wall in rows.items():
+        if wall is not None:
+            print(
+                f"  {label:<36}{wall / per * 1e6:6.1f} µs = "
+                f"{wall / per / (4 * aba):4.1f}x the ABA calls of one run-step"
+            )
 
     if not args.skip_mujoco:
         print("\n3. MuJoCo RK4 with the same Python controller (adaptive_additive)")
-        ours = problem.run("adaptive_additive")
-        wall_ours = best_of(lambda: problem.run("adaptive_additive"))
+        ours = logs["python"][names.index("adaptive_additive")]
         log, _ = mujoco_run(
             problem, problem.controller("adaptive_additive"), args.duration
         )
@@ -171,11 +227,13 @@ def main() -> None:
                 )[1]
                 for _ in range(REPEATS)
             )
-            print(
-                f"  per simulated second: ours {wall_ours / args.duration:.2f} s, MuJoCo "
-                f"{wall_mj / args.duration:.2f} s: ours / MuJoCo = "
-                f"{wall_ours / wall_mj:.2f} (target <= 1)"
-            )
+            for engine in engines:
+                wall = run_with(problem, ["adaptive_additive"], engine)
+                print(
+                    f"  per simulated second: ours ({engine}) {wall / args.duration:.3f} s, "
+                    f"MuJoCo {wall_mj / args.duration:.3f} s: ours / MuJoCo = "
+                    f"{wall / wall_mj:.2f} (target <= 1)"
+                )
 
     if not args.skip_campaign:
         # one worker process per pool start: its import of Pinocchio is part of
@@ -226,11 +284,21 @@ def main() -> None:
 
     print("\n5. The whole IAE benchmark (8 controllers x 6 s, batched)")
     full = PaperScenario().problem()
-    wall = best_of(lambda: full.run_many(CONTROLLER_NAMES), 1)
-    calls = 4 * round(full.duration / full.physics_step) * len(CONTROLLER_NAMES)
+    calls = 4 * round(full.duration / full.physics_step) * len(names)
+    bare = calls * aba
+    print(f"  {calls / 1e6:.2f} M ABA calls = {bare:.1f} s of bare calls")
+    for engine in engines:
+        wall = run_with(full, names, engine)
+        print(
+            f"  simulations, {engine:<7}{wall:5.1f} s = {wall / bare:.1f}x (target <= 2x)"
+        )
+    command = [sys.executable, "-m", "robust_ctrl.cli", "benchmark"]
+    start = time.perf_counter()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - start
     print(
-        f"  {wall:.1f} s for {calls / 1e6:.2f} M ABA calls ({calls * aba:.1f} s of bare "
-        f"calls): {wall / (calls * aba):.1f}x (target <= 2x)"
+        f"  'robust-ctrl benchmark' end to end (import, runs, metrics, bounds, "
+        f"report): {wall:.1f} s = {wall / bare:.1f}x"
     )
 
 

@@ -78,6 +78,13 @@ def _parser() -> argparse.ArgumentParser:
         "--coulomb-model", default=defaults.coulomb_model, choices=("sign", "smooth")
     )
     bench.add_argument(
+        "--engine",
+        default=defaults.engine,
+        choices=("auto", "native", "python"),
+        help="physics engine: compiled, numpy, or compiled where it can "
+        "(default %(default)s; same numbers)",
+    )
+    bench.add_argument(
         "--smc-gain",
         type=float,
         default=defaults.smc_gain,
@@ -284,6 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         coulomb_model=args.coulomb_model,
         smc_gain=args.smc_gain,
         pd_smc_gain=args.pd_smc_gain,
+        engine=args.engine,
     )
     result = run_benchmark(
         scenario,

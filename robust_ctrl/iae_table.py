@@ -13,6 +13,7 @@ from robust_ctrl.bounds import mismatch_along_reference, rho_along_reference
 from robust_ctrl.controllers.factory import CONTROLLER_NAMES
 from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.paper import TABLE_3, PaperScenario
+from robust_ctrl.physics import resolve_engine
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.simulation import SimulationDiverged, SimulationLog
 
@@ -57,6 +58,7 @@ class Timing:
         aba_calls_per_step: 4 for RK4, 1 for semi-implicit Euler.
         aba_call: Time of one bare ``pin.aba`` call from Python, in s.
         batched: Whether the runs advanced together (``simulate_many``).
+        engine: The physics engine that ran, ``"native"`` or ``"python"``.
     """
 
     wall_time: float
@@ -65,6 +67,7 @@ class Timing:
     aba_calls_per_step: int
     aba_call: float
     batched: bool
+    engine: str
 
     @property
     def us_per_run_step(self) -> float:
@@ -109,7 +112,7 @@ def run_benchmark(
         names: Controller keys (``CONTROLLER_NAMES``).
         keep_logs: Keep each run's log in its result (about 24 MB per 6 s run).
         batched: Advance all runs together through one batched physics
-            (``pin.abaInParallel``); the numbers are the same either way.
+            step; the numbers are the same either way.
 
     Returns:
         The runs, in the order of ``names``, and the timing.
@@ -153,6 +156,7 @@ def run_benchmark(
             max(logs, key=lambda log: log.t.shape[0]), problem.true.model
         ),
         batched=batched,
+        engine=resolve_engine(problem.plant(), scenario.engine),
     )
     return BenchmarkResult(scenario, runs, timing, uncertainty_bounds(problem))
 
@@ -200,6 +204,7 @@ def to_json(result: BenchmarkResult) -> dict:
         "timing": {
             "wall_time_s": timing.wall_time,
             "batched": timing.batched,
+            "engine": timing.engine,
             "us_per_run_step": timing.us_per_run_step,
             "aba_call_us": 1e6 * timing.aba_call,
             "aba_ratio": timing.aba_ratio,
@@ -261,7 +266,8 @@ def format_report(result: BenchmarkResult) -> str:
     t = result.timing
     lines.append(
         f"  {t.runs} runs x {t.steps} steps, "
-        f"{'batched' if t.batched else 'one by one'}: {t.wall_time:.2f} s wall, "
+        f"{'batched' if t.batched else 'one by one'}, {t.engine} engine: "
+        f"{t.wall_time:.2f} s wall, "
         f"{t.us_per_run_step:.1f} µs per run-step; bare pin.aba "
         f"{1e6 * t.aba_call:.2f} µs per call, {t.aba_calls_per_step} per step: "
         f"wall time = {t.aba_ratio:.1f} x the ABA calls alone"

@@ -17,15 +17,11 @@ from robust_ctrl.controllers.pd_smc import DEFAULT_PD_SMC_GAIN
 from robust_ctrl.controllers.smc import DEFAULT_SMC_GAIN
 from robust_ctrl.friction import CoulombModel
 from robust_ctrl.gains import Gains
+from robust_ctrl.physics import CoulombSign, Engine, Integrator
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.reference import Sinusoid
 from robust_ctrl.robots.scara import load_scara
-from robust_ctrl.simulation import (
-    DEFAULT_COULOMB_SIGN,
-    DEFAULT_PERIOD,
-    CoulombSign,
-    Integrator,
-)
+from robust_ctrl.simulation import DEFAULT_COULOMB_SIGN, DEFAULT_PERIOD
 from robust_ctrl.uncertainty import (
     PAPER_UNCERTAINTY_LEVEL,
     PAPER_UNCERTAINTY_SIGN,
@@ -78,6 +74,9 @@ class PaperScenario:
         coulomb_model: ``"sign"`` (the paper's) or ``"smooth"``.
         smc_gain: SMC switching gain k, in N m ([open] in the paper).
         pd_smc_gain: PD-SMC switching gain k, in N m ([open] in the paper).
+        engine: Physics engine, ``"auto"``, ``"native"`` or ``"python"``
+            (:func:`robust_ctrl.physics.make_physics`); not a modelling choice:
+            the engines compute the same arithmetic.
     """
 
     uncertainty_sign: int = PAPER_UNCERTAINTY_SIGN
@@ -91,6 +90,7 @@ class PaperScenario:
     coulomb_model: CoulombModel = "sign"
     smc_gain: float = DEFAULT_SMC_GAIN
     pd_smc_gain: float = DEFAULT_PD_SMC_GAIN
+    engine: Engine = "auto"
 
     def __post_init__(self) -> None:
         if self.initial_state not in (
@@ -143,6 +143,7 @@ class PaperScenario:
             effort_limits=False,
             q0=q0,
             dq0=dq0,
+            engine=self.engine,
         )
 
     def conditions(self) -> dict[str, object]:

@@ -22,13 +22,12 @@ from robust_ctrl.friction import CoulombModel, JointFriction
 from robust_ctrl.gains import Gains
 from robust_ctrl.model import RobotModel
 from robust_ctrl.nominal import NominalModel
+from robust_ctrl.physics import CoulombSign, Engine, Integrator
 from robust_ctrl.plant import Disturbance, Plant
 from robust_ctrl.reference import Reference, default_reference
 from robust_ctrl.sensor import Sensor
 from robust_ctrl.simulation import (
     DEFAULT_COULOMB_SIGN,
-    CoulombSign,
-    Integrator,
     SimulationDiverged,
     SimulationLog,
     largest_stable_period,
@@ -73,6 +72,8 @@ class TrackingProblem:
         dq0: Initial velocity (nv,); the reference's when None.
         disturbance: tau_d(t, q, dq), or None.
         sensor: Measurement model, or None for exact measurement.
+        engine: Physics engine, ``"auto"``, ``"native"`` or ``"python"``
+            (:func:`robust_ctrl.physics.make_physics`).
     """
 
     nominal: RobotModel
@@ -90,6 +91,7 @@ class TrackingProblem:
     dq0: FloatArray | None = None
     disturbance: Disturbance | None = None
     sensor: Sensor | None = None
+    engine: Engine = "auto"
 
     @classmethod
     def for_robot(
@@ -216,6 +218,7 @@ class TrackingProblem:
             integrator=self.integrator,
             coulomb_sign=self.coulomb_sign,
             sensor=self.sensor,
+            engine=self.engine,
         )
 
     def run(self, controller: str | Controller) -> SimulationLog:

@@ -7,18 +7,16 @@ import warnings
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from robust_ctrl._validation import FloatArray, as_positive, as_vector
 from robust_ctrl.controllers.base import Controller, TrackingState
+from robust_ctrl.physics import CoulombSign, Engine, Integrator, make_physics
 from robust_ctrl.plant import Plant
 from robust_ctrl.reference import Reference, ReferencePoint
 from robust_ctrl.sensor import Sensor
-
-Integrator = Literal["rk4", "semi_implicit_euler"]
-CoulombSign = Literal["per_stage", "per_step"]
 
 #: Control and physics period of the benchmark, in s. The paper states none
 #: ([open]). With Section 6's gains joint 4's loop has kd (M^-1)_44 of about
@@ -114,92 +112,6 @@ class SimulationLog:
         return SimulationLog(**fields, gamma=self.gamma)
 
 
-class _Physics:
-    """Fixed-step integration of a batch of states under held torques.
-
-    States are (B, nq) and (B, nv) arrays, one row per run, all on the same
-    plant; the Coulomb sign is taken per stage or held per step. A batch of
-    one is integrated on its row as plain vectors (``pin.aba`` directly),
-    which spares the per-stage bookkeeping of a batch. The accelerations are
-    :meth:`Plant.acceleration`'s, without its per-call checks (the loop
-    checks states once per period); a test holds the two together.
-    """
-
-    def __init__(
-        self,
-        plant: Plant,
-        step: float,
-        integrator: Integrator,
-        coulomb_sign: CoulombSign,
-        runs: int,
-    ) -> None:
-        self.dynamics = plant.dynamics
-        self.h = step
-        self.rk4 = integrator == "rk4"
-        self.hold_sign = coulomb_sign == "per_step"
-        self.viscous = plant.friction.viscous
-        self.coulomb = plant.friction.coulomb
-        self.direction = plant.friction.coulomb_direction
-        self.disturbance = plant.disturbance
-        self.single = runs == 1
-        self.forward = (
-            plant.dynamics.acceleration
-            if self.single
-            else plant.dynamics.acceleration_batch
-        )
-        self.euclidean = plant.dynamics.euclidean
-
-    def integrate(self, Q: FloatArray, V: FloatArray) -> FloatArray:
-        """Configurations reached from Q along V (row by row on Lie groups)."""
-        if self.euclidean:
-            return Q + V
-        if self.single:
-            return self.dynamics.integrate(Q, V)
-        return np.array(
-            [self.dynamics.integrate(q, v) for q, v in zip(Q, V, strict=True)]
-        )
-
-    def acceleration(self, t: float, Q: FloatArray, V: FloatArray, torque: FloatArray):
-        """Accelerations; ``torque`` is tau minus any held Coulomb term."""
-        applied = torque - self.viscous * V
-        if not self.hold_sign:
-            applied -= self.coulomb * self.direction(V)
-        if self.disturbance is not None:
-            if self.single:
-                applied -= self.disturbance(t, Q, V)
-            else:
-                applied -= np.array(
-                    [self.disturbance(t, q, v) for q, v in zip(Q, V, strict=True)]
-                )
-        return self.forward(Q, V, applied)
-
-    def step(self, t: float, Q: FloatArray, V: FloatArray, tau: FloatArray):
-        """One physics step of every run, arrays (B, n); returns the new (Q, V)."""
-        if self.single:
-            q, v = self._step(t, Q[0], V[0], tau[0])
-            return q[None], v[None]
-        return self._step(t, Q, V, tau)
-
-    def _step(self, t: float, Q: FloatArray, V: FloatArray, tau: FloatArray):
-        h = self.h
-        torque = tau
-        if self.hold_sign:
-            torque = tau - self.coulomb * self.direction(V)
-        if not self.rk4:  # semi-implicit Euler
-            V_next = V + h * self.acceleration(t, Q, V, torque)
-            return self.integrate(Q, h * V_next), V_next
-        half, sixth = 0.5 * h, h / 6.0
-        a1 = self.acceleration(t, Q, V, torque)
-        V2 = V + half * a1
-        a2 = self.acceleration(t + half, self.integrate(Q, half * V), V2, torque)
-        V3 = V + half * a2
-        a3 = self.acceleration(t + half, self.integrate(Q, half * V2), V3, torque)
-        V4 = V + h * a3
-        a4 = self.acceleration(t + h, self.integrate(Q, h * V3), V4, torque)
-        Q_next = self.integrate(Q, sixth * (V + 2.0 * (V2 + V3) + V4))
-        return Q_next, V + sixth * (a1 + 2.0 * (a2 + a3) + a4)
-
-
 def largest_stable_period(
     plant: Plant, controller: Controller, reference: Reference, times: FloatArray
 ) -> float:
@@ -251,7 +163,7 @@ def simulate(
         duration: Simulated time, in s; > 0.
         **options: As for :func:`simulate_many`: q0, dq0, control_period,
             physics_step, integrator, coulomb_sign, sensor, delay,
-            check_period, divergence_speed.
+            check_period, divergence_speed, engine.
 
     Returns:
         The log.
@@ -286,6 +198,7 @@ def simulate_many(
     delay: int = 0,
     check_period: bool = True,
     divergence_speed: float = DEFAULT_DIVERGENCE_SPEED,
+    engine: Engine = "auto",
 ) -> list[SimulationLog | SimulationDiverged]:
     """Run several controllers, each in its own closed loop, on one plant.
 
@@ -315,6 +228,9 @@ def simulate_many(
         check_period: Warn when ``control_period`` exceeds the estimated
             stability limit (:func:`largest_stable_period`) along the reference.
         divergence_speed: |dq| that counts as divergence, in rad / s; > 0.
+        engine: Physics engine (:func:`robust_ctrl.physics.make_physics`):
+            ``"auto"`` (compiled where it can run the plant, else Python),
+            ``"native"`` or ``"python"``. The two compute the same arithmetic.
 
     Returns:
         Per controller, its log, or the :class:`SimulationDiverged` that
@@ -398,17 +314,22 @@ def simulate_many(
     for controller in controllers:
         controller.reset()
     gammas = [c.gamma.copy() for c in controllers]
-    trajectory = {
-        name: np.empty((runs, n + 1, width))
-        for name, width in (("q", nq), ("dq", nv), ("tau", nv))
-    }
-    log_q, log_dq, log_tau = trajectory["q"], trajectory["dq"], trajectory["tau"]
+    # instant-major logs: the engine writes each new (B, n) state straight
+    # into its row, and the controllers read rows that are never rewritten
+    log_q = np.empty((n + 1, runs, nq))
+    log_dq = np.empty((n + 1, runs, nv))
+    log_tau = np.zeros((n + 1, runs, nv))
+    log_q[0], log_dq[0] = start, start_velocity
+    scratch = (np.empty((2, runs, nq)), np.empty((2, runs, nv)))
     states = [np.empty((n + 1, c.state.shape[0])) for c in controllers]
     stateful = [c.state.shape[0] > 0 for c in controllers]
-    Q = np.tile(start, (runs, 1))
-    V = np.tile(start_velocity, (runs, 1))
-    tau: FloatArray = np.zeros((runs, nv))
-    physics = _Physics(plant, step, integrator, coulomb_sign, runs)
+    # per run, what the hot loop touches, bound once
+    lanes = [
+        (b, c.compute, c.advance, states[b] if stateful[b] else None, c)
+        for b, c in enumerate(controllers)
+    ]
+    physics = make_physics(plant, step, integrator, coulomb_sign, runs, engine)
+    limited = plant.effort_limit is not None
     sensors = (
         [sensor.start(dynamics, control_period) for _ in controllers]
         if sensor
@@ -420,8 +341,8 @@ def simulate_many(
     rows = [n + 1] * runs
     outcomes: list[SimulationDiverged | None] = [None] * runs
 
-    def partial(b: int, count: int) -> SimulationLog:
-        q, dq = trajectory["q"][b, :count], trajectory["dq"][b, :count]
+    def log_of(b: int, count: int) -> SimulationLog:
+        q, dq, tau = (log[:count, b].copy() for log in (log_q, log_dq, log_tau))
         e = difference(q, q_ref[:count])
         de = dq_ref[:count] - dq
         return SimulationLog(
@@ -433,63 +354,91 @@ def simulate_many(
             ddq_ref=ddq_ref[:count],
             e=e,
             de=de,
-            tau=trajectory["tau"][b, :count],
+            tau=tau,
             S=gammas[b] * e + de,
             controller_state=states[b][:count],
             gamma=gammas[b],
         )
 
     def stop(b: int, count: int, message: str, t: float, joint: int) -> None:
+        nonlocal lanes
         active.remove(b)
+        lanes = [lane for lane in lanes if lane[0] != b]
         rows[b] = count
-        outcomes[b] = SimulationDiverged(message, t, joint, partial(b, count))
-        Q[b], V[b], tau[b] = start, 0.0, 0.0  # keep the batch finite
+        outcomes[b] = SimulationDiverged(message, t, joint, log_of(b, count))
 
-    for k in range(n + 1):
-        t = float(times[k])
-        r = ReferencePoint(q_ref[k], dq_ref[k], ddq_ref[k])
-        E = difference(Q, r.q)
-        DE = r.dq - V
+    def non_finite_torques(k: int, t: float, tau: FloatArray) -> None:
         for b in tuple(active):
+            bad = ~np.isfinite(tau[b])
+            if bad.any():
+                stop(
+                    b,
+                    k,
+                    f"controller returned a non-finite torque {tau[b]} at "
+                    f"t = {t:.6g} s",
+                    t,
+                    int(np.flatnonzero(bad)[0]),
+                )
+
+    euclidean = dynamics.euclidean
+    period = control_period
+    rows_of_reference = zip(times.tolist(), q_ref, dq_ref, ddq_ref, strict=True)
+    for k, (t, q_d, dq_d, ddq_d) in enumerate(rows_of_reference):
+        r = ReferencePoint(q_d, dq_d, ddq_d)
+        Q, V, tau = log_q[k], log_dq[k], log_tau[k]
+        E = q_d - Q if euclidean else difference(Q, q_d)
+        DE = dq_d - V
+        for b, compute, advance, state_log, controller in lanes:
             measured = TrackingState(t, Q[b], V[b], r, E[b], DE[b])
             if queued:
                 if sensors is not None:
                     q_m, dq_m = sensors[b].measure(Q[b], V[b])
                     measured = TrackingState(
-                        t, q_m, dq_m, r, dynamics.difference(q_m, r.q), r.dq - dq_m
+                        t, q_m, dq_m, r, dynamics.difference(q_m, q_d), dq_d - dq_m
                     )
                 pending[b].append(measured)
                 measured = pending[b][0]
-            torque = controllers[b].compute(measured)
-            if torque.shape != (nv,) or not math.isfinite(torque.sum()):
+            torque = compute(measured)
+            if torque.shape != (nv,):
                 stop(
                     b,
                     k,
-                    "controller returned a non-finite or mis-shaped torque "
-                    f"{torque} at t = {t:.6g} s",
+                    f"controller returned a torque of shape {torque.shape}, "
+                    f"expected ({nv},), at t = {t:.6g} s",
                     t,
                     0,
                 )
                 continue
             tau[b] = torque
-            if stateful[b]:
-                states[b][k] = controllers[b].state
+            if state_log is not None:
+                state_log[k] = controller.state
             if k < n:
-                controllers[b].advance(measured, control_period)
-        if not active:
+                advance(measured, period)
+        # clipping would hide an infinite torque; unclipped, a non-finite
+        # torque reaches the velocities and the divergence check below
+        if limited or k == n:
+            if not math.isfinite(tau.sum()):
+                non_finite_torques(k, t, tau)
+            tau[:] = plant.saturate(tau)
+        if not active or k == n:
             break
-        tau = plant.saturate(tau)
-        log_q[:, k], log_dq[:, k], log_tau[:, k] = Q, V, tau
-        if k == n:
-            break
-        for i in range(substeps):
-            Q, V = physics.step(t + i * step, Q, V, tau)
-        # NaN fails every comparison, so one reduction catches both; a finite
-        # V after a step implies finite stages, hence a finite Q
-        if np.abs(V).max() <= divergence_speed:
+        if substeps == 1:
+            peak = physics.step(t, Q, V, tau, log_q[k + 1], log_dq[k + 1])
+        else:
+            for i in range(substeps):
+                last = i == substeps - 1
+                Q_out = log_q[k + 1] if last else scratch[0][i % 2]
+                V_out = log_dq[k + 1] if last else scratch[1][i % 2]
+                peak = physics.step(t + i * step, Q, V, tau, Q_out, V_out)
+                Q, V = Q_out, V_out
+        # NaN fails every comparison, so the peak catches both; a finite V
+        # after a step implies finite stages, hence a finite Q
+        if peak <= divergence_speed:
             continue
+        if not limited and not math.isfinite(tau.sum()):
+            non_finite_torques(k, t, tau)
         for b in tuple(active):
-            fine = np.abs(V[b]) <= divergence_speed
+            fine = np.abs(log_dq[k + 1, b]) <= divergence_speed
             if fine.all():
                 continue
             joint = int(np.flatnonzero(~fine)[0])
@@ -498,12 +447,18 @@ def simulate_many(
                 k + 1,
                 f"simulation diverged at t = {t + control_period:.6g} s on "
                 f"{dynamics.dof_names[joint]!r} (index {joint}, "
-                f"dq = {V[b, joint]:.3g}, limit {divergence_speed:g})",
+                f"dq = {log_dq[k + 1, b, joint]:.3g}, limit {divergence_speed:g})",
                 t + control_period,
                 joint,
             )
+        if not active:
+            break
+        # a stopped run's row would go on diverging: park it at the start
+        for b in range(runs):
+            if outcomes[b] is not None:
+                log_q[k + 1, b], log_dq[k + 1, b] = start, 0.0
     results: list[SimulationLog | SimulationDiverged] = []
     for b in range(runs):
         failure = outcomes[b]
-        results.append(partial(b, rows[b]) if failure is None else failure)
+        results.append(log_of(b, rows[b]) if failure is None else failure)
     return results

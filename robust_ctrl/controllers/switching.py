@@ -23,7 +23,8 @@ def check_switching(switching: str) -> None:
 
 def saturation(S: FloatArray, phi: FloatArray) -> FloatArray:
     """sat(S, phi): sgn(S) if |S| > phi else S / phi, elementwise (eq. 27)."""
-    return np.clip(S / phi, -1.0, 1.0)
+    # np.clip's Python wrapper costs more than these two ufuncs, same values
+    return np.minimum(np.maximum(S / phi, -1.0), 1.0)
 
 
 def switch(switching: Switching, S: FloatArray, phi: FloatArray) -> FloatArray:

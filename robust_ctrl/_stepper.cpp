@@ -1,0 +1,266 @@
+// Compiled fixed-step physics: robust_ctrl.physics.PythonPhysics's step in
+// C++, the same arithmetic in the same order, so that a run stays what the
+// Python engine gives to the last bits where both compile ABA alike (a test
+// holds them together). The Python loop is left with one call per step.
+//
+// Pinocchio is used header-only: the model is rebuilt here from the Python
+// model's joints, placements, inertias, armature and gravity, so this module
+// shares no C++ ABI with the installed `pin` wheel.
+
+#include <algorithm>
+#include <cmath>
+#include <initializer_list>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+#include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+namespace py = pybind11;
+
+namespace {
+
+using Vector = Eigen::VectorXd;
+using Vector3 = Eigen::Vector3d;
+using Matrix3 = Eigen::Matrix3d;
+using Rows = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+using RowsIn = Eigen::Map<const Rows>;
+// written in place: must already be C-contiguous float64 and writeable
+using OutArray = py::array_t<double, py::array::c_style>;
+
+// What one thread needs to step one run: Pinocchio's Data and the stages.
+struct Workspace {
+  explicit Workspace(const pinocchio::Model &model)
+      : data(model), q(model.nq), stage_q(model.nq) {
+    for (Vector *work : {&v, &torque, &applied, &a1, &a2, &a3, &a4, &v2, &v3, &v4})
+      work->resize(model.nv);
+  }
+  pinocchio::Data data;
+  Vector q, stage_q, v, torque, applied, a1, a2, a3, a4, v2, v3, v4;
+};
+
+pinocchio::JointModel make_joint(const std::string &kind, const Vector3 &axis) {
+  using namespace pinocchio;
+  if (kind == "JointModelRX") return JointModelRX();
+  if (kind == "JointModelRY") return JointModelRY();
+  if (kind == "JointModelRZ") return JointModelRZ();
+  if (kind == "JointModelPX") return JointModelPX();
+  if (kind == "JointModelPY") return JointModelPY();
+  if (kind == "JointModelPZ") return JointModelPZ();
+  if (kind == "JointModelRUBX") return JointModelRUBX();
+  if (kind == "JointModelRUBY") return JointModelRUBY();
+  if (kind == "JointModelRUBZ") return JointModelRUBZ();
+  if (kind == "JointModelRevoluteUnaligned") return JointModelRevoluteUnaligned(axis);
+  if (kind == "JointModelPrismaticUnaligned") return JointModelPrismaticUnaligned(axis);
+  if (kind == "JointModelRevoluteUnboundedUnaligned")
+    return JointModelRevoluteUnboundedUnaligned(axis);
+  throw std::invalid_argument("joint type " + kind + " is not supported by the native engine");
+}
+
+class Stepper {
+ public:
+  Stepper(const std::vector<std::string> &kinds, const std::vector<int> &parents,
+          const std::vector<Vector3> &axes, const std::vector<Matrix3> &rotations,
+          const std::vector<Vector3> &translations, const std::vector<double> &masses,
+          const std::vector<Vector3> &levers, const std::vector<Matrix3> &inertias,
+          const Vector3 &gravity_linear, const Vector3 &gravity_angular, const Vector &armature,
+          const Vector &viscous, const Vector &coulomb, double smoothing_velocity, bool rk4,
+          bool hold_sign, bool euclidean, double h, int threads)
+      : viscous_(viscous),
+        coulomb_(coulomb),
+        smoothing_(smoothing_velocity),
+        rk4_(rk4),
+        hold_sign_(hold_sign),
+        euclidean_(euclidean),
+        h_(h),
+        threads_(threads) {
+    const std::size_t n = kinds.size();
+    if (parents.size() != n || axes.size() != n || rotations.size() != n ||
+        translations.size() != n || masses.size() != n || levers.size() != n ||
+        inertias.size() != n)
+      throw std::invalid_argument("joint descriptions must all have one entry per joint");
+    if (threads < 1) throw std::invalid_argument("threads must be >= 1");
+    for (std::size_t j = 0; j < n; ++j) {
+      const auto id = model_.addJoint(static_cast<pinocchio::JointIndex>(parents[j]),
+                                      make_joint(kinds[j], axes[j]),
+                                      pinocchio::SE3(rotations[j], translations[j]),
+                                      "joint" + std::to_string(j + 1));
+      model_.inertias[id] =
+          pinocchio::Inertia(masses[j], levers[j], pinocchio::Symmetric3(inertias[j]));
+    }
+    model_.gravity = pinocchio::Motion(gravity_linear, gravity_angular);
+    const auto nv = static_cast<Eigen::Index>(model_.nv);
+    if (armature.size() != nv || viscous.size() != nv || coulomb.size() != nv)
+      throw std::invalid_argument("armature, viscous and coulomb must have shape (nv,)");
+    model_.armature = armature;
+    spaces_.reserve(static_cast<std::size_t>(threads));
+    for (int i = 0; i < threads; ++i) spaces_.emplace_back(model_);
+  }
+
+  int nq() const { return model_.nq; }
+  int nv() const { return model_.nv; }
+  int threads() const { return threads_; }
+
+  // Frictionless ABA of the rebuilt model, shape (nv,).
+  Vector aba(const Vector &q, const Vector &v, const Vector &tau) {
+    check_size("q", q.size(), model_.nq);
+    check_size("v", v.size(), model_.nv);
+    check_size("tau", tau.size(), model_.nv);
+    return pinocchio::aba(model_, spaces_[0].data, q, v, tau);
+  }
+
+  // One physics step of every row of (Q, V) under held torques tau, all
+  // (B, n), written into (Q_out, V_out); returns max |V_out| (NaN if any is
+  // NaN). Rows are independent, so any number of threads gives the same bits.
+  double step(double t, const Array &Q_in, const Array &V_in, const Array &tau_in,
+              OutArray &Q_out, OutArray &V_out) {
+    static_cast<void>(t);  // time enters only through disturbances, kept in Python
+    const std::initializer_list<const py::array *> arrays = {&Q_in, &V_in, &tau_in, &Q_out,
+                                                            &V_out};
+    for (const py::array *a : arrays)
+      if (a->ndim() != 2)
+        throw std::invalid_argument("Q, V, tau and the outputs must be (B, n) arrays");
+    const Eigen::Index runs = Q_in.shape(0);
+    check_size("Q columns", Q_in.shape(1), model_.nq);
+    check_size("V columns", V_in.shape(1), model_.nv);
+    check_size("tau columns", tau_in.shape(1), model_.nv);
+    check_size("Q_out columns", Q_out.shape(1), model_.nq);
+    check_size("V_out columns", V_out.shape(1), model_.nv);
+    check_size("V rows", V_in.shape(0), runs);
+    check_size("tau rows", tau_in.shape(0), runs);
+    check_size("Q_out rows", Q_out.shape(0), runs);
+    check_size("V_out rows", V_out.shape(0), runs);
+    const RowsIn Q(Q_in.data(), runs, model_.nq), V(V_in.data(), runs, model_.nv),
+        tau(tau_in.data(), runs, model_.nv);
+    Eigen::Map<Rows> Q_next(Q_out.mutable_data(), runs, model_.nq);
+    Eigen::Map<Rows> V_next(V_out.mutable_data(), runs, model_.nv);
+    double peak = 0.0;
+    bool not_a_number = false;
+    {
+      py::gil_scoped_release release;
+      const int threads = static_cast<int>(std::min<Eigen::Index>(threads_, runs));
+#pragma omp parallel for num_threads(threads) schedule(static) if (threads > 1)
+      for (Eigen::Index b = 0; b < runs; ++b) {
+#ifdef _OPENMP
+        Workspace &w = spaces_[omp_get_thread_num()];
+#else
+        Workspace &w = spaces_[0];
+#endif
+        w.q = Q.row(b).transpose();
+        w.v = V.row(b).transpose();
+        w.torque = tau.row(b).transpose();
+        step_one(w, Q_next.row(b), V_next.row(b));
+      }
+      for (Eigen::Index i = 0; i < V_next.size(); ++i) {
+        const double speed = std::abs(V_next.data()[i]);
+        if (std::isnan(speed))
+          not_a_number = true;
+        else if (speed > peak)
+          peak = speed;
+      }
+    }
+    return not_a_number ? std::numeric_limits<double>::quiet_NaN() : peak;
+  }
+
+ private:
+  static void check_size(const char *name, Eigen::Index got, Eigen::Index expected) {
+    if (got != expected)
+      throw std::invalid_argument(std::string(name) + " has size " + std::to_string(got) +
+                                  ", expected " + std::to_string(expected));
+  }
+
+  // sgn(dq) (with sgn(0) = 0) or tanh(dq / eps), as JointFriction's.
+  double direction(double dq) const {
+    if (smoothing_ <= 0.0) return dq > 0.0 ? 1.0 : (dq < 0.0 ? -1.0 : (dq == 0.0 ? 0.0 : dq));
+    return std::tanh(dq / smoothing_);
+  }
+
+  // Friction-loaded ABA at one stage; w.torque already holds a held Coulomb term.
+  void acceleration(Workspace &w, const Vector &q, const Vector &v, Vector &out) const {
+    w.applied = w.torque - viscous_.cwiseProduct(v);
+    if (!hold_sign_)
+      for (Eigen::Index i = 0; i < v.size(); ++i) w.applied[i] -= coulomb_[i] * direction(v[i]);
+    out = pinocchio::aba(model_, w.data, q, v, w.applied);
+  }
+
+  template <typename Out>
+  void integrate(const Vector &q, const Vector &dv, Out &&out) const {
+    if (euclidean_)
+      out = (q + dv).transpose();
+    else
+      out = pinocchio::integrate(model_, q, dv).transpose();
+  }
+
+  template <typename RowQ, typename RowV>
+  void step_one(Workspace &w, RowQ &&q_out, RowV &&v_out) const {
+    if (hold_sign_)
+      for (Eigen::Index i = 0; i < w.v.size(); ++i)
+        w.torque[i] = w.torque[i] - coulomb_[i] * direction(w.v[i]);
+    const double h = h_;
+    if (!rk4_) {  // semi-implicit Euler
+      acceleration(w, w.q, w.v, w.a1);
+      w.v2 = w.v + h * w.a1;
+      integrate(w.q, h * w.v2, q_out);
+      v_out = w.v2.transpose();
+      return;
+    }
+    const double half = 0.5 * h, sixth = h / 6.0;
+    acceleration(w, w.q, w.v, w.a1);
+    w.v2 = w.v + half * w.a1;
+    integrate(w.q, half * w.v, w.stage_q.transpose());
+    acceleration(w, w.stage_q, w.v2, w.a2);
+    w.v3 = w.v + half * w.a2;
+    integrate(w.q, half * w.v2, w.stage_q.transpose());
+    acceleration(w, w.stage_q, w.v3, w.a3);
+    w.v4 = w.v + h * w.a3;
+    integrate(w.q, h * w.v3, w.stage_q.transpose());
+    acceleration(w, w.stage_q, w.v4, w.a4);
+    integrate(w.q, sixth * (w.v + 2.0 * (w.v2 + w.v3) + w.v4), q_out);
+    v_out = (w.v + sixth * (w.a1 + 2.0 * (w.a2 + w.a3) + w.a4)).transpose();
+  }
+
+  pinocchio::Model model_;
+  Vector viscous_, coulomb_;
+  double smoothing_;
+  bool rk4_, hold_sign_, euclidean_;
+  double h_;
+  int threads_;
+  std::vector<Workspace> spaces_;
+};
+
+}  // namespace
+
+PYBIND11_MODULE(_stepper, m) {
+  m.doc() = "Compiled fixed-step physics for robust_ctrl.physics (see NativePhysics).";
+  py::class_<Stepper>(m, "Stepper")
+      .def(py::init<const std::vector<std::string> &, const std::vector<int> &,
+                    const std::vector<Vector3> &, const std::vector<Matrix3> &,
+                    const std::vector<Vector3> &, const std::vector<double> &,
+                    const std::vector<Vector3> &, const std::vector<Matrix3> &, const Vector3 &,
+                    const Vector3 &, const Vector &, const Vector &, const Vector &, double, bool,
+                    bool, bool, double, int>(),
+           py::arg("kinds"), py::arg("parents"), py::arg("axes"), py::arg("rotations"),
+           py::arg("translations"), py::arg("masses"), py::arg("levers"), py::arg("inertias"),
+           py::arg("gravity_linear"), py::arg("gravity_angular"), py::arg("armature"),
+           py::arg("viscous"), py::arg("coulomb"), py::arg("smoothing_velocity"),
+           py::arg("rk4"), py::arg("hold_sign"), py::arg("euclidean"), py::arg("step"),
+           py::arg("threads") = 1)
+      .def_property_readonly("nq", &Stepper::nq)
+      .def_property_readonly("nv", &Stepper::nv)
+      .def_property_readonly("threads", &Stepper::threads)
+      .def("aba", &Stepper::aba, py::arg("q"), py::arg("v"), py::arg("tau"))
+      .def("step", &Stepper::step, py::arg("t"), py::arg("Q"), py::arg("V"), py::arg("tau"),
+           py::arg("Q_out").noconvert(), py::arg("V_out").noconvert());
+}

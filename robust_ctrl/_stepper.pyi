@@ -1,0 +1,45 @@
+"""Compiled fixed-step physics (robust_ctrl/_stepper.cpp)."""
+
+from collections.abc import Sequence
+
+from robust_ctrl._validation import FloatArray
+
+class Stepper:
+    def __init__(
+        self,
+        kinds: Sequence[str],
+        parents: Sequence[int],
+        axes: Sequence[FloatArray],
+        rotations: Sequence[FloatArray],
+        translations: Sequence[FloatArray],
+        masses: Sequence[float],
+        levers: Sequence[FloatArray],
+        inertias: Sequence[FloatArray],
+        gravity_linear: FloatArray,
+        gravity_angular: FloatArray,
+        armature: FloatArray,
+        viscous: FloatArray,
+        coulomb: FloatArray,
+        smoothing_velocity: float,
+        rk4: bool,
+        hold_sign: bool,
+        euclidean: bool,
+        step: float,
+        threads: int = 1,
+    ) -> None: ...
+    @property
+    def nq(self) -> int: ...
+    @property
+    def nv(self) -> int: ...
+    @property
+    def threads(self) -> int: ...
+    def aba(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray: ...
+    def step(
+        self,
+        t: float,
+        Q: FloatArray,
+        V: FloatArray,
+        tau: FloatArray,
+        Q_out: FloatArray,
+        V_out: FloatArray,
+    ) -> float: ...

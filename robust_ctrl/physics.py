@@ -1,0 +1,333 @@
+"""Fixed-step integration of a batch of plant states under held torques.
+
+Two engines compute the same step. :class:`PythonPhysics` is numpy around
+``pin.aba``; it handles every plant. :class:`NativePhysics` is the compiled
+extension ``robust_ctrl._stepper`` (built at install when a C++ compiler is
+there): the same arithmetic in the same order on a Pinocchio model rebuilt in
+C++ from the plant's, one Python call per step instead of about thirty numpy
+operations and four ``pin.aba`` calls. It covers plants without a
+:class:`~robust_ctrl.disturbance` callback whose joints are revolute or
+prismatic (any axis, bounded or continuous); :func:`native_unsupported` says
+why not otherwise.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Literal, Protocol
+
+import numpy as np
+
+from robust_ctrl._validation import FloatArray
+from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.plant import Plant
+
+try:
+    from robust_ctrl import _stepper
+except ImportError:  # built without a compiler: the Python engine runs
+    _stepper = None  # type: ignore[assignment]
+
+Integrator = Literal["rk4", "semi_implicit_euler"]
+CoulombSign = Literal["per_stage", "per_step"]
+Engine = Literal["auto", "native", "python"]
+
+#: Runs per thread of a native batch step (measured on the SCARA: a second
+#: thread pays for its start-up from 4 runs on).
+NATIVE_RUNS_PER_THREAD = 4
+
+#: Joint types the native engine rebuilds (``JointModel.shortname()``).
+NATIVE_JOINTS = frozenset(
+    {
+        "JointModelRX",
+        "JointModelRY",
+        "JointModelRZ",
+        "JointModelPX",
+        "JointModelPY",
+        "JointModelPZ",
+        "JointModelRUBX",
+        "JointModelRUBY",
+        "JointModelRUBZ",
+        "JointModelRevoluteUnaligned",
+        "JointModelPrismaticUnaligned",
+        "JointModelRevoluteUnboundedUnaligned",
+    }
+)
+
+
+class Physics(Protocol):
+    """One fixed step of every run of a batch."""
+
+    def step(
+        self,
+        t: float,
+        Q: FloatArray,
+        V: FloatArray,
+        tau: FloatArray,
+        Q_out: FloatArray,
+        V_out: FloatArray,
+    ) -> float:
+        """Advance (Q, V), each (B, n), by one step under torques tau (B, nv).
+
+        Args:
+            t: Time at the start of the step, in s.
+            Q: Configurations, shape (B, nq).
+            V: Velocities, shape (B, nv).
+            tau: Torques held over the step, shape (B, nv), in N m.
+            Q_out: Receives the new configurations, C-contiguous (B, nq).
+            V_out: Receives the new velocities, C-contiguous (B, nv).
+
+        Returns:
+            ``max |V_out|`` (NaN if any is NaN), for the divergence check.
+        """
+        ...
+
+
+def native_available() -> bool:
+    """Whether the compiled engine was built at install."""
+    return _stepper is not None
+
+
+def native_unsupported(plant: Plant) -> str | None:
+    """Why the native engine cannot run ``plant``, or None when it can."""
+    if _stepper is None:
+        return (
+            "the extension robust_ctrl._stepper was not built (no C++17 compiler "
+            "at install time?); reinstall with one to enable it"
+        )
+    if not isinstance(plant.dynamics, RigidBodyDynamics):
+        kind = type(plant.dynamics).__name__
+        return f"the plant's dynamics is a {kind}, not Pinocchio's"
+    if plant.disturbance is not None:
+        return "the plant has a disturbance, a Python callable"
+    model = plant.dynamics.model
+    for j in range(1, model.njoints):
+        kind = model.joints[j].shortname()
+        if kind not in NATIVE_JOINTS:
+            return f"joint {model.names[j]!r} is a {kind}"
+    return None
+
+
+class PythonPhysics:
+    """The step in numpy around ``pin.aba``; every plant.
+
+    States are (B, nq) and (B, nv) arrays, one row per run, all on the same
+    plant; the Coulomb sign is taken per stage or held per step. A batch of
+    one is integrated on its row as plain vectors (``pin.aba`` directly),
+    which spares the per-stage bookkeeping of a batch. The accelerations are
+    :meth:`Plant.acceleration`'s, without its per-call checks (the loop
+    checks states once per period); a test holds the two together.
+
+    Args:
+        plant: The true robot.
+        step: Integration step h, in s.
+        integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
+        coulomb_sign: ``"per_stage"`` or ``"per_step"``.
+        runs: Batch size B.
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        step: float,
+        integrator: Integrator,
+        coulomb_sign: CoulombSign,
+        runs: int,
+    ) -> None:
+        self.dynamics = plant.dynamics
+        self.h = step
+        self.rk4 = integrator == "rk4"
+        self.hold_sign = coulomb_sign == "per_step"
+        self.viscous = plant.friction.viscous
+        self.coulomb = plant.friction.coulomb
+        self.direction = plant.friction.coulomb_direction
+        self.disturbance = plant.disturbance
+        self.single = runs == 1
+        self.forward = (
+            plant.dynamics.acceleration
+            if self.single
+            else plant.dynamics.acceleration_batch
+        )
+        self.euclidean = plant.dynamics.euclidean
+
+    def integrate(self, Q: FloatArray, V: FloatArray) -> FloatArray:
+        """Configurations reached from Q along V (row by row on Lie groups)."""
+        if self.euclidean:
+            return Q + V
+        if self.single:
+            return self.dynamics.integrate(Q, V)
+        return np.array(
+            [self.dynamics.integrate(q, v) for q, v in zip(Q, V, strict=True)]
+        )
+
+    def acceleration(self, t: float, Q: FloatArray, V: FloatArray, torque: FloatArray):
+        """Accelerations; ``torque`` is tau minus any held Coulomb term."""
+        applied = torque - self.viscous * V
+        if not self.hold_sign:
+            applied -= self.coulomb * self.direction(V)
+        if self.disturbance is not None:
+            if self.single:
+                applied -= self.disturbance(t, Q, V)
+            else:
+                applied -= np.array(
+                    [self.disturbance(t, q, v) for q, v in zip(Q, V, strict=True)]
+                )
+        return self.forward(Q, V, applied)
+
+    def step(
+        self,
+        t: float,
+        Q: FloatArray,
+        V: FloatArray,
+        tau: FloatArray,
+        Q_out: FloatArray,
+        V_out: FloatArray,
+    ) -> float:
+        """One physics step of every run, arrays (B, n); see :class:`Physics`."""
+        if self.single:
+            Q_out[0], V_out[0] = self._step(t, Q[0], V[0], tau[0])
+        else:
+            Q_out[:], V_out[:] = self._step(t, Q, V, tau)
+        return float(np.abs(V_out).max())
+
+    def _step(self, t: float, Q: FloatArray, V: FloatArray, tau: FloatArray):
+        h = self.h
+        torque = tau
+        if self.hold_sign:
+            torque = tau - self.coulomb * self.direction(V)
+        if not self.rk4:  # semi-implicit Euler
+            V_next = V + h * self.acceleration(t, Q, V, torque)
+            return self.integrate(Q, h * V_next), V_next
+        half, sixth = 0.5 * h, h / 6.0
+        a1 = self.acceleration(t, Q, V, torque)
+        V2 = V + half * a1
+        a2 = self.acceleration(t + half, self.integrate(Q, half * V), V2, torque)
+        V3 = V + half * a2
+        a3 = self.acceleration(t + half, self.integrate(Q, half * V2), V3, torque)
+        V4 = V + h * a3
+        a4 = self.acceleration(t + h, self.integrate(Q, h * V3), V4, torque)
+        Q_next = self.integrate(Q, sixth * (V + 2.0 * (V2 + V3) + V4))
+        return Q_next, V + sixth * (a1 + 2.0 * (a2 + a3) + a4)
+
+
+class NativePhysics:
+    """The same step compiled (``robust_ctrl._stepper``), one call per step.
+
+    The C++ model is rebuilt from the plant's: joint types and axes, parent
+    tree, placements, link inertias, armature and gravity; friction is the
+    plant's. Where Pinocchio's ABA compiles alike here and in the ``pin``
+    wheel (x86-64 without fused multiply-add) the engines agree bit for bit
+    under sgn Coulomb friction; the smooth model's tanh is libm's here and
+    numpy's there, which differ in the last bit now and then. Tests hold the
+    engines together over whole runs.
+
+    ``step`` is the compiled ``Stepper.step`` (the :class:`Physics` call).
+
+    Args:
+        plant: The true robot; see :func:`native_unsupported`.
+        step: Integration step h, in s.
+        integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
+        coulomb_sign: ``"per_stage"`` or ``"per_step"``.
+        threads: Threads a batch's runs are spread over (OpenMP); rows are
+            independent, so the result does not depend on it. >= 1.
+
+    Raises:
+        ValueError: If the native engine cannot run this plant (says why).
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        step: float,
+        integrator: Integrator,
+        coulomb_sign: CoulombSign,
+        threads: int = 1,
+    ) -> None:
+        reason = native_unsupported(plant)
+        if reason is not None:
+            raise ValueError(f"engine='native' cannot run this plant: {reason}")
+        assert isinstance(plant.dynamics, RigidBodyDynamics)  # checked above
+        model = plant.dynamics.model
+        joints = range(1, model.njoints)
+        models = [model.joints[j] for j in joints]
+        friction = plant.friction
+        self.stepper = _stepper.Stepper(
+            kinds=[m.shortname() for m in models],
+            parents=[int(model.parents[j]) for j in joints],
+            axes=[_axis(m) for m in models],
+            rotations=[model.jointPlacements[j].rotation for j in joints],
+            translations=[model.jointPlacements[j].translation for j in joints],
+            masses=[model.inertias[j].mass for j in joints],
+            levers=[model.inertias[j].lever for j in joints],
+            inertias=[model.inertias[j].inertia for j in joints],
+            gravity_linear=model.gravity.linear,
+            gravity_angular=model.gravity.angular,
+            armature=np.asarray(model.armature, dtype=float),
+            viscous=friction.viscous,
+            coulomb=friction.coulomb,
+            smoothing_velocity=(
+                0.0 if friction.coulomb_model == "sign" else friction.smoothing_velocity
+            ),
+            rk4=integrator == "rk4",
+            hold_sign=coulomb_sign == "per_step",
+            euclidean=plant.dynamics.euclidean,
+            step=step,
+            threads=threads,
+        )
+        # the compiled method itself, not a Python wrapper: called every step
+        self.step = self.stepper.step
+
+    def aba(self, q: FloatArray, dq: FloatArray, tau: FloatArray) -> FloatArray:
+        """Frictionless ABA of the rebuilt model, shape (nv,)."""
+        return self.stepper.aba(q, dq, tau)
+
+
+def _axis(joint) -> FloatArray:
+    """A joint's axis where it has a free one, else a placeholder."""
+    axis = getattr(joint.extract(), "axis", None)
+    return np.zeros(3) if axis is None else np.asarray(axis, dtype=float)
+
+
+def resolve_engine(plant: Plant, engine: Engine) -> Literal["native", "python"]:
+    """The engine that ``engine`` stands for on ``plant``.
+
+    Raises:
+        ValueError: On an unknown engine, or ``"native"`` where it cannot run.
+    """
+    if engine not in ("auto", "native", "python"):
+        raise ValueError(f"engine must be 'auto', 'native' or 'python', got {engine!r}")
+    if engine == "python":
+        return "python"
+    reason = native_unsupported(plant)
+    if reason is None:
+        return "native"
+    if engine == "native":
+        raise ValueError(f"engine='native' cannot run this plant: {reason}")
+    return "python"
+
+
+def make_physics(
+    plant: Plant,
+    step: float,
+    integrator: Integrator,
+    coulomb_sign: CoulombSign,
+    runs: int,
+    engine: Engine = "auto",
+) -> Physics:
+    """The engine for a batch of ``runs`` on ``plant``.
+
+    Args:
+        plant: The true robot.
+        step: Integration step, in s.
+        integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
+        coulomb_sign: ``"per_stage"`` or ``"per_step"``.
+        runs: Batch size.
+        engine: ``"native"`` (compiled; an error if it cannot run the plant),
+            ``"python"``, or ``"auto"``: native where it can, else Python.
+
+    Raises:
+        ValueError: On an unknown engine, or ``"native"`` where it cannot run.
+    """
+    if resolve_engine(plant, engine) == "native":
+        threads = min(os.cpu_count() or 1, max(1, runs // NATIVE_RUNS_PER_THREAD))
+        return NativePhysics(plant, step, integrator, coulomb_sign, threads)
+    return PythonPhysics(plant, step, integrator, coulomb_sign, runs)
