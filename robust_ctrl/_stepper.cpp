@@ -69,6 +69,25 @@ pinocchio::JointModel make_joint(const std::string &kind, const Vector3 &axis) {
   throw std::invalid_argument("joint type " + kind + " is not supported by the native engine");
 }
 
+// The instant-major logs of a batch, (T, B, n) C-contiguous float64, written
+// in place: row k + 1 of q and dq is what advance(k) integrates to.
+struct Logs {
+  Logs(OutArray q_, OutArray dq_, OutArray tau_) : q(q_), dq(dq_), tau(tau_) {
+    const std::initializer_list<const py::array *> arrays = {&q, &dq, &tau};
+    for (const py::array *a : arrays)
+      if (a->ndim() != 3) throw std::invalid_argument("logs must be (T, B, n) arrays");
+    instants = q.shape(0);
+    runs = q.shape(1);
+    if (dq.shape(0) != instants || tau.shape(0) != instants || dq.shape(1) != runs ||
+        tau.shape(1) != runs)
+      throw std::invalid_argument("logs q, dq and tau must have the same (T, B)");
+    q.mutable_data();  // raises unless writeable
+    dq.mutable_data();
+  }
+  OutArray q, dq, tau;  // references held: the buffers outlive the stepper's use
+  Eigen::Index instants = 0, runs = 0;
+};
+
 class Stepper {
  public:
   Stepper(const std::vector<std::string> &kinds, const std::vector<int> &parents,
@@ -77,7 +96,8 @@ class Stepper {
           const std::vector<Vector3> &levers, const std::vector<Matrix3> &inertias,
           const Vector3 &gravity_linear, const Vector3 &gravity_angular, const Vector &armature,
           const Vector &viscous, const Vector &coulomb, double smoothing_velocity, bool rk4,
-          bool hold_sign, bool euclidean, double h, int threads)
+          bool hold_sign, bool euclidean, double h, int substeps, int threads, OutArray log_q,
+          OutArray log_dq, OutArray log_tau)
       : viscous_(viscous),
         coulomb_(coulomb),
         smoothing_(smoothing_velocity),
@@ -85,13 +105,16 @@ class Stepper {
         hold_sign_(hold_sign),
         euclidean_(euclidean),
         h_(h),
-        threads_(threads) {
+        substeps_(substeps),
+        threads_(threads),
+        logs_(log_q, log_dq, log_tau) {
     const std::size_t n = kinds.size();
     if (parents.size() != n || axes.size() != n || rotations.size() != n ||
         translations.size() != n || masses.size() != n || levers.size() != n ||
         inertias.size() != n)
       throw std::invalid_argument("joint descriptions must all have one entry per joint");
     if (threads < 1) throw std::invalid_argument("threads must be >= 1");
+    if (substeps < 1) throw std::invalid_argument("substeps must be >= 1");
     for (std::size_t j = 0; j < n; ++j) {
       const auto id = model_.addJoint(static_cast<pinocchio::JointIndex>(parents[j]),
                                       make_joint(kinds[j], axes[j]),
@@ -105,6 +128,9 @@ class Stepper {
     if (armature.size() != nv || viscous.size() != nv || coulomb.size() != nv)
       throw std::invalid_argument("armature, viscous and coulomb must have shape (nv,)");
     model_.armature = armature;
+    check_size("log_q columns", logs_.q.shape(2), model_.nq);
+    check_size("log_dq columns", logs_.dq.shape(2), model_.nv);
+    check_size("log_tau columns", logs_.tau.shape(2), model_.nv);
     spaces_.reserve(static_cast<std::size_t>(threads));
     for (int i = 0; i < threads; ++i) spaces_.emplace_back(model_);
   }
@@ -121,31 +147,20 @@ class Stepper {
     return pinocchio::aba(model_, spaces_[0].data, q, v, tau);
   }
 
-  // One physics step of every row of (Q, V) under held torques tau, all
-  // (B, n), written into (Q_out, V_out); returns max |V_out| (NaN if any is
-  // NaN). Rows are independent, so any number of threads gives the same bits.
-  double step(double t, const Array &Q_in, const Array &V_in, const Array &tau_in,
-              OutArray &Q_out, OutArray &V_out) {
+  // Integrates every run from log row k to row k + 1 (substeps fixed steps
+  // under the held torques of row k); returns max |dq| of row k + 1 (NaN if
+  // any is NaN). Runs are independent, so any thread count gives the same bits.
+  double advance(Eigen::Index k, double t) {
     static_cast<void>(t);  // time enters only through disturbances, kept in Python
-    const std::initializer_list<const py::array *> arrays = {&Q_in, &V_in, &tau_in, &Q_out,
-                                                            &V_out};
-    for (const py::array *a : arrays)
-      if (a->ndim() != 2)
-        throw std::invalid_argument("Q, V, tau and the outputs must be (B, n) arrays");
-    const Eigen::Index runs = Q_in.shape(0);
-    check_size("Q columns", Q_in.shape(1), model_.nq);
-    check_size("V columns", V_in.shape(1), model_.nv);
-    check_size("tau columns", tau_in.shape(1), model_.nv);
-    check_size("Q_out columns", Q_out.shape(1), model_.nq);
-    check_size("V_out columns", V_out.shape(1), model_.nv);
-    check_size("V rows", V_in.shape(0), runs);
-    check_size("tau rows", tau_in.shape(0), runs);
-    check_size("Q_out rows", Q_out.shape(0), runs);
-    check_size("V_out rows", V_out.shape(0), runs);
-    const RowsIn Q(Q_in.data(), runs, model_.nq), V(V_in.data(), runs, model_.nv),
-        tau(tau_in.data(), runs, model_.nv);
-    Eigen::Map<Rows> Q_next(Q_out.mutable_data(), runs, model_.nq);
-    Eigen::Map<Rows> V_next(V_out.mutable_data(), runs, model_.nv);
+    if (k < 0 || k + 1 >= logs_.instants)
+      throw std::invalid_argument("advance: k = " + std::to_string(k) + " outside [0, " +
+                                  std::to_string(logs_.instants - 1) + ")");
+    const Eigen::Index runs = logs_.runs, nq = model_.nq, nv = model_.nv;
+    const RowsIn Q(logs_.q.data() + k * runs * nq, runs, nq);
+    const RowsIn V(logs_.dq.data() + k * runs * nv, runs, nv);
+    const RowsIn tau(logs_.tau.data() + k * runs * nv, runs, nv);
+    Eigen::Map<Rows> Q_next(logs_.q.mutable_data() + (k + 1) * runs * nq, runs, nq);
+    Eigen::Map<Rows> V_next(logs_.dq.mutable_data() + (k + 1) * runs * nv, runs, nv);
     double peak = 0.0;
     bool not_a_number = false;
     {
@@ -160,8 +175,12 @@ class Stepper {
 #endif
         w.q = Q.row(b).transpose();
         w.v = V.row(b).transpose();
-        w.torque = tau.row(b).transpose();
-        step_one(w, Q_next.row(b), V_next.row(b));
+        for (int i = 0; i < substeps_; ++i) {
+          w.torque = tau.row(b).transpose();
+          step_one(w);
+        }
+        Q_next.row(b) = w.q.transpose();
+        V_next.row(b) = w.v.transpose();
       }
       for (Eigen::Index i = 0; i < V_next.size(); ++i) {
         const double speed = std::abs(V_next.data()[i]);
@@ -195,16 +214,15 @@ class Stepper {
     out = pinocchio::aba(model_, w.data, q, v, w.applied);
   }
 
-  template <typename Out>
-  void integrate(const Vector &q, const Vector &dv, Out &&out) const {
+  void integrate(const Vector &q, const Vector &dv, Vector &out) const {
     if (euclidean_)
-      out = (q + dv).transpose();
+      out = q + dv;
     else
-      out = pinocchio::integrate(model_, q, dv).transpose();
+      out = pinocchio::integrate(model_, q, dv);
   }
 
-  template <typename RowQ, typename RowV>
-  void step_one(Workspace &w, RowQ &&q_out, RowV &&v_out) const {
+  // One fixed step of (w.q, w.v) in place, under w.torque.
+  void step_one(Workspace &w) const {
     if (hold_sign_)
       for (Eigen::Index i = 0; i < w.v.size(); ++i)
         w.torque[i] = w.torque[i] - coulomb_[i] * direction(w.v[i]);
@@ -212,23 +230,25 @@ class Stepper {
     if (!rk4_) {  // semi-implicit Euler
       acceleration(w, w.q, w.v, w.a1);
       w.v2 = w.v + h * w.a1;
-      integrate(w.q, h * w.v2, q_out);
-      v_out = w.v2.transpose();
+      integrate(w.q, h * w.v2, w.stage_q);
+      w.q.swap(w.stage_q);
+      w.v.swap(w.v2);
       return;
     }
     const double half = 0.5 * h, sixth = h / 6.0;
     acceleration(w, w.q, w.v, w.a1);
     w.v2 = w.v + half * w.a1;
-    integrate(w.q, half * w.v, w.stage_q.transpose());
+    integrate(w.q, half * w.v, w.stage_q);
     acceleration(w, w.stage_q, w.v2, w.a2);
     w.v3 = w.v + half * w.a2;
-    integrate(w.q, half * w.v2, w.stage_q.transpose());
+    integrate(w.q, half * w.v2, w.stage_q);
     acceleration(w, w.stage_q, w.v3, w.a3);
     w.v4 = w.v + h * w.a3;
-    integrate(w.q, h * w.v3, w.stage_q.transpose());
+    integrate(w.q, h * w.v3, w.stage_q);
     acceleration(w, w.stage_q, w.v4, w.a4);
-    integrate(w.q, sixth * (w.v + 2.0 * (w.v2 + w.v3) + w.v4), q_out);
-    v_out = (w.v + sixth * (w.a1 + 2.0 * (w.a2 + w.a3) + w.a4)).transpose();
+    integrate(w.q, sixth * (w.v + 2.0 * (w.v2 + w.v3) + w.v4), w.stage_q);
+    w.v = w.v + sixth * (w.a1 + 2.0 * (w.a2 + w.a3) + w.a4);
+    w.q.swap(w.stage_q);
   }
 
   pinocchio::Model model_;
@@ -236,7 +256,8 @@ class Stepper {
   double smoothing_;
   bool rk4_, hold_sign_, euclidean_;
   double h_;
-  int threads_;
+  int substeps_, threads_;
+  Logs logs_;
   std::vector<Workspace> spaces_;
 };
 
@@ -250,17 +271,17 @@ PYBIND11_MODULE(_stepper, m) {
                     const std::vector<Vector3> &, const std::vector<double> &,
                     const std::vector<Vector3> &, const std::vector<Matrix3> &, const Vector3 &,
                     const Vector3 &, const Vector &, const Vector &, const Vector &, double, bool,
-                    bool, bool, double, int>(),
+                    bool, bool, double, int, int, OutArray, OutArray, OutArray>(),
            py::arg("kinds"), py::arg("parents"), py::arg("axes"), py::arg("rotations"),
            py::arg("translations"), py::arg("masses"), py::arg("levers"), py::arg("inertias"),
            py::arg("gravity_linear"), py::arg("gravity_angular"), py::arg("armature"),
            py::arg("viscous"), py::arg("coulomb"), py::arg("smoothing_velocity"),
            py::arg("rk4"), py::arg("hold_sign"), py::arg("euclidean"), py::arg("step"),
-           py::arg("threads") = 1)
+           py::arg("substeps"), py::arg("threads"), py::arg("log_q").noconvert(),
+           py::arg("log_dq").noconvert(), py::arg("log_tau").noconvert())
       .def_property_readonly("nq", &Stepper::nq)
       .def_property_readonly("nv", &Stepper::nv)
       .def_property_readonly("threads", &Stepper::threads)
       .def("aba", &Stepper::aba, py::arg("q"), py::arg("v"), py::arg("tau"))
-      .def("step", &Stepper::step, py::arg("t"), py::arg("Q"), py::arg("V"), py::arg("tau"),
-           py::arg("Q_out").noconvert(), py::arg("V_out").noconvert());
+      .def("advance", &Stepper::advance, py::arg("k"), py::arg("t"));
 }

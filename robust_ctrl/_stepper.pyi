@@ -25,7 +25,11 @@ class Stepper:
         hold_sign: bool,
         euclidean: bool,
         step: float,
-        threads: int = 1,
+        substeps: int,
+        threads: int,
+        log_q: FloatArray,
+        log_dq: FloatArray,
+        log_tau: FloatArray,
     ) -> None: ...
     @property
     def nq(self) -> int: ...
@@ -34,12 +38,4 @@ class Stepper:
     @property
     def threads(self) -> int: ...
     def aba(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray: ...
-    def step(
-        self,
-        t: float,
-        Q: FloatArray,
-        V: FloatArray,
-        tau: FloatArray,
-        Q_out: FloatArray,
-        V_out: FloatArray,
-    ) -> float: ...
+    def advance(self, k: int, t: float) -> float: ...

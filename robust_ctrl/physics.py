@@ -1,11 +1,14 @@
-"""Fixed-step integration of a batch of plant states under held torques.
+"""Fixed-step integration of a batch of runs from one control instant to the next.
 
-Two engines compute the same step. :class:`PythonPhysics` is numpy around
+The simulator keeps instant-major logs (:class:`BatchLog`); an engine's
+``advance(k, t)`` integrates every run from row k to row k + 1 under the
+torques of row k, held (zero-order hold) over ``substeps`` fixed steps.
+Two engines compute the same arithmetic. :class:`PythonPhysics` is numpy around
 ``pin.aba``; it handles every plant. :class:`NativePhysics` is the compiled
 extension ``robust_ctrl._stepper`` (built at install when a C++ compiler is
 there): the same arithmetic in the same order on a Pinocchio model rebuilt in
-C++ from the plant's, one Python call per step instead of about thirty numpy
-operations and four ``pin.aba`` calls. It covers plants without a
+C++ from the plant's, one Python call per control period instead of about
+thirty numpy operations and four ``pin.aba`` calls per step. It covers plants without a
 :class:`~robust_ctrl.disturbance` callback whose joints are revolute or
 prismatic (any axis, bounded or continuous); :func:`native_unsupported` says
 why not otherwise.
@@ -14,6 +17,7 @@ why not otherwise.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from typing import Literal, Protocol
 
 import numpy as np
@@ -54,30 +58,44 @@ NATIVE_JOINTS = frozenset(
 )
 
 
-class Physics(Protocol):
-    """One fixed step of every run of a batch."""
+@dataclass(frozen=True)
+class BatchLog:
+    """Instant-major logs of a batch of B runs over T control instants.
 
-    def step(
-        self,
-        t: float,
-        Q: FloatArray,
-        V: FloatArray,
-        tau: FloatArray,
-        Q_out: FloatArray,
-        V_out: FloatArray,
-    ) -> float:
-        """Advance (Q, V), each (B, n), by one step under torques tau (B, nv).
+    Attributes:
+        q: Configurations, shape (T, B, nq), C-contiguous float64.
+        dq: Velocities, shape (T, B, nv).
+        tau: Torques applied over the period that starts at each instant,
+            shape (T, B, nv), in N m.
+    """
+
+    q: FloatArray
+    dq: FloatArray
+    tau: FloatArray
+
+    @classmethod
+    def empty(cls, instants: int, runs: int, nq: int, nv: int) -> BatchLog:
+        """Logs with torques zero and states unset."""
+        return cls(
+            np.empty((instants, runs, nq)),
+            np.empty((instants, runs, nv)),
+            np.zeros((instants, runs, nv)),
+        )
+
+
+class Physics(Protocol):
+    """Integration of a batch from one control instant to the next."""
+
+    def advance(self, k: int, t: float) -> float:
+        """Integrate every run from log row k to row k + 1.
 
         Args:
-            t: Time at the start of the step, in s.
-            Q: Configurations, shape (B, nq).
-            V: Velocities, shape (B, nv).
-            tau: Torques held over the step, shape (B, nv), in N m.
-            Q_out: Receives the new configurations, C-contiguous (B, nq).
-            V_out: Receives the new velocities, C-contiguous (B, nv).
+            k: Control instant, 0 <= k < T - 1.
+            t: Its time, in s.
 
         Returns:
-            ``max |V_out|`` (NaN if any is NaN), for the divergence check.
+            ``max |dq|`` over row k + 1 (NaN if any is NaN), for the
+            divergence check.
         """
         ...
 
@@ -119,20 +137,25 @@ class PythonPhysics:
 
     Args:
         plant: The true robot.
+        log: The logs to read row k from and write row k + 1 into.
         step: Integration step h, in s.
+        substeps: Fixed steps per control period, >= 1.
         integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
         coulomb_sign: ``"per_stage"`` or ``"per_step"``.
-        runs: Batch size B.
     """
 
     def __init__(
         self,
         plant: Plant,
+        log: BatchLog,
         step: float,
+        substeps: int,
         integrator: Integrator,
         coulomb_sign: CoulombSign,
-        runs: int,
     ) -> None:
+        runs = log.q.shape[1]
+        self.log = log
+        self.substeps = substeps
         self.dynamics = plant.dynamics
         self.h = step
         self.rk4 = integrator == "rk4"
@@ -173,21 +196,18 @@ class PythonPhysics:
                 )
         return self.forward(Q, V, applied)
 
-    def step(
-        self,
-        t: float,
-        Q: FloatArray,
-        V: FloatArray,
-        tau: FloatArray,
-        Q_out: FloatArray,
-        V_out: FloatArray,
-    ) -> float:
-        """One physics step of every run, arrays (B, n); see :class:`Physics`."""
+    def advance(self, k: int, t: float) -> float:
+        """Integrate row k of the logs to row k + 1; see :class:`Physics`."""
+        log = self.log
+        tau = log.tau[k]
         if self.single:
-            Q_out[0], V_out[0] = self._step(t, Q[0], V[0], tau[0])
+            q, v, tau = log.q[k, 0], log.dq[k, 0], tau[0]
         else:
-            Q_out[:], V_out[:] = self._step(t, Q, V, tau)
-        return float(np.abs(V_out).max())
+            q, v = log.q[k], log.dq[k]
+        for i in range(self.substeps):
+            q, v = self._step(t + i * self.h, q, v, tau)
+        log.q[k + 1], log.dq[k + 1] = q, v
+        return float(np.abs(log.dq[k + 1]).max())
 
     def _step(self, t: float, Q: FloatArray, V: FloatArray, tau: FloatArray):
         h = self.h
@@ -220,11 +240,14 @@ class NativePhysics:
     numpy's there, which differ in the last bit now and then. Tests hold the
     engines together over whole runs.
 
-    ``step`` is the compiled ``Stepper.step`` (the :class:`Physics` call).
+    ``advance`` is the compiled ``Stepper.advance`` itself (one call per
+    control period, substeps included); the stepper holds the logs.
 
     Args:
         plant: The true robot; see :func:`native_unsupported`.
+        log: The logs to read row k from and write row k + 1 into.
         step: Integration step h, in s.
+        substeps: Fixed steps per control period, >= 1.
         integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
         coulomb_sign: ``"per_stage"`` or ``"per_step"``.
         threads: Threads a batch's runs are spread over (OpenMP); rows are
@@ -237,7 +260,9 @@ class NativePhysics:
     def __init__(
         self,
         plant: Plant,
+        log: BatchLog,
         step: float,
+        substeps: int,
         integrator: Integrator,
         coulomb_sign: CoulombSign,
         threads: int = 1,
@@ -271,10 +296,14 @@ class NativePhysics:
             hold_sign=coulomb_sign == "per_step",
             euclidean=plant.dynamics.euclidean,
             step=step,
+            substeps=substeps,
             threads=threads,
+            log_q=log.q,
+            log_dq=log.dq,
+            log_tau=log.tau,
         )
-        # the compiled method itself, not a Python wrapper: called every step
-        self.step = self.stepper.step
+        # the compiled method itself, not a Python wrapper: called every period
+        self.advance = self.stepper.advance
 
     def aba(self, q: FloatArray, dq: FloatArray, tau: FloatArray) -> FloatArray:
         """Frictionless ABA of the rebuilt model, shape (nv,)."""
@@ -307,20 +336,22 @@ def resolve_engine(plant: Plant, engine: Engine) -> Literal["native", "python"]:
 
 def make_physics(
     plant: Plant,
+    log: BatchLog,
     step: float,
+    substeps: int,
     integrator: Integrator,
     coulomb_sign: CoulombSign,
-    runs: int,
     engine: Engine = "auto",
 ) -> Physics:
-    """The engine for a batch of ``runs`` on ``plant``.
+    """The engine for the batch of runs that ``log`` holds.
 
     Args:
         plant: The true robot.
+        log: Instant-major logs of the batch; the engine writes its states.
         step: Integration step, in s.
+        substeps: Fixed steps per control period, >= 1.
         integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
         coulomb_sign: ``"per_stage"`` or ``"per_step"``.
-        runs: Batch size.
         engine: ``"native"`` (compiled; an error if it cannot run the plant),
             ``"python"``, or ``"auto"``: native where it can, else Python.
 
@@ -328,6 +359,9 @@ def make_physics(
         ValueError: On an unknown engine, or ``"native"`` where it cannot run.
     """
     if resolve_engine(plant, engine) == "native":
+        runs = log.q.shape[1]
         threads = min(os.cpu_count() or 1, max(1, runs // NATIVE_RUNS_PER_THREAD))
-        return NativePhysics(plant, step, integrator, coulomb_sign, threads)
-    return PythonPhysics(plant, step, integrator, coulomb_sign, runs)
+        return NativePhysics(
+            plant, log, step, substeps, integrator, coulomb_sign, threads
+        )
+    return PythonPhysics(plant, log, step, substeps, integrator, coulomb_sign)

@@ -13,7 +13,13 @@ import numpy as np
 
 from robust_ctrl._validation import FloatArray, as_positive, as_vector
 from robust_ctrl.controllers.base import Controller, TrackingState
-from robust_ctrl.physics import CoulombSign, Engine, Integrator, make_physics
+from robust_ctrl.physics import (
+    BatchLog,
+    CoulombSign,
+    Engine,
+    Integrator,
+    make_physics,
+)
 from robust_ctrl.plant import Plant
 from robust_ctrl.reference import Reference, ReferencePoint
 from robust_ctrl.sensor import Sensor
@@ -203,10 +209,10 @@ def simulate_many(
     """Run several controllers, each in its own closed loop, on one plant.
 
     The runs advance in lockstep so that the physics of all of them is one
-    batched computation (the plant's ``acceleration_batch``), which halves
-    the time per run on the SCARA; each run is bit for bit what
-    :func:`simulate` gives for it alone. A run that diverges stops there and
-    does not disturb the others.
+    batched step (:mod:`robust_ctrl.physics`; natively spread over threads
+    from 8 runs on): on the SCARA 8 runs batched take 0.7 of their time one
+    by one. Each run is bit for bit what :func:`simulate` gives for it
+    alone. A run that diverges stops there and does not disturb the others.
 
     Args:
         plant: The true robot.
@@ -314,13 +320,11 @@ def simulate_many(
     for controller in controllers:
         controller.reset()
     gammas = [c.gamma.copy() for c in controllers]
-    # instant-major logs: the engine writes each new (B, n) state straight
-    # into its row, and the controllers read rows that are never rewritten
-    log_q = np.empty((n + 1, runs, nq))
-    log_dq = np.empty((n + 1, runs, nv))
-    log_tau = np.zeros((n + 1, runs, nv))
+    # the engine writes each new (B, n) state straight into its row of the
+    # logs, and the controllers read rows that are never rewritten
+    log = BatchLog.empty(n + 1, runs, nq, nv)
+    log_q, log_dq, log_tau = log.q, log.dq, log.tau
     log_q[0], log_dq[0] = start, start_velocity
-    scratch = (np.empty((2, runs, nq)), np.empty((2, runs, nv)))
     states = [np.empty((n + 1, c.state.shape[0])) for c in controllers]
     stateful = [c.state.shape[0] > 0 for c in controllers]
     # per run, what the hot loop touches, bound once
@@ -328,7 +332,9 @@ def simulate_many(
         (b, c.compute, c.advance, states[b] if stateful[b] else None, c)
         for b, c in enumerate(controllers)
     ]
-    physics = make_physics(plant, step, integrator, coulomb_sign, runs, engine)
+    advance_physics = make_physics(
+        plant, log, step, substeps, integrator, coulomb_sign, engine
+    ).advance
     limited = plant.effort_limit is not None
     sensors = (
         [sensor.start(dynamics, control_period) for _ in controllers]
@@ -380,13 +386,11 @@ def simulate_many(
                     int(np.flatnonzero(bad)[0]),
                 )
 
-    euclidean = dynamics.euclidean
-    period = control_period
     rows_of_reference = zip(times.tolist(), q_ref, dq_ref, ddq_ref, strict=True)
     for k, (t, q_d, dq_d, ddq_d) in enumerate(rows_of_reference):
         r = ReferencePoint(q_d, dq_d, ddq_d)
         Q, V, tau = log_q[k], log_dq[k], log_tau[k]
-        E = q_d - Q if euclidean else difference(Q, q_d)
+        E = difference(Q, q_d)
         DE = dq_d - V
         for b, compute, advance, state_log, controller in lanes:
             measured = TrackingState(t, Q[b], V[b], r, E[b], DE[b])
@@ -413,7 +417,7 @@ def simulate_many(
             if state_log is not None:
                 state_log[k] = controller.state
             if k < n:
-                advance(measured, period)
+                advance(measured, control_period)
         # clipping would hide an infinite torque; unclipped, a non-finite
         # torque reaches the velocities and the divergence check below
         if limited or k == n:
@@ -422,15 +426,7 @@ def simulate_many(
             tau[:] = plant.saturate(tau)
         if not active or k == n:
             break
-        if substeps == 1:
-            peak = physics.step(t, Q, V, tau, log_q[k + 1], log_dq[k + 1])
-        else:
-            for i in range(substeps):
-                last = i == substeps - 1
-                Q_out = log_q[k + 1] if last else scratch[0][i % 2]
-                V_out = log_dq[k + 1] if last else scratch[1][i % 2]
-                peak = physics.step(t + i * step, Q, V, tau, Q_out, V_out)
-                Q, V = Q_out, V_out
+        peak = advance_physics(k, t)
         # NaN fails every comparison, so the peak catches both; a finite V
         # after a step implies finite stages, hence a finite Q
         if peak <= divergence_speed:

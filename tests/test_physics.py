@@ -11,6 +11,7 @@ from robust_ctrl.friction import JointFriction
 from robust_ctrl.model import RobotModel
 from robust_ctrl.paper import PaperScenario
 from robust_ctrl.physics import (
+    BatchLog,
     NativePhysics,
     PythonPhysics,
     make_physics,
@@ -54,7 +55,8 @@ def test_rebuilt_model_has_pinocchios_aba(robots, name):
     # fingers, the pendulum continuous joints with nq = 2 nv)
     robot = robots[name]
     plant = Plant.from_model(robot)
-    native = NativePhysics(plant, 1e-3, "rk4", "per_step")
+    log = BatchLog.empty(2, 1, robot.nq, robot.nv)
+    native = NativePhysics(plant, log, 1e-3, 1, "rk4", "per_step")
     model, data = robot.model, robot.model.createData()
     rng = np.random.default_rng(7)
     for _ in range(200):
@@ -86,9 +88,7 @@ def assert_same_runs(first, second, atol=1e-12, tau_tolerance=1e-9):
         assert not isinstance(b, SimulationDiverged)
         np.testing.assert_allclose(a.q, b.q, rtol=0, atol=atol)
         np.testing.assert_allclose(a.dq, b.dq, rtol=0, atol=1e3 * atol)
-        np.testing.assert_allclose(
-            a.tau, b.tau, rtol=tau_tolerance, atol=tau_tolerance
-        )
+        np.testing.assert_allclose(a.tau, b.tau, rtol=tau_tolerance, atol=tau_tolerance)
 
 
 @pytest.mark.parametrize(
@@ -131,42 +131,63 @@ def test_engines_agree_on_other_robots(robots, name):
     )
 
 
+def batch_log(rows, runs=16, seed=3):
+    """Logs of ``rows`` instants whose row 0 holds random states and torques."""
+    log = BatchLog.empty(rows, runs, 4, 4)
+    rng = np.random.default_rng(seed)
+    log.q[0], log.dq[0], log.tau[0] = rng.uniform(-1, 1, (3, runs, 4))
+    return log
+
+
 def test_thread_count_does_not_change_a_bit():
     plant = PaperScenario().problem().plant()
-    rng = np.random.default_rng(3)
-    Q, V, tau = rng.uniform(-1, 1, (3, 16, 4))
-    one = NativePhysics(plant, 1e-4, "rk4", "per_stage", threads=1)
-    two = NativePhysics(plant, 1e-4, "rk4", "per_stage", threads=2)
-    outputs = []
-    for physics in (one, two):
-        Q_out, V_out = np.empty((16, 4)), np.empty((16, 4))
-        peak = physics.step(0.0, Q, V, tau, Q_out, V_out)
-        outputs.append((Q_out, V_out, peak))
-    for got, expected in zip(*outputs):
-        np.testing.assert_array_equal(got, expected)
+    logs = []
+    for threads in (1, 2):
+        log = batch_log(2)
+        native = NativePhysics(plant, log, 1e-4, 1, "rk4", "per_stage", threads)
+        native.advance(0, 0.0)
+        logs.append(log)
+    np.testing.assert_array_equal(logs[0].q, logs[1].q)
+    np.testing.assert_array_equal(logs[0].dq, logs[1].dq)
 
 
-def test_step_reports_the_peak_speed_and_nan():
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_both_engines_report_the_peak_speed_and_nan(substeps):
     plant = PaperScenario().problem().plant()
-    for physics in (
-        PythonPhysics(plant, 1e-4, "rk4", "per_step", 2),
-        NativePhysics(plant, 1e-4, "rk4", "per_step"),
-    ):
-        Q, V = np.zeros((2, 4)), np.array([[0.0, 3.0, 0.0, 0.0], [0, 0, -7.0, 0]])
-        Q_out, V_out = np.empty((2, 4)), np.empty((2, 4))
-        peak = physics.step(0.0, Q, V, np.zeros((2, 4)), Q_out, V_out)
-        assert peak == np.abs(V_out).max() > 0
-        peak = physics.step(0.0, Q, V, np.full((2, 4), np.nan), Q_out, V_out)
-        assert np.isnan(peak)
+    for engine in (PythonPhysics, NativePhysics):
+        log = batch_log(3, runs=2)
+        physics = engine(plant, log, 1e-4, substeps, "rk4", "per_step")
+        assert physics.advance(0, 0.0) == np.abs(log.dq[1]).max() > 0
+        log.tau[1, 1, 2] = np.nan
+        assert np.isnan(physics.advance(1, 1e-4))
+        assert np.isfinite(log.dq[2, 0]).all()  # the other run is untouched
+
+
+def test_substeps_are_steps_of_the_subdivided_period():
+    # 3 substeps of h from row 0 = 3 control periods of h with the torque held
+    plant = PaperScenario().problem().plant()
+    coarse, fine = batch_log(2, runs=2), batch_log(4, runs=2)
+    fine.tau[1], fine.tau[2] = fine.tau[0], fine.tau[0]
+    NativePhysics(plant, coarse, 1e-4, 3, "rk4", "per_step").advance(0, 0.0)
+    python = PythonPhysics(plant, fine, 1e-4, 1, "rk4", "per_step")
+    for k in range(3):
+        python.advance(k, k * 1e-4)
+    np.testing.assert_allclose(coarse.q[1], fine.q[3], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(coarse.dq[1], fine.dq[3], rtol=0, atol=1e-12)
 
 
 def test_auto_falls_back_to_python_and_native_says_why(scara):
-    disturbed = Plant.from_model(scara, disturbance=SinusoidalDisturbance(np.ones(4), np.ones(4), np.zeros(4)))
+    disturbed = Plant.from_model(
+        scara, disturbance=SinusoidalDisturbance(np.ones(4), np.ones(4), np.zeros(4))
+    )
     assert "disturbance" in native_unsupported(disturbed)
     assert resolve_engine(disturbed, "auto") == "python"
-    assert isinstance(make_physics(disturbed, 1e-4, "rk4", "per_step", 1), PythonPhysics)
-    with pytest.raises(ValueError, match="engine='native' cannot run.*disturbance"):
-        make_physics(disturbed, 1e-4, "rk4", "per_step", 1, engine="native")
+    log = BatchLog.empty(2, 1, 4, 4)
+    assert isinstance(
+        make_physics(disturbed, log, 1e-4, 1, "rk4", "per_step"), PythonPhysics
+    )
+    with pytest.raises(ValueError, match=r"engine='native' cannot run.*disturbance"):
+        make_physics(disturbed, log, 1e-4, 1, "rk4", "per_step", engine="native")
     oracle = Plant(ClosedFormScara(TABLE_2), JointFriction.from_model(scara))
     assert "ClosedFormScara, not Pinocchio's" in native_unsupported(oracle)
     with pytest.raises(ValueError, match="engine must be 'auto', 'native' or"):
@@ -174,23 +195,28 @@ def test_auto_falls_back_to_python_and_native_says_why(scara):
     assert resolve_engine(Plant.from_model(scara), "auto") == "native"
 
 
-def test_stepper_rejects_mis_sized_or_read_only_arrays():
-    native = NativePhysics(PaperScenario().problem().plant(), 1e-4, "rk4", "per_step")
-    ok, out = np.zeros((2, 4)), np.empty((2, 4))
-    with pytest.raises(ValueError, match="V columns has size 3, expected 4"):
-        native.step(0.0, ok, np.zeros((2, 3)), ok, out, out.copy())
-    with pytest.raises(ValueError, match="tau rows has size 1, expected 2"):
-        native.step(0.0, ok, ok, np.zeros((1, 4)), out, out.copy())
-    with pytest.raises(ValueError, match="V_out rows has size 3, expected 2"):
-        native.step(0.0, ok, ok, ok, out, np.empty((3, 4)))
-    with pytest.raises(ValueError, match=r"\(B, n\) arrays"):
-        native.step(0.0, np.zeros(4), np.zeros(4), np.zeros(4), out, out.copy())
-    frozen = np.empty((2, 4))
+def test_stepper_rejects_bad_logs_and_instants():
+    plant = PaperScenario().problem().plant()
+
+    def native(q, dq, tau):
+        return NativePhysics(plant, BatchLog(q, dq, tau), 1e-4, 1, "rk4", "per_step")
+
+    ok = np.zeros((3, 2, 4))
+    with pytest.raises(ValueError, match="log_dq columns has size 3, expected 4"):
+        native(ok, np.zeros((3, 2, 3)), ok.copy())
+    with pytest.raises(ValueError, match=r"same \(T, B\)"):
+        native(ok, ok.copy(), np.zeros((3, 1, 4)))
+    with pytest.raises(ValueError, match=r"\(T, B, n\) arrays"):
+        native(ok, ok.copy(), np.zeros((3, 8)))
+    frozen = ok.copy()
     frozen.flags.writeable = False
     with pytest.raises(ValueError, match="writeable"):
-        native.step(0.0, ok, ok, ok, out, frozen)
-    with pytest.raises(TypeError):  # an output is never silently a copy
-        native.step(0.0, ok, ok, ok, out, np.empty((4, 2)).T)
+        native(ok, frozen, ok.copy())
+    with pytest.raises(TypeError):  # a log is never silently a copy
+        native(ok, ok.copy(), np.zeros((4, 2, 3)).T)
+    physics = native(ok, ok.copy(), ok.copy())
+    with pytest.raises(ValueError, match=r"k = 2 outside \[0, 2\)"):
+        physics.advance(2, 0.0)
 
 
 class BrokenAt(Controller):
