@@ -107,6 +107,17 @@ def mujoco_run(problem, controller, duration):
     return log, time.perf_counter() - start
 
 
+def against_aba(model: pin.Model, timed):
+    """(result of ``timed()``, bare ABA time measured just before and after).
+
+    The machine's speed drifts by tens of percent over minutes, so each
+    ratio gets its own baseline, taken around the timing it divides.
+    """
+    before = aba_call_time(model)
+    result = timed()
+    return result, 0.5 * (before + aba_call_time(model))
+
+
 def controller_work(problem, name: str, steps: int) -> float:
     """Seconds per period of a controller's own compute + advance."""
     controller = problem.controller(name)
@@ -146,8 +157,8 @@ def main() -> None:
     scenario = PaperScenario(duration=args.duration)
     problem = scenario.problem()
     steps = round(args.duration / problem.physics_step)
-    aba = aba_call_time(problem.true.model)
-    print(f"bare pin.aba call from Python: {aba * 1e6:.2f} µs")
+    model = problem.true.model
+    print(f"bare pin.aba call from Python: {aba_call_time(model) * 1e6:.2f} µs")
 
     names = list(CONTROLLER_NAMES)
     logs = {e: dataclasses.replace(problem, engine=e).run_many(names) for e in engines}
@@ -161,7 +172,10 @@ def main() -> None:
     for name in ("pd", "adaptive_additive", "smc_sgn"):
         own = controller_work(problem, name, 20000)
         for engine in engines:
-            per_step = run_with(problem, [name], engine) / steps
+            wall, aba = against_aba(
+                model, lambda n=name, e=engine: run_with(problem, [n], e)
+            )
+            per_step = wall / steps
             print(
                 f"  {name:<18} {engine:<7}{per_step * 1e6:7.1f} µs/step = "
                 f"{per_step / (4 * aba):4.1f}x its ABA calls (target <= 2x); "
@@ -172,6 +186,7 @@ def main() -> None:
     print("\n2. Eight controllers on one plant (per run-step)")
     runs = len(names)
     per = steps * runs
+    aba_before = aba_call_time(model)
     rows = {
         "sequential, native": best_of(
             lambda: [
@@ -199,8 +214,11 @@ def main() -> None:
         )
     )
     if "native" in engines:
-        rows["batched, native 1 thread"] = run_with(problem, names, "native", runs + 1)
+        rows["batched, native 1 thread (default)"] = run_with(
+            problem, names, "native", runs + 1
+        )
         rows["batched, native 2 threads"] = run_with(problem, names, "native", 4)
+    aba = 0.5 * (aba_before + aba_call_time(model))
     for label, wall in rows.items():
         if wall is not None:
             print(
@@ -285,17 +303,21 @@ def main() -> None:
     print("\n5. The whole IAE benchmark (8 controllers x 6 s, batched)")
     full = PaperScenario().problem()
     calls = 4 * round(full.duration / full.physics_step) * len(names)
-    bare = calls * aba
-    print(f"  {calls / 1e6:.2f} M ABA calls = {bare:.1f} s of bare calls")
     for engine in engines:
-        wall = run_with(full, names, engine)
+        wall, aba = against_aba(model, lambda e=engine: run_with(full, names, e))
         print(
-            f"  simulations, {engine:<7}{wall:5.1f} s = {wall / bare:.1f}x (target <= 2x)"
+            f"  simulations, {engine:<7}{wall:5.1f} s = {wall / (calls * aba):.1f}x "
+            f"its {calls / 1e6:.2f} M bare ABA calls ({calls * aba:.1f} s; target <= 2x)"
         )
     command = [sys.executable, "-m", "robust_ctrl.cli", "benchmark"]
-    start = time.perf_counter()
-    subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
-    wall = time.perf_counter() - start
+
+    def whole_command() -> float:
+        start = time.perf_counter()
+        subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+        return time.perf_counter() - start
+
+    wall, aba = against_aba(model, whole_command)
+    bare = calls * aba
     print(
         f"  'robust-ctrl benchmark' end to end (import, runs, metrics, bounds, "
         f"report): {wall:.1f} s = {wall / bare:.1f}x"

@@ -35,9 +35,11 @@ Integrator = Literal["rk4", "semi_implicit_euler"]
 CoulombSign = Literal["per_stage", "per_step"]
 Engine = Literal["auto", "native", "python"]
 
-#: Runs per thread of a native batch step (measured on the SCARA: a second
-#: thread pays for its start-up from 4 runs on).
-NATIVE_RUNS_PER_THREAD = 4
+#: Runs per thread of a native batch step: a second thread starts at 32
+#: runs. Measured on the 2-core machine here, OpenMP's hand-over between
+#: control periods makes a second thread win or lose up to 20 % at 8 runs
+#: from one run to the next; at 32 runs the parallel part dominates.
+NATIVE_RUNS_PER_THREAD = 16
 
 #: Joint types the native engine rebuilds (``JointModel.shortname()``).
 NATIVE_JOINTS = frozenset(

@@ -210,7 +210,7 @@ def simulate_many(
 
     The runs advance in lockstep so that the physics of all of them is one
     batched step (:mod:`robust_ctrl.physics`; natively spread over threads
-    from 8 runs on): on the SCARA 8 runs batched take 0.7 of their time one
+    from 32 runs on): on the SCARA 8 runs batched take 0.7 of their time one
     by one. Each run is bit for bit what :func:`simulate` gives for it
     alone. A run that diverges stops there and does not disturb the others.
 
