@@ -232,7 +232,7 @@ class PythonPhysics:
 
 
 class NativePhysics:
-    """The same step compiled (``robust_ctrl._stepper``), one call per step.
+    """The same step compiled (``robust_ctrl._stepper``), one call per period.
 
     The C++ model is rebuilt from the plant's: joint types and axes, parent
     tree, placements, link inertias, armature and gravity; friction is the
