@@ -17,6 +17,7 @@ why not otherwise.
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
@@ -318,11 +319,20 @@ def _axis(joint) -> FloatArray:
     return np.zeros(3) if axis is None else np.asarray(axis, dtype=float)
 
 
+class NativeEngineWarning(UserWarning):
+    """The compiled engine is missing, so ``"auto"`` runs the Python one."""
+
+
 def resolve_engine(plant: Plant, engine: Engine) -> Literal["native", "python"]:
     """The engine that ``engine`` stands for on ``plant``.
 
     Raises:
         ValueError: On an unknown engine, or ``"native"`` where it cannot run.
+
+    Warns:
+        NativeEngineWarning: When ``"auto"`` falls back because the extension
+            was not built (pip hides the build's own warning); falling back
+            for a plant the native engine does not cover is by design.
     """
     if engine not in ("auto", "native", "python"):
         raise ValueError(f"engine must be 'auto', 'native' or 'python', got {engine!r}")
@@ -333,6 +343,12 @@ def resolve_engine(plant: Plant, engine: Engine) -> Literal["native", "python"]:
         return "native"
     if engine == "native":
         raise ValueError(f"engine='native' cannot run this plant: {reason}")
+    if _stepper is None:
+        warnings.warn(
+            f"{reason}; simulating on the Python engine, about 2x slower",
+            NativeEngineWarning,
+            stacklevel=3,
+        )
     return "python"
 
 

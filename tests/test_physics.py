@@ -4,6 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from robust_ctrl import physics
 from robust_ctrl.controllers.base import Controller, TrackingState
 from robust_ctrl.controllers.pd import PDController
 from robust_ctrl.disturbance import SinusoidalDisturbance
@@ -12,6 +13,7 @@ from robust_ctrl.model import RobotModel
 from robust_ctrl.paper import PaperScenario
 from robust_ctrl.physics import (
     BatchLog,
+    NativeEngineWarning,
     NativePhysics,
     PythonPhysics,
     make_physics,
@@ -193,6 +195,17 @@ def test_auto_falls_back_to_python_and_native_says_why(scara):
     with pytest.raises(ValueError, match="engine must be 'auto', 'native' or"):
         resolve_engine(oracle, "fast")
     assert resolve_engine(Plant.from_model(scara), "auto") == "native"
+
+
+def test_a_missing_extension_is_said_not_silent(scara, monkeypatch):
+    # as after an install without a C++ compiler
+    monkeypatch.setattr(physics, "_stepper", None)
+    plant = Plant.from_model(scara)
+    assert not native_available()
+    with pytest.warns(NativeEngineWarning, match=r"was not built.*Python engine"):
+        assert resolve_engine(plant, "auto") == "python"
+    with pytest.raises(ValueError, match=r"engine='native' cannot run.*not built"):
+        resolve_engine(plant, "native")
 
 
 def test_stepper_rejects_bad_logs_and_instants():
