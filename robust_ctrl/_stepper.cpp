@@ -1,7 +1,8 @@
 // Compiled fixed-step physics: robust_ctrl.physics.PythonPhysics's step in
 // C++, the same arithmetic in the same order, so that a run stays what the
 // Python engine gives to the last bits where both compile ABA alike (a test
-// holds them together). The Python loop is left with one call per step.
+// holds them together). The Python loop is left with one call per control
+// period, substeps included.
 //
 // Pinocchio is used header-only: the model is rebuilt here from the Python
 // model's joints, placements, inertias, armature and gravity, so this module
@@ -11,6 +12,7 @@
 #include <cmath>
 #include <initializer_list>
 #include <limits>
+#include <map>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -35,10 +37,9 @@ using Vector = Eigen::VectorXd;
 using Vector3 = Eigen::Vector3d;
 using Matrix3 = Eigen::Matrix3d;
 using Rows = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 using RowsIn = Eigen::Map<const Rows>;
 // written in place: must already be C-contiguous float64 and writeable
-using OutArray = py::array_t<double, py::array::c_style>;
+using LogArray = py::array_t<double, py::array::c_style>;
 
 // What one thread needs to step one run: Pinocchio's Data and the stages.
 struct Workspace {
@@ -51,28 +52,44 @@ struct Workspace {
   Vector q, stage_q, v, torque, applied, a1, a2, a3, a4, v2, v3, v4;
 };
 
-pinocchio::JointModel make_joint(const std::string &kind, const Vector3 &axis) {
+// The joint types the engine rebuilds, by JointModel.shortname(); the
+// Python side reads the names from here (JOINT_TYPES), so there is one list.
+using JointFactory = pinocchio::JointModel (*)(const Vector3 &axis);
+const std::map<std::string, JointFactory> &joint_factories() {
   using namespace pinocchio;
-  if (kind == "JointModelRX") return JointModelRX();
-  if (kind == "JointModelRY") return JointModelRY();
-  if (kind == "JointModelRZ") return JointModelRZ();
-  if (kind == "JointModelPX") return JointModelPX();
-  if (kind == "JointModelPY") return JointModelPY();
-  if (kind == "JointModelPZ") return JointModelPZ();
-  if (kind == "JointModelRUBX") return JointModelRUBX();
-  if (kind == "JointModelRUBY") return JointModelRUBY();
-  if (kind == "JointModelRUBZ") return JointModelRUBZ();
-  if (kind == "JointModelRevoluteUnaligned") return JointModelRevoluteUnaligned(axis);
-  if (kind == "JointModelPrismaticUnaligned") return JointModelPrismaticUnaligned(axis);
-  if (kind == "JointModelRevoluteUnboundedUnaligned")
-    return JointModelRevoluteUnboundedUnaligned(axis);
-  throw std::invalid_argument("joint type " + kind + " is not supported by the native engine");
+  static const std::map<std::string, JointFactory> factories = {
+      {"JointModelRX", [](const Vector3 &) -> JointModel { return JointModelRX(); }},
+      {"JointModelRY", [](const Vector3 &) -> JointModel { return JointModelRY(); }},
+      {"JointModelRZ", [](const Vector3 &) -> JointModel { return JointModelRZ(); }},
+      {"JointModelPX", [](const Vector3 &) -> JointModel { return JointModelPX(); }},
+      {"JointModelPY", [](const Vector3 &) -> JointModel { return JointModelPY(); }},
+      {"JointModelPZ", [](const Vector3 &) -> JointModel { return JointModelPZ(); }},
+      {"JointModelRUBX", [](const Vector3 &) -> JointModel { return JointModelRUBX(); }},
+      {"JointModelRUBY", [](const Vector3 &) -> JointModel { return JointModelRUBY(); }},
+      {"JointModelRUBZ", [](const Vector3 &) -> JointModel { return JointModelRUBZ(); }},
+      {"JointModelRevoluteUnaligned",
+       [](const Vector3 &axis) -> JointModel { return JointModelRevoluteUnaligned(axis); }},
+      {"JointModelPrismaticUnaligned",
+       [](const Vector3 &axis) -> JointModel { return JointModelPrismaticUnaligned(axis); }},
+      {"JointModelRevoluteUnboundedUnaligned",
+       [](const Vector3 &axis) -> JointModel {
+         return JointModelRevoluteUnboundedUnaligned(axis);
+       }},
+  };
+  return factories;
+}
+
+pinocchio::JointModel make_joint(const std::string &kind, const Vector3 &axis) {
+  const auto found = joint_factories().find(kind);
+  if (found == joint_factories().end())
+    throw std::invalid_argument("joint type " + kind + " is not supported by the native engine");
+  return found->second(axis);
 }
 
 // The instant-major logs of a batch, (T, B, n) C-contiguous float64, written
 // in place: row k + 1 of q and dq is what advance(k) integrates to.
 struct Logs {
-  Logs(OutArray q_, OutArray dq_, OutArray tau_) : q(q_), dq(dq_), tau(tau_) {
+  Logs(LogArray q_, LogArray dq_, LogArray tau_) : q(q_), dq(dq_), tau(tau_) {
     const std::initializer_list<const py::array *> arrays = {&q, &dq, &tau};
     for (const py::array *a : arrays)
       if (a->ndim() != 3) throw std::invalid_argument("logs must be (T, B, n) arrays");
@@ -84,7 +101,7 @@ struct Logs {
     q.mutable_data();  // raises unless writeable
     dq.mutable_data();
   }
-  OutArray q, dq, tau;  // references held: the buffers outlive the stepper's use
+  LogArray q, dq, tau;  // references held: the buffers outlive the stepper's use
   Eigen::Index instants = 0, runs = 0;
 };
 
@@ -96,8 +113,8 @@ class Stepper {
           const std::vector<Vector3> &levers, const std::vector<Matrix3> &inertias,
           const Vector3 &gravity_linear, const Vector3 &gravity_angular, const Vector &armature,
           const Vector &viscous, const Vector &coulomb, double smoothing_velocity, bool rk4,
-          bool hold_sign, bool euclidean, double h, int substeps, int threads, OutArray log_q,
-          OutArray log_dq, OutArray log_tau)
+          bool hold_sign, bool euclidean, double h, int substeps, int threads, LogArray log_q,
+          LogArray log_dq, LogArray log_tau)
       : viscous_(viscous),
         coulomb_(coulomb),
         smoothing_(smoothing_velocity),
@@ -265,13 +282,16 @@ class Stepper {
 
 PYBIND11_MODULE(_stepper, m) {
   m.doc() = "Compiled fixed-step physics for robust_ctrl.physics (see NativePhysics).";
+  std::vector<std::string> joint_types;
+  for (const auto &entry : joint_factories()) joint_types.push_back(entry.first);
+  m.attr("JOINT_TYPES") = joint_types;
   py::class_<Stepper>(m, "Stepper")
       .def(py::init<const std::vector<std::string> &, const std::vector<int> &,
                     const std::vector<Vector3> &, const std::vector<Matrix3> &,
                     const std::vector<Vector3> &, const std::vector<double> &,
                     const std::vector<Vector3> &, const std::vector<Matrix3> &, const Vector3 &,
                     const Vector3 &, const Vector &, const Vector &, const Vector &, double, bool,
-                    bool, bool, double, int, int, OutArray, OutArray, OutArray>(),
+                    bool, bool, double, int, int, LogArray, LogArray, LogArray>(),
            py::arg("kinds"), py::arg("parents"), py::arg("axes"), py::arg("rotations"),
            py::arg("translations"), py::arg("masses"), py::arg("levers"), py::arg("inertias"),
            py::arg("gravity_linear"), py::arg("gravity_angular"), py::arg("armature"),

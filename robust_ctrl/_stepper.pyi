@@ -4,6 +4,9 @@ from collections.abc import Sequence
 
 from robust_ctrl._validation import FloatArray
 
+#: JointModel.shortname() of every joint type the engine rebuilds.
+JOINT_TYPES: list[str]
+
 class Stepper:
     def __init__(
         self,

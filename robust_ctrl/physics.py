@@ -42,24 +42,6 @@ Engine = Literal["auto", "native", "python"]
 #: from one run to the next; at 32 runs the parallel part dominates.
 NATIVE_RUNS_PER_THREAD = 16
 
-#: Joint types the native engine rebuilds (``JointModel.shortname()``).
-NATIVE_JOINTS = frozenset(
-    {
-        "JointModelRX",
-        "JointModelRY",
-        "JointModelRZ",
-        "JointModelPX",
-        "JointModelPY",
-        "JointModelPZ",
-        "JointModelRUBX",
-        "JointModelRUBY",
-        "JointModelRUBZ",
-        "JointModelRevoluteUnaligned",
-        "JointModelPrismaticUnaligned",
-        "JointModelRevoluteUnboundedUnaligned",
-    }
-)
-
 
 @dataclass(frozen=True)
 class BatchLog:
@@ -123,8 +105,11 @@ def native_unsupported(plant: Plant) -> str | None:
     model = plant.dynamics.model
     for j in range(1, model.njoints):
         kind = model.joints[j].shortname()
-        if kind not in NATIVE_JOINTS:
-            return f"joint {model.names[j]!r} is a {kind}"
+        if kind not in _stepper.JOINT_TYPES:
+            return (
+                f"joint {model.names[j]!r} is a {kind}; the native engine "
+                f"rebuilds {', '.join(_stepper.JOINT_TYPES)}"
+            )
     return None
 
 
@@ -328,11 +313,6 @@ def resolve_engine(plant: Plant, engine: Engine) -> Literal["native", "python"]:
 
     Raises:
         ValueError: On an unknown engine, or ``"native"`` where it cannot run.
-
-    Warns:
-        NativeEngineWarning: When ``"auto"`` falls back because the extension
-            was not built (pip hides the build's own warning); falling back
-            for a plant the native engine does not cover is by design.
     """
     if engine not in ("auto", "native", "python"):
         raise ValueError(f"engine must be 'auto', 'native' or 'python', got {engine!r}")
@@ -343,12 +323,6 @@ def resolve_engine(plant: Plant, engine: Engine) -> Literal["native", "python"]:
         return "native"
     if engine == "native":
         raise ValueError(f"engine='native' cannot run this plant: {reason}")
-    if _stepper is None:
-        warnings.warn(
-            f"{reason}; simulating on the Python engine, about 2x slower",
-            NativeEngineWarning,
-            stacklevel=3,
-        )
     return "python"
 
 
@@ -375,11 +349,23 @@ def make_physics(
 
     Raises:
         ValueError: On an unknown engine, or ``"native"`` where it cannot run.
+
+    Warns:
+        NativeEngineWarning: When ``"auto"`` falls back because the extension
+            was not built (pip hides the build's own warning); falling back
+            for a plant the native engine does not cover is by design.
     """
     if resolve_engine(plant, engine) == "native":
         runs = log.q.shape[1]
         threads = min(os.cpu_count() or 1, max(1, runs // NATIVE_RUNS_PER_THREAD))
         return NativePhysics(
             plant, log, step, substeps, integrator, coulomb_sign, threads
+        )
+    if engine == "auto" and _stepper is None:
+        warnings.warn(
+            f"{native_unsupported(plant)}; simulating on the Python engine, "
+            "about 2x slower",
+            NativeEngineWarning,
+            stacklevel=3,
         )
     return PythonPhysics(plant, log, step, substeps, integrator, coulomb_sign)

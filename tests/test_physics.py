@@ -197,13 +197,33 @@ def test_auto_falls_back_to_python_and_native_says_why(scara):
     assert resolve_engine(Plant.from_model(scara), "auto") == "native"
 
 
+def test_an_unsupported_joint_is_named_and_runs_in_python():
+    # a ball joint (nq 4, nv 3): outside the engine's list, so auto is Python
+    model = pin.Model()
+    ball = model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
+    model.appendBodyToJoint(
+        ball, pin.Inertia(2.0, np.array([0, 0, -0.3]), np.eye(3)), pin.SE3.Identity()
+    )
+    plant = Plant.from_model(
+        RobotModel(model, pin.GeometryModel(), pin.GeometryModel())
+    )
+    reason = native_unsupported(plant)
+    assert "'ball' is a JointModelSpherical" in reason and "JointModelRZ" in reason
+    assert resolve_engine(plant, "auto") == "python"
+    with pytest.raises(ValueError, match="engine='native' cannot run"):
+        NativePhysics(plant, BatchLog.empty(2, 1, 4, 3), 1e-3, 1, "rk4", "per_step")
+
+
 def test_a_missing_extension_is_said_not_silent(scara, monkeypatch):
     # as after an install without a C++ compiler
     monkeypatch.setattr(physics, "_stepper", None)
     plant = Plant.from_model(scara)
     assert not native_available()
+    assert resolve_engine(plant, "auto") == "python"
+    log = BatchLog.empty(2, 1, 4, 4)
     with pytest.warns(NativeEngineWarning, match=r"was not built.*Python engine"):
-        assert resolve_engine(plant, "auto") == "python"
+        fallback = make_physics(plant, log, 1e-4, 1, "rk4", "per_step")
+    assert isinstance(fallback, PythonPhysics)
     with pytest.raises(ValueError, match=r"engine='native' cannot run.*not built"):
         resolve_engine(plant, "native")
 
