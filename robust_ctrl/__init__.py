@@ -11,15 +11,23 @@ from robust_ctrl.controllers.smc import SlidingModeController
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.report import DesignReport
 from robust_ctrl.errors import (
+    ConfigurationError,
+    ControlPeriodWarning,
     DesignNotice,
     DesignWarning,
+    GainConditionWarning,
+    InconsistentModelError,
     InfeasibleReferenceError,
+    MeshcatServerError,
+    NativeEngineWarning,
     RobustCtrlError,
     RobustCtrlWarning,
+    SimulationDiverged,
+    UnsupportedModelError,
 )
 from robust_ctrl.friction import JointFriction
 from robust_ctrl.metrics import TrackingMetrics, integral_absolute_error
-from robust_ctrl.model import RobotModel, UnsupportedModelError
+from robust_ctrl.model import RobotModel
 from robust_ctrl.nominal import NominalModel
 from robust_ctrl.online import OnlineController
 from robust_ctrl.paper import PaperScenario, paper_reference
@@ -33,24 +41,25 @@ from robust_ctrl.reference import (
     default_reference,
 )
 from robust_ctrl.robots.scara import ScaraParameters, load_scara
-from robust_ctrl.simulation import (
-    SimulationDiverged,
-    SimulationLog,
-    simulate,
-    simulate_many,
-)
+from robust_ctrl.simulation import SimulationLog, simulate, simulate_many
 
 __all__ = [
     "CONTROLLER_NAMES",
     "AdaptivePDSMC",
     "ComputedTorqueController",
+    "ConfigurationError",
+    "ControlPeriodWarning",
     "Controller",
     "DesignBasis",
     "DesignNotice",
     "DesignReport",
     "DesignWarning",
+    "GainConditionWarning",
+    "InconsistentModelError",
     "InfeasibleReferenceError",
     "JointFriction",
+    "MeshcatServerError",
+    "NativeEngineWarning",
     "NominalModel",
     "OnlineController",
     "PDController",

@@ -7,6 +7,11 @@ warning from :class:`RobustCtrlWarning`; configuration errors also derive from
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from robust_ctrl.simulation import SimulationLog
+
 
 class RobustCtrlError(Exception):
     """Base of the errors robust_ctrl raises on purpose."""
@@ -14,6 +19,55 @@ class RobustCtrlError(Exception):
 
 class RobustCtrlWarning(UserWarning):
     """Base of the warnings robust_ctrl emits."""
+
+
+class ConfigurationError(RobustCtrlError, ValueError):
+    """An argument or option is out of its range, shape or set of names.
+
+    The message names the parameter and what it expects.
+    """
+
+
+class UnsupportedModelError(RobustCtrlError, ValueError):
+    """The model has a feature the controllers do not handle (e.g. a free base)."""
+
+
+class InconsistentModelError(RobustCtrlError, ValueError):
+    """The model's numbers cannot be a real robot (e.g. a negative mass)."""
+
+
+class SimulationDiverged(RobustCtrlError, RuntimeError):
+    """A run left the finite, bounded state space.
+
+    Attributes:
+        time: Simulated time at which it was detected, in s.
+        joint: Index of the first offending degree of freedom.
+        log: The log up to (not including) the failing step.
+    """
+
+    def __init__(
+        self, message: str, time: float, joint: int, log: SimulationLog
+    ) -> None:
+        super().__init__(message)
+        self.time = time
+        self.joint = joint
+        self.log = log
+
+
+class MeshcatServerError(RobustCtrlError, RuntimeError):
+    """The Meshcat server could not be started."""
+
+
+class ControlPeriodWarning(RobustCtrlWarning):
+    """The control period is above the estimated zero-order-hold stability limit."""
+
+
+class GainConditionWarning(RobustCtrlWarning):
+    """Gains break a condition of the paper's stability proofs (e.g. eq. 36)."""
+
+
+class NativeEngineWarning(RobustCtrlWarning):
+    """The compiled engine is missing, so ``"auto"`` runs the Python one."""
 
 
 class DesignWarning(RobustCtrlWarning):

@@ -52,6 +52,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from robust_ctrl._validation import FloatArray, as_vector
+from robust_ctrl.errors import InconsistentModelError, UnsupportedModelError
 
 #: Joint types a fixed-base arm controller cannot serve: they make the base
 #: float, so joint torques alone do not actuate every degree of freedom.
@@ -70,14 +71,6 @@ TRIANGLE_TOLERANCE = 1e-5
 #: Armature per degree of freedom: a scalar (all), shape (nv,), or a mapping
 #: from degree-of-freedom name (``RobotModel.dof_names``) to value.
 Armature = ArrayLike | Mapping[str, float]
-
-
-class UnsupportedModelError(ValueError):
-    """The model has a feature the controllers do not handle (e.g. a free base)."""
-
-
-class InconsistentModelError(ValueError):
-    """The model's numbers cannot be a real robot (e.g. a negative mass)."""
 
 
 def _dof_names(model: pin.Model) -> list[str]:

@@ -25,6 +25,7 @@ import numpy as np
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.errors import NativeEngineWarning
 from robust_ctrl.plant import Plant
 
 try:
@@ -302,10 +303,6 @@ def _axis(joint) -> FloatArray:
     """A joint's axis where it has a free one, else a placeholder."""
     axis = getattr(joint.extract(), "axis", None)
     return np.zeros(3) if axis is None else np.asarray(axis, dtype=float)
-
-
-class NativeEngineWarning(UserWarning):
-    """The compiled engine is missing, so ``"auto"`` runs the Python one."""
 
 
 def resolve_engine(plant: Plant, engine: Engine) -> Literal["native", "python"]:

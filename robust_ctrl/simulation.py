@@ -13,6 +13,7 @@ import numpy as np
 
 from robust_ctrl._validation import FloatArray, as_positive, as_vector
 from robust_ctrl.controllers.base import Controller, TrackingState
+from robust_ctrl.errors import ControlPeriodWarning, SimulationDiverged
 from robust_ctrl.physics import (
     BatchLog,
     CoulombSign,
@@ -40,26 +41,6 @@ DEFAULT_PERIOD = 1e-4
 DEFAULT_COULOMB_SIGN: CoulombSign = "per_step"
 #: |dq| beyond which a run is declared diverged, in rad / s (m / s).
 DEFAULT_DIVERGENCE_SPEED = 1e3
-
-
-class SimulationDiverged(RuntimeError):
-    """A run left the finite, bounded state space.
-
-    Attributes:
-        time: Simulated time at which it was detected, in s.
-        joint: Index of the first offending degree of freedom.
-        log: The log up to (not including) the failing step.
-    """
-
-    def __init__(self, message: str, time: float, joint: int, log: SimulationLog):
-        super().__init__(message)
-        self.time = time
-        self.joint = joint
-        self.log = log
-
-
-class ControlPeriodWarning(UserWarning):
-    """The control period is above the estimated zero-order-hold stability limit."""
 
 
 @dataclass(frozen=True)

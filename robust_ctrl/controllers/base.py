@@ -9,6 +9,7 @@ from typing import NamedTuple
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
+from robust_ctrl.errors import GainConditionWarning
 from robust_ctrl.reference import ReferencePoint
 
 
@@ -33,10 +34,6 @@ class TrackingState(NamedTuple):
     reference: ReferencePoint
     e: FloatArray
     de: FloatArray
-
-
-class GainConditionWarning(UserWarning):
-    """Gains break a condition of the paper's stability proofs (e.g. eq. 36)."""
 
 
 class Controller(ABC):

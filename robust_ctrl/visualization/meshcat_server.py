@@ -24,6 +24,8 @@ import time
 from collections.abc import Sequence
 from types import TracebackType
 
+from robust_ctrl.errors import MeshcatServerError
+
 #: Loopback address every socket of the server binds to.
 LOOPBACK = "127.0.0.1"
 #: First web port tried (meshcat's own default); the next free one is used.
@@ -36,10 +38,6 @@ PORT_ATTEMPTS = 100
 OWNER_POLL_PERIOD = 0.5
 #: How long to wait for the server to report its addresses, in s.
 START_TIMEOUT = 20.0
-
-
-class MeshcatServerError(RuntimeError):
-    """The Meshcat server could not be started."""
 
 
 def _port_is_free(port: int) -> bool:
