@@ -12,6 +12,7 @@ from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.report import DesignReport
 from robust_ctrl.errors import (
     ConfigurationError,
+    ControllerFailed,
     ControlPeriodWarning,
     DesignNotice,
     DesignWarning,
@@ -22,6 +23,7 @@ from robust_ctrl.errors import (
     NativeEngineWarning,
     RobustCtrlError,
     RobustCtrlWarning,
+    RunFailed,
     SimulationDiverged,
     UnsupportedModelError,
 )
@@ -50,6 +52,7 @@ __all__ = [
     "ConfigurationError",
     "ControlPeriodWarning",
     "Controller",
+    "ControllerFailed",
     "DesignBasis",
     "DesignNotice",
     "DesignReport",
@@ -72,6 +75,7 @@ __all__ = [
     "RobotModel",
     "RobustCtrlError",
     "RobustCtrlWarning",
+    "RunFailed",
     "SampledTrajectory",
     "ScaraParameters",
     "SimulationDiverged",

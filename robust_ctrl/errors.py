@@ -7,10 +7,7 @@ warning from :class:`RobustCtrlWarning`; configuration errors also derive from
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from robust_ctrl.simulation import SimulationLog
+from typing import Any
 
 
 class RobustCtrlError(Exception):
@@ -36,22 +33,32 @@ class InconsistentModelError(RobustCtrlError, ValueError):
     """The model's numbers cannot be a real robot (e.g. a negative mass)."""
 
 
-class SimulationDiverged(RobustCtrlError, RuntimeError):
-    """A run left the finite, bounded state space.
+class RunFailed(RobustCtrlError):
+    """A closed-loop run ended before its duration.
+
+    In a batch (:func:`robust_ctrl.simulation.simulate_many`) it is that
+    run's result, and the other runs go on; :func:`robust_ctrl.simulation.simulate`
+    raises it.
 
     Attributes:
-        time: Simulated time at which it was detected, in s.
-        joint: Index of the first offending degree of freedom.
-        log: The log up to (not including) the failing step.
+        time: Simulated time at which it ended, in s.
+        joint: Index of the first offending degree of freedom (-1 when none).
+        log: What was recorded up to (not including) the failing step.
     """
 
-    def __init__(
-        self, message: str, time: float, joint: int, log: SimulationLog
-    ) -> None:
+    def __init__(self, message: str, time: float, joint: int, log: Any) -> None:
         super().__init__(message)
         self.time = time
         self.joint = joint
         self.log = log
+
+
+class SimulationDiverged(RunFailed, RuntimeError):
+    """A run left the finite, bounded state space (non-finite or too fast)."""
+
+
+class ControllerFailed(RunFailed):
+    """A controller raised while computing or advancing; the cause is chained."""
 
 
 class MeshcatServerError(RobustCtrlError, RuntimeError):
