@@ -1,6 +1,7 @@
 """Simulation speed, printed as ratios measured side by side in one run.
 
     python benchmarks/speed.py [--duration 2] [--skip-mujoco] [--skip-campaign]
+                               [--json PATH]
 
 Both physics engines run side by side: ``python`` (numpy around ``pin.aba``)
 and ``native`` (the compiled ``robust_ctrl._stepper``), after a check that
@@ -18,13 +19,62 @@ they give the same trajectory.
    simulations, and the ``robust-ctrl benchmark`` command end to end.
 
 Timings are the best of a few repeats; the machine is shared and noisy, so
-only ratios measured in the same run are meaningful.
+only ratios measured in the same run are meaningful. Each target of the speed
+work is printed beside its figure: met or not, and by how much.
+
+``--json PATH`` (checked before anything is timed) writes::
+
+    {"conditions": {...}, "aba_call_s": s, "checks": {...},
+     "ratios": {NAME: {"value": x, "aba_call_s": s or null}, ...},
+     "figures": {NAME: x, ...},
+     "targets": [{"name", "value", "limit", "comparison", "met"}, ...]}
+
+where ``aba_call_s`` of a ratio is the bare ``pin.aba`` call time taken
+around that timing (the mean of just before and just after; null for a ratio
+of two of our own timings). ``conditions.load_average_1_min`` is the
+machine's load at the start and at the end: ratios taken under a load above
+its core count are not to be trusted. ``<law>`` is ``pd``,
+``adaptive_additive`` or ``smc_sgn``, ``<engine>`` ``python`` or
+``native``. The ratios:
+
+- ``closed_loop.<law>.<engine>``: wall time per step of one closed loop over
+  its 4 bare ABA calls; ``closed_loop_own_work_removed.<law>.<engine>`` the
+  same less the controller's own compute + advance.
+- ``eight_controllers.<row>``: per run-step over 4 ABA calls, ``<row>`` one of
+  ``sequential_native``, ``batched_python_rows``,
+  ``batched_python_aba_in_parallel``, ``batched_native_1_thread``,
+  ``batched_native_2_threads``.
+- ``mujoco.ours_over_mujoco.<engine>``: our wall time over MuJoCo's.
+- ``campaign.per_run_step.1_worker``: one worker's wall time per run-step
+  (pool start-up and each draw's set-up included) over 4 ABA calls;
+  ``campaign.2_over_1_workers``: throughput of 2 workers over 1;
+  ``campaign.dask_over_1_worker``: a 2-worker Dask LocalCluster over 1 worker.
+- ``iae_benchmark.simulations.<engine>``: the benchmark's 8 runs of 6 s over
+  their bare ABA calls; ``iae_benchmark.command``: ``robust-ctrl benchmark``
+  end to end, timed as a subprocess, over the same ABA calls.
+
+The figures: ``campaign.draws_per_s.1_worker``, ``campaign.draws_per_s.2_workers``,
+``campaign.draws_per_s.dask``, ``campaign.worker_peak_rss_mib`` (peak
+resident set of the worker of a one-worker campaign of 8 draws run from a
+fresh interpreter, from ``resource.getrusage(RUSAGE_CHILDREN)``) and
+``campaign.parent_peak_rss_mib`` (that interpreter's own). The checks:
+``engines_max_q_gap_rad`` and ``mujoco_max_q_gap_rad``.
+
+Targets: ``closed_loop.<law>.<engine>`` <= 2.0, ``iae_benchmark.simulations.<engine>``
+<= 1.5, ``iae_benchmark.command`` <= 1.7, ``campaign.per_run_step.1_worker``
+<= 1.0, ``campaign.2_over_1_workers`` >= 1.9, ``mujoco.ours_over_mujoco.<engine>``
+<= 1.0, and ``campaign.worker_peak_rss_mib`` (reported, no limit: ``limit`` and
+``met`` null). A target whose section was skipped has ``value`` and ``met``
+null.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+import os
+import platform
 import subprocess
 import sys
 import time
@@ -36,7 +86,9 @@ from robust_ctrl import physics
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
+from robust_ctrl.outputs import atomic_write, check_output_file
 from robust_ctrl.paper import PaperScenario
 from robust_ctrl.plant import Plant
 from robust_ctrl.reference import ReferencePoint
@@ -46,6 +98,46 @@ from robust_ctrl.simulation import simulate_many
 REPEATS = 3
 #: Draws of the throughput campaign: enough that pool start-up is amortised.
 DRAWS = 24
+LAWS = ("pd", "adaptive_additive", "smc_sgn")
+
+
+class Record:
+    """The ratios, figures and targets of one run, printed and kept for JSON."""
+
+    def __init__(self) -> None:
+        self.ratios: dict[str, dict[str, float | None]] = {}
+        self.figures: dict[str, float] = {}
+        self.targets: list[dict] = []
+
+    def ratio(self, name: str, value: float, aba: float | None) -> float:
+        self.ratios[name] = {"value": value, "aba_call_s": aba}
+        return value
+
+    def target(
+        self, name: str, value: float | None, limit: float | None, comparison: str
+    ) -> str:
+        """Record a target; returns its verdict for the printed line."""
+        if value is None or limit is None:
+            met = None
+            verdict = "skipped" if value is None else "no limit"
+        else:
+            met = value <= limit if comparison == "<=" else value >= limit
+            margin = abs(value / limit - 1.0) * 100.0
+            side = "under" if value < limit else "over"
+            verdict = (
+                f"target {comparison} {limit:g}: {'met' if met else 'NOT met'}, "
+                f"{margin:.0f}% {side} the limit"
+            )
+        self.targets.append(
+            {
+                "name": name,
+                "value": value,
+                "limit": limit,
+                "comparison": comparison,
+                "met": met,
+            }
+        )
+        return verdict
 
 
 def best_of(function, repeats: int = REPEATS) -> float:
@@ -145,42 +237,172 @@ def run_with(problem, names, engine: str, threads_from: int | None = None):
         physics.NATIVE_RUNS_PER_THREAD = saved
 
 
+#: Runs a one-worker campaign in a fresh interpreter; prints the peak RSS
+#: (KiB) of its worker (its only child) and of itself. Its own is VmHWM, not
+#: RUSAGE_SELF: Linux carries ru_maxrss across exec, so that would be the
+#: size of the process that started it.
+RSS_PROBE = """
+import re, resource, sys
+from pathlib import Path
+from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
+from robust_ctrl.paper import PaperScenario
+base = PaperScenario(duration=float(sys.argv[1])).problem()
+run_campaign(base, UncertaintyDistribution(), sys.argv[3:], int(sys.argv[2]),
+             seed=0, workers=1)
+own = re.search(r"VmHWM:\\s*(\\d+)", Path("/proc/self/status").read_text())
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, own.group(1))
+"""
+
+
+def campaign_peak_rss(duration: float, controllers, draws: int = 8):
+    """Peak RSS in MiB of a campaign's worker process and of its parent.
+
+    Measured in a fresh interpreter: a worker forked from this one would
+    count this process's own memory (the logs above) as its own.
+    """
+    result = subprocess.run(
+        [sys.executable, "-c", RSS_PROBE, str(duration), str(draws), *controllers],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    worker, parent = (int(v) / 1024 for v in result.stdout.split()[-2:])
+    return worker, parent
+
+
+def campaign_section(args, record: Record, model: pin.Model) -> None:
+    """Campaign throughput on 1 and 2 workers, and through Dask."""
+    # one worker process per pool start: its import of Pinocchio is part of
+    # the cost a user pays, amortised over the draws
+    print(f"\n4. Campaign throughput ({DRAWS} draws x 2 controllers)")
+    base = PaperScenario(duration=args.duration / 2).problem()
+    dist = UncertaintyDistribution()
+    controllers = ("smc_sgn", "adaptive_additive")
+    run_steps = DRAWS * len(controllers) * round(base.duration / base.physics_step)
+    walls, abas = {}, {}
+    for workers in (1, 2):
+        walls[workers], abas[workers] = against_aba(
+            model,
+            lambda w=workers: best_of(
+                lambda: run_campaign(base, dist, controllers, DRAWS, seed=0, workers=w),
+                1,
+            ),
+        )
+        label = "1_worker" if workers == 1 else f"{workers}_workers"
+        rate = record.figures[f"campaign.draws_per_s.{label}"] = DRAWS / walls[workers]
+        print(f"  {workers} worker(s): {rate:.2f} draws/s")
+    per_step = record.ratio(
+        "campaign.per_run_step.1_worker",
+        walls[1] / run_steps / (4 * abas[1]),
+        abas[1],
+    )
+    print(
+        f"  1 worker per run-step: {walls[1] / run_steps * 1e6:.1f} µs = "
+        f"{per_step:.2f}x its 4 ABA calls "
+        f"({record.target('campaign.per_run_step.1_worker', per_step, 1.0, '<=')})"
+    )
+    scaling = record.ratio("campaign.2_over_1_workers", walls[1] / walls[2], None)
+    print(
+        f"  2 vs 1 workers: {scaling:.2f}x "
+        f"({record.target('campaign.2_over_1_workers', scaling, 1.9, '>=')})"
+    )
+    worker, parent = campaign_peak_rss(base.duration, controllers)
+    record.figures["campaign.worker_peak_rss_mib"] = worker
+    record.figures["campaign.parent_peak_rss_mib"] = parent
+    print(
+        f"  peak RSS of a campaign worker: {worker:.0f} MiB, of the process that "
+        f"forked it {parent:.0f} MiB "
+        f"({record.target('campaign.worker_peak_rss_mib', worker, None, '<=')})"
+    )
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        print("  Dask: not installed (pip install 'robust_ctrl[dask]')")
+        return
+    with (
+        LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        wall = best_of(
+            lambda: run_campaign(
+                base,
+                dist,
+                controllers,
+                DRAWS,
+                seed=0,
+                executor=client.get_executor(),
+            ),
+            1,
+        )
+    record.figures["campaign.draws_per_s.dask"] = DRAWS / wall
+    dask = record.ratio("campaign.dask_over_1_worker", walls[1] / wall, None)
+    print(
+        f"  Dask LocalCluster, 2 workers: {DRAWS / wall:.2f} draws/s "
+        f"({dask:.2f}x one worker)"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=2.0)
     parser.add_argument("--skip-mujoco", action="store_true")
     parser.add_argument("--skip-campaign", action="store_true")
+    parser.add_argument(
+        "--json", metavar="PATH", help="also write every ratio and target here"
+    )
     args = parser.parse_args()
+    try:
+        json_path = (
+            None if args.json is None else check_output_file(args.json, "--json")
+        )
+    except ConfigurationError as error:
+        parser.error(str(error))
     if not physics.native_available():
         print("native engine not built: only the Python engine is timed")
     engines = ("python", "native") if physics.native_available() else ("python",)
+    record = Record()
+    checks: dict[str, float] = {}
+    # a shared machine's other work makes every ratio noisy: say how busy
+    load_before = os.getloadavg()[0]
     scenario = PaperScenario(duration=args.duration)
     problem = scenario.problem()
     steps = round(args.duration / problem.physics_step)
     model = problem.true.model
-    print(f"bare pin.aba call from Python: {aba_call_time(model) * 1e6:.2f} µs")
+    aba_first = aba_call_time(model)
+    print(f"bare pin.aba call from Python: {aba_first * 1e6:.2f} µs")
 
     names = list(CONTROLLER_NAMES)
     logs = {e: dataclasses.replace(problem, engine=e).run_many(names) for e in engines}
-    gap = max(
+    gap = checks["engines_max_q_gap_rad"] = max(
         float(np.abs(a.q - b.q).max())
         for a, b in zip(logs["python"], logs[engines[-1]], strict=True)
     )
     print(f"engines agree: max |q_python - q_native| over 8 runs = {gap:.1e} rad")
 
     print("\n1. One closed loop (RK4, 4 ABA calls per step)")
-    for name in ("pd", "adaptive_additive", "smc_sgn"):
+    for name in LAWS:
         own = controller_work(problem, name, 20000)
         for engine in engines:
             wall, aba = against_aba(
                 model, lambda n=name, e=engine: run_with(problem, [n], e)
             )
             per_step = wall / steps
+            key = f"closed_loop.{name}.{engine}"
+            ratio = record.ratio(key, per_step / (4 * aba), aba)
+            bare = record.ratio(
+                f"closed_loop_own_work_removed.{name}.{engine}",
+                (per_step - own) / (4 * aba),
+                aba,
+            )
             print(
                 f"  {name:<18} {engine:<7}{per_step * 1e6:7.1f} µs/step = "
-                f"{per_step / (4 * aba):4.1f}x its ABA calls (target <= 2x); "
-                f"without the controller's own {own * 1e6:.1f} µs: "
-                f"{(per_step - own) / (4 * aba):4.1f}x"
+                f"{ratio:4.1f}x its ABA calls ({record.target(key, ratio, 2.0, '<=')}); "
+                f"without the controller's own {own * 1e6:.1f} µs: {bare:4.1f}x"
             )
 
     print("\n2. Eight controllers on one plant (per run-step)")
@@ -188,7 +410,7 @@ def main() -> None:
     per = steps * runs
     aba_before = aba_call_time(model)
     rows = {
-        "sequential, native": best_of(
+        "sequential_native": best_of(
             lambda: [
                 dataclasses.replace(problem, engine="native").run(n) for n in names
             ],
@@ -196,13 +418,13 @@ def main() -> None:
         )
         if "native" in engines
         else None,
-        "batched, python row by row": run_with(problem, names, "python"),
+        "batched_python_rows": run_with(problem, names, "python"),
     }
     plant = problem.plant()
     parallel_plant = Plant(
         RigidBodyDynamics(problem.true, parallel_batches=True), plant.friction
     )
-    rows["batched, python pin.abaInParallel"] = best_of(
+    rows["batched_python_aba_in_parallel"] = best_of(
         lambda: simulate_many(
             parallel_plant,
             [problem.controller(n) for n in names],
@@ -214,30 +436,43 @@ def main() -> None:
         )
     )
     if "native" in engines:
-        rows["batched, native 1 thread (default)"] = run_with(
-            problem, names, "native", runs + 1
-        )
-        rows["batched, native 2 threads"] = run_with(problem, names, "native", 4)
+        rows["batched_native_1_thread"] = run_with(problem, names, "native", runs + 1)
+        rows["batched_native_2_threads"] = run_with(problem, names, "native", 4)
     aba = 0.5 * (aba_before + aba_call_time(model))
-    for label, wall in rows.items():
+    labels = {
+        "sequential_native": "sequential, native",
+        "batched_python_rows": "batched, python row by row",
+        "batched_python_aba_in_parallel": "batched, python pin.abaInParallel",
+        "batched_native_1_thread": "batched, native 1 thread (default)",
+        "batched_native_2_threads": "batched, native 2 threads",
+    }
+    for key, wall in rows.items():
         if wall is not None:
+            ratio = record.ratio(
+                f"eight_controllers.{key}", wall / per / (4 * aba), aba
+            )
             print(
-                f"  {label:<36}{wall / per * 1e6:6.1f} µs = "
-                f"{wall / per / (4 * aba):4.1f}x the ABA calls of one run-step"
+                f"  {labels[key]:<36}{wall / per * 1e6:6.1f} µs = "
+                f"{ratio:4.1f}x the ABA calls of one run-step"
             )
 
-    if not args.skip_mujoco:
+    if args.skip_mujoco:
+        for engine in engines:
+            record.target(f"mujoco.ours_over_mujoco.{engine}", None, 1.0, "<=")
+    else:
         print("\n3. MuJoCo RK4 with the same Python controller (adaptive_additive)")
         ours = logs["python"][names.index("adaptive_additive")]
         log, _ = mujoco_run(
             problem, problem.controller("adaptive_additive"), args.duration
         )
-        gap = np.abs(log - ours.q).max()
+        gap = checks["mujoco_max_q_gap_rad"] = float(np.abs(log - ours.q).max())
         print(
             f"  trajectory check: max |q_mujoco - q_pinocchio| = {gap:.2e} (tolerance 1e-6)"
         )
         if gap > 1e-6:
             print("  MISMATCH: timing skipped")
+            for engine in engines:
+                record.target(f"mujoco.ours_over_mujoco.{engine}", None, 1.0, "<=")
         else:
             wall_mj = min(
                 mujoco_run(
@@ -247,67 +482,32 @@ def main() -> None:
             )
             for engine in engines:
                 wall = run_with(problem, ["adaptive_additive"], engine)
+                key = f"mujoco.ours_over_mujoco.{engine}"
+                ratio = record.ratio(key, wall / wall_mj, None)
                 print(
                     f"  per simulated second: ours ({engine}) {wall / args.duration:.3f} s, "
                     f"MuJoCo {wall_mj / args.duration:.3f} s: ours / MuJoCo = "
-                    f"{wall / wall_mj:.2f} (target <= 1)"
+                    f"{ratio:.2f} ({record.target(key, ratio, 1.0, '<=')})"
                 )
 
-    if not args.skip_campaign:
-        # one worker process per pool start: its import of Pinocchio is part of
-        # the cost a user pays, amortised over the draws
-        print(f"\n4. Campaign throughput ({DRAWS} draws x 2 controllers)")
-        base = PaperScenario(duration=args.duration / 2).problem()
-        dist = UncertaintyDistribution()
-        controllers = ("smc_sgn", "adaptive_additive")
-        walls = {}
-        for workers in (1, 2):
-            walls[workers] = best_of(
-                lambda w=workers: run_campaign(
-                    base, dist, controllers, DRAWS, seed=0, workers=w
-                ),
-                1,
-            )
-            print(f"  {workers} worker(s): {DRAWS / walls[workers]:.2f} draws/s")
-        print(f"  2 vs 1 workers: {walls[1] / walls[2]:.2f}x (target >= 1.8x)")
-        try:
-            from distributed import Client, LocalCluster
-        except ImportError:
-            print("  Dask: not installed (pip install 'robust_ctrl[dask]')")
-        else:
-            with (
-                LocalCluster(
-                    n_workers=2,
-                    threads_per_worker=1,
-                    host="127.0.0.1",
-                    dashboard_address=None,
-                ) as cluster,
-                Client(cluster) as client,
-            ):
-                wall = best_of(
-                    lambda: run_campaign(
-                        base,
-                        dist,
-                        controllers,
-                        DRAWS,
-                        seed=0,
-                        executor=client.get_executor(),
-                    ),
-                    1,
-                )
-            print(
-                f"  Dask LocalCluster, 2 workers: {DRAWS / wall:.2f} draws/s "
-                f"({walls[1] / wall:.2f}x one worker)"
-            )
+    if args.skip_campaign:
+        record.target("campaign.per_run_step.1_worker", None, 1.0, "<=")
+        record.target("campaign.2_over_1_workers", None, 1.9, ">=")
+        record.target("campaign.worker_peak_rss_mib", None, None, "<=")
+    else:
+        campaign_section(args, record, model)
 
     print("\n5. The whole IAE benchmark (8 controllers x 6 s, batched)")
     full = PaperScenario().problem()
     calls = 4 * round(full.duration / full.physics_step) * len(names)
     for engine in engines:
         wall, aba = against_aba(model, lambda e=engine: run_with(full, names, e))
+        key = f"iae_benchmark.simulations.{engine}"
+        ratio = record.ratio(key, wall / (calls * aba), aba)
         print(
-            f"  simulations, {engine:<7}{wall:5.1f} s = {wall / (calls * aba):.1f}x "
-            f"its {calls / 1e6:.2f} M bare ABA calls ({calls * aba:.1f} s; target <= 2x)"
+            f"  simulations, {engine:<7}{wall:5.1f} s = {ratio:.1f}x "
+            f"its {calls / 1e6:.2f} M bare ABA calls ({calls * aba:.1f} s; "
+            f"{record.target(key, ratio, 1.5, '<=')})"
         )
     command = [sys.executable, "-m", "robust_ctrl.cli", "benchmark"]
 
@@ -317,11 +517,35 @@ def main() -> None:
         return time.perf_counter() - start
 
     wall, aba = against_aba(model, whole_command)
-    bare = calls * aba
+    ratio = record.ratio("iae_benchmark.command", wall / (calls * aba), aba)
     print(
         f"  'robust-ctrl benchmark' end to end (import, runs, metrics, bounds, "
-        f"report): {wall:.1f} s = {wall / bare:.1f}x"
+        f"report): {wall:.1f} s = {ratio:.1f}x "
+        f"({record.target('iae_benchmark.command', ratio, 1.7, '<=')})"
     )
+
+    if json_path is not None:
+        document = {
+            "conditions": {
+                "duration_s": args.duration,
+                "engines": list(engines),
+                "campaign_draws": DRAWS,
+                "repeats": REPEATS,
+                "python": platform.python_version(),
+                "pinocchio": pin.__version__,
+                "cpus": os.cpu_count(),
+                "load_average_1_min": [load_before, os.getloadavg()[0]],
+            },
+            "aba_call_s": aba_first,
+            "checks": checks,
+            "ratios": record.ratios,
+            "figures": record.figures,
+            "targets": record.targets,
+        }
+        with atomic_write(json_path) as handle:
+            json.dump(document, handle, indent=2)
+            handle.write("\n")
+        print(f"\nwrote {json_path}")
 
 
 if __name__ == "__main__":

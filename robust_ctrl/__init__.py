@@ -28,10 +28,12 @@ from robust_ctrl.errors import (
     UnsupportedModelError,
 )
 from robust_ctrl.friction import JointFriction
+from robust_ctrl.log import RunSummary, SimulationLog
 from robust_ctrl.metrics import TrackingMetrics, integral_absolute_error
 from robust_ctrl.model import RobotModel
 from robust_ctrl.nominal import NominalModel
 from robust_ctrl.online import OnlineController
+from robust_ctrl.options import RunOptions
 from robust_ctrl.paper import PaperScenario, paper_reference
 from robust_ctrl.plant import Plant
 from robust_ctrl.problem import TrackingProblem
@@ -43,7 +45,7 @@ from robust_ctrl.reference import (
     default_reference,
 )
 from robust_ctrl.robots.scara import ScaraParameters, load_scara
-from robust_ctrl.simulation import SimulationLog, simulate, simulate_many
+from robust_ctrl.simulation import simulate, simulate_many
 
 __all__ = [
     "CONTROLLER_NAMES",
@@ -76,6 +78,8 @@ __all__ = [
     "RobustCtrlError",
     "RobustCtrlWarning",
     "RunFailed",
+    "RunOptions",
+    "RunSummary",
     "SampledTrajectory",
     "ScaraParameters",
     "SimulationDiverged",

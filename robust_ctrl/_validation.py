@@ -6,12 +6,53 @@ nothing is clipped or broadcast behind the caller's back.
 
 from __future__ import annotations
 
+from numbers import Integral
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from robust_ctrl.errors import ConfigurationError
+
 FloatArray = NDArray[np.floating]
+
+
+def _floats(name: str, value: Any, expected: str) -> FloatArray:
+    """``value`` as a float64 array, or an error naming ``name``."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigurationError(
+            f"{name} must be numbers, {expected}, got {value!r}"
+        ) from None
+
+
+def as_count(name: str, value: Any, least: int = 1) -> int:
+    """Return ``value`` as a whole number >= ``least`` (e.g. ``nv``).
+
+    Args:
+        name: Argument name used in the error message.
+        value: An integer (Python or numpy); ``bool`` is refused.
+        least: Smallest value allowed.
+
+    Returns:
+        ``value`` as an ``int``.
+
+    Raises:
+        TypeError: If ``value`` is not an integer (a float such as 2.5 or
+            4.0, a bool, a string).
+        ConfigurationError: If ``value`` is below ``least``.
+    """
+    if isinstance(value, bool) or not isinstance(value, Integral):
+        raise TypeError(
+            f"{name} must be a whole number >= {least}, got {value!r} "
+            f"({type(value).__name__})"
+        )
+    if value < least:
+        raise ConfigurationError(
+            f"{name} must be a whole number >= {least}, got {value}"
+        )
+    return int(value)
 
 
 def as_vector(name: str, value: Any, size: int) -> FloatArray:
@@ -26,14 +67,17 @@ def as_vector(name: str, value: Any, size: int) -> FloatArray:
         A float64 array of shape ``(size,)``.
 
     Raises:
-        ValueError: If the shape differs or an entry is NaN or infinite.
+        ConfigurationError: (a ValueError) If an entry is not a number, the
+            shape differs, or an entry is NaN or infinite.
     """
-    array = np.asarray(value, dtype=float)
+    array = _floats(name, value, f"shape ({size},)")
     if array.shape != (size,):
-        raise ValueError(f"{name} must have shape ({size},), got {array.shape}")
+        raise ConfigurationError(f"{name} must have shape ({size},), got {array.shape}")
     if not np.all(np.isfinite(array)):
         bad = int(np.flatnonzero(~np.isfinite(array))[0])
-        raise ValueError(f"{name} must be finite, got {array[bad]} at index {bad}")
+        raise ConfigurationError(
+            f"{name} must be finite, got {array[bad]} at index {bad}"
+        )
     return array
 
 
@@ -55,10 +99,11 @@ def as_gain(
         A float64 array of shape ``(size,)``.
 
     Raises:
-        ValueError: On a wrong shape, a non-finite entry, or an entry that is
-            negative (or zero, unless ``allow_zero``).
+        ConfigurationError: (a ValueError) On an entry that is not a number,
+            a wrong shape, a non-finite entry, or an entry that is negative
+            (or zero, unless ``allow_zero``).
     """
-    array = np.asarray(value, dtype=float)
+    array = _floats(name, value, f"a scalar or shape ({size},)")
     if array.shape == ():
         array = np.full(size, float(array))
     array = as_vector(name, array, size)
@@ -66,7 +111,7 @@ def as_gain(
     if np.any(bad):
         index = int(np.flatnonzero(bad)[0])
         bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(
+        raise ConfigurationError(
             f"{name} must be {bound} in every entry, "
             f"got {array[index]} at index {index}"
         )
@@ -77,9 +122,13 @@ def as_positive(name: str, value: float) -> float:
     """Return ``value`` as a finite float that is strictly positive.
 
     Raises:
-        ValueError: If ``value`` is not finite or not > 0.
+        ConfigurationError: (a ValueError) If ``value`` is not a number, not
+            finite or not > 0.
     """
-    number = float(value)
-    if not np.isfinite(number) or number <= 0.0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = np.nan
+    if isinstance(value, bool | str) or not np.isfinite(number) or number <= 0.0:
+        raise ConfigurationError(f"{name} must be a finite number > 0, got {value!r}")
     return number

@@ -1,311 +1,977 @@
-"""Command line: ``robust-ctrl benchmark | montecarlo | urdf``."""
+"""Command line: ``robust-ctrl benchmark | readings | montecarlo | urdf``.
+
+Every expected error (an option out of range, an output that cannot be
+written, a missing extra, an unreachable scheduler) is found before the
+first simulated step and printed as one line, ``robust-ctrl: error: ...``
+naming the option, with exit status 2, as argparse does; a traceback means
+a bug. Ctrl-C exits with status 130.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
+import importlib.util
 import json
+import math
 import os
+import re
+import socket
 import sys
-from collections.abc import Sequence
+import time
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any, NoReturn
 
+from robust_ctrl.campaign_table import TableFile, campaign_columns, one_line
 from robust_ctrl.controllers import CONTROLLER_NAMES
+from robust_ctrl.errors import ConfigurationError, RobustCtrlError
 from robust_ctrl.iae_table import format_report, run_benchmark, save_figures, to_json
-from robust_ctrl.montecarlo import UncertaintyDistribution, check_writable, run_campaign
+from robust_ctrl.montecarlo import (
+    connect_scheduler,
+    parse_scheduler_address,
+    run_campaign,
+)
+from robust_ctrl.options import RunOptions
+from robust_ctrl.outputs import (
+    atomic_write,
+    check_output_file,
+    check_output_folder,
+    require,
+)
 from robust_ctrl.paper import PaperScenario
+from robust_ctrl.readings import (
+    ALL_READINGS,
+    format_readings,
+    readings_to_json,
+    run_readings,
+)
 from robust_ctrl.robots.scara import write_scara_urdf
+from robust_ctrl.simulation import instants_of
+from robust_ctrl.uncertainty import UncertaintyDistribution
 
+PROG = "robust-ctrl"
 #: Controllers of a campaign unless told: the paper's three and a baseline.
 CAMPAIGN_CONTROLLERS = ("smc_sgn", "pd_smc", "adaptive_additive", "computed_torque")
-#: How long to wait for a Dask scheduler, in s.
-SCHEDULER_TIMEOUT = 5
+#: How long to wait for a Dask scheduler unless told, in s.
+SCHEDULER_TIMEOUT = 5.0
+#: Exit status of a refused command line or configuration (argparse's).
+EXIT_USAGE = 2
+#: Exit status of a campaign whose every run failed with an error.
+EXIT_FAILED = 1
+#: Exit status after Ctrl-C (128 + SIGINT).
+EXIT_INTERRUPTED = 130
+#: Largest --duration, in s (11.6 days): a sanity bound, far beyond any
+#: study of the paper's 6 s, that keeps every derived count finite.
+MAX_DURATION = 1e6
+#: Largest switching gain, in N m: a sanity bound (the defaults are 10 and
+#: 100 N m) below which the design checks' arithmetic stays finite.
+MAX_GAIN = 1e6
+#: Largest drawn payload, in kg (the SCARA's links weigh 3 to 15 kg).
+MAX_PAYLOAD = 1e3
+#: Largest drawn disturbance amplitude, in N m.
+MAX_DISTURBANCE = 1e4
+#: Largest encoder noise deviation and initial error, in rad: beyond half a
+#: turn an angle's error means nothing more.
+MAX_ANGLE = math.pi
+#: Largest --runs: every draw, and every row, is held in memory.
+MAX_RUNS = 100_000
+#: Largest process pool: more processes than this only contend for the cores.
+MAX_WORKERS = 4 * (os.cpu_count() or 1)
+#: Longest --scheduler-timeout, in s.
+MAX_SCHEDULER_TIMEOUT = 3600.0
+#: What argparse takes for a negative number rather than an option. Its own
+#: pattern knows plain decimals only, so "--control-period -1e-4" or
+#: "--duration -inf" were refused as "expected one argument" instead of
+#: reaching the option's validator, which states the range it expects.
+NEGATIVE_NUMBER = re.compile(
+    r"^-(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?$|^-(?:inf|infinity|nan)$", re.IGNORECASE
+)
+#: A library hint "name=value (--option ...)": the command line shows the
+#: option only.
+_LIBRARY_HINT = re.compile(r"\b[a-z_]+=\S+ \((--[^()]+)\)")
+#: Library parameter names whose option is not their dashed name.
+_PARAMETER_OPTIONS = {
+    "uncertainty_sign": "--sign",
+    "uncertainty_level": "--level",
+    "payload_mass": "--payload",
+    "position_noise": "--noise",
+    "controllers": "--controllers",
+    "timeout": "--scheduler-timeout",
+}
+
+BENCHMARK_DESCRIPTION = """\
+Run the paper's Section 6 experiment (SCARA of Table 2, true arm 15 %
+heavier and more frictional, reference of eq. 67-70) for eight controllers
+and print their IAE per link beside the paper's Table 3, then the torque
+chattering, control energy, each switching law's zero-order-hold limit
+against the control period, whether Table 3 is reproduced, and the speed.
+With the defaults (6 s, 1e-4 s period: 8 runs x 60 000 RK4 steps, batched,
+on one core) it takes about 15 s on a free core (measured; more on a
+loaded machine); the time grows as --duration / --physics-step. --json
+and --plot also write files; they are checked before anything runs."""
+
+MONTECARLO_DESCRIPTION = """\
+Robustness campaign: draw --runs random plants around the paper's SCARA
+(mass and friction factors, payload, disturbance, encoder noise, initial
+error, all from one --seed), simulate every chosen controller on each, and
+write one row per (draw, controller) to --out (CSV, or Parquet by suffix),
+appended as draws finish; then print the IAE statistics per controller
+(mean, median, 95th percentile, worst). The controllers keep the gains of
+Section 6, designed for the nominal arm. A draw of the default 4
+controllers over 6 s costs about 6 s of CPU time, and --workers processes
+share the draws. Runs keep only their metrics (--record metrics). An
+existing --out is never truncated: pass --overwrite to replace it or
+--resume to finish it."""
+
+READINGS_DESCRIPTION = """\
+Run the paper's documented readings side by side (docs/paper.md): each
+reading fixes one open point of the paper differently from the benchmark's
+default (sign of the adaptation, SMC's friction compensation, sgn or sat,
+initial state, direction of the uncertainty, adaptation rate scale,
+Coulomb timing) and runs SMC and both adaptive laws on it. Then print one
+verdict table: per reading, per claim of the paper (C1 the proposed law
+beats SMC on every link; C2 its summed IAE is about 30 % of SMC's; C3 the
+IAE values have Table 3's magnitudes; C4 its torque is smoother), whether
+the simulated numbers reproduce it, with the number the verdict rests on.
+The paper's own Table 3 is checked the same way in the first row. The nine
+readings at the paper's 6 s take about a minute of CPU time."""
+
+URDF_DESCRIPTION = """\
+Write the SCARA of the paper's Table 2 as a URDF file to PATH (the same
+text as urdf/scara.urdf) and print the path. Instant."""
 
 
-def _parser() -> argparse.ArgumentParser:
-    defaults = PaperScenario()
-    parser = argparse.ArgumentParser(prog="robust-ctrl", description=__doc__)
-    commands = parser.add_subparsers(dest="command", required=True)
-    bench = commands.add_parser(
-        "benchmark", help="the paper's IAE table (Section 6) beside ours"
+class _UsageError(Exception):
+    """A command line argparse refused; the message names the option."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argparse parser that raises its error instead of exiting.
+
+    :func:`main` prints it as one line (argparse would add the usage).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
+
+    def error(self, message: str) -> NoReturn:
+        """Raise the refusal for :func:`main` to print."""
+        raise _UsageError(message)
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def positive(most: float) -> Callable[[str], float]:
+    """A number in (0, ``most``] (an argparse ``type``)."""
+
+    def parse(text: str) -> float:
+        value = _number(text)
+        # not ``value <= 0.0 or value > most``: both are False for NaN
+        if not 0.0 < value <= most:
+            raise argparse.ArgumentTypeError(
+                f"expected a number > 0 and <= {most:g}, got {text!r}"
+            )
+        return value
+
+    return parse
+
+
+def non_negative(most: float) -> Callable[[str], float]:
+    """A number in [0, ``most``] (an argparse ``type``)."""
+
+    def parse(text: str) -> float:
+        value = _number(text)
+        if not 0.0 <= value <= most:
+            raise argparse.ArgumentTypeError(
+                f"expected a number >= 0 and <= {most:g}, got {text!r}"
+            )
+        return value
+
+    return parse
+
+
+def fraction(text: str) -> float:
+    """A relative size in [0, 1) (an argparse ``type``)."""
+    value = _number(text)
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(
+            f"expected a fraction in [0, 1) (0.15 is 15 %), got {text!r}"
+        )
+    return value
+
+
+def count(least: int, most: int | None = None) -> Callable[[str], int]:
+    """A whole number in [``least``, ``most``] (an argparse ``type``)."""
+    expected = f"a whole number >= {least}" + (
+        "" if most is None else f" and <= {most}"
     )
-    bench.add_argument(
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = least - 1
+        if value < least or (most is not None and value > most):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return value
+
+    return parse
+
+
+def path(text: str) -> Path:
+    """A non-empty path (an argparse ``type``); ``''`` would mean the cwd."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"expected a path, got {text!r}")
+    return Path(text)
+
+
+def address(text: str) -> str:
+    """A non-empty scheduler address (an argparse ``type``)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(
+            "expected a scheduler address such as tcp://127.0.0.1:8786, got ''"
+        )
+    return text.strip()
+
+
+def _version() -> str:
+    try:
+        return importlib.metadata.version("robust_ctrl")
+    except importlib.metadata.PackageNotFoundError:
+        return "(not installed)"
+
+
+def _add_scenario(
+    parser: argparse.ArgumentParser, defaults: PaperScenario, recording: bool = True
+) -> None:
+    group = parser.add_argument_group("scenario (Section 6)")
+    group.add_argument(
+        "--duration",
+        type=positive(MAX_DURATION),
+        default=defaults.duration,
+        metavar="SECONDS",
+        help="simulated time in s, a whole number of control periods longer "
+        f"than --delay, at most {MAX_DURATION:g} (default %(default)s, the "
+        "paper's figures)",
+    )
+    group.add_argument(
+        "--coulomb-model",
+        default=defaults.coulomb_model,
+        choices=("sign", "smooth"),
+        help="Coulomb friction as sgn(dq) (the paper's) or a smooth "
+        "approximation, in plant and nominal model (default %(default)s)",
+    )
+    RunOptions.add_arguments(parser, defaults.options, recording)
+
+
+def _add_controllers(parser: argparse.ArgumentParser, default: Sequence[str]) -> None:
+    parser.add_argument(
+        "--controllers",
+        nargs="+",
+        default=list(default),
+        choices=CONTROLLER_NAMES,
+        metavar="NAME",
+        help=f"controllers to run, among {', '.join(CONTROLLER_NAMES)} "
+        "(default: "
+        + ("all" if tuple(default) == CONTROLLER_NAMES else " ".join(default))
+        + ")",
+    )
+
+
+def _add_progress(parser: argparse._ArgumentGroup) -> None:
+    parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar (it is shown on stderr only when stderr is a terminal)",
+    )
+
+
+def _benchmark_parser(parser: argparse.ArgumentParser) -> None:
+    defaults = PaperScenario()
+    parser.add_argument(
         "--sign",
         type=int,
         choices=(-1, 1),
         default=defaults.uncertainty_sign,
-        help="direction of the 15%% uncertainty (default %(default)s)",
+        help="direction of the uncertainty: +1 the true arm is heavier and "
+        "more frictional than the nominal, -1 lighter (default %(default)s)",
     )
-    bench.add_argument(
+    parser.add_argument(
         "--level",
-        type=float,
+        type=fraction,
+        metavar="FRACTION",
         default=defaults.uncertainty_level,
-        help="relative size of the uncertainty (default %(default)s)",
+        help="relative size of the mass and friction uncertainty of links "
+        "1-3, in [0, 1) (default %(default)s, i.e. 15 %%)",
     )
-    bench.add_argument(
+    parser.add_argument(
         "--initial-state",
         default=defaults.initial_state,
         choices=("on_reference", "at_rest_on_reference", "at_rest_at_zero"),
+        help="where the arm starts: on q_d(0) with dq_d(0), at rest on "
+        "q_d(0), or at rest at q = 0 (default %(default)s)",
     )
-    bench.add_argument(
+    parser.add_argument(
+        "--smc-gain",
+        type=positive(MAX_GAIN),
+        default=defaults.smc_gain,
+        metavar="N_M",
+        help=f"SMC switching gain k in N m, > 0 and <= {MAX_GAIN:g} "
+        "(default %(default)s)",
+    )
+    parser.add_argument(
+        "--pd-smc-gain",
+        type=positive(MAX_GAIN),
+        default=defaults.pd_smc_gain,
+        metavar="N_M",
+        help=f"PD-SMC switching gain k in N m, > 0 and <= {MAX_GAIN:g} "
+        "(default %(default)s)",
+    )
+    _add_controllers(parser, CONTROLLER_NAMES)
+    _add_scenario(parser, defaults)
+    outputs = parser.add_argument_group("outputs")
+    outputs.add_argument(
+        "--json",
+        type=path,
+        metavar="PATH",
+        help="also write the results as JSON to this file (its folder must "
+        "exist; not the --plot folder; default: none)",
+    )
+    outputs.add_argument(
+        "--plot",
+        type=path,
+        metavar="DIR",
+        help="also save Figure 7 and the per-link Figures 3-6 as PNG files "
+        "in DIR, created (after the runs) if needed; needs matplotlib "
+        "(default: none)",
+    )
+    outputs.add_argument(
+        "--one-by-one",
+        action="store_true",
+        help="run the controllers one after another instead of batched "
+        "(same numbers; for timing)",
+    )
+    _add_progress(outputs)
+
+
+def _readings_parser(parser: argparse.ArgumentParser) -> None:
+    names = [r.name for r in ALL_READINGS]
+    parser.add_argument(
+        "--readings",
+        nargs="+",
+        default=names,
+        choices=names,
+        metavar="NAME",
+        help=f"readings to run, among {', '.join(names)} (default: all)",
+    )
+    parser.add_argument(
         "--duration",
-        type=float,
-        default=defaults.duration,
-        help="simulated time in s (default %(default)s)",
+        type=positive(MAX_DURATION),
+        default=PaperScenario().duration,
+        metavar="SECONDS",
+        help="simulated time of each run in s, a whole number of control "
+        f"periods, at most {MAX_DURATION:g} (default %(default)s, the "
+        "paper's; Table 3's verdict C3 is only meaningful at 6 s)",
     )
-    bench.add_argument(
-        "--control-period",
-        type=float,
-        default=defaults.control_period,
-        help="zero-order-hold period in s (default %(default)s)",
-    )
-    bench.add_argument(
-        "--physics-step",
-        type=float,
-        default=None,
-        help="integration step in s (default: the control period)",
-    )
-    bench.add_argument(
-        "--integrator",
-        default=defaults.integrator,
-        choices=("rk4", "semi_implicit_euler"),
-    )
-    bench.add_argument(
-        "--coulomb-sign",
-        default=defaults.coulomb_sign,
-        choices=("per_stage", "per_step"),
-    )
-    bench.add_argument(
-        "--coulomb-model", default=defaults.coulomb_model, choices=("sign", "smooth")
-    )
-    bench.add_argument(
+    parser.add_argument(
         "--engine",
-        default=defaults.engine,
+        default="auto",
         choices=("auto", "native", "python"),
         help="physics engine: compiled, numpy, or compiled where it can "
         "(default %(default)s; same numbers)",
     )
-    bench.add_argument(
-        "--smc-gain",
-        type=float,
-        default=defaults.smc_gain,
-        help="SMC switching gain k in N m (default %(default)s)",
+    parser.add_argument(
+        "--json",
+        type=path,
+        metavar="PATH",
+        help="also write the verdicts and every IAE as JSON to this file "
+        "(its folder must exist; default: none)",
     )
-    bench.add_argument(
-        "--pd-smc-gain",
-        type=float,
-        default=defaults.pd_smc_gain,
-        help="PD-SMC switching gain k in N m (default %(default)s)",
+
+
+def _montecarlo_parser(parser: argparse.ArgumentParser) -> None:
+    defaults = PaperScenario()
+    parser.add_argument(
+        "--runs",
+        type=count(1, MAX_RUNS),
+        metavar="N",
+        required=True,
+        help=f"number of random plants drawn, >= 1 and <= {MAX_RUNS} (required)",
     )
-    bench.add_argument(
-        "--controllers",
-        nargs="+",
-        default=list(CONTROLLER_NAMES),
-        choices=CONTROLLER_NAMES,
-        metavar="NAME",
-        help=f"subset of {', '.join(CONTROLLER_NAMES)}",
+    parser.add_argument(
+        "--out",
+        type=path,
+        required=True,
+        metavar="PATH",
+        help="table to write, .csv or .parquet (required)",
     )
-    bench.add_argument(
-        "--json", type=Path, metavar="PATH", help="also write the results as JSON"
-    )
-    bench.add_argument(
-        "--one-by-one",
+    existing = parser.add_mutually_exclusive_group()
+    existing.add_argument(
+        "--overwrite",
         action="store_true",
-        help="run the controllers one after another instead of batched "
-        "(same numbers, for timing)",
+        help="replace --out, and --plot, if they exist",
     )
-    bench.add_argument(
-        "--plot",
-        type=Path,
-        metavar="DIR",
-        help="save Figure 7 and the per-link Figures 3-6 as PNG files in DIR",
+    existing.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the campaign in --out, skipping the draws it holds",
     )
-    mc = commands.add_parser(
-        "montecarlo", help="robustness campaign over random plants (Section 6 base)"
+    parser.add_argument(
+        "--seed",
+        type=count(0),
+        metavar="N",
+        default=0,
+        help="seed of every draw, >= 0 (default %(default)s)",
     )
-    mc.add_argument("--runs", type=int, required=True, help="number of draws")
-    mc.add_argument(
-        "--workers",
-        type=int,
-        default=os.cpu_count() or 1,
-        help="process-pool size (default: the CPU count)",
-    )
-    mc.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="run on this Dask scheduler (e.g. tcp://127.0.0.1:8786)",
-    )
-    mc.add_argument("--out", type=Path, required=True, help="CSV table to write")
-    mc.add_argument("--seed", type=int, default=0)
-    mc.add_argument(
-        "--controllers",
-        nargs="+",
-        default=list(CAMPAIGN_CONTROLLERS),
-        choices=CONTROLLER_NAMES,
-        metavar="NAME",
-    )
-    mc.add_argument("--duration", type=float, default=defaults.duration)
-    mc.add_argument(
+    _add_controllers(parser, CAMPAIGN_CONTROLLERS)
+    drawn = parser.add_argument_group("what is drawn (uniformly, per draw)")
+    drawn.add_argument(
         "--mass",
-        type=float,
+        type=fraction,
+        metavar="FRACTION",
         default=0.15,
-        help="half-width of the uniform mass factors (default %(default)s)",
+        help="half-width of the mass factors 1 +- mass per link, in [0, 1) "
+        "(default %(default)s)",
     )
-    mc.add_argument(
+    drawn.add_argument(
         "--friction",
-        type=float,
+        type=fraction,
+        metavar="FRACTION",
         default=0.15,
-        help="half-width of the friction factors (default %(default)s)",
+        help="half-width of the viscous and Coulomb friction factors, in "
+        "[0, 1) (default %(default)s)",
     )
-    mc.add_argument(
+    drawn.add_argument(
         "--payload",
-        type=float,
+        type=non_negative(MAX_PAYLOAD),
         default=0.0,
-        help="largest payload at tool0 in kg (default %(default)s)",
+        metavar="KG",
+        help=f"largest payload at tool0 in kg, in [0, {MAX_PAYLOAD:g}] "
+        "(default %(default)s)",
     )
-    mc.add_argument(
+    drawn.add_argument(
         "--disturbance",
-        type=float,
+        type=non_negative(MAX_DISTURBANCE),
         default=0.0,
-        help="largest sinusoidal disturbance per joint in N m",
+        metavar="N_M",
+        help="largest amplitude of a sinusoidal disturbance per joint in N m, "
+        f"in [0, {MAX_DISTURBANCE:g}] (default %(default)s)",
     )
-    mc.add_argument(
+    drawn.add_argument(
         "--noise",
-        type=float,
+        type=non_negative(MAX_ANGLE),
         default=0.0,
-        help="encoder noise standard deviation in rad",
+        metavar="RAD",
+        help="encoder noise standard deviation in rad, in [0, pi] "
+        "(default %(default)s)",
     )
-    mc.add_argument(
+    drawn.add_argument(
         "--initial-error",
-        type=float,
+        type=non_negative(MAX_ANGLE),
         default=0.0,
-        help="half-width of a uniform initial position error in rad",
+        metavar="RAD",
+        help="half-width of a uniform initial position error in rad, in "
+        "[0, pi] (default %(default)s)",
     )
-    mc.add_argument(
+    # a campaign records metrics only (run_campaign sees to it)
+    _add_scenario(parser, defaults, recording=False)
+    where = parser.add_argument_group("where it runs")
+    where.add_argument(
+        "--workers",
+        type=count(1, MAX_WORKERS),
+        metavar="N",
+        default=os.cpu_count() or 1,
+        help=f"process-pool size, >= 1 and <= {MAX_WORKERS} (4 x the CPU "
+        "count) (default: the CPU count, %(default)s)",
+    )
+    where.add_argument(
+        "--scheduler",
+        type=address,
+        metavar="ADDRESS",
+        help="run on this Dask scheduler instead (tcp://host:port, "
+        "tls://host:port or host:port); needs robust_ctrl[dask] (default: a "
+        "local process pool)",
+    )
+    where.add_argument(
+        "--scheduler-timeout",
+        type=positive(MAX_SCHEDULER_TIMEOUT),
+        default=SCHEDULER_TIMEOUT,
+        metavar="SECONDS",
+        help="how long to wait for --scheduler, in s, at most "
+        f"{MAX_SCHEDULER_TIMEOUT:g} (default %(default)s)",
+    )
+    outputs = parser.add_argument_group("outputs")
+    outputs.add_argument(
         "--plot",
-        type=Path,
+        type=path,
         metavar="PNG",
-        help="save the IAE distributions per controller and joint",
+        help="also save the IAE distributions per controller and joint to "
+        "this .png file, not replaced if it exists unless --overwrite; needs "
+        "matplotlib (default: none)",
     )
-    mc.add_argument("--no-progress", action="store_true")
-    urdf = commands.add_parser("urdf", help="write the SCARA URDF (Table 2)")
-    urdf.add_argument("path", type=Path)
-    return parser
+    _add_progress(outputs)
+
+
+def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
+    """The command line, and each subcommand's parser by name."""
+    parser = _Parser(
+        prog=PROG,
+        description="Robust trajectory tracking on Pinocchio: the paper's "
+        "benchmark, Monte Carlo campaigns, the SCARA URDF.",
+        epilog=f"'{PROG} COMMAND --help' describes each command.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    commands = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", parser_class=_Parser
+    )
+    built: dict[str, argparse.ArgumentParser] = {}
+    for name, summary, description, build in (
+        (
+            "benchmark",
+            "the paper's IAE table (Section 6) beside ours",
+            BENCHMARK_DESCRIPTION,
+            _benchmark_parser,
+        ),
+        (
+            "readings",
+            "the paper's readings side by side, each claim's verdict computed",
+            READINGS_DESCRIPTION,
+            _readings_parser,
+        ),
+        (
+            "montecarlo",
+            "robustness campaign over random plants (Section 6 base)",
+            MONTECARLO_DESCRIPTION,
+            _montecarlo_parser,
+        ),
+        ("urdf", "write the SCARA URDF (Table 2)", URDF_DESCRIPTION, None),
+    ):
+        sub = commands.add_parser(name, help=summary, description=description)
+        if build is not None:
+            build(sub)
+        built[name] = sub
+    built["urdf"].add_argument(
+        "path", type=path, metavar="PATH", help="URDF file to write"
+    )
+    return parser, built
+
+
+def _option_names(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """Library parameter name -> the option that sets it, for error messages."""
+    names = dict(_PARAMETER_OPTIONS)
+    for action in parser._actions:  # argparse offers no public list
+        if action.option_strings:
+            names[action.dest] = action.option_strings[-1]
+        elif action.dest != "help":
+            names[action.dest] = str(action.metavar or action.dest)
+    return names
+
+
+def _one_line(message: str, options: dict[str, str]) -> str:
+    """``message`` on one line, led by the option its first word names.
+
+    ``"scheduler: cannot reach ..."`` becomes ``"--scheduler: cannot reach
+    ..."``, ``"duration (1e-06 s) is ..."`` ``"--duration: duration ..."``,
+    and a library hint ``"pass overwrite=True (--overwrite)"`` ``"pass
+    --overwrite"``.
+    """
+    text = _LIBRARY_HINT.sub(r"\1", " ".join(message.split()))
+    first = re.match(r"(\w+)(:?)", text)
+    if first is None or first.group(1) not in options:
+        return text
+    option = options[first.group(1)]
+    if first.group(2):
+        return option + text[first.end(1) :]
+    return f"{option}: {text}"
+
+
+def _fail(message: str) -> int:
+    print(f"{PROG}: error: {message}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    """Whether to show a progress bar; checks tqdm when it will."""
+    if args.no_progress or not sys.stderr.isatty():
+        return False
+    if importlib.util.find_spec("tqdm") is None:
+        raise ConfigurationError(
+            "the progress bar needs tqdm: pip install tqdm, or pass --no-progress"
+        )
+    return True
+
+
+def _distinct(names: Sequence[str], option: str = "--controllers") -> tuple[str, ...]:
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ConfigurationError(f"{option}: {', '.join(twice)} given twice")
+    return tuple(names)
+
+
+def _scenario(args: argparse.Namespace, **fields: Any) -> PaperScenario:
+    """The scenario the options ask for."""
+    options = RunOptions.from_arguments(args, PaperScenario().options)
+    return PaperScenario(
+        duration=args.duration,
+        options=options,
+        coulomb_model=args.coulomb_model,
+        **fields,
+    )
+
+
+def _check_run(scenario: PaperScenario, options: str = "--duration") -> None:
+    """Refuse a duration or delay the runs would refuse, before any starts.
+
+    A campaign's draws would each fail on it, and be rows saying so.
+
+    Args:
+        scenario: What will run.
+        options: The options that set the duration and period, for the message.
+    """
+    period = scenario.control_period
+    try:
+        instants = instants_of(scenario.duration, period)
+    except ConfigurationError as error:
+        raise ConfigurationError(f"{options}: {error}") from None
+    delay = scenario.options.delay
+    if delay >= instants:
+        raise ConfigurationError(
+            f"--delay: {delay} control periods ({period:g} s each) are not "
+            f"shorter than the run ({scenario.duration:g} s, {instants} "
+            "periods): the controller would never act on a measurement"
+        )
+
+
+def _same_file(first: Path, second: Path) -> bool:
+    """Whether two paths name one file (through links, once they exist)."""
+    if first.exists() and second.exists():
+        return os.path.samefile(first, second)
+    return first.resolve() == second.resolve()
+
+
+def _distinct_outputs(outputs: Sequence[tuple[str, Path | None]]) -> None:
+    """Refuse two outputs of one command that are the same file or folder."""
+    given = [(option, path) for option, path in outputs if path is not None]
+    for i, (option, target) in enumerate(given):
+        for other, earlier in given[:i]:
+            if _same_file(target, earlier):
+                raise ConfigurationError(
+                    f"{option}: {str(target)!r} is also {other}'s output; give "
+                    "each output its own path"
+                )
+
+
+def _check_new_folder(folder: Path, option: str) -> None:
+    """Check that ``folder`` is, or can be made, a writable folder; make nothing.
+
+    :func:`check_output_folder` creates it, once the command has succeeded.
+    """
+    if folder.exists():
+        if not folder.is_dir():
+            raise ConfigurationError(
+                f"{option}: {str(folder)!r} is a file, not a folder"
+            )
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise ConfigurationError(f"{option}: cannot write in {str(folder)!r}")
+        return
+    ancestor = folder.absolute().parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ConfigurationError(
+            f"{option}: cannot create {str(folder)!r}: {str(ancestor)!r} is a "
+            "file, not a folder"
+        )
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise ConfigurationError(
+            f"{option}: cannot create {str(folder)!r}: {str(ancestor)!r} is "
+            "not writable"
+        )
+
+
+def _benchmark(args: argparse.Namespace) -> int:
+    names = _distinct(args.controllers)
+    if args.json is not None:
+        check_output_file(args.json, "--json")
+    if args.plot is not None:
+        if args.record != "full":
+            raise ConfigurationError("--plot: the figures need --record full")
+        require("matplotlib", "plots", "--plot")
+        _check_new_folder(args.plot, "--plot")
+    _distinct_outputs([("--json", args.json), ("--plot", args.plot)])
+    progress = _progress(args)
+    scenario = _scenario(
+        args,
+        uncertainty_sign=args.sign,
+        uncertainty_level=args.level,
+        initial_state=args.initial_state,
+        smc_gain=args.smc_gain,
+        pd_smc_gain=args.pd_smc_gain,
+    )
+    _check_run(scenario, "--duration, --control-period")
+    result = run_benchmark(
+        scenario,
+        names,
+        keep_logs=args.plot is not None,
+        batched=not args.one_by_one,
+        progress=progress,
+    )
+    print(format_report(result))
+    if args.json is not None:
+        with _writing("--json", args.json), atomic_write(args.json) as handle:
+            json.dump(to_json(result), handle, indent=2)
+    if args.plot is not None:
+        # made only now, so that a refused or interrupted run leaves nothing
+        check_output_folder(args.plot, "--plot")
+        with _writing("--plot", args.plot):
+            for written in save_figures(result, args.plot):
+                print(f"wrote {written}")
+    return 0
+
+
+@contextmanager
+def _writing(option: str, path: Path) -> Iterator[None]:
+    """Turn an OSError while writing an output into one naming its option."""
+    try:
+        yield
+    except OSError as error:
+        raise ConfigurationError(
+            f"{option}: cannot write {str(path)!r}: {error.strerror or error}"
+        ) from error
+
+
+def _campaign_output(args: argparse.Namespace) -> Path:
+    """``--out``, checked: a known suffix, writable, never truncated silently."""
+    out: Path = args.out
+    suffix = out.suffix.lower()
+    if suffix not in (".csv", ".parquet"):
+        raise ConfigurationError(
+            f"--out: {str(out)!r} must end in .csv or .parquet, got "
+            f"{suffix or 'no suffix'!r}"
+        )
+    if suffix == ".parquet":
+        require("pyarrow", "data", "--out *.parquet")
+    check_output_file(out, "--out")
+    if out.exists() and not (args.overwrite or args.resume):
+        raise ConfigurationError(
+            f"--out: {str(out)!r} exists; pass --overwrite to replace it or "
+            "--resume to continue it"
+        )
+    return out
+
+
+def _campaign_plot(args: argparse.Namespace) -> Path | None:
+    """``--plot``, checked: a .png that is written, never replaced silently."""
+    plot: Path | None = args.plot
+    if plot is None:
+        return None
+    if plot.suffix.lower() != ".png":
+        raise ConfigurationError(
+            f"--plot: {str(plot)!r} must end in .png, got "
+            f"{plot.suffix or 'no suffix'!r}"
+        )
+    require("matplotlib", "plots", "--plot")
+    check_output_file(plot, "--plot")
+    if plot.exists() and not args.overwrite:
+        raise ConfigurationError(
+            f"--plot: {str(plot)!r} exists; pass --overwrite to replace it"
+        )
+    return plot
+
+
+def _check_resume(out: Path, nv: int, n_links: int) -> None:
+    """Read the table ``--resume`` continues, so that a file that is none fails now.
+
+    The library's own reading would let pyarrow's or the codec's message out
+    as it is.
+    """
+    try:
+        TableFile(out, campaign_columns(nv, n_links)).read()
+    except RobustCtrlError:
+        raise
+    except (ValueError, OSError) as error:
+        raise ConfigurationError(
+            f"--out: cannot resume {str(out)!r}: it is not a readable campaign "
+            f"table ({one_line(str(error))})"
+        ) from error
+
+
+def _probe_scheduler(address: str, timeout: float) -> None:
+    """Open a TCP connection to a scheduler, to name why it cannot be reached.
+
+    :func:`connect_scheduler` retries a refused connection until its
+    timeout and then says only ``TimeoutError``; a refused or unresolvable
+    address fails here at once, with the reason.
+    """
+    full = parse_scheduler_address(address)
+    host, port = full.split("://", 1)[1].rsplit(":", 1)
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout):
+            pass
+    except ConnectionRefusedError:
+        raise ConfigurationError(
+            f"--scheduler: cannot reach {full}: connection refused, nothing "
+            f"listens on port {port} of {host} (is the Dask scheduler running?)"
+        ) from None
+    except TimeoutError:
+        raise ConfigurationError(
+            f"--scheduler: no answer from {full} within {timeout:g} s "
+            "(--scheduler-timeout)"
+        ) from None
+    except OSError as error:
+        raise ConfigurationError(
+            f"--scheduler: cannot reach {full}: {error.strerror or error}"
+        ) from None
 
 
 def _montecarlo(args: argparse.Namespace) -> int:
-    if args.runs < 1:
-        print(f"--runs must be >= 1, got {args.runs}", file=sys.stderr)
-        return 2
-    if args.workers < 1:
-        print(f"--workers must be >= 1, got {args.workers}", file=sys.stderr)
-        return 2
-    try:
-        check_writable(args.out)
-        distribution = UncertaintyDistribution(
-            mass=args.mass,
-            friction=args.friction,
-            payload_frame="tool0" if args.payload > 0 else None,
-            payload_mass=args.payload,
-            disturbance=args.disturbance,
-            position_noise=args.noise,
-            initial_error=args.initial_error,
-        )
-    except (OSError, ValueError) as error:
-        print(error, file=sys.stderr)
-        return 2
-    base = PaperScenario(duration=args.duration).problem()
+    names = _distinct(args.controllers)
+    out = _campaign_output(args)
+    plot = _campaign_plot(args)
+    _distinct_outputs([("--out", out), ("--plot", plot)])
+    if args.scheduler is not None:
+        parse_scheduler_address(args.scheduler)
+        require("distributed", "dask", "--scheduler")
+    progress = _progress(args)
+    distribution = UncertaintyDistribution(
+        mass=args.mass,
+        friction=args.friction,
+        payload_frame="tool0" if args.payload > 0 else None,
+        payload_mass=args.payload,
+        disturbance=args.disturbance,
+        position_noise=args.noise,
+        initial_error=args.initial_error,
+    )
+    scenario = _scenario(args)
+    _check_run(scenario, "--duration, --control-period")
+    base = scenario.problem()
+    if args.resume:
+        _check_resume(out, base.nominal.nv, len(base.nominal.joint_names))
     client = None
-    if args.scheduler:
-        try:
-            from distributed import Client
-        except ImportError:
-            print(
-                "--scheduler needs Dask: pip install 'robust_ctrl[dask]'",
-                file=sys.stderr,
-            )
-            return 2
-        try:
-            client = Client(args.scheduler, timeout=SCHEDULER_TIMEOUT)
-        except (OSError, TimeoutError) as error:
-            print(
-                f"--scheduler: cannot reach {args.scheduler} within "
-                f"{SCHEDULER_TIMEOUT} s: {error}",
-                file=sys.stderr,
-            )
-            return 2
+    if args.scheduler is not None:
+        start = time.monotonic()
+        _probe_scheduler(args.scheduler, args.scheduler_timeout)
+        left = args.scheduler_timeout - (time.monotonic() - start)
+        client = connect_scheduler(args.scheduler, max(left, 0.1))
     try:
         result = run_campaign(
             base,
             distribution,
-            tuple(args.controllers),
+            names,
             args.runs,
             args.seed,
             executor=client.get_executor() if client else None,
             workers=None if client else args.workers,
-            out=args.out,
-            progress=not args.no_progress,
+            out=out,
+            overwrite=args.overwrite,
+            resume=args.resume,
+            progress=progress,
         )
     finally:
         if client is not None:
             client.close()
     print(result.format_summary())
     print(
-        f"wrote {args.out} ({len(result.rows)} rows, {len(result.failures())} "
+        f"wrote {out} ({len(result.rows)} rows, {len(result.failures())} "
         "diverged or failed)"
     )
-    if args.plot is not None:
+    if plot is not None:
         from robust_ctrl.visualization.plots import campaign_figure
 
         values = {name: result.values(name) for name in result.controllers}
-        campaign_figure(values).savefig(args.plot, dpi=120)
-        print(f"wrote {args.plot}")
+        figure = campaign_figure(
+            values,
+            robot=base.nominal,
+            conditions=(
+                f"{args.runs} draws (seed {args.seed}), mass ±{args.mass:.0%}, "
+                f"friction ±{args.friction:.0%}, {args.duration:g} s"
+            ),
+        )
+        with _writing("--plot", plot), atomic_write(plot, "wb") as handle:
+            figure.savefig(handle, format="png", dpi=120)
+        print(f"wrote {plot}")
+    if result.rows and all(r["status"] == "failed" for r in result.rows):
+        # a diverged run is a result; a campaign of errors only is not one
+        print(
+            f"{PROG}: every run failed with an error (see the message column "
+            f"of {out}); first: {result.rows[0]['message']}",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
     return 0
+
+
+def _readings(args: argparse.Namespace) -> int:
+    if args.json is not None:
+        check_output_file(args.json, "--json")
+    wanted = _distinct(args.readings, "--readings")
+    chosen = [r for r in ALL_READINGS if r.name in wanted]
+    for reading in chosen:
+        _check_run(reading.paper_scenario(args.duration, args.engine))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = run_readings(chosen, duration=args.duration, engine=args.engine)
+    print(format_readings(result))
+    # the simulator's warnings, once each, under the table they qualify
+    raised = dict.fromkeys(f"{type(w.message).__name__}: {w.message}" for w in caught)
+    if raised:
+        print("\nWarnings the runs raised:")
+        print("\n".join(f"  {line}" for line in raised))
+    if args.json is not None:
+        with _writing("--json", args.json), atomic_write(args.json) as handle:
+            json.dump(readings_to_json(result), handle, indent=2)
+    return 0
+
+
+def _urdf(args: argparse.Namespace) -> int:
+    check_output_file(args.path, "PATH")
+    with _writing("PATH", args.path):
+        print(write_scara_urdf(args.path))
+    return 0
+
+
+_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "benchmark": _benchmark,
+    "readings": _readings,
+    "montecarlo": _montecarlo,
+    "urdf": _urdf,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``robust-ctrl`` console script."""
-    args = _parser().parse_args(argv)
-    if args.command == "urdf":
-        print(write_scara_urdf(args.path))
-        return 0
-    if args.command == "montecarlo":
-        return _montecarlo(args)
-    if args.json is not None and not args.json.parent.is_dir():
-        print(f"--json: folder {args.json.parent} does not exist", file=sys.stderr)
-        return 2
-    if args.plot is not None:
-        try:
-            args.plot.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            print(f"--plot: cannot create {args.plot}: {error}", file=sys.stderr)
-            return 2
-    scenario = PaperScenario(
-        uncertainty_sign=args.sign,
-        uncertainty_level=args.level,
-        initial_state=args.initial_state,
-        duration=args.duration,
-        control_period=args.control_period,
-        physics_step=args.physics_step or args.control_period,
-        integrator=args.integrator,
-        coulomb_sign=args.coulomb_sign,
-        coulomb_model=args.coulomb_model,
-        smc_gain=args.smc_gain,
-        pd_smc_gain=args.pd_smc_gain,
-        engine=args.engine,
-    )
-    result = run_benchmark(
-        scenario,
-        tuple(args.controllers),
-        keep_logs=bool(args.plot),
-        batched=not args.one_by_one,
-    )
-    print(format_report(result))
-    if args.json is not None:
-        args.json.write_text(json.dumps(to_json(result), indent=2))
-    if args.plot is not None:
-        for path in save_figures(result, args.plot):
-            print(f"wrote {path}")
-    return 0
+    """Entry point of the ``robust-ctrl`` console script.
+
+    Args:
+        argv: The arguments after the program name; ``sys.argv[1:]`` when None.
+
+    Returns:
+        The exit status: 0 on success, 2 on a refused command line or
+        configuration (one line on stderr), 130 after Ctrl-C.
+    """
+    parser, commands = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as error:
+        return _fail(" ".join(str(error).split()))
+    try:
+        return _COMMANDS[args.command](args)
+    except KeyboardInterrupt:
+        saved = ""
+        if args.command == "montecarlo" and args.out.exists():
+            saved = f"; the finished draws are in {args.out} (--resume continues)"
+        print(f"{PROG}: interrupted{saved}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except (RobustCtrlError, ValueError, OSError) as error:
+        return _fail(_one_line(str(error), _option_names(commands[args.command])))
 
 
 if __name__ == "__main__":

@@ -375,9 +375,13 @@ class RobotModel:
     Attributes:
         model: Kinematics and dynamics; friction in ``damping``/``friction``,
             reflected rotor inertia in ``armature``.
-        visual_model: Visual geometry, or None.
         collision_model: Collision geometry, or None.
+        visual_model: Visual geometry, or None.
         name: Human-readable name.
+
+    The order is Pinocchio's, ``(model, collision_model, visual_model)`` as
+    returned by ``pin.buildModelsFromUrdf`` and taken by
+    ``pin.visualize.MeshcatVisualizer``.
 
     Raises:
         UnsupportedModelError: If the model has a floating base or mimic joints.
@@ -386,8 +390,8 @@ class RobotModel:
     """
 
     model: pin.Model
-    visual_model: pin.GeometryModel | None = None
     collision_model: pin.GeometryModel | None = None
+    visual_model: pin.GeometryModel | None = None
     name: str = ""
 
     def __post_init__(self) -> None:
@@ -399,8 +403,8 @@ class RobotModel:
     def from_pinocchio(
         cls,
         model: pin.Model,
-        visual_model: pin.GeometryModel | None = None,
         collision_model: pin.GeometryModel | None = None,
+        visual_model: pin.GeometryModel | None = None,
         name: str = "",
         *,
         locked_joints: Iterable[str] | None = None,
@@ -415,8 +419,8 @@ class RobotModel:
 
         Args:
             model: Kinematics and dynamics; left unchanged.
-            visual_model: Visual geometry, or None.
             collision_model: Collision geometry, or None.
+            visual_model: Visual geometry, or None.
             name: Human-readable name; the model's own by default.
             locked_joints: Joints to remove (e.g. a gripper's), frozen at
                 ``reference_configuration``; see :meth:`locked`.
@@ -479,7 +483,7 @@ class RobotModel:
         if armature is not None:
             model = _with_armature(model, armature)
         _refuse_mimics(model, mimics)
-        return cls(model, visual_model, collision_model, name)
+        return cls(model, collision_model, visual_model, name)
 
     @classmethod
     def from_urdf(
@@ -513,6 +517,7 @@ class RobotModel:
 
         Raises:
             FileNotFoundError: If ``path`` does not exist.
+            IsADirectoryError: If ``path`` is a folder.
             ValueError: If the file is not a valid URDF, or on the errors of
                 :meth:`from_pinocchio`.
             UnsupportedModelError: If a moving joint has a ``<mimic>`` that
@@ -521,16 +526,26 @@ class RobotModel:
                 limit, or see :func:`check_model`.
         """
         urdf = Path(path)
+        if urdf.is_dir():
+            raise IsADirectoryError(
+                f"URDF path {str(urdf)!r} is a folder; pass the .urdf file in it"
+            )
         if not urdf.is_file():
-            raise FileNotFoundError(f"urdf_path {str(urdf)!r} does not exist")
-        mimics = _scan_urdf(urdf.read_text())
+            raise FileNotFoundError(f"URDF path {str(urdf)!r} does not exist")
+        try:
+            text = urdf.read_text()
+        except UnicodeDecodeError as error:
+            raise ValueError(
+                f"URDF path {str(urdf)!r} is not a valid URDF: not text ({error})"
+            ) from error
+        mimics = _scan_urdf(text)
         try:
             model, collision, visual = pin.buildModelsFromUrdf(
                 str(urdf), package_dirs or [str(urdf.parent)]
             )
         except (ValueError, RuntimeError) as error:
             raise ValueError(
-                f"urdf_path {str(urdf)!r} is not a valid URDF: {error}"
+                f"URDF path {str(urdf)!r} is not a valid URDF: {error}"
             ) from error
         return cls._assemble(
             model,
@@ -704,7 +719,7 @@ class RobotModel:
     def copy(self) -> RobotModel:
         """Deep copy of the dynamics; geometry is shared (it is not perturbed)."""
         return RobotModel(
-            self.model.copy(), self.visual_model, self.collision_model, self.name
+            self.model.copy(), self.collision_model, self.visual_model, self.name
         )
 
     def with_armature(self, values: Armature) -> RobotModel:
@@ -731,8 +746,8 @@ class RobotModel:
         """
         return RobotModel(
             _with_armature(self.model, values),
-            self.visual_model,
             self.collision_model,
+            self.visual_model,
             self.name,
         )
 
@@ -768,4 +783,4 @@ class RobotModel:
             configuration,
             "joint_names",
         )
-        return RobotModel(model, visual, collision, self.name)
+        return RobotModel(model, collision, visual, self.name)

@@ -3,44 +3,99 @@
 One seed fixes every draw; each draw is simulated for every controller (in
 one batch, :func:`~robust_ctrl.simulation.simulate_many`) on any
 ``concurrent.futures.Executor`` (a process pool by default, a Dask
-``distributed`` client's executor for clusters). A run that diverges or fails
-becomes a row saying so; rows are appended to the output file as they
-finish, so an interrupted campaign keeps what it did. The finished table is
-sorted by (draw, controller) and holds no timings, so the same seed gives the
-same table whatever the executor and worker count.
+``distributed`` client's executor for clusters, see
+:func:`~robust_ctrl.scheduler.connect_scheduler`).
+
+Nothing is lost to a fault:
+
+* a run that diverges or fails is a row saying so;
+* a process-pool worker that dies (OOM killer, ``kill -9``) costs only the
+  draw it was running, which becomes failed rows (``worker died: signal
+  9``; rerun first ``worker_retries`` times, none by default); the draws
+  lost with it (the pool ends every worker) run again on a fresh pool
+  (:mod:`robust_ctrl.campaign_pool`);
+* SIGTERM and SIGINT end every worker, keep the finished rows and leave
+  :func:`run_campaign` with ``SystemExit(143)`` / ``KeyboardInterrupt``;
+* rows are appended to a sidecar beside the output as each draw finishes
+  (flushed to disk), and the finished table, sorted by (draw, controller),
+  replaces the output atomically at the end; an existing output is never
+  replaced unless asked, nor by a campaign that finished no draw, and
+  ``resume=True`` runs only the draws it lacks
+  (:mod:`robust_ctrl.campaign_table`).
+
+The table holds the base study's conditions (duration, periods, integrator,
+Coulomb sign, delay, divergence speed, a fingerprint of the gains) and
+every drawn parameter beside the results, and no timings, so the same seed
+gives the same table whatever the executor and worker count, and a resumed
+campaign is refused under other conditions.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
+import functools
+import hashlib
 import os
+import re
 import threading
 import warnings
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from robust_ctrl._validation import FloatArray
+from robust_ctrl.campaign_pool import run_draws
+from robust_ctrl.campaign_table import (
+    CONDITION_COLUMNS,
+    ROW_METRICS,
+    Row,
+    campaign_columns,
+    finished_rows,
+    one_line,
+    open_output,
+    read_table,
+)
 from robust_ctrl.controllers import CONTROLLER_NAMES
+from robust_ctrl.controllers.registry import registration
 from robust_ctrl.disturbance import SinusoidalDisturbance
-from robust_ctrl.metrics import TrackingMetrics
+from robust_ctrl.errors import ConfigurationError, RunFailed, SimulationDiverged
 from robust_ctrl.model import RobotModel
 from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.scheduler import connect_scheduler, parse_scheduler_address
 from robust_ctrl.sensor import Sensor
-from robust_ctrl.simulation import SimulationDiverged, SimulationLog
+from robust_ctrl.simulation import instants_of
 from robust_ctrl.uncertainty import (
     UncertaintyDistribution,
     add_payload,
     scale_links,
 )
 
-#: Metrics stored per joint in every row.
-ROW_METRICS = ("iae", "ise", "max_error", "energy", "tv")
+__all__ = [
+    "CONDITION_COLUMNS",
+    "DISTURBANCE_FREQUENCIES",
+    "ROW_METRICS",
+    "CampaignResult",
+    "Draw",
+    "Row",
+    "RunStatistics",
+    "UncertaintyDistribution",
+    "campaign_columns",
+    "connect_scheduler",
+    "draw_conditions",
+    "draw_parameters",
+    "gains_fingerprint",
+    "parse_scheduler_address",
+    "read_campaign",
+    "run_campaign",
+    "run_draw",
+    "study_conditions",
+]
+
 #: Serialises warning capture across threads (see run_draw).
 _WARNINGS_LOCK = threading.Lock()
 #: Range of drawn disturbance frequencies, in rad / s.
@@ -72,16 +127,22 @@ class Draw:
     sensor_seed: int
 
 
+def _whole(name: str, value: object, least: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < least:
+        raise ConfigurationError(
+            f"{name} must be a whole number >= {least}, got {value!r}"
+        )
+
+
 def draw_conditions(
     distribution: UncertaintyDistribution, robot: RobotModel, runs: int, seed: int
 ) -> list[Draw]:
     """Sample ``runs`` draws from one seed (the same list for the same seed).
 
     Raises:
-        ValueError: If ``runs`` < 1.
+        ConfigurationError: If ``runs`` < 1.
     """
-    if not isinstance(runs, int) or runs < 1:
-        raise ValueError(f"runs must be a whole number >= 1, got {runs!r}")
+    _whole("runs", runs, 1)
     rng = np.random.default_rng(seed)
     n_links = len(robot.joint_names)
     nv = robot.nv
@@ -110,6 +171,114 @@ def draw_conditions(
     return draws
 
 
+def _per_joint(prefix: str, values: Iterable[Any] | None, count: int) -> Row:
+    items = [None] * count if values is None else [float(v) for v in values]
+    return {f"{prefix}_{j + 1}": v for j, v in enumerate(items)}
+
+
+def draw_parameters(draw: Draw, distribution: UncertaintyDistribution) -> Row:
+    """Every drawn parameter of ``draw`` as table columns.
+
+    Per-joint columns are numbered from 1. The disturbance columns are None
+    when no disturbance is drawn (``distribution.disturbance == 0``); the
+    noise standard deviations, inertia scaling and payload frame are the
+    distribution's, recorded so that a table says how it was drawn.
+
+    Returns:
+        ``mass_i`` (n_links), ``viscous_j``, ``coulomb_j`` (nv), ``payload``
+        (kg), ``disturbance_amplitude_j`` (N m), ``disturbance_frequency_j``
+        (rad / s), ``disturbance_phase_j`` (rad), ``initial_error_j`` (rad),
+        ``sensor_seed``, ``position_noise`` (rad), ``velocity_noise``
+        (rad / s), ``inertia_scaling`` and ``payload_frame`` ("" for none).
+    """
+    nv = len(draw.viscous)
+    tau_d = draw.disturbance
+    amplitude, frequency, phase = (
+        (None, None, None)
+        if tau_d is None
+        else (tau_d.amplitude, tau_d.frequency, tau_d.phase)
+    )
+    return {
+        **_per_joint("mass", draw.mass, len(draw.mass)),
+        **_per_joint("viscous", draw.viscous, nv),
+        **_per_joint("coulomb", draw.coulomb, nv),
+        "payload": float(draw.payload),
+        **_per_joint("disturbance_amplitude", amplitude, nv),
+        **_per_joint("disturbance_frequency", frequency, nv),
+        **_per_joint("disturbance_phase", phase, nv),
+        **_per_joint("initial_error", draw.initial_error, nv),
+        "sensor_seed": int(draw.sensor_seed),
+        "position_noise": float(distribution.position_noise),
+        "velocity_noise": float(distribution.velocity_noise),
+        "inertia_scaling": distribution.inertia_scaling,
+        "payload_frame": distribution.payload_frame or "",
+    }
+
+
+def gains_fingerprint(parameters: Mapping[str, object]) -> str:
+    """A short digest of a controller's gains, the same in every process.
+
+    The names and the float64 bytes (and shapes) of every parameter, in
+    name order, go through SHA-256 (Python's ``hash`` is salted per
+    process); a parameter that is not numeric enters by its ``repr``.
+
+    Args:
+        parameters: Constructor keyword arguments, e.g.
+            ``problem.design.parameters("smc_sat")``.
+
+    Returns:
+        16 hexadecimal digits.
+    """
+    digest = hashlib.sha256()
+    for name in sorted(parameters):
+        value = parameters[name]
+        digest.update(name.encode() + b"=")
+        try:
+            array = np.ascontiguousarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            digest.update(b"repr:" + repr(value).encode())
+        else:
+            digest.update(repr(array.shape).encode() + array.tobytes())
+        digest.update(b";")
+    return digest.hexdigest()[:16]
+
+
+def study_conditions(
+    base: TrackingProblem, controllers: Sequence[str]
+) -> dict[str, Row]:
+    """The :data:`CONDITION_COLUMNS` of each controller's rows.
+
+    Args:
+        base: The study the campaign perturbs.
+        controllers: Controller keys.
+
+    Returns:
+        Per key: ``duration``, ``control_period``, ``physics_step`` (s, the
+        step used: the period when none is set), ``integrator``,
+        ``coulomb_sign``, ``delay``, ``divergence_speed`` and ``gains``
+        (:func:`gains_fingerprint`; "" for a controller the design lacks).
+    """
+    options = base.options
+    shared: Row = {
+        "duration": float(base.duration),
+        "control_period": float(options.control_period),
+        "physics_step": float(options.step),
+        "integrator": str(options.integrator),
+        "coulomb_sign": str(options.coulomb_sign),
+        "delay": int(options.delay),
+        "divergence_speed": float(options.divergence_speed),
+    }
+    laws = base.design.laws
+    # a key the design lacks fails every run with its own message
+    return {
+        name: {
+            **shared,
+            "gains": gains_fingerprint(laws[name].parameters) if name in laws else "",
+        }
+        for name in controllers
+    }
+
+
 def _problem_for(
     base: TrackingProblem, distribution: UncertaintyDistribution, draw: Draw
 ) -> TrackingProblem:
@@ -124,9 +293,12 @@ def _problem_for(
         true = add_payload(true, distribution.payload_frame, draw.payload)
     start = base.reference.sample(0.0)
     q0 = base.q0 if base.q0 is not None else start.q
-    sensor = None
+    # the base study's sensor (encoder resolution, velocity estimate) is
+    # kept; the drawn noise and its seed replace its noise
+    sensor = base.options.sensor
     if distribution.position_noise > 0.0 or distribution.velocity_noise > 0.0:
-        sensor = Sensor(
+        sensor = dataclasses.replace(
+            sensor if sensor is not None else Sensor(),
             position_noise=distribution.position_noise,
             velocity_noise=distribution.velocity_noise,
             seed=draw.sensor_seed,
@@ -135,9 +307,80 @@ def _problem_for(
         base,
         true=true,
         disturbance=draw.disturbance,
-        sensor=sensor,
         q0=pin.integrate(base.nominal.model, q0, draw.initial_error),
+        # metrics only: a campaign's memory does not grow with the duration
+        options=base.options.replace(sensor=sensor, record="metrics", record_every=1),
     )
+
+
+def _rows(
+    draw: Draw,
+    distribution: UncertaintyDistribution,
+    conditions: Mapping[str, Row],
+    nv: int,
+    outcomes: Sequence[object],
+    notes: Sequence[str] = (),
+) -> list[Row]:
+    """One row per controller of ``conditions`` (:func:`study_conditions`).
+
+    An outcome is a run's log or summary (anything with ``.metrics``, a
+    :class:`~robust_ctrl.metrics.TrackingMetrics`), the :class:`RunFailed`
+    that ended it (status ``diverged`` or ``failed``, with its time and
+    joint) or a message (status ``failed``).
+    """
+    parameters = draw_parameters(draw, distribution)
+    rows = []
+    for name, outcome in zip(conditions, outcomes, strict=True):
+        row: Row = {
+            "draw": draw.index,
+            "controller": name,
+            "status": "ok",
+            "diverged_time": None,
+            "diverged_joint": None,
+            "message": "",
+            **conditions[name],
+            **parameters,
+        }
+        for metric in ROW_METRICS:
+            row.update(_per_joint(metric, None, nv))
+        if isinstance(outcome, str):
+            row.update(status="failed", message=outcome)
+        elif isinstance(outcome, RunFailed):
+            row.update(
+                status="diverged"
+                if isinstance(outcome, SimulationDiverged)
+                else "failed",
+                diverged_time=float(outcome.time),
+                diverged_joint=int(outcome.joint),
+                message=str(outcome),
+            )
+        elif (metrics := getattr(outcome, "metrics", None)) is None:
+            row.update(status="failed", message="the run recorded no metrics")
+        else:
+            for metric in ROW_METRICS:
+                row.update(_per_joint(metric, getattr(metrics, metric), nv))
+        mine = _notes_of(name, conditions, notes)
+        row["message"] = one_line("; ".join(filter(None, [str(row["message"]), *mine])))
+        rows.append(row)
+    return rows
+
+
+def _notes_of(name: str, controllers: Iterable[str], notes: Sequence[str]) -> list[str]:
+    """The warnings that concern controller ``name``.
+
+    A warning naming a law's class (``... for PDSlidingModeController``)
+    belongs to the rows of that law; one naming none, to every row.
+    """
+    # whole words: SlidingModeController is inside PDSlidingModeController
+    classes = {
+        c: re.compile(rf"\b{registration(c).law.__name__}\b") for c in controllers
+    }
+    own = classes[name]
+    return [
+        note
+        for note in notes
+        if own.search(note) or not any(c.search(note) for c in classes.values())
+    ]
 
 
 def run_draw(
@@ -145,71 +388,30 @@ def run_draw(
     distribution: UncertaintyDistribution,
     draw: Draw,
     controllers: Sequence[str],
-) -> list[dict[str, object]]:
+) -> list[Row]:
     """Simulate every controller on one draw (batched); one row per controller.
 
     Never raises: a divergence, or any error while building or running the
     draw, becomes the row's status and message. Warnings raised during the
     draw (e.g. an unstable control period) are kept in every row's message.
+
+    Returns:
+        Rows with the columns of :func:`campaign_columns`.
     """
-    nv = base.nominal.nv
     # the warnings filter is process-wide: draws on a thread pool record
     # their warnings one at a time, or they would catch each other's
     with _WARNINGS_LOCK, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            outcomes: list[SimulationLog | SimulationDiverged | str] = list(
+            outcomes: list[object] = list(
                 _problem_for(base, distribution, draw).run_many(controllers)
             )
         except Exception as error:
             # one bad draw must not stop the others: record it and go on
             outcomes = [f"{type(error).__name__}: {error}"] * len(controllers)
     notes = [str(w.message) for w in caught]
-    rows = []
-    for name, outcome in zip(controllers, outcomes, strict=True):
-        row: dict[str, object] = {
-            "draw": draw.index,
-            "controller": name,
-            "status": "ok",
-            "diverged_time": "",
-            "diverged_joint": "",
-            "message": "",
-        }
-        row.update({f"mass_{i + 1}": float(f) for i, f in enumerate(draw.mass)})
-        row["payload"] = draw.payload
-        if isinstance(outcome, str):
-            row.update(status="failed", message=outcome)
-        elif isinstance(outcome, SimulationDiverged):
-            row.update(
-                status="diverged",
-                diverged_time=outcome.time,
-                diverged_joint=outcome.joint,
-                message=str(outcome),
-            )
-        else:
-            metrics = TrackingMetrics.from_log(outcome.t, outcome.e, outcome.tau)
-            for metric in ROW_METRICS:
-                values = getattr(metrics, metric)
-                row.update({f"{metric}_{j + 1}": float(values[j]) for j in range(nv)})
-        if notes:
-            row["message"] = "; ".join(filter(None, [str(row["message"]), *notes]))
-        rows.append(row)
-    return rows
-
-
-def _columns(nv: int, n_links: int) -> list[str]:
-    columns = [
-        "draw",
-        "controller",
-        "status",
-        "diverged_time",
-        "diverged_joint",
-        "message",
-    ]
-    columns += [f"mass_{i + 1}" for i in range(n_links)] + ["payload"]
-    for metric in ROW_METRICS:
-        columns += [f"{metric}_{j + 1}" for j in range(nv)]
-    return columns
+    conditions = study_conditions(base, controllers)
+    return _rows(draw, distribution, conditions, base.nominal.nv, outcomes, notes)
 
 
 @dataclass(frozen=True)
@@ -222,7 +424,7 @@ class CampaignResult:
         nv: Degrees of freedom.
     """
 
-    rows: list[dict[str, object]]
+    rows: list[Row]
     controllers: tuple[str, ...]
     nv: int
 
@@ -238,7 +440,7 @@ class CampaignResult:
         ]
         return np.array(table, dtype=float).reshape(len(rows), self.nv)
 
-    def failures(self) -> list[dict[str, object]]:
+    def failures(self) -> list[Row]:
         """Rows whose run diverged or failed."""
         return [r for r in self.rows if r["status"] != "ok"]
 
@@ -302,30 +504,6 @@ class RunStatistics:
         )
 
 
-def _write(
-    path: Path, columns: list[str], rows: Iterable[dict[str, object]], mode: str
-):
-    with path.open(mode, newline="") as handle:
-        writer = csv.DictWriter(handle, columns)
-        if mode == "w":
-            writer.writeheader()
-        writer.writerows(rows)
-
-
-def check_writable(path: str | Path) -> Path:
-    """Create (truncate) ``path`` now, so a bad path fails before any run.
-
-    Raises:
-        OSError: If the file cannot be written (with the path in the message).
-    """
-    target = Path(path)
-    try:
-        target.write_text("")
-    except OSError as error:
-        raise OSError(f"out: cannot write {str(target)!r}: {error.strerror}") from error
-    return target
-
-
 def run_campaign(
     base: TrackingProblem,
     distribution: UncertaintyDistribution,
@@ -335,9 +513,12 @@ def run_campaign(
     *,
     executor: Executor | None = None,
     workers: int | None = None,
+    worker_retries: int = 0,
     out: str | Path | None = None,
+    overwrite: bool = False,
+    resume: bool = False,
     progress: bool = False,
-    on_result: Callable[[list[dict[str, object]]], None] | None = None,
+    on_result: Callable[[list[Row]], None] | None = None,
 ) -> CampaignResult:
     """Run a campaign and return (and optionally save) its table.
 
@@ -348,12 +529,34 @@ def run_campaign(
         controllers: Controller keys (see ``CONTROLLER_NAMES``).
         runs: Number of draws; >= 1.
         seed: Seed of all draws.
-        executor: Where to run; a new process pool of ``workers`` when None.
-            Pass ``distributed.Client(...).get_executor()`` for Dask.
+        executor: Where to run; process pools of ``workers`` when None.
+            Pass ``connect_scheduler(address).get_executor()`` for Dask.
         workers: Process-pool size when ``executor`` is None; >= 1
             (``os.cpu_count()`` when None).
-        out: CSV file; rows are appended as draws finish, and the sorted
-            table replaces them at the end.
+        worker_retries: How many times a draw whose process-pool worker
+            died (``kill -9``, the OOM killer) is run again on a fresh pool
+            before it becomes failed rows (``worker died: signal 9``); >= 0.
+            With the default 0, the first death fails the draw. Draws the
+            broken pool took down with it are not to blame and always run
+            again. Only for the pools ``run_campaign`` makes: a caller's
+            ``executor`` retries by its own rules (Dask:
+            ``distributed.scheduler.allowed-failures``).
+        out: Table to write, ``.csv`` or ``.parquet`` (needs pyarrow). Rows
+            are appended as draws finish, flushed to disk each time, to the
+            sidecar ``<out>.partial.csv``; ``out`` is not touched until the
+            end, or an interruption, when the sorted table of the finished
+            draws replaces it atomically and the sidecar is removed. If no
+            draw finished, ``out`` is left as it was.
+        overwrite: Replace an existing ``out`` (once a draw has finished)
+            and discard a stale sidecar.
+        resume: Keep the draws an existing ``out`` and its sidecar (left by
+            a crash) hold for every controller and run only the others; the
+            result is the table an uninterrupted campaign gives. The stored
+            rows' conditions (:func:`study_conditions`: duration, periods,
+            integrator, Coulomb sign, delay, divergence speed, gains) must
+            be ``base``'s, and their parameters the ones ``seed`` and
+            ``distribution`` give. The reference, initial state and models
+            are not recorded: resume with the same ones.
         progress: Show a tqdm progress bar.
         on_result: Called with each draw's rows as they arrive.
 
@@ -361,23 +564,56 @@ def run_campaign(
         The sorted table.
 
     Raises:
-        ValueError: On ``runs`` or ``workers`` < 1 or an unknown controller.
-        OSError: If ``out`` cannot be written (before any run starts).
-        KeyboardInterrupt: Re-raised after the finished rows are saved.
+        ConfigurationError: On ``runs`` or ``workers`` < 1, ``worker_retries``
+            < 0 (or > 0 with an ``executor``), an unknown controller, or an
+            ``out`` that cannot be written, has another suffix, needs a
+            missing pyarrow, exists or has a sidecar (without ``overwrite``
+            or ``resume``), or (with ``resume``) holds another campaign, was
+            run under other conditions (the condition named, with both
+            values) or records none (written before tables held their
+            conditions) — all before any run starts.
+        KeyboardInterrupt: On SIGINT (or from ``on_result``), after the
+            workers are ended and the finished rows saved.
+        SystemExit: With code 143 on SIGTERM, after the same.
     """
     unknown = [c for c in controllers if c not in CONTROLLER_NAMES]
-    if unknown or not controllers:
-        raise ValueError(
-            f"controllers must be among {CONTROLLER_NAMES}, got {controllers}"
+    if unknown or not controllers or len(set(controllers)) != len(controllers):
+        raise ConfigurationError(
+            f"controllers must be among {CONTROLLER_NAMES}, each once, "
+            f"got {list(controllers)}"
         )
-    if workers is not None and (not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
+    if workers is not None:
+        _whole("workers", workers, 1)
+    _whole("worker_retries", worker_retries, 0)
+    if executor is not None and worker_retries:
+        raise ConfigurationError(
+            "worker_retries applies to run_campaign's own process pools, not to "
+            "an executor: set its retries there (Dask: "
+            "distributed.scheduler.allowed-failures)"
+        )
+    if out is None and (overwrite or resume):
+        raise ConfigurationError("overwrite and resume need an out file")
+    controllers = tuple(controllers)
+    # a duration or delay no run can take would fail every draw, one by one
+    instants = instants_of(base.duration, base.options.control_period)
+    if base.options.delay >= instants:
+        raise ConfigurationError(
+            f"delay ({base.options.delay} periods) must be shorter than the run "
+            f"({instants} periods of {base.options.control_period:g} s)"
+        )
     draws = draw_conditions(distribution, base.nominal, runs, seed)
-    path = None if out is None else check_writable(out)
     nv, n_links = base.nominal.nv, len(base.nominal.joint_names)
-    columns = _columns(nv, n_links)
-    if path is not None:
-        _write(path, columns, [], "w")
+    columns = campaign_columns(nv, n_links)
+    table = None if out is None else open_output(out, columns, overwrite, resume)
+    rows: list[Row] = []
+    conditions = study_conditions(base, controllers)
+    if table is not None:
+        if resume:
+            parameters = [draw_parameters(d, distribution) for d in draws]
+            rows = finished_rows(table, parameters, conditions, controllers)
+        table.start(rows)
+    done = {int(str(r["draw"])) for r in rows}
+    todo = [d for d in draws if d.index not in done]
     # Geometry is not simulated; leaving it behind keeps the tasks small.
     lean = dataclasses.replace(
         base,
@@ -386,54 +622,76 @@ def run_campaign(
         ),
         true=dataclasses.replace(base.true, visual_model=None, collision_model=None),
     )
-    own = executor is None
-    pool = (
-        ProcessPoolExecutor(max_workers=workers or os.cpu_count()) if own else executor
-    )
-    assert pool is not None
-    rows: list[dict[str, object]] = []
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=runs, unit="draw")
-    futures: list[Future] = []
-    try:
-        futures = [
-            pool.submit(run_draw, lean, distribution, d, tuple(controllers))
-            for d in draws
-        ]
-        for future in as_completed(futures):
-            draw_rows = future.result()
-            rows.extend(draw_rows)
-            if path is not None:
-                _write(path, columns, draw_rows, "a")
-            if bar is not None:
-                bar.update()
-            if on_result is not None:
-                on_result(draw_rows)
-    except BaseException:
-        for future in futures:
-            future.cancel()
-        raise
-    finally:
+        bar = tqdm(total=runs, initial=len(done), unit="draw")
+
+    def failed_rows(draw: Draw, message: str) -> list[Row]:
+        return _rows(draw, distribution, conditions, nv, [message] * len(controllers))
+
+    def accept(draw_rows: list[Row]) -> None:
+        rows.extend(draw_rows)
+        if table is not None:
+            table.append(draw_rows)
+        if bar is not None:
+            bar.update()
+        if on_result is not None:
+            on_result(draw_rows)
+
+    def finish() -> None:
         if bar is not None:
             bar.close()
-        if own:
-            pool.shutdown(wait=True, cancel_futures=True)
-    order = {name: i for i, name in enumerate(controllers)}
-    rows.sort(key=lambda r: (r["draw"], order[str(r["controller"])]))
-    if path is not None:
-        _write(path, columns, rows, "w")
-    return CampaignResult(rows, tuple(controllers), nv)
+        order = {name: i for i, name in enumerate(controllers)}
+        rows.sort(key=lambda r: (int(str(r["draw"])), order[str(r["controller"])]))
+        if table is not None:
+            table.finish(rows)
+
+    run_draws(
+        functools.partial(run_draw, lean, distribution, controllers=controllers),
+        todo,
+        failed_rows,
+        accept,
+        finish,
+        executor=executor,
+        workers=workers or os.cpu_count() or 1,
+        worker_retries=worker_retries,
+    )
+    return CampaignResult(rows, controllers, nv)
 
 
 def read_campaign(
-    path: str | Path, controllers: Sequence[str], nv: int
+    path: str | Path,
+    controllers: Sequence[str] | None = None,
+    nv: int | None = None,
 ) -> CampaignResult:
-    """Load a table written by :func:`run_campaign` (metric values as text)."""
-    with Path(path).open(newline="") as handle:
-        rows: list[dict[str, object]] = [
-            {**r, "draw": int(r["draw"])} for r in csv.DictReader(handle)
-        ]
+    """Load a table written by :func:`run_campaign`, with its types.
+
+    Whole-number columns (``draw``, ``diverged_joint``, ``sensor_seed``,
+    ``delay``) are ints, text columns (``controller``, ``status``,
+    ``message``, ``integrator``, ``coulomb_sign``, ``gains``, ...) str, the
+    others (``duration``, ``control_period``, ``physics_step``, the drawn
+    parameters and metrics) floats; an empty cell is None (see
+    :func:`~robust_ctrl.campaign_table.read_table`).
+
+    Args:
+        path: A ``.csv`` or ``.parquet`` table.
+        controllers: Controller keys in order; those of the table, in order
+            of appearance, when None.
+        nv: Degrees of freedom; counted from the ``iae_j`` columns when None.
+
+    Returns:
+        The table, rows as stored.
+
+    Raises:
+        ConfigurationError: If ``path`` has another suffix, a malformed row,
+            or (Parquet) pyarrow is missing.
+        OSError: If it cannot be read.
+    """
+    columns, rows = read_table(path)
+    if controllers is None:
+        controllers = list(dict.fromkeys(str(r["controller"]) for r in rows))
+    if nv is None:
+        nv = sum(1 for c in columns if re.fullmatch(r"iae_\d+", c))
     return CampaignResult(rows, tuple(controllers), nv)

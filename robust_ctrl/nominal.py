@@ -34,3 +34,18 @@ class NominalModel(RigidBodyDynamics):
     ) -> FloatArray:
         """``M_o ddq + C_o dq + G_o + F_o(dq)`` by RNEA, shape (nv,), in N m."""
         return self.inverse_dynamics(q, dq, ddq) + self.friction.torque(dq)
+
+
+def as_nominal(nominal: object) -> NominalModel:
+    """``nominal``, checked to be what a model-based law may know.
+
+    Raises:
+        TypeError: If it is not a :class:`NominalModel` (e.g. the plant, or
+            a bare :class:`~robust_ctrl.model.RobotModel`).
+    """
+    if not isinstance(nominal, NominalModel):
+        raise TypeError(
+            "nominal must be a robust_ctrl.NominalModel (e.g. "
+            f"NominalModel(robot)), got {type(nominal).__name__}"
+        )
+    return nominal

@@ -87,6 +87,7 @@ class OnlineController:
         control_period: The fixed period, in s, or None.
 
     Raises:
+        TypeError: If ``law``, ``reference`` or ``model`` is not of its type.
         ValueError: If the sizes of law, reference and model disagree, or
             ``control_period`` is not a finite number > 0.
         UnsupportedModelError: If the model has a floating base or mimic
@@ -101,6 +102,21 @@ class OnlineController:
         *,
         control_period: float | None = None,
     ) -> None:
+        if not isinstance(law, Controller):
+            raise TypeError(
+                f"law must be a robust_ctrl.Controller, got {type(law).__name__}"
+            )
+        if not isinstance(reference, Reference):
+            raise TypeError(
+                f"reference must be a robust_ctrl.reference.Reference, got "
+                f"{type(reference).__name__}"
+            )
+        if not isinstance(model, (RobotModel, pin.Model)):
+            raise TypeError(
+                f"model must be a robust_ctrl.RobotModel or a pinocchio.Model, "
+                f"got {type(model).__name__} (load a URDF with "
+                "RobotModel.from_urdf(path))"
+            )
         robot = model if isinstance(model, RobotModel) else RobotModel(model)
         nq, nv = robot.nq, robot.nv
         if law.nv != nv:
@@ -150,7 +166,10 @@ class OnlineController:
                 when the arguments are at fault; a faulty torque is raised
                 after the law has advanced to ``t``.
         """
-        t = float(t)
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"t must be a finite number, in s, got {t!r}") from None
         if not math.isfinite(t):
             raise ValueError(f"t must be finite, got {t}")
         previous = self._previous
@@ -173,8 +192,8 @@ class OnlineController:
                     )
                 dt = period
         # copies: a loop may hand in views it overwrites (MuJoCo's data.qpos)
-        q = as_vector("q", np.array(q, dtype=float), self.nq)
-        v = as_vector("v", np.array(v, dtype=float), self.nv)
+        q = as_vector("q", q, self.nq).copy()
+        v = as_vector("v", v, self.nv).copy()
         r = self.reference.sample(t)
         x = TrackingState(t, q, v, r, pin.difference(self._pin_model, q, r.q), r.dq - v)
         if previous is not None and dt > 0.0:

@@ -90,7 +90,9 @@ def require(module: str, extra: str, needed_by: str) -> None:
 def atomic_write(path: str | Path, mode: str = "w") -> Iterator[IO]:
     """Write to a temporary file beside ``path``, renamed onto it on success.
 
-    A failure while writing leaves ``path`` as it was.
+    A failure while writing leaves ``path`` as it was; the written file is
+    synced to disk before the rename, and keeps the mode of the file it
+    replaces (a new one gets the umask's).
 
     Args:
         path: Final file.
@@ -103,7 +105,20 @@ def atomic_write(path: str | Path, mode: str = "w") -> Iterator[IO]:
     try:
         with handle:
             yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+        # a temporary file is private (0600); the output gets the mode the
+        # file it replaces had, or the one the umask gives a new file
+        os.chmod(handle.name, _mode_for(target))
         os.replace(handle.name, target)
     except BaseException:
         Path(handle.name).unlink(missing_ok=True)
         raise
+
+
+def _mode_for(target: Path) -> int:
+    if target.exists():
+        return target.stat().st_mode & 0o7777
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask

@@ -6,8 +6,8 @@ Section 6's gains, 6 s, IAE (eq. 71); Table 3 for comparison.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from dataclasses import asdict, dataclass, fields
+from typing import Any, Literal, get_args
 
 import numpy as np
 
@@ -19,12 +19,12 @@ from robust_ctrl.controllers.section6 import PAPER_GAMMA
 from robust_ctrl.controllers.smc import DEFAULT_SMC_GAIN
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.report import DesignReport
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.friction import CoulombModel
-from robust_ctrl.physics import CoulombSign, Engine, Integrator
+from robust_ctrl.options import CarriesRunOptions, RunOptions
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.reference import Sinusoid
 from robust_ctrl.robots.scara import load_scara
-from robust_ctrl.simulation import DEFAULT_COULOMB_SIGN, DEFAULT_PERIOD
 from robust_ctrl.uncertainty import (
     PAPER_UNCERTAINTY_LEVEL,
     PAPER_UNCERTAINTY_SIGN,
@@ -63,8 +63,8 @@ def paper_reference() -> Sinusoid:
     )
 
 
-@dataclass(frozen=True)
-class PaperScenario:
+@dataclass(frozen=True, init=False)
+class PaperScenario(CarriesRunOptions):
     """Section 6 under stated conditions.
 
     Attributes:
@@ -73,41 +73,65 @@ class PaperScenario:
         initial_state: ``"on_reference"`` (q_d(0), dq_d(0)),
             ``"at_rest_on_reference"`` (q_d(0), 0) or ``"at_rest_at_zero"``.
         duration: Simulated time, in s.
-        control_period: Zero-order-hold period, in s.
-        physics_step: Integration step, in s.
-        integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
-        coulomb_sign: ``"per_stage"`` or ``"per_step"`` (see simulate()).
+        options: How the runs are simulated (:class:`RunOptions`; its control
+            period is :data:`robust_ctrl.options.DEFAULT_PERIOD`, whose physics
+            step defaults to the control period). Its fields also read as
+            attributes: ``control_period``, ``physics_step`` (the step
+            taken), ``integrator``, ``coulomb_sign``, ``engine``; the engine
+            is not a modelling choice: the engines compute the same arithmetic.
         coulomb_model: ``"sign"`` (the paper's) or ``"smooth"``.
         smc_gain: SMC switching gain k, in N m ([open] in the paper).
         pd_smc_gain: PD-SMC switching gain k, in N m ([open] in the paper).
-        engine: Physics engine, ``"auto"``, ``"native"`` or ``"python"``
-            (:func:`robust_ctrl.physics.make_physics`); not a modelling choice:
-            the engines compute the same arithmetic.
+
+    The constructor also takes any :class:`RunOptions` field by name
+    (``PaperScenario(control_period=2e-4, engine="python")``) and folds it
+    into ``options``.
+
+    Raises:
+        ConfigurationError: On an unknown initial state or run option.
     """
 
-    uncertainty_sign: int = PAPER_UNCERTAINTY_SIGN
-    uncertainty_level: float = PAPER_UNCERTAINTY_LEVEL
-    initial_state: InitialState = DEFAULT_INITIAL_STATE
-    duration: float = PAPER_DURATION
-    control_period: float = DEFAULT_PERIOD
-    physics_step: float = DEFAULT_PERIOD
-    integrator: Integrator = "rk4"
-    coulomb_sign: CoulombSign = DEFAULT_COULOMB_SIGN
-    coulomb_model: CoulombModel = "sign"
-    smc_gain: float = DEFAULT_SMC_GAIN
-    pd_smc_gain: float = DEFAULT_PD_SMC_GAIN
-    engine: Engine = "auto"
+    uncertainty_sign: int
+    uncertainty_level: float
+    initial_state: InitialState
+    duration: float
+    options: RunOptions
+    coulomb_model: CoulombModel
+    smc_gain: float
+    pd_smc_gain: float
 
-    def __post_init__(self) -> None:
-        if self.initial_state not in (
-            "on_reference",
-            "at_rest_on_reference",
-            "at_rest_at_zero",
-        ):
-            raise ValueError(
+    def __init__(
+        self,
+        uncertainty_sign: int = PAPER_UNCERTAINTY_SIGN,
+        uncertainty_level: float = PAPER_UNCERTAINTY_LEVEL,
+        initial_state: InitialState = DEFAULT_INITIAL_STATE,
+        duration: float = PAPER_DURATION,
+        options: RunOptions | None = None,
+        *,
+        coulomb_model: CoulombModel = "sign",
+        smc_gain: float = DEFAULT_SMC_GAIN,
+        pd_smc_gain: float = DEFAULT_PD_SMC_GAIN,
+        **run_options: Any,
+    ) -> None:
+        if initial_state not in get_args(InitialState):
+            raise ConfigurationError(
                 "initial_state must be 'on_reference', 'at_rest_on_reference' or "
-                f"'at_rest_at_zero', got {self.initial_state!r}"
+                f"'at_rest_at_zero', got {initial_state!r}"
             )
+        fields = {
+            "uncertainty_sign": uncertainty_sign,
+            "uncertainty_level": uncertainty_level,
+            "initial_state": initial_state,
+            "duration": duration,
+            "options": (RunOptions() if options is None else options).replace(
+                **run_options
+            ),
+            "coulomb_model": coulomb_model,
+            "smc_gain": smc_gain,
+            "pd_smc_gain": pd_smc_gain,
+        }
+        for name, value in fields.items():
+            object.__setattr__(self, name, value)
 
     def initial_conditions(self) -> tuple[FloatArray, FloatArray]:
         """(q0, dq0), each shape (4,)."""
@@ -162,18 +186,29 @@ class PaperScenario:
             reference=reference,
             design=design,
             duration=self.duration,
-            control_period=self.control_period,
-            physics_step=self.physics_step,
-            integrator=self.integrator,
-            coulomb_sign=self.coulomb_sign,
+            options=self.options,
             coulomb_model=self.coulomb_model,
             effort_limits=False,
             q0=q0,
             dq0=dq0,
-            engine=self.engine,
         )
 
     def conditions(self) -> dict[str, object]:
-        """The stated conditions as plain data (for tables and JSON)."""
+        """The stated conditions as plain data (for tables and JSON).
+
+        One flat mapping: the scenario's fields, the run options (the
+        physics step as taken, the sensor as its fields) and q0, dq0.
+        """
         q0, dq0 = self.initial_conditions()
-        return {**asdict(self), "q0": q0.tolist(), "dq0": dq0.tolist()}
+        run = asdict(self.options)
+        run["physics_step"] = self.options.step
+        if self.options.sensor is not None:
+            run["sensor"] = {
+                name: np.asarray(value).tolist() if name != "velocity" else value
+                for name, value in asdict(self.options.sensor).items()
+            }
+        scenario = {
+            name: getattr(self, name) for name in (f.name for f in fields(self))
+        }
+        del scenario["options"]
+        return {**scenario, **run, "q0": q0.tolist(), "dq0": dq0.tolist()}

@@ -1,8 +1,9 @@
 """Fixed-step integration of a batch of runs from one control instant to the next.
 
-The simulator keeps instant-major logs (:class:`BatchLog`); an engine's
-``advance(k, t)`` integrates every run from row k to row k + 1 under the
-torques of row k, held (zero-order hold) over ``substeps`` fixed steps.
+The simulator keeps instant-major buffers (:class:`BatchLog`) of a chunk of
+control instants, reused chunk after chunk; an engine's ``advance(k, t)``
+integrates every run from row k to row k + 1 under the torques of row k,
+held (zero-order hold) over ``substeps`` fixed steps.
 Two engines compute the same arithmetic. :class:`PythonPhysics` is numpy around
 ``pin.aba``; it handles every plant. :class:`NativePhysics` is the compiled
 extension ``robust_ctrl._stepper`` (built at install when a C++ compiler is
@@ -26,16 +27,13 @@ import numpy as np
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.dynamics import RigidBodyDynamics
 from robust_ctrl.errors import NativeEngineWarning
+from robust_ctrl.options import CoulombSign, Engine, Integrator
 from robust_ctrl.plant import Plant
 
 try:
     from robust_ctrl import _stepper
 except ImportError:  # built without a compiler: the Python engine runs
     _stepper = None  # type: ignore[assignment]
-
-Integrator = Literal["rk4", "semi_implicit_euler"]
-CoulombSign = Literal["per_stage", "per_step"]
-Engine = Literal["auto", "native", "python"]
 
 #: Runs per thread of a native batch step: a second thread starts at 32
 #: runs. Measured on the 2-core machine here, OpenMP's hand-over between

@@ -20,18 +20,17 @@ from robust_ctrl.controllers.base import Controller
 from robust_ctrl.controllers.registry import Parameters, registration
 from robust_ctrl.design.basis import DEFAULT_BANDWIDTH, DesignBasis
 from robust_ctrl.design.report import DesignReport
-from robust_ctrl.errors import DesignNotice
+from robust_ctrl.errors import ConfigurationError, DesignNotice, RunFailed
 from robust_ctrl.friction import CoulombModel, JointFriction
 from robust_ctrl.model import RobotModel
 from robust_ctrl.nominal import NominalModel
-from robust_ctrl.physics import CoulombSign, Engine, Integrator
+from robust_ctrl.options import CarriesRunOptions, RunOptions
 from robust_ctrl.plant import Disturbance, Plant
 from robust_ctrl.reference import Reference, default_reference
-from robust_ctrl.sensor import Sensor
 from robust_ctrl.simulation import (
-    DEFAULT_COULOMB_SIGN,
     ControlPeriodWarning,
-    SimulationDiverged,
+    Outcome,
+    RunSummary,
     SimulationLog,
     simulate_many,
 )
@@ -45,9 +44,9 @@ DEFAULT_CONTROL_PERIOD = 1e-3
 SHORTEST_REALISTIC_PERIOD = 1e-4
 
 
-@dataclass(frozen=True)
-class TrackingProblem:
-    """Nominal model, true plant, reference, designed gains and timing of one study.
+@dataclass(frozen=True, init=False)
+class TrackingProblem(CarriesRunOptions):
+    """Nominal model, true plant, reference, designed gains and run options of a study.
 
     Build it with :meth:`for_robot`, which designs every controller from the
     nominal model, the declared uncertainty and the control rate.
@@ -59,10 +58,9 @@ class TrackingProblem:
         design: Every controller's gains and the checks behind them
             (``print(problem.design)``).
         duration: Simulated time, in s.
-        control_period: Zero-order-hold period, in s.
-        physics_step: Integration step, in s (a whole divisor of the period).
-        integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
-        coulomb_sign: See :func:`robust_ctrl.simulation.simulate`.
+        options: How runs are simulated (:class:`RunOptions`: periods,
+            integrator, Coulomb sign, engine, sensor, recording, ...); its
+            fields also read as attributes (``problem.control_period``).
         coulomb_model: ``"sign"`` or ``"smooth"``, for plant and nominal model.
         effort_limits: Clip torques to the true model's ``effortLimit``; a
             reference that needs more than a limit is then refused by
@@ -70,11 +68,12 @@ class TrackingProblem:
         q0: Initial configuration (nq,); the reference's when None.
         dq0: Initial velocity (nv,); the reference's when None.
         disturbance: tau_d(t, q, dq), or None.
-        sensor: Measurement model, or None for exact measurement.
-        engine: Physics engine, ``"auto"``, ``"native"`` or ``"python"``
-            (:func:`robust_ctrl.physics.make_physics`).
         allow_infeasible: Run even when the reference needs more torque than
             the effort limits allow (to study saturation).
+
+    Besides these, the constructor (and so ``dataclasses.replace``) takes any
+    :class:`RunOptions` field by name, e.g. ``replace(problem, sensor=s)``,
+    and folds it into ``options``.
     """
 
     nominal: RobotModel
@@ -82,18 +81,64 @@ class TrackingProblem:
     reference: Reference
     design: DesignReport
     duration: float
-    control_period: float
-    physics_step: float
-    integrator: Integrator = "rk4"
-    coulomb_sign: CoulombSign = DEFAULT_COULOMB_SIGN
-    coulomb_model: CoulombModel = "sign"
-    effort_limits: bool = True
-    q0: FloatArray | None = None
-    dq0: FloatArray | None = None
-    disturbance: Disturbance | None = None
-    sensor: Sensor | None = None
-    engine: Engine = "auto"
-    allow_infeasible: bool = False
+    options: RunOptions
+    coulomb_model: CoulombModel
+    effort_limits: bool
+    q0: FloatArray | None
+    dq0: FloatArray | None
+    disturbance: Disturbance | None
+    allow_infeasible: bool
+
+    def __init__(
+        self,
+        nominal: RobotModel,
+        true: RobotModel,
+        reference: Reference,
+        design: DesignReport,
+        duration: float,
+        options: RunOptions | None = None,
+        *,
+        coulomb_model: CoulombModel = "sign",
+        effort_limits: bool = True,
+        q0: FloatArray | None = None,
+        dq0: FloatArray | None = None,
+        disturbance: Disturbance | None = None,
+        allow_infeasible: bool = False,
+        **run_options: Any,
+    ) -> None:
+        """See the class; ``run_options`` are :class:`RunOptions` fields.
+
+        Raises:
+            ConfigurationError: On an unknown or out-of-range run option.
+        """
+        fields = {
+            "nominal": nominal,
+            "true": true,
+            "reference": reference,
+            "design": design,
+            "duration": duration,
+            "options": (RunOptions() if options is None else options).replace(
+                **run_options
+            ),
+            "coulomb_model": coulomb_model,
+            "effort_limits": effort_limits,
+            "q0": q0,
+            "dq0": dq0,
+            "disturbance": disturbance,
+            "allow_infeasible": allow_infeasible,
+        }
+        for name, value in fields.items():
+            object.__setattr__(self, name, value)
+        designed_for = design.basis.control_period
+        period = self.options.control_period
+        if design.for_the_rate and abs(period - designed_for) > 1e-9 * designed_for:
+            # designed gains and their ZOH budget hold for the period they
+            # were sized at; another period needs another design
+            raise ConfigurationError(
+                f"control_period ({period:g} s) is not the one the design was "
+                f"made for ({designed_for:g} s): design again, e.g. "
+                f"TrackingProblem.for_robot(..., control_period={period:g})"
+            )
 
     @classmethod
     def for_robot(
@@ -109,7 +154,8 @@ class TrackingProblem:
         physics_step: float | None = None,
         parameters: Mapping[str, Parameters] | None = None,
         controllers: Sequence[str] = CONTROLLER_NAMES,
-        **options: Any,
+        options: RunOptions | None = None,
+        **fields: Any,
     ) -> TrackingProblem:
         """A study whose gains are designed from what a user knows.
 
@@ -134,12 +180,17 @@ class TrackingProblem:
             parameters: Per controller key, parameters that replace the
                 designed ones (e.g. ``{"smc_sat": {"k": 20.0}}``).
             controllers: Keys to design (all registered ones by default).
-            **options: Other fields (integrator, coulomb_sign, ...).
+            options: Run options; their control period and physics step are
+                replaced by the two above (:class:`RunOptions` when None).
+            **fields: Other fields of the problem (q0, coulomb_model, ...) or
+                run options by name (integrator, coulomb_sign, sensor, ...).
 
         Returns:
             The problem.
 
         Raises:
+            TypeError: If ``nominal``, ``true``, ``reference``,
+                ``uncertainty`` or ``options`` is not of its type.
             ValueError: If ``true`` does not have the nominal model's joints,
                 the reference does not fit, or an argument is out of range.
 
@@ -149,6 +200,18 @@ class TrackingProblem:
             DesignWarning: For joints whose bandwidth the rate cannot hold
                 and references that need more torque than a limit allows.
         """
+        _check_type(
+            "nominal", nominal, RobotModel, "robust_ctrl.RobotModel", optional=False
+        )
+        _check_type("true", true, RobotModel, "robust_ctrl.RobotModel or None")
+        _check_type("reference", reference, Reference, "Reference or None")
+        _check_type(
+            "uncertainty",
+            uncertainty,
+            UncertaintyDistribution,
+            "robust_ctrl.uncertainty.UncertaintyDistribution or None",
+        )
+        _check_type("options", options, RunOptions, "robust_ctrl.RunOptions or None")
         true = nominal if true is None else true
         if (true.nq, true.nv, true.dof_names) != (
             nominal.nq,
@@ -196,18 +259,11 @@ class TrackingProblem:
         design = DesignReport.design(basis, controllers)
         for name, replaced in (parameters or {}).items():
             design = design.replace(name, **replaced)
-        return cls(
-            nominal,
-            true,
-            reference,
-            design,
-            duration,
-            control_period,
-            design.physics_step
-            if physics_step is None
-            else as_positive("physics_step", physics_step),
-            **options,
+        run_options = (RunOptions() if options is None else options).replace(
+            control_period=control_period,
+            physics_step=design.physics_step if physics_step is None else physics_step,
         )
+        return cls(nominal, true, reference, design, duration, run_options, **fields)
 
     def plant(self) -> Plant:
         """The true robot as a plant (ABA, friction, disturbance, limits).
@@ -235,19 +291,26 @@ class TrackingProblem:
         return entry.build(self.nominal_model(), self.design.parameters(name))
 
     def run_many(
-        self, controllers: Sequence[str | Controller]
-    ) -> list[SimulationLog | SimulationDiverged]:
+        self, controllers: Sequence[str | Controller], **overrides: Any
+    ) -> list[Outcome]:
         """Simulate several controllers in lockstep on the true plant.
 
         Same numbers as :meth:`run` for each, with one batched physics.
 
+        Args:
+            controllers: Keys (see ``CONTROLLER_NAMES``) or instances.
+            **overrides: :class:`RunOptions` fields replacing this problem's
+                for these runs (e.g. ``record="metrics"``).
+
         Returns:
-            Per controller its log, or the :class:`SimulationDiverged` that
-            ended it.
+            Per controller its log (or :class:`RunSummary` with
+            ``record="metrics"``), or the failure that ended it.
 
         Raises:
             InfeasibleReferenceError: If effort limits apply and the reference
                 needs more torque than one allows (unless ``allow_infeasible``).
+            ConfigurationError: On an unknown or out-of-range option, or a
+                duration that is not a whole number of control periods.
         """
         error = self.design.infeasibility_error()
         if self.effort_limits and error is not None and not self.allow_infeasible:
@@ -260,21 +323,28 @@ class TrackingProblem:
             self.duration,
             q0=self.q0,
             dq0=self.dq0,
-            control_period=self.control_period,
-            physics_step=self.physics_step,
-            integrator=self.integrator,
-            coulomb_sign=self.coulomb_sign,
-            sensor=self.sensor,
-            engine=self.engine,
+            options=self.options.replace(**overrides),
         )
 
-    def run(self, controller: str | Controller) -> SimulationLog:
+    def run(
+        self, controller: str | Controller, **overrides: Any
+    ) -> SimulationLog | RunSummary:
         """Simulate one controller (by key or instance) on the true plant.
 
         Raises:
             SimulationDiverged: If the run diverges.
+            ControllerFailed: If the controller raises.
         """
-        (outcome,) = self.run_many([controller])
-        if isinstance(outcome, SimulationDiverged):
+        (outcome,) = self.run_many([controller], **overrides)
+        if isinstance(outcome, RunFailed):
             raise outcome
         return outcome
+
+
+def _check_type(
+    name: str, value: Any, kind: type, expected: str, *, optional: bool = True
+) -> None:
+    """Refuse ``value`` unless it is a ``kind`` (or None, when ``optional``)."""
+    if (optional and value is None) or isinstance(value, kind):
+        return
+    raise TypeError(f"{name} must be a {expected}, got {type(value).__name__}")

@@ -13,10 +13,12 @@ from collections.abc import Iterable, Sequence
 from typing import Literal, NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from robust_ctrl._validation import FloatArray, as_positive, as_vector
+from robust_ctrl.model import RobotModel
 
 
 class ReferencePoint(NamedTuple):
@@ -219,7 +221,7 @@ def _waveforms(waveform: object, nv: int) -> tuple[Waveform, ...]:
 
 
 def default_reference(
-    model: pin.Model, amplitude: float = 0.1, frequency: float = 1.0
+    model: pin.Model | RobotModel, amplitude: float = 0.1, frequency: float = 1.0
 ) -> Sinusoid:
     """The paper's sinusoid generalised to any fixed-base model.
 
@@ -229,13 +231,24 @@ def default_reference(
     (continuous joints). The amplitude shrinks to a quarter of a narrow range.
 
     Args:
-        model: The robot's Pinocchio model.
+        model: The robot: a :class:`~robust_ctrl.model.RobotModel` or its
+            Pinocchio model.
         amplitude: a, in rad (m for prismatic joints); > 0.
         frequency: w, in rad / s; > 0.
 
     Returns:
         The reference.
+
+    Raises:
+        TypeError: If ``model`` is neither.
     """
+    if isinstance(model, RobotModel):
+        model = model.model
+    if not isinstance(model, pin.Model):
+        raise TypeError(
+            "model must be a RobotModel or a pinocchio.Model, got "
+            f"{type(model).__name__}"
+        )
     amplitude = as_positive("amplitude", amplitude)
     frequency = as_positive("frequency", frequency)
     origin = pin.neutral(model)
@@ -303,19 +316,28 @@ class Quintic(Reference):
 class SampledTrajectory(Reference):
     """A natural cubic spline through sampled configurations.
 
-    q, dq, ddq come from one C2 piecewise cubic, so they are consistent; the
-    reference holds the last sample after the last time.
+    q, dq, ddq come from one C2 piecewise cubic, so they are consistent; its
+    second derivative is zero at the first and last samples (the natural end
+    conditions). Before the first time the reference is the spline at the
+    first time; after the last time it holds the last sample at rest.
 
     Args:
         times: Strictly increasing sample times, shape (T,), T >= 2, in s.
         positions: Configurations, shape (T, nq).
         model: Needed when ``nq != nv``; samples are then taken relative to
             the first one with ``pin.difference``.
+
+    Raises:
+        ValueError: If ``times`` is not finite and strictly increasing with
+            T >= 2, or ``positions`` is not finite of shape (T, nq).
     """
 
     def __init__(
         self, times: ArrayLike, positions: ArrayLike, model: pin.Model | None = None
     ) -> None:
+        # scipy costs a quarter second to import: only a sampled reference needs it
+        from scipy.interpolate import CubicSpline
+
         times = np.asarray(times, dtype=float)
         positions = np.asarray(positions, dtype=float)
         if times.ndim != 1 or times.shape[0] < 2:
@@ -340,38 +362,43 @@ class SampledTrajectory(Reference):
             raise ValueError("positions must be finite")
         self.times = times
         self.offsets = offsets
-        self.second_derivatives = _natural_spline_moments(times, offsets)
+        spline = CubicSpline(times, offsets, axis=0, bc_type="natural")
+        # power-basis coefficients per interval, each (T - 1, nv): the value
+        # on [t_i, t_i+1] is c3 u^3 + c2 u^2 + c1 u + c0 with u = t - t_i
+        self._c3, self._c2, self._c1, self._c0 = spline.c
+
+    def _evaluate(
+        self, i: int | npt.NDArray[np.intp], u: float | FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """x, dx, ddx on intervals i at u = t - t_i: one formula for one or many."""
+        c3, c2, c1, c0 = self._c3[i], self._c2[i], self._c1[i], self._c0[i]
+        return (
+            ((c3 * u + c2) * u + c1) * u + c0,
+            (3.0 * c3 * u + 2.0 * c2) * u + c1,
+            6.0 * c3 * u + 2.0 * c2,
+        )
 
     def tangent(self, t: float):
         """Spline value and derivatives at t, clamped to the sampled span."""
-        times, y, m = self.times, self.offsets, self.second_derivatives
-        if t >= times[-1]:
-            return y[-1].copy(), np.zeros(self.nv), np.zeros(self.nv)
-        t = max(t, times[0])
-        i = int(np.searchsorted(times, t, side="right")) - 1
-        h = times[i + 1] - times[i]
-        a, b = (times[i + 1] - t) / h, (t - times[i]) / h
-        value = (
-            a * y[i]
-            + b * y[i + 1]
-            + ((a**3 - a) * m[i] + (b**3 - b) * m[i + 1]) * h * h / 6
+        knots = self.times
+        if t >= knots[-1]:
+            return self.offsets[-1].copy(), np.zeros(self.nv), np.zeros(self.nv)
+        t = max(t, knots[0])
+        i = int(np.searchsorted(knots, t, side="right")) - 1
+        return self._evaluate(i, t - knots[i])
+
+    def tangent_many(self, times: FloatArray):
+        """Vectorised :meth:`tangent`, arrays (T, nv), equal to it bit for bit."""
+        times = np.asarray(times, dtype=float)
+        knots = self.times
+        clamped = np.maximum(times, knots[0])
+        # times at or after the last knot are overwritten below: any interval
+        i = np.minimum(
+            np.searchsorted(knots, clamped, side="right") - 1, len(knots) - 2
         )
-        slope = (y[i + 1] - y[i]) / h + (
-            -(3 * a * a - 1) * m[i] + (3 * b * b - 1) * m[i + 1]
-        ) * h / 6
-        return value, slope, a * m[i] + b * m[i + 1]
-
-
-def _natural_spline_moments(times: FloatArray, values: FloatArray) -> FloatArray:
-    """Second derivatives at the knots of the natural cubic spline, (T, nv)."""
-    n = times.shape[0]
-    h = np.diff(times)
-    system = np.zeros((n, n))
-    rhs = np.zeros_like(values)
-    system[0, 0] = system[-1, -1] = 1.0
-    for i in range(1, n - 1):
-        system[i, i - 1 : i + 2] = (h[i - 1] / 6, (h[i - 1] + h[i]) / 3, h[i] / 6)
-        rhs[i] = (values[i + 1] - values[i]) / h[i] - (values[i] - values[i - 1]) / h[
-            i - 1
-        ]
-    return np.linalg.solve(system, rhs)
+        x, dx, ddx = self._evaluate(i, (clamped - knots[i])[:, None])
+        after = times >= knots[-1]
+        x[after] = self.offsets[-1]
+        dx[after] = 0.0
+        ddx[after] = 0.0
+        return x, dx, ddx

@@ -1,102 +1,76 @@
-"""The one closed-loop simulator: zero-order-hold control, fixed-step physics."""
+"""The one closed-loop simulator: zero-order-hold control, fixed-step physics.
+
+:func:`simulate` runs one closed loop and :func:`simulate_many` a batch of
+them in lockstep; both take their options as one validated
+:class:`~robust_ctrl.options.RunOptions` (or its field names as keywords).
+The batch walks the run in chunks of :data:`CHUNK` control instants: the
+physics state, the reference samples and the controller states live in
+chunk-sized buffers, and each run's recorder (:mod:`robust_ctrl.log`) takes
+every chunk as it completes, so with ``record="metrics"`` memory does not
+grow with the duration.
+"""
 
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from collections import deque
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-from robust_ctrl._validation import FloatArray, as_positive, as_vector
+from robust_ctrl._validation import FloatArray, as_vector
 from robust_ctrl.controllers.base import Controller, TrackingState
-from robust_ctrl.errors import ControlPeriodWarning, SimulationDiverged
-from robust_ctrl.physics import (
-    BatchLog,
-    CoulombSign,
-    Engine,
-    Integrator,
-    make_physics,
+from robust_ctrl.errors import (
+    ConfigurationError,
+    ControllerFailed,
+    ControlPeriodWarning,
+    RunFailed,
+    SimulationDiverged,
 )
+from robust_ctrl.log import LogRecorder, RunSummary, SimulationLog, SummaryRecorder
+from robust_ctrl.options import (
+    DEFAULT_COULOMB_SIGN,
+    DEFAULT_DIVERGENCE_SPEED,
+    DEFAULT_PERIOD,
+    MULTIPLE_TOLERANCE,
+    RunOptions,
+)
+from robust_ctrl.physics import BatchLog, make_physics
 from robust_ctrl.plant import Plant
 from robust_ctrl.reference import Reference, ReferencePoint
-from robust_ctrl.sensor import Sensor
 
-#: Control and physics period of the benchmark, in s. The paper states none
-#: ([open]). With Section 6's gains joint 4's loop has kd (M^-1)_44 of about
-#: 3100 / s, so zero-order hold is stable only below about 6e-4 s; 1e-4 s
-#: leaves a factor 6.
-DEFAULT_PERIOD = 1e-4
-#: Coulomb sign held from the start of each physics step rather than taken at
-#: every RK4 stage. sgn(dq) is discontinuous, so RK4's stages straddle its jump
-#: whenever dq crosses zero within a step; with the sign taken per stage the
-#: plant's friction over a step is not h sgn(dq_k), which a sampled-data
-#: controller sees, and even computed torque with the exact model, started at
-#: rest at q = 0, keeps errors of tenths of a radian (per step: 1e-6 rad),
-#: and PD-SMC's joint-4 IAE grows 17x in the paper's scenario. Held per step is also
-#: what MuJoCo's RK4 does with qfrc_applied, which the speed benchmark uses.
-DEFAULT_COULOMB_SIGN: CoulombSign = "per_step"
-#: |dq| beyond which a run is declared diverged, in rad / s (m / s).
-DEFAULT_DIVERGENCE_SPEED = 1e3
+__all__ = [
+    "DEFAULT_COULOMB_SIGN",
+    "DEFAULT_DIVERGENCE_SPEED",
+    "DEFAULT_PERIOD",
+    "ControlPeriodWarning",
+    "ControllerFailed",
+    "Outcome",
+    "RunSummary",
+    "SimulationDiverged",
+    "SimulationLog",
+    "held_mode",
+    "largest_stable_period",
+    "simulate",
+    "simulate_many",
+    "zoh_limit",
+]
 
+#: Control instants per chunk of a run: the physics state, reference samples
+#: and controller states are held for this many instants at a time.
+CHUNK = 4096
+#: Most control instants in a run: beyond 2^53 the instant count k, and so
+#: the time k T, is no longer exact in float64.
+MAX_INSTANTS = 2**53
+#: Reference samples the encoder-resolution check reads over a run.
+ENCODER_CHECK_SAMPLES = 4097
 
-@dataclass(frozen=True)
-class SimulationLog:
-    """A closed-loop run sampled at every control instant.
-
-    All arrays have T = number of control instants rows (``t[0] = 0``, the last
-    at the final time); columns are nq for configurations, nv otherwise.
-
-    Attributes:
-        t: Times, shape (T,), in s.
-        q: True configuration, shape (T, nq).
-        dq: True velocity, shape (T, nv).
-        q_ref: Desired configuration, shape (T, nq).
-        dq_ref: Desired velocity, shape (T, nv).
-        ddq_ref: Desired acceleration, shape (T, nv).
-        e: True position error ``q_ref ⊖ q``, shape (T, nv).
-        de: True velocity error, shape (T, nv).
-        tau: Torque applied over the period that starts at ``t``, (T, nv).
-        S: Sliding variable ``gamma e + de`` of the true state, (T, nv).
-        controller_state: e.g. rho_hat, shape (T, k).
-        gamma: The controller's gamma used for S, shape (nv,).
-    """
-
-    t: FloatArray
-    q: FloatArray
-    dq: FloatArray
-    q_ref: FloatArray
-    dq_ref: FloatArray
-    ddq_ref: FloatArray
-    e: FloatArray
-    de: FloatArray
-    tau: FloatArray
-    S: FloatArray
-    controller_state: FloatArray
-    gamma: FloatArray
-
-    def truncated(self, rows: int) -> SimulationLog:
-        """The first ``rows`` rows of every time series."""
-        fields = {
-            name: getattr(self, name)[:rows]
-            for name in (
-                "t",
-                "q",
-                "dq",
-                "q_ref",
-                "dq_ref",
-                "ddq_ref",
-                "e",
-                "de",
-                "tau",
-                "S",
-                "controller_state",
-            )
-        }
-        return SimulationLog(**fields, gamma=self.gamma)
+#: What a run of a batch ends with: its log (``record="full"``), its summary
+#: (``record="metrics"``), or the failure that ended it (carrying either).
+Outcome = SimulationLog | RunSummary | RunFailed
 
 
 def held_mode(
@@ -160,6 +134,18 @@ def zoh_limit(
     return (np.inf if fastest == 0.0 else 2.0 / fastest), joint, term
 
 
+#: Instants along a run at which the zero-order-hold limit is checked.
+PERIOD_CHECKS = 20
+
+
+def check_times(instants: int, period: float) -> FloatArray:
+    """The instants a run of ``instants`` periods checks its ZOH limit at.
+
+    About :data:`PERIOD_CHECKS` of them, from t = 0 on, in s, shape (k,).
+    """
+    return np.arange(0, instants + 1, max(1, instants // PERIOD_CHECKS)) * period
+
+
 def largest_stable_period(
     plant: Plant, controller: Controller, reference: Reference, times: FloatArray
 ) -> float:
@@ -172,8 +158,12 @@ def simulate(
     controller: Controller,
     reference: Reference,
     duration: float,
-    **options: Any,
-) -> SimulationLog:
+    *,
+    q0: FloatArray | None = None,
+    dq0: FloatArray | None = None,
+    options: RunOptions | None = None,
+    **overrides: Any,
+) -> SimulationLog | RunSummary:
     """Run one closed loop from t = 0 to ``duration``.
 
     At every control instant the sensor measures the true state, the
@@ -185,24 +175,41 @@ def simulate(
         plant: The true robot.
         controller: The law under test; :meth:`Controller.reset` is called first.
         reference: Desired trajectory.
-        duration: Simulated time, in s; > 0.
-        **options: As for :func:`simulate_many`: q0, dq0, control_period,
-            physics_step, integrator, coulomb_sign, sensor, delay,
-            check_period, divergence_speed, engine.
+        duration: Simulated time, in s: a whole number of control periods
+            (see :func:`simulate_many`).
+        q0: Initial configuration, shape (nq,); the reference's when None.
+        dq0: Initial velocity, shape (nv,); the reference's when None.
+        options: How to simulate; :class:`RunOptions` defaults when None.
+        **overrides: :class:`RunOptions` fields that replace those of
+            ``options`` (e.g. ``control_period=1e-3``).
 
     Returns:
-        The log.
+        The log, or with ``record="metrics"`` the :class:`RunSummary`.
 
     Raises:
-        ValueError: On inconsistent arguments (sizes, periods, names).
+        TypeError: If an argument is not of its type (see
+            :func:`simulate_many`).
+        ConfigurationError: On inconsistent arguments (sizes, periods,
+            durations, names, unknown options, a ``delay`` as long as the run).
         SimulationDiverged: If the state becomes non-finite or faster than
             ``divergence_speed``; carries the time, joint and partial log.
+        ControllerFailed: If the controller raised; the exception is its
+            ``__cause__`` and it carries the partial log.
 
     Warns:
         ControlPeriodWarning: If the control period is likely unstable.
     """
-    (outcome,) = simulate_many(plant, [controller], reference, duration, **options)
-    if isinstance(outcome, SimulationDiverged):
+    (outcome,) = simulate_many(
+        plant,
+        [controller],
+        reference,
+        duration,
+        q0=q0,
+        dq0=dq0,
+        options=options,
+        **overrides,
+    )
+    if isinstance(outcome, RunFailed):
         raise outcome
     return outcome
 
@@ -215,117 +222,331 @@ def simulate_many(
     *,
     q0: FloatArray | None = None,
     dq0: FloatArray | None = None,
-    control_period: float = DEFAULT_PERIOD,
-    physics_step: float | None = None,
-    integrator: Integrator = "rk4",
-    coulomb_sign: CoulombSign = DEFAULT_COULOMB_SIGN,
-    sensor: Sensor | None = None,
-    delay: int = 0,
-    check_period: bool = True,
-    divergence_speed: float = DEFAULT_DIVERGENCE_SPEED,
-    engine: Engine = "auto",
-) -> list[SimulationLog | SimulationDiverged]:
+    options: RunOptions | None = None,
+    **overrides: Any,
+) -> list[Outcome]:
     """Run several controllers, each in its own closed loop, on one plant.
 
     The runs advance in lockstep so that the physics of all of them is one
     batched step (:mod:`robust_ctrl.physics`; natively spread over threads
     from 32 runs on): on the SCARA 8 runs batched take 0.7 of their time one
     by one. Each run is bit for bit what :func:`simulate` gives for it
-    alone. A run that diverges stops there and does not disturb the others.
+    alone. A run that diverges, or whose controller raises, stops there and
+    does not disturb the others.
+
+    A ``duration`` that is not a whole number of control periods (relative
+    tolerance 1e-9) is refused, not shortened: the error gives the two
+    nearest durations that are. So is a run whose full log would not fit
+    in the memory available, before anything is allocated.
 
     Args:
         plant: The true robot.
         controllers: One law per run; each is reset first.
         reference: Desired trajectory, shared.
-        duration: Simulated time, in s; > 0.
+        duration: Simulated time, in s; a whole number >= 1 of control periods.
         q0: Initial configuration, shape (nq,); the reference's at t = 0 when None.
         dq0: Initial velocity, shape (nv,); the reference's at t = 0 when None.
-        control_period: Zero-order-hold period, in s; > 0.
-        physics_step: Integration step, in s; ``control_period`` when None. The
-            control period must be a whole multiple of it.
-        integrator: ``"rk4"`` (classic fixed-step Runge-Kutta) or
-            ``"semi_implicit_euler"``.
-        coulomb_sign: ``"per_stage"``: sgn(dq) at every RK4 stage;
-            ``"per_step"``: held from the start of each physics step.
-        sensor: Measurement model (one noise stream per run, same seed);
-            exact measurement when None.
-        delay: Whole control periods between measurement and actuation; >= 0.
-        check_period: Warn when ``control_period`` exceeds the estimated
-            stability limit (:func:`largest_stable_period`) along the reference.
-        divergence_speed: |dq| that counts as divergence, in rad / s; > 0.
-        engine: Physics engine (:func:`robust_ctrl.physics.make_physics`):
-            ``"auto"`` (compiled where it can run the plant, else Python),
-            ``"native"`` or ``"python"``. The two compute the same arithmetic.
+        options: How to simulate (periods, integrator, sensor, recording, ...);
+            :class:`RunOptions` defaults when None.
+        **overrides: :class:`RunOptions` fields that replace those of
+            ``options``.
 
     Returns:
-        Per controller, its log, or the :class:`SimulationDiverged` that
-        ended it (which carries the partial log).
+        Per controller, its :class:`SimulationLog` (``record="full"``) or
+        :class:`RunSummary` (``record="metrics"``), or the
+        :class:`SimulationDiverged` or :class:`ControllerFailed` that ended
+        it, which carries the log or summary up to the failure.
 
     Raises:
-        ValueError: On inconsistent arguments (sizes, periods, names).
+        TypeError: If ``plant``, a controller, ``reference`` or ``options``
+            is not of its type (the message names it).
+        ConfigurationError: On inconsistent arguments (sizes, periods,
+            durations, names, unknown options), the same controller instance
+            twice in ``controllers`` (the runs would share its state), a
+            ``delay`` of as many control periods as the run has, sensor
+            options that cannot apply to the run, or a full log larger than
+            the memory available.
 
     Warns:
         ControlPeriodWarning: If the control period is likely unstable.
     """
-    duration = as_positive("duration", duration)
-    control_period = as_positive("control_period", control_period)
-    step = (
-        control_period
-        if physics_step is None
-        else as_positive("physics_step", physics_step)
-    )
-    substeps = round(control_period / step)
-    if substeps < 1 or abs(substeps * step - control_period) > 1e-9 * control_period:
-        raise ValueError(
-            f"control_period ({control_period} s) must be a whole multiple of "
-            f"physics_step ({step} s)"
+    if options is not None and not isinstance(options, RunOptions):
+        raise TypeError(
+            f"options must be a robust_ctrl.RunOptions or None, got "
+            f"{type(options).__name__} (pass single options as keywords, e.g. "
+            "delay=1, or options=RunOptions(delay=1))"
         )
-    if integrator not in ("rk4", "semi_implicit_euler"):
-        raise ValueError(
-            f"integrator must be 'rk4' or 'semi_implicit_euler', got {integrator!r}"
-        )
-    if coulomb_sign not in ("per_stage", "per_step"):
-        raise ValueError(
-            f"coulomb_sign must be 'per_stage' or 'per_step', got {coulomb_sign!r}"
-        )
-    if not isinstance(delay, int) or delay < 0:
-        raise ValueError(f"delay must be a whole number of periods >= 0, got {delay!r}")
-    divergence_speed = as_positive("divergence_speed", divergence_speed)
-    nq, nv = plant.nq, plant.nv
-    if not controllers:
-        raise ValueError("controllers must hold at least one controller")
-    for controller in controllers:
-        if controller.nv != nv:
-            raise ValueError(
-                f"controller has nv = {controller.nv}, plant has nv = {nv}"
-            )
-    if reference.nq != nq or reference.nv != nv:
-        raise ValueError(
-            f"reference has (nq, nv) = ({reference.nq}, {reference.nv}), "
-            f"plant has ({nq}, {nv})"
-        )
-    n = round(duration / control_period)
-    times = np.arange(n + 1) * control_period
-    q_ref, dq_ref, ddq_ref = reference.sample_many(times)
-    start = as_vector("q0", q_ref[0] if q0 is None else q0, nq)
-    start_velocity = as_vector("dq0", dq_ref[0] if dq0 is None else dq0, nv)
-    dynamics = plant.dynamics
+    run_options = (RunOptions() if options is None else options).replace(**overrides)
+    return _Batch(plant, controllers, reference, duration, q0, dq0, run_options).run()
 
-    def difference(Q: FloatArray, targets: FloatArray) -> FloatArray:
+
+def instants_of(duration: float, period: float) -> int:
+    """Control periods in ``duration``: a whole number, >= 1.
+
+    Raises:
+        ConfigurationError: If ``duration`` is not finite and positive, is
+            shorter than one period, is more than :data:`MAX_INSTANTS`
+            periods, or is not a whole number of periods (relative tolerance
+            1e-9); the message gives the nearest valid ones.
+    """
+    try:
+        value = float(duration)
+    except (TypeError, ValueError):
+        value = math.nan
+    if isinstance(duration, bool) or not math.isfinite(value) or value <= 0.0:
+        raise ConfigurationError(
+            f"duration must be a finite number > 0, in s, got {duration!r}"
+        )
+    duration = value
+    ratio = duration / period
+    # not ``ratio > MAX_INSTANTS``: that is False for NaN
+    if not ratio <= MAX_INSTANTS:
+        raise ConfigurationError(
+            f"duration ({duration:g} s) must be at most {MAX_INSTANTS} control "
+            f"periods ({period:g} s), got {ratio:.3g} periods"
+        )
+    n = round(ratio)
+    if n < 1:
+        raise ConfigurationError(
+            f"duration ({duration:g} s) is shorter than one control period "
+            f"({period:g} s)"
+        )
+    if abs(n * period - duration) > MULTIPLE_TOLERANCE * duration:
+        below, above = math.floor(ratio), math.ceil(ratio)
+        nearest = " or ".join(
+            f"{count * period:.12g} s" for count in (below, above) if count >= 1
+        )
+        raise ConfigurationError(
+            f"duration ({duration:.12g} s) is not a whole number of control "
+            f"periods ({period:g} s); use {nearest} (it is refused, not "
+            "shortened)"
+        )
+    return n
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation, or None if unknown."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_types(
+    plant: Plant, controllers: Sequence[Controller], reference: Reference
+) -> None:
+    """Refuse arguments of the wrong type, and a controller given twice.
+
+    Raises:
+        TypeError: Naming the argument (``controllers[i]`` for a law) and
+            the type it expects.
+        ConfigurationError: If ``controllers`` is empty or holds one
+            instance twice: the runs would share (and each advance) its state.
+    """
+    if not isinstance(plant, Plant):
+        raise TypeError(
+            f"plant must be a robust_ctrl.Plant, got {type(plant).__name__}"
+        )
+    if not isinstance(reference, Reference):
+        raise TypeError(
+            f"reference must be a robust_ctrl.reference.Reference, got "
+            f"{type(reference).__name__}"
+        )
+    if isinstance(controllers, Controller) or not isinstance(controllers, Sequence):
+        raise TypeError(
+            f"controllers must be a sequence of Controller, got "
+            f"{type(controllers).__name__}"
+        )
+    if not controllers:
+        raise ConfigurationError("controllers must hold at least one controller")
+    first: dict[int, int] = {}
+    for i, controller in enumerate(controllers):
+        if not isinstance(controller, Controller):
+            raise TypeError(
+                f"controllers[{i}] must be a robust_ctrl.Controller, got "
+                f"{type(controller).__name__}"
+            )
+        j = first.setdefault(id(controller), i)
+        if j != i:
+            raise ConfigurationError(
+                f"controllers[{i}] is the same instance as controllers[{j}] "
+                f"({type(controller).__name__}): each run needs its own "
+                "controller, or the runs share its state; build one per run"
+            )
+
+
+class _Batch:
+    """A batch of closed loops on one plant, walked in lockstep.
+
+    Set up (:meth:`__init__`: checks, warnings, buffers, engine), then
+    :meth:`run`: chunk after chunk, each control instant computes every
+    active run's torque, advances the physics one period and checks for
+    divergence; a run that fails is stopped (:meth:`_stop`) and its
+    recorder closed at that instant; the outcomes are assembled last.
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        controllers: Sequence[Controller],
+        reference: Reference,
+        duration: float,
+        q0: FloatArray | None,
+        dq0: FloatArray | None,
+        options: RunOptions,
+    ) -> None:
+        _check_types(plant, controllers, reference)
+        nq, nv = plant.nq, plant.nv
+        period = options.control_period
+        for controller in controllers:
+            if controller.nv != nv:
+                raise ConfigurationError(
+                    f"controller has nv = {controller.nv}, plant has nv = {nv} "
+                    f"({type(controller).__name__})"
+                )
+        if reference.nq != nq or reference.nv != nv:
+            raise ConfigurationError(
+                f"reference has (nq, nv) = ({reference.nq}, {reference.nv}), "
+                f"plant has ({nq}, {nv})"
+            )
+        n = instants_of(duration, period)
+        if options.delay >= n:
+            raise ConfigurationError(
+                f"delay ({options.delay} control periods = "
+                f"{options.delay * period:g} s) must be shorter than the run "
+                f"({n} periods = {n * period:g} s): the controller would only ever "
+                "see the measurement at t = 0"
+            )
+        self.plant, self.reference, self.options = plant, reference, options
+        self.dynamics = dynamics = plant.dynamics
+        self.n, self.nv, self.period = n, nv, period
+        # chunk rows 0..C-1 are control instants base..base+C-1; the engine
+        # writes row C, which becomes row 0 of the next chunk
+        self.chunk = min(CHUNK, n + 1)
+        self.base = 0
+        self._sample()
+        self.start = as_vector("q0", self.q_ref[0] if q0 is None else q0, nq)
+        start_velocity = as_vector("dq0", self.dq_ref[0] if dq0 is None else dq0, nv)
+        if options.sensor is not None:
+            # a first pipeline checks the sensor's sizes against the plant
+            probe = options.sensor.start(dynamics, period)
+            self._check_encoder(probe.resolution)
+        runs = len(controllers)
+        for controller in controllers:
+            controller.reset()
+        sizes = [c.state.shape[0] for c in controllers]
+        self._check_memory(runs, nq, nv, sizes)
+        if options.check_period:
+            self._check_period(controllers)
+        for controller in controllers:
+            controller.reset()
+        self.controllers = list(controllers)
+        gammas = [c.gamma.copy() for c in controllers]
+        names = tuple(dynamics.dof_names)
+        self.recorders: list[LogRecorder | SummaryRecorder] = [
+            LogRecorder(n + 1, options.record_every, nq, nv, k, gamma, names)
+            if options.record == "full"
+            else SummaryRecorder(nq, nv, k, gamma, names)
+            for k, gamma in zip(sizes, gammas, strict=True)
+        ]
+        self.buffer = BatchLog.empty(self.chunk + 1, runs, nq, nv)
+        self.buffer.q[0], self.buffer.dq[0] = self.start, start_velocity
+        self.states = [np.empty((self.chunk + 1, k)) for k in sizes]
+        self.advance_physics: Callable[[int, float], float] = make_physics(
+            plant,
+            self.buffer,
+            options.step,
+            options.substeps,
+            options.integrator,
+            options.coulomb_sign,
+            options.engine,
+        ).advance
+        sensor = options.sensor
+        self.sensors = (
+            [sensor.start(dynamics, period) for _ in controllers] if sensor else None
+        )
+        self.queued = self.sensors is not None or options.delay > 0
+        self.pending: list[deque[TrackingState]] = [
+            deque(maxlen=options.delay + 1) for _ in controllers
+        ]
+        # per run, what the hot loop touches, bound once
+        self.lanes = [
+            (b, c.compute, c.advance, self.states[b] if sizes[b] else None, c)
+            for b, c in enumerate(controllers)
+        ]
+        self.active = list(range(runs))
+        self.rows = [n + 1] * runs
+        self.failures: list[RunFailed | None] = [None] * runs
+
+    def _difference(self, Q: FloatArray, targets: FloatArray) -> FloatArray:
         """Targets ⊖ Q row by row; ``targets`` is one row or one per row of Q."""
+        dynamics = self.dynamics
         if dynamics.euclidean:
             return targets - Q
         rows = np.broadcast_to(targets, Q.shape)
         return np.array(
             [dynamics.difference(q, z) for q, z in zip(Q, rows, strict=True)]
-        ).reshape(Q.shape[0], nv)
+        ).reshape(Q.shape[0], self.nv)
 
-    if check_period:
-        checks = times[:: max(1, n // 20)]
+    def _check_encoder(self, steps: FloatArray) -> None:
+        """Refuse an encoder step (nv,) coarser than the reference's motion on a joint.
+
+        The motion is read at up to :data:`ENCODER_CHECK_SAMPLES` instants
+        spread over the run, before it starts.
+        """
+        if not np.any(steps > 0.0):
+            return
+        count = min(self.n + 1, ENCODER_CHECK_SAMPLES)
+        instants = np.unique(np.linspace(0, self.n, count).round().astype(np.int64))
+        q_ref = self.reference.sample_many(instants * self.period)[0]
+        motion = q_ref.max(axis=0) - q_ref.min(axis=0)
+        coarse = (steps > 0.0) & (steps > motion)
+        if np.any(coarse):
+            j = int(np.flatnonzero(coarse)[0])
+            raise ConfigurationError(
+                f"sensor.encoder_resolution ({steps[j]:g}) on "
+                f"{self.dynamics.dof_names[j]!r} exceeds the reference's motion "
+                f"on that joint over the run ({motion[j]:.3g}): every reading "
+                "would round to the same few counts"
+            )
+
+    def _check_memory(self, runs: int, nq: int, nv: int, sizes: list[int]) -> None:
+        """Refuse a full log that cannot fit, before allocating it."""
+        if self.options.record != "full":
+            return
+        every = self.options.record_every
+        needed = sum(
+            LogRecorder.bytes_needed(self.n + 1, every, nq, nv, k) for k in sizes
+        )
+        available = available_memory()
+        if available is None or needed <= available:
+            return
+        gib = 2.0**30
+        raise ConfigurationError(
+            f"the full logs of these {runs} run(s) need {needed / gib:.3g} GiB, "
+            f"more than the {available / gib:.3g} GiB of memory available; "
+            "pass record='metrics' (--record metrics) to keep only metrics and "
+            "final states, or record_every=k (--record-every K) to keep every "
+            "k-th instant"
+        )
+
+    def _check_period(self, controllers: Sequence[Controller]) -> None:
+        """Warn for each controller whose held loop is likely unstable."""
+        period = self.period
+        checks = check_times(self.n, period)
         for controller in controllers:
             controller.reset()
-            limit, joint, term = zoh_limit(plant, controller, reference, checks)
-            if control_period > limit:
+            limit, joint, term = zoh_limit(
+                self.plant, controller, self.reference, checks
+            )
+            if period > limit:
                 consequence = (
                     "its boundary layer chatters (the held layer gain k / phi "
                     "overshoots every period)"
@@ -333,153 +554,215 @@ def simulate_many(
                     else "the run will likely diverge"
                 )
                 warnings.warn(
-                    f"control_period = {control_period} s exceeds the estimated "
+                    f"control_period = {period} s exceeds the estimated "
                     f"zero-order-hold stability limit {limit:.3g} s for "
                     f"{type(controller).__name__}, set by its {term} term on "
-                    f"{dynamics.dof_names[joint]!r}: {consequence}",
+                    f"{self.dynamics.dof_names[joint]!r}: {consequence}",
                     ControlPeriodWarning,
-                    stacklevel=3,
+                    stacklevel=4,
+                )
+            elif not controller.layer_bounded:
+                warnings.warn(
+                    f"{type(controller).__name__}'s layer gain grows with its "
+                    "estimate, which nothing bounds: control_period = "
+                    f"{period} s is within the limit at its initial state "
+                    f"({limit:.3g} s), but a grown estimate can exceed it and "
+                    "chatter or diverge; rho_max bounds it",
+                    ControlPeriodWarning,
+                    stacklevel=4,
                 )
 
-    runs = len(controllers)
-    for controller in controllers:
-        controller.reset()
-    gammas = [c.gamma.copy() for c in controllers]
-    # the engine writes each new (B, n) state straight into its row of the
-    # logs, and the controllers read rows that are never rewritten
-    log = BatchLog.empty(n + 1, runs, nq, nv)
-    log_q, log_dq, log_tau = log.q, log.dq, log.tau
-    log_q[0], log_dq[0] = start, start_velocity
-    states = [np.empty((n + 1, c.state.shape[0])) for c in controllers]
-    stateful = [c.state.shape[0] > 0 for c in controllers]
-    # per run, what the hot loop touches, bound once
-    lanes = [
-        (b, c.compute, c.advance, states[b] if stateful[b] else None, c)
-        for b, c in enumerate(controllers)
-    ]
-    advance_physics = make_physics(
-        plant, log, step, substeps, integrator, coulomb_sign, engine
-    ).advance
-    limited = plant.effort_limit is not None
-    sensors = (
-        [sensor.start(dynamics, control_period) for _ in controllers]
-        if sensor
-        else None
-    )
-    queued = sensors is not None or delay > 0
-    pending: list[deque[TrackingState]] = [deque(maxlen=delay + 1) for _ in controllers]
-    active = list(range(runs))
-    rows = [n + 1] * runs
-    outcomes: list[SimulationDiverged | None] = [None] * runs
+    def _sample(self) -> None:
+        """The reference over the chunk that starts at ``self.base``."""
+        count = min(self.chunk, self.n + 1 - self.base)
+        self.times = np.arange(self.base, self.base + count) * self.period
+        self.q_ref, self.dq_ref, self.ddq_ref = self.reference.sample_many(self.times)
 
-    def log_of(b: int, count: int) -> SimulationLog:
-        q, dq, tau = (log[:count, b].copy() for log in (log_q, log_dq, log_tau))
-        e = difference(q, q_ref[:count])
-        de = dq_ref[:count] - dq
-        return SimulationLog(
-            t=times[:count],
-            q=q,
-            dq=dq,
-            q_ref=q_ref[:count],
-            dq_ref=dq_ref[:count],
-            ddq_ref=ddq_ref[:count],
-            e=e,
-            de=de,
-            tau=tau,
-            S=gammas[b] * e + de,
-            controller_state=states[b][:count],
-            gamma=gammas[b],
+    def run(self) -> list[Outcome]:
+        """Every run to its end; per run its log, summary or failure."""
+        while not self._chunk():
+            for b in self.active:
+                self._record(b, self.base + self.chunk)
+            q, dq = self.buffer.q, self.buffer.dq
+            q[0], dq[0] = q[self.chunk], dq[self.chunk]
+            self.base += self.chunk
+            self._sample()
+        outcomes: list[Outcome] = []
+        for b, failure in enumerate(self.failures):
+            if failure is None:
+                self._record(b, self.rows[b])
+                outcomes.append(self.recorders[b].result(self.rows[b]))
+            else:
+                outcomes.append(failure)
+        return outcomes
+
+    def _record(self, b: int, end: int) -> None:
+        """Give run b's recorder its instants from the chunk's start to ``end``."""
+        rows = end - self.base
+        if rows <= 0:
+            return
+        q, dq, tau = (
+            x[:rows, b] for x in (self.buffer.q, self.buffer.dq, self.buffer.tau)
+        )
+        q_ref, dq_ref, ddq_ref = (
+            self.q_ref[:rows],
+            self.dq_ref[:rows],
+            self.ddq_ref[:rows],
+        )
+        self.recorders[b].take(
+            self.base,
+            self.times[:rows],
+            q,
+            dq,
+            q_ref,
+            dq_ref,
+            ddq_ref,
+            self._difference(q, q_ref),
+            dq_ref - dq,
+            tau,
+            self.states[b][:rows],
         )
 
-    def stop(b: int, count: int, message: str, t: float, joint: int) -> None:
-        nonlocal lanes
-        active.remove(b)
-        lanes = [lane for lane in lanes if lane[0] != b]
-        rows[b] = count
-        outcomes[b] = SimulationDiverged(message, t, joint, log_of(b, count))
+    def _stop(
+        self,
+        b: int,
+        count: int,
+        failure: type[RunFailed],
+        message: str,
+        t: float,
+        joint: int,
+    ) -> RunFailed:
+        """End run b after its first ``count`` instants with ``failure``."""
+        self.active.remove(b)
+        self.lanes = [lane for lane in self.lanes if lane[0] != b]
+        self.rows[b] = count
+        self._record(b, count)
+        # nothing writes a stopped run's torques again: zero them, so its
+        # parked row is not driven by what is left in the buffer
+        self.buffer.tau[:, b] = 0.0
+        outcome = failure(message, t, joint, self.recorders[b].result(count))
+        self.failures[b] = outcome
+        return outcome
 
-    def non_finite_torques(k: int, t: float, tau: FloatArray) -> None:
-        for b in tuple(active):
+    def _controller_failed(
+        self, b: int, k: int, t: float, stage: str, error: Exception
+    ) -> None:
+        controller = self.controllers[b]
+        failure = self._stop(
+            b,
+            k,
+            ControllerFailed,
+            f"{type(controller).__name__}.{stage} raised "
+            f"{type(error).__name__}: {error} at t = {t:.6g} s",
+            t,
+            -1,
+        )
+        # as ``raise failure from error`` would, for a failure returned
+        failure.__cause__, failure.__suppress_context__ = error, True
+
+    def _non_finite_torques(self, k: int, t: float, tau: FloatArray) -> None:
+        for b in tuple(self.active):
             bad = ~np.isfinite(tau[b])
             if bad.any():
-                stop(
+                self._stop(
                     b,
                     k,
+                    SimulationDiverged,
                     f"controller returned a non-finite torque {tau[b]} at "
                     f"t = {t:.6g} s",
                     t,
                     int(np.flatnonzero(bad)[0]),
                 )
 
-    rows_of_reference = zip(times.tolist(), q_ref, dq_ref, ddq_ref, strict=True)
-    for k, (t, q_d, dq_d, ddq_d) in enumerate(rows_of_reference):
-        r = ReferencePoint(q_d, dq_d, ddq_d)
-        Q, V, tau = log_q[k], log_dq[k], log_tau[k]
-        E = difference(Q, q_d)
-        DE = dq_d - V
-        for b, compute, advance, state_log, controller in lanes:
-            measured = TrackingState(t, Q[b], V[b], r, E[b], DE[b])
-            if queued:
-                if sensors is not None:
-                    q_m, dq_m = sensors[b].measure(Q[b], V[b])
-                    measured = TrackingState(
-                        t, q_m, dq_m, r, dynamics.difference(q_m, q_d), dq_d - dq_m
+    def _chunk(self) -> bool:
+        """Walk the chunk at ``self.base``; True when every run has ended."""
+        n, nv, base, period = self.n, self.nv, self.base, self.period
+        plant, dynamics, sensors = self.plant, self.dynamics, self.sensors
+        queued, pending = self.queued, self.pending
+        log_q, log_dq, log_tau = self.buffer.q, self.buffer.dq, self.buffer.tau
+        limited = plant.effort_limit is not None
+        speed = self.options.divergence_speed
+        advance_physics, difference = self.advance_physics, self._difference
+        rows = zip(
+            self.times.tolist(), self.q_ref, self.dq_ref, self.ddq_ref, strict=True
+        )
+        for j, (t, q_d, dq_d, ddq_d) in enumerate(rows):
+            k = base + j
+            r = ReferencePoint(q_d, dq_d, ddq_d)
+            Q, V, tau = log_q[j], log_dq[j], log_tau[j]
+            E = difference(Q, q_d)
+            DE = dq_d - V
+            for b, compute, advance, state_log, controller in self.lanes:
+                measured = TrackingState(t, Q[b], V[b], r, E[b], DE[b])
+                if queued:
+                    if sensors is not None:
+                        q_m, dq_m = sensors[b].measure(Q[b], V[b])
+                        measured = TrackingState(
+                            t, q_m, dq_m, r, dynamics.difference(q_m, q_d), dq_d - dq_m
+                        )
+                    pending[b].append(measured)
+                    measured = pending[b][0]
+                try:
+                    torque = compute(measured)
+                except Exception as error:
+                    self._controller_failed(b, k, t, "compute", error)
+                    continue
+                if getattr(torque, "shape", None) != (nv,):
+                    # a law's bug, not the plant's: no joint to blame
+                    self._stop(
+                        b,
+                        k,
+                        ControllerFailed,
+                        f"{type(self.controllers[b]).__name__}.compute returned "
+                        "a torque of shape "
+                        f"{getattr(torque, 'shape', type(torque).__name__)}, "
+                        f"expected ({nv},), at t = {t:.6g} s",
+                        t,
+                        -1,
                     )
-                pending[b].append(measured)
-                measured = pending[b][0]
-            torque = compute(measured)
-            if torque.shape != (nv,):
-                stop(
+                    continue
+                tau[b] = torque
+                if state_log is not None:
+                    state_log[j] = controller.state
+                if k < n:
+                    try:
+                        advance(measured, period)
+                    except Exception as error:
+                        self._controller_failed(b, k, t, "advance", error)
+            # clipping would hide an infinite torque; unclipped, a non-finite
+            # torque reaches the velocities and the divergence check below
+            if limited or k == n:
+                if not math.isfinite(tau.sum()):
+                    self._non_finite_torques(k, t, tau)
+                tau[:] = plant.saturate(tau)
+            if not self.active or k == n:
+                return True
+            peak = advance_physics(j, t)
+            # NaN fails every comparison, so the peak catches both; a finite V
+            # after a step implies finite stages, hence a finite Q
+            if peak <= speed:
+                continue
+            if not limited and not math.isfinite(tau.sum()):
+                self._non_finite_torques(k, t, tau)
+            for b in tuple(self.active):
+                fine = np.abs(log_dq[j + 1, b]) <= speed
+                if fine.all():
+                    continue
+                joint = int(np.flatnonzero(~fine)[0])
+                self._stop(
                     b,
-                    k,
-                    f"controller returned a torque of shape {torque.shape}, "
-                    f"expected ({nv},), at t = {t:.6g} s",
-                    t,
-                    0,
+                    k + 1,
+                    SimulationDiverged,
+                    f"simulation diverged at t = {t + period:.6g} s on "
+                    f"{dynamics.dof_names[joint]!r} (index {joint}, "
+                    f"dq = {log_dq[j + 1, b, joint]:.3g}, limit {speed:g})",
+                    t + period,
+                    joint,
                 )
-                continue
-            tau[b] = torque
-            if state_log is not None:
-                state_log[k] = controller.state
-            if k < n:
-                advance(measured, control_period)
-        # clipping would hide an infinite torque; unclipped, a non-finite
-        # torque reaches the velocities and the divergence check below
-        if limited or k == n:
-            if not math.isfinite(tau.sum()):
-                non_finite_torques(k, t, tau)
-            tau[:] = plant.saturate(tau)
-        if not active or k == n:
-            break
-        peak = advance_physics(k, t)
-        # NaN fails every comparison, so the peak catches both; a finite V
-        # after a step implies finite stages, hence a finite Q
-        if peak <= divergence_speed:
-            continue
-        if not limited and not math.isfinite(tau.sum()):
-            non_finite_torques(k, t, tau)
-        for b in tuple(active):
-            fine = np.abs(log_dq[k + 1, b]) <= divergence_speed
-            if fine.all():
-                continue
-            joint = int(np.flatnonzero(~fine)[0])
-            stop(
-                b,
-                k + 1,
-                f"simulation diverged at t = {t + control_period:.6g} s on "
-                f"{dynamics.dof_names[joint]!r} (index {joint}, "
-                f"dq = {log_dq[k + 1, b, joint]:.3g}, limit {divergence_speed:g})",
-                t + control_period,
-                joint,
-            )
-        if not active:
-            break
-        # a stopped run's row would go on diverging: park it at the start
-        for b in range(runs):
-            if outcomes[b] is not None:
-                log_q[k + 1, b], log_dq[k + 1, b] = start, 0.0
-    results: list[SimulationLog | SimulationDiverged] = []
-    for b in range(runs):
-        failure = outcomes[b]
-        results.append(log_of(b, rows[b]) if failure is None else failure)
-    return results
+            if not self.active:
+                return True
+            # a stopped run's row would go on diverging: park it at the start
+            for b, failure in enumerate(self.failures):
+                if failure is not None:
+                    log_q[j + 1, b], log_dq[j + 1, b] = self.start, 0.0
+        return False

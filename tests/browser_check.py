@@ -1,9 +1,12 @@
-"""Open a standalone Meshcat replay in headless Chromium and report what it drew.
+"""Open standalone Meshcat pages in headless Chromium and report what they drew.
 
 Run by tests/test_visualization.py in a subprocess under a timeout:
-``python browser_check.py CHROMIUM HTML_FILE OUT_DIR`` prints one JSON line
-with the number of meshes in the scene graph and two screenshot paths
-(animation at t = 0 and at its end).
+``python browser_check.py CHROMIUM OUT_DIR SPEC`` where SPEC is a JSON list of
+``{"html": path, "nodes": [scene paths]}``. Prints one JSON line: per page,
+the number of meshes, the animation's duration, a screenshot as loaded
+(before Play), where each node's origin projects with the page's own camera
+(normalised device coordinates, inside the view when both are in [-1, 1]),
+and, for pages with an animation, screenshots at its start and end after Play.
 """
 
 import json
@@ -24,9 +27,48 @@ FLAGS = [
     "--disable-sync",
 ]
 
+PROJECT = """paths => {
+    const THREE = MeshCat.THREE;
+    viewer.render();
+    return paths.map(path => {
+        const node = viewer.scene_tree.find(path.split("/").filter(s => s.length));
+        const point = new THREE.Vector3();
+        node.object.getWorldPosition(point);
+        return point.project(viewer.camera).toArray();
+    });
+}"""
 
-def main(chromium: str, html: str, out: str) -> None:
-    shots = [str(Path(out) / "start.png"), str(Path(out) / "end.png")]
+COUNT_MESHES = (
+    "() => { let n = 0; viewer.scene.traverse(o => { if (o.isMesh) n++; }); return n; }"
+)
+
+
+def check_page(page, html: Path, nodes: list[str], out: Path) -> dict:
+    page.goto(html.resolve().as_uri())
+    page.wait_for_function("typeof viewer !== 'undefined'")
+    page.wait_for_timeout(1000)
+    report = {
+        "meshes": page.evaluate(COUNT_MESHES),
+        "duration": page.evaluate("() => viewer.animator.duration"),
+        "loaded": str(out / f"{html.stem}_loaded.png"),
+    }
+    page.screenshot(path=report["loaded"])
+    report["projections"] = page.evaluate(PROJECT, nodes)
+    if report["duration"] > 0:
+        # the replay is saved paused: activate its actions, then scrub
+        page.evaluate("() => { viewer.animator.play(); viewer.animator.pause(); }")
+        shots = []
+        for name, time in (("start", 0.0), ("end", report["duration"])):
+            page.evaluate(f"() => viewer.animator.seek({time})")
+            page.wait_for_timeout(500)
+            shots.append(str(out / f"{html.stem}_{name}.png"))
+            page.screenshot(path=shots[-1])
+        report["start"], report["end"] = shots
+    return report
+
+
+def main(chromium: str, out: str, spec: str) -> None:
+    pages = json.loads(spec)
     with tempfile.TemporaryDirectory() as profile, sync_playwright() as playwright:
         context = playwright.chromium.launch_persistent_context(
             profile,
@@ -39,24 +81,13 @@ def main(chromium: str, html: str, out: str) -> None:
         try:
             page = context.new_page()
             page.set_default_timeout(60_000)
-            page.goto(Path(html).resolve().as_uri())
-            page.wait_for_function(
-                "typeof viewer !== 'undefined' && viewer.animator.duration > 0"
-            )
-            meshes = page.evaluate(
-                "() => { let n = 0; viewer.scene.traverse(o => { if (o.isMesh) n++; });"
-                " return n; }"
-            )
-            duration = page.evaluate("() => viewer.animator.duration")
-            # the replay is saved paused: activate its actions, then scrub
-            page.evaluate("() => { viewer.animator.play(); viewer.animator.pause(); }")
-            for shot, time in zip(shots, (0.0, duration)):
-                page.evaluate(f"() => viewer.animator.seek({time})")
-                page.wait_for_timeout(500)
-                page.screenshot(path=shot)
+            reports = [
+                check_page(page, Path(item["html"]), item["nodes"], Path(out))
+                for item in pages
+            ]
         finally:
             context.close()
-    print(json.dumps({"meshes": meshes, "duration": duration, "screenshots": shots}))
+    print(json.dumps(reports))
 
 
 if __name__ == "__main__":

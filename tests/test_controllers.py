@@ -149,3 +149,43 @@ def test_gain_condition_36_is_reported():
 def test_bad_gains_are_refused(scara, make, message):
     with pytest.raises(ValueError, match=message):
         make(NominalModel(scara))
+
+
+def test_restore_puts_a_law_where_a_log_row_says():
+    law = AdaptivePDSMC(4, adaptation="switching_gain")
+    grown = np.array([5.0, 4.0, 60.0, 9.0])
+    law.restore(grown)
+    np.testing.assert_array_equal(law.state, grown)
+    pid = PIDController(4)
+    pid.restore(np.full(4, 0.25))
+    q = np.zeros(4)
+    x = TrackingState(0.0, q, q, ReferencePoint(q, q, q), q, q)
+    # kp e + ki ∫e + kd de with e = de = 0: the integral term alone
+    np.testing.assert_allclose(pid.compute(x), pid.ki * 0.25)
+    with pytest.raises(ValueError, match=r"state must be finite with shape \(4,\)"):
+        law.restore(np.zeros(3))
+    with pytest.raises(ValueError, match="state must be finite"):
+        pid.restore(np.array([0.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(ValueError, match=r"shape \(0,\)"):
+        PDController(4).restore(np.zeros(4))
+
+
+def test_a_grown_adaptive_estimate_lowers_the_zoh_limit(scara):
+    from robust_ctrl.paper import paper_reference
+    from robust_ctrl.plant import Plant
+    from robust_ctrl.simulation import zoh_limit
+
+    plant, reference = Plant.from_model(scara), paper_reference()
+    times = np.linspace(0.0, 6.0, 7)
+    grown = np.array([5.0, 4.0, 60.0, 9.0])
+    restored = AdaptivePDSMC(4, adaptation="switching_gain")
+    restored.restore(grown)
+    # an independent construction: a law that starts where the other was put
+    started = AdaptivePDSMC(4, adaptation="switching_gain", rho0=grown)
+    assert zoh_limit(plant, restored, reference, times) == zoh_limit(
+        plant, started, reference, times
+    )
+    initial = zoh_limit(
+        plant, AdaptivePDSMC(4, adaptation="switching_gain"), reference, times
+    )
+    assert zoh_limit(plant, restored, reference, times)[0] < initial[0]

@@ -1,6 +1,7 @@
 """Gain design from the nominal model, the declared uncertainty and the rate."""
 
 import itertools
+import math
 import warnings
 
 import numpy as np
@@ -221,8 +222,10 @@ def test_the_paper_keeps_section_6_gains_and_its_layer_limits_are_named():
         PaperScenario(duration=0.01).problem().run("pd_smc")
     with warnings.catch_warnings():
         warnings.simplefilter("error", ControlPeriodWarning)
+        # a whole number of periods in 0.01 s, each at most half the limit
+        period = 0.01 / math.ceil(0.01 / (limit / 2))
         PaperScenario(
-            duration=0.01, control_period=limit / 2, physics_step=limit / 2
+            duration=0.01, control_period=period, physics_step=period
         ).problem().run("pd_smc")
 
 

@@ -8,8 +8,10 @@ import pytest
 
 from robust_ctrl.cli import main
 from robust_ctrl.controllers import CONTROLLER_NAMES
+from robust_ctrl.iae_table import format_report, run_benchmark
 from robust_ctrl.metrics import integral_absolute_error
 from robust_ctrl.paper import TABLE_3, PaperScenario
+from robust_ctrl.simulation import zoh_limit
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -21,7 +23,14 @@ def test_benchmark_json_has_the_documented_schema(tmp_path, capsys):
     assert "paper: proposed" in report and "0.0122" in report
     assert "Table 3 reproduced:" in report
     data = json.loads(out.read_text())
-    assert set(data) == {"conditions", "results", "paper", "timing"}
+    assert set(data) == {
+        "conditions",
+        "results",
+        "paper",
+        "timing",
+        "layer_limits",
+        "warnings",
+    }
     assert data["timing"]["batched"] is True and data["timing"]["aba_ratio"] > 1.0
     assert set(data["results"]) == set(CONTROLLER_NAMES)
     for entry in data["results"].values():
@@ -62,9 +71,68 @@ def test_benchmark_refuses_unwritable_json_before_running(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
 
 
-def test_benchmark_refuses_unknown_controller():
-    with pytest.raises(SystemExit):
-        main(["benchmark", "--controllers", "lqr"])
+def test_benchmark_refuses_unknown_controller(capsys):
+    assert main(["benchmark", "--controllers", "lqr"]) == 2
+    assert "--controllers" in capsys.readouterr().err
+
+
+def test_benchmark_refuses_metrics_thinned_by_record_every(capsys):
+    args = ["benchmark", "--duration", "0.01", "--record-every", "2"]
+    assert main(args) == 2
+    assert "--record-every" in capsys.readouterr().err
+
+
+def layer_section(report):
+    lines = report.splitlines()
+    start = lines.index("Layer limits under the paper's gains")
+    end = lines.index("Speed")
+    return lines[start:end]
+
+
+def pd_smc_lines(section):
+    at = next(i for i, line in enumerate(section) if line.strip().startswith("pd_smc"))
+    return section[at] + section[at + 1]
+
+
+def test_layer_section_names_pd_smc_chattering_on_joint4_at_the_default_period():
+    names = ("pd_smc", "pd")
+    result = run_benchmark(PaperScenario(duration=0.05), names, keep_logs=True)
+    section = layer_section(format_report(result))
+    line = pd_smc_lines(section)
+    assert "joint4" in line and "exceeds it" in line and "chatters" in line
+    # pd has no switching layer and holds its limit: not listed
+    assert not any(s.strip().startswith("pd ") for s in section)
+    # the simulator's own warning is folded into the line, not repeated raw
+    assert not any(s.strip().startswith("warning") for s in section)
+    assert any("PDSlidingModeController" in m for _, m in result.warnings)
+    # the chattering figures are the joint's torque, read off the kept log
+    limit = result.layer_limits["pd_smc"]
+    tau = result.runs["pd_smc"].log.tau[:, 3]
+    assert limit.joint == "joint4"
+    assert limit.tv == pytest.approx(result.runs["pd_smc"].metrics.tv[3])
+    assert limit.peak_to_peak == pytest.approx(tau.max() - tau.min())
+    # beyond its limit the held layer gain overshoots every period, so the
+    # layer term flips like a relay of amplitude k = 100 N m: swings of 2 k
+    # and torque steps of the order of k at every period
+    assert limit.peak_to_peak > 100.0
+    assert limit.tv / (tau.shape[0] - 1) > 100.0
+
+
+def test_layer_section_clears_pd_smc_at_a_period_within_its_limit():
+    base = PaperScenario(duration=0.05).problem()
+    controller = base.controller("pd_smc")
+    controller.reset()
+    times = np.linspace(0.0, 0.05, 21)
+    limit, _, _ = zoh_limit(base.plant(), controller, base.reference, times)
+    period = 0.5 * limit
+    duration = 200 * period
+    result = run_benchmark(
+        PaperScenario(duration=duration, control_period=period), ("pd_smc",)
+    )
+    line = pd_smc_lines(layer_section(format_report(result)))
+    assert "is within it" in line and "exceeds" not in line
+    assert not any("PDSlidingModeController" in m for _, m in result.warnings)
+    assert result.layer_limits["pd_smc"].limit > period
 
 
 def test_benchmark_script_runs(tmp_path):
@@ -93,8 +161,6 @@ def test_urdf_command_writes_the_checked_in_file(tmp_path):
 
 
 def test_batched_and_one_by_one_benchmarks_agree_to_the_bit():
-    from robust_ctrl.iae_table import run_benchmark
-
     scenario = PaperScenario(duration=0.05)
     batched = run_benchmark(scenario, batched=True)
     alone = run_benchmark(scenario, batched=False)
@@ -102,3 +168,29 @@ def test_batched_and_one_by_one_benchmarks_agree_to_the_bit():
         np.testing.assert_array_equal(
             batched.runs[name].metrics.iae, alone.runs[name].metrics.iae
         )
+
+
+def test_layer_section_judges_the_adaptive_layer_at_the_estimate_its_run_reached():
+    from robust_ctrl.controllers.adaptive_pd_smc import AdaptivePDSMC
+
+    # at this period the initial estimate passes the check before the run
+    scenario = PaperScenario(duration=0.5, control_period=0.5 / 1600)
+    result = run_benchmark(scenario, ("adaptive_switching",), keep_logs=True)
+    limit = result.layer_limits["adaptive_switching"]
+    log = result.runs["adaptive_switching"].log
+    # rho_hat only grows in this reading (d rho_hat / dt = L |S|), so its
+    # layer gain rho_hat / phi is largest at the end: a law started there
+    # has the limit the section reports
+    reached = AdaptivePDSMC(
+        4, adaptation="switching_gain", rho0=log.controller_state[-1]
+    )
+    problem = scenario.problem()
+    times = np.linspace(0.0, 0.5, 21)
+    expected = zoh_limit(problem.plant(), reached, problem.reference, times)[0]
+    assert limit.limit == pytest.approx(expected, rel=1e-12)
+    assert scenario.control_period < limit.initial_limit
+    assert limit.limit < limit.initial_limit and limit.state_time == pytest.approx(0.5)
+    line = next(
+        s for s in layer_section(format_report(result)) if "adaptive_switching" in s
+    )
+    assert "exceeds it once the state has grown" in line

@@ -1,13 +1,20 @@
 import csv
+import os
+import signal
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
 
 from robust_ctrl.cli import main
+from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.montecarlo import (
+    ROW_METRICS,
     UncertaintyDistribution,
+    _problem_for,
     draw_conditions,
+    draw_parameters,
     read_campaign,
     run_campaign,
 )
@@ -43,6 +50,10 @@ def test_same_seed_same_table_with_any_worker_count(base, reference_table, tmp_p
     np.testing.assert_array_equal(
         loaded.values("smc_sat"), reference_table.values("smc_sat")
     )
+    # read back with its types: the very rows, ints as ints, None as None
+    assert loaded.rows == reference_table.rows
+    assert read_campaign(out).controllers == CONTROLLERS
+    assert read_campaign(out).nv == 4
 
 
 def test_table_has_one_row_per_draw_and_controller(reference_table):
@@ -71,7 +82,9 @@ def test_campaign_with_diverging_draws_completes_and_reports_them(tmp_path):
     # Joint 4's zero-order-hold limit is about 6.4e-4 s with kd = 60 on the
     # nominal arm and scales with its inertia: at 6e-4 s, draws lighter than
     # about 0.94 x nominal diverge, heavier ones do not.
-    base = PaperScenario(duration=1.0, control_period=6e-4, physics_step=6e-4).problem()
+    base = PaperScenario(
+        duration=1.0002, control_period=6e-4, physics_step=6e-4
+    ).problem()
     wide = UncertaintyDistribution(mass=0.5, friction=0.0)
     out = tmp_path / "diverging.csv"
     result = run_campaign(base, wide, ("pd",), 8, seed=5, workers=1, out=out)
@@ -112,42 +125,103 @@ def test_interrupted_campaign_keeps_what_finished(base, tmp_path):
 
 
 @pytest.mark.slow
-def test_dask_local_cluster_gives_the_same_table(base, reference_table):
+def test_dask_cluster_gives_the_same_table_and_a_lost_worker_is_failed_rows(
+    base, reference_table
+):
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        host="127.0.0.1",
-        dashboard_address=None,
-        processes=True,
-    ) as cluster:
-        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        with distributed.Client(cluster) as client:
-            result = run_campaign(
+    import dask
+
+    killed = []
+
+    def kill_the_worker(rows):
+        if not killed:
+            (pid,) = client.run(os.getpid).values()
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
+    # no retry of a task whose worker died: it is reported (KilledWorker)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        with distributed.LocalCluster(
+            n_workers=1,
+            threads_per_worker=1,
+            host="127.0.0.1",
+            dashboard_address=None,
+            processes=True,
+        ) as cluster:
+            assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+            with distributed.Client(cluster) as client:
+                result = run_campaign(
+                    base,
+                    DISTRIBUTION,
+                    CONTROLLERS,
+                    4,
+                    seed=11,
+                    executor=client.get_executor(),
+                    on_result=kill_the_worker,
+                )
+    assert killed
+    assert [(r["draw"], r["controller"]) for r in result.rows] == [
+        (r["draw"], r["controller"]) for r in reference_table.rows
+    ]
+    lost = {r["draw"] for r in result.failures()}
+    assert lost and 0 not in lost
+    assert all("KilledWorker" in r["message"] for r in result.failures())
+    ok = [r for r in result.rows if r["draw"] not in lost]
+    assert ok == [r for r in reference_table.rows if r["draw"] not in lost]
+
+
+def _exit_code(argv):
+    """The CLI's exit code, whether main returns it or argparse exits."""
+    try:
+        return main(argv)
+    except SystemExit as leave:
+        return leave.code
+
+
+def test_bad_campaign_input_is_refused_before_any_run(base, tmp_path):
+    def refused(match, **kwargs):
+        with pytest.raises(ConfigurationError, match=match):
+            run_campaign(
                 base,
                 DISTRIBUTION,
-                CONTROLLERS,
-                4,
-                seed=11,
-                executor=client.get_executor(),
+                kwargs.pop("controllers", CONTROLLERS),
+                kwargs.pop("runs", 2),
+                **kwargs,
             )
-    assert result.rows == reference_table.rows
 
-
-def test_bad_campaign_input_is_refused(base, tmp_path, capsys):
-    with pytest.raises(ValueError, match="runs must be"):
-        run_campaign(base, DISTRIBUTION, CONTROLLERS, 0)
-    with pytest.raises(ValueError, match="workers must be"):
-        run_campaign(base, DISTRIBUTION, CONTROLLERS, 2, workers=0)
-    with pytest.raises(ValueError, match="controllers must be among"):
-        run_campaign(base, DISTRIBUTION, ("lqr",), 2)
-    with pytest.raises(OSError, match="cannot write"):
-        run_campaign(base, DISTRIBUTION, CONTROLLERS, 2, out=tmp_path / "no" / "x.csv")
+    refused("runs must be", runs=0)
+    refused("runs must be", runs=True)
+    refused("workers must be", workers=0)
+    refused("worker_retries must be a whole number >= 0", worker_retries=-1)
+    refused("worker_retries must be a whole number >= 0", worker_retries=True)
+    refused("worker_retries must be a whole number >= 0", worker_retries=1.0)
+    refused(
+        "worker_retries applies to run_campaign's own process pools",
+        executor=ThreadPoolExecutor(1),
+        worker_retries=1,
+    )
+    refused("controllers must be among", controllers=("lqr",))
+    refused("each once", controllers=("pd", "pd"))
+    refused("out: folder .* does not exist", out=tmp_path / "no" / "x.csv")
+    refused(
+        r"out: .* must end in one of \('.csv', '.parquet'\)", out=tmp_path / "x.txt"
+    )
+    refused("need an out file", resume=True)
+    existing = tmp_path / "kept.csv"
+    existing.write_text("someone's data\n")
+    refused("kept.csv' exists; pass overwrite=True .* or resume=True", out=existing)
+    refused("not both", out=existing, overwrite=True, resume=True)
+    # refused without touching it, and a resume of a file that is not a
+    # campaign table is refused too (its columns say so)
+    refused("has not this campaign's columns", out=existing, resume=True)
+    assert existing.read_text() == "someone's data\n"
     with pytest.raises(ValueError, match="mass must be in"):
         UncertaintyDistribution(mass=1.5)
-    assert main(["montecarlo", "--runs", "0", "--out", str(tmp_path / "a.csv")]) == 2
     assert (
-        main(
+        _exit_code(["montecarlo", "--runs", "0", "--out", str(tmp_path / "a.csv")]) == 2
+    )
+    assert (
+        _exit_code(
             [
                 "montecarlo",
                 "--runs",
@@ -161,10 +235,12 @@ def test_bad_campaign_input_is_refused(base, tmp_path, capsys):
         == 2
     )
     assert (
-        main(["montecarlo", "--runs", "2", "--out", str(tmp_path / "no" / "a.csv")])
+        _exit_code(
+            ["montecarlo", "--runs", "2", "--out", str(tmp_path / "no" / "a.csv")]
+        )
         == 2
     )
-    assert "cannot write" in capsys.readouterr().err
+    assert not (tmp_path / "a.csv").exists()
 
 
 def test_unreachable_scheduler_fails_within_seconds(tmp_path, capsys):
@@ -216,3 +292,82 @@ def test_cli_campaign_writes_table_and_plot(tmp_path, capsys):
     with out.open() as handle:
         assert len(list(csv.DictReader(handle))) == 4
     assert png.stat().st_size > 1000
+
+
+def test_table_records_every_drawn_parameter(base, reference_table):
+    draws = draw_conditions(DISTRIBUTION, base.nominal, 4, seed=11)
+    for row in reference_table.rows:
+        draw = draws[row["draw"]]
+        for j in range(4):
+            assert row[f"mass_{j + 1}"] == draw.mass[j]
+            assert row[f"viscous_{j + 1}"] == draw.viscous[j]
+            assert row[f"coulomb_{j + 1}"] == draw.coulomb[j]
+            tau_d = draw.disturbance
+            assert row[f"disturbance_amplitude_{j + 1}"] == tau_d.amplitude[j]
+            assert row[f"disturbance_frequency_{j + 1}"] == tau_d.frequency[j]
+            assert row[f"disturbance_phase_{j + 1}"] == tau_d.phase[j]
+            assert row[f"initial_error_{j + 1}"] == draw.initial_error[j]
+            assert 0.0 <= row[f"disturbance_amplitude_{j + 1}"] <= 2.0
+            assert abs(row[f"initial_error_{j + 1}"]) <= 0.01
+        assert row["payload"] == 0.0 and row["payload_frame"] == ""
+        assert row["sensor_seed"] == draw.sensor_seed
+        assert isinstance(row["sensor_seed"], int)
+        assert row["position_noise"] == 1e-5 and row["velocity_noise"] == 0.0
+        assert row["inertia_scaling"] == "with_mass"
+        assert row["diverged_time"] is None and row["diverged_joint"] is None
+    # no disturbance drawn: its columns are empty, not zeros
+    quiet = draw_conditions(UncertaintyDistribution(), base.nominal, 1, seed=0)[0]
+    parameters = draw_parameters(quiet, UncertaintyDistribution())
+    assert parameters["disturbance_amplitude_1"] is None
+    assert parameters["disturbance_phase_4"] is None
+
+
+@pytest.mark.filterwarnings("ignore::robust_ctrl.errors.ControlPeriodWarning")
+def test_metrics_only_campaign_equals_metrics_of_full_logs(base, reference_table):
+    # the campaign records metrics only (streamed); the full logs of the same
+    # draws, integrated afterwards by TrackingMetrics.from_log, must agree
+    draws = draw_conditions(DISTRIBUTION, base.nominal, 4, seed=11)
+    for draw in draws[:2]:
+        problem = _problem_for(base, DISTRIBUTION, draw)
+        assert problem.options.record == "metrics"
+        logs = problem.run_many(CONTROLLERS, record="full")
+        for name, log in zip(CONTROLLERS, logs, strict=True):
+            full = TrackingMetrics.from_log(log.t, log.e, log.tau)
+            (row,) = [
+                r
+                for r in reference_table.rows
+                if r["draw"] == draw.index and r["controller"] == name
+            ]
+            for metric in ROW_METRICS:
+                stored = [row[f"{metric}_{j + 1}"] for j in range(4)]
+                np.testing.assert_allclose(stored, getattr(full, metric), rtol=1e-12)
+
+
+def test_parquet_table_holds_the_same_rows_as_csv(base, reference_table, tmp_path):
+    pq = pytest.importorskip("pyarrow.parquet")
+    out = tmp_path / "mc.parquet"
+    # draws are a prefix of a longer campaign's: the first two of the four
+    result = run_campaign(
+        base, DISTRIBUTION, CONTROLLERS, 2, seed=11, workers=1, out=out
+    )
+    assert result.rows == reference_table.rows[: 2 * len(CONTROLLERS)]
+    loaded = read_campaign(out)
+    assert loaded.rows == result.rows
+    assert isinstance(loaded.rows[0]["draw"], int)
+    assert not (tmp_path / "mc.parquet.partial.csv").exists()
+    schema = pq.read_schema(out)
+    assert str(schema.field("sensor_seed").type) == "int64"
+    assert str(schema.field("iae_1").type) == "double"
+
+
+def test_a_period_warning_lands_on_the_rows_of_the_law_it_names(base):
+    # at 1e-4 s PD-SMC's layer (k / phi = 5000) runs past its ZOH limit and the
+    # simulator warns, naming PDSlidingModeController; SMC (sgn) has no layer
+    result = run_campaign(
+        base, UncertaintyDistribution(), ("smc_sgn", "pd_smc"), 1, seed=3, workers=1
+    )
+    by_law = {r["controller"]: r["message"] for r in result.rows}
+    assert "PDSlidingModeController" in by_law["pd_smc"]
+    assert "exceeds the estimated zero-order-hold stability limit" in by_law["pd_smc"]
+    # SlidingModeController is a part of the name PDSlidingModeController
+    assert by_law["smc_sgn"] == ""

@@ -15,7 +15,9 @@ def test_there_are_notebooks():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_runs(path, tmp_path):
+def test_notebook_runs(path, tmp_path, monkeypatch):
+    # notebook 04's readings at 1 s keep its verdicts computed, and the suite short
+    monkeypatch.setenv("ROBUST_CTRL_READINGS_DURATION", "1.0")
     notebook = nbformat.read(path, as_version=4)
     NotebookClient(
         notebook,

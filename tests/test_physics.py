@@ -9,6 +9,7 @@ from robust_ctrl import physics
 from robust_ctrl.controllers.base import Controller, TrackingState
 from robust_ctrl.controllers.pd import PDController
 from robust_ctrl.disturbance import SinusoidalDisturbance
+from robust_ctrl.errors import ControllerFailed
 from robust_ctrl.friction import JointFriction
 from robust_ctrl.model import RobotModel
 from robust_ctrl.paper import PaperScenario
@@ -291,7 +292,8 @@ def test_a_non_finite_torque_stops_its_run_only(scara, engine, limits, bad):
 
 def test_a_mis_shaped_torque_is_named(scara):
     problem = PaperScenario(duration=0.01).problem()
-    with pytest.raises(SimulationDiverged, match=r"shape \(3,\), expected \(4,\)"):
+    # a law's bug, not the plant's: the controller failed, no joint blamed
+    with pytest.raises(ControllerFailed, match=r"shape \(3,\), expected \(4,\)"):
         simulate(
             Plant.from_model(scara),
             BrokenAt(0.005, np.zeros(3)),

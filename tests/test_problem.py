@@ -1,5 +1,7 @@
 """Any Pinocchio robot: example-robot-data arms through the generic entry points."""
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -140,3 +142,61 @@ def test_make_controller_refuses_mismatched_gains(scara):
         make_controller("pd", NominalModel(scara), {"kp": np.ones(6), "kd": 1.0})
     with pytest.raises(ValueError, match=r"parameters of 'pd'.*'k'"):
         make_controller("pd", NominalModel(scara), {"kp": 1.0, "kd": 1.0, "k": 1.0})
+
+
+def test_run_options_live_in_one_place_and_read_as_attributes(scara):
+    from robust_ctrl.errors import ConfigurationError
+    from robust_ctrl.options import RunOptions
+    from robust_ctrl.sensor import Sensor
+
+    problem = TrackingProblem.for_robot(
+        scara, duration=0.1, control_period=1e-3, integrator="semi_implicit_euler"
+    )
+    options = problem.options
+    assert isinstance(options, RunOptions)
+    assert problem.control_period == options.control_period == 1e-3
+    assert problem.physics_step == options.step
+    assert 1e-3 / problem.physics_step == pytest.approx(options.substeps)
+    assert problem.integrator == "semi_implicit_euler"
+    sensor = Sensor(position_noise=1e-4)
+    noisy = dataclasses.replace(problem, sensor=sensor, engine="python")
+    assert noisy.sensor is sensor and noisy.options.sensor is sensor
+    assert noisy.engine == "python" and noisy.integrator == "semi_implicit_euler"
+    assert problem.sensor is None  # replace made a new problem
+    finer = dataclasses.replace(problem, physics_step=1e-4)
+    assert finer.options.substeps == 10 and finer.nominal is problem.nominal
+    # the gains and their ZOH checks were designed for 1e-3 s: another period
+    # needs another design, not the old gains
+    with pytest.raises(ConfigurationError, match=r"design was made for \(0\.001 s\)"):
+        dataclasses.replace(problem, control_period=5e-4, physics_step=5e-4)
+    # given gains (Section 6's) hold at any rate: the simulator checks them
+    paper = PaperScenario(duration=0.01).problem()
+    slower = dataclasses.replace(paper, control_period=2e-4, physics_step=2e-4)
+    assert slower.control_period == 2e-4 and not slower.design.for_the_rate
+    with pytest.raises(ConfigurationError, match="'intgrator'"):
+        dataclasses.replace(problem, intgrator="rk4")
+
+
+def test_paper_scenario_folds_its_run_keywords_into_its_options():
+    from robust_ctrl.errors import ConfigurationError
+    from robust_ctrl.options import RunOptions
+
+    scenario = PaperScenario(
+        duration=0.2, control_period=2e-4, physics_step=1e-4, engine="python"
+    )
+    assert scenario.options == RunOptions(
+        control_period=2e-4, physics_step=1e-4, engine="python"
+    )
+    assert (scenario.control_period, scenario.physics_step) == (2e-4, 1e-4)
+    problem = scenario.problem()
+    assert problem.options == scenario.options
+    conditions = scenario.conditions()
+    assert conditions["control_period"] == 2e-4
+    assert conditions["physics_step"] == 1e-4
+    assert conditions["engine"] == "python" and conditions["duration"] == 0.2
+    # the physics step defaults to the control period, as everywhere
+    assert PaperScenario(control_period=5e-4).physics_step == 5e-4
+    with pytest.raises(ConfigurationError, match="initial_state"):
+        PaperScenario(initial_state="moving")
+    with pytest.raises(ConfigurationError, match="'period'"):
+        PaperScenario(period=1e-4)

@@ -103,6 +103,15 @@ def test_tangent_and_tangent_many_agree_bit_for_bit():
             waveform=["cos", "sin", "cos"],
         ),
         Quintic([0.0, 1.0], [1.0, -1.0], duration=2.0),
+        SampledTrajectory(
+            np.linspace(0.0, 6.0, 41),
+            np.column_stack([np.sin(np.linspace(0.0, 6.0, 41)), np.ones(41)]),
+        ),
+        SampledTrajectory(
+            np.linspace(0.5, 3.0, 6),
+            [pin.randomConfiguration(pendulum) for _ in range(6)],
+            model=pendulum,
+        ),
     ]
     rng = np.random.default_rng(12)
     times = np.concatenate([np.arange(2001) * 3e-3, rng.uniform(0.0, 50.0, 200)])
@@ -182,3 +191,146 @@ def test_bad_references_are_refused():
         Quintic([0.0], [1.0], duration=0.0)
     with pytest.raises(ValueError, match="a model is needed"):
         Sinusoid(np.zeros(4), np.ones(2))
+
+
+def natural_piecewise_cubic(knots, start, slope, moments):
+    """An independent natural C2 spline: s'' piecewise linear through ``moments``.
+
+    Integrates s'' twice in closed form from s(t_0) = start, s'(t_0) = slope,
+    interval after interval (no linear system). Returns a function
+    t -> (s, s', s'') for t in [t_0, t_T], each (nv,).
+    """
+    h = np.diff(knots)
+    values, slopes = [np.asarray(start, float)], [np.asarray(slope, float)]
+    for i, hi in enumerate(h):
+        dm = moments[i + 1] - moments[i]
+        values.append(
+            values[i] + slopes[i] * hi + moments[i] * hi**2 / 2 + dm * hi**2 / 6
+        )
+        slopes.append(slopes[i] + moments[i] * hi + dm * hi / 2)
+
+    def evaluate(t):
+        i = min(int(np.searchsorted(knots, t, side="right")) - 1, len(h) - 1)
+        a, dm = t - knots[i], moments[i + 1] - moments[i]
+        return (
+            values[i] + slopes[i] * a + moments[i] * a**2 / 2 + dm * a**3 / (6 * h[i]),
+            slopes[i] + moments[i] * a + dm * a**2 / (2 * h[i]),
+            moments[i] + dm * a / h[i],
+        )
+
+    return np.array(values), evaluate
+
+
+def dense_natural_spline(times, values):
+    """The natural spline by a dense solve of its moment equations (a reference).
+
+    Returns a function t -> (s, s', s'') for t in [t_0, t_T).
+    """
+    n, h = len(times), np.diff(times)
+    system, rhs = np.zeros((n, n)), np.zeros_like(values)
+    system[0, 0] = system[-1, -1] = 1.0
+    for i in range(1, n - 1):
+        system[i, i - 1 : i + 2] = (h[i - 1] / 6, (h[i - 1] + h[i]) / 3, h[i] / 6)
+        rhs[i] = (values[i + 1] - values[i]) / h[i] - (values[i] - values[i - 1]) / h[
+            i - 1
+        ]
+    m = np.linalg.solve(system, rhs)
+
+    def evaluate(t):
+        i = int(np.searchsorted(times, t, side="right")) - 1
+        a, b = (times[i + 1] - t) / h[i], (t - times[i]) / h[i]
+        y = values
+        return (
+            a * y[i]
+            + b * y[i + 1]
+            + ((a**3 - a) * m[i] + (b**3 - b) * m[i + 1]) * h[i] ** 2 / 6,
+            (y[i + 1] - y[i]) / h[i]
+            + (-(3 * a * a - 1) * m[i] + (3 * b * b - 1) * m[i + 1]) * h[i] / 6,
+            a * m[i] + b * m[i + 1],
+        )
+
+    return evaluate
+
+
+def test_sampled_spline_reproduces_a_natural_piecewise_cubic():
+    # The natural interpolating spline is unique: through the knots of a C2
+    # piecewise cubic with s'' = 0 at both ends, it is that cubic.
+    rng = np.random.default_rng(3)
+    knots = np.cumsum(np.concatenate([[0.2], rng.uniform(0.05, 0.4, 30)]))
+    moments = rng.normal(size=(31, 3))
+    moments[0] = moments[-1] = 0.0
+    values, exact = natural_piecewise_cubic(
+        knots, [0.3, -0.1, 0.0], [1, 0, -2], moments
+    )
+    ref = SampledTrajectory(knots, values)
+    for t in np.concatenate([knots[:-1], rng.uniform(knots[0], knots[-1], 200)]):
+        s, ds, dds = exact(t)
+        x, dx, ddx = ref.tangent(float(t))
+        np.testing.assert_allclose(x + values[0], s, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(dx, ds, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(ddx, dds, rtol=0, atol=1e-10)
+
+
+def test_sampled_spline_reproduces_a_line_and_has_natural_ends():
+    # A line is the only polynomial the natural end conditions (s'' = 0 at
+    # both ends) admit; a cubic's samples give a spline with s'' = 0 there.
+    times = np.array([0.0, 0.3, 0.4, 1.1, 1.5, 2.0])
+    line = SampledTrajectory(times, np.column_stack([2.0 - 3.0 * times, 0.5 * times]))
+    for t in (0.0, 0.17, 0.4, 1.3, 1.99):
+        x, dx, ddx = line.tangent(t)
+        np.testing.assert_allclose(x, [-3.0 * t, 0.5 * t], rtol=0, atol=1e-13)
+        np.testing.assert_allclose(dx, [-3.0, 0.5], rtol=0, atol=1e-13)
+        np.testing.assert_allclose(ddx, 0.0, rtol=0, atol=1e-12)
+    cubic = SampledTrajectory(times, (times**3 - times)[:, None])
+    assert abs(cubic.tangent(0.0)[2][0]) < 1e-12
+    assert abs(cubic.tangent(np.nextafter(2.0, 0.0))[2][0]) < 1e-12
+    assert abs(cubic.tangent(1.0)[2][0] - 6.0) > 0.1  # not the cubic: s'' != 6 t
+
+
+def test_sampled_spline_equals_a_dense_solve_of_the_moment_equations():
+    rng = np.random.default_rng(8)
+    for n in (2, 3, 4, 60):
+        times = np.cumsum(rng.uniform(0.1, 1.0, n))
+        positions = rng.normal(size=(n, 3))
+        dense = dense_natural_spline(times, positions - positions[0])
+        ref = SampledTrajectory(times, positions)
+        for t in rng.uniform(times[0], times[-1], 100):
+            for got, want in zip(ref.tangent(float(t)), dense(t)):
+                np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
+def test_sampled_spline_outside_its_span():
+    times = np.array([1.0, 2.0, 4.0])
+    positions = np.array([[0.0, 1.0], [1.0, 0.0], [3.0, 2.0]])
+    ref = SampledTrajectory(times, positions)
+    early, first = ref.sample(0.2), ref.sample(1.0)
+    for a, b in zip(early, first):
+        np.testing.assert_array_equal(a, b)
+    for t in (4.0, 9.0):
+        late = ref.sample(t)
+        np.testing.assert_array_equal(late.q, positions[-1])
+        np.testing.assert_array_equal(late.dq, [0.0, 0.0])
+        np.testing.assert_array_equal(late.ddq, [0.0, 0.0])
+
+
+def test_sampled_spline_of_5000_samples_passes_through_them():
+    # the dense n x n solve it replaced took seconds at this size
+    rng = np.random.default_rng(5)
+    times = np.cumsum(rng.uniform(5e-4, 1.5e-3, 5000))
+    positions = rng.normal(size=(5000, 7))
+    ref = SampledTrajectory(times, positions)
+    np.testing.assert_allclose(ref.sample(times[2500]).q, positions[2500], atol=1e-12)
+
+
+def test_default_reference_takes_a_robot_model_or_its_pinocchio_model():
+    from robust_ctrl.reference import default_reference
+    from robust_ctrl.robots.scara import load_scara
+
+    robot = load_scara()
+    by_robot, by_model = default_reference(robot), default_reference(robot.model)
+    for t in (0.0, 0.7, 2.1):
+        np.testing.assert_array_equal(by_robot.sample(t).q, by_model.sample(t).q)
+    with pytest.raises(
+        TypeError, match=r"model must be a RobotModel or a pinocchio\.Model"
+    ):
+        default_reference("scara.urdf")

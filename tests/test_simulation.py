@@ -6,9 +6,11 @@ from robust_ctrl.controllers.computed_torque import ComputedTorqueController
 from robust_ctrl.controllers.pd import PDController
 from robust_ctrl.controllers.pd_smc import PDSlidingModeController
 from robust_ctrl.controllers.smc import SlidingModeController
+from robust_ctrl.errors import ConfigurationError, ControllerFailed
 from robust_ctrl.friction import JointFriction
 from robust_ctrl.metrics import integral_absolute_error
 from robust_ctrl.nominal import NominalModel
+from robust_ctrl.options import RunOptions
 from robust_ctrl.paper import paper_reference
 from robust_ctrl.plant import Plant
 from robust_ctrl.reference import Sinusoid
@@ -20,6 +22,7 @@ from robust_ctrl.simulation import (
     SimulationDiverged,
     largest_stable_period,
     simulate,
+    simulate_many,
 )
 from robust_ctrl.uncertainty import paper_uncertainty
 
@@ -274,7 +277,6 @@ def test_reference_of_wrong_size_or_nan_is_refused(scara):
 
 
 def test_batched_runs_equal_single_runs_to_the_bit(scenario_problem):
-    from robust_ctrl.simulation import simulate_many
 
     problem = scenario_problem
     names = ("smc_sgn", "pd_smc", "adaptive_switching", "computed_torque")
@@ -291,7 +293,6 @@ def test_batched_runs_equal_single_runs_to_the_bit(scenario_problem):
 
 
 def test_a_diverging_run_does_not_disturb_the_batch(scenario_problem):
-    from robust_ctrl.simulation import simulate_many
 
     problem = scenario_problem
     plant = problem.plant()
@@ -330,3 +331,154 @@ def test_simulator_step_is_rk4_on_plant_acceleration(scara):
     dq1 = dq0 + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     np.testing.assert_allclose(log.q[1], q1, rtol=0, atol=1e-15)
     np.testing.assert_allclose(log.dq[1], dq1, rtol=0, atol=1e-13)
+
+
+class RaisesAt(PDController):
+    """A PD law whose ``compute`` (or ``advance``) raises from ``t_raise`` on."""
+
+    def __init__(self, t_raise, stage="compute"):
+        super().__init__(4)
+        self.t_raise, self.stage = t_raise, stage
+
+    def compute(self, x):
+        if self.stage == "compute" and x.t >= self.t_raise:
+            raise ZeroDivisionError("gain schedule hit zero")
+        return super().compute(x)
+
+    def advance(self, x, dt):
+        if self.stage == "advance" and x.t >= self.t_raise:
+            raise KeyError("missing table entry")
+        super().advance(x, dt)
+
+
+@pytest.mark.parametrize("stage", ["compute", "advance"])
+def test_a_raising_controller_ends_only_its_run(scara, stage):
+    plant = Plant.from_model(scara)
+    reference = paper_reference()
+    laws = [PDController(4), AdaptivePDSMC(4, rho0=PAPER_RHO0)]
+    healthy = simulate_many(plant, laws, reference, 0.05, check_period=False)
+    mixed = simulate_many(
+        plant,
+        [laws[0], RaisesAt(0.02, stage), laws[1]],
+        reference,
+        0.05,
+        check_period=False,
+    )
+    for alone, beside in zip(healthy, (mixed[0], mixed[2]), strict=True):
+        for name in ("q", "dq", "tau", "e", "S", "controller_state"):
+            assert np.array_equal(getattr(alone, name), getattr(beside, name)), name
+    failed = mixed[1]
+    assert isinstance(failed, ControllerFailed)
+    cause = ZeroDivisionError if stage == "compute" else KeyError
+    assert isinstance(failed.__cause__, cause)
+    message = str(failed)
+    assert f"RaisesAt.{stage} raised {cause.__name__}" in message
+    assert "t = 0.02 s" in message
+    assert failed.time == pytest.approx(0.02)
+    # the partial log stops before the failing instant, and until then the
+    # law was a plain PD: its rows are the healthy PD run's
+    rows = failed.log.t.shape[0]
+    assert rows == 200 and failed.log.t[-1] < 0.02
+    assert np.array_equal(failed.log.q, healthy[0].q[:rows])
+    assert np.array_equal(failed.log.tau, healthy[0].tau[:rows])
+
+
+def test_simulate_raises_the_controller_failure_with_its_cause(scara):
+    with pytest.raises(ControllerFailed) as raised:
+        simulate(Plant.from_model(scara), RaisesAt(0.0), paper_reference(), 0.01)
+    assert isinstance(raised.value.__cause__, ZeroDivisionError)
+    assert raised.value.log.t.shape == (0,)
+
+
+@pytest.mark.parametrize(
+    ("duration", "nearest"),
+    [(0.01005, "0.01 s or 0.0101 s"), (0.123456, "0.1234 s or 0.1235 s")],
+)
+def test_a_duration_between_periods_is_refused_with_the_nearest(
+    scara, duration, nearest
+):
+    with pytest.raises(ConfigurationError) as raised:
+        simulate(Plant.from_model(scara), PDController(4), paper_reference(), duration)
+    assert nearest in str(raised.value)
+    assert "not shortened" in str(raised.value)
+
+
+def test_durations_shorter_than_a_period_or_not_positive_are_refused(scara):
+    plant = Plant.from_model(scara)
+    with pytest.raises(ConfigurationError, match="shorter than one control period"):
+        simulate(plant, PDController(4), paper_reference(), 4e-5)
+    for bad in (0.0, -1.0, np.nan):
+        with pytest.raises(ConfigurationError, match="duration"):
+            simulate(plant, PDController(4), paper_reference(), bad)
+    # within the 1e-9 tolerance a duration is taken as the whole count
+    log = simulate(plant, PDController(4), paper_reference(), 0.01 * (1 + 1e-12))
+    assert log.t.shape == (101,)
+
+
+def test_options_object_and_keywords_are_the_same_run(scara):
+    plant = Plant.from_model(scara)
+    options = RunOptions(control_period=2e-4, physics_step=1e-4, delay=2)
+    by_object = simulate(
+        plant, PDController(4), paper_reference(), 0.02, options=options
+    )
+    by_keywords = simulate(
+        plant,
+        PDController(4),
+        paper_reference(),
+        0.02,
+        control_period=2e-4,
+        physics_step=1e-4,
+        delay=2,
+    )
+    assert np.array_equal(by_object.q, by_keywords.q)
+    overridden = simulate(
+        plant, PDController(4), paper_reference(), 0.02, options=options, delay=0
+    )
+    assert not np.array_equal(overridden.tau, by_object.tau)
+    with pytest.raises(ConfigurationError, match="'control_perod'"):
+        simulate(plant, PDController(4), paper_reference(), 0.02, control_perod=1)
+
+
+def test_sensor_options_that_cannot_apply_are_refused(scara):
+    with pytest.raises(ConfigurationError, match="velocity_noise"):
+        Sensor(velocity="filtered_difference", velocity_noise=1e-3)
+    with pytest.raises(ConfigurationError, match="cutoff_hz"):
+        Sensor(cutoff_hz=50.0)
+    with pytest.raises(ConfigurationError, match="position_noise"):
+        Sensor(position_noise=-1e-3)
+    # joint 2 of the paper's reference moves 0.1 (1 - cos 0.05) = 1.2e-4 rad
+    # in 0.05 s: a 1e-3 rad encoder would read one count all along
+    plant = Plant.from_model(scara)
+    coarse = Sensor(encoder_resolution=[1e-5, 1e-3, 1e-5, 1e-5])
+    with pytest.raises(ConfigurationError, match=r"encoder_resolution.*'joint2'"):
+        simulate(plant, PDController(4), paper_reference(), 0.05, sensor=coarse)
+
+
+def test_an_unbounded_adaptive_layer_is_flagged_before_the_run(scara):
+    import warnings
+
+    plant, reference = Plant.from_model(scara), paper_reference()
+    unbounded = AdaptivePDSMC(4, adaptation="switching_gain")
+    with pytest.warns(ControlPeriodWarning, match="nothing bounds"):
+        simulate(plant, unbounded, reference, 0.01)
+    # a bound, or the additive reading (no switching term), leaves nothing to flag
+    for law in (
+        AdaptivePDSMC(4, adaptation="switching_gain", rho_max=1.0),
+        AdaptivePDSMC(4),
+    ):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", ControlPeriodWarning)
+            simulate(plant, law, reference, 0.01)
+
+
+def test_a_torque_of_the_wrong_shape_is_the_controller_failing(scara):
+    class Short(PDController):
+        def compute(self, x):
+            return super().compute(x)[:3]
+
+    plant, reference = Plant.from_model(scara), paper_reference()
+    ok, bad = simulate_many(plant, [PDController(4), Short(4)], reference, 0.01)
+    assert isinstance(bad, ControllerFailed) and bad.joint == -1
+    assert "Short.compute returned a torque of shape (3,)" in str(bad)
+    alone = simulate(plant, PDController(4), reference, 0.01)
+    np.testing.assert_array_equal(ok.tau, alone.tau)

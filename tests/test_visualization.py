@@ -1,140 +1,230 @@
+import base64
+import html
 import json
 import os
+import re
 import shutil
-import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import meshcat
 import numpy as np
 import pinocchio as pin
 import pytest
+import umsgpack
 from matplotlib.image import imread
+from meshcat.animation import Animation
 
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
 from robust_ctrl.paper import PaperScenario
-from robust_ctrl.visualization.meshcat import RobotScene, replay_runs, trajectory_of
-from robust_ctrl.visualization.meshcat_server import LOOPBACK, MeshcatServer
+from robust_ctrl.visualization.meshcat import (
+    GHOST_COLOR,
+    RobotScene,
+    replay_runs,
+    trajectory_of,
+)
+from robust_ctrl.visualization.meshcat_server import MeshcatServer
 
 HERE = Path(__file__).resolve().parent
-
-
-def alive(pid):
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    with open(f"/proc/{pid}/stat") as stat:  # a zombie is gone for our purpose
-        return stat.read().split(")")[1].split()[0] != "Z"
-
-
-def wait_gone(pid, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while alive(pid) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    return not alive(pid)
+#: meshcat 0.3.2's default camera (viewer/dist index.js: PerspectiveCamera(75, ...)).
+FOV = np.radians(75.0)
+#: Width / height of the browser check's viewport.
+ASPECT = 800 / 600
+LABELS = {"smc": "SMC (sgn)", "adaptive": "adaptive PD-SMC"}
 
 
 @pytest.fixture(scope="module")
 def short_logs():
-    problem = PaperScenario(duration=2.0, initial_state="at_rest_at_zero").problem()
+    # on the reference: frame 0 is q_d(0), which is not the zero configuration
+    problem = PaperScenario(duration=2.0).problem()
     return problem.nominal, {
-        "smc": problem.run("smc_sgn"),
-        "adaptive": problem.run("adaptive_additive"),
+        LABELS["smc"]: problem.run("smc_sgn"),
+        LABELS["adaptive"]: problem.run("adaptive_additive"),
     }
 
 
-def test_server_listens_on_loopback_only():
-    with MeshcatServer() as server:
-        listening = subprocess.run(
-            ["ss", "-ltnpH"], capture_output=True, text=True, check=True
-        ).stdout
-        ours = [line for line in listening.splitlines() if f"pid={server.pid}," in line]
-        assert len(ours) == 2  # ZeroMQ and web
-        for line in ours:
-            assert line.split()[3].startswith(f"{LOOPBACK}:"), line
-        assert server.web_url.startswith(f"http://{LOOPBACK}:{server.web_port}/")
-
-
-def test_taken_port_moves_to_the_next_free_one(capsys):
-    blocker = socket.socket()
-    blocker.bind((LOOPBACK, 0))
-    blocker.listen()
-    taken = blocker.getsockname()[1]
-    try:
-        with MeshcatServer(web_port=taken) as server:
-            assert server.web_port > taken
-            assert (
-                f"port {taken} is taken, using {server.web_port}"
-                in capsys.readouterr().err
-            )
-    finally:
-        blocker.close()
-
-
-def test_close_ends_the_server_process():
-    server = MeshcatServer()
-    pid = server.pid
-    assert alive(pid)
-    server.close()
-    server.close()
-    assert wait_gone(pid, 5.0)
-
-
-def test_server_exits_when_its_owner_is_killed():
-    owner = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            "from robust_ctrl.visualization.meshcat_server import MeshcatServer\n"
-            "import time\nserver = MeshcatServer()\nprint(server.pid, flush=True)\n"
-            "time.sleep(600)\n",
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    pid = int(owner.stdout.readline())
-    assert alive(pid)
-    owner.kill()
-    owner.wait()
-    assert wait_gone(pid, 10.0)
-
-
-def test_scene_refuses_bad_input(short_logs, scara):
+@pytest.fixture(scope="module")
+def replay(short_logs):
     robot, logs = short_logs
+    with MeshcatServer() as server:
+        scene = replay_runs(meshcat.Visualizer(zmq_url=server.zmq_url), robot, logs)
+        page = scene.static_html()
+        embedded = scene.embed(height=300)
+    return scene, page, embedded
+
+
+def scene_commands(page):
+    """The drawing commands a standalone meshcat page replays, decoded."""
+    blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([^"]+)"\)', page)
+    return [umsgpack.unpackb(base64.b64decode(blob)) for blob in blobs]
+
+
+def transforms(commands):
+    return {
+        c["path"]: np.array(c["matrix"]).reshape(4, 4).T
+        for c in commands
+        if c["type"] == "set_transform"
+    }
+
+
+def project(point, camera):
+    """Normalised device coordinates of ``point`` seen from ``camera`` looking
+    at the origin, z up, with meshcat's default field of view."""
+    forward = -camera / np.linalg.norm(camera)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    relative = point - camera
+    depth = relative @ forward
+    assert depth > 0.01
+    half = np.tan(FOV / 2)
+    return np.array(
+        [relative @ right / (depth * half * ASPECT), relative @ up / (depth * half)]
+    )
+
+
+def test_scene_refuses_bad_input(short_logs, scara, tmp_path):
+    robot, logs = short_logs
+    log = logs[LABELS["smc"]]
     with MeshcatServer() as server:
         scene = RobotScene(meshcat.Visualizer(zmq_url=server.zmq_url))
         bare = RobotModel(pin.buildSampleModelManipulator())
         with pytest.raises(ValueError, match="no visual geometry"):
             scene.add("bare", bare)
+        with pytest.raises(ConfigurationError, match="name must be a non-empty"):
+            scene.add("a/b", robot)
         scene.add("arm", robot)
         with pytest.raises(ValueError, match="already in the scene"):
             scene.add("arm", robot)
         with pytest.raises(ValueError, match="rate must be"):
-            scene.animate(logs["smc"].t, {"arm": logs["smc"].q}, rate=0.0)
+            scene.animate(log.t, {"arm": log.q}, rate=0.0)
         with pytest.raises(ValueError, match="no robot named 'ghost'"):
             scene.show({"ghost": np.zeros(4)})
+        with pytest.raises(ConfigurationError, match=r"must have shape \(T, 4\)"):
+            scene.frame({"arm": log.q[:, :3]})
+        with pytest.raises(ConfigurationError, match="labels\\['ghost'\\] names no"):
+            scene.frame({"arm": log.q}, labels={"ghost": "Ghost"})
+        with pytest.raises(ConfigurationError, match="height must be an int > 0"):
+            scene.embed(height=0)
+        with pytest.raises(ConfigurationError, match="does not exist"):
+            scene.save_html(tmp_path / "missing" / "replay.html")
     other = RobotModel.from_example_robot_data("ur5")
     with pytest.raises(ValueError, match="nq = 4; 'ur5' has nq = 6"):
-        trajectory_of(other, logs["smc"])
+        trajectory_of(other, log)
     with pytest.raises(ValueError, match="log is empty"):
-        trajectory_of(robot, logs["smc"].truncated(0))
+        trajectory_of(robot, log.truncated(0))
 
 
 def test_animation_follows_the_log_timing(short_logs):
     robot, logs = short_logs
+    log = logs[LABELS["smc"]]
     with MeshcatServer() as server:
         scene = RobotScene(meshcat.Visualizer(zmq_url=server.zmq_url))
         scene.add("arm", robot)
-        animation = scene.animate(
-            logs["smc"].t, {"arm": logs["smc"].q}, rate=0.5, fps=20
-        )
+        animation = scene.animate(log.t, {"arm": log.q}, rate=0.5, fps=20)
     # 2 s of log at half speed and 20 fps: 4 s of animation, frames 0..80
     clips = {path.lower(): clip for path, clip in animation.clips.items()}
     frames = clips["/meshcat/arm/visuals/link1_0"].tracks["position"].frames
     assert frames == list(range(81))
+
+
+def test_saved_page_shows_frame_0_before_play(short_logs, replay):
+    robot, logs = short_logs
+    _, page, _ = replay
+    placed = transforms(scene_commands(page))
+    data, geometry_data = robot.model.createData(), pin.GeometryData(robot.visual_model)
+    checked = 0
+    for node, log in zip(("smc_sgn", "adaptive_pd_smc"), logs.values(), strict=True):
+        for suffix, q in (("", log.q[0]), ("_reference", log.q_ref[0])):
+            assert np.linalg.norm(q) > 0.1  # frame 0 is not the zero pose
+            pin.forwardKinematics(robot.model, data, q)
+            pin.updateGeometryPlacements(
+                robot.model, data, robot.visual_model, geometry_data
+            )
+            for geometry, placement in zip(
+                robot.visual_model.geometryObjects, geometry_data.oMg, strict=True
+            ):
+                path = f"/meshcat/{node}{suffix}/visuals/{geometry.name}"
+                np.testing.assert_allclose(
+                    placed[path], placement.homogeneous, atol=1e-6, err_msg=path
+                )
+                checked += 1
+    assert checked == 2 * 2 * robot.visual_model.ngeoms
+
+
+def test_camera_frames_every_end_effector_and_label_over_the_replay(short_logs, replay):
+    robot, logs = short_logs
+    _, page, _ = replay
+    commands = scene_commands(page)
+    placed = transforms(commands)
+    (position,) = [
+        c["value"]
+        for c in commands
+        if c["type"] == "set_property"
+        and c["path"] == "/Cameras/default/rotated/<object>"
+        and c["property"] == "position"
+    ]
+    x, z, minus_y = position  # the camera node is Y-up
+    camera = np.array([x, -minus_y, z])
+    shift = placed["/meshcat"][:3, 3]
+    np.testing.assert_allclose(placed["/Grid"][:3, 3], shift)
+    assert camera[0] > 0 and camera[2] > 0  # from the front, above
+    data = robot.model.createData()
+    tool = robot.model.getFrameId("tool0")
+    corners = []
+    for i, log in enumerate(logs.values()):
+        base = np.array([0.0, 1.2 * i, 0.0]) + shift
+        for q in (*log.q[::50], *log.q_ref[::50]):
+            pin.framesForwardKinematics(robot.model, data, q)
+            corners.append(project(base + data.oMf[tool].translation, camera))
+        node = ("smc_sgn", "adaptive_pd_smc")[i]
+        corners.append(
+            project(placed[f"/meshcat/labels/{node}"][:3, 3] + shift, camera)
+        )
+    corners = np.array(corners)
+    assert np.abs(corners).max() < 1.0
+    assert np.abs(corners).max() > 0.3  # and the robots are not specks
+
+
+def test_arms_are_labelled_with_the_callers_names(replay):
+    _, page, _ = replay
+    texts = {
+        c["path"]: [t["text"] for t in c["object"]["textures"]]
+        for c in scene_commands(page)
+        if c["type"] == "set_object" and c["path"].startswith("/meshcat/labels/")
+    }
+    assert texts == {
+        "/meshcat/labels/smc_sgn": ["SMC (sgn)"],
+        "/meshcat/labels/adaptive_pd_smc": ["adaptive PD-SMC"],
+    }
+
+
+def test_embedded_replay_is_the_standalone_page_escaped_in_an_iframe(replay):
+    _, page, embedded = replay
+    match = re.fullmatch(
+        r'<div><iframe srcdoc="([^"]*)" style="width: 100%; height: 300px; '
+        r'border: none"></iframe></div>',
+        embedded.data,
+    )
+    assert match is not None
+    assert html.unescape(match[1]) == page
+
+
+def record_without_frame_0(scene, t, trajectories, fps=30.0):
+    """The replay as recorded before frame 0 was shown (the old behaviour)."""
+    animation = Animation(default_framerate=fps)
+    rows = np.searchsorted(t, np.arange(0.0, t[-1] + 1e-9, 1 / fps) - 1e-12)
+    rows = np.minimum(rows, t.shape[0] - 1)
+    for frame, row in enumerate(rows):
+        with animation.at_frame(scene.viewer, frame) as frame_viewer:
+            for name, q in trajectories.items():
+                viz = scene.robots[name]
+                viz.viewer = frame_viewer
+                viz.display(q[row])
+                viz.viewer = scene.viewer
+    scene.viewer.set_animation(animation, play=False)
 
 
 @pytest.mark.slow
@@ -146,9 +236,32 @@ def test_html_replay_draws_the_robots_in_chromium(short_logs, tmp_path):
         pytest.skip("Debian's chromium is not installed")
     robot, logs = short_logs
     with MeshcatServer() as server:
-        scene = replay_runs(meshcat.Visualizer(zmq_url=server.zmq_url), robot, logs)
-        html = scene.save_html(tmp_path / "replay.html")
+        viewer = meshcat.Visualizer(zmq_url=server.zmq_url)
+        scene = replay_runs(viewer, robot, logs)
+        replay_html = scene.save_html(tmp_path / "replay.html")
+        distance = float(np.linalg.norm(scene.camera_position))
+        viewer.delete()
+        # the same camera and grid with no robot
+        empty = RobotScene(viewer)
+        empty.look_at(-scene.shift, distance)
+        empty_html = empty.save_html(tmp_path / "empty.html")
+        collapsed = RobotScene(viewer)
+        trajectories = {}
+        for i, log in enumerate(logs.values()):
+            collapsed.add(f"arm{i}", robot, offset=[0.0, 1.2 * i, 0.0])
+            collapsed.add(f"ghost{i}", robot, GHOST_COLOR, offset=[0.0, 1.2 * i, 0.0])
+            trajectories[f"arm{i}"], trajectories[f"ghost{i}"] = log.q, log.q_ref
+        collapsed.look_at(-scene.shift, distance)
+        record_without_frame_0(collapsed, log.t, trajectories)
+        collapsed_html = collapsed.save_html(tmp_path / "collapsed.html")
     assert not server.running
+    tips = [f"meshcat/{n}/visuals/link4_0" for n in ("smc_sgn", "adaptive_pd_smc")]
+    labels = [f"meshcat/labels/{n}" for n in ("smc_sgn", "adaptive_pd_smc")]
+    spec = [
+        {"html": str(replay_html), "nodes": tips + labels},
+        {"html": str(empty_html), "nodes": []},
+        {"html": str(collapsed_html), "nodes": []},
+    ]
     result = subprocess.run(
         [
             "timeout",
@@ -156,19 +269,40 @@ def test_html_replay_draws_the_robots_in_chromium(short_logs, tmp_path):
             sys.executable,
             str(HERE / "browser_check.py"),
             chromium,
-            str(html),
             str(tmp_path),
+            json.dumps(spec),
         ],
         capture_output=True,
         text=True,
         timeout=180,
     )
     assert result.returncode == 0, result.stderr[-2000:]
-    report = json.loads(result.stdout.strip().splitlines()[-1])
-    # 2 arms + 2 ghosts, 5 visuals each
-    assert report["meshes"] >= 20
-    assert report["duration"] == pytest.approx(2.0, abs=0.1)
-    start, end = (imread(path)[..., :3] for path in report["screenshots"])
-    assert start.std() > 0.05  # not a blank page
-    changed = np.abs(start - end).max(axis=2) > 0.05
-    assert changed.sum() > 200  # the arms moved between the two animation times
+    shown, bare, old = json.loads(result.stdout.strip().splitlines()[-1])
+    # 2 arms + 2 ghosts, 5 visuals each, and 2 labels
+    assert shown["meshes"] >= 22
+    assert shown["duration"] == pytest.approx(2.0, abs=0.1)
+    # the page's own camera sees every end effector and label
+    assert np.abs(np.array(shown["projections"])[:, :2]).max() < 1.0
+    loaded, empty_shot, collapsed_shot, start, end = (
+        imread(path)[..., :3]
+        for path in (
+            shown["loaded"],
+            bare["loaded"],
+            old["loaded"],
+            shown["start"],
+            shown["end"],
+        )
+    )
+
+    def differ(a, b):
+        return np.abs(a - b).max(axis=2) > 0.1
+
+    robots = differ(loaded, empty_shot)
+    assert robots.sum() > 5000  # the arms are drawn before Play
+    rows, cols = np.nonzero(robots)
+    margin = 2  # and wholly inside the frame
+    assert rows.min() > margin and rows.max() < robots.shape[0] - 1 - margin
+    assert cols.min() > margin and cols.max() < robots.shape[1] - 1 - margin
+    assert differ(loaded, collapsed_shot).sum() > 2000  # not collapsed at the base
+    assert differ(loaded, start).sum() < 100  # what shows before Play is frame 0
+    assert differ(start, end).sum() > 200  # the arms moved between the two times

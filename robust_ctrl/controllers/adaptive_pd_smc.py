@@ -7,7 +7,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from robust_ctrl._validation import FloatArray, as_gain, as_vector
+from robust_ctrl._validation import FloatArray, as_count, as_gain, as_vector
 from robust_ctrl.controllers.base import (
     Controller,
     TrackingState,
@@ -23,6 +23,7 @@ from robust_ctrl.controllers.section6 import (
 from robust_ctrl.controllers.switching import PAPER_BOUNDARY_LAYER, saturation
 from robust_ctrl.design.basis import LINEAR_SHARE, DesignBasis
 from robust_ctrl.design.rules import adaptation_rate, layer_width, pd_part, robust_gain
+from robust_ctrl.errors import ConfigurationError
 
 Adaptation = Literal["additive", "switching_gain"]
 #: Initial estimate of Section 6, rho_hat(0) = [0.01, 0.01, 0.06, 0.02].
@@ -58,18 +59,27 @@ class AdaptivePDSMC(Controller):
     rho_hat / phi, until the sampled loop chatters.
 
     Args:
-        nv: Degrees of freedom.
+        nv: Degrees of freedom; a whole number >= 1.
         kp: Proportional gain, shape (nv,) or scalar, in N m / rad; > 0.
         kd: Derivative gain, shape (nv,) or scalar, in N m s / rad; > 0.
         adaptation_rate: L (diagonal), shape (nv,) or scalar; > 0; in
-            N m s / rad per s (additive) or N m s / rad per s (switching).
-        rho0: rho_hat(0), shape (nv,), in N m; zeros when None. Section 6
-            uses :data:`PAPER_RHO0`.
+            N m / rad (L S, S in rad / s, is a rate in N m / s).
+        rho0: rho_hat(0), shape (nv,) or scalar, in N m; zeros when None.
+            Section 6 uses :data:`PAPER_RHO0`. In the additive reading
+            rho_hat estimates a torque and may be negative; in the
+            switching-gain reading it is a gain and must be >= 0. With
+            ``rho_max``, |rho0| <= rho_max in every entry.
         adaptation: ``"additive"`` or ``"switching_gain"``.
         phi: Boundary-layer width of the switching-gain reading, in rad / s.
         gamma: Sliding-surface slope in 1 / s; kp / kd when None (eq. 36).
         rho_max: Bound of |rho_hat|, shape (nv,) or scalar, in N m; > 0;
             unbounded (the paper's law) when None.
+
+    Raises:
+        TypeError: If ``nv`` is not a whole number.
+        ConfigurationError: On an unknown ``adaptation``, a gain of the wrong
+            shape or sign, a negative ``rho0`` in the switching-gain reading,
+            or a ``rho0`` outside +-``rho_max``.
 
     Warns:
         GainConditionWarning: If ``kp / kd != gamma``.
@@ -88,18 +98,19 @@ class AdaptivePDSMC(Controller):
         rho_max: ArrayLike | None = None,
     ) -> None:
         if adaptation not in ("additive", "switching_gain"):
-            raise ValueError(
+            raise ConfigurationError(
                 f"adaptation must be 'additive' or 'switching_gain', got {adaptation!r}"
             )
-        self.nv = nv
+        self.nv = nv = as_count("nv", nv)
         self.kp = as_gain("kp", kp, nv)
         self.kd = as_gain("kd", kd, nv)
         self.L = as_gain("adaptation_rate", adaptation_rate, nv)
-        self.rho0 = np.zeros(nv) if rho0 is None else as_vector("rho0", rho0, nv)
+        self.rho0 = np.zeros(nv) if rho0 is None else _initial_estimate(rho0, nv)
         self.phi = as_gain("phi", phi, nv)
         self.gamma = self.kp / self.kd if gamma is None else as_gain("gamma", gamma, nv)
         check_ratio_condition(self.kp, self.kd, self.gamma)
         self.rho_max = None if rho_max is None else as_gain("rho_max", rho_max, nv)
+        _check_initial_estimate(self.rho0, adaptation, self.rho_max)
         self.adaptation: Adaptation = adaptation
         self.reset()
 
@@ -129,6 +140,10 @@ class AdaptivePDSMC(Controller):
         """rho_hat, shape (nv,), in N m."""
         return self.rho_hat.copy()
 
+    def _restore(self, state: FloatArray) -> None:
+        _check_initial_estimate(state, self.adaptation, self.rho_max, "state")
+        self.rho_hat = state
+
     def velocity_gain(self, x: TrackingState) -> FloatArray:
         """diag(kd)."""
         return np.diag(self.kd)
@@ -143,6 +158,39 @@ class AdaptivePDSMC(Controller):
             return np.zeros(self.nv)
         reach = np.abs(self.rho_hat) if self.rho_max is None else self.rho_max
         return reach / self.phi
+
+    @property
+    def layer_bounded(self) -> bool:
+        """False in the switching-gain reading with an unbounded estimate."""
+        return self.adaptation == "additive" or self.rho_max is not None
+
+
+def _initial_estimate(rho0: ArrayLike, nv: int) -> FloatArray:
+    """rho0 as shape (nv,); a scalar stands for the same value on every joint."""
+    return as_vector("rho0", np.full(nv, rho0) if np.ndim(rho0) == 0 else rho0, nv)
+
+
+def _check_initial_estimate(
+    rho0: FloatArray,
+    adaptation: Adaptation,
+    rho_max: FloatArray | None,
+    name: str = "rho0",
+) -> None:
+    """Refuse an estimate the law would clip, or a negative switching gain."""
+    # in the switching-gain reading rho_hat multiplies sat(S, phi): a gain
+    if adaptation == "switching_gain" and np.any(rho0 < 0.0):
+        j = int(np.flatnonzero(rho0 < 0.0)[0])
+        raise ConfigurationError(
+            f"{name} must be >= 0 in every entry with adaptation='switching_gain' "
+            f"(rho_hat is a gain there), got {rho0[j]} at index {j}"
+        )
+    # the projection would clip it silently after the first period
+    if rho_max is not None and np.any(np.abs(rho0) > rho_max):
+        j = int(np.flatnonzero(np.abs(rho0) > rho_max)[0])
+        raise ConfigurationError(
+            f"{name} must lie within +-rho_max in every entry, got {rho0[j]} "
+            f"at index {j}, where rho_max = {rho_max[j]}"
+        )
 
 
 def _design(basis: DesignBasis, adaptation: Adaptation) -> DesignedLaw:

@@ -9,7 +9,7 @@ from typing import NamedTuple
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
-from robust_ctrl.errors import GainConditionWarning
+from robust_ctrl.errors import ConfigurationError, GainConditionWarning
 from robust_ctrl.reference import ReferencePoint
 
 
@@ -68,6 +68,30 @@ class Controller(ABC):
         """Internal state logged per step (e.g. rho_hat), shape (k,)."""
         return np.zeros(0)
 
+    def restore(self, state: FloatArray) -> None:
+        """Set the internal state to one :attr:`state` returned (e.g. a log row).
+
+        Lets a check evaluate the law where a run took it, e.g. the layer
+        gain rho_hat / phi of the adaptive switching reading once rho_hat
+        has grown.
+
+        Args:
+            state: Shape (k,) of :attr:`state`; finite.
+
+        Raises:
+            ConfigurationError: On another shape or a non-finite value.
+        """
+        values = np.asarray(state, dtype=float)
+        if values.shape != self.state.shape or not np.all(np.isfinite(values)):
+            raise ConfigurationError(
+                f"state must be finite with shape {self.state.shape}, got "
+                f"{values.shape} {values}"
+            )
+        self._restore(values.copy())
+
+    def _restore(self, state: FloatArray) -> None:  # noqa: B027 - stateless: nothing
+        """Set the validated internal state (laws with a state override this)."""
+
     @abstractmethod
     def velocity_gain(self, x: TrackingState) -> FloatArray:
         """Jacobian ``-d tau / d dq`` near ``x``, shape (nv, nv), in N m s / rad.
@@ -88,6 +112,16 @@ class Controller(ABC):
         that the total-variation metric shows).
         """
         return np.zeros(self.nv)
+
+    @property
+    def layer_bounded(self) -> bool:
+        """Whether :meth:`layer_gain` stays bounded as the internal state moves.
+
+        False for a law whose layer gain grows with an unbounded estimate
+        (the adaptive switching-gain reading without ``rho_max``): a check at
+        its initial state says nothing about the run.
+        """
+        return True
 
     def sliding_variable(self, x: TrackingState) -> FloatArray:
         """``S = gamma e + de`` (eq. 13), shape (nv,), in rad / s."""

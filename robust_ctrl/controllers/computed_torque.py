@@ -9,7 +9,7 @@ from robust_ctrl._validation import FloatArray, as_gain
 from robust_ctrl.controllers.base import Controller, TrackingState
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.design.basis import ZOH_TARGET, DesignBasis
-from robust_ctrl.nominal import NominalModel
+from robust_ctrl.nominal import NominalModel, as_nominal
 
 #: Outer-loop gains putting a double pole at -5 / s (the paper's gamma).
 DEFAULT_CT_KP = 25.0
@@ -25,6 +25,10 @@ class ComputedTorqueController(Controller):
         nominal: The nominal model (never the plant's).
         kp: Outer-loop stiffness, shape (nv,) or scalar, in 1 / s^2; > 0.
         kd: Outer-loop damping, shape (nv,) or scalar, in 1 / s; > 0.
+
+    Raises:
+        TypeError: If ``nominal`` is not a :class:`NominalModel`.
+        ConfigurationError: On a gain of the wrong shape or sign.
     """
 
     def __init__(
@@ -33,7 +37,7 @@ class ComputedTorqueController(Controller):
         kp: ArrayLike = DEFAULT_CT_KP,
         kd: ArrayLike = DEFAULT_CT_KD,
     ) -> None:
-        self.nominal = nominal
+        self.nominal = as_nominal(nominal)
         self.nv = nominal.nv
         self.kp = as_gain("kp", kp, self.nv)
         self.kd = as_gain("kd", kd, self.nv)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from robust_ctrl._validation import FloatArray, as_gain
+from robust_ctrl._validation import FloatArray, as_count, as_gain
 from robust_ctrl.controllers.base import Controller, TrackingState
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.controllers.section6 import (
@@ -26,7 +26,7 @@ class PDController(Controller):
     """``tau = kp e + kd de``.
 
     Args:
-        nv: Degrees of freedom.
+        nv: Degrees of freedom; a whole number >= 1.
         kp: Proportional gain, shape (nv,) or scalar, in N m / rad; > 0.
         kd: Derivative gain, shape (nv,) or scalar, in N m s / rad; > 0.
     """
@@ -37,7 +37,7 @@ class PDController(Controller):
         kp: ArrayLike = PAPER_KP,
         kd: ArrayLike = PAPER_KD,
     ) -> None:
-        self.nv = nv
+        self.nv = nv = as_count("nv", nv)
         self.kp = as_gain("kp", kp, nv)
         self.kd = as_gain("kd", kd, nv)
         self.gamma = self.kp / self.kd
@@ -55,7 +55,7 @@ class PIDController(PDController):
     """``tau = kp e + ki ∫e dt + kd de``, the integral advanced by forward Euler.
 
     Args:
-        nv: Degrees of freedom.
+        nv: Degrees of freedom; a whole number >= 1.
         kp: Proportional gain, in N m / rad; > 0.
         ki: Integral gain, in N m / (rad s); >= 0. The default ``gamma L =
             500`` matches the integral action of the additive adaptive law
@@ -76,7 +76,7 @@ class PIDController(PDController):
 
     def reset(self) -> None:
         """Zero the error integral."""
-        self.integral = np.zeros(self.nv)
+        self.integral: FloatArray = np.zeros(self.nv)
 
     def compute(self, x: TrackingState) -> FloatArray:
         """PID torque, shape (nv,)."""
@@ -90,6 +90,9 @@ class PIDController(PDController):
     def state(self) -> FloatArray:
         """The error integral ∫e dt, shape (nv,), in rad s."""
         return self.integral.copy()
+
+    def _restore(self, state: FloatArray) -> None:
+        self.integral = state
 
 
 def design_pd(basis: DesignBasis) -> DesignedLaw:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from robust_ctrl._validation import FloatArray, as_gain
+from robust_ctrl._validation import FloatArray, as_count, as_gain
 from robust_ctrl.controllers.base import (
     Controller,
     TrackingState,
@@ -37,7 +37,7 @@ class PDSlidingModeController(Controller):
     Stable when kd^-1 kp = gamma (eq. 36) and k exceeds |rho(t)| (Theorem 1).
 
     Args:
-        nv: Degrees of freedom.
+        nv: Degrees of freedom; a whole number >= 1.
         kp: Proportional gain, shape (nv,) or scalar, in N m / rad; > 0.
         kd: Derivative gain, shape (nv,) or scalar, in N m s / rad; > 0.
         k: Switching gain, shape (nv,) or scalar, in N m; > 0.
@@ -61,7 +61,7 @@ class PDSlidingModeController(Controller):
         switching: Switching = "sat",
     ) -> None:
         check_switching(switching)
-        self.nv = nv
+        self.nv = nv = as_count("nv", nv)
         self.kp = as_gain("kp", kp, nv)
         self.kd = as_gain("kd", kd, nv)
         self.k = as_gain("k", k, nv)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal, get_args
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -18,13 +20,19 @@ from robust_ctrl.controllers.switching import (
 )
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.rules import layer_width, robust_gain
-from robust_ctrl.nominal import NominalModel
+from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.nominal import NominalModel, as_nominal
+
+FrictionCompensation = Literal["nominal", "none"]
 
 #: SMC switching gain, in N m. The paper gives none ([open]: "it must exceed
 #: the upper bound of the uncertainty"). 10 N m per joint exceeds the bound of
 #: the Section 6 mismatch along the reference (1.6, 1.6, 6.0, 0 N m), which
 #: ``robust-ctrl benchmark`` prints.
 DEFAULT_SMC_GAIN = 10.0
+#: What u_eq compensates of friction: eq. (23) as printed includes the
+#: nominal F_o(dq).
+DEFAULT_FRICTION_COMPENSATION: FrictionCompensation = "nominal"
 
 
 class SlidingModeController(Controller):
@@ -35,7 +43,8 @@ class SlidingModeController(Controller):
     u = u_eq + k sgn(S)                                         (eq. 24-25)
 
     ``u_eq`` is Pinocchio's RNEA on the nominal model at the acceleration
-    ``ddq_d + gamma de`` plus nominal friction.
+    ``ddq_d + gamma de``, plus the nominal friction unless
+    ``friction_compensation="none"``.
 
     Args:
         nominal: The nominal model (never the plant's).
@@ -45,6 +54,15 @@ class SlidingModeController(Controller):
             writes sgn; whether Section 6 used sgn or sat is [open]),
             ``"sat"`` or ``"tanh"``.
         phi: Boundary-layer width for sat / tanh, in rad / s; > 0.
+        friction_compensation: ``"nominal"`` (eq. 23 as printed: u_eq
+            includes F_o(dq) at the measured velocity) or ``"none"``
+            (u_eq = M_o (ddq_d + gamma de) + C_o dq + G_o, a common
+            simplification that leaves friction to the switching term).
+
+    Raises:
+        TypeError: If ``nominal`` is not a :class:`NominalModel`.
+        ConfigurationError: If ``friction_compensation`` or ``switching`` is
+            not one of its choices, or a gain is out of range.
     """
 
     def __init__(
@@ -54,19 +72,29 @@ class SlidingModeController(Controller):
         k: ArrayLike = DEFAULT_SMC_GAIN,
         switching: Switching = "sign",
         phi: ArrayLike = PAPER_BOUNDARY_LAYER,
+        friction_compensation: FrictionCompensation = DEFAULT_FRICTION_COMPENSATION,
     ) -> None:
         check_switching(switching)
-        self.nominal = nominal
+        choices = get_args(FrictionCompensation)
+        if friction_compensation not in choices:
+            raise ConfigurationError(
+                f"friction_compensation must be one of {choices}, "
+                f"got {friction_compensation!r}"
+            )
+        self.nominal = as_nominal(nominal)
         self.nv = nominal.nv
         self.gamma = as_gain("gamma", gamma, self.nv)
         self.k = as_gain("k", k, self.nv)
         self.phi = as_gain("phi", phi, self.nv)
         self.switching: Switching = switching
+        self.friction_compensation: FrictionCompensation = friction_compensation
 
     def equivalent_control(self, x: TrackingState) -> FloatArray:
-        """u_eq of eq. (23), shape (nv,), in N m."""
+        """u_eq of eq. (23), shape (nv,), in N m (without F_o if so chosen)."""
         ddq = x.reference.ddq + self.gamma * x.de
-        return self.nominal.inverse_dynamics_with_friction(x.q, x.dq, ddq)
+        if self.friction_compensation == "none":
+            return self.nominal.inverse_dynamics(x.q, x.dq, ddq)
+        return self.nominal.inverse_dynamics_with_friction(x.q, x.dq, ddq)  # eq. (23)
 
     def compute(self, x: TrackingState) -> FloatArray:
         """SMC torque, shape (nv,)."""

@@ -11,6 +11,7 @@ user (or the paper) chose, the same way.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -115,12 +116,16 @@ class DesignReport:
         basis: What the design and the checks were computed from.
         laws: Per controller key, its :class:`LawReport`.
         physics_step: Integration step chosen under the control period, s.
+        for_the_rate: Whether the gains were sized for ``basis.control_period``
+            (:meth:`design`); given gains (:meth:`given`) hold at any rate,
+            and their checks are redone by the simulator.
     """
 
     source: str
     basis: DesignBasis
     laws: Mapping[str, LawReport]
     physics_step: float
+    for_the_rate: bool = False
 
     @classmethod
     def design(
@@ -150,6 +155,7 @@ class DesignReport:
             basis,
             laws,
             basis.physics_step(),
+            for_the_rate=True,
         )
         report.warn(stacklevel=4)
         return report
@@ -203,7 +209,7 @@ class DesignReport:
             (),
             self.basis,
         )
-        return DesignReport(self.source, self.basis, laws, self.physics_step)
+        return dataclasses.replace(self, laws=laws)
 
     @property
     def joint_names(self) -> list[str]:

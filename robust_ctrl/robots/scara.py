@@ -6,8 +6,12 @@ vertical (q3 grows upward, against gravity), joint 4 is revolute about the
 what the ``-P5`` coupling of eq. (61) says.
 
 The URDF is generated from :class:`ScaraParameters` with yourdfpy's object
-model; ``urdf/scara.urdf`` in the repository is that output, and a test checks
-the two stay equal. Regenerate it with ``robust-ctrl urdf urdf/scara.urdf``.
+model; ``urdf/scara.urdf`` in the repository is that output for Table 2, and a
+test checks the two stay equal. Regenerate it with
+``robust-ctrl urdf urdf/scara.urdf``. :func:`load_scara` reads that file for
+Table 2 when it is there and generates the URDF only otherwise: yourdfpy
+imports trimesh and most of scipy, a second of start-up that the paper's
+benchmark does not need.
 """
 
 from __future__ import annotations
@@ -15,17 +19,28 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import yourdfpy
-from lxml import etree
 
 from robust_ctrl.model import RobotModel
+
+if TYPE_CHECKING:
+    import yourdfpy
 
 #: Gravity used with Table 2, in m / s^2 (the paper does not state its value).
 STANDARD_GRAVITY = 9.81
 
 N_JOINTS = 4
+
+#: Root of the source checkout this module lies in, if it does.
+_CHECKOUT = Path(__file__).resolve().parents[2]
+#: ``urdf/scara.urdf`` of a source checkout; None in an installed wheel.
+CHECKED_IN_URDF = (
+    _CHECKOUT / "urdf" / "scara.urdf"
+    if (_CHECKOUT / "pyproject.toml").is_file()
+    else None
+)
 
 
 def _tuple(name: str, values: tuple[float, ...], size: int) -> tuple[float, ...]:
@@ -183,6 +198,8 @@ def _shape_link(
     origin: np.ndarray,
     inertial: yourdfpy.Inertial | None,
 ) -> yourdfpy.Link:
+    import yourdfpy
+
     material = yourdfpy.Material(
         name=f"{name}_color", color=yourdfpy.Color(rgba=np.array(_COLORS[name]))
     )
@@ -209,6 +226,8 @@ def _inertial(mass: float, izz: float, com: tuple[float, float, float]):
     # Only the vertical moment enters the dynamics (every joint axis is
     # vertical); equal horizontal moments keep the tensor physically
     # consistent (triangle inequality) without inventing data.
+    import yourdfpy
+
     return yourdfpy.Inertial(
         origin=_translation(*com), mass=mass, inertia=np.diag([izz, izz, izz])
     )
@@ -223,6 +242,8 @@ def build_scara_urdf(params: ScaraParameters = TABLE_2) -> yourdfpy.URDF:
     Returns:
         The URDF model (primitive shapes only, no mesh files).
     """
+    import yourdfpy
+
     m, inertia = params.masses, params.inertias
     a1, a2 = params.link_lengths
     x1, x2 = params.com_distances
@@ -340,6 +361,8 @@ def scara_urdf_string(params: ScaraParameters = TABLE_2) -> str:
     Returns:
         The URDF document, UTF-8 XML with a declaration.
     """
+    from lxml import etree
+
     tree = build_scara_urdf(params).write_xml()
     text: bytes = etree.tostring(
         tree, xml_declaration=True, pretty_print=True, encoding="utf-8"
@@ -362,14 +385,28 @@ def write_scara_urdf(path: str | Path, params: ScaraParameters = TABLE_2) -> Pat
     return destination
 
 
+def _urdf_text(params: ScaraParameters) -> str:
+    """The URDF of ``params``: the checked-in file's text for Table 2, if there."""
+    # the file is scara_urdf_string(TABLE_2) to the byte (a test holds it so);
+    # gravity is not in a URDF
+    if (
+        CHECKED_IN_URDF is not None
+        and CHECKED_IN_URDF.is_file()
+        and dataclasses.replace(params, gravity=TABLE_2.gravity) == TABLE_2
+    ):
+        return CHECKED_IN_URDF.read_text(encoding="utf-8")
+    return scara_urdf_string(params)
+
+
 def load_scara(
     params: ScaraParameters = TABLE_2, urdf_path: str | Path | None = None
 ) -> RobotModel:
     """Load the SCARA as a :class:`RobotModel` (dynamics, geometry, friction).
 
     Args:
-        params: Physical parameters used to generate the URDF; ignored when
-            ``urdf_path`` is given.
+        params: Physical parameters; the URDF is ``urdf/scara.urdf`` for
+            Table 2 (whatever the gravity) in a source checkout, generated
+            from them otherwise. Ignored when ``urdf_path`` is given.
         urdf_path: Read this URDF file instead of generating one.
 
     Returns:
@@ -382,6 +419,6 @@ def load_scara(
     """
     if urdf_path is not None:
         return RobotModel.from_urdf(urdf_path)
-    robot = RobotModel.from_urdf_string(scara_urdf_string(params), name="scara")
+    robot = RobotModel.from_urdf_string(_urdf_text(params), name="scara")
     robot.model.gravity.linear = np.array([0.0, 0.0, -params.gravity])
     return robot

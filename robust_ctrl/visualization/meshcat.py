@@ -2,28 +2,59 @@
 
 Several runs share one scene side by side (e.g. SMC and the adaptive law as
 two arms, or a translucent ghost following the reference); a scene records a
-``meshcat.animation.Animation`` at the log's real timing and exports a
-standalone HTML replay that plays with no server.
+``meshcat.animation.Animation`` at the log's real timing, shows its first
+frame before Play, frames every robot in the camera, labels each arm with the
+name the caller gives it, and exports a standalone HTML replay that plays with
+no server (:meth:`RobotScene.save_html`, :meth:`RobotScene.embed`).
+
+The viewer's camera always looks at the scene's origin (meshcat 0.3.2's orbit
+controls target it whatever the camera node's transform), so
+:meth:`RobotScene.frame` moves the scene, grid and axes included, to put the
+robots' bounding box there.
 """
 
 from __future__ import annotations
 
+import html
+import re
 import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import meshcat
+import meshcat.geometry as mg
 import numpy as np
+import pinocchio as pin
 from meshcat.animation import Animation
 from pinocchio.visualize import MeshcatVisualizer
 
 from robust_ctrl._validation import FloatArray, as_positive, as_vector
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
+from robust_ctrl.outputs import atomic_write, check_output_file, require
 from robust_ctrl.simulation import SimulationLog
 
 #: Frame rate of recorded animations, in frames per second.
 DEFAULT_FPS = 30.0
 #: RGBA of a reference ghost.
 GHOST_COLOR = (0.2, 0.8, 0.3, 0.35)
+#: Vertical field of view of meshcat's default camera, in degrees.
+CAMERA_FOV = 75.0
+#: Narrowest width / height the framing keeps everything in view for.
+DEFAULT_ASPECT = 4.0 / 3.0
+#: Direction from the scene towards the camera: front (+x), a little to the
+#: left of the row of robots (-y), above (+z); normalised where used.
+VIEW_DIRECTION = (1.0, -0.35, 0.75)
+#: Distance factor over the tightest framing (room around the robots).
+FRAMING_MARGIN = 1.1
+#: Configurations sampled per trajectory for the bounding box.
+BOUNDS_SAMPLES = 200
+#: Label font height on its 256 px canvas, in px (shrunk to fit the text).
+LABEL_FONT_PX = 32
+#: A label board is this share of the distance to the nearest other labelled
+#: robot wide (between 0.2 and 0.6 m), so neighbouring labels never touch.
+LABEL_ROOM = 0.5
 
 
 def trajectory_of(robot: RobotModel, log: SimulationLog, reference: bool = False):
@@ -51,17 +82,63 @@ def trajectory_of(robot: RobotModel, log: SimulationLog, reference: bool = False
     return log.t, q
 
 
+class _TextTexture(mg.Texture):
+    """meshcat's ``_text`` texture: text drawn on a 256 x 256 canvas."""
+
+    def __init__(self, text: str, font_px: int = LABEL_FONT_PX) -> None:
+        super().__init__()
+        self.text = text
+        self.font_px = font_px
+
+    def lower(self, object_data: Any) -> dict[str, Any]:
+        return {
+            "uuid": self.uuid,
+            "type": "_text",
+            "text": self.text,
+            "font_size": self.font_px,
+            "font_face": "sans-serif",
+        }
+
+
+def _translation(offset: FloatArray) -> FloatArray:
+    transform = np.eye(4)
+    transform[:3, 3] = offset
+    return transform
+
+
+def _camera_axes(direction: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Unit (towards camera, right, up) of a camera looking along -direction."""
+    back = direction / np.linalg.norm(direction)
+    right = np.cross(-back, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    return back, right, np.cross(right, -back)
+
+
+def _box_corners(lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """The 8 corners, shape (8, 3), of the box [lo, hi]."""
+    return np.array([[(lo, hi)[(i >> k) & 1][k] for k in range(3)] for i in range(8)])
+
+
 class RobotScene:
     """One Meshcat scene holding one or more robots.
 
     Args:
         viewer: A connected ``meshcat.Visualizer`` (e.g. on a
             :class:`~robust_ctrl.visualization.meshcat_server.MeshcatServer`).
+
+    Attributes:
+        robots: Scene node name -> its Pinocchio visualizer.
+        camera_position: Where :meth:`frame` put the camera, shape (3,), m, in
+            the viewer's frame (robots shifted by :attr:`shift`); None before.
+        shift: Translation :meth:`frame` applied to the scene, shape (3,), m.
     """
 
     def __init__(self, viewer: meshcat.Visualizer) -> None:
         self.viewer = viewer
         self.robots: dict[str, MeshcatVisualizer] = {}
+        self._offsets: dict[str, FloatArray] = {}
+        self.camera_position: FloatArray | None = None
+        self.shift: FloatArray = np.zeros(3)
 
     def add(
         self,
@@ -73,28 +150,32 @@ class RobotScene:
         """Add a robot under node ``name``.
 
         Args:
-            name: Scene node (one per robot), e.g. "smc".
+            name: Scene node (one per robot), e.g. "smc"; no "/".
             robot: The robot; needs visual geometry.
             color: RGBA override of every visual, e.g. a translucent ghost.
             offset: Translation of this robot's base in the scene, shape (3,), m.
 
         Raises:
-            ValueError: If the robot has no visual geometry or the name is used.
+            ValueError: If the robot has no visual geometry, the name is used
+                or holds a "/".
         """
         if robot.visual_model is None or robot.visual_model.ngeoms == 0:
             raise ValueError(f"robot {robot.name!r} has no visual geometry to show")
         if name in self.robots:
             raise ValueError(f"a robot named {name!r} is already in the scene")
+        if not name or "/" in name:
+            raise ConfigurationError(
+                f"name must be a non-empty node name without '/', got {name!r}"
+            )
         viz = MeshcatVisualizer(robot.model, robot.collision_model, robot.visual_model)
         viz.initViewer(viewer=self.viewer)
         viz.loadViewerModel(
             rootNodeName=name, visual_color=None if color is None else list(color)
         )
-        if offset is not None:
-            transform = np.eye(4)
-            transform[:3, 3] = as_vector("offset", offset, 3)
-            self.viewer[name].set_transform(transform)
+        base = np.zeros(3) if offset is None else as_vector("offset", offset, 3)
+        self.viewer[name].set_transform(_translation(base))
         self.robots[name] = viz
+        self._offsets[name] = base
 
     def show(self, configurations: dict[str, FloatArray]) -> None:
         """Place each named robot at a configuration of shape (nq,)."""
@@ -125,6 +206,9 @@ class RobotScene:
     ) -> Animation:
         """Record an animation of the robots at the log's real timing.
 
+        The robots are first placed at their first configuration, so that the
+        scene (and its standalone HTML) shows frame 0 before Play.
+
         Args:
             t: Sample times, shape (T,), in s (shared by the trajectories).
             trajectories: Robot name -> configurations, shape (T, nq).
@@ -135,6 +219,7 @@ class RobotScene:
             The animation, also set on the viewer (paused at t = 0).
         """
         rows = self._frames(np.asarray(t, dtype=float), rate, fps)
+        self.show({name: q[rows[0]] for name, q in trajectories.items()})
         animation = Animation(default_framerate=fps)
         for frame, row in enumerate(rows):
             with animation.at_frame(self.viewer, frame) as frame_viewer:
@@ -164,26 +249,224 @@ class RobotScene:
             if delay > 0:
                 time.sleep(delay)
 
-    def look_at(self, target: FloatArray, distance: float = 2.5) -> None:
-        """Point the default camera at ``target`` (3,), m, from ``distance`` m."""
-        target = as_vector("target", target, 3)
-        x, y, z = as_positive("distance", distance) * np.array([0.8, -0.45, 0.4])
-        camera = self.viewer["/Cameras/default"]
+    def bounds(self, trajectories: Mapping[str, FloatArray]) -> dict[str, FloatArray]:
+        """Axis-aligned box of each robot's visuals over its trajectory.
+
+        From the geometry placements (``pin.forwardKinematics`` then
+        ``pin.updateGeometryPlacements``) of up to ``BOUNDS_SAMPLES``
+        configurations, each visual's local box moved to its placement.
+
+        Args:
+            trajectories: Robot name -> configurations, shape (T, nq).
+
+        Returns:
+            Robot name -> [lo, hi], shape (2, 3), m, in the scene before
+            :attr:`shift` (robot offsets included).
+        """
+        boxes = {}
+        for name, q in trajectories.items():
+            viz = self._robot(name)
+            q = np.asarray(q, dtype=float)
+            if q.ndim != 2 or q.shape[1] != viz.model.nq or q.shape[0] == 0:
+                raise ConfigurationError(
+                    f"trajectories[{name!r}] must have shape (T, {viz.model.nq}) "
+                    f"with T >= 1, got {q.shape}"
+                )
+            rows = np.unique(np.linspace(0, q.shape[0] - 1, BOUNDS_SAMPLES).astype(int))
+            data = viz.model.createData()
+            geometry_data = pin.GeometryData(viz.visual_model)
+            local = []
+            for geometry in viz.visual_model.geometryObjects:
+                geometry.geometry.computeLocalAABB()
+                box = geometry.geometry.aabb_local
+                scale = np.asarray(geometry.meshScale)
+                local.append(_box_corners(box.min_ * scale, box.max_ * scale))
+            points = []
+            for row in rows:
+                pin.forwardKinematics(viz.model, data, q[row])
+                pin.updateGeometryPlacements(
+                    viz.model, data, viz.visual_model, geometry_data
+                )
+                for corners, placement in zip(local, geometry_data.oMg, strict=True):
+                    points.append(
+                        corners @ placement.rotation.T + placement.translation
+                    )
+            cloud = np.concatenate(points) + self._offsets[name]
+            boxes[name] = np.array([cloud.min(axis=0), cloud.max(axis=0)])
+        return boxes
+
+    def frame(
+        self,
+        trajectories: Mapping[str, FloatArray],
+        labels: Mapping[str, str] | None = None,
+        aspect: float = DEFAULT_ASPECT,
+    ) -> None:
+        """Label the robots and point the camera to see them over the replay.
+
+        The scene (robots, grid, axes) is shifted to put the centre of the
+        robots' joint bounding box at the origin the camera looks at; the
+        camera looks at it from ``VIEW_DIRECTION`` (front-above), at the
+        smallest distance at which every corner of the box and every label
+        lies inside meshcat's default view (``CAMERA_FOV`` vertical, width /
+        height >= ``aspect``), times ``FRAMING_MARGIN``.
+
+        Args:
+            trajectories: Robot name -> configurations, shape (T, nq).
+            labels: Robot name -> text shown above it (e.g. "SMC (sgn)").
+            aspect: Narrowest width / height of the viewer to frame for; > 0.
+
+        Raises:
+            ConfigurationError: If a label names no robot of the scene.
+        """
+        aspect = as_positive("aspect", aspect)
+        back, right, up = _camera_axes(np.asarray(VIEW_DIRECTION))
+        boxes = self.bounds(trajectories)
+        lo = np.min([box[0] for box in boxes.values()], axis=0)
+        hi = np.max([box[1] for box in boxes.values()], axis=0)
+        corners = [_box_corners(lo, hi)]
+        for name, text in (labels or {}).items():
+            if name not in boxes:
+                raise ConfigurationError(
+                    f"labels[{name!r}] names no robot of the trajectories {list(boxes)}"
+                )
+            corners.append(
+                self._label(name, text, boxes, list(labels or {}), back, right, up)
+            )
+        self.shift = as_vector("shift", -(lo + hi) / 2, 3)
+        for node in (self.viewer, self.viewer["/Grid"], self.viewer["/Axes"]):
+            node.set_transform(_translation(self.shift))
+        relative = np.concatenate(corners) + self.shift
+        half_v = np.tan(np.radians(CAMERA_FOV) / 2)
+        depth = relative @ back
+        distance = FRAMING_MARGIN * max(
+            np.max(depth + np.abs(relative @ right) / (aspect * half_v)),
+            np.max(depth + np.abs(relative @ up) / half_v),
+        )
+        self.camera_position = as_vector("camera_position", distance * back, 3)
+        self._place_camera(self.camera_position)
+
+    def _label(
+        self,
+        name: str,
+        text: str,
+        boxes: Mapping[str, FloatArray],
+        labelled: Sequence[str],
+        back: FloatArray,
+        right: FloatArray,
+        up: FloatArray,
+    ) -> FloatArray:
+        """Put ``text`` above robot ``name``, facing the camera; its corners."""
+        box = boxes[name]
+        here = (box[0] + box[1]) / 2
+        # only the other labelled robots are neighbours: a ghost sits on its
+        # robot, a few millimetres off, and would shrink the board to nothing
+        gaps = [
+            np.linalg.norm(((boxes[n][0] + boxes[n][1]) / 2 - here)[:2])
+            for n in labelled
+            if n != name
+        ]
+        # square canvas: the text fills its middle strip, so the board is
+        # sized by the room between neighbours along the row
+        width = float(np.clip(LABEL_ROOM * min(gaps, default=1.0), 0.2, 0.6))
+        centre = np.array([here[0], here[1], box[1][2] + 0.1 * width])
+        board = mg.Mesh(
+            mg.Box([width, width, 1e-3]),
+            mg.MeshBasicMaterial(map=_TextTexture(text), transparent=True, side=0),
+        )
+        node = self.viewer[f"labels/{name}"]
+        node.set_object(board)
         transform = np.eye(4)
-        transform[:3, 3] = target
-        camera.set_transform(transform)
+        transform[:3, :3] = np.column_stack([right, up, back])
+        transform[:3, 3] = centre
+        node.set_transform(transform)
+        half = width / 2
+        return np.array(
+            [
+                centre + sx * half * right + sy * half * up
+                for sx in (-1, 1)
+                for sy in (-1, 1)
+            ]
+        )
+
+    def _place_camera(self, position: FloatArray) -> None:
+        self.viewer["/Cameras/default"].set_transform(np.eye(4))
+        x, y, z = position
         # the camera node is Y-up inside meshcat's Z-up scene
-        camera["rotated/<object>"].set_property("position", [x, z, -y])
+        self.viewer["/Cameras/default/rotated/<object>"].set_property(
+            "position", [x, z, -y]
+        )
+
+    def look_at(self, target: FloatArray, distance: float = 2.5) -> None:
+        """Shift the scene to put ``target`` (3,), m, at the origin and view it.
+
+        The camera looks from ``distance`` m along ``VIEW_DIRECTION``.
+        """
+        target = as_vector("target", target, 3)
+        self.shift = as_vector("target", -target, 3)
+        for node in (self.viewer, self.viewer["/Grid"], self.viewer["/Axes"]):
+            node.set_transform(_translation(self.shift))
+        back = np.asarray(VIEW_DIRECTION) / np.linalg.norm(VIEW_DIRECTION)
+        self.camera_position = as_vector(
+            "camera_position", as_positive("distance", distance) * back, 3
+        )
+        self._place_camera(self.camera_position)
 
     def static_html(self) -> str:
         """A standalone HTML page of the scene and its animation (no server)."""
         return str(self.viewer.static_html())
 
     def save_html(self, path: str | Path) -> Path:
-        """Write :meth:`static_html` to ``path`` and return it."""
-        destination = Path(path)
-        destination.write_text(self.static_html(), encoding="utf-8")
+        """Write :meth:`static_html` to ``path`` and return it.
+
+        Raises:
+            ConfigurationError: If ``path`` cannot be written.
+        """
+        destination = check_output_file(path, "path")
+        page = self.static_html()
+        with atomic_write(destination) as handle:
+            handle.write(page)
         return destination
+
+    def embed(self, height: int = 400) -> Any:
+        """The standalone replay as notebook output that outlives the server.
+
+        The page is inlined in an ``<iframe srcdoc=...>``, so it plays after
+        the server has ended and after a reload of the saved notebook.
+
+        Args:
+            height: Height of the frame, in px; > 0 (it is as wide as the cell).
+
+        Returns:
+            An ``IPython.display.HTML`` object.
+
+        Raises:
+            ConfigurationError: If height is not a positive int, or IPython is
+                not installed.
+        """
+        if isinstance(height, bool) or not isinstance(height, int) or height <= 0:
+            raise ConfigurationError(f"height must be an int > 0 (px), got {height!r}")
+        require("IPython", "notebooks", "RobotScene.embed")
+        from IPython.display import HTML
+
+        page = html.escape(self.static_html(), quote=True)
+        # IPython warns on a bare <iframe> (it suggests its IFrame, which
+        # needs a URL): a wrapping <div> keeps the page inline
+        return HTML(
+            f'<div><iframe srcdoc="{page}" style="width: 100%; height: {height}px; '
+            'border: none"></iframe></div>'
+        )
+
+
+def _node_names(labels: list[str]) -> list[str]:
+    """Distinct scene node names (lowercase, ``[a-z0-9_]``) for labels."""
+    names: list[str] = []
+    for label in labels:
+        base = re.sub(r"[^a-z0-9]+", "_", label.lower()).strip("_") or "robot"
+        name, suffix = base, 2
+        while name in names:
+            name, suffix = f"{base}_{suffix}", suffix + 1
+        names.append(name)
+    return names
 
 
 def replay_runs(
@@ -197,17 +480,22 @@ def replay_runs(
 ) -> RobotScene:
     """Side-by-side replay of several runs of one robot, with reference ghosts.
 
+    Each arm is labelled with its key in ``logs``; frame 0 shows before Play
+    and the camera frames every arm over the whole replay.
+
     Args:
         viewer: Connected Meshcat visualizer.
         robot: The robot of every log.
-        logs: Label -> log; one arm per label, ``spacing`` m apart along y.
-        spacing: Distance between arms, in m.
+        logs: Label shown above the arm (e.g. "SMC (sgn)") -> log; one arm per
+            label, ``spacing`` m apart along y.
+        spacing: Distance between arms, in m; > 0.
         ghost: Also show a translucent arm following each run's reference.
         rate: Playback speed; > 0.
         fps: Animation frame rate; > 0.
 
     Returns:
-        The scene, with the animation recorded.
+        The scene, with the animation recorded. Its robot nodes are the
+        labels made node-safe (e.g. "smc_sgn"), ghosts "<node>_reference".
 
     Raises:
         ValueError: If the logs are empty, of another model, or not sampled
@@ -215,22 +503,27 @@ def replay_runs(
     """
     if not logs:
         raise ValueError("logs must hold at least one run")
+    spacing = as_positive("spacing", spacing)
     scene = RobotScene(viewer)
     trajectories: dict[str, FloatArray] = {}
+    labels: dict[str, str] = {}
     times: FloatArray | None = None
-    for i, (label, log) in enumerate(logs.items()):
+    for i, (name, (label, log)) in enumerate(
+        zip(_node_names(list(logs)), logs.items(), strict=True)
+    ):
         t, q = trajectory_of(robot, log)
         if times is None:
             times = t
         elif t.shape != times.shape or not np.allclose(t, times):
             raise ValueError(f"log {label!r} is not sampled at the same times")
         offset = np.array([0.0, spacing * i, 0.0])
-        scene.add(label, robot, offset=offset)
-        trajectories[label] = q
+        scene.add(name, robot, offset=offset)
+        trajectories[name] = q
+        labels[name] = label
         if ghost:
-            scene.add(f"{label}_reference", robot, color=GHOST_COLOR, offset=offset)
-            trajectories[f"{label}_reference"] = trajectory_of(robot, log, True)[1]
+            scene.add(f"{name}_reference", robot, color=GHOST_COLOR, offset=offset)
+            trajectories[f"{name}_reference"] = trajectory_of(robot, log, True)[1]
     assert times is not None
-    scene.look_at(np.array([0.3, spacing * (len(logs) - 1) / 2, 0.4]))
+    scene.frame(trajectories, labels)
     scene.animate(times, trajectories, rate, fps)
     return scene

@@ -4,8 +4,22 @@ meshcat 0.3.2's ``ZMQWebSocketBridge`` calls tornado's ``app.listen(port)``
 with no address, so its web port listens on every interface even though it
 prints 127.0.0.1. The launcher here (``python -m
 robust_ctrl.visualization.meshcat_server``) binds both the ZeroMQ and the web
-socket to 127.0.0.1, and exits by itself once the process that started it is
-gone (a Jupyter kernel killed by a signal cannot clean up after itself).
+socket to 127.0.0.1.
+
+Ports: the server process itself binds, trying ``first, first + 1, ...`` and
+moving on only when a port is in use (``EADDRINUSE``), so two servers started
+at the same moment cannot race between "this port looks free" and the bind.
+Any other bind error ends the start with that error.
+
+Lifetime: the owner holds the write end of a pipe (the *lifeline*) whose read
+end only the server has; when the owner ends in any way (closed, killed by
+SIGKILL, a Jupyter kernel shut down), the kernel closes the write end and the
+server sees end-of-file at once. A copy of the write end inherited by a
+process forked from the owner (``os.fork``, a ``fork`` process pool) keeps the
+pipe open, so the server also polls its parent process id. The server's
+output goes to a file, never to a pipe nobody reads: meshcat prints a line per
+browser connection and a traceback per failed websocket write, and a full
+pipe would freeze the server's event loop, owner checks included.
 
 Known meshcat 0.3.2 pitfalls avoided here: ``Visualizer.wait()`` breaks the
 ZeroMQ link (never called), ``Visualizer.close()`` raises (the server is
@@ -15,16 +29,19 @@ ended by process id instead).
 from __future__ import annotations
 
 import argparse
+import errno
 import os
+import selectors
 import signal
-import socket
 import subprocess
 import sys
+import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from types import TracebackType
+from typing import IO, Any, NoReturn, TypeVar
 
-from robust_ctrl.errors import MeshcatServerError
+from robust_ctrl.errors import ConfigurationError, MeshcatServerError
 
 #: Loopback address every socket of the server binds to.
 LOOPBACK = "127.0.0.1"
@@ -32,61 +49,112 @@ LOOPBACK = "127.0.0.1"
 DEFAULT_WEB_PORT = 7000
 #: First ZeroMQ port tried (meshcat's own default).
 DEFAULT_ZMQ_PORT = 6000
-#: Ports tried above the first before giving up.
+#: Ports tried from the first one before giving up.
 PORT_ATTEMPTS = 100
-#: How often the server checks that its owner is alive, in s.
+#: How often the server checks that its parent is its owner, in s (the
+#: lifeline pipe reports the owner's end at once; this is the fallback).
 OWNER_POLL_PERIOD = 0.5
 #: How long to wait for the server to report its addresses, in s.
 START_TIMEOUT = 20.0
 
+_Bound = TypeVar("_Bound")
 
-def _port_is_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+
+def _check_port(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigurationError(
+            f"{name} must be an int in 1..65535, got {value!r} ({type(value).__name__})"
+        )
+    if not 1 <= value <= 65535:
+        raise ConfigurationError(f"{name} must be in 1..65535, got {value}")
+    return value
+
+
+def _ports(first: int, attempts: int) -> range:
+    return range(first, min(first + attempts, 65536))
+
+
+def _bind_first_free(
+    what: str, bind: Callable[[int], _Bound], first: int, attempts: int
+) -> tuple[_Bound, int]:
+    """Bind the first port from ``first`` not in use; other errors propagate.
+
+    Raises:
+        MeshcatServerError: If every port tried is in use (names the range
+            and the last OS error).
+    """
+    import zmq
+
+    ports = _ports(first, attempts)
+    last: Exception | None = None
+    for port in ports:
         try:
-            probe.bind((LOOPBACK, port))
-        except OSError:
-            return False
-    return True
+            return bind(port), port
+        except (OSError, zmq.ZMQError) as error:
+            if error.errno != errno.EADDRINUSE:
+                raise
+            last = error
+    raise MeshcatServerError(
+        f"no free {what} port on {LOOPBACK}: tried {ports.start}..{ports.stop - 1} "
+        f"({len(ports)} ports); last error: {last}"
+    )
 
 
-def _free_port(first: int) -> int:
-    for port in range(first, first + PORT_ATTEMPTS):
-        if _port_is_free(port):
-            return port
-    raise MeshcatServerError(f"no free port in [{first}, {first + PORT_ATTEMPTS})")
-
-
-def _serve(web_port: int, zmq_port: int, owner: int) -> None:
-    """Run the bridge in this process until the owner process exits."""
+def _serve(
+    web_port: int, zmq_port: int, attempts: int, owner: int, lifeline: int
+) -> None:
+    """Bind, report the addresses, and serve until the owner process ends."""
     import tornado.ioloop
+    from meshcat.servers.tree import SceneTree
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
     class LoopbackBridge(ZMQWebSocketBridge):
-        def make_app(self):
-            app = super().make_app()
-            listen = app.listen
-            app.listen = lambda port, **kw: listen(port, address=LOOPBACK, **kw)
-            return app
+        # Mirrors ZMQWebSocketBridge.__init__ of meshcat 0.3.2 without its
+        # TLS and ngrok branches, binding every socket to loopback with retries.
+        def __init__(self) -> None:
+            self.host = LOOPBACK
+            self.websocket_pool: set[Any] = set()
+            self.app = self.make_app()
+            self.ioloop = tornado.ioloop.IOLoop.current()
+            (self.zmq_socket, self.zmq_stream, self.zmq_url), _ = _bind_first_free(
+                "ZeroMQ",
+                lambda port: self.setup_zmq(f"tcp://{LOOPBACK}:{port}"),
+                zmq_port,
+                attempts,
+            )
+            _, self.fileserver_port = _bind_first_free(
+                "web",
+                lambda port: self.app.listen(port, address=LOOPBACK),
+                web_port,
+                attempts,
+            )
+            self.web_url = f"http://{LOOPBACK}:{self.fileserver_port}/static/"
+            self.tree = SceneTree()
 
-    bridge = LoopbackBridge(
-        zmq_url=f"tcp://{LOOPBACK}:{zmq_port}", host=LOOPBACK, port=web_port
-    )
+    try:
+        bridge = LoopbackBridge()
+    except Exception as error:  # reported to the owner, which raises it
+        print(f"error={type(error).__name__}: {error}", flush=True)
+        sys.exit(1)
+    loop = tornado.ioloop.IOLoop.current()
 
-    def check_owner() -> None:
-        # An owner killed by a signal may linger as a zombie, which os.kill
-        # still finds; its children are re-parented at once, though.
-        try:
-            os.kill(owner, 0)
-            alive = os.getppid() == owner
-        except ProcessLookupError:
-            alive = False
-        if not alive:
-            tornado.ioloop.IOLoop.current().stop()
+    def lifeline_event(fd: int, events: int) -> None:
+        if not os.read(fd, 1):  # end of file: the owner is gone
+            loop.stop()
 
-    tornado.ioloop.PeriodicCallback(check_owner, OWNER_POLL_PERIOD * 1000).start()
+    def check_parent() -> None:
+        # Re-parenting is immediate when the owner ends, even while it lingers
+        # as a zombie that os.kill still finds.
+        if os.getppid() != owner:
+            loop.stop()
+
+    loop.add_handler(lifeline, lifeline_event, loop.READ | loop.ERROR)
+    tornado.ioloop.PeriodicCallback(check_parent, OWNER_POLL_PERIOD * 1000).start()
     print(f"zmq_url={bridge.zmq_url}", flush=True)
     print(f"web_url={bridge.web_url}", flush=True)
+    # From here on, stdout goes to the log file like stderr (see module doc).
+    os.dup2(2, 1)
+    check_parent()
     bridge.run()
 
 
@@ -94,12 +162,13 @@ class MeshcatServer:
     """A loopback-only Meshcat server in a child process.
 
     Use as a context manager, or call :meth:`close`; either ends the process
-    it started (by process id). The child also exits on its own if this
-    process dies.
+    it started (by process id). The child also exits on its own, within
+    milliseconds, once this process ends in any way.
 
     Args:
-        web_port: First web port to try; the next free one is used.
-        zmq_port: First ZeroMQ port to try.
+        web_port: First web port to try, 1..65535; the next free one is used.
+        zmq_port: First ZeroMQ port to try, 1..65535; differs from web_port.
+        port_attempts: How many ports to try from each first one; >= 1.
 
     Attributes:
         web_url: Where a browser opens the viewer.
@@ -109,37 +178,67 @@ class MeshcatServer:
         pid: Process id of the server.
 
     Raises:
-        MeshcatServerError: If the server does not come up in time.
+        ConfigurationError: If a port is not an int in 1..65535, the two are
+            equal, or port_attempts < 1.
+        MeshcatServerError: If every port tried is in use (the message names
+            the ports and the last OS error), another bind error occurs, or
+            the server does not come up within ``START_TIMEOUT``.
     """
 
     def __init__(
-        self, web_port: int = DEFAULT_WEB_PORT, zmq_port: int = DEFAULT_ZMQ_PORT
+        self,
+        web_port: int = DEFAULT_WEB_PORT,
+        zmq_port: int = DEFAULT_ZMQ_PORT,
+        port_attempts: int = PORT_ATTEMPTS,
     ) -> None:
-        if not 0 < web_port < 65536 or not 0 < zmq_port < 65536:
-            raise ValueError(f"ports must be in (0, 65536), got {web_port}, {zmq_port}")
+        self._process: subprocess.Popen[bytes] | None = None
+        self._lifeline: int | None = None
+        self._log: IO[bytes] | None = None
+        _check_port("web_port", web_port)
+        _check_port("zmq_port", zmq_port)
+        if web_port == zmq_port:
+            raise ConfigurationError(
+                f"web_port and zmq_port must differ, both are {web_port}"
+            )
+        if isinstance(port_attempts, bool) or not isinstance(port_attempts, int):
+            raise ConfigurationError(
+                f"port_attempts must be an int >= 1, got {port_attempts!r}"
+            )
+        if port_attempts < 1:
+            raise ConfigurationError(f"port_attempts must be >= 1, got {port_attempts}")
         self.requested_web_port = web_port
-        self.web_port = _free_port(web_port)
-        zmq = _free_port(zmq_port)
-        self._process: subprocess.Popen[str] | None = subprocess.Popen(
-            [
-                sys.executable,
-                "-u",
-                "-m",
-                __name__,
-                "--web-port",
-                str(self.web_port),
-                "--zmq-port",
-                str(zmq),
-                "--owner",
-                str(os.getpid()),
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            start_new_session=True,
-        )
+        self._log = tempfile.TemporaryFile(prefix="meshcat-server-")
+        read_end, self._lifeline = os.pipe()
+        try:
+            self._process = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-u",
+                    "-m",
+                    __name__,
+                    *("--web-port", str(web_port), "--zmq-port", str(zmq_port)),
+                    *("--attempts", str(port_attempts), "--owner", str(os.getpid())),
+                    *("--lifeline", str(read_end)),
+                ],
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=self._log,
+                pass_fds=(read_end,),
+                start_new_session=True,
+            )
+        except BaseException:
+            self.close()
+            raise
+        finally:
+            os.close(read_end)
         self.pid = self._process.pid
-        self.zmq_url, self.web_url = self._read_urls()
+        try:
+            self.zmq_url, self.web_url = self._read_urls()
+        except BaseException:
+            # Ctrl-C in the wait, or a failed start: never leave it running
+            self.close()
+            raise
+        self.web_port = int(self.web_url.split(":")[2].split("/")[0])
         if self.web_port != self.requested_web_port:
             print(
                 f"meshcat: port {self.requested_web_port} is taken, using "
@@ -151,15 +250,40 @@ class MeshcatServer:
         assert self._process is not None and self._process.stdout is not None
         deadline = time.monotonic() + START_TIMEOUT
         urls: dict[str, str] = {}
-        while len(urls) < 2:
-            if time.monotonic() > deadline or self._process.poll() is not None:
-                self.close()
-                raise MeshcatServerError("the Meshcat server did not start")
-            line = self._process.stdout.readline().strip()
-            key, _, value = line.partition("=")
-            if key in ("zmq_url", "web_url"):
-                urls[key] = value
+        pending = b""
+        with selectors.DefaultSelector() as selector:
+            selector.register(self._process.stdout, selectors.EVENT_READ)
+            while len(urls) < 2:
+                left = deadline - time.monotonic()
+                chunk = (
+                    os.read(self._process.stdout.fileno(), 4096)
+                    if left > 0 and selector.select(left)
+                    else None
+                )
+                if not chunk:
+                    self._fail(
+                        f"the Meshcat server did not start within {START_TIMEOUT:g} s"
+                        if chunk is None
+                        else "the Meshcat server exited while starting"
+                    )
+                *lines, pending = (pending + chunk).split(b"\n")
+                for line in lines:
+                    key, _, value = line.decode().strip().partition("=")
+                    if key == "error":
+                        self._fail(value)
+                    if key in ("zmq_url", "web_url"):
+                        urls[key] = value
+        self._process.stdout.close()
         return urls["zmq_url"], urls["web_url"]
+
+    def _fail(self, reason: str) -> NoReturn:
+        log = b""
+        if self._log is not None:
+            self._log.seek(0)
+            log = self._log.read()[-2000:]
+        self.close()
+        detail = f"\nserver output:\n{log.decode(errors='replace')}" if log else ""
+        raise MeshcatServerError(f"{reason}{detail}")
 
     @property
     def running(self) -> bool:
@@ -168,19 +292,23 @@ class MeshcatServer:
 
     def close(self) -> None:
         """End the server process (idempotent)."""
-        if self._process is None:
-            return
-        if self._process.poll() is None:
-            os.killpg(self._process.pid, signal.SIGTERM)
-            try:
-                self._process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                os.killpg(self._process.pid, signal.SIGKILL)
-                self._process.wait()
-        for stream in (self._process.stdout, self._process.stderr):
-            if stream is not None:
-                stream.close()
-        self._process = None
+        if self._lifeline is not None:
+            os.close(self._lifeline)
+            self._lifeline = None
+        if self._process is not None:
+            if self._process.poll() is None:
+                os.killpg(self._process.pid, signal.SIGTERM)
+                try:
+                    self._process.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    os.killpg(self._process.pid, signal.SIGKILL)
+                    self._process.wait()
+            if self._process.stdout is not None:
+                self._process.stdout.close()
+            self._process = None
+        if self._log is not None:
+            self._log.close()
+            self._log = None
 
     def __enter__(self) -> MeshcatServer:
         return self
@@ -194,7 +322,8 @@ class MeshcatServer:
         self.close()
 
     def __del__(self) -> None:
-        self.close()
+        if hasattr(self, "_process"):
+            self.close()
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -202,9 +331,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--web-port", type=int, required=True)
     parser.add_argument("--zmq-port", type=int, required=True)
+    parser.add_argument("--attempts", type=int, required=True)
     parser.add_argument("--owner", type=int, required=True)
+    parser.add_argument("--lifeline", type=int, required=True)
     args = parser.parse_args(argv)
-    _serve(args.web_port, args.zmq_port, args.owner)
+    _serve(args.web_port, args.zmq_port, args.attempts, args.owner, args.lifeline)
 
 
 if __name__ == "__main__":

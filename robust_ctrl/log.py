@@ -1,0 +1,449 @@
+"""What a closed-loop run leaves behind: its full log or its summary.
+
+:class:`SimulationLog` is a run sampled at its recorded control instants
+(``record="full"``); :class:`RunSummary` is what a ``record="metrics"`` run
+keeps: final state and :class:`~robust_ctrl.metrics.TrackingMetrics`
+accumulated on the fly, in memory that does not grow with the duration.
+:class:`RunningMetrics` is that accumulation; it applies the same trapezoid,
+maximum and total variation as :meth:`TrackingMetrics.from_log`, chunk by
+chunk.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from robust_ctrl._validation import FloatArray
+from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.metrics import TrackingMetrics
+from robust_ctrl.outputs import atomic_write, require
+
+if TYPE_CHECKING:
+    import pandas
+
+#: The per-instant series of a log, in their order in :class:`SimulationLog`.
+SERIES = (
+    "t",
+    "q",
+    "dq",
+    "q_ref",
+    "dq_ref",
+    "ddq_ref",
+    "e",
+    "de",
+    "tau",
+    "S",
+    "controller_state",
+)
+#: Marks a ``.npz`` written by :meth:`SimulationLog.save`, with its layout.
+_FORMAT_KEY = "robust_ctrl_simulation_log"
+_FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class SimulationLog:
+    """A closed-loop run sampled at its recorded control instants.
+
+    All arrays have T = number of recorded instants rows (``t[0] = 0``, the
+    last at the final time); columns are nq for configurations, nv otherwise.
+    With ``record_every = k`` the rows are every k-th control instant and the
+    last one.
+
+    Attributes:
+        t: Times, shape (T,), in s.
+        q: True configuration, shape (T, nq).
+        dq: True velocity, shape (T, nv).
+        q_ref: Desired configuration, shape (T, nq).
+        dq_ref: Desired velocity, shape (T, nv).
+        ddq_ref: Desired acceleration, shape (T, nv).
+        e: True position error ``q_ref ⊖ q``, shape (T, nv).
+        de: True velocity error, shape (T, nv).
+        tau: Torque applied over the period that starts at ``t``, (T, nv).
+        S: Sliding variable ``gamma e + de`` of the true state, (T, nv).
+        controller_state: e.g. rho_hat, shape (T, k).
+        gamma: The controller's gamma used for S, shape (nv,).
+        dof_names: The plant's degree-of-freedom names (nv of them), or None
+            when the log was built without them.
+    """
+
+    t: FloatArray
+    q: FloatArray
+    dq: FloatArray
+    q_ref: FloatArray
+    dq_ref: FloatArray
+    ddq_ref: FloatArray
+    e: FloatArray
+    de: FloatArray
+    tau: FloatArray
+    S: FloatArray
+    controller_state: FloatArray
+    gamma: FloatArray
+    dof_names: tuple[str, ...] | None = None
+
+    def truncated(self, rows: int) -> SimulationLog:
+        """The first ``rows`` rows of every time series."""
+        fields = {name: getattr(self, name)[:rows] for name in SERIES}
+        return SimulationLog(**fields, gamma=self.gamma, dof_names=self.dof_names)
+
+    @property
+    def t_end(self) -> float:
+        """Time of the last recorded instant, in s."""
+        return float(self.t[-1])
+
+    @property
+    def metrics(self) -> TrackingMetrics:
+        """IAE, ISE, peak torque, ... of this log (:meth:`TrackingMetrics.from_log`).
+
+        Raises:
+            ValueError: If the log has fewer than two instants.
+        """
+        return TrackingMetrics.from_log(self.t, self.e, self.tau)
+
+    def to_dataframe(self) -> pandas.DataFrame:
+        """The log as a table, one row per recorded instant.
+
+        Columns are ``t`` and, per series, one column per coordinate named
+        ``<series>[<dof name>]`` (``q[joint1]``, ``tau[joint1]``, ...) where
+        the coordinate is a degree of freedom and the log knows the names,
+        else ``<series>[<index>]``; ``controller_state[<index>]`` last.
+        ``gamma`` is in ``frame.attrs["gamma"]``.
+
+        Raises:
+            ConfigurationError: If pandas is not installed.
+        """
+        require("pandas", "data", "SimulationLog.to_dataframe")
+        import pandas
+
+        nv = self.dq.shape[1]
+        names = (
+            list(self.dof_names)
+            if self.dof_names is not None
+            else [str(i) for i in range(nv)]
+        )
+        columns: dict[str, FloatArray] = {"t": self.t}
+        for series in SERIES[1:]:
+            values = getattr(self, series)
+            width = values.shape[1]
+            labels = (
+                names
+                if width == nv and series != "controller_state"
+                else [str(i) for i in range(width)]
+            )
+            for label, column in zip(labels, values.T, strict=True):
+                columns[f"{series}[{label}]"] = column
+        frame = pandas.DataFrame(columns)
+        frame.attrs["gamma"] = self.gamma.tolist()
+        return frame
+
+    def save(self, path: str | Path) -> None:
+        """Write the log to ``path`` as ``.npz``; :meth:`load` reads it back exactly.
+
+        Raises:
+            ConfigurationError: If the folder of ``path`` does not exist.
+        """
+        target = Path(path)
+        if not target.parent.is_dir():
+            raise ConfigurationError(
+                f"path: folder {str(target.parent)!r} does not exist"
+            )
+        arrays: dict[str, Any] = {name: getattr(self, name) for name in SERIES}
+        arrays["gamma"] = self.gamma
+        if self.dof_names is not None:
+            arrays["dof_names"] = np.array(self.dof_names, dtype=str)
+        arrays[_FORMAT_KEY] = np.array(_FORMAT_VERSION)
+        with atomic_write(target, "wb") as handle:
+            np.savez(handle, **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> SimulationLog:
+        """A log written by :meth:`save`.
+
+        Raises:
+            ConfigurationError: If nothing exists at ``path``, it is a folder,
+                or it is not a saved log (e.g. an ``.npy`` array or a text
+                file); the message names the path.
+        """
+        source = Path(path)
+        if source.is_dir():
+            raise ConfigurationError(
+                f"path {str(source)!r} is a folder, not a log saved by "
+                "SimulationLog.save"
+            )
+        if not source.is_file():
+            raise ConfigurationError(
+                f"path: no file {str(source)!r} (nothing exists there)"
+            )
+        # np.load reads a lone .npy array, or tries a pickle, for what is
+        # not a zip: neither is a saved log
+        if not zipfile.is_zipfile(source):
+            raise ConfigurationError(
+                f"{str(source)!r} is not a log saved by SimulationLog.save "
+                "(not an .npz archive)"
+            )
+        try:
+            with np.load(source, allow_pickle=False) as archive:
+                stored = {name: archive[name] for name in archive.files}
+        except (OSError, ValueError, zipfile.BadZipFile) as error:
+            reason = (
+                "it holds Python objects, which a saved log never does"
+                if "pickle" in str(error)
+                else f"an .npz archive it cannot read: {error}"
+            )
+            raise ConfigurationError(
+                f"{str(source)!r} is not a log saved by SimulationLog.save ({reason})"
+            ) from error
+        missing = [n for n in (*SERIES, "gamma", _FORMAT_KEY) if n not in stored]
+        if missing:
+            raise ConfigurationError(
+                f"{str(source)!r} is not a log saved by SimulationLog.save "
+                f"(it lacks {', '.join(missing)})"
+            )
+        version = int(stored.pop(_FORMAT_KEY))
+        if version != _FORMAT_VERSION:
+            raise ConfigurationError(
+                f"{str(source)!r} is a log of format {version}; this version "
+                f"reads format {_FORMAT_VERSION}"
+            )
+        names = stored.pop("dof_names", None)
+        return cls(
+            **{name: stored[name] for name in (*SERIES, "gamma")},
+            dof_names=None if names is None else tuple(str(n) for n in names),
+        )
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What a ``record="metrics"`` run keeps: final state and metrics.
+
+    Attributes:
+        t_end: Time of the last instant recorded, in s.
+        q: Configuration there, shape (nq,) (NaN if no instant was recorded:
+            a controller that failed at t = 0).
+        dq: Velocity there, shape (nv,).
+        controller_state: The controller's state there, shape (k,).
+        metrics: The metrics of the instants recorded, equal to
+            :meth:`TrackingMetrics.from_log` of the full log of the same run
+            (to rounding); None when fewer than two instants were recorded.
+        gamma: The controller's gamma, shape (nv,).
+        instants: Control instants recorded.
+        dof_names: The plant's degree-of-freedom names, or None.
+    """
+
+    t_end: float
+    q: FloatArray
+    dq: FloatArray
+    controller_state: FloatArray
+    metrics: TrackingMetrics | None
+    gamma: FloatArray
+    instants: int
+    dof_names: tuple[str, ...] | None = None
+
+
+class RunningMetrics:
+    """:class:`TrackingMetrics` of a run fed chunk by chunk, in O(nv) memory.
+
+    Each chunk is joined to the last row of the previous one, so the
+    trapezoid and the total variation see every interval exactly once.
+    """
+
+    def __init__(self, nv: int) -> None:
+        self.instants = 0
+        self.last: tuple[float, FloatArray, FloatArray] | None = None
+        zero = np.zeros(nv)
+        self.iae, self.ise, self.itae = zero.copy(), zero.copy(), zero.copy()
+        self.energy, self.tv = zero.copy(), zero.copy()
+        self.max_error, self.peak_torque = zero.copy(), zero.copy()
+        self.t_start = 0.0
+
+    def add(self, t: FloatArray, e: FloatArray, tau: FloatArray) -> None:
+        """Take instants t (m,), errors e (m, nv) and torques tau (m, nv)."""
+        if t.shape[0] == 0:
+            return
+        if self.last is None:
+            self.t_start = float(t[0])
+        else:
+            t0, e0, tau0 = self.last
+            t = np.concatenate(([t0], t))
+            e = np.concatenate((e0[None], e))
+            tau = np.concatenate((tau0[None], tau))
+        self.instants += t.shape[0] - (self.last is not None)
+        magnitude = np.abs(e)
+        self.max_error = np.maximum(self.max_error, magnitude.max(axis=0))
+        self.peak_torque = np.maximum(self.peak_torque, np.abs(tau).max(axis=0))
+        if t.shape[0] > 1:
+            self.iae += np.trapezoid(magnitude, t, axis=0)
+            self.ise += np.trapezoid(e * e, t, axis=0)
+            self.itae += np.trapezoid(t[:, None] * magnitude, t, axis=0)
+            self.energy += np.trapezoid(tau * tau, t, axis=0)
+            self.tv += np.sum(np.abs(np.diff(tau, axis=0)), axis=0)
+        self.last = (float(t[-1]), e[-1].copy(), tau[-1].copy())
+
+    def result(self) -> TrackingMetrics | None:
+        """The metrics so far; None before two instants."""
+        if self.instants < 2 or self.last is None:
+            return None
+        span = self.last[0] - self.t_start
+        return TrackingMetrics(
+            iae=self.iae.copy(),
+            ise=self.ise.copy(),
+            itae=self.itae.copy(),
+            rms=np.sqrt(self.ise / span),
+            max_error=self.max_error.copy(),
+            energy=self.energy.copy(),
+            peak_torque=self.peak_torque.copy(),
+            tv=self.tv.copy(),
+        )
+
+
+def recorded_rows(instants: int, every: int) -> int:
+    """Rows a log keeps of ``instants`` instants: every k-th and the last."""
+    if instants == 0:
+        return 0
+    last = instants - 1
+    return last // every + 1 + (last % every != 0)
+
+
+class LogRecorder:
+    """Builds one run's :class:`SimulationLog` from chunks of instants.
+
+    Rows ``0, k, 2k, ...`` are kept, and the last row taken so far sits in
+    the slot after them, where the next kept row overwrites it; so after
+    the chunks up to any instant the log ends with that instant.
+
+    Args:
+        instants: Control instants of the whole run (T).
+        every: k, >= 1.
+        nq: Configuration size.
+        nv: Velocity size.
+        states: Size of the controller's state.
+        gamma: The controller's gamma for S, shape (nv,).
+        dof_names: The plant's degree-of-freedom names.
+    """
+
+    def __init__(
+        self,
+        instants: int,
+        every: int,
+        nq: int,
+        nv: int,
+        states: int,
+        gamma: FloatArray,
+        dof_names: tuple[str, ...] | None,
+    ) -> None:
+        rows = recorded_rows(instants, every)
+        self.every = every
+        self.gamma = gamma
+        self.dof_names = dof_names
+        widths = (nq, nv, nq, nv, nv, nv, nv, nv, states)
+        self.t = np.empty(rows)
+        self.series = [np.empty((rows, width)) for width in widths]
+        self.S = np.empty((rows, nv))
+
+    @staticmethod
+    def bytes_needed(instants: int, every: int, nq: int, nv: int, states: int) -> int:
+        """Bytes the arrays of one run's log take."""
+        return 8 * recorded_rows(instants, every) * (1 + 2 * nq + 7 * nv + states)
+
+    def take(self, first: int, t: FloatArray, *series: FloatArray) -> None:
+        """Take instants ``first, first + 1, ...`` of every series.
+
+        Args:
+            first: Index of the chunk's first instant in the run.
+            t: Their times, shape (m,).
+            *series: q, dq, q_ref, dq_ref, ddq_ref, e, de, tau, controller
+                state, each with m rows.
+        """
+        m = t.shape[0]
+        if m == 0:
+            return
+        every, end = self.every, first + m
+        start = -(-first // every) * every
+        source = slice(start - first, m, every)
+        target = slice(start // every, (end - 1) // every + 1)
+        self.t[target] = t[source]
+        for out, values in zip(self.series, series, strict=True):
+            out[target] = values[source]
+        e, de = series[5], series[6]
+        self.S[target] = self.gamma * e[source] + de[source]
+        if (end - 1) % every:
+            slot = (end - 1) // every + 1
+            self.t[slot] = t[-1]
+            for out, values in zip(self.series, series, strict=True):
+                out[slot] = values[-1]
+            self.S[slot] = self.gamma * e[-1] + de[-1]
+
+    def result(self, instants: int) -> SimulationLog:
+        """The log of the first ``instants`` instants (all taken)."""
+        rows = recorded_rows(instants, self.every)
+        q, dq, q_ref, dq_ref, ddq_ref, e, de, tau, state = (
+            values[:rows] for values in self.series
+        )
+        return SimulationLog(
+            t=self.t[:rows],
+            q=q,
+            dq=dq,
+            q_ref=q_ref,
+            dq_ref=dq_ref,
+            ddq_ref=ddq_ref,
+            e=e,
+            de=de,
+            tau=tau,
+            S=self.S[:rows],
+            controller_state=state,
+            gamma=self.gamma,
+            dof_names=self.dof_names,
+        )
+
+
+class SummaryRecorder:
+    """Builds one run's :class:`RunSummary` from chunks, in O(nv) memory.
+
+    Args:
+        nq: Configuration size.
+        nv: Velocity size.
+        states: Size of the controller's state.
+        gamma: The controller's gamma, shape (nv,).
+        dof_names: The plant's degree-of-freedom names.
+    """
+
+    def __init__(
+        self,
+        nq: int,
+        nv: int,
+        states: int,
+        gamma: FloatArray,
+        dof_names: tuple[str, ...] | None,
+    ) -> None:
+        self.metrics = RunningMetrics(nv)
+        self.gamma = gamma
+        self.dof_names = dof_names
+        self.final = (np.full(nq, np.nan), np.full(nv, np.nan), np.zeros(states))
+        self.t_end = 0.0
+
+    def take(self, first: int, t: FloatArray, *series: FloatArray) -> None:
+        """Take a chunk of instants; arguments as for :meth:`LogRecorder.take`."""
+        if t.shape[0] == 0:
+            return
+        q, dq, e, tau, state = (series[i] for i in (0, 1, 5, 7, 8))
+        self.metrics.add(t, e, tau)
+        self.final = (q[-1].copy(), dq[-1].copy(), state[-1].copy())
+        self.t_end = float(t[-1])
+
+    def result(self, instants: int) -> RunSummary:
+        """The summary of the instants taken (``instants`` of them)."""
+        q, dq, state = self.final
+        return RunSummary(
+            t_end=self.t_end,
+            q=q,
+            dq=dq,
+            controller_state=state,
+            metrics=self.metrics.result(),
+            gamma=self.gamma,
+            instants=instants,
+            dof_names=self.dof_names,
+        )

@@ -1,0 +1,388 @@
+"""How a closed-loop run is carried out: the one declaration of its options.
+
+:class:`RunOptions` holds every choice the simulator makes that is not the
+plant, the controller, the reference or the duration: control and physics
+periods, integrator, Coulomb sign, engine, sensor, delay, checks and what is
+recorded. It is validated once, when built, so a bad option fails before any
+work; the command line reads and builds it through :meth:`RunOptions.add_arguments`
+and :meth:`RunOptions.from_arguments`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Literal, get_args
+
+from robust_ctrl._validation import as_count, as_positive
+from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.sensor import Sensor
+
+Integrator = Literal["rk4", "semi_implicit_euler"]
+CoulombSign = Literal["per_stage", "per_step"]
+Engine = Literal["auto", "native", "python"]
+Recording = Literal["full", "metrics"]
+
+#: Control and physics period of the benchmark, in s. The paper states none
+#: ([open]). With Section 6's gains joint 4's loop has kd (M^-1)_44 of about
+#: 3100 / s, so zero-order hold is stable only below about 6e-4 s; 1e-4 s
+#: leaves a factor 6.
+DEFAULT_PERIOD = 1e-4
+#: Coulomb sign held from the start of each physics step rather than taken at
+#: every RK4 stage. sgn(dq) is discontinuous, so RK4's stages straddle its jump
+#: whenever dq crosses zero within a step; with the sign taken per stage the
+#: plant's friction over a step is not h sgn(dq_k), which a sampled-data
+#: controller sees, and even computed torque with the exact model, started at
+#: rest at q = 0, keeps errors of tenths of a radian (per step: 1e-6 rad),
+#: and PD-SMC's joint-4 IAE grows 17x in the paper's scenario. Held per step is also
+#: what MuJoCo's RK4 does with qfrc_applied, which the speed benchmark uses.
+DEFAULT_COULOMB_SIGN: CoulombSign = "per_step"
+#: |dq| beyond which a run is declared diverged, in rad / s (m / s).
+DEFAULT_DIVERGENCE_SPEED = 1e3
+#: Relative tolerance of "a whole multiple" between periods and durations.
+MULTIPLE_TOLERANCE = 1e-9
+
+#: Most physics steps per control period (the compiled engine counts them
+#: in a C int).
+MAX_SUBSTEPS = 2**31 - 1
+
+#: The options the command line sets (the sensor stays library-only).
+CLI_FIELDS = (
+    "control_period",
+    "physics_step",
+    "integrator",
+    "coulomb_sign",
+    "engine",
+    "delay",
+    "check_period",
+    "divergence_speed",
+    "record",
+    "record_every",
+)
+
+
+def _one_of(name: str, value: Any, kind: Any) -> None:
+    allowed = get_args(kind)
+    if value not in allowed:
+        names = ", ".join(repr(a) for a in allowed)
+        raise ConfigurationError(f"{name} must be one of {names}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How a closed loop is simulated; validated when built.
+
+    Attributes:
+        control_period: Zero-order-hold period T, in s; finite, > 0.
+        physics_step: Integration step h, in s; ``control_period`` when None.
+            ``control_period`` must be a whole multiple of it, at most
+            :data:`MAX_SUBSTEPS` times.
+        integrator: ``"rk4"`` (classic fixed-step Runge-Kutta) or
+            ``"semi_implicit_euler"``.
+        coulomb_sign: ``"per_stage"``: sgn(dq) at every RK4 stage;
+            ``"per_step"``: held from the start of each physics step (see
+            :data:`DEFAULT_COULOMB_SIGN` for why that is the default).
+        engine: Physics engine (:func:`robust_ctrl.physics.make_physics`):
+            ``"auto"`` (compiled where it can run the plant, else Python),
+            ``"native"`` or ``"python"``; the two compute the same arithmetic.
+        sensor: Measurement model (one noise stream per run, same seed);
+            exact measurement when None.
+        delay: Whole control periods between measurement and actuation; >= 0.
+        check_period: Warn when ``control_period`` exceeds the estimated
+            zero-order-hold stability limit along the reference.
+        divergence_speed: |dq| that counts as divergence, in rad / s; > 0.
+        record: ``"full"``: the run's log at every recorded instant;
+            ``"metrics"``: only its metrics and final state, in memory that
+            does not grow with the duration.
+        record_every: With ``record="full"``, keep every k-th control
+            instant (and always the last); >= 1, and 1 with
+            ``record="metrics"``.
+
+    Raises:
+        ConfigurationError: On an option out of its range or set of names;
+            the message names the option and what it expects.
+    """
+
+    control_period: float = DEFAULT_PERIOD
+    physics_step: float | None = None
+    integrator: Integrator = "rk4"
+    coulomb_sign: CoulombSign = DEFAULT_COULOMB_SIGN
+    engine: Engine = "auto"
+    sensor: Sensor | None = None
+    delay: int = 0
+    check_period: bool = True
+    divergence_speed: float = DEFAULT_DIVERGENCE_SPEED
+    record: Recording = "full"
+    record_every: int = 1
+
+    def __post_init__(self) -> None:
+        def normalize(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
+        period = as_positive("control_period", self.control_period)
+        normalize("control_period", period)
+        if self.physics_step is not None:
+            step = as_positive("physics_step", self.physics_step)
+            normalize("physics_step", step)
+            ratio = period / step
+            if not ratio <= MAX_SUBSTEPS:
+                raise ConfigurationError(
+                    f"control_period ({period} s) / physics_step ({step} s) "
+                    f"must be at most {MAX_SUBSTEPS} physics steps per period, "
+                    f"got {ratio:.3g}"
+                )
+            substeps = round(ratio)
+            if substeps < 1 or abs(substeps * step - period) > (
+                MULTIPLE_TOLERANCE * period
+            ):
+                raise ConfigurationError(
+                    f"control_period ({period} s) must be a whole multiple of "
+                    f"physics_step ({step} s)"
+                )
+        _one_of("integrator", self.integrator, Integrator)
+        _one_of("coulomb_sign", self.coulomb_sign, CoulombSign)
+        _one_of("engine", self.engine, Engine)
+        if self.sensor is not None and not isinstance(self.sensor, Sensor):
+            raise ConfigurationError(
+                f"sensor must be a robust_ctrl.sensor.Sensor or None, got "
+                f"{type(self.sensor).__name__}"
+            )
+        normalize("delay", as_count("delay", self.delay, 0))
+        if not isinstance(self.check_period, bool):
+            raise ConfigurationError(
+                f"check_period must be True or False, got {self.check_period!r}"
+            )
+        normalize(
+            "divergence_speed",
+            as_positive("divergence_speed", self.divergence_speed),
+        )
+        _one_of("record", self.record, Recording)
+        normalize("record_every", as_count("record_every", self.record_every, 1))
+        if self.record_every != 1 and self.record != "full":
+            raise ConfigurationError(
+                f"record_every ({self.record_every}) applies to record='full' "
+                f"only; with record={self.record!r} nothing is logged per instant"
+            )
+
+    @property
+    def step(self) -> float:
+        """The integration step actually taken, in s."""
+        return self.control_period if self.physics_step is None else self.physics_step
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control period, >= 1."""
+        return round(self.control_period / self.step)
+
+    def replace(self, **changes: Any) -> RunOptions:
+        """These options with ``changes`` applied, validated again.
+
+        Raises:
+            ConfigurationError: On a name that is not an option (the message
+                lists the options) or a value out of range.
+        """
+        unknown = sorted(set(changes) - set(field_names()))
+        if unknown:
+            raise ConfigurationError(
+                f"unknown run option {', '.join(map(repr, unknown))}; the "
+                f"options are {', '.join(field_names())}"
+            )
+        return dataclasses.replace(self, **changes)
+
+    @staticmethod
+    def add_arguments(
+        parser: argparse.ArgumentParser,
+        defaults: RunOptions,
+        recording: bool = True,
+    ) -> None:
+        """Add the run options to a command line, ``defaults`` as defaults.
+
+        Adds ``--control-period --physics-step --integrator --coulomb-sign
+        --engine --delay --no-check-period --divergence-speed`` and, with
+        ``recording``, ``--record --record-every`` (a command that fixes what
+        it records, as a campaign does, leaves them out); a value out of range
+        makes argparse print one line and exit with status 2. Read them back
+        with :meth:`from_arguments`.
+        """
+        group = parser.add_argument_group("simulation")
+        group.add_argument(
+            "--control-period",
+            type=_positive_argument,
+            default=defaults.control_period,
+            metavar="SECONDS",
+            help="zero-order-hold control period in s (default %(default)s)",
+        )
+        group.add_argument(
+            "--physics-step",
+            type=_positive_argument,
+            default=defaults.physics_step,
+            metavar="SECONDS",
+            help="integration step in s; the control period must be a whole "
+            "multiple of it (default: "
+            + (
+                "the control period"
+                if defaults.physics_step is None
+                else f"{defaults.physics_step}"
+            )
+            + ")",
+        )
+        group.add_argument(
+            "--integrator",
+            choices=get_args(Integrator),
+            default=defaults.integrator,
+            help="fixed-step integrator (default %(default)s)",
+        )
+        group.add_argument(
+            "--coulomb-sign",
+            choices=get_args(CoulombSign),
+            default=defaults.coulomb_sign,
+            help="Coulomb friction sign taken at every RK4 stage or held over "
+            "each physics step (default %(default)s)",
+        )
+        group.add_argument(
+            "--engine",
+            choices=get_args(Engine),
+            default=defaults.engine,
+            help="physics engine: compiled, numpy, or compiled where it can "
+            "(default %(default)s; same numbers)",
+        )
+        group.add_argument(
+            "--delay",
+            type=_count_argument(0),
+            default=defaults.delay,
+            metavar="PERIODS",
+            help="control periods between measurement and actuation "
+            "(default %(default)s)",
+        )
+        group.add_argument(
+            "--no-check-period",
+            dest="check_period",
+            action="store_false",
+            default=defaults.check_period,
+            help="do not warn when the control period exceeds the estimated "
+            "zero-order-hold stability limit",
+        )
+        group.add_argument(
+            "--divergence-speed",
+            type=_positive_argument,
+            default=defaults.divergence_speed,
+            metavar="RAD_PER_S",
+            help="joint speed in rad/s (m/s) beyond which a run counts as "
+            "diverged (default %(default)s)",
+        )
+        if not recording:
+            return
+        group.add_argument(
+            "--record",
+            choices=get_args(Recording),
+            default=defaults.record,
+            help="keep the full log, or only metrics and final state in "
+            "constant memory (default %(default)s)",
+        )
+        group.add_argument(
+            "--record-every",
+            type=_count_argument(1),
+            default=defaults.record_every,
+            metavar="K",
+            help="with --record full, keep every K-th control instant and the "
+            "last (default %(default)s)",
+        )
+
+    @staticmethod
+    def from_arguments(
+        namespace: argparse.Namespace, defaults: RunOptions
+    ) -> RunOptions:
+        """The options a parsed command line asks for.
+
+        Args:
+            namespace: What ``parser.parse_args()`` returned, on a parser
+                given :meth:`add_arguments`; options it lacks keep ``defaults``.
+            defaults: The options the command line starts from.
+
+        Raises:
+            ConfigurationError: If the options do not fit together (e.g. a
+                control period that is not a multiple of the physics step).
+        """
+        given = {
+            name: getattr(namespace, name)
+            for name in CLI_FIELDS
+            if hasattr(namespace, name)
+        }
+        return defaults.replace(**given)
+
+
+def field_names() -> tuple[str, ...]:
+    """The names of the run options, in declaration order."""
+    return tuple(f.name for f in dataclasses.fields(RunOptions))
+
+
+def _positive_argument(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a number > 0, got {text!r}"
+        ) from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
+
+
+def _count_argument(least: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number >= {least}, got {text!r}"
+            ) from None
+        if value < least:
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number >= {least}, got {text!r}"
+            )
+        return value
+
+    parse.__name__ = f"whole number >= {least}"
+    return parse
+
+
+class CarriesRunOptions:
+    """A study that carries its :class:`RunOptions` as ``options``.
+
+    Its run options read as its own attributes (``scenario.control_period``),
+    so that they are declared once, in :class:`RunOptions`.
+    """
+
+    options: RunOptions
+
+    @property
+    def control_period(self) -> float:
+        """Zero-order-hold period, in s (``options.control_period``)."""
+        return self.options.control_period
+
+    @property
+    def physics_step(self) -> float:
+        """Integration step taken, in s (a whole divisor of the period)."""
+        return self.options.step
+
+    @property
+    def integrator(self) -> Integrator:
+        """``"rk4"`` or ``"semi_implicit_euler"`` (``options.integrator``)."""
+        return self.options.integrator
+
+    @property
+    def coulomb_sign(self) -> CoulombSign:
+        """``"per_stage"`` or ``"per_step"`` (``options.coulomb_sign``)."""
+        return self.options.coulomb_sign
+
+    @property
+    def sensor(self) -> Sensor | None:
+        """Measurement model, or None for exact measurement (``options.sensor``)."""
+        return self.options.sensor
+
+    @property
+    def engine(self) -> Engine:
+        """Physics engine, ``"auto"``, ``"native"`` or ``"python"``."""
+        return self.options.engine

@@ -1,0 +1,114 @@
+"""SimulationLog as data: metrics, table, exact save and load."""
+
+import dataclasses
+import importlib.util
+
+import numpy as np
+import pytest
+
+from robust_ctrl.controllers.adaptive_pd_smc import PAPER_RHO0, AdaptivePDSMC
+from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.log import SERIES, SimulationLog
+from robust_ctrl.metrics import integral_absolute_error
+from robust_ctrl.paper import paper_reference
+from robust_ctrl.plant import Plant
+from robust_ctrl.simulation import simulate
+
+DURATION = 0.05
+
+
+@pytest.fixture(scope="module")
+def log(scara):
+    plant = Plant.from_model(scara)
+    run = simulate(
+        plant,
+        AdaptivePDSMC(4, rho0=PAPER_RHO0),
+        paper_reference(),
+        DURATION,
+        dq0=np.zeros(4),
+    )
+    assert isinstance(run, SimulationLog)
+    return run
+
+
+def test_the_simulator_names_the_dofs(log, scara):
+    assert log.dof_names == tuple(scara.dof_names)
+
+
+def test_metrics_property_is_the_trapezoid_of_the_log(log):
+    # IAE by an independent sum of trapezoids over the samples (eq. 71)
+    expected = np.sum(
+        0.5 * (np.abs(log.e[1:]) + np.abs(log.e[:-1])) * np.diff(log.t)[:, None],
+        axis=0,
+    )
+    np.testing.assert_allclose(log.metrics.iae, expected, rtol=1e-12)
+    np.testing.assert_allclose(
+        log.metrics.iae, integral_absolute_error(log.t, log.e), rtol=0
+    )
+    assert log.t_end == pytest.approx(DURATION, rel=1e-12)
+
+
+def test_save_and_load_round_trip_exactly(log, tmp_path):
+    path = tmp_path / "run.npz"
+    log.save(path)
+    loaded = SimulationLog.load(path)
+    for field in dataclasses.fields(SimulationLog):
+        ours, theirs = getattr(log, field.name), getattr(loaded, field.name)
+        if field.name == "dof_names":
+            assert ours == theirs
+        else:
+            assert np.array_equal(ours, theirs), field.name
+            assert ours.dtype == theirs.dtype and ours.shape == theirs.shape
+
+
+def test_a_log_without_names_round_trips(log, tmp_path):
+    anonymous = dataclasses.replace(log, dof_names=None)
+    anonymous.save(tmp_path / "anonymous.npz")
+    assert SimulationLog.load(tmp_path / "anonymous.npz").dof_names is None
+
+
+def test_loading_what_is_not_a_log_says_so(tmp_path):
+    text = tmp_path / "notes.npz"
+    text.write_text("not an archive")
+    with pytest.raises(ConfigurationError, match="not a log saved"):
+        SimulationLog.load(text)
+    other = tmp_path / "other.npz"
+    np.savez(other, t=np.zeros(3))
+    with pytest.raises(ConfigurationError, match="lacks q, dq"):
+        SimulationLog.load(other)
+    with pytest.raises(ConfigurationError, match="no file"):
+        SimulationLog.load(tmp_path / "missing.npz")
+
+
+def test_saving_into_a_missing_folder_is_refused(log, tmp_path):
+    with pytest.raises(ConfigurationError, match="does not exist"):
+        log.save(tmp_path / "missing" / "run.npz")
+
+
+def test_dataframe_has_one_row_per_instant_and_named_columns(log):
+    frame = log.to_dataframe()
+    assert len(frame) == log.t.shape[0]
+    names = log.dof_names
+    assert names is not None
+    for series in SERIES[1:-1]:
+        for j, name in enumerate(names):
+            column = frame[f"{series}[{name}]"].to_numpy()
+            assert np.array_equal(column, getattr(log, series)[:, j])
+    for i in range(log.controller_state.shape[1]):
+        column = frame[f"controller_state[{i}]"].to_numpy()
+        assert np.array_equal(column, log.controller_state[:, i])
+    assert np.array_equal(frame["t"].to_numpy(), log.t)
+    assert frame.attrs["gamma"] == log.gamma.tolist()
+    width = 1 + 2 * 4 + 7 * 4 + log.controller_state.shape[1]
+    assert frame.shape == (log.t.shape[0], width)
+
+
+def test_dataframe_without_pandas_names_the_extra(log, monkeypatch):
+    real = importlib.util.find_spec
+
+    def without_pandas(name, *args):
+        return None if name == "pandas" else real(name, *args)
+
+    monkeypatch.setattr(importlib.util, "find_spec", without_pandas)
+    with pytest.raises(ConfigurationError, match=r"robust_ctrl\[data\]"):
+        log.to_dataframe()
