@@ -16,9 +16,7 @@ import json
 import math
 import os
 import re
-import socket
 import sys
-import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -805,34 +803,6 @@ def _check_resume(out: Path, nv: int, n_links: int) -> None:
         ) from error
 
 
-def _probe_scheduler(address: str, timeout: float) -> None:
-    """Open a TCP connection to a scheduler, to name why it cannot be reached.
-
-    :func:`connect_scheduler` retries a refused connection until its
-    timeout and then says only ``TimeoutError``; a refused or unresolvable
-    address fails here at once, with the reason.
-    """
-    full = parse_scheduler_address(address)
-    host, port = full.split("://", 1)[1].rsplit(":", 1)
-    try:
-        with socket.create_connection((host.strip("[]"), int(port)), timeout):
-            pass
-    except ConnectionRefusedError:
-        raise ConfigurationError(
-            f"--scheduler: cannot reach {full}: connection refused, nothing "
-            f"listens on port {port} of {host} (is the Dask scheduler running?)"
-        ) from None
-    except TimeoutError:
-        raise ConfigurationError(
-            f"--scheduler: no answer from {full} within {timeout:g} s "
-            "(--scheduler-timeout)"
-        ) from None
-    except OSError as error:
-        raise ConfigurationError(
-            f"--scheduler: cannot reach {full}: {error.strerror or error}"
-        ) from None
-
-
 def _montecarlo(args: argparse.Namespace) -> int:
     names = _distinct(args.controllers)
     out = _campaign_output(args)
@@ -858,10 +828,7 @@ def _montecarlo(args: argparse.Namespace) -> int:
         _check_resume(out, base.nominal.nv, len(base.nominal.joint_names))
     client = None
     if args.scheduler is not None:
-        start = time.monotonic()
-        _probe_scheduler(args.scheduler, args.scheduler_timeout)
-        left = args.scheduler_timeout - (time.monotonic() - start)
-        client = connect_scheduler(args.scheduler, max(left, 0.1))
+        client = connect_scheduler(args.scheduler, args.scheduler_timeout)
     try:
         result = run_campaign(
             base,

@@ -20,7 +20,14 @@ import numpy as np
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.metrics import TrackingMetrics
+from robust_ctrl.metrics import (
+    TrackingMetrics,
+    control_energy,
+    integral_absolute_error,
+    integral_squared_error,
+    integral_time_absolute_error,
+    total_variation,
+)
 from robust_ctrl.outputs import atomic_write, require
 
 if TYPE_CHECKING:
@@ -272,15 +279,15 @@ class RunningMetrics:
             e = np.concatenate((e0[None], e))
             tau = np.concatenate((tau0[None], tau))
         self.instants += t.shape[0] - (self.last is not None)
-        magnitude = np.abs(e)
-        self.max_error = np.maximum(self.max_error, magnitude.max(axis=0))
+        self.max_error = np.maximum(self.max_error, np.abs(e).max(axis=0))
         self.peak_torque = np.maximum(self.peak_torque, np.abs(tau).max(axis=0))
         if t.shape[0] > 1:
-            self.iae += np.trapezoid(magnitude, t, axis=0)
-            self.ise += np.trapezoid(e * e, t, axis=0)
-            self.itae += np.trapezoid(t[:, None] * magnitude, t, axis=0)
-            self.energy += np.trapezoid(tau * tau, t, axis=0)
-            self.tv += np.sum(np.abs(np.diff(tau, axis=0)), axis=0)
+            # the metrics module's own integrals, over the joined chunk
+            self.iae += integral_absolute_error(t, e)
+            self.ise += integral_squared_error(t, e)
+            self.itae += integral_time_absolute_error(t, e)
+            self.energy += control_energy(t, tau)
+            self.tv += total_variation(tau)
         self.last = (float(t[-1]), e[-1].copy(), tau[-1].copy())
 
     def result(self) -> TrackingMetrics | None:

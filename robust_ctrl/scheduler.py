@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import re
+import socket
 from typing import TYPE_CHECKING, Any
 
 from robust_ctrl.errors import ConfigurationError
@@ -82,6 +83,32 @@ def _run_probe(address: str, timeout: float) -> Any:
         return thread.submit(probe).result()
 
 
+def _check_listening(address: str, timeout: float) -> None:
+    """Open a plain TCP connection first, to name why it cannot be reached.
+
+    distributed retries a refused connection until its timeout and then
+    says only that it timed out; a refused or unresolvable address fails
+    here at once, with the reason.
+    """
+    host, port = address.split("://", 1)[1].rsplit(":", 1)
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout):
+            pass
+    except ConnectionRefusedError:
+        raise ConfigurationError(
+            f"scheduler: cannot reach {address}: connection refused, nothing "
+            f"listens on port {port} of {host} (is the Dask scheduler running?)"
+        ) from None
+    except TimeoutError:
+        raise ConfigurationError(
+            f"scheduler: no answer from {address} within {timeout:g} s"
+        ) from None
+    except OSError as error:
+        raise ConfigurationError(
+            f"scheduler: cannot reach {address}: {error.strerror or error}"
+        ) from None
+
+
 def connect_scheduler(address: str, timeout: float = 5.0) -> Client:
     """A Dask client of the scheduler at ``address``, or a clear error in time.
 
@@ -107,13 +134,9 @@ def connect_scheduler(address: str, timeout: float = 5.0) -> Client:
     require("distributed", "dask", "scheduler")
     from distributed import Client
 
+    _check_listening(full, timeout)
     try:
         identity = _run_probe(full, timeout)
-    except ConnectionRefusedError as error:
-        raise ConfigurationError(
-            f"scheduler: cannot reach {full}: connection refused (nothing "
-            "listens there)"
-        ) from error
     except (OSError, asyncio.TimeoutError) as error:
         reason = str(error) or "nothing answered"
         raise ConfigurationError(
