@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from robust_ctrl._validation import FloatArray
 from robust_ctrl.bounds import mismatch_along_reference, rho_along_reference
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import TrackingState
@@ -325,18 +326,23 @@ def layer_limit(
     )
     limit, joint, term = zoh_limit(plant, controller, reference, times)
     initial_limit, worst_time = limit, None
+    # an adaptive layer gain rho_hat / phi moves with the estimate: the limit
+    # is the smallest over the states the run went through (a summary keeps
+    # only its last one)
+    states: list[tuple[float, FloatArray]] = []
     if isinstance(record, SimulationLog) and record.controller_state.shape[1] > 0:
-        # an adaptive layer gain rho_hat / phi moves with the estimate: the
-        # limit is the smallest over the states the run went through
         rows = np.unique(
             np.linspace(0, record.t.shape[0] - 1, STATE_SAMPLES).astype(int)
         )
-        for row in rows:
-            controller.restore(record.controller_state[row])
-            reached = zoh_limit(plant, controller, reference, times)
-            if reached[0] < limit:
-                (limit, joint, term), worst_time = reached, float(record.t[row])
-        controller.reset()
+        states = [(float(record.t[r]), record.controller_state[r]) for r in rows]
+    elif isinstance(record, RunSummary) and record.controller_state.shape[0] > 0:
+        states = [(record.t_end, record.controller_state)]
+    for time_reached, state in states:
+        controller.restore(state)
+        reached = zoh_limit(plant, controller, reference, times)
+        if reached[0] < limit:
+            (limit, joint, term), worst_time = reached, time_reached
+    controller.reset()
     start = reference.sample(0.0)
     zero = np.zeros(plant.nv)
     at_start = TrackingState(0.0, start.q, start.dq, start, zero, zero)
@@ -428,6 +434,13 @@ def to_json(result: BenchmarkResult) -> dict:
     }
 
 
+def _shown(value: object) -> object:
+    """A condition as a reader wants it: 6 significant digits in a list."""
+    if isinstance(value, list | tuple) and all(isinstance(v, float) for v in value):
+        return "[" + ", ".join(f"{v:.6g}" for v in value) + "]"
+    return value
+
+
 def _row(label: str, values, fmt: str = "{:>10.4g}") -> str:
     return f"{label:<22}" + "".join(fmt.format(v) for v in values)
 
@@ -442,7 +455,7 @@ def format_report(result: BenchmarkResult) -> str:
         "  what this run assumed where the paper is silent; each is an option "
         "of 'robust-ctrl benchmark --help'",
     ]
-    lines += [f"  {k} = {v}" for k, v in conditions.items()]
+    lines += [f"  {k} = {_shown(v)}" for k, v in conditions.items()]
     lines.append(
         "  bound of |true - nominal| along q_d (SMC k must exceed): "
         + np.array2string(np.array(bounds["smc_mismatch"]), precision=3)
@@ -459,13 +472,13 @@ def format_report(result: BenchmarkResult) -> str:
             "iae",
         ),
         (
-            "Chattering: total variation of tau, N m",
+            "Chattering: total variation of tau, N m (link 3: N)",
             "sum of |tau(k+1) - tau(k)| over the control steps: how much the "
             "torque jumps",
             "tv",
         ),
         (
-            "Control energy ∫tau² dt, N² m² s",
+            "Control energy ∫tau² dt, N² m² s (link 3: N² s)",
             "the actuators' effort over the run",
             "energy",
         ),

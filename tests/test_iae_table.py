@@ -194,3 +194,16 @@ def test_layer_section_judges_the_adaptive_layer_at_the_estimate_its_run_reached
         s for s in layer_section(format_report(result)) if "adaptive_switching" in s
     )
     assert "exceeds it once the state has grown" in line
+
+
+def test_a_metrics_only_benchmark_judges_the_adaptive_layer_at_its_last_estimate():
+    full = PaperScenario(duration=0.5, control_period=0.5 / 1600)
+    summary = PaperScenario(duration=0.5, control_period=0.5 / 1600, record="metrics")
+    names = ("adaptive_switching",)
+    from_log = run_benchmark(full, names).layer_limits["adaptive_switching"]
+    from_summary = run_benchmark(summary, names).layer_limits["adaptive_switching"]
+    # rho_hat only grows in this reading, so the summary's last estimate is
+    # the log's worst one: both recordings give the same limit
+    assert from_summary.state_time == pytest.approx(0.5)
+    assert from_summary.limit == pytest.approx(from_log.limit, rel=1e-12)
+    assert from_summary.limit < from_summary.initial_limit
