@@ -17,6 +17,33 @@ from robust_ctrl.errors import ConfigurationError
 FloatArray = NDArray[np.floating]
 
 
+def check_type(
+    name: str,
+    value: Any,
+    kind: type | tuple[type, ...],
+    expected: str,
+    *,
+    optional: bool = False,
+    hint: str = "",
+) -> None:
+    """Refuse ``value`` unless it is a ``kind`` (or None, when ``optional``).
+
+    Args:
+        name: Argument name used in the error message.
+        value: What was passed.
+        kind: The accepted type or types.
+        expected: How the message names them (e.g. ``"robust_ctrl.Plant"``).
+        optional: Also accept None.
+        hint: Appended to the message, e.g. how to build the right object.
+
+    Raises:
+        TypeError: Naming ``name``, what it expects and what it got.
+    """
+    if (optional and value is None) or isinstance(value, kind):
+        return
+    raise TypeError(f"{name} must be a {expected}, got {type(value).__name__}{hint}")
+
+
 def _floats(name: str, value: Any, expected: str) -> FloatArray:
     """``value`` as a float64 array, or an error naming ``name``."""
     try:

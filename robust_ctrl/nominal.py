@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from robust_ctrl._validation import FloatArray
+from typing import cast
+
+from robust_ctrl._validation import FloatArray, check_type
 from robust_ctrl.dynamics import RigidBodyDynamics
 from robust_ctrl.friction import JointFriction
 from robust_ctrl.model import RobotModel
@@ -43,9 +45,10 @@ def as_nominal(nominal: object) -> NominalModel:
         TypeError: If it is not a :class:`NominalModel` (e.g. the plant, or
             a bare :class:`~robust_ctrl.model.RobotModel`).
     """
-    if not isinstance(nominal, NominalModel):
-        raise TypeError(
-            "nominal must be a robust_ctrl.NominalModel (e.g. "
-            f"NominalModel(robot)), got {type(nominal).__name__}"
-        )
-    return nominal
+    check_type(
+        "nominal",
+        nominal,
+        NominalModel,
+        "robust_ctrl.NominalModel (e.g. NominalModel(robot))",
+    )
+    return cast(NominalModel, nominal)

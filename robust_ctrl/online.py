@@ -32,7 +32,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from robust_ctrl._validation import FloatArray, as_positive, as_vector
+from robust_ctrl._validation import FloatArray, as_positive, as_vector, check_type
 from robust_ctrl.controllers.base import Controller, TrackingState
 from robust_ctrl.model import RobotModel
 from robust_ctrl.reference import Reference
@@ -102,21 +102,15 @@ class OnlineController:
         *,
         control_period: float | None = None,
     ) -> None:
-        if not isinstance(law, Controller):
-            raise TypeError(
-                f"law must be a robust_ctrl.Controller, got {type(law).__name__}"
-            )
-        if not isinstance(reference, Reference):
-            raise TypeError(
-                f"reference must be a robust_ctrl.reference.Reference, got "
-                f"{type(reference).__name__}"
-            )
-        if not isinstance(model, (RobotModel, pin.Model)):
-            raise TypeError(
-                f"model must be a robust_ctrl.RobotModel or a pinocchio.Model, "
-                f"got {type(model).__name__} (load a URDF with "
-                "RobotModel.from_urdf(path))"
-            )
+        check_type("law", law, Controller, "robust_ctrl.Controller")
+        check_type("reference", reference, Reference, "robust_ctrl.reference.Reference")
+        check_type(
+            "model",
+            model,
+            (RobotModel, pin.Model),
+            "robust_ctrl.RobotModel or a pinocchio.Model",
+            hint=" (load a URDF with RobotModel.from_urdf(path))",
+        )
         robot = model if isinstance(model, RobotModel) else RobotModel(model)
         nq, nv = robot.nq, robot.nv
         if law.nv != nv:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from robust_ctrl._validation import FloatArray, as_positive
+from robust_ctrl._validation import FloatArray, as_positive, check_type
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import Controller
 from robust_ctrl.controllers.registry import Parameters, registration
@@ -200,18 +200,27 @@ class TrackingProblem(CarriesRunOptions):
             DesignWarning: For joints whose bandwidth the rate cannot hold
                 and references that need more torque than a limit allows.
         """
-        _check_type(
-            "nominal", nominal, RobotModel, "robust_ctrl.RobotModel", optional=False
+        check_type("nominal", nominal, RobotModel, "robust_ctrl.RobotModel")
+        check_type(
+            "true", true, RobotModel, "robust_ctrl.RobotModel or None", optional=True
         )
-        _check_type("true", true, RobotModel, "robust_ctrl.RobotModel or None")
-        _check_type("reference", reference, Reference, "Reference or None")
-        _check_type(
+        check_type(
+            "reference", reference, Reference, "Reference or None", optional=True
+        )
+        check_type(
             "uncertainty",
             uncertainty,
             UncertaintyDistribution,
             "robust_ctrl.uncertainty.UncertaintyDistribution or None",
+            optional=True,
         )
-        _check_type("options", options, RunOptions, "robust_ctrl.RunOptions or None")
+        check_type(
+            "options",
+            options,
+            RunOptions,
+            "robust_ctrl.RunOptions or None",
+            optional=True,
+        )
         true = nominal if true is None else true
         if (true.nq, true.nv, true.dof_names) != (
             nominal.nq,
@@ -339,12 +348,3 @@ class TrackingProblem(CarriesRunOptions):
         if isinstance(outcome, RunFailed):
             raise outcome
         return outcome
-
-
-def _check_type(
-    name: str, value: Any, kind: type, expected: str, *, optional: bool = True
-) -> None:
-    """Refuse ``value`` unless it is a ``kind`` (or None, when ``optional``)."""
-    if (optional and value is None) or isinstance(value, kind):
-        return
-    raise TypeError(f"{name} must be a {expected}, got {type(value).__name__}")

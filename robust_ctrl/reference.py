@@ -17,7 +17,7 @@ import numpy.typing as npt
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from robust_ctrl._validation import FloatArray, as_positive, as_vector
+from robust_ctrl._validation import FloatArray, as_positive, as_vector, check_type
 from robust_ctrl.model import RobotModel
 
 
@@ -244,11 +244,7 @@ def default_reference(
     """
     if isinstance(model, RobotModel):
         model = model.model
-    if not isinstance(model, pin.Model):
-        raise TypeError(
-            "model must be a RobotModel or a pinocchio.Model, got "
-            f"{type(model).__name__}"
-        )
+    check_type("model", model, pin.Model, "RobotModel or a pinocchio.Model")
     amplitude = as_positive("amplitude", amplitude)
     frequency = as_positive("frequency", frequency)
     origin = pin.neutral(model)

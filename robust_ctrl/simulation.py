@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from robust_ctrl._validation import FloatArray, as_vector
+from robust_ctrl._validation import FloatArray, as_vector, check_type
 from robust_ctrl.controllers.base import Controller, TrackingState
 from robust_ctrl.errors import (
     ConfigurationError,
@@ -270,12 +270,15 @@ def simulate_many(
     Warns:
         ControlPeriodWarning: If the control period is likely unstable.
     """
-    if options is not None and not isinstance(options, RunOptions):
-        raise TypeError(
-            f"options must be a robust_ctrl.RunOptions or None, got "
-            f"{type(options).__name__} (pass single options as keywords, e.g. "
-            "delay=1, or options=RunOptions(delay=1))"
-        )
+    check_type(
+        "options",
+        options,
+        RunOptions,
+        "robust_ctrl.RunOptions or None",
+        optional=True,
+        hint=" (pass single options as keywords, e.g. delay=1, or "
+        "options=RunOptions(delay=1))",
+    )
     run_options = (RunOptions() if options is None else options).replace(**overrides)
     return _Batch(plant, controllers, reference, duration, q0, dq0, run_options).run()
 
@@ -350,15 +353,8 @@ def _check_types(
         ConfigurationError: If ``controllers`` is empty or holds one
             instance twice: the runs would share (and each advance) its state.
     """
-    if not isinstance(plant, Plant):
-        raise TypeError(
-            f"plant must be a robust_ctrl.Plant, got {type(plant).__name__}"
-        )
-    if not isinstance(reference, Reference):
-        raise TypeError(
-            f"reference must be a robust_ctrl.reference.Reference, got "
-            f"{type(reference).__name__}"
-        )
+    check_type("plant", plant, Plant, "robust_ctrl.Plant")
+    check_type("reference", reference, Reference, "robust_ctrl.reference.Reference")
     if isinstance(controllers, Controller) or not isinstance(controllers, Sequence):
         raise TypeError(
             f"controllers must be a sequence of Controller, got "
@@ -368,11 +364,9 @@ def _check_types(
         raise ConfigurationError("controllers must hold at least one controller")
     first: dict[int, int] = {}
     for i, controller in enumerate(controllers):
-        if not isinstance(controller, Controller):
-            raise TypeError(
-                f"controllers[{i}] must be a robust_ctrl.Controller, got "
-                f"{type(controller).__name__}"
-            )
+        check_type(
+            f"controllers[{i}]", controller, Controller, "robust_ctrl.Controller"
+        )
         j = first.setdefault(id(controller), i)
         if j != i:
             raise ConfigurationError(
@@ -439,12 +433,12 @@ class _Batch:
             probe = options.sensor.start(dynamics, period)
             self._check_encoder(probe.resolution)
         runs = len(controllers)
-        for controller in controllers:
-            controller.reset()
         sizes = [c.state.shape[0] for c in controllers]
         self._check_memory(runs, nq, nv, sizes)
         if options.check_period:
             self._check_period(controllers)
+        # every run starts from its law's initial state (the check above
+        # reads the laws, it does not advance them)
         for controller in controllers:
             controller.reset()
         self.controllers = list(controllers)
