@@ -14,7 +14,8 @@ they give the same trajectory.
 3. MuJoCo (``pip install 'robust_ctrl[bench]'``) stepping the same URDF with the
    same Python controller and RK4 at the same step, checked to follow the same
    trajectory before it is timed.
-4. Campaign throughput on 1 and 2 worker processes, and through Dask.
+4. Campaign throughput (64 draws x 8 controllers, tasks of 16 draws) on 1
+   and 2 worker processes and through Dask, and a worker's peak memory.
 5. The whole IAE benchmark against the bare ABA calls it needs: its
    simulations, and the ``robust-ctrl benchmark`` command end to end.
 
@@ -38,16 +39,18 @@ its core count are not to be trusted. ``<law>`` is ``pd``,
 ``native``. The ratios:
 
 - ``closed_loop.<law>.<engine>``: wall time per step of one closed loop over
-  its 4 bare ABA calls; ``closed_loop_own_work_removed.<law>.<engine>`` the
-  same less the controller's own compute + advance.
+  its 4 bare ABA calls (natively the law runs compiled, in the loop);
+  ``closed_loop_own_work_removed.<law>.python`` the same less the
+  controller's own numpy compute + advance.
 - ``eight_controllers.<row>``: per run-step over 4 ABA calls, ``<row>`` one of
   ``sequential_native``, ``batched_python_rows``,
   ``batched_python_aba_in_parallel``, ``batched_native_1_thread``,
   ``batched_native_2_threads``.
 - ``mujoco.ours_over_mujoco.<engine>``: our wall time over MuJoCo's.
 - ``campaign.per_run_step.1_worker``: one worker's wall time per run-step
-  (pool start-up and each draw's set-up included) over 4 ABA calls;
-  ``campaign.2_over_1_workers``: throughput of 2 workers over 1;
+  (pool start-up and each draw's set-up included) over 4 ABA calls, for a
+  campaign of 64 draws x the 8 controllers x ``--duration`` in tasks of 16
+  draws; ``campaign.2_over_1_workers``: throughput of 2 workers over 1;
   ``campaign.dask_over_1_worker``: a 2-worker Dask LocalCluster over 1 worker.
 - ``iae_benchmark.simulations.<engine>``: the benchmark's 8 runs of 6 s over
   their bare ABA calls; ``iae_benchmark.command``: ``robust-ctrl benchmark``
@@ -55,16 +58,18 @@ its core count are not to be trusted. ``<law>`` is ``pd``,
 
 The figures: ``campaign.draws_per_s.1_worker``, ``campaign.draws_per_s.2_workers``,
 ``campaign.draws_per_s.dask``, ``campaign.worker_peak_rss_mib`` (peak
-resident set of the worker of a one-worker campaign of 8 draws run from a
-fresh interpreter, from ``resource.getrusage(RUSAGE_CHILDREN)``) and
+resident set of the worker of a one-worker campaign of one task, 16 draws x
+8 controllers x 6 s, metrics only, run from a fresh interpreter, from
+``resource.getrusage(RUSAGE_CHILDREN)``) and
 ``campaign.parent_peak_rss_mib`` (that interpreter's own). The checks:
 ``engines_max_q_gap_rad`` and ``mujoco_max_q_gap_rad``.
 
 Targets: ``closed_loop.<law>.<engine>`` <= 2.0, ``iae_benchmark.simulations.<engine>``
 <= 1.5, ``iae_benchmark.command`` <= 1.7, ``campaign.per_run_step.1_worker``
-<= 1.0, ``campaign.2_over_1_workers`` >= 1.9, ``mujoco.ours_over_mujoco.<engine>``
-<= 1.0, and ``campaign.worker_peak_rss_mib`` (reported, no limit: ``limit`` and
-``met`` null). A target whose section was skipped has ``value`` and ``met``
+<= 1.0, ``campaign.2_over_1_workers`` >= 1.9, ``campaign.dask_over_1_worker``
+>= 1.8, ``campaign.worker_peak_rss_mib`` <= 300 and
+``mujoco.ours_over_mujoco.<engine>`` <= 1.0. A target whose section was
+skipped (or whose optional dependency is missing) has ``value`` and ``met``
 null.
 """
 
@@ -96,8 +101,13 @@ from robust_ctrl.robots.scara import TABLE_2, scara_urdf_string
 from robust_ctrl.simulation import simulate_many
 
 REPEATS = 3
-#: Draws of the throughput campaign: enough that pool start-up is amortised.
-DRAWS = 24
+#: Draws of the throughput campaign: two tasks of TASK_DRAWS per worker, so
+#: that pool start-up is amortised and two workers share the work evenly.
+DRAWS = 64
+#: Draws per campaign task (the target is stated for tasks of >= 16).
+TASK_DRAWS = 16
+#: Duration of the runs whose worker memory is measured, in s (the paper's).
+MEMORY_DURATION = 6.0
 LAWS = ("pd", "adaptive_additive", "smc_sgn")
 
 
@@ -248,14 +258,14 @@ from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
 from robust_ctrl.paper import PaperScenario
 base = PaperScenario(duration=float(sys.argv[1])).problem()
 run_campaign(base, UncertaintyDistribution(), sys.argv[3:], int(sys.argv[2]),
-             seed=0, workers=1)
+             seed=0, workers=1, task_size=int(sys.argv[2]))
 own = re.search(r"VmHWM:\\s*(\\d+)", Path("/proc/self/status").read_text())
 print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, own.group(1))
 """
 
 
-def campaign_peak_rss(duration: float, controllers, draws: int = 8):
-    """Peak RSS in MiB of a campaign's worker process and of its parent.
+def campaign_peak_rss(duration: float, controllers, draws: int):
+    """Peak RSS in MiB of a one-task campaign's worker process and of its parent.
 
     Measured in a fresh interpreter: a worker forked from this one would
     count this process's own memory (the logs above) as its own.
@@ -271,22 +281,27 @@ def campaign_peak_rss(duration: float, controllers, draws: int = 8):
 
 
 def campaign_section(args, record: Record, model: pin.Model) -> None:
-    """Campaign throughput on 1 and 2 workers, and through Dask."""
+    """Campaign throughput on 1 and 2 workers and through Dask; worker memory."""
     # one worker process per pool start: its import of Pinocchio is part of
     # the cost a user pays, amortised over the draws
-    print(f"\n4. Campaign throughput ({DRAWS} draws x 2 controllers)")
-    base = PaperScenario(duration=args.duration / 2).problem()
+    controllers = tuple(CONTROLLER_NAMES)
+    print(
+        f"\n4. Campaign throughput ({DRAWS} draws x {len(controllers)} controllers "
+        f"x {args.duration:g} s, tasks of {TASK_DRAWS} draws)"
+    )
+    base = PaperScenario(duration=args.duration).problem()
     dist = UncertaintyDistribution()
-    controllers = ("smc_sgn", "adaptive_additive")
-    run_steps = DRAWS * len(controllers) * round(base.duration / base.physics_step)
+    run_steps = DRAWS * len(controllers) * round(base.duration / base.control_period)
+
+    def campaign(**where):
+        return run_campaign(
+            base, dist, controllers, DRAWS, seed=0, task_size=TASK_DRAWS, **where
+        )
+
     walls, abas = {}, {}
     for workers in (1, 2):
         walls[workers], abas[workers] = against_aba(
-            model,
-            lambda w=workers: best_of(
-                lambda: run_campaign(base, dist, controllers, DRAWS, seed=0, workers=w),
-                1,
-            ),
+            model, lambda w=workers: best_of(lambda: campaign(workers=w), 1)
         )
         label = "1_worker" if workers == 1 else f"{workers}_workers"
         rate = record.figures[f"campaign.draws_per_s.{label}"] = DRAWS / walls[workers]
@@ -306,18 +321,20 @@ def campaign_section(args, record: Record, model: pin.Model) -> None:
         f"  2 vs 1 workers: {scaling:.2f}x "
         f"({record.target('campaign.2_over_1_workers', scaling, 1.9, '>=')})"
     )
-    worker, parent = campaign_peak_rss(base.duration, controllers)
+    worker, parent = campaign_peak_rss(MEMORY_DURATION, controllers, TASK_DRAWS)
     record.figures["campaign.worker_peak_rss_mib"] = worker
     record.figures["campaign.parent_peak_rss_mib"] = parent
     print(
-        f"  peak RSS of a campaign worker: {worker:.0f} MiB, of the process that "
-        f"forked it {parent:.0f} MiB "
-        f"({record.target('campaign.worker_peak_rss_mib', worker, None, '<=')})"
+        f"  peak RSS of a worker running one task of {TASK_DRAWS} draws x "
+        f"{len(controllers)} controllers x {MEMORY_DURATION:g} s (metrics only): "
+        f"{worker:.0f} MiB, of the process that forked it {parent:.0f} MiB "
+        f"({record.target('campaign.worker_peak_rss_mib', worker, 300.0, '<=')})"
     )
     try:
         from distributed import Client, LocalCluster
     except ImportError:
         print("  Dask: not installed (pip install 'robust_ctrl[dask]')")
+        record.target("campaign.dask_over_1_worker", None, 1.8, ">=")
         return
     with (
         LocalCluster(
@@ -328,22 +345,13 @@ def campaign_section(args, record: Record, model: pin.Model) -> None:
         ) as cluster,
         Client(cluster) as client,
     ):
-        wall = best_of(
-            lambda: run_campaign(
-                base,
-                dist,
-                controllers,
-                DRAWS,
-                seed=0,
-                executor=client.get_executor(),
-            ),
-            1,
-        )
+        wall = best_of(lambda: campaign(executor=client.get_executor()), 1)
     record.figures["campaign.draws_per_s.dask"] = DRAWS / wall
     dask = record.ratio("campaign.dask_over_1_worker", walls[1] / wall, None)
     print(
-        f"  Dask LocalCluster, 2 workers: {DRAWS / wall:.2f} draws/s "
-        f"({dask:.2f}x one worker)"
+        f"  Dask LocalCluster, 2 workers: {DRAWS / wall:.2f} draws/s = "
+        f"{dask:.2f}x one worker "
+        f"({record.target('campaign.dask_over_1_worker', dask, 1.8, '>=')})"
     )
 
 
@@ -394,16 +402,21 @@ def main() -> None:
             per_step = wall / steps
             key = f"closed_loop.{name}.{engine}"
             ratio = record.ratio(key, per_step / (4 * aba), aba)
-            bare = record.ratio(
-                f"closed_loop_own_work_removed.{name}.{engine}",
-                (per_step - own) / (4 * aba),
-                aba,
-            )
-            print(
+            line = (
                 f"  {name:<18} {engine:<7}{per_step * 1e6:7.1f} µs/step = "
-                f"{ratio:4.1f}x its ABA calls ({record.target(key, ratio, 2.0, '<=')}); "
-                f"without the controller's own {own * 1e6:.1f} µs: {bare:4.1f}x"
+                f"{ratio:4.1f}x its ABA calls ({record.target(key, ratio, 2.0, '<=')})"
             )
+            if engine == "python":
+                # natively the law is compiled: its numpy work is not run
+                bare = record.ratio(
+                    f"closed_loop_own_work_removed.{name}.{engine}",
+                    (per_step - own) / (4 * aba),
+                    aba,
+                )
+                line += (
+                    f"; without the controller's own {own * 1e6:.1f} µs: {bare:4.1f}x"
+                )
+            print(line)
 
     print("\n2. Eight controllers on one plant (per run-step)")
     runs = len(names)
@@ -493,7 +506,8 @@ def main() -> None:
     if args.skip_campaign:
         record.target("campaign.per_run_step.1_worker", None, 1.0, "<=")
         record.target("campaign.2_over_1_workers", None, 1.9, ">=")
-        record.target("campaign.worker_peak_rss_mib", None, None, "<=")
+        record.target("campaign.worker_peak_rss_mib", None, 300.0, "<=")
+        record.target("campaign.dask_over_1_worker", None, 1.8, ">=")
     else:
         campaign_section(args, record, model)
 

@@ -2,9 +2,11 @@
 // C++, the same arithmetic in the same order, so that a run stays what the
 // Python engine gives to the last bits where both compile ABA alike (a test
 // holds them together). The Python loop is left with one call per control
-// period, substeps included.
+// period, substeps included, for a batch of runs whose plants may differ
+// (a campaign's draws); and model-based laws get RNEA for a whole batch in
+// one call (Body.rnea).
 //
-// Pinocchio is used header-only: the model is rebuilt here from the Python
+// Pinocchio is used header-only: each model is rebuilt here from the Python
 // model's joints, placements, inertias, armature and gravity, so this module
 // shares no C++ ABI with the installed `pin` wheel.
 
@@ -13,8 +15,10 @@
 #include <initializer_list>
 #include <limits>
 #include <map>
+#include <memory>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #ifdef _OPENMP
@@ -23,6 +27,7 @@
 
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
 
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
@@ -41,16 +46,6 @@ using RowsIn = Eigen::Map<const Rows>;
 // written in place: must already be C-contiguous float64 and writeable
 using LogArray = py::array_t<double, py::array::c_style>;
 
-// What one thread needs to step one run: Pinocchio's Data and the stages.
-struct Workspace {
-  explicit Workspace(const pinocchio::Model &model)
-      : data(model), q(model.nq), stage_q(model.nq) {
-    for (Vector *work : {&v, &torque, &applied, &a1, &a2, &a3, &a4, &v2, &v3, &v4})
-      work->resize(model.nv);
-  }
-  pinocchio::Data data;
-  Vector q, stage_q, v, torque, applied, a1, a2, a3, a4, v2, v3, v4;
-};
 
 // The joint types the engine rebuilds, by JointModel.shortname(); the
 // Python side reads the names from here (JOINT_TYPES), so there is one list.
@@ -105,33 +100,25 @@ struct Logs {
   Eigen::Index instants = 0, runs = 0;
 };
 
-class Stepper {
+void check_size(const char *name, Eigen::Index got, Eigen::Index expected) {
+  if (got != expected)
+    throw std::invalid_argument(std::string(name) + " has size " + std::to_string(got) +
+                                ", expected " + std::to_string(expected));
+}
+
+// A rigid-body model rebuilt from its description; frictionless.
+class Body {
  public:
-  Stepper(const std::vector<std::string> &kinds, const std::vector<int> &parents,
-          const std::vector<Vector3> &axes, const std::vector<Matrix3> &rotations,
-          const std::vector<Vector3> &translations, const std::vector<double> &masses,
-          const std::vector<Vector3> &levers, const std::vector<Matrix3> &inertias,
-          const Vector3 &gravity_linear, const Vector3 &gravity_angular, const Vector &armature,
-          const Vector &viscous, const Vector &coulomb, double smoothing_velocity, bool rk4,
-          bool hold_sign, bool euclidean, double h, int substeps, int threads, LogArray log_q,
-          LogArray log_dq, LogArray log_tau)
-      : viscous_(viscous),
-        coulomb_(coulomb),
-        smoothing_(smoothing_velocity),
-        rk4_(rk4),
-        hold_sign_(hold_sign),
-        euclidean_(euclidean),
-        h_(h),
-        substeps_(substeps),
-        threads_(threads),
-        logs_(log_q, log_dq, log_tau) {
+  Body(const std::vector<std::string> &kinds, const std::vector<int> &parents,
+       const std::vector<Vector3> &axes, const std::vector<Matrix3> &rotations,
+       const std::vector<Vector3> &translations, const std::vector<double> &masses,
+       const std::vector<Vector3> &levers, const std::vector<Matrix3> &inertias,
+       const Vector3 &gravity_linear, const Vector3 &gravity_angular, const Vector &armature) {
     const std::size_t n = kinds.size();
     if (parents.size() != n || axes.size() != n || rotations.size() != n ||
         translations.size() != n || masses.size() != n || levers.size() != n ||
         inertias.size() != n)
       throw std::invalid_argument("joint descriptions must all have one entry per joint");
-    if (threads < 1) throw std::invalid_argument("threads must be >= 1");
-    if (substeps < 1) throw std::invalid_argument("substeps must be >= 1");
     for (std::size_t j = 0; j < n; ++j) {
       const auto id = model_.addJoint(static_cast<pinocchio::JointIndex>(parents[j]),
                                       make_joint(kinds[j], axes[j]),
@@ -141,28 +128,125 @@ class Stepper {
           pinocchio::Inertia(masses[j], levers[j], pinocchio::Symmetric3(inertias[j]));
     }
     model_.gravity = pinocchio::Motion(gravity_linear, gravity_angular);
-    const auto nv = static_cast<Eigen::Index>(model_.nv);
-    if (armature.size() != nv || viscous.size() != nv || coulomb.size() != nv)
-      throw std::invalid_argument("armature, viscous and coulomb must have shape (nv,)");
+    check_size("armature", armature.size(), model_.nv);
     model_.armature = armature;
-    check_size("log_q columns", logs_.q.shape(2), model_.nq);
-    check_size("log_dq columns", logs_.dq.shape(2), model_.nv);
-    check_size("log_tau columns", logs_.tau.shape(2), model_.nv);
-    spaces_.reserve(static_cast<std::size_t>(threads));
-    for (int i = 0; i < threads; ++i) spaces_.emplace_back(model_);
+    kinds_ = kinds;
+    parents_ = parents;
+    data_ = std::make_unique<pinocchio::Data>(model_);
   }
 
   int nq() const { return model_.nq; }
   int nv() const { return model_.nv; }
-  int threads() const { return threads_; }
+  const pinocchio::Model &model() const { return model_; }
+  // Same joint types on the same tree: one Data layout serves both.
+  bool same_joints(const Body &other) const {
+    return kinds_ == other.kinds_ && parents_ == other.parents_;
+  }
 
-  // Frictionless ABA of the rebuilt model, shape (nv,).
+  // Frictionless ABA, shape (nv,).
   Vector aba(const Vector &q, const Vector &v, const Vector &tau) {
     check_size("q", q.size(), model_.nq);
     check_size("v", v.size(), model_.nv);
     check_size("tau", tau.size(), model_.nv);
-    return pinocchio::aba(model_, spaces_[0].data, q, v, tau);
+    return pinocchio::aba(model_, *data_, q, v, tau);
   }
+
+  // RNEA row by row: Q (B, nq), V and A (B, nv); returns (B, nv).
+  Rows rnea(const Eigen::Ref<const Rows> &Q, const Eigen::Ref<const Rows> &V,
+            const Eigen::Ref<const Rows> &A) {
+    check_size("Q columns", Q.cols(), model_.nq);
+    check_size("V columns", V.cols(), model_.nv);
+    check_size("A columns", A.cols(), model_.nv);
+    check_size("V rows", V.rows(), Q.rows());
+    check_size("A rows", A.rows(), Q.rows());
+    Rows out(Q.rows(), model_.nv);
+    for (Eigen::Index b = 0; b < Q.rows(); ++b) {
+      q_ = Q.row(b).transpose();
+      v_ = V.row(b).transpose();
+      a_ = A.row(b).transpose();
+      out.row(b) = pinocchio::rnea(model_, *data_, q_, v_, a_).transpose();
+    }
+    return out;
+  }
+
+ private:
+  pinocchio::Model model_;
+  std::unique_ptr<pinocchio::Data> data_;
+  std::vector<std::string> kinds_;
+  std::vector<int> parents_;
+  Vector q_, v_, a_;
+};
+
+// One run's plant: its body and its friction.
+struct PlantModel {
+  std::shared_ptr<Body> body;
+  Vector viscous, coulomb;
+  double smoothing = 0.0;  // 0: sgn; else the tanh velocity scale
+};
+
+// What one thread needs to step one run: a Data per plant and the stages.
+struct Workspace {
+  explicit Workspace(const std::vector<PlantModel> &plants) {
+    const pinocchio::Model &model = plants.front().body->model();
+    for (const PlantModel &p : plants) datas.emplace_back(p.body->model());
+    q.resize(model.nq);
+    stage_q.resize(model.nq);
+    for (Vector *work : {&v, &torque, &applied, &a1, &a2, &a3, &a4, &v2, &v3, &v4})
+      work->resize(model.nv);
+  }
+  std::vector<pinocchio::Data> datas;
+  Vector q, stage_q, v, torque, applied, a1, a2, a3, a4, v2, v3, v4;
+};
+
+class Stepper {
+ public:
+  Stepper(const std::vector<std::shared_ptr<Body>> &bodies, const Rows &viscous,
+          const Rows &coulomb, const Vector &smoothing_velocity,
+          const std::vector<int> &plant_of_run, bool rk4, bool hold_sign, bool euclidean,
+          double h, int substeps, int threads, LogArray log_q, LogArray log_dq,
+          LogArray log_tau)
+      : rk4_(rk4),
+        hold_sign_(hold_sign),
+        euclidean_(euclidean),
+        h_(h),
+        substeps_(substeps),
+        threads_(threads),
+        logs_(log_q, log_dq, log_tau),
+        plant_of_run_(plant_of_run) {
+    if (bodies.empty()) throw std::invalid_argument("bodies must hold at least one plant");
+    if (threads < 1) throw std::invalid_argument("threads must be >= 1");
+    if (substeps < 1) throw std::invalid_argument("substeps must be >= 1");
+    const auto count = static_cast<Eigen::Index>(bodies.size());
+    check_size("viscous rows", viscous.rows(), count);
+    check_size("coulomb rows", coulomb.rows(), count);
+    check_size("smoothing_velocity", smoothing_velocity.size(), count);
+    const Body &first = *bodies.front();
+    for (Eigen::Index p = 0; p < count; ++p) {
+      const auto &body = bodies[static_cast<std::size_t>(p)];
+      if (!body || !body->same_joints(first))
+        throw std::invalid_argument("every plant of a batch must have the same joints");
+      check_size("viscous columns", viscous.cols(), first.nv());
+      check_size("coulomb columns", coulomb.cols(), first.nv());
+      plants_.push_back(
+          {body, viscous.row(p).transpose(), coulomb.row(p).transpose(), smoothing_velocity[p]});
+    }
+    check_size("plant_of_run", static_cast<Eigen::Index>(plant_of_run.size()), logs_.runs);
+    for (int p : plant_of_run)
+      if (p < 0 || p >= count)
+        throw std::invalid_argument("plant_of_run entries must lie in [0, " +
+                                    std::to_string(count) + ")");
+    check_size("log_q columns", logs_.q.shape(2), first.nq());
+    check_size("log_dq columns", logs_.dq.shape(2), first.nv());
+    check_size("log_tau columns", logs_.tau.shape(2), first.nv());
+    spaces_.reserve(static_cast<std::size_t>(threads));
+    for (int i = 0; i < threads; ++i) spaces_.emplace_back(plants_);
+  }
+
+  int nq() const { return plants_.front().body->nq(); }
+  int nv() const { return plants_.front().body->nv(); }
+  int threads() const { return threads_; }
+  int plants() const { return static_cast<int>(plants_.size()); }
+  Logs &logs() { return logs_; }
 
   // Integrates every run from log row k to row k + 1 (substeps fixed steps
   // under the held torques of row k); returns max |dq| of row k + 1 (NaN if
@@ -172,7 +256,7 @@ class Stepper {
     if (k < 0 || k + 1 >= logs_.instants)
       throw std::invalid_argument("advance: k = " + std::to_string(k) + " outside [0, " +
                                   std::to_string(logs_.instants - 1) + ")");
-    const Eigen::Index runs = logs_.runs, nq = model_.nq, nv = model_.nv;
+    const Eigen::Index runs = logs_.runs, nq = this->nq(), nv = this->nv();
     const RowsIn Q(logs_.q.data() + k * runs * nq, runs, nq);
     const RowsIn V(logs_.dq.data() + k * runs * nv, runs, nv);
     const RowsIn tau(logs_.tau.data() + k * runs * nv, runs, nv);
@@ -190,11 +274,12 @@ class Stepper {
 #else
         Workspace &w = spaces_[0];
 #endif
+        const auto p = static_cast<std::size_t>(plant_of_run_[static_cast<std::size_t>(b)]);
         w.q = Q.row(b).transpose();
         w.v = V.row(b).transpose();
         for (int i = 0; i < substeps_; ++i) {
           w.torque = tau.row(b).transpose();
-          step_one(w);
+          step_one(w, plants_[p], w.datas[p]);
         }
         Q_next.row(b) = w.q.transpose();
         V_next.row(b) = w.v.transpose();
@@ -211,71 +296,319 @@ class Stepper {
   }
 
  private:
-  static void check_size(const char *name, Eigen::Index got, Eigen::Index expected) {
-    if (got != expected)
-      throw std::invalid_argument(std::string(name) + " has size " + std::to_string(got) +
-                                  ", expected " + std::to_string(expected));
-  }
-
   // sgn(dq) (with sgn(0) = 0) or tanh(dq / eps), as JointFriction's.
-  double direction(double dq) const {
-    if (smoothing_ <= 0.0) return dq > 0.0 ? 1.0 : (dq < 0.0 ? -1.0 : (dq == 0.0 ? 0.0 : dq));
-    return std::tanh(dq / smoothing_);
+  static double direction(double smoothing, double dq) {
+    if (smoothing <= 0.0) return dq > 0.0 ? 1.0 : (dq < 0.0 ? -1.0 : (dq == 0.0 ? 0.0 : dq));
+    return std::tanh(dq / smoothing);
   }
 
   // Friction-loaded ABA at one stage; w.torque already holds a held Coulomb term.
-  void acceleration(Workspace &w, const Vector &q, const Vector &v, Vector &out) const {
-    w.applied = w.torque - viscous_.cwiseProduct(v);
+  void acceleration(Workspace &w, const PlantModel &plant, pinocchio::Data &data,
+                    const Vector &q, const Vector &v, Vector &out) const {
+    w.applied = w.torque - plant.viscous.cwiseProduct(v);
     if (!hold_sign_)
-      for (Eigen::Index i = 0; i < v.size(); ++i) w.applied[i] -= coulomb_[i] * direction(v[i]);
-    out = pinocchio::aba(model_, w.data, q, v, w.applied);
+      for (Eigen::Index i = 0; i < v.size(); ++i)
+        w.applied[i] -= plant.coulomb[i] * direction(plant.smoothing, v[i]);
+    out = pinocchio::aba(plant.body->model(), data, q, v, w.applied);
   }
 
-  void integrate(const Vector &q, const Vector &dv, Vector &out) const {
+  void integrate(const PlantModel &plant, const Vector &q, const Vector &dv,
+                 Vector &out) const {
     if (euclidean_)
       out = q + dv;
     else
-      out = pinocchio::integrate(model_, q, dv);
+      out = pinocchio::integrate(plant.body->model(), q, dv);
   }
 
   // One fixed step of (w.q, w.v) in place, under w.torque.
-  void step_one(Workspace &w) const {
+  void step_one(Workspace &w, const PlantModel &plant, pinocchio::Data &data) const {
     if (hold_sign_)
       for (Eigen::Index i = 0; i < w.v.size(); ++i)
-        w.torque[i] = w.torque[i] - coulomb_[i] * direction(w.v[i]);
+        w.torque[i] = w.torque[i] - plant.coulomb[i] * direction(plant.smoothing, w.v[i]);
     const double h = h_;
     if (!rk4_) {  // semi-implicit Euler
-      acceleration(w, w.q, w.v, w.a1);
+      acceleration(w, plant, data, w.q, w.v, w.a1);
       w.v2 = w.v + h * w.a1;
-      integrate(w.q, h * w.v2, w.stage_q);
+      integrate(plant, w.q, h * w.v2, w.stage_q);
       w.q.swap(w.stage_q);
       w.v.swap(w.v2);
       return;
     }
     const double half = 0.5 * h, sixth = h / 6.0;
-    acceleration(w, w.q, w.v, w.a1);
+    acceleration(w, plant, data, w.q, w.v, w.a1);
     w.v2 = w.v + half * w.a1;
-    integrate(w.q, half * w.v, w.stage_q);
-    acceleration(w, w.stage_q, w.v2, w.a2);
+    integrate(plant, w.q, half * w.v, w.stage_q);
+    acceleration(w, plant, data, w.stage_q, w.v2, w.a2);
     w.v3 = w.v + half * w.a2;
-    integrate(w.q, half * w.v2, w.stage_q);
-    acceleration(w, w.stage_q, w.v3, w.a3);
+    integrate(plant, w.q, half * w.v2, w.stage_q);
+    acceleration(w, plant, data, w.stage_q, w.v3, w.a3);
     w.v4 = w.v + h * w.a3;
-    integrate(w.q, h * w.v3, w.stage_q);
-    acceleration(w, w.stage_q, w.v4, w.a4);
-    integrate(w.q, sixth * (w.v + 2.0 * (w.v2 + w.v3) + w.v4), w.stage_q);
+    integrate(plant, w.q, h * w.v3, w.stage_q);
+    acceleration(w, plant, data, w.stage_q, w.v4, w.a4);
+    integrate(plant, w.q, sixth * (w.v + 2.0 * (w.v2 + w.v3) + w.v4), w.stage_q);
     w.v = w.v + sixth * (w.a1 + 2.0 * (w.a2 + w.a3) + w.a4);
     w.q.swap(w.stage_q);
   }
 
-  pinocchio::Model model_;
-  Vector viscous_, coulomb_;
-  double smoothing_;
   bool rk4_, hold_sign_, euclidean_;
   double h_;
   int substeps_, threads_;
   Logs logs_;
+  std::vector<int> plant_of_run_;
+  std::vector<PlantModel> plants_;
   std::vector<Workspace> spaces_;
+};
+
+
+// --- the closed loop of the built-in laws, compiled ------------------------
+//
+// robust_ctrl.simulation's per-period work for batches of built-in laws
+// (robust_ctrl.controllers.*Batch): the same arithmetic, operation by
+// operation, as the numpy of each LawBatch.compute / advance, so that a run
+// is the Python loop's to the last bit (a test holds them together). The
+// Python loop still owns every exception: run() returns at the first event
+// (a non-finite torque, a state past the divergence limit, the last
+// instant) and the Python loop takes that row from there.
+
+enum class Kind { PD, PID, PDSMC, ADAPTIVE, SMC, CT };
+enum class Event { CHUNK = 0, TORQUE = 1, DIVERGED = 2, DONE = 3 };
+
+double sign_of(double x) { return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : (x == 0.0 ? 0.0 : x)); }
+// np.minimum(np.maximum(x, -1), 1): NaN stays NaN
+double unit_clip(double x) {
+  const double low = (x < -1.0) ? -1.0 : x;
+  return (1.0 < low) ? 1.0 : low;
+}
+
+// One group's laws: per-run gains (B, nv), state (B, nv) written in place.
+class Law {
+ public:
+  Law(const std::string &kind, const std::string &switching, const std::vector<int> &runs,
+      const std::vector<int> &slots, const py::dict &gains, py::object state,
+      py::object state_log, py::object nominal, bool additive, bool compensate)
+      : runs_(runs), slots_(slots), additive_(additive), compensate_(compensate) {
+    static const std::map<std::string, Kind> kinds = {
+        {"pd", Kind::PD},         {"pid", Kind::PID}, {"pd_smc", Kind::PDSMC},
+        {"adaptive", Kind::ADAPTIVE}, {"smc", Kind::SMC}, {"computed_torque", Kind::CT}};
+    const auto found = kinds.find(kind);
+    if (found == kinds.end()) throw std::invalid_argument("unknown native law " + kind);
+    kind_ = found->second;
+    if (switching != "sign" && switching != "sat" && !switching.empty())
+      throw std::invalid_argument("native laws switch by sign or sat, not " + switching);
+    sat_ = switching == "sat";
+    if (slots.size() != runs.size())
+      throw std::invalid_argument("slots must have one entry per run");
+    for (const auto &item : gains) {
+      const Rows values = item.second.cast<Rows>();
+      if (values.rows() != static_cast<Eigen::Index>(runs.size()))
+        throw std::invalid_argument("gain " + item.first.cast<std::string>() +
+                                    " must have one row per run");
+      gains_[item.first.cast<std::string>()] = values;
+    }
+    if (!state.is_none()) {
+      state_ = state.cast<LogArray>();
+      state_.mutable_data();
+      if (state_.ndim() != 2 || state_.shape(0) != static_cast<py::ssize_t>(runs.size()))
+        throw std::invalid_argument("state must be (B, k), one row per run");
+      log_ = state_log.cast<LogArray>();
+      log_.mutable_data();
+      if (log_.ndim() != 3 || log_.shape(2) != state_.shape(1))
+        throw std::invalid_argument("state_log must be (C + 1, B0, k)");
+    }
+    if (!nominal.is_none()) nominal_ = nominal.cast<std::shared_ptr<Body>>();
+    if ((kind_ == Kind::SMC || kind_ == Kind::CT) && !nominal_)
+      throw std::invalid_argument("model-based laws need their nominal Body");
+  }
+
+  // Torques of this group's active runs at chunk row j, their states logged
+  // and (unless last) advanced by dt.
+  void control(Eigen::Index j, const double *q_d, const double *dq_d, const double *ddq_d,
+               const RowsIn &Q, const RowsIn &V, Eigen::Map<Rows> &tau, double dt, bool last) {
+    const Eigen::Index nv = tau.cols();
+    for (std::size_t i = 0; i < runs_.size(); ++i) {
+      const Eigen::Index b = runs_[i];
+      const auto r = static_cast<Eigen::Index>(i);
+      e_.resize(nv);
+      de_.resize(nv);
+      for (Eigen::Index n = 0; n < nv; ++n) {
+        e_[n] = q_d[n] - Q(b, n);
+        de_[n] = dq_d[n] - V(b, n);
+      }
+      torque(r, b, ddq_d, Q, V, tau);
+      if (state_.size()) {
+        double *row = state_.mutable_data() + r * nv;
+        double *logged = log_.mutable_data() + (j * log_.shape(1) + slots_[i]) * nv;
+        std::copy(row, row + nv, logged);
+        if (!last) advance(r, row, dt);
+      }
+    }
+  }
+
+ private:
+  const double *gain(const char *name, Eigen::Index r) const {
+    return gains_.at(name).row(r).data();
+  }
+
+  double switched(double S, double phi) const { return sat_ ? unit_clip(S / phi) : sign_of(S); }
+
+  void torque(Eigen::Index r, Eigen::Index b, const double *ddq_d, const RowsIn &Q,
+              const RowsIn &V, Eigen::Map<Rows> &tau) {
+    const Eigen::Index nv = tau.cols();
+    double *out = tau.row(b).data();
+    switch (kind_) {
+      case Kind::PD: {
+        const double *kp = gain("kp", r), *kd = gain("kd", r);
+        for (Eigen::Index n = 0; n < nv; ++n) out[n] = kp[n] * e_[n] + kd[n] * de_[n];
+        return;
+      }
+      case Kind::PID: {
+        const double *kp = gain("kp", r), *kd = gain("kd", r), *ki = gain("ki", r);
+        const double *I = state_.data() + r * nv;
+        for (Eigen::Index n = 0; n < nv; ++n)
+          out[n] = kp[n] * e_[n] + ki[n] * I[n] + kd[n] * de_[n];
+        return;
+      }
+      case Kind::PDSMC: {
+        const double *kp = gain("kp", r), *kd = gain("kd", r), *k = gain("k", r);
+        const double *phi = gain("phi", r), *gamma = gain("gamma", r);
+        for (Eigen::Index n = 0; n < nv; ++n) {
+          const double S = gamma[n] * e_[n] + de_[n];
+          out[n] = kp[n] * e_[n] + kd[n] * de_[n] + k[n] * switched(S, phi[n]);  // eq. (26)
+        }
+        return;
+      }
+      case Kind::ADAPTIVE: {
+        const double *kp = gain("kp", r), *kd = gain("kd", r), *phi = gain("phi", r);
+        const double *gamma = gain("gamma", r);
+        const double *rho = state_.data() + r * nv;
+        for (Eigen::Index n = 0; n < nv; ++n) {
+          const double pd = kp[n] * e_[n] + kd[n] * de_[n];
+          out[n] = additive_ ? pd + rho[n]  // eq. (42)
+                             : pd + rho[n] * unit_clip((gamma[n] * e_[n] + de_[n]) / phi[n]);
+        }
+        return;
+      }
+      case Kind::SMC:
+      case Kind::CT: {
+        a_.resize(nv);
+        const bool smc = kind_ == Kind::SMC;
+        const double *kp = smc ? nullptr : gain("kp", r);
+        const double *kd = smc ? nullptr : gain("kd", r);
+        const double *gamma = smc ? gain("gamma", r) : nullptr;
+        for (Eigen::Index n = 0; n < nv; ++n)
+          a_[n] = smc ? ddq_d[n] + gamma[n] * de_[n] : ddq_d[n] + kd[n] * de_[n] + kp[n] * e_[n];
+        q_ = Q.row(b).transpose();
+        v_ = V.row(b).transpose();
+        const Vector u = pinocchio::rnea(nominal_->model(), nominal_data(), q_, v_, a_);
+        const double *viscous = (smc && !compensate_) ? nullptr : gain("viscous", r);
+        const double *coulomb = viscous ? gain("coulomb", r) : nullptr;
+        for (Eigen::Index n = 0; n < nv; ++n) {
+          double value = u[n];
+          if (viscous) value = value + (viscous[n] * v_[n] + coulomb[n] * sign_of(v_[n]));  // eq. (23)
+          if (smc) {
+            const double S = gamma[n] * e_[n] + de_[n];
+            value = value + gain("k", r)[n] * switched(S, gain("phi", r)[n]);
+          }
+          out[n] = value;
+        }
+        return;
+      }
+    }
+  }
+
+  void advance(Eigen::Index r, double *state, double dt) {
+    const Eigen::Index nv = e_.size();
+    if (kind_ == Kind::PID) {
+      for (Eigen::Index n = 0; n < nv; ++n) state[n] = state[n] + e_[n] * dt;
+      return;
+    }
+    if (kind_ != Kind::ADAPTIVE) return;
+    const double *L = gain("L", r), *gamma = gain("gamma", r);
+    const auto bound = gains_.find("rho_max");
+    const double *top = bound == gains_.end() ? nullptr : bound->second.row(r).data();
+    for (Eigen::Index n = 0; n < nv; ++n) {
+      const double S = gamma[n] * e_[n] + de_[n];
+      state[n] = state[n] + dt * L[n] * (additive_ ? S : std::abs(S));  // eq. (44-45)
+      if (top) {
+        const double low = (state[n] < -top[n]) ? -top[n] : state[n];
+        state[n] = (top[n] < low) ? top[n] : low;
+      }
+    }
+  }
+
+  pinocchio::Data &nominal_data() {
+    if (!data_) data_ = std::make_unique<pinocchio::Data>(nominal_->model());
+    return *data_;
+  }
+
+  Kind kind_;
+  bool sat_ = false;
+  std::vector<int> runs_, slots_;
+  bool additive_, compensate_;
+  std::map<std::string, Rows> gains_;
+  LogArray state_, log_;
+  std::shared_ptr<Body> nominal_;
+  std::unique_ptr<pinocchio::Data> data_;
+  Vector e_, de_, a_, q_, v_;
+};
+
+class ControlLoop {
+ public:
+  ControlLoop(Stepper &stepper, std::vector<std::shared_ptr<Law>> laws, py::object limits,
+              double speed, double period, Eigen::Index instants)
+      : stepper_(stepper), laws_(std::move(laws)), speed_(speed), period_(period), n_(instants) {
+    if (!limits.is_none()) {
+      limits_ = limits.cast<Rows>();
+      limited_ = true;
+      check_size("limits rows", limits_.rows(), stepper.logs().runs);
+      check_size("limits columns", limits_.cols(), stepper.nv());
+    }
+  }
+
+  // Walks chunk rows j0 .. j1 - 1 (control instants base + j) until an
+  // event; returns (row, event, peak): CHUNK (row j1 reached), TORQUE (row
+  // j's torques computed, a non-finite one among them, not yet clipped),
+  // DIVERGED (row j stepped, peak > speed or NaN) or DONE (the last
+  // instant's torques computed and clipped).
+  std::tuple<Eigen::Index, int, double> run(Eigen::Index j0, Eigen::Index j1, Eigen::Index base,
+                                            const Eigen::Ref<const Rows> &q_ref,
+                                            const Eigen::Ref<const Rows> &dq_ref,
+                                            const Eigen::Ref<const Rows> &ddq_ref) {
+    Logs &logs = stepper_.logs();
+    const Eigen::Index runs = logs.runs, nq = stepper_.nq(), nv = stepper_.nv();
+    for (Eigen::Index j = j0; j < j1; ++j) {
+      const Eigen::Index k = base + j;
+      const bool last = k >= n_;
+      const RowsIn Q(logs.q.data() + j * runs * nq, runs, nq);
+      const RowsIn V(logs.dq.data() + j * runs * nv, runs, nv);
+      Eigen::Map<Rows> tau(logs.tau.mutable_data() + j * runs * nv, runs, nv);
+      for (auto &law : laws_)
+        law->control(j, q_ref.row(j).data(), dq_ref.row(j).data(), ddq_ref.row(j).data(), Q, V,
+                     tau, period_, last);
+      if (limited_ || last) {
+        if (!tau.allFinite()) return {j, static_cast<int>(Event::TORQUE), 0.0};
+        if (limited_)
+          for (Eigen::Index b = 0; b < runs; ++b)
+            for (Eigen::Index n = 0; n < nv; ++n) {
+              const double top = limits_(b, n), x = tau(b, n);
+              const double low = (x < -top) ? -top : x;
+              tau(b, n) = (top < low) ? top : low;
+            }
+      }
+      if (last) return {j, static_cast<int>(Event::DONE), 0.0};
+      const double peak = stepper_.advance(j, static_cast<double>(k) * period_);
+      if (!(peak <= speed_)) return {j, static_cast<int>(Event::DIVERGED), peak};
+    }
+    return {j1, static_cast<int>(Event::CHUNK), 0.0};
+  }
+
+ private:
+  Stepper &stepper_;
+  std::vector<std::shared_ptr<Law>> laws_;
+  Rows limits_;
+  bool limited_ = false;
+  double speed_, period_;
+  Eigen::Index n_;
 };
 
 }  // namespace
@@ -285,23 +618,45 @@ PYBIND11_MODULE(_stepper, m) {
   std::vector<std::string> joint_types;
   for (const auto &entry : joint_factories()) joint_types.push_back(entry.first);
   m.attr("JOINT_TYPES") = joint_types;
-  py::class_<Stepper>(m, "Stepper")
+  py::class_<Body, std::shared_ptr<Body>>(m, "Body")
       .def(py::init<const std::vector<std::string> &, const std::vector<int> &,
                     const std::vector<Vector3> &, const std::vector<Matrix3> &,
                     const std::vector<Vector3> &, const std::vector<double> &,
                     const std::vector<Vector3> &, const std::vector<Matrix3> &, const Vector3 &,
-                    const Vector3 &, const Vector &, const Vector &, const Vector &, double, bool,
-                    bool, bool, double, int, int, LogArray, LogArray, LogArray>(),
+                    const Vector3 &, const Vector &>(),
            py::arg("kinds"), py::arg("parents"), py::arg("axes"), py::arg("rotations"),
            py::arg("translations"), py::arg("masses"), py::arg("levers"), py::arg("inertias"),
-           py::arg("gravity_linear"), py::arg("gravity_angular"), py::arg("armature"),
-           py::arg("viscous"), py::arg("coulomb"), py::arg("smoothing_velocity"),
-           py::arg("rk4"), py::arg("hold_sign"), py::arg("euclidean"), py::arg("step"),
-           py::arg("substeps"), py::arg("threads"), py::arg("log_q").noconvert(),
-           py::arg("log_dq").noconvert(), py::arg("log_tau").noconvert())
+           py::arg("gravity_linear"), py::arg("gravity_angular"), py::arg("armature"))
+      .def_property_readonly("nq", &Body::nq)
+      .def_property_readonly("nv", &Body::nv)
+      .def("aba", &Body::aba, py::arg("q"), py::arg("v"), py::arg("tau"))
+      .def("rnea", &Body::rnea, py::arg("Q"), py::arg("V"), py::arg("A"));
+  py::class_<Stepper>(m, "Stepper")
+      .def(py::init<const std::vector<std::shared_ptr<Body>> &, const Rows &, const Rows &,
+                    const Vector &, const std::vector<int> &, bool, bool, bool, double, int, int,
+                    LogArray, LogArray, LogArray>(),
+           py::arg("bodies"), py::arg("viscous"), py::arg("coulomb"),
+           py::arg("smoothing_velocity"), py::arg("plant_of_run"), py::arg("rk4"),
+           py::arg("hold_sign"), py::arg("euclidean"), py::arg("step"), py::arg("substeps"),
+           py::arg("threads"), py::arg("log_q").noconvert(), py::arg("log_dq").noconvert(),
+           py::arg("log_tau").noconvert())
       .def_property_readonly("nq", &Stepper::nq)
       .def_property_readonly("nv", &Stepper::nv)
       .def_property_readonly("threads", &Stepper::threads)
-      .def("aba", &Stepper::aba, py::arg("q"), py::arg("v"), py::arg("tau"))
+      .def_property_readonly("plants", &Stepper::plants)
       .def("advance", &Stepper::advance, py::arg("k"), py::arg("t"));
+  py::class_<Law, std::shared_ptr<Law>>(m, "Law")
+      .def(py::init<const std::string &, const std::string &, const std::vector<int> &,
+                    const std::vector<int> &, const py::dict &, py::object, py::object,
+                    py::object, bool, bool>(),
+           py::arg("kind"), py::arg("switching"), py::arg("runs"), py::arg("slots"),
+           py::arg("gains"), py::arg("state"), py::arg("state_log"), py::arg("nominal"),
+           py::arg("additive"), py::arg("compensate"));
+  py::class_<ControlLoop>(m, "ControlLoop")
+      .def(py::init<Stepper &, std::vector<std::shared_ptr<Law>>, py::object, double, double,
+                    Eigen::Index>(),
+           py::arg("stepper"), py::arg("laws"), py::arg("limits"), py::arg("speed"),
+           py::arg("period"), py::arg("instants"), py::keep_alive<1, 2>())
+      .def("run", &ControlLoop::run, py::arg("j0"), py::arg("j1"), py::arg("base"),
+           py::arg("q_ref"), py::arg("dq_ref"), py::arg("ddq_ref"));
 }

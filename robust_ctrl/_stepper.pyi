@@ -1,13 +1,13 @@
-"""Compiled fixed-step physics (robust_ctrl/_stepper.cpp)."""
+"""Compiled fixed-step physics and closed loop (robust_ctrl/_stepper.cpp)."""
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from robust_ctrl._validation import FloatArray
 
 #: JointModel.shortname() of every joint type the engine rebuilds.
 JOINT_TYPES: list[str]
 
-class Stepper:
+class Body:
     def __init__(
         self,
         kinds: Sequence[str],
@@ -21,9 +21,22 @@ class Stepper:
         gravity_linear: FloatArray,
         gravity_angular: FloatArray,
         armature: FloatArray,
+    ) -> None: ...
+    @property
+    def nq(self) -> int: ...
+    @property
+    def nv(self) -> int: ...
+    def aba(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray: ...
+    def rnea(self, Q: FloatArray, V: FloatArray, A: FloatArray) -> FloatArray: ...
+
+class Stepper:
+    def __init__(
+        self,
+        bodies: Sequence[Body],
         viscous: FloatArray,
         coulomb: FloatArray,
-        smoothing_velocity: float,
+        smoothing_velocity: FloatArray,
+        plant_of_run: Sequence[int],
         rk4: bool,
         hold_sign: bool,
         euclidean: bool,
@@ -40,5 +53,41 @@ class Stepper:
     def nv(self) -> int: ...
     @property
     def threads(self) -> int: ...
-    def aba(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray: ...
+    @property
+    def plants(self) -> int: ...
     def advance(self, k: int, t: float) -> float: ...
+
+class Law:
+    def __init__(
+        self,
+        kind: str,
+        switching: str,
+        runs: Sequence[int],
+        slots: Sequence[int],
+        gains: Mapping[str, FloatArray],
+        state: FloatArray | None,
+        state_log: FloatArray | None,
+        nominal: Body | None,
+        additive: bool,
+        compensate: bool,
+    ) -> None: ...
+
+class ControlLoop:
+    def __init__(
+        self,
+        stepper: Stepper,
+        laws: Sequence[Law],
+        limits: FloatArray | None,
+        speed: float,
+        period: float,
+        instants: int,
+    ) -> None: ...
+    def run(
+        self,
+        j0: int,
+        j1: int,
+        base: int,
+        q_ref: FloatArray,
+        dq_ref: FloatArray,
+        ddq_ref: FloatArray,
+    ) -> tuple[int, int, float]: ...

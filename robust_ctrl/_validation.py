@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from robust_ctrl.errors import ConfigurationError
 
 FloatArray = NDArray[np.floating]
+IntArray = NDArray[np.integer]
 
 
 def check_type(
@@ -44,7 +45,7 @@ def check_type(
     raise TypeError(f"{name} must be a {expected}, got {type(value).__name__}{hint}")
 
 
-def _floats(name: str, value: Any, expected: str) -> FloatArray:
+def floats(name: str, value: Any, expected: str) -> FloatArray:
     """``value`` as a float64 array, or an error naming ``name``."""
     try:
         return np.asarray(value, dtype=float)
@@ -97,7 +98,7 @@ def as_vector(name: str, value: Any, size: int) -> FloatArray:
         ConfigurationError: (a ValueError) If an entry is not a number, the
             shape differs, or an entry is NaN or infinite.
     """
-    array = _floats(name, value, f"shape ({size},)")
+    array = floats(name, value, f"shape ({size},)")
     if array.shape != (size,):
         raise ConfigurationError(f"{name} must have shape ({size},), got {array.shape}")
     if not np.all(np.isfinite(array)):
@@ -130,7 +131,7 @@ def as_gain(
             a wrong shape, a non-finite entry, or an entry that is negative
             (or zero, unless ``allow_zero``).
     """
-    array = _floats(name, value, f"a scalar or shape ({size},)")
+    array = floats(name, value, f"a scalar or shape ({size},)")
     if array.shape == ():
         array = np.full(size, float(array))
     array = as_vector(name, array, size)

@@ -78,6 +78,9 @@ MAX_ANGLE = math.pi
 MAX_RUNS = 100_000
 #: Largest process pool: more processes than this only contend for the cores.
 MAX_WORKERS = 4 * (os.cpu_count() or 1)
+#: Largest --task-size: a task of 1024 draws x 8 laws is 8192 runs in
+#: lockstep, whose chunk buffers (256 instants) take about 200 MB.
+MAX_TASK_SIZE = 1024
 #: Longest --scheduler-timeout, in s.
 MAX_SCHEDULER_TIMEOUT = 3600.0
 #: What argparse takes for a negative number rather than an option. Its own
@@ -492,6 +495,15 @@ def _montecarlo_parser(parser: argparse.ArgumentParser) -> None:
         "count) (default: the CPU count, %(default)s)",
     )
     where.add_argument(
+        "--task-size",
+        type=count(1, MAX_TASK_SIZE),
+        metavar="N",
+        help=f"draws simulated together in one batch, >= 1 and <= {MAX_TASK_SIZE}; "
+        "the table does not depend on it, a larger task is faster per draw "
+        "and loses more to a killed worker (default: 16, or fewer so that "
+        "every worker gets one)",
+    )
+    where.add_argument(
         "--scheduler",
         type=address,
         metavar="ADDRESS",
@@ -838,6 +850,7 @@ def _montecarlo(args: argparse.Namespace) -> int:
             args.seed,
             executor=client.get_executor() if client else None,
             workers=None if client else args.workers,
+            task_size=args.task_size,
             out=out,
             overwrite=args.overwrite,
             resume=args.resume,

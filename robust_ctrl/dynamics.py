@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -42,6 +43,8 @@ class RigidBodyDynamics:
             for j in range(1, self.model.njoints)
         ) and all(self.model.joints[j].nv <= 1 for j in range(1, self.model.njoints))
         self._pool: pin.ModelPool | None = None
+        # the compiled rebuild for batched RNEA (False: none), made when needed
+        self._body: Any = None
 
     def acceleration(self, q: FloatArray, dq: FloatArray, tau: FloatArray):
         """Forward dynamics by ABA, shape (nv,), in rad / s^2."""
@@ -73,6 +76,37 @@ class RigidBodyDynamics:
     def inverse_dynamics(self, q: FloatArray, dq: FloatArray, ddq: FloatArray):
         """Inverse dynamics by RNEA, shape (nv,), in N m."""
         return pin.rnea(self.model, self.data, q, dq, ddq)
+
+    def inverse_dynamics_batch(
+        self, Q: FloatArray, V: FloatArray, A: FloatArray
+    ) -> FloatArray:
+        """RNEA on a batch of states, Q (B, nq), V and A (B, nv); (B, nv), N m.
+
+        One call into the compiled engine where it can rebuild the model
+        (the same values as ``pin.rnea`` row by row, to the last bit, as a
+        test holds), else ``pin.rnea`` row by row.
+        """
+        body = self.native_body()
+        if body is None:
+            return np.array(
+                [
+                    pin.rnea(self.model, self.data, q, v, a)
+                    for q, v, a in zip(Q, V, A, strict=True)
+                ]
+            ).reshape(Q.shape[0], self.nv)
+        return body.rnea(Q, V, A)
+
+    def native_body(self) -> Any:
+        """This model rebuilt in the compiled engine, or None where it cannot be.
+
+        Built once, on first use (see :func:`robust_ctrl.physics.native_body`).
+        """
+        if self._body is None:
+            from robust_ctrl.physics import model_unsupported, native_body
+
+            native = model_unsupported(self.model) is None
+            self._body = native_body(self.model) if native else False
+        return self._body or None
 
     def mass_matrix(self, q: FloatArray) -> FloatArray:
         """Joint-space inertia M(q) by CRBA, symmetric, shape (nv, nv)."""

@@ -1,19 +1,23 @@
 """Monte Carlo robustness campaigns over plants, disturbances and noise.
 
-One seed fixes every draw; each draw is simulated for every controller (in
-one batch, :func:`~robust_ctrl.simulation.simulate_many`) on any
-``concurrent.futures.Executor`` (a process pool by default, a Dask
-``distributed`` client's executor for clusters, see
-:func:`~robust_ctrl.scheduler.connect_scheduler`).
+One seed fixes every draw. The draws are grouped into tasks of
+``task_size`` (:data:`TASK_SIZE` at most by default); a task simulates
+every controller on each of its draws in one batch
+(:func:`~robust_ctrl.simulation.simulate_many`: each run on its draw's
+plant, the runs of each law computed together, every plant stepped in one
+native call), on any ``concurrent.futures.Executor`` (a process pool by
+default, a Dask ``distributed`` client's executor for clusters, see
+:func:`~robust_ctrl.scheduler.connect_scheduler`). The table does not depend
+on the grouping: a run in a task of 16 draws is bit for bit the run alone.
 
 Nothing is lost to a fault:
 
 * a run that diverges or fails is a row saying so;
 * a process-pool worker that dies (OOM killer, ``kill -9``) costs only the
-  draw it was running, which becomes failed rows (``worker died: signal
-  9``; rerun first ``worker_retries`` times, none by default); the draws
-  lost with it (the pool ends every worker) run again on a fresh pool
-  (:mod:`robust_ctrl.campaign_pool`);
+  task it was running, whose draws become failed rows (``worker died:
+  signal 9``; rerun first ``worker_retries`` times, none by default); the
+  tasks lost with it (the pool ends every worker) run again on a fresh
+  pool (:mod:`robust_ctrl.campaign_pool`);
 * SIGTERM and SIGINT end every worker, keep the finished rows and leave
   :func:`run_campaign` with ``SystemExit(143)`` / ``KeyboardInterrupt``;
 * rows are appended to a sidecar beside the output as each draw finishes
@@ -35,12 +39,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
+import itertools
 import os
 import re
 import threading
 import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import Executor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -68,7 +74,7 @@ from robust_ctrl.model import RobotModel
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.scheduler import connect_scheduler, parse_scheduler_address
 from robust_ctrl.sensor import Sensor
-from robust_ctrl.simulation import instants_of
+from robust_ctrl.simulation import check_control_period, instants_of, simulate_many
 from robust_ctrl.uncertainty import (
     UncertaintyDistribution,
     add_payload,
@@ -79,10 +85,12 @@ __all__ = [
     "CONDITION_COLUMNS",
     "DISTURBANCE_FREQUENCIES",
     "ROW_METRICS",
+    "TASK_SIZE",
     "CampaignResult",
     "Draw",
     "Row",
     "RunStatistics",
+    "Task",
     "UncertaintyDistribution",
     "campaign_columns",
     "connect_scheduler",
@@ -93,13 +101,19 @@ __all__ = [
     "read_campaign",
     "run_campaign",
     "run_draw",
+    "run_task",
     "study_conditions",
+    "tasks_of",
 ]
 
 #: Serialises warning capture across threads (see run_draw).
 _WARNINGS_LOCK = threading.Lock()
 #: Range of drawn disturbance frequencies, in rad / s.
 DISTURBANCE_FREQUENCIES = (0.5, 5.0)
+#: Most draws in a task unless told: 16 draws x 8 laws are 128 runs in
+#: lockstep, enough that the per-period Python work (one call per law) is
+#: spread thin; a worker's memory stays that of the metrics (O(1) in time).
+TASK_SIZE = 16
 
 
 @dataclass(frozen=True)
@@ -125,6 +139,32 @@ class Draw:
     disturbance: SinusoidalDisturbance | None
     initial_error: FloatArray
     sensor_seed: int
+
+
+@dataclass(frozen=True)
+class Task:
+    """Draws simulated together, in one batch, as one executor task.
+
+    Attributes:
+        draws: The draws, in campaign order; at least one.
+    """
+
+    draws: tuple[Draw, ...]
+
+    @property
+    def index(self) -> int:
+        """Its first draw's index: unique among a campaign's tasks."""
+        return self.draws[0].index
+
+
+def tasks_of(draws: Sequence[Draw], size: int) -> list[Task]:
+    """``draws`` in tasks of ``size`` (the last may be shorter), in order.
+
+    Raises:
+        ConfigurationError: If ``size`` < 1.
+    """
+    _whole("task_size", size, 1)
+    return [Task(tuple(draws[i : i + size])) for i in range(0, len(draws), size)]
 
 
 def _whole(name: str, value: object, least: int) -> None:
@@ -389,29 +429,123 @@ def run_draw(
     draw: Draw,
     controllers: Sequence[str],
 ) -> list[Row]:
-    """Simulate every controller on one draw (batched); one row per controller.
+    """Simulate every controller on one draw; one row per controller.
 
-    Never raises: a divergence, or any error while building or running the
-    draw, becomes the row's status and message. Warnings raised during the
-    draw (e.g. an unstable control period) are kept in every row's message.
+    :func:`run_task` for a task of this draw alone.
+    """
+    return run_task(base, distribution, Task((draw,)), controllers)
+
+
+def run_task(
+    base: TrackingProblem,
+    distribution: UncertaintyDistribution,
+    task: Task,
+    controllers: Sequence[str],
+) -> list[Row]:
+    """Simulate every controller on each draw of ``task``, batched.
+
+    The draws' runs go through one :func:`simulate_many` (each on its draw's
+    plant), or one per draw when the distribution draws sensor noise (each
+    draw has its own noise seed). Never raises: a divergence, or any error
+    while building or running a draw, becomes its rows' status and message.
+    The warnings raised while a draw is built and its control period checked
+    go to that draw's rows (to the law they name); those of the batch, to
+    every draw of it.
 
     Returns:
-        Rows with the columns of :func:`campaign_columns`.
+        Rows with the columns of :func:`campaign_columns`, draw by draw.
     """
-    # the warnings filter is process-wide: draws on a thread pool record
+    controllers = tuple(controllers)
+    laws = len(controllers)
+    outcomes: dict[int, list[object]] = {}
+    notes: dict[int, list[str]] = {d.index: [] for d in task.draws}
+    ready: list[tuple[Draw, TrackingProblem, Any, list[Any]]] = []
+    # the warnings filter is process-wide: tasks on a thread pool record
     # their warnings one at a time, or they would catch each other's
-    with _WARNINGS_LOCK, warnings.catch_warnings(record=True) as caught:
+    with _WARNINGS_LOCK:
+        for draw in task.draws:
+            with _recorded(notes[draw.index]):
+                try:
+                    problem = _problem_for(base, distribution, draw)
+                    plant, runs = problem.closed_loops(controllers)
+                    if problem.options.check_period:
+                        n = instants_of(problem.duration, problem.control_period)
+                        check_control_period(
+                            [plant] * laws,
+                            runs,
+                            problem.reference,
+                            n,
+                            problem.control_period,
+                        )
+                    ready.append((draw, problem, plant, runs))
+                except Exception as error:
+                    # one bad draw must not stop the others: record it, go on
+                    outcomes[draw.index] = [f"{type(error).__name__}: {error}"] * laws
+        noisy = distribution.position_noise > 0.0 or distribution.velocity_noise > 0.0
+        batches = [[r] for r in ready] if noisy else [ready] if ready else []
+        for batch in batches:
+            shared: list[str] = []
+            with _recorded(shared):
+                try:
+                    results = _simulate_draws(batch)
+                except Exception as error:
+                    message = f"{type(error).__name__}: {error}"
+                    results = [[message] * laws for _ in batch]
+            for (draw, *_), result in zip(batch, results, strict=True):
+                outcomes[draw.index] = result
+                notes[draw.index].extend(shared)
+    conditions = study_conditions(base, controllers)
+    nv = base.nominal.nv
+    return [
+        row
+        for draw in task.draws
+        for row in _rows(
+            draw, distribution, conditions, nv, outcomes[draw.index], notes[draw.index]
+        )
+    ]
+
+
+@contextmanager
+def _recorded(into: list[str]) -> Iterator[None]:
+    """Append the message of every warning raised inside to ``into``."""
+    with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            outcomes: list[object] = list(
-                _problem_for(base, distribution, draw).run_many(controllers)
-            )
-        except Exception as error:
-            # one bad draw must not stop the others: record it and go on
-            outcomes = [f"{type(error).__name__}: {error}"] * len(controllers)
-    notes = [str(w.message) for w in caught]
-    conditions = study_conditions(base, controllers)
-    return _rows(draw, distribution, conditions, base.nominal.nv, outcomes, notes)
+            yield
+        finally:
+            into.extend(str(w.message) for w in caught)
+
+
+def _simulate_draws(
+    batch: Sequence[tuple[Draw, TrackingProblem, Any, list[Any]]],
+) -> list[list[object]]:
+    """One :func:`simulate_many` of every draw's runs; per draw its outcomes.
+
+    The draws share the base study's reference, duration and options (their
+    periods were checked, draw by draw); each run has its draw's plant and
+    initial state.
+    """
+    _, first, _, _ = batch[0]
+    plants, laws, starts, velocities = [], [], [], []
+    for _, problem, plant, runs in batch:
+        plants += [plant] * len(runs)
+        laws += runs
+        start = problem.reference.sample(0.0)
+        q0 = start.q if problem.q0 is None else problem.q0
+        dq0 = start.dq if problem.dq0 is None else problem.dq0
+        starts += [q0] * len(runs)
+        velocities += [dq0] * len(runs)
+    outcomes = simulate_many(
+        plants,
+        laws,
+        first.reference,
+        first.duration,
+        q0=np.array(starts),
+        dq0=np.array(velocities),
+        options=first.options.replace(check_period=False),
+    )
+    counts = np.cumsum([0] + [len(runs) for *_, runs in batch])
+    return [list(outcomes[a:b]) for a, b in itertools.pairwise(counts)]
 
 
 @dataclass(frozen=True)
@@ -513,6 +647,7 @@ def run_campaign(
     *,
     executor: Executor | None = None,
     workers: int | None = None,
+    task_size: int | None = None,
     worker_retries: int = 0,
     out: str | Path | None = None,
     overwrite: bool = False,
@@ -533,12 +668,17 @@ def run_campaign(
             Pass ``connect_scheduler(address).get_executor()`` for Dask.
         workers: Process-pool size when ``executor`` is None; >= 1
             (``os.cpu_count()`` when None).
-        worker_retries: How many times a draw whose process-pool worker
+        task_size: Draws per task, simulated in one batch; >= 1. When None,
+            :data:`TASK_SIZE`, or fewer so that every worker (``workers``,
+            or the CPU count with an ``executor``) gets a task. The table is
+            the same whatever the size; a larger task is faster per draw and
+            loses more to a dead worker.
+        worker_retries: How many times a task whose process-pool worker
             died (``kill -9``, the OOM killer) is run again on a fresh pool
-            before it becomes failed rows (``worker died: signal 9``); >= 0.
-            With the default 0, the first death fails the draw. Draws the
-            broken pool took down with it are not to blame and always run
-            again. Only for the pools ``run_campaign`` makes: a caller's
+            before its draws become failed rows (``worker died: signal
+            9``); >= 0. With the default 0, the first death fails the task.
+            Tasks the broken pool took down with it are not to blame and
+            always run again. Only for the pools ``run_campaign`` makes: a caller's
             ``executor`` retries by its own rules (Dask:
             ``distributed.scheduler.allowed-failures``).
         out: Table to write, ``.csv`` or ``.parquet`` (needs pyarrow). Rows
@@ -564,7 +704,8 @@ def run_campaign(
         The sorted table.
 
     Raises:
-        ConfigurationError: On ``runs`` or ``workers`` < 1, ``worker_retries``
+        ConfigurationError: On ``runs``, ``workers`` or ``task_size`` < 1,
+            ``worker_retries``
             < 0 (or > 0 with an ``executor``), an unknown controller, or an
             ``out`` that cannot be written, has another suffix, needs a
             missing pyarrow, exists or has a sidecar (without ``overwrite``
@@ -584,6 +725,8 @@ def run_campaign(
         )
     if workers is not None:
         _whole("workers", workers, 1)
+    if task_size is not None:
+        _whole("task_size", task_size, 1)
     _whole("worker_retries", worker_retries, 0)
     if executor is not None and worker_retries:
         raise ConfigurationError(
@@ -628,17 +771,23 @@ def run_campaign(
 
         bar = tqdm(total=runs, initial=len(done), unit="draw")
 
-    def failed_rows(draw: Draw, message: str) -> list[Row]:
-        return _rows(draw, distribution, conditions, nv, [message] * len(controllers))
+    def failed_rows(task: Task, message: str) -> list[Row]:
+        failed = [message] * len(controllers)
+        return [
+            row
+            for draw in task.draws
+            for row in _rows(draw, distribution, conditions, nv, failed)
+        ]
 
-    def accept(draw_rows: list[Row]) -> None:
-        rows.extend(draw_rows)
-        if table is not None:
-            table.append(draw_rows)
-        if bar is not None:
-            bar.update()
-        if on_result is not None:
-            on_result(draw_rows)
+    def accept(task_rows: list[Row]) -> None:
+        for draw_rows in _by_draw(task_rows):
+            rows.extend(draw_rows)
+            if table is not None:
+                table.append(draw_rows)
+            if bar is not None:
+                bar.update()
+            if on_result is not None:
+                on_result(draw_rows)
 
     def finish() -> None:
         if bar is not None:
@@ -648,17 +797,29 @@ def run_campaign(
         if table is not None:
             table.finish(rows)
 
+    pool_size = workers or os.cpu_count() or 1
+    if task_size is None:
+        # every worker gets a task, none more than TASK_SIZE draws
+        task_size = max(1, min(TASK_SIZE, -(-len(todo) // pool_size)))
     run_draws(
-        functools.partial(run_draw, lean, distribution, controllers=controllers),
-        todo,
+        functools.partial(run_task, lean, distribution, controllers=controllers),
+        tasks_of(todo, task_size),
         failed_rows,
         accept,
         finish,
         executor=executor,
-        workers=workers or os.cpu_count() or 1,
+        workers=pool_size,
         worker_retries=worker_retries,
     )
     return CampaignResult(rows, controllers, nv)
+
+
+def _by_draw(rows: Sequence[Row]) -> list[list[Row]]:
+    """A task's rows split by draw, in order."""
+    draws: dict[object, list[Row]] = {}
+    for row in rows:
+        draws.setdefault(row["draw"], []).append(row)
+    return list(draws.values())
 
 
 def read_campaign(

@@ -3,7 +3,9 @@
 The simulator keeps instant-major buffers (:class:`BatchLog`) of a chunk of
 control instants, reused chunk after chunk; an engine's ``advance(k, t)``
 integrates every run from row k to row k + 1 under the torques of row k,
-held (zero-order hold) over ``substeps`` fixed steps.
+held (zero-order hold) over ``substeps`` fixed steps. Each run has its own
+plant (a campaign's draws differ in masses, friction and payload), all on
+the same joints.
 Two engines compute the same arithmetic. :class:`PythonPhysics` is numpy around
 ``pin.aba``; it handles every plant. :class:`NativePhysics` is the compiled
 extension ``robust_ctrl._stepper`` (built at install when a C++ compiler is
@@ -12,19 +14,24 @@ C++ from the plant's, one Python call per control period instead of about
 thirty numpy operations and four ``pin.aba`` calls per step. It covers plants without a
 :class:`~robust_ctrl.disturbance` callback whose joints are revolute or
 prismatic (any axis, bounded or continuous); :func:`native_unsupported` says
-why not otherwise.
+why not otherwise. The extension also holds the compiled twins of the
+built-in laws (:func:`compiled_loop`), which let a batch on the native
+engine run its whole closed loop there.
 """
 
 from __future__ import annotations
 
 import os
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol, cast
 
 import numpy as np
+import pinocchio as pin
 
-from robust_ctrl._validation import FloatArray
+from robust_ctrl._validation import FloatArray, IntArray
+from robust_ctrl.controllers.base import NativeLaw
 from robust_ctrl.dynamics import RigidBodyDynamics
 from robust_ctrl.errors import NativeEngineWarning
 from robust_ctrl.options import CoulombSign, Engine, Integrator
@@ -89,19 +96,43 @@ def native_available() -> bool:
     return _stepper is not None
 
 
-def native_unsupported(plant: Plant) -> str | None:
-    """Why the native engine cannot run ``plant``, or None when it can."""
+def native_body(model: pin.Model) -> Any:
+    """``model`` rebuilt in the compiled engine (``_stepper.Body``).
+
+    Its ``rnea(Q, V, A)`` evaluates RNEA on a batch of rows, (B, n) each,
+    in one call; its ``aba(q, v, tau)`` is frictionless ABA.
+
+    Raises:
+        ValueError: If the engine was not built or cannot rebuild a joint
+            (see :func:`model_unsupported`).
+    """
+    reason = model_unsupported(model)
+    if reason is not None:
+        raise ValueError(f"the native engine cannot rebuild this model: {reason}")
+    joints = range(1, model.njoints)
+    models = [model.joints[j] for j in joints]
+    return _stepper.Body(
+        kinds=[m.shortname() for m in models],
+        parents=[int(model.parents[j]) for j in joints],
+        axes=[_axis(m) for m in models],
+        rotations=[model.jointPlacements[j].rotation for j in joints],
+        translations=[model.jointPlacements[j].translation for j in joints],
+        masses=[model.inertias[j].mass for j in joints],
+        levers=[model.inertias[j].lever for j in joints],
+        inertias=[model.inertias[j].inertia for j in joints],
+        gravity_linear=model.gravity.linear,
+        gravity_angular=model.gravity.angular,
+        armature=np.asarray(model.armature, dtype=float),
+    )
+
+
+def model_unsupported(model: pin.Model) -> str | None:
+    """Why the compiled engine cannot rebuild ``model``, or None when it can."""
     if _stepper is None:
         return (
             "the extension robust_ctrl._stepper was not built (no C++17 compiler "
             "at install time?); reinstall with one to enable it"
         )
-    if not isinstance(plant.dynamics, RigidBodyDynamics):
-        kind = type(plant.dynamics).__name__
-        return f"the plant's dynamics is a {kind}, not Pinocchio's"
-    if plant.disturbance is not None:
-        return "the plant has a disturbance, a Python callable"
-    model = plant.dynamics.model
     for j in range(1, model.njoints):
         kind = model.joints[j].shortname()
         if kind not in _stepper.JOINT_TYPES:
@@ -112,18 +143,58 @@ def native_unsupported(plant: Plant) -> str | None:
     return None
 
 
+def plant_index(
+    plants: Plant | Sequence[Plant], runs: int | None = None
+) -> tuple[list[Plant], list[int]]:
+    """The distinct plants of a batch (by identity), and each run's among them.
+
+    Args:
+        plants: One plant for every run, or one per run.
+        runs: The batch size B, which a sequence must match; not checked
+            when None.
+
+    Raises:
+        ValueError: If a sequence does not hold ``runs`` plants.
+    """
+    if isinstance(plants, Plant):
+        return [plants], [0] * (1 if runs is None else runs)
+    if runs is not None and len(plants) != runs:
+        raise ValueError(
+            f"plants must hold one plant per run ({runs}), got {len(plants)}"
+        )
+    distinct: dict[int, int] = {}
+    unique: list[Plant] = []
+    index = []
+    for plant in plants:
+        if id(plant) not in distinct:
+            distinct[id(plant)] = len(unique)
+            unique.append(plant)
+        index.append(distinct[id(plant)])
+    return unique, index
+
+
+def native_unsupported(plant: Plant) -> str | None:
+    """Why the native engine cannot run ``plant``, or None when it can."""
+    if _stepper is None:
+        return model_unsupported(pin.Model())
+    if not isinstance(plant.dynamics, RigidBodyDynamics):
+        kind = type(plant.dynamics).__name__
+        return f"the plant's dynamics is a {kind}, not Pinocchio's"
+    if plant.disturbance is not None:
+        return "the plant has a disturbance, a Python callable"
+    return model_unsupported(plant.dynamics.model)
+
+
 class PythonPhysics:
     """The step in numpy around ``pin.aba``; every plant.
 
-    States are (B, nq) and (B, nv) arrays, one row per run, all on the same
-    plant; the Coulomb sign is taken per stage or held per step. A batch of
-    one is integrated on its row as plain vectors (``pin.aba`` directly),
-    which spares the per-stage bookkeeping of a batch. The accelerations are
-    :meth:`Plant.acceleration`'s, without its per-call checks (the loop
-    checks states once per period); a test holds the two together.
+    States are (B, nq) and (B, nv) arrays, one row per run; the runs of each
+    plant are stepped together (:class:`PlantStep`), the Coulomb sign taken
+    per stage or held per step.
 
     Args:
-        plant: The true robot.
+        plants: The true robot of each run, shape (B,) (the same object for
+            runs that share one), or one for every run.
         log: The logs to read row k from and write row k + 1 into.
         step: Integration step h, in s.
         substeps: Fixed steps per control period, >= 1.
@@ -133,16 +204,64 @@ class PythonPhysics:
 
     def __init__(
         self,
-        plant: Plant,
+        plants: Plant | Sequence[Plant],
         log: BatchLog,
         step: float,
         substeps: int,
         integrator: Integrator,
         coulomb_sign: CoulombSign,
     ) -> None:
-        runs = log.q.shape[1]
         self.log = log
         self.substeps = substeps
+        self.h = step
+        unique, index = plant_index(plants, log.q.shape[1])
+        runs = np.asarray(index)
+        self.groups = []
+        for p, plant in enumerate(unique):
+            mine = np.flatnonzero(runs == p)
+            steps = PlantStep(plant, step, integrator, coulomb_sign, mine.size == 1)
+            rows = rows_of(mine)
+            self.groups.append((steps, rows))
+
+    def advance(self, k: int, t: float) -> float:
+        """Integrate row k of the logs to row k + 1; see :class:`Physics`."""
+        log = self.log
+        for steps, rows in self.groups:
+            tau = log.tau[k, rows]
+            q, v = log.q[k, rows], log.dq[k, rows]
+            if steps.single:
+                q, v, tau = q.reshape(-1), v.reshape(-1), tau.reshape(-1)
+            for i in range(self.substeps):
+                q, v = steps.step(t + i * self.h, q, v, tau)
+            log.q[k + 1, rows], log.dq[k + 1, rows] = q, v
+        return float(np.abs(log.dq[k + 1]).max())
+
+
+class PlantStep:
+    """One fixed step of the runs of one plant, in numpy around ``pin.aba``.
+
+    A batch of one is integrated on its row as plain vectors (``pin.aba``
+    directly), which spares the per-stage bookkeeping of a batch. The
+    accelerations are :meth:`Plant.acceleration`'s, without its per-call
+    checks (the loop checks states once per period); a test holds the two
+    together.
+
+    Args:
+        plant: The true robot of these runs.
+        step: Integration step h, in s.
+        integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
+        coulomb_sign: ``"per_stage"`` or ``"per_step"``.
+        single: One run, stepped as vectors of shape (n,) rather than (1, n).
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        step: float,
+        integrator: Integrator,
+        coulomb_sign: CoulombSign,
+        single: bool,
+    ) -> None:
         self.dynamics = plant.dynamics
         self.h = step
         self.rk4 = integrator == "rk4"
@@ -151,11 +270,9 @@ class PythonPhysics:
         self.coulomb = plant.friction.coulomb
         self.direction = plant.friction.coulomb_direction
         self.disturbance = plant.disturbance
-        self.single = runs == 1
+        self.single = single
         self.forward = (
-            plant.dynamics.acceleration
-            if self.single
-            else plant.dynamics.acceleration_batch
+            plant.dynamics.acceleration if single else plant.dynamics.acceleration_batch
         )
         self.euclidean = plant.dynamics.euclidean
 
@@ -183,20 +300,8 @@ class PythonPhysics:
                 )
         return self.forward(Q, V, applied)
 
-    def advance(self, k: int, t: float) -> float:
-        """Integrate row k of the logs to row k + 1; see :class:`Physics`."""
-        log = self.log
-        tau = log.tau[k]
-        if self.single:
-            q, v, tau = log.q[k, 0], log.dq[k, 0], tau[0]
-        else:
-            q, v = log.q[k], log.dq[k]
-        for i in range(self.substeps):
-            q, v = self._step(t + i * self.h, q, v, tau)
-        log.q[k + 1], log.dq[k + 1] = q, v
-        return float(np.abs(log.dq[k + 1]).max())
-
-    def _step(self, t: float, Q: FloatArray, V: FloatArray, tau: FloatArray):
+    def step(self, t: float, Q: FloatArray, V: FloatArray, tau: FloatArray):
+        """(Q, V) one step h later under the held torques ``tau``."""
         h = self.h
         torque = tau
         if self.hold_sign:
@@ -216,22 +321,36 @@ class PythonPhysics:
         return Q_next, V + sixth * (a1 + 2.0 * (a2 + a3) + a4)
 
 
+def rows_of(indices: IntArray | Sequence[int]) -> slice | IntArray:
+    """Row indices as a slice where they are evenly spaced (a view, no copy)."""
+    indices = np.asarray(indices, dtype=np.int64)
+    if indices.size == 1:
+        return slice(int(indices[0]), int(indices[0]) + 1)
+    step = int(indices[1] - indices[0]) if indices.size > 1 else 1
+    if step > 0 and np.all(np.diff(indices) == step):
+        return slice(int(indices[0]), int(indices[-1]) + 1, step)
+    return indices
+
+
 class NativePhysics:
     """The same step compiled (``robust_ctrl._stepper``), one call per period.
 
-    The C++ model is rebuilt from the plant's: joint types and axes, parent
-    tree, placements, link inertias, armature and gravity; friction is the
-    plant's. Where Pinocchio's ABA compiles alike here and in the ``pin``
-    wheel (x86-64 without fused multiply-add) the engines agree bit for bit
-    under sgn Coulomb friction; the smooth model's tanh is libm's here and
-    numpy's there, which differ in the last bit now and then. Tests hold the
-    engines together over whole runs.
+    Each distinct plant's model is rebuilt in C++ (:func:`native_body`:
+    joint types and axes, parent tree, placements, link inertias, armature
+    and gravity) with its own friction; every run is stepped on its own
+    plant, all runs in one call. Where Pinocchio's ABA compiles alike here
+    and in the ``pin`` wheel (x86-64 without fused multiply-add) the engines
+    agree bit for bit under sgn Coulomb friction; the smooth model's tanh is
+    libm's here and numpy's there, which differ in the last bit now and
+    then. Tests hold the engines together over whole runs.
 
     ``advance`` is the compiled ``Stepper.advance`` itself (one call per
     control period, substeps included); the stepper holds the logs.
 
     Args:
-        plant: The true robot; see :func:`native_unsupported`.
+        plants: The true robot of each run, shape (B,) (the same object for
+            runs that share one), or one for every run; see
+            :func:`native_unsupported`.
         log: The logs to read row k from and write row k + 1 into.
         step: Integration step h, in s.
         substeps: Fixed steps per control period, >= 1.
@@ -241,12 +360,12 @@ class NativePhysics:
             independent, so the result does not depend on it. >= 1.
 
     Raises:
-        ValueError: If the native engine cannot run this plant (says why).
+        ValueError: If the native engine cannot run a plant (says why).
     """
 
     def __init__(
         self,
-        plant: Plant,
+        plants: Plant | Sequence[Plant],
         log: BatchLog,
         step: float,
         substeps: int,
@@ -254,34 +373,29 @@ class NativePhysics:
         coulomb_sign: CoulombSign,
         threads: int = 1,
     ) -> None:
-        reason = native_unsupported(plant)
-        if reason is not None:
-            raise ValueError(f"engine='native' cannot run this plant: {reason}")
-        assert isinstance(plant.dynamics, RigidBodyDynamics)  # checked above
-        model = plant.dynamics.model
-        joints = range(1, model.njoints)
-        models = [model.joints[j] for j in joints]
-        friction = plant.friction
+        unique, index = plant_index(plants, log.q.shape[1])
+        for plant in unique:
+            reason = native_unsupported(plant)
+            if reason is not None:
+                raise ValueError(f"engine='native' cannot run this plant: {reason}")
+        frictions = [plant.friction for plant in unique]
         self.stepper = _stepper.Stepper(
-            kinds=[m.shortname() for m in models],
-            parents=[int(model.parents[j]) for j in joints],
-            axes=[_axis(m) for m in models],
-            rotations=[model.jointPlacements[j].rotation for j in joints],
-            translations=[model.jointPlacements[j].translation for j in joints],
-            masses=[model.inertias[j].mass for j in joints],
-            levers=[model.inertias[j].lever for j in joints],
-            inertias=[model.inertias[j].inertia for j in joints],
-            gravity_linear=model.gravity.linear,
-            gravity_angular=model.gravity.angular,
-            armature=np.asarray(model.armature, dtype=float),
-            viscous=friction.viscous,
-            coulomb=friction.coulomb,
-            smoothing_velocity=(
-                0.0 if friction.coulomb_model == "sign" else friction.smoothing_velocity
+            bodies=[
+                native_body(cast(RigidBodyDynamics, plant.dynamics).model)
+                for plant in unique
+            ],
+            viscous=np.array([f.viscous for f in frictions]),
+            coulomb=np.array([f.coulomb for f in frictions]),
+            smoothing_velocity=np.array(
+                [
+                    0.0 if f.coulomb_model == "sign" else f.smoothing_velocity
+                    for f in frictions
+                ]
             ),
+            plant_of_run=index,
             rk4=integrator == "rk4",
             hold_sign=coulomb_sign == "per_step",
-            euclidean=plant.dynamics.euclidean,
+            euclidean=all(plant.dynamics.euclidean for plant in unique),
             step=step,
             substeps=substeps,
             threads=threads,
@@ -292,9 +406,54 @@ class NativePhysics:
         # the compiled method itself, not a Python wrapper: called every period
         self.advance = self.stepper.advance
 
-    def aba(self, q: FloatArray, dq: FloatArray, tau: FloatArray) -> FloatArray:
-        """Frictionless ABA of the rebuilt model, shape (nv,)."""
-        return self.stepper.aba(q, dq, tau)
+
+def compiled_loop(
+    physics: Physics,
+    laws: Sequence[tuple[NativeLaw, Sequence[int], Sequence[int], FloatArray | None]],
+    limits: FloatArray | None,
+    speed: float,
+    period: float,
+    instants: int,
+) -> Any:
+    """The compiled closed loop (``_stepper.ControlLoop``) of a native batch.
+
+    Its ``run(j0, j1, base, q_ref, dq_ref, ddq_ref)`` walks chunk rows j0 to
+    j1 - 1: every law's torques (operation for operation its
+    :class:`~robust_ctrl.controllers.base.LawBatch`'s), the effort limits,
+    one physics step; it returns ``(row, event, peak)`` at the first event,
+    event 0 when row j1 is reached, 1 for a non-finite torque at ``row``
+    (not yet clipped), 2 for ``row`` stepped past ``speed`` (or to NaN), 3
+    when the last instant's torques are in.
+
+    Args:
+        physics: The batch's engine; a :class:`NativePhysics`.
+        laws: Per law batch: its :class:`NativeLaw`, its runs (indices in
+            the batch), their columns in its state log, and that log
+            (C + 1, B0, k), or None for a stateless law.
+        limits: Effort limits per run, (B, nv), in N m, or None.
+        speed: The divergence speed, in rad / s (m / s).
+        period: The control period, in s.
+        instants: Control periods in the run.
+    """
+    assert isinstance(physics, NativePhysics)
+    native = [
+        _stepper.Law(
+            kind=law.kind,
+            switching=law.switching,
+            runs=list(runs),
+            slots=list(slots),
+            gains=law.gains,
+            state=law.state,
+            state_log=log,
+            nominal=law.nominal,
+            additive=law.additive,
+            compensate=law.compensate,
+        )
+        for law, runs, slots, log in laws
+    ]
+    return _stepper.ControlLoop(
+        physics.stepper, native, limits, speed, period, instants
+    )
 
 
 def _axis(joint) -> FloatArray:
@@ -303,8 +462,10 @@ def _axis(joint) -> FloatArray:
     return np.zeros(3) if axis is None else np.asarray(axis, dtype=float)
 
 
-def resolve_engine(plant: Plant, engine: Engine) -> Literal["native", "python"]:
-    """The engine that ``engine`` stands for on ``plant``.
+def resolve_engine(
+    plant: Plant | Sequence[Plant], engine: Engine
+) -> Literal["native", "python"]:
+    """The engine that ``engine`` stands for on ``plant`` (or on every one).
 
     Raises:
         ValueError: On an unknown engine, or ``"native"`` where it cannot run.
@@ -313,7 +474,8 @@ def resolve_engine(plant: Plant, engine: Engine) -> Literal["native", "python"]:
         raise ValueError(f"engine must be 'auto', 'native' or 'python', got {engine!r}")
     if engine == "python":
         return "python"
-    reason = native_unsupported(plant)
+    plants = plant_index(plant)[0]
+    reason = next(filter(None, map(native_unsupported, plants)), None)
     if reason is None:
         return "native"
     if engine == "native":
@@ -322,7 +484,7 @@ def resolve_engine(plant: Plant, engine: Engine) -> Literal["native", "python"]:
 
 
 def make_physics(
-    plant: Plant,
+    plants: Plant | Sequence[Plant],
     log: BatchLog,
     step: float,
     substeps: int,
@@ -333,7 +495,7 @@ def make_physics(
     """The engine for the batch of runs that ``log`` holds.
 
     Args:
-        plant: The true robot.
+        plants: The true robot of each run, shape (B,), or one for every run.
         log: Instant-major logs of the batch; the engine writes its states.
         step: Integration step, in s.
         substeps: Fixed steps per control period, >= 1.
@@ -350,17 +512,17 @@ def make_physics(
             was not built (pip hides the build's own warning); falling back
             for a plant the native engine does not cover is by design.
     """
-    if resolve_engine(plant, engine) == "native":
+    if resolve_engine(plants, engine) == "native":
         runs = log.q.shape[1]
         threads = min(os.cpu_count() or 1, max(1, runs // NATIVE_RUNS_PER_THREAD))
         return NativePhysics(
-            plant, log, step, substeps, integrator, coulomb_sign, threads
+            plants, log, step, substeps, integrator, coulomb_sign, threads
         )
     if engine == "auto" and _stepper is None:
         warnings.warn(
-            f"{native_unsupported(plant)}; simulating on the Python engine, "
+            f"{model_unsupported(pin.Model())}; simulating on the Python engine, "
             "about 2x slower",
             NativeEngineWarning,
             stacklevel=3,
         )
-    return PythonPhysics(plant, log, step, substeps, integrator, coulomb_sign)
+    return PythonPhysics(plants, log, step, substeps, integrator, coulomb_sign)

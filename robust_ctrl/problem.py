@@ -299,6 +299,28 @@ class TrackingProblem(CarriesRunOptions):
         entry = registration(name)
         return entry.build(self.nominal_model(), self.design.parameters(name))
 
+    def closed_loops(
+        self, controllers: Sequence[str | Controller]
+    ) -> tuple[Plant, list[Controller]]:
+        """The true plant and the laws of runs of ``controllers``, checked.
+
+        What :meth:`run_many` simulates; for batching the runs of several
+        problems (e.g. a campaign's draws) in one
+        :func:`~robust_ctrl.simulation.simulate_many`.
+
+        Args:
+            controllers: Keys (fresh laws, designed gains) or instances.
+
+        Raises:
+            InfeasibleReferenceError: If effort limits apply and the reference
+                needs more torque than one allows (unless ``allow_infeasible``).
+        """
+        error = self.design.infeasibility_error()
+        if self.effort_limits and error is not None and not self.allow_infeasible:
+            raise error
+        laws = [self.controller(c) if isinstance(c, str) else c for c in controllers]
+        return self.plant(), laws
+
     def run_many(
         self, controllers: Sequence[str | Controller], **overrides: Any
     ) -> list[Outcome]:
@@ -321,12 +343,9 @@ class TrackingProblem(CarriesRunOptions):
             ConfigurationError: On an unknown or out-of-range option, or a
                 duration that is not a whole number of control periods.
         """
-        error = self.design.infeasibility_error()
-        if self.effort_limits and error is not None and not self.allow_infeasible:
-            raise error
-        laws = [self.controller(c) if isinstance(c, str) else c for c in controllers]
+        plant, laws = self.closed_loops(controllers)
         return simulate_many(
-            self.plant(),
+            plant,
             laws,
             self.reference,
             self.duration,

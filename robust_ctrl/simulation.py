@@ -3,7 +3,8 @@
 :func:`simulate` runs one closed loop and :func:`simulate_many` a batch of
 them in lockstep; both take their options as one validated
 :class:`~robust_ctrl.options.RunOptions` (or its field names as keywords).
-The batch walks the run in chunks of :data:`CHUNK` control instants: the
+The batch walks the run in chunks of :data:`CHUNK` control instants (fewer
+for a batch of many runs, :data:`CHUNK_RUN_INSTANTS`): the
 physics state, the reference samples and the controller states live in
 chunk-sized buffers, and each run's recorder (:mod:`robust_ctrl.log`) takes
 every chunk as it completes, so with ``record="metrics"`` memory does not
@@ -21,8 +22,14 @@ from typing import Any
 
 import numpy as np
 
-from robust_ctrl._validation import FloatArray, as_vector, check_type
-from robust_ctrl.controllers.base import Controller, TrackingState
+from robust_ctrl._validation import FloatArray, IntArray, as_vector, check_type, floats
+from robust_ctrl.controllers.base import (
+    BatchState,
+    Controller,
+    LawBatch,
+    TrackingState,
+    law_batch,
+)
 from robust_ctrl.errors import (
     ConfigurationError,
     ControllerFailed,
@@ -38,7 +45,13 @@ from robust_ctrl.options import (
     MULTIPLE_TOLERANCE,
     RunOptions,
 )
-from robust_ctrl.physics import BatchLog, make_physics
+from robust_ctrl.physics import (
+    BatchLog,
+    NativePhysics,
+    compiled_loop,
+    make_physics,
+    rows_of,
+)
 from robust_ctrl.plant import Plant
 from robust_ctrl.reference import Reference, ReferencePoint
 
@@ -62,11 +75,20 @@ __all__ = [
 #: Control instants per chunk of a run: the physics state, reference samples
 #: and controller states are held for this many instants at a time.
 CHUNK = 4096
+#: Instants times runs of a chunk at most: a batch of many runs walks shorter
+#: chunks (but at least :data:`SHORTEST_CHUNK` instants), so that its buffers
+#: stay near 13 MB (4096 instants of 32 runs of 4 joints) whatever its size.
+CHUNK_RUN_INSTANTS = 32 * 4096
+#: Fewest control instants per chunk.
+SHORTEST_CHUNK = 256
 #: Most control instants in a run: beyond 2^53 the instant count k, and so
 #: the time k T, is no longer exact in float64.
 MAX_INSTANTS = 2**53
 #: Reference samples the encoder-resolution check reads over a run.
 ENCODER_CHECK_SAMPLES = 4097
+
+#: Events of the compiled loop's ``run`` (see physics.compiled_loop).
+_CHUNK_WALKED, _NON_FINITE_TORQUE, _DIVERGED, _LAST_INSTANT = range(4)
 
 #: What a run of a batch ends with: its log (``record="full"``), its summary
 #: (``record="metrics"``), or the failure that ended it (carrying either).
@@ -215,7 +237,7 @@ def simulate(
 
 
 def simulate_many(
-    plant: Plant,
+    plant: Plant | Sequence[Plant],
     controllers: Sequence[Controller],
     reference: Reference,
     duration: float,
@@ -225,14 +247,20 @@ def simulate_many(
     options: RunOptions | None = None,
     **overrides: Any,
 ) -> list[Outcome]:
-    """Run several controllers, each in its own closed loop, on one plant.
+    """Run several controllers, each in its own closed loop, on its plant.
 
-    The runs advance in lockstep so that the physics of all of them is one
-    batched step (:mod:`robust_ctrl.physics`; natively spread over threads
-    from 32 runs on): on the SCARA 8 runs batched take 0.7 of their time one
-    by one. Each run is bit for bit what :func:`simulate` gives for it
-    alone. A run that diverges, or whose controller raises, stops there and
-    does not disturb the others.
+    The runs advance in lockstep: the physics of all of them is one batched
+    step (:mod:`robust_ctrl.physics`; natively one call per period for every
+    plant, spread over threads from 32 runs on), and the runs of each law
+    compute in one call (:class:`~robust_ctrl.controllers.base.LawBatch`,
+    arrays (B, nv); laws without a batch, and subclasses that do not define
+    their own, compute run by run). On the native engine, when every law
+    has a compiled twin (the built-in laws with sgn or sat switching and sgn
+    Coulomb friction) and no run is sensed or delayed, the whole loop runs
+    compiled between events (:func:`robust_ctrl.physics.compiled_loop`).
+    Each run is bit for bit what :func:`simulate` gives for it alone, on
+    either path. A run that diverges, or whose
+    controller raises, stops there and does not disturb the others.
 
     A ``duration`` that is not a whole number of control periods (relative
     tolerance 1e-9) is refused, not shortened: the error gives the two
@@ -240,12 +268,16 @@ def simulate_many(
     in the memory available, before anything is allocated.
 
     Args:
-        plant: The true robot.
+        plant: The true robot of every run, or one per run (a sequence as
+            long as ``controllers``, all on the same joints; runs that share
+            a plant may pass the same object).
         controllers: One law per run; each is reset first.
         reference: Desired trajectory, shared.
         duration: Simulated time, in s; a whole number >= 1 of control periods.
-        q0: Initial configuration, shape (nq,); the reference's at t = 0 when None.
-        dq0: Initial velocity, shape (nv,); the reference's at t = 0 when None.
+        q0: Initial configuration, shape (nq,) for every run or (B, nq), one
+            per run; the reference's at t = 0 when None.
+        dq0: Initial velocity, shape (nv,) or (B, nv); the reference's at
+            t = 0 when None.
         options: How to simulate (periods, integrator, sensor, recording, ...);
             :class:`RunOptions` defaults when None.
         **overrides: :class:`RunOptions` fields that replace those of
@@ -261,8 +293,9 @@ def simulate_many(
         TypeError: If ``plant``, a controller, ``reference`` or ``options``
             is not of its type (the message names it).
         ConfigurationError: On inconsistent arguments (sizes, periods,
-            durations, names, unknown options), the same controller instance
-            twice in ``controllers`` (the runs would share its state), a
+            durations, names, unknown options, plants on other joints), the
+            same controller instance twice in ``controllers`` (the runs
+            would share its state), a
             ``delay`` of as many control periods as the run has, sensor
             options that cannot apply to the run, or a full log larger than
             the memory available.
@@ -342,18 +375,80 @@ def available_memory() -> int | None:
         return None
 
 
-def _check_types(
-    plant: Plant, controllers: Sequence[Controller], reference: Reference
+def check_control_period(
+    plants: Sequence[Plant],
+    controllers: Sequence[Controller],
+    reference: Reference,
+    instants: int,
+    period: float,
 ) -> None:
+    """Warn for each run whose held loop is likely unstable (see :func:`zoh_limit`).
+
+    Checked at :func:`check_times` along the reference, each law on its run's
+    plant; the laws are reset (read, not advanced).
+
+    Args:
+        plants: Each run's plant, shape (B,).
+        controllers: Each run's law, shape (B,).
+        reference: The trajectory.
+        instants: Control periods in the run.
+        period: The control period, in s.
+
+    Warns:
+        ControlPeriodWarning: Naming the law, the term and the joint that
+            set the limit, or a layer gain that nothing bounds.
+    """
+    checks = check_times(instants, period)
+    for plant, controller in zip(plants, controllers, strict=True):
+        controller.reset()
+        limit, joint, term = zoh_limit(plant, controller, reference, checks)
+        name = type(controller).__name__
+        if period > limit:
+            consequence = (
+                "its boundary layer chatters (the held layer gain k / phi "
+                "overshoots every period)"
+                if term == "layer"
+                else "the run will likely diverge"
+            )
+            warnings.warn(
+                f"control_period = {period} s exceeds the estimated "
+                f"zero-order-hold stability limit {limit:.3g} s for {name}, set "
+                f"by its {term} term on {plant.dynamics.dof_names[joint]!r}: "
+                f"{consequence}",
+                ControlPeriodWarning,
+                stacklevel=4,
+            )
+        elif not controller.layer_bounded:
+            warnings.warn(
+                f"{name}'s layer gain grows with its estimate, which nothing "
+                f"bounds: control_period = {period} s is within the limit at "
+                f"its initial state ({limit:.3g} s), but a grown estimate can "
+                "exceed it and chatter or diverge; rho_max bounds it",
+                ControlPeriodWarning,
+                stacklevel=4,
+            )
+
+
+def _check_types(
+    plant: Plant | Sequence[Plant],
+    controllers: Sequence[Controller],
+    reference: Reference,
+) -> list[Plant]:
     """Refuse arguments of the wrong type, and a controller given twice.
 
+    Returns:
+        The plant of each run.
+
     Raises:
-        TypeError: Naming the argument (``controllers[i]`` for a law) and
-            the type it expects.
+        TypeError: Naming the argument (``controllers[i]`` for a law,
+            ``plant[i]`` for a plant) and the type it expects.
         ConfigurationError: If ``controllers`` is empty or holds one
-            instance twice: the runs would share (and each advance) its state.
+            instance twice (the runs would share, and each advance, its
+            state), or ``plant`` holds another number of plants or plants on
+            other joints than the first.
     """
-    check_type("plant", plant, Plant, "robust_ctrl.Plant")
+    if isinstance(plant, Plant | str) or not isinstance(plant, Sequence):
+        check_type("plant", plant, Plant, "robust_ctrl.Plant or a sequence of them")
     check_type("reference", reference, Reference, "robust_ctrl.reference.Reference")
     if isinstance(controllers, Controller) or not isinstance(controllers, Sequence):
         raise TypeError(
@@ -374,21 +469,124 @@ def _check_types(
                 f"({type(controller).__name__}): each run needs its own "
                 "controller, or the runs share its state; build one per run"
             )
+    if isinstance(plant, Plant):
+        return [plant] * len(controllers)
+    if len(plant) != len(controllers):
+        raise ConfigurationError(
+            f"plant must be one Plant or one per controller ({len(controllers)}), "
+            f"got {len(plant)} plants"
+        )
+    for i, each in enumerate(plant):
+        check_type(f"plant[{i}]", each, Plant, "robust_ctrl.Plant")
+        joints = (each.nq, each.nv, list(each.dynamics.dof_names))
+        if joints != (plant[0].nq, plant[0].nv, list(plant[0].dynamics.dof_names)):
+            raise ConfigurationError(
+                f"plant[{i}] has joints {each.dynamics.dof_names} (nq = {each.nq}), "
+                f"plant[0] has {plant[0].dynamics.dof_names} (nq = {plant[0].nq}): "
+                "the runs of a batch share one reference and one configuration space"
+            )
+    return list(plant)
+
+
+def _per_run(
+    name: str, value: FloatArray | None, default: FloatArray, runs: int, size: int
+) -> FloatArray:
+    """An initial state as one row per run, shape (B, size).
+
+    Raises:
+        ConfigurationError: Unless ``value`` is None, shape (size,) or
+            (B, size), and finite.
+    """
+    if value is None:
+        return np.tile(default, (runs, 1))
+    if np.ndim(value) == 2:
+        expected = f"shape ({size},) or ({runs}, {size}) (one row per run)"
+        array = floats(name, value, expected)
+        if array.shape != (runs, size):
+            raise ConfigurationError(
+                f"{name} must be finite with {expected}, got shape {array.shape}"
+            )
+        if not np.all(np.isfinite(array)):
+            b, j = (int(i[0]) for i in np.nonzero(~np.isfinite(array)))
+            raise ConfigurationError(
+                f"{name} must be finite, got {array[b, j]} at row {b}, index {j}"
+            )
+        return array
+    return np.tile(as_vector(name, value, size), (runs, 1))
+
+
+#: An unbatched run in the hot loop: its index, its law's bound compute and
+#: advance, its state log (None when stateless) and the law.
+_Lane = tuple[
+    int,
+    Callable[[TrackingState], FloatArray],
+    Callable[[TrackingState, float], None],
+    FloatArray | None,
+    Controller,
+]
+
+
+class _Group:
+    """The runs of one law that compute in one call (a :class:`LawBatch`).
+
+    Attributes:
+        runs: The batch's run indices, in order.
+        law: Their :class:`LawBatch`.
+        rows: ``runs`` as an index into the logs' run axis (a slice where
+            evenly spaced, so no copy is taken).
+        states: Logged law states of the chunk, shape (C + 1, B0, k), for
+            the B0 runs the group started with (None for a stateless law).
+        slots: Where the current runs sit among those B0.
+    """
+
+    def __init__(
+        self, runs: list[int], law: LawBatch, states: FloatArray | None
+    ) -> None:
+        self.runs, self.law, self.rows = runs, law, rows_of(runs)
+        self.states = states
+        # a run's column in ``states``, and its controller
+        self.slot = {b: i for i, b in enumerate(runs)}
+        self.controllers = dict(zip(runs, law.controllers, strict=True))
+        self.slots: slice | IntArray = slice(None)
+
+    def without(self, b: int) -> None:
+        """Drop run ``b`` (stopped): the rest go on in a rebuilt batch."""
+        self.runs = [r for r in self.runs if r != b]
+        if self.runs:
+            law = law_batch([self.controllers[r] for r in self.runs])
+            assert law is not None  # the same controllers batched before
+            self.law = law
+            self.rows = rows_of(self.runs)
+            self.slots = rows_of([self.slot[r] for r in self.runs])
+
+    def state(
+        self,
+        Q: FloatArray,
+        V: FloatArray,
+        t: float,
+        r: ReferencePoint,
+        E: FloatArray,
+        DE: FloatArray,
+    ) -> BatchState:
+        """The group's rows of the period's true states."""
+        rows = self.rows
+        return BatchState(t, Q[rows], V[rows], r, E[rows], DE[rows])
 
 
 class _Batch:
-    """A batch of closed loops on one plant, walked in lockstep.
+    """A batch of closed loops, one plant each, walked in lockstep.
 
     Set up (:meth:`__init__`: checks, warnings, buffers, engine), then
     :meth:`run`: chunk after chunk, each control instant computes every
-    active run's torque, advances the physics one period and checks for
+    active run's torque (one call per law batch, then the unbatched laws
+    run by run), advances the physics one period and checks for
     divergence; a run that fails is stopped (:meth:`_stop`) and its
     recorder closed at that instant; the outcomes are assembled last.
     """
 
     def __init__(
         self,
-        plant: Plant,
+        plant: Plant | Sequence[Plant],
         controllers: Sequence[Controller],
         reference: Reference,
         duration: float,
@@ -396,8 +594,9 @@ class _Batch:
         dq0: FloatArray | None,
         options: RunOptions,
     ) -> None:
-        _check_types(plant, controllers, reference)
-        nq, nv = plant.nq, plant.nv
+        plants = _check_types(plant, controllers, reference)
+        first = plants[0]
+        nq, nv = first.nq, first.nv
         period = options.control_period
         for controller in controllers:
             if controller.nv != nv:
@@ -418,25 +617,27 @@ class _Batch:
                 f"({n} periods = {n * period:g} s): the controller would only ever "
                 "see the measurement at t = 0"
             )
-        self.plant, self.reference, self.options = plant, reference, options
-        self.dynamics = dynamics = plant.dynamics
+        self.plants, self.reference, self.options = plants, reference, options
+        self.dynamics = dynamics = first.dynamics
         self.n, self.nv, self.period = n, nv, period
         # chunk rows 0..C-1 are control instants base..base+C-1; the engine
         # writes row C, which becomes row 0 of the next chunk
-        self.chunk = min(CHUNK, n + 1)
+        runs = len(controllers)
+        self.chunk = min(
+            CHUNK, n + 1, max(SHORTEST_CHUNK, CHUNK_RUN_INSTANTS // runs)
+        )
         self.base = 0
         self._sample()
-        self.start = as_vector("q0", self.q_ref[0] if q0 is None else q0, nq)
-        start_velocity = as_vector("dq0", self.dq_ref[0] if dq0 is None else dq0, nv)
+        self.start = _per_run("q0", q0, self.q_ref[0], runs, nq)
+        start_velocity = _per_run("dq0", dq0, self.dq_ref[0], runs, nv)
         if options.sensor is not None:
             # a first pipeline checks the sensor's sizes against the plant
             probe = options.sensor.start(dynamics, period)
             self._check_encoder(probe.resolution)
-        runs = len(controllers)
         sizes = [c.state.shape[0] for c in controllers]
         self._check_memory(runs, nq, nv, sizes)
         if options.check_period:
-            self._check_period(controllers)
+            check_control_period(plants, controllers, reference, n, period)
         # every run starts from its law's initial state (the check above
         # reads the laws, it does not advance them)
         for controller in controllers:
@@ -453,31 +654,65 @@ class _Batch:
         self.buffer = BatchLog.empty(self.chunk + 1, runs, nq, nv)
         self.buffer.q[0], self.buffer.dq[0] = self.start, start_velocity
         self.states = [np.empty((self.chunk + 1, k)) for k in sizes]
-        self.advance_physics: Callable[[int, float], float] = make_physics(
-            plant,
+        self.physics = make_physics(
+            plants,
             self.buffer,
             options.step,
             options.substeps,
             options.integrator,
             options.coulomb_sign,
             options.engine,
-        ).advance
+        )
+        self.advance_physics: Callable[[int, float], float] = self.physics.advance
+        limits = [p.effort_limit for p in plants]
+        self.limits = (
+            None
+            if all(limit is None for limit in limits)
+            else np.array([np.full(nv, np.inf) if x is None else x for x in limits])
+        )
         sensor = options.sensor
         self.sensors = (
-            [sensor.start(dynamics, period) for _ in controllers] if sensor else None
+            [sensor.start(p.dynamics, period) for p in plants] if sensor else None
         )
         self.queued = self.sensors is not None or options.delay > 0
         self.pending: list[deque[TrackingState]] = [
             deque(maxlen=options.delay + 1) for _ in controllers
         ]
-        # per run, what the hot loop touches, bound once
-        self.lanes = [
+        self.groups = self._groups(sizes)
+        grouped = {b for group in self.groups for b in group.runs}
+        # per unbatched run, what the hot loop touches, bound once
+        self.lanes: list[_Lane] = [
             (b, c.compute, c.advance, self.states[b] if sizes[b] else None, c)
             for b, c in enumerate(controllers)
+            if b not in grouped
         ]
         self.active = list(range(runs))
         self.rows = [n + 1] * runs
         self.failures: list[RunFailed | None] = [None] * runs
+        # the compiled loop, made again whenever a run stops (its laws change)
+        self.loop: Any = None
+        self.stale = True
+
+    def _groups(self, sizes: list[int]) -> list[_Group]:
+        """Batch the runs whose laws share a class and a batch key."""
+        keys: dict[Any, list[int]] = {}
+        for b, controller in enumerate(self.controllers):
+            if law_batch([controller]) is not None:
+                keys.setdefault((type(controller), controller.batch_key()), []).append(
+                    b
+                )
+        groups = []
+        for runs in keys.values():
+            law = law_batch([self.controllers[b] for b in runs])
+            assert law is not None  # each of them batches alone
+            k = sizes[runs[0]]
+            states = np.empty((self.chunk + 1, len(runs), k)) if k else None
+            for i, b in enumerate(runs):
+                if states is not None:
+                    # the run's recorder reads its column of the group's states
+                    self.states[b] = states[:, i]
+            groups.append(_Group(runs, law, states))
+        return groups
 
     def _difference(self, Q: FloatArray, targets: FloatArray) -> FloatArray:
         """Targets ⊖ Q row by row; ``targets`` is one row or one per row of Q."""
@@ -531,45 +766,11 @@ class _Batch:
             "k-th instant"
         )
 
-    def _check_period(self, controllers: Sequence[Controller]) -> None:
-        """Warn for each controller whose held loop is likely unstable."""
-        period = self.period
-        checks = check_times(self.n, period)
-        for controller in controllers:
-            controller.reset()
-            limit, joint, term = zoh_limit(
-                self.plant, controller, self.reference, checks
-            )
-            if period > limit:
-                consequence = (
-                    "its boundary layer chatters (the held layer gain k / phi "
-                    "overshoots every period)"
-                    if term == "layer"
-                    else "the run will likely diverge"
-                )
-                warnings.warn(
-                    f"control_period = {period} s exceeds the estimated "
-                    f"zero-order-hold stability limit {limit:.3g} s for "
-                    f"{type(controller).__name__}, set by its {term} term on "
-                    f"{self.dynamics.dof_names[joint]!r}: {consequence}",
-                    ControlPeriodWarning,
-                    stacklevel=4,
-                )
-            elif not controller.layer_bounded:
-                warnings.warn(
-                    f"{type(controller).__name__}'s layer gain grows with its "
-                    "estimate, which nothing bounds: control_period = "
-                    f"{period} s is within the limit at its initial state "
-                    f"({limit:.3g} s), but a grown estimate can exceed it and "
-                    "chatter or diverge; rho_max bounds it",
-                    ControlPeriodWarning,
-                    stacklevel=4,
-                )
-
     def _sample(self) -> None:
         """The reference over the chunk that starts at ``self.base``."""
         count = min(self.chunk, self.n + 1 - self.base)
         self.times = np.arange(self.base, self.base + count) * self.period
+        self.t_list = self.times.tolist()
         self.q_ref, self.dq_ref, self.ddq_ref = self.reference.sample_many(self.times)
 
     def run(self) -> list[Outcome]:
@@ -628,7 +829,12 @@ class _Batch:
     ) -> RunFailed:
         """End run b after its first ``count`` instants with ``failure``."""
         self.active.remove(b)
+        self.stale = True
         self.lanes = [lane for lane in self.lanes if lane[0] != b]
+        for group in self.groups:
+            if b in group.runs:
+                group.without(b)
+        self.groups = [group for group in self.groups if group.runs]
         self.rows[b] = count
         self._record(b, count)
         # nothing writes a stopped run's torques again: zero them, so its
@@ -668,95 +874,256 @@ class _Batch:
                     int(np.flatnonzero(bad)[0]),
                 )
 
-    def _chunk(self) -> bool:
-        """Walk the chunk at ``self.base``; True when every run has ended."""
-        n, nv, base, period = self.n, self.nv, self.base, self.period
-        plant, dynamics, sensors = self.plant, self.dynamics, self.sensors
-        queued, pending = self.queued, self.pending
-        log_q, log_dq, log_tau = self.buffer.q, self.buffer.dq, self.buffer.tau
-        limited = plant.effort_limit is not None
-        speed = self.options.divergence_speed
-        advance_physics, difference = self.advance_physics, self._difference
-        rows = zip(
-            self.times.tolist(), self.q_ref, self.dq_ref, self.ddq_ref, strict=True
+    def _measure(
+        self, b: int, x: TrackingState, q_d: FloatArray, dq_d: FloatArray
+    ) -> TrackingState:
+        """What run b's controller sees of true state ``x``: sensed, delayed."""
+        sensors = self.sensors
+        if sensors is not None:
+            q_m, dq_m = sensors[b].measure(x.q, x.dq)
+            x = TrackingState(
+                x.t,
+                q_m,
+                dq_m,
+                x.reference,
+                self.dynamics.difference(q_m, q_d),
+                dq_d - dq_m,
+            )
+        pending = self.pending[b]
+        pending.append(x)
+        return pending[0]
+
+    def _grouped_state(
+        self, group: _Group, t: float, r: ReferencePoint, Q, V, E, DE, q_d, dq_d
+    ) -> BatchState:
+        """A group's states at this instant, as its laws see them."""
+        if not self.queued:
+            return group.state(Q, V, t, r, E, DE)
+        seen = [
+            self._measure(b, TrackingState(t, Q[b], V[b], r, E[b], DE[b]), q_d, dq_d)
+            for b in group.runs
+        ]
+        # every run of a batch is delayed alike: one time, one reference
+        return BatchState(
+            seen[0].t,
+            np.array([x.q for x in seen]),
+            np.array([x.dq for x in seen]),
+            seen[0].reference,
+            np.array([x.e for x in seen]),
+            np.array([x.de for x in seen]),
         )
-        for j, (t, q_d, dq_d, ddq_d) in enumerate(rows):
-            k = base + j
-            r = ReferencePoint(q_d, dq_d, ddq_d)
-            Q, V, tau = log_q[j], log_dq[j], log_tau[j]
-            E = difference(Q, q_d)
-            DE = dq_d - V
-            for b, compute, advance, state_log, controller in self.lanes:
-                measured = TrackingState(t, Q[b], V[b], r, E[b], DE[b])
-                if queued:
-                    if sensors is not None:
-                        q_m, dq_m = sensors[b].measure(Q[b], V[b])
-                        measured = TrackingState(
-                            t, q_m, dq_m, r, dynamics.difference(q_m, q_d), dq_d - dq_m
-                        )
-                    pending[b].append(measured)
-                    measured = pending[b][0]
-                try:
-                    torque = compute(measured)
-                except Exception as error:
-                    self._controller_failed(b, k, t, "compute", error)
-                    continue
-                if getattr(torque, "shape", None) != (nv,):
-                    # a law's bug, not the plant's: no joint to blame
-                    self._stop(
-                        b,
-                        k,
-                        ControllerFailed,
-                        f"{type(self.controllers[b]).__name__}.compute returned "
-                        "a torque of shape "
-                        f"{getattr(torque, 'shape', type(torque).__name__)}, "
-                        f"expected ({nv},), at t = {t:.6g} s",
-                        t,
-                        -1,
-                    )
-                    continue
-                tau[b] = torque
-                if state_log is not None:
-                    state_log[j] = controller.state
-                if k < n:
-                    try:
-                        advance(measured, period)
-                    except Exception as error:
-                        self._controller_failed(b, k, t, "advance", error)
-            # clipping would hide an infinite torque; unclipped, a non-finite
-            # torque reaches the velocities and the divergence check below
-            if limited or k == n:
-                if not math.isfinite(tau.sum()):
-                    self._non_finite_torques(k, t, tau)
-                tau[:] = plant.saturate(tau)
-            if not self.active or k == n:
-                return True
-            peak = advance_physics(j, t)
-            # NaN fails every comparison, so the peak catches both; a finite V
-            # after a step implies finite stages, hence a finite Q
-            if peak <= speed:
+
+    def _ungroup(
+        self, group: _Group, x: BatchState, j: int, k: int, t: float, tau
+    ) -> None:
+        """Run a group's laws one by one from instant k on (its batch raised).
+
+        At instant k each run takes its row of ``x``, the states its batch
+        saw; the lanes start with the next instant.
+        """
+        self.groups.remove(group)
+        lanes: list[_Lane] = []
+        for b in group.runs:
+            c = self.controllers[b]
+            state_log = self.states[b] if self.states[b].shape[1] else None
+            lanes.append((b, c.compute, c.advance, state_log, c))
+        self.lanes = self.lanes + lanes
+        for i, lane in enumerate(lanes):
+            seen = TrackingState(x.t, x.q[i], x.dq[i], x.reference, x.e[i], x.de[i])
+            self._lane_step(lane, seen, j, k, t, tau)
+
+    def _compute_groups(
+        self, j: int, k: int, t: float, r: ReferencePoint, Q, V, E, DE, q_d, dq_d, tau
+    ) -> None:
+        """Every group's torques at instant k (chunk row j), and its advance."""
+        last = k >= self.n
+        for group in tuple(self.groups):
+            x = self._grouped_state(group, t, r, Q, V, E, DE, q_d, dq_d)
+            law = group.law
+            try:
+                torques = law.compute(x)
+            except Exception:
+                # a batch raised: the laws, run by run, say which of them
+                self._ungroup(group, x, j, k, t, tau)
                 continue
-            if not limited and not math.isfinite(tau.sum()):
-                self._non_finite_torques(k, t, tau)
-            for b in tuple(self.active):
-                fine = np.abs(log_dq[j + 1, b]) <= speed
-                if fine.all():
-                    continue
-                joint = int(np.flatnonzero(~fine)[0])
-                self._stop(
-                    b,
-                    k + 1,
-                    SimulationDiverged,
-                    f"simulation diverged at t = {t + period:.6g} s on "
-                    f"{dynamics.dof_names[joint]!r} (index {joint}, "
-                    f"dq = {log_dq[j + 1, b, joint]:.3g}, limit {speed:g})",
-                    t + period,
-                    joint,
+            tau[group.rows] = torques
+            if group.states is not None:
+                group.states[j, group.slots] = law.state
+            if not last:
+                try:
+                    law.advance(x, self.period)
+                except Exception as error:
+                    # part of the batch may have moved: none of it can go on
+                    for b in tuple(group.runs):
+                        self._controller_failed(b, k, t, "advance", error)
+
+    def _lane_step(
+        self, lane: _Lane, measured: TrackingState, j: int, k: int, t: float, tau
+    ) -> None:
+        """One unbatched run's torque at instant k (chunk row j), and its advance."""
+        b, compute, advance, state_log, controller = lane
+        nv = self.nv
+        try:
+            torque = compute(measured)
+        except Exception as error:
+            self._controller_failed(b, k, t, "compute", error)
+            return
+        if getattr(torque, "shape", None) != (nv,):
+            # a law's bug, not the plant's: no joint to blame
+            self._stop(
+                b,
+                k,
+                ControllerFailed,
+                f"{type(controller).__name__}.compute returned a torque of shape "
+                f"{getattr(torque, 'shape', type(torque).__name__)}, "
+                f"expected ({nv},), at t = {t:.6g} s",
+                t,
+                -1,
+            )
+            return
+        tau[b] = torque
+        if state_log is not None:
+            state_log[j] = controller.state
+        if k < self.n:
+            try:
+                advance(measured, self.period)
+            except Exception as error:
+                self._controller_failed(b, k, t, "advance", error)
+
+    def _chunk(self) -> bool:
+        """Walk the chunk at ``self.base``; True when every run has ended.
+
+        Row by row in Python, or, where every law of the batch has a
+        compiled twin and the engine is native, in the compiled loop until
+        an event (a non-finite torque, a divergence), which the Python rows'
+        own code then takes.
+        """
+        count = len(self.times)
+        j = 0
+        while j < count:
+            if self.stale:
+                self.loop, self.stale = self._compiled_loop(), False
+            if self.loop is not None:
+                j, event, peak = self.loop.run(
+                    j, count, self.base, self.q_ref, self.dq_ref, self.ddq_ref
                 )
-            if not self.active:
+                if event == _CHUNK_WALKED:
+                    return False
+                if event == _LAST_INSTANT:
+                    return True
+                ended = (
+                    self._rest_of_row(j)
+                    if event == _NON_FINITE_TORQUE
+                    else self._after_step(j, peak)
+                )
+            else:
+                self._control_row(j)
+                ended = self._rest_of_row(j)
+            if ended:
                 return True
-            # a stopped run's row would go on diverging: park it at the start
-            for b, failure in enumerate(self.failures):
-                if failure is not None:
-                    log_q[j + 1, b], log_dq[j + 1, b] = self.start, 0.0
+            j += 1
+        return False
+
+    def _compiled_loop(self) -> Any:
+        """The compiled loop of this batch's laws, or None where there is none.
+
+        None unless the engine is native, on Euclidean joints, no run is
+        sensed or delayed, and every law batch has a compiled twin
+        (:meth:`LawBatch.native`).
+        """
+        if (
+            not isinstance(self.physics, NativePhysics)
+            or self.lanes
+            or self.queued
+            or not self.dynamics.euclidean
+        ):
+            return None
+        laws = []
+        for group in self.groups:
+            native = group.law.native()
+            if native is None:
+                return None
+            slots = [group.slot[b] for b in group.runs]
+            laws.append((native, group.runs, slots, group.states))
+        return compiled_loop(
+            self.physics,
+            laws,
+            self.limits,
+            self.options.divergence_speed,
+            self.period,
+            self.n,
+        )
+
+    def _control_row(self, j: int) -> None:
+        """Every active run's torque at chunk row j (and its law advanced)."""
+        k = self.base + j
+        t = self.t_list[j]
+        q_d, dq_d = self.q_ref[j], self.dq_ref[j]
+        r = ReferencePoint(q_d, dq_d, self.ddq_ref[j])
+        log = self.buffer
+        Q, V, tau = log.q[j], log.dq[j], log.tau[j]
+        E = self._difference(Q, q_d)
+        DE = dq_d - V
+        # the lanes as they stand: a group that gives up computes its
+        # runs' torques for this instant itself
+        lanes = self.lanes
+        if self.groups:
+            self._compute_groups(j, k, t, r, Q, V, E, DE, q_d, dq_d, tau)
+        queued, measure, lane_step = self.queued, self._measure, self._lane_step
+        for lane in lanes:
+            b = lane[0]
+            measured = TrackingState(t, Q[b], V[b], r, E[b], DE[b])
+            if queued:
+                measured = measure(b, measured, q_d, dq_d)
+            lane_step(lane, measured, j, k, t, tau)
+
+    def _rest_of_row(self, j: int) -> bool:
+        """Row j's torques clipped, then one physics step; True when all ended."""
+        k, t = self.base + j, self.t_list[j]
+        tau = self.buffer.tau[j]
+        limits = self.limits
+        # clipping would hide an infinite torque; unclipped, a non-finite
+        # torque reaches the velocities and the divergence check after the step
+        if limits is not None or k == self.n:
+            if not math.isfinite(tau.sum()):
+                self._non_finite_torques(k, t, tau)
+            if limits is not None:
+                np.clip(tau, -limits, limits, out=tau)
+        if not self.active or k == self.n:
+            return True
+        peak = self.advance_physics(j, t)
+        # NaN fails every comparison, so the peak catches both; a finite V
+        # after a step implies finite stages, hence a finite Q
+        if peak <= self.options.divergence_speed:
+            return False
+        return self._after_step(j, peak)
+
+    def _after_step(self, j: int, peak: float) -> bool:
+        """Stop the runs row j's step took past the limit; True when all ended."""
+        k, t = self.base + j, self.t_list[j]
+        period, speed = self.period, self.options.divergence_speed
+        log_q, log_dq, tau = self.buffer.q, self.buffer.dq, self.buffer.tau[j]
+        if self.limits is None and not math.isfinite(tau.sum()):
+            self._non_finite_torques(k, t, tau)
+        for b in tuple(self.active):
+            fine = np.abs(log_dq[j + 1, b]) <= speed
+            if fine.all():
+                continue
+            joint = int(np.flatnonzero(~fine)[0])
+            self._stop(
+                b,
+                k + 1,
+                SimulationDiverged,
+                f"simulation diverged at t = {t + period:.6g} s on "
+                f"{self.dynamics.dof_names[joint]!r} (index {joint}, "
+                f"dq = {log_dq[j + 1, b, joint]:.3g}, limit {speed:g})",
+                t + period,
+                joint,
+            )
+        if not self.active:
+            return True
+        # a stopped run's row would go on diverging: park it at the start
+        for b, failure in enumerate(self.failures):
+            if failure is not None:
+                log_q[j + 1, b], log_dq[j + 1, b] = self.start[b], 0.0
         return False

@@ -181,6 +181,7 @@ def test_a_killed_worker_makes_its_draw_failed_rows(base, straight):
             RUNS,
             seed=SEED,
             workers=1,
+            task_size=1,
             on_result=killer.on_result,
         )
     assert len(killer.killed) == 1 and not _alive(killer.killed[0])
@@ -201,6 +202,29 @@ def test_a_killed_worker_makes_its_draw_failed_rows(base, straight):
     assert _rows_of(result, {0, 2, 3}) == _rows_of(straight, {0, 2, 3})
 
 
+def test_a_killed_worker_costs_its_whole_task(base, straight):
+    # tasks of two draws on one worker: {0, 1} arrive, then the worker is
+    # killed inside {2, 3}, whose draws are all failed rows
+    with Killer(arm_after=2) as killer:
+        result = run_campaign(
+            base,
+            DISTRIBUTION,
+            CONTROLLERS,
+            RUNS,
+            seed=SEED,
+            workers=1,
+            task_size=2,
+            on_result=killer.on_result,
+        )
+    assert len(killer.killed) == 1 and killer.before == {0, 1}
+    failed = result.failures()
+    assert [r["draw"] for r in failed] == [2] * len(CONTROLLERS) + [3] * len(
+        CONTROLLERS
+    )
+    assert all(r["message"] == "worker died: signal 9" for r in failed)
+    assert _rows_of(result, {0, 1}) == _rows_of(straight, {0, 1})
+
+
 def test_draws_a_broken_pool_took_down_run_again(base, straight):
     # two workers, inside draws 2 and 3 (draws 4 and 5 wait) when one is
     # killed: its draw is failed rows; the other was only taken down with
@@ -213,6 +237,7 @@ def test_draws_a_broken_pool_took_down_run_again(base, straight):
             STRAIGHT_RUNS,
             seed=SEED,
             workers=2,
+            task_size=1,
             on_result=killer.on_result,
         )
     assert len(killer.killed) == 1
@@ -236,6 +261,7 @@ def test_with_a_retry_a_killed_worker_costs_no_draw(base, straight):
             seed=SEED,
             workers=2,
             worker_retries=1,
+            task_size=1,
             on_result=killer.on_result,
         )
     assert len(killer.killed) == 1 and not _alive(killer.killed[0])
@@ -259,6 +285,7 @@ def test_a_draw_that_kills_its_worker_more_than_its_retries_is_failed_rows(
             seed=SEED,
             workers=1,
             worker_retries=1,
+            task_size=1,
             on_result=killer.on_result,
         )
     assert len(killer.killed) == 2

@@ -9,7 +9,7 @@ import pytest
 from example_robot_data.robots_loader import load_full
 
 from robust_ctrl.model import InconsistentModelError, RobotModel, UnsupportedModelError
-from robust_ctrl.physics import BatchLog, NativePhysics, make_physics, native_available
+from robust_ctrl.physics import BatchLog, make_physics, native_available, native_body
 from robust_ctrl.plant import Plant
 from robust_ctrl.robots.scara import load_scara, scara_urdf_string
 
@@ -208,16 +208,8 @@ def test_native_engine_honours_the_armature(arm, rng):
     geared = arm.with_armature(armature)
     q = random_configuration(arm.model, rng)
     v, tau = rng.uniform(-2.0, 2.0, (2, arm.nv))
-    native = NativePhysics(
-        Plant.from_model(geared),
-        BatchLog.empty(2, 1, arm.nq, arm.nv),
-        1e-3,
-        1,
-        "rk4",
-        "per_step",
-    )
     np.testing.assert_allclose(
-        native.aba(q, v, tau),
+        native_body(geared.model).aba(q, v, tau),
         solve_with_armature(arm, armature, q, v, tau),
         rtol=1e-9,
         atol=1e-9,

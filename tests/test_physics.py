@@ -20,6 +20,7 @@ from robust_ctrl.physics import (
     PythonPhysics,
     make_physics,
     native_available,
+    native_body,
     native_unsupported,
     resolve_engine,
 )
@@ -55,23 +56,31 @@ def robots():
 
 
 @pytest.mark.parametrize("name", ["scara", "ur5", "panda", "pendulum"])
-def test_rebuilt_model_has_pinocchios_aba(robots, name):
-    # the C++ model is rebuilt from joints and inertias: its ABA must be the
-    # wheel's pin.aba on the Python model (Panda has unaligned prismatic
-    # fingers, the pendulum continuous joints with nq = 2 nv)
+def test_rebuilt_model_has_pinocchios_aba_and_rnea(robots, name):
+    # the C++ model is rebuilt from joints and inertias: its ABA and batched
+    # RNEA must be the wheel's pin.aba and pin.rnea on the Python model
+    # (Panda has unaligned prismatic fingers, the pendulum continuous joints
+    # with nq = 2 nv)
     robot = robots[name]
-    plant = Plant.from_model(robot)
-    log = BatchLog.empty(2, 1, robot.nq, robot.nv)
-    native = NativePhysics(plant, log, 1e-3, 1, "rk4", "per_step")
+    body = native_body(robot.model)
     model, data = robot.model, robot.model.createData()
     rng = np.random.default_rng(7)
-    for _ in range(200):
-        q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
-        v, tau = rng.uniform(-2, 2, (2, model.nv))
+    Q = np.array(
+        [
+            pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+            for _ in range(200)
+        ]
+    )
+    V, A = rng.uniform(-2, 2, (2, 200, model.nv))
+    for q, v, tau in zip(Q, V, A, strict=True):
         expected = pin.aba(model, data, q, v, tau)
         np.testing.assert_allclose(
-            native.aba(q, v, tau), expected, rtol=1e-12, atol=1e-12
+            body.aba(q, v, tau), expected, rtol=1e-12, atol=1e-12
         )
+    expected = np.array(
+        [pin.rnea(model, data, q, v, a) for q, v, a in zip(Q, V, A, strict=True)]
+    )
+    np.testing.assert_allclose(body.rnea(Q, V, A), expected, rtol=1e-12, atol=1e-12)
 
 
 def logs_of(problem, names, engine, **options):

@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Hashable, Sequence
+from typing import Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from robust_ctrl._validation import FloatArray, as_count, as_gain, as_vector
 from robust_ctrl.controllers.base import (
+    BatchState,
     Controller,
+    LawBatch,
+    NativeLaw,
     TrackingState,
     check_ratio_condition,
+    shared_state,
+    stacked,
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.controllers.section6 import (
@@ -163,6 +169,61 @@ class AdaptivePDSMC(Controller):
     def layer_bounded(self) -> bool:
         """False in the switching-gain reading with an unbounded estimate."""
         return self.adaptation == "additive" or self.rho_max is not None
+
+    def batch_key(self) -> Hashable:
+        """The reading, and whether the estimate is bounded."""
+        return (self.adaptation, self.rho_max is None)
+
+    @classmethod
+    def batch(cls, controllers: Sequence[Controller]) -> LawBatch:
+        """Adaptive PD-SMC for B runs at once (:class:`AdaptivePDSMCBatch`)."""
+        return AdaptivePDSMCBatch(controllers)
+
+
+class AdaptivePDSMCBatch(LawBatch):
+    """B adaptive PD-SMC controllers of one reading; rho_hat in one (B, nv) array."""
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        super().__init__(controllers)
+        first = cast(AdaptivePDSMC, controllers[0])
+        self.additive = first.adaptation == "additive"
+        self.kp, self.kd = stacked(controllers, "kp"), stacked(controllers, "kd")
+        self.L, self.phi = stacked(controllers, "L"), stacked(controllers, "phi")
+        self.gamma = stacked(controllers, "gamma")
+        self.rho_max = (
+            None if first.rho_max is None else stacked(controllers, "rho_max")
+        )
+        self.rho_hat = shared_state(controllers, "rho_hat")
+
+    def compute(self, x: BatchState) -> FloatArray:
+        """Adaptive PD-SMC torques, shape (B, nv)."""
+        pd = self.kp * x.e + self.kd * x.de
+        if self.additive:
+            return pd + self.rho_hat  # eq. (42)
+        return pd + self.rho_hat * saturation(self.gamma * x.e + x.de, self.phi)
+
+    def advance(self, x: BatchState, dt: float) -> None:
+        """One forward-Euler step of every run's adaptation law (eq. 44-45)."""
+        S = self.gamma * x.e + x.de
+        if self.additive:
+            self.rho_hat += dt * self.L * S
+        else:
+            self.rho_hat += dt * self.L * np.abs(S)
+        if self.rho_max is not None:
+            np.clip(self.rho_hat, -self.rho_max, self.rho_max, out=self.rho_hat)
+
+    @property
+    def state(self) -> FloatArray:
+        """rho_hat, shape (B, nv), in N m (the batch's own array)."""
+        return self.rho_hat
+
+    def native(self) -> NativeLaw:
+        """The compiled law, on this batch's rho_hat."""
+        gains = {"kp": self.kp, "kd": self.kd, "L": self.L, "phi": self.phi}
+        gains["gamma"] = self.gamma
+        if self.rho_max is not None:
+            gains["rho_max"] = self.rho_max
+        return NativeLaw("adaptive", gains, state=self.rho_hat, additive=self.additive)
 
 
 def _initial_estimate(rho0: ArrayLike, nv: int) -> FloatArray:

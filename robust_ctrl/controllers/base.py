@@ -1,16 +1,28 @@
-"""The controller interface shared by every law in robust_ctrl."""
+"""The controller interface shared by every law in robust_ctrl.
+
+A law computes for one run (:meth:`Controller.compute` on a
+:class:`TrackingState`, the reference semantics) and, where it defines
+:meth:`Controller.batch`, for many runs at once (:class:`LawBatch` on a
+:class:`BatchState`, arrays (B, nv)): the simulator then makes one call per
+law per control period instead of one per run. A batch gives each run what
+its controller alone gives, to the last bit (tests hold them together).
+"""
 
 from __future__ import annotations
 
 import warnings
 from abc import ABC, abstractmethod
-from typing import NamedTuple
+from collections.abc import Hashable, Sequence
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.errors import ConfigurationError, GainConditionWarning
 from robust_ctrl.reference import ReferencePoint
+
+if TYPE_CHECKING:
+    from robust_ctrl.nominal import NominalModel
 
 
 class TrackingState(NamedTuple):
@@ -34,6 +46,89 @@ class TrackingState(NamedTuple):
     reference: ReferencePoint
     e: FloatArray
     de: FloatArray
+
+
+class BatchState(NamedTuple):
+    """What B runs of one law see at one control instant.
+
+    Attributes:
+        t: Time, in s (the same for every run of a batch).
+        q: Measured configurations, shape (B, nq).
+        dq: Measured velocities, shape (B, nv).
+        reference: Desired state at ``t``, shared, each array (nv,).
+        e: Position errors ``q_d ⊖ q``, shape (B, nv).
+        de: Velocity errors ``dq_d - dq``, shape (B, nv).
+    """
+
+    t: float
+    q: FloatArray
+    dq: FloatArray
+    reference: ReferencePoint
+    e: FloatArray
+    de: FloatArray
+
+
+class LawBatch(ABC):
+    """B controllers of one law computing together on (B, nv) arrays.
+
+    Built by :meth:`Controller.batch` from controllers that share a
+    :meth:`Controller.batch_key`; their per-run gains are stacked into
+    (B, nv) arrays. A stateful law's batch holds the runs' states in one
+    (B, k) array and rebinds each controller's state to its row (a view), so
+    that :attr:`Controller.state` and a single :meth:`Controller.compute`
+    read what the batch advances.
+
+    Args:
+        controllers: The runs' controllers, in batch order.
+    """
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        self.controllers = list(controllers)
+
+    @abstractmethod
+    def compute(self, x: BatchState) -> FloatArray:
+        """Joint torques, shape (B, nv), in N m: row b is ``controllers[b].compute``."""
+
+    def advance(self, x: BatchState, dt: float) -> None:  # noqa: B027 - stateless
+        """Move every run's state forward by one control period ``dt`` (s)."""
+
+    @property
+    def state(self) -> FloatArray | None:
+        """The runs' logged states, shape (B, k), or None for a stateless law."""
+        return None
+
+    def native(self) -> NativeLaw | None:
+        """This batch for the compiled loop, or None where it has no such law.
+
+        The compiled loop (``robust_ctrl._stepper.Law``) repeats
+        :meth:`compute` and :meth:`advance` operation for operation; it takes
+        sgn and sat switching and sgn Coulomb friction (a tanh would be
+        libm's there and numpy's here, which differ in the last bit).
+        """
+        return None
+
+
+class NativeLaw(NamedTuple):
+    """What the compiled loop needs of a :class:`LawBatch`.
+
+    Attributes:
+        kind: ``"pd"``, ``"pid"``, ``"pd_smc"``, ``"adaptive"``, ``"smc"`` or
+            ``"computed_torque"``.
+        gains: Per-run gains by name, each (B, nv).
+        switching: ``"sign"``, ``"sat"``, or ``""`` for none.
+        state: The batch's own state array (B, k), updated in place, or None.
+        nominal: The nominal model rebuilt natively, for model-based laws.
+        additive: The adaptive law's additive reading.
+        compensate: SMC's u_eq includes the nominal friction.
+    """
+
+    kind: str
+    gains: dict[str, FloatArray]
+    switching: str = ""
+    state: FloatArray | None = None
+    nominal: Any = None
+    additive: bool = False
+    compensate: bool = False
 
 
 class Controller(ABC):
@@ -126,6 +221,80 @@ class Controller(ABC):
     def sliding_variable(self, x: TrackingState) -> FloatArray:
         """``S = gamma e + de`` (eq. 13), shape (nv,), in rad / s."""
         return self.gamma * x.e + x.de
+
+    def batch_key(self) -> Hashable:
+        """What controllers of this class must share to compute in one batch.
+
+        The choices that change the arithmetic (switching function, reading,
+        nominal model); gains may differ, they are stacked per run.
+        """
+        return ()
+
+    @classmethod
+    def batch(cls, controllers: Sequence[Controller]) -> LawBatch | None:
+        """A :class:`LawBatch` of ``controllers``, or None where the law has none.
+
+        The controllers are all of exactly this class, with one
+        :meth:`batch_key`. Only a class that defines ``batch`` itself is
+        batched: a subclass that does not (its ``compute`` may differ) runs
+        per run.
+        """
+        return None
+
+
+def law_batch(controllers: Sequence[Controller]) -> LawBatch | None:
+    """The batch of ``controllers`` (one class, one key), or None if unbatched."""
+    kind = type(controllers[0])
+    # an instance whose compute or advance was replaced runs on its own
+    replaced = any("compute" in vars(c) or "advance" in vars(c) for c in controllers)
+    if "batch" not in vars(kind) or replaced:
+        return None
+    return kind.batch(controllers)
+
+
+def stacked(controllers: Sequence[Controller], name: str) -> FloatArray:
+    """Attribute ``name`` (a gain, (nv,)) of every controller, shape (B, nv)."""
+    return np.array([getattr(c, name) for c in controllers], dtype=float)
+
+
+class NominalFriction:
+    """The nominal friction F_o of B runs' laws, coefficients shape (B, nv).
+
+    The runs share one Coulomb model (part of their laws' batch key).
+    """
+
+    def __init__(self, nominals: Sequence[NominalModel]) -> None:
+        frictions = [nominal.friction for nominal in nominals]
+        self.viscous = np.array([f.viscous for f in frictions])
+        self.coulomb = np.array([f.coulomb for f in frictions])
+        self.direction = frictions[0].coulomb_direction
+        self.sign = frictions[0].coulomb_model == "sign"
+
+    def torque(self, V: FloatArray) -> FloatArray:
+        """``v dq + h sgn(dq)`` (or tanh) per run, as JointFriction.torque; (B, nv)."""
+        return self.viscous * V + self.coulomb * self.direction(V)
+
+
+def nominal_key(nominal: NominalModel) -> Hashable:
+    """What laws on ``nominal`` must share to batch: its model and Coulomb model."""
+    friction = nominal.friction
+    return (
+        id(nominal.model),
+        friction.coulomb_model,
+        friction.smoothing_velocity,
+    )
+
+
+def shared_state(controllers: Sequence[Controller], name: str) -> FloatArray:
+    """Stack the (nv,) state ``name`` of every controller into one (B, nv) array.
+
+    Each controller's attribute is rebound to its row (a view), so an
+    in-place update of the array is each controller's update.
+    """
+    rows = stacked(controllers, name)
+    for i, controller in enumerate(controllers):
+        setattr(controller, name, rows[i])
+    return rows
 
 
 def check_ratio_condition(kp: FloatArray, kd: FloatArray, gamma: FloatArray) -> None:

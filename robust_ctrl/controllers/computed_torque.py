@@ -2,11 +2,23 @@
 
 from __future__ import annotations
 
+from collections.abc import Hashable, Sequence
+from typing import cast
+
 import numpy as np
 from numpy.typing import ArrayLike
 
 from robust_ctrl._validation import FloatArray, as_gain
-from robust_ctrl.controllers.base import Controller, TrackingState
+from robust_ctrl.controllers.base import (
+    BatchState,
+    Controller,
+    LawBatch,
+    NativeLaw,
+    NominalFriction,
+    TrackingState,
+    nominal_key,
+    stacked,
+)
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.design.basis import ZOH_TARGET, DesignBasis
 from robust_ctrl.nominal import NominalModel, as_nominal
@@ -51,6 +63,43 @@ class ComputedTorqueController(Controller):
     def velocity_gain(self, x: TrackingState) -> FloatArray:
         """M_o(q) diag(kd)."""
         return self.nominal.mass_matrix(x.q) * self.kd
+
+    def batch_key(self) -> Hashable:
+        """The nominal model."""
+        return nominal_key(self.nominal)
+
+    @classmethod
+    def batch(cls, controllers: Sequence[Controller]) -> LawBatch:
+        """Computed torque for B runs at once (:class:`ComputedTorqueBatch`)."""
+        return ComputedTorqueBatch(controllers)
+
+
+class ComputedTorqueBatch(LawBatch):
+    """B computed-torque controllers on one nominal model; one batched RNEA."""
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        super().__init__(controllers)
+        self.nominal = cast(ComputedTorqueController, controllers[0]).nominal
+        self.kp, self.kd = stacked(controllers, "kp"), stacked(controllers, "kd")
+        self.friction = NominalFriction(
+            [cast(ComputedTorqueController, c).nominal for c in controllers]
+        )
+
+    def compute(self, x: BatchState) -> FloatArray:
+        """Computed torques, shape (B, nv)."""
+        ddq = x.reference.ddq + self.kd * x.de + self.kp * x.e
+        return self.nominal.inverse_dynamics_batch(
+            x.q, x.dq, ddq
+        ) + self.friction.torque(x.dq)
+
+    def native(self) -> NativeLaw | None:
+        """The compiled computed torque (sgn Coulomb friction)."""
+        body = self.nominal.native_body()
+        if body is None or not self.friction.sign:
+            return None
+        gains = {"kp": self.kp, "kd": self.kd}
+        gains.update(viscous=self.friction.viscous, coulomb=self.friction.coulomb)
+        return NativeLaw("computed_torque", gains, nominal=body)
 
 
 def design(basis: DesignBasis) -> DesignedLaw:

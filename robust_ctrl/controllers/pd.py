@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike
 
 from robust_ctrl._validation import FloatArray, as_count, as_gain
-from robust_ctrl.controllers.base import Controller, TrackingState
+from robust_ctrl.controllers.base import (
+    BatchState,
+    Controller,
+    LawBatch,
+    NativeLaw,
+    TrackingState,
+    shared_state,
+    stacked,
+)
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.controllers.section6 import (
     PAPER_ADAPTATION_RATE,
@@ -49,6 +59,27 @@ class PDController(Controller):
     def velocity_gain(self, x: TrackingState) -> FloatArray:
         """diag(kd)."""
         return np.diag(self.kd)
+
+    @classmethod
+    def batch(cls, controllers: Sequence[Controller]) -> LawBatch:
+        """PD for B runs at once (:class:`PDBatch`)."""
+        return PDBatch(controllers)
+
+
+class PDBatch(LawBatch):
+    """B PD controllers; gains stacked, shape (B, nv)."""
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        super().__init__(controllers)
+        self.kp, self.kd = stacked(controllers, "kp"), stacked(controllers, "kd")
+
+    def compute(self, x: BatchState) -> FloatArray:
+        """PD torques, shape (B, nv)."""
+        return self.kp * x.e + self.kd * x.de
+
+    def native(self) -> NativeLaw:
+        """The compiled PD."""
+        return NativeLaw("pd", {"kp": self.kp, "kd": self.kd})
 
 
 class PIDController(PDController):
@@ -93,6 +124,38 @@ class PIDController(PDController):
 
     def _restore(self, state: FloatArray) -> None:
         self.integral = state
+
+    @classmethod
+    def batch(cls, controllers: Sequence[Controller]) -> LawBatch:
+        """PID for B runs at once (:class:`PIDBatch`)."""
+        return PIDBatch(controllers)
+
+
+class PIDBatch(PDBatch):
+    """B PID controllers; the integrals in one (B, nv) array, in rad s."""
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        super().__init__(controllers)
+        self.ki = stacked(controllers, "ki")
+        self.integral = shared_state(controllers, "integral")
+
+    def compute(self, x: BatchState) -> FloatArray:
+        """PID torques, shape (B, nv)."""
+        return self.kp * x.e + self.ki * self.integral + self.kd * x.de
+
+    def advance(self, x: BatchState, dt: float) -> None:
+        """Accumulate ``e dt`` for every run."""
+        self.integral += x.e * dt
+
+    @property
+    def state(self) -> FloatArray:
+        """The integrals, shape (B, nv) (the batch's own array)."""
+        return self.integral
+
+    def native(self) -> NativeLaw:
+        """The compiled PID, on this batch's integrals."""
+        gains = {"kp": self.kp, "kd": self.kd, "ki": self.ki}
+        return NativeLaw("pid", gains, state=self.integral)
 
 
 def design_pd(basis: DesignBasis) -> DesignedLaw:

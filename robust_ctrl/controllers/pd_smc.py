@@ -2,14 +2,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Hashable, Sequence
+from typing import cast
+
 import numpy as np
 from numpy.typing import ArrayLike
 
 from robust_ctrl._validation import FloatArray, as_count, as_gain
 from robust_ctrl.controllers.base import (
+    BatchState,
     Controller,
+    LawBatch,
+    NativeLaw,
     TrackingState,
     check_ratio_condition,
+    stacked,
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.controllers.section6 import PAPER_GAMMA, PAPER_KD, PAPER_KP
@@ -86,6 +93,42 @@ class PDSlidingModeController(Controller):
     def layer_gain(self, x: TrackingState) -> FloatArray:
         """The layer gain: k / phi for sat and tanh, 0 for sgn."""
         return layer_slope(self.switching, self.k, self.phi)
+
+    def batch_key(self) -> Hashable:
+        """The switching function."""
+        return self.switching
+
+    @classmethod
+    def batch(cls, controllers: Sequence[Controller]) -> LawBatch:
+        """PD-SMC for B runs at once (:class:`PDSlidingModeBatch`)."""
+        return PDSlidingModeBatch(controllers)
+
+
+class PDSlidingModeBatch(LawBatch):
+    """B PD-SMC controllers of one switching function; gains (B, nv)."""
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        super().__init__(controllers)
+        self.kp, self.kd = stacked(controllers, "kp"), stacked(controllers, "kd")
+        self.k, self.phi = stacked(controllers, "k"), stacked(controllers, "phi")
+        self.gamma = stacked(controllers, "gamma")
+        self.switching = cast(PDSlidingModeController, controllers[0]).switching
+
+    def compute(self, x: BatchState) -> FloatArray:
+        """PD-SMC torques, shape (B, nv)."""
+        S = self.gamma * x.e + x.de
+        return (
+            self.kp * x.e
+            + self.kd * x.de
+            + self.k * switch(self.switching, S, self.phi)
+        )  # eq. (26)
+
+    def native(self) -> NativeLaw | None:
+        """The compiled PD-SMC (sgn or sat)."""
+        if self.switching == "tanh":
+            return None
+        gains = {"kp": self.kp, "kd": self.kd, "k": self.k, "phi": self.phi}
+        return NativeLaw("pd_smc", {**gains, "gamma": self.gamma}, self.switching)
 
 
 def design(basis: DesignBasis) -> DesignedLaw:

@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
-from typing import Literal, get_args
+from collections.abc import Hashable, Sequence
+from typing import Literal, cast, get_args
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from robust_ctrl._validation import FloatArray, as_gain
-from robust_ctrl.controllers.base import Controller, TrackingState
+from robust_ctrl.controllers.base import (
+    BatchState,
+    Controller,
+    LawBatch,
+    NativeLaw,
+    NominalFriction,
+    TrackingState,
+    nominal_key,
+    stacked,
+)
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.controllers.section6 import PAPER_GAMMA
 from robust_ctrl.controllers.switching import (
@@ -108,6 +118,56 @@ class SlidingModeController(Controller):
     def layer_gain(self, x: TrackingState) -> FloatArray:
         """The layer gain: k / phi for sat and tanh, 0 for sgn."""
         return layer_slope(self.switching, self.k, self.phi)
+
+    def batch_key(self) -> Hashable:
+        """Switching, friction compensation, and the nominal model."""
+        return (self.switching, self.friction_compensation, nominal_key(self.nominal))
+
+    @classmethod
+    def batch(cls, controllers: Sequence[Controller]) -> LawBatch:
+        """SMC for B runs at once (:class:`SlidingModeBatch`)."""
+        return SlidingModeBatch(controllers)
+
+
+class SlidingModeBatch(LawBatch):
+    """B SMC controllers on one nominal model: one batched RNEA per period."""
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        super().__init__(controllers)
+        first = cast(SlidingModeController, controllers[0])
+        self.nominal = first.nominal
+        self.gamma, self.k = stacked(controllers, "gamma"), stacked(controllers, "k")
+        self.phi = stacked(controllers, "phi")
+        self.switching: Switching = first.switching
+        compensated = first.friction_compensation == "nominal"
+        nominals = [cast(SlidingModeController, c).nominal for c in controllers]
+        self.friction = NominalFriction(nominals) if compensated else None
+
+    def compute(self, x: BatchState) -> FloatArray:
+        """SMC torques, shape (B, nv)."""
+        S = self.gamma * x.e + x.de
+        ddq = x.reference.ddq + self.gamma * x.de
+        u_eq = self.nominal.inverse_dynamics_batch(x.q, x.dq, ddq)
+        if self.friction is not None:
+            u_eq = u_eq + self.friction.torque(x.dq)  # eq. (23)
+        return u_eq + self.k * switch(self.switching, S, self.phi)
+
+    def native(self) -> NativeLaw | None:
+        """The compiled SMC (sgn or sat, sgn Coulomb friction)."""
+        body = self.nominal.native_body()
+        friction = self.friction
+        if (
+            self.switching == "tanh"
+            or body is None
+            or not (friction is None or friction.sign)
+        ):
+            return None
+        gains = {"gamma": self.gamma, "k": self.k, "phi": self.phi}
+        if friction is not None:
+            gains.update(viscous=friction.viscous, coulomb=friction.coulomb)
+        return NativeLaw(
+            "smc", gains, self.switching, nominal=body, compensate=friction is not None
+        )
 
 
 def design(basis: DesignBasis) -> DesignedLaw:
