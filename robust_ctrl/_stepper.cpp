@@ -11,6 +11,7 @@
 // shares no C++ ABI with the installed `pin` wheel.
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <initializer_list>
 #include <limits>
@@ -20,6 +21,8 @@
 #include <string>
 #include <tuple>
 #include <vector>
+
+#include <pthread.h>
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -46,6 +49,28 @@ using RowsIn = Eigen::Map<const Rows>;
 // written in place: must already be C-contiguous float64 and writeable
 using LogArray = py::array_t<double, py::array::c_style>;
 
+
+// A process forked after OpenMP started its threads (a campaign's pool
+// workers, forked from a parent that stepped a batch on two threads)
+// inherits a thread pool whose threads did not survive the fork: GNU
+// libgomp then hangs in the first parallel region. The child steps on one
+// thread instead, and never enters an OpenMP construct.
+std::atomic<bool> omp_started{false};
+std::atomic<bool> omp_inherited{false};
+void after_fork_in_child() {
+  if (omp_started.load()) omp_inherited.store(true);
+}
+
+int usable_threads(int wanted) {
+#ifdef _OPENMP
+  if (wanted <= 1 || omp_inherited.load()) return 1;
+  omp_started.store(true);
+  return wanted;
+#else
+  static_cast<void>(wanted);
+  return 1;
+#endif
+}
 
 // The joint types the engine rebuilds, by JointModel.shortname(); the
 // Python side reads the names from here (JOINT_TYPES), so there is one list.
@@ -266,14 +291,7 @@ class Stepper {
     bool not_a_number = false;
     {
       py::gil_scoped_release release;
-      const int threads = static_cast<int>(std::min<Eigen::Index>(threads_, runs));
-#pragma omp parallel for num_threads(threads) schedule(static) if (threads > 1)
-      for (Eigen::Index b = 0; b < runs; ++b) {
-#ifdef _OPENMP
-        Workspace &w = spaces_[omp_get_thread_num()];
-#else
-        Workspace &w = spaces_[0];
-#endif
+      const auto run = [&](Eigen::Index b, Workspace &w) {
         const auto p = static_cast<std::size_t>(plant_of_run_[static_cast<std::size_t>(b)]);
         w.q = Q.row(b).transpose();
         w.v = V.row(b).transpose();
@@ -283,6 +301,16 @@ class Stepper {
         }
         Q_next.row(b) = w.q.transpose();
         V_next.row(b) = w.v.transpose();
+      };
+      const int threads = usable_threads(static_cast<int>(std::min<Eigen::Index>(threads_, runs)));
+      if (threads > 1) {
+#ifdef _OPENMP
+#pragma omp parallel for num_threads(threads) schedule(static)
+        for (Eigen::Index b = 0; b < runs; ++b) run(b, spaces_[omp_get_thread_num()]);
+#endif
+      } else {
+        // no OpenMP construct at all: see usable_threads
+        for (Eigen::Index b = 0; b < runs; ++b) run(b, spaces_[0]);
       }
       for (Eigen::Index i = 0; i < V_next.size(); ++i) {
         const double speed = std::abs(V_next.data()[i]);
@@ -398,26 +426,51 @@ class Law {
     sat_ = switching == "sat";
     if (slots.size() != runs.size())
       throw std::invalid_argument("slots must have one entry per run");
+    const auto count = static_cast<Eigen::Index>(runs.size());
     for (const auto &item : gains) {
+      const std::string name = item.first.cast<std::string>();
       const Rows values = item.second.cast<Rows>();
-      if (values.rows() != static_cast<Eigen::Index>(runs.size()))
-        throw std::invalid_argument("gain " + item.first.cast<std::string>() +
-                                    " must have one row per run");
-      gains_[item.first.cast<std::string>()] = values;
+      if (values.rows() != count) throw std::invalid_argument("gain " + name + " must have one row per run");
+      if (nv_ < 0) nv_ = values.cols();
+      check_size(("gain " + name + " columns").c_str(), values.cols(), nv_);
+      gains_[name] = values;
     }
-    if (!state.is_none()) {
+    for (const char *name : required()) {
+      if (gains_.find(name) == gains_.end())
+        throw std::invalid_argument(kind + " needs the gain " + name);
+    }
+    const bool stateful = kind_ == Kind::PID || kind_ == Kind::ADAPTIVE;
+    if (stateful != !state.is_none())
+      throw std::invalid_argument(kind + (stateful ? " needs" : " has no") + " state");
+    if (stateful) {
+      // written in place: a converted copy would leave the controllers' views behind
+      if (!py::isinstance<LogArray>(state) || !py::isinstance<LogArray>(state_log))
+        throw std::invalid_argument("state and state_log must be C-contiguous float64 arrays");
       state_ = state.cast<LogArray>();
-      state_.mutable_data();
-      if (state_.ndim() != 2 || state_.shape(0) != static_cast<py::ssize_t>(runs.size()))
-        throw std::invalid_argument("state must be (B, k), one row per run");
       log_ = state_log.cast<LogArray>();
+      state_.mutable_data();
       log_.mutable_data();
-      if (log_.ndim() != 3 || log_.shape(2) != state_.shape(1))
-        throw std::invalid_argument("state_log must be (C + 1, B0, k)");
+      if (state_.ndim() != 2 || state_.shape(0) != count || state_.shape(1) != nv_)
+        throw std::invalid_argument("state must be (B, nv), one row per run");
+      if (log_.ndim() != 3 || log_.shape(2) != nv_)
+        throw std::invalid_argument("state_log must be (C + 1, B0, nv)");
+      for (int slot : slots)
+        if (slot < 0 || slot >= log_.shape(1))
+          throw std::invalid_argument("slots must lie in [0, B0)");
     }
     if (!nominal.is_none()) nominal_ = nominal.cast<std::shared_ptr<Body>>();
     if ((kind_ == Kind::SMC || kind_ == Kind::CT) && !nominal_)
       throw std::invalid_argument("model-based laws need their nominal Body");
+    if (nominal_) check_size("nominal nv", nominal_->nv(), nv_);
+  }
+
+  // Checked against the batch it is to run in (sizes, rows of its logs).
+  void check(const Stepper &stepper, Eigen::Index runs, Eigen::Index instants) const {
+    check_size("law nv", nv_, stepper.nv());
+    if (nominal_) check_size("nominal nq", nominal_->nq(), stepper.nq());
+    for (int b : runs_)
+      if (b < 0 || b >= runs) throw std::invalid_argument("law runs must lie in [0, B)");
+    if (state_.size()) check_size("state_log rows", log_.shape(0), instants);
   }
 
   // Torques of this group's active runs at chunk row j, their states logged
@@ -541,7 +594,22 @@ class Law {
     return *data_;
   }
 
+  std::vector<const char *> required() const {
+    switch (kind_) {
+      case Kind::PD: return {"kp", "kd"};
+      case Kind::PID: return {"kp", "kd", "ki"};
+      case Kind::PDSMC: return {"kp", "kd", "k", "phi", "gamma"};
+      case Kind::ADAPTIVE: return {"kp", "kd", "L", "phi", "gamma"};
+      case Kind::SMC:
+        if (compensate_) return {"gamma", "k", "phi", "viscous", "coulomb"};
+        return {"gamma", "k", "phi"};
+      case Kind::CT: return {"kp", "kd", "viscous", "coulomb"};
+    }
+    return {};
+  }
+
   Kind kind_;
+  Eigen::Index nv_ = -1;
   bool sat_ = false;
   std::vector<int> runs_, slots_;
   bool additive_, compensate_;
@@ -557,6 +625,10 @@ class ControlLoop {
   ControlLoop(Stepper &stepper, std::vector<std::shared_ptr<Law>> laws, py::object limits,
               double speed, double period, Eigen::Index instants)
       : stepper_(stepper), laws_(std::move(laws)), speed_(speed), period_(period), n_(instants) {
+    for (const auto &law : laws_) {
+      if (!law) throw std::invalid_argument("laws must not hold None");
+      law->check(stepper, stepper.logs().runs, stepper.logs().instants);
+    }
     if (!limits.is_none()) {
       limits_ = limits.cast<Rows>();
       limited_ = true;
@@ -576,6 +648,13 @@ class ControlLoop {
                                             const Eigen::Ref<const Rows> &ddq_ref) {
     Logs &logs = stepper_.logs();
     const Eigen::Index runs = logs.runs, nq = stepper_.nq(), nv = stepper_.nv();
+    if (j0 < 0 || j1 < j0 || j1 >= logs.instants)
+      throw std::invalid_argument("run: rows [j0, j1) must lie in [0, T - 1)");
+    for (const auto *ref : {&q_ref, &dq_ref, &ddq_ref})
+      if (ref->rows() < j1) throw std::invalid_argument("run: the reference rows end before j1");
+    check_size("q_ref columns", q_ref.cols(), nq);
+    check_size("dq_ref columns", dq_ref.cols(), nv);
+    check_size("ddq_ref columns", ddq_ref.cols(), nv);
     for (Eigen::Index j = j0; j < j1; ++j) {
       const Eigen::Index k = base + j;
       const bool last = k >= n_;
@@ -615,6 +694,7 @@ class ControlLoop {
 
 PYBIND11_MODULE(_stepper, m) {
   m.doc() = "Compiled fixed-step physics for robust_ctrl.physics (see NativePhysics).";
+  pthread_atfork(nullptr, nullptr, after_fork_in_child);
   std::vector<std::string> joint_types;
   for (const auto &entry : joint_factories()) joint_types.push_back(entry.first);
   m.attr("JOINT_TYPES") = joint_types;

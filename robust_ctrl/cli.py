@@ -78,9 +78,9 @@ MAX_ANGLE = math.pi
 MAX_RUNS = 100_000
 #: Largest process pool: more processes than this only contend for the cores.
 MAX_WORKERS = 4 * (os.cpu_count() or 1)
-#: Largest --task-size: a task of 1024 draws x 8 laws is 8192 runs in
-#: lockstep, whose chunk buffers (256 instants) take about 200 MB.
-MAX_TASK_SIZE = 1024
+#: Largest --task-size: a task of 128 draws x 8 laws is 1024 runs in
+#: lockstep, whose chunk buffers (4096 instants) take about 400 MB.
+MAX_TASK_SIZE = 128
 #: Longest --scheduler-timeout, in s.
 MAX_SCHEDULER_TIMEOUT = 3600.0
 #: What argparse takes for a negative number rather than an option. Its own

@@ -348,8 +348,11 @@ def _problem_for(
         true=true,
         disturbance=draw.disturbance,
         q0=pin.integrate(base.nominal.model, q0, draw.initial_error),
-        # metrics only: a campaign's memory does not grow with the duration
-        options=base.options.replace(sensor=sensor, record="metrics", record_every=1),
+        # metrics only: a campaign's memory does not grow with the duration;
+        # one thread: each worker process is already one core
+        options=base.options.replace(
+            sensor=sensor, record="metrics", record_every=1, threads=1
+        ),
     )
 
 
@@ -450,7 +453,9 @@ def run_task(
     while building or running a draw, becomes its rows' status and message.
     The warnings raised while a draw is built and its control period checked
     go to that draw's rows (to the law they name); those of the batch, to
-    every draw of it.
+    every draw of it, except numpy's floating-point warnings, which are off
+    in the batch (a diverging run's overflow names no law, and its status
+    says it diverged).
 
     Returns:
         Rows with the columns of :func:`campaign_columns`, draw by draw.
@@ -485,7 +490,10 @@ def run_task(
         batches = [[r] for r in ready] if noisy else [ready] if ready else []
         for batch in batches:
             shared: list[str] = []
-            with _recorded(shared):
+            # numpy's overflow warnings of a diverging run name no law: they
+            # would go on every draw of the batch (the divergence is the
+            # run's status already)
+            with _recorded(shared), np.errstate(all="ignore"):
                 try:
                     results = _simulate_draws(batch)
                 except Exception as error:

@@ -48,7 +48,11 @@ MULTIPLE_TOLERANCE = 1e-9
 #: in a C int).
 MAX_SUBSTEPS = 2**31 - 1
 
-#: The options the command line sets (the sensor stays library-only).
+#: Most threads of a native batch step.
+MAX_THREADS = 1024
+
+#: The options the command line sets (the sensor and threads stay
+#: library-only).
 CLI_FIELDS = (
     "control_period",
     "physics_step",
@@ -87,6 +91,11 @@ class RunOptions:
         engine: Physics engine (:func:`robust_ctrl.physics.make_physics`):
             ``"auto"`` (compiled where it can run the plant, else Python),
             ``"native"`` or ``"python"``; the two compute the same arithmetic.
+        threads: Threads the native engine spreads a batch's runs over, a
+            whole number in [1, :data:`MAX_THREADS`]; when None, one per
+            :data:`robust_ctrl.physics.NATIVE_RUNS_PER_THREAD` runs, up to
+            the CPU count. Runs are independent, so results do not depend on
+            it. Campaigns take 1: each worker process is already one core.
         sensor: Measurement model (one noise stream per run, same seed);
             exact measurement when None.
         delay: Whole control periods between measurement and actuation; >= 0.
@@ -110,6 +119,7 @@ class RunOptions:
     integrator: Integrator = "rk4"
     coulomb_sign: CoulombSign = DEFAULT_COULOMB_SIGN
     engine: Engine = "auto"
+    threads: int | None = None
     sensor: Sensor | None = None
     delay: int = 0
     check_period: bool = True
@@ -144,6 +154,14 @@ class RunOptions:
         _one_of("integrator", self.integrator, Integrator)
         _one_of("coulomb_sign", self.coulomb_sign, CoulombSign)
         _one_of("engine", self.engine, Engine)
+        if self.threads is not None:
+            threads = as_count("threads", self.threads, 1)
+            if threads > MAX_THREADS:
+                raise ConfigurationError(
+                    f"threads must be a whole number in [1, {MAX_THREADS}] or "
+                    f"None, got {threads}"
+                )
+            normalize("threads", threads)
         if self.sensor is not None and not isinstance(self.sensor, Sensor):
             raise ConfigurationError(
                 f"sensor must be a robust_ctrl.sensor.Sensor or None, got "

@@ -491,6 +491,7 @@ def make_physics(
     integrator: Integrator,
     coulomb_sign: CoulombSign,
     engine: Engine = "auto",
+    threads: int | None = None,
 ) -> Physics:
     """The engine for the batch of runs that ``log`` holds.
 
@@ -503,6 +504,8 @@ def make_physics(
         coulomb_sign: ``"per_stage"`` or ``"per_step"``.
         engine: ``"native"`` (compiled; an error if it cannot run the plant),
             ``"python"``, or ``"auto"``: native where it can, else Python.
+        threads: Threads of the native engine; when None, one per
+            :data:`NATIVE_RUNS_PER_THREAD` runs, up to the CPU count.
 
     Raises:
         ValueError: On an unknown engine, or ``"native"`` where it cannot run.
@@ -513,8 +516,9 @@ def make_physics(
             for a plant the native engine does not cover is by design.
     """
     if resolve_engine(plants, engine) == "native":
-        runs = log.q.shape[1]
-        threads = min(os.cpu_count() or 1, max(1, runs // NATIVE_RUNS_PER_THREAD))
+        if threads is None:
+            runs = log.q.shape[1]
+            threads = min(os.cpu_count() or 1, max(1, runs // NATIVE_RUNS_PER_THREAD))
         return NativePhysics(
             plants, log, step, substeps, integrator, coulomb_sign, threads
         )

@@ -3,8 +3,7 @@
 :func:`simulate` runs one closed loop and :func:`simulate_many` a batch of
 them in lockstep; both take their options as one validated
 :class:`~robust_ctrl.options.RunOptions` (or its field names as keywords).
-The batch walks the run in chunks of :data:`CHUNK` control instants (fewer
-for a batch of many runs, :data:`CHUNK_RUN_INSTANTS`): the
+The batch walks the run in chunks of :data:`CHUNK` control instants: the
 physics state, the reference samples and the controller states live in
 chunk-sized buffers, and each run's recorder (:mod:`robust_ctrl.log`) takes
 every chunk as it completes, so with ``record="metrics"`` memory does not
@@ -75,12 +74,6 @@ __all__ = [
 #: Control instants per chunk of a run: the physics state, reference samples
 #: and controller states are held for this many instants at a time.
 CHUNK = 4096
-#: Instants times runs of a chunk at most: a batch of many runs walks shorter
-#: chunks (but at least :data:`SHORTEST_CHUNK` instants), so that its buffers
-#: stay near 13 MB (4096 instants of 32 runs of 4 joints) whatever its size.
-CHUNK_RUN_INSTANTS = 32 * 4096
-#: Fewest control instants per chunk.
-SHORTEST_CHUNK = 256
 #: Most control instants in a run: beyond 2^53 the instant count k, and so
 #: the time k T, is no longer exact in float64.
 MAX_INSTANTS = 2**53
@@ -478,14 +471,24 @@ def _check_types(
         )
     for i, each in enumerate(plant):
         check_type(f"plant[{i}]", each, Plant, "robust_ctrl.Plant")
-        joints = (each.nq, each.nv, list(each.dynamics.dof_names))
-        if joints != (plant[0].nq, plant[0].nv, list(plant[0].dynamics.dof_names)):
+        if _joints(each) != _joints(plant[0]):
             raise ConfigurationError(
-                f"plant[{i}] has joints {each.dynamics.dof_names} (nq = {each.nq}), "
-                f"plant[0] has {plant[0].dynamics.dof_names} (nq = {plant[0].nq}): "
-                "the runs of a batch share one reference and one configuration space"
+                f"plant[{i}] has joints {_joints(each)}, plant[0] has "
+                f"{_joints(plant[0])}: the runs of a batch share one reference "
+                "and one configuration space"
             )
     return list(plant)
+
+
+def _joints(plant: Plant) -> list[tuple[str, str]]:
+    """A plant's degrees of freedom by name, with their joint type where known."""
+    model = getattr(plant.dynamics, "model", None)
+    kinds = (
+        [model.joints[j].shortname() for j in range(1, model.njoints)]
+        if model is not None and len(model.joints) - 1 == len(plant.dynamics.dof_names)
+        else ["?"] * len(plant.dynamics.dof_names)
+    )
+    return list(zip(plant.dynamics.dof_names, kinds, strict=True))
 
 
 def _per_run(
@@ -499,20 +502,20 @@ def _per_run(
     """
     if value is None:
         return np.tile(default, (runs, 1))
-    if np.ndim(value) == 2:
-        expected = f"shape ({size},) or ({runs}, {size}) (one row per run)"
-        array = floats(name, value, expected)
-        if array.shape != (runs, size):
-            raise ConfigurationError(
-                f"{name} must be finite with {expected}, got shape {array.shape}"
-            )
-        if not np.all(np.isfinite(array)):
-            b, j = (int(i[0]) for i in np.nonzero(~np.isfinite(array)))
-            raise ConfigurationError(
-                f"{name} must be finite, got {array[b, j]} at row {b}, index {j}"
-            )
-        return array
-    return np.tile(as_vector(name, value, size), (runs, 1))
+    expected = f"shape ({size},) or ({runs}, {size}) (one row per run)"
+    array = floats(name, value, expected)
+    if array.ndim <= 1:
+        return np.tile(as_vector(name, array, size), (runs, 1))
+    if array.shape != (runs, size):
+        raise ConfigurationError(
+            f"{name} must have {expected}, got shape {array.shape}"
+        )
+    if not np.all(np.isfinite(array)):
+        b, j = (int(i[0]) for i in np.nonzero(~np.isfinite(array)))
+        raise ConfigurationError(
+            f"{name} must be finite, got {array[b, j]} at row {b}, index {j}"
+        )
+    return array
 
 
 #: An unbatched run in the hot loop: its index, its law's bound compute and
@@ -622,12 +625,12 @@ class _Batch:
         self.n, self.nv, self.period = n, nv, period
         # chunk rows 0..C-1 are control instants base..base+C-1; the engine
         # writes row C, which becomes row 0 of the next chunk
-        runs = len(controllers)
-        self.chunk = min(
-            CHUNK, n + 1, max(SHORTEST_CHUNK, CHUNK_RUN_INSTANTS // runs)
-        )
+        # one chunk length whatever the batch: the on-the-fly metrics add a
+        # chunk's integral at a time, so their last bits follow the chunks
+        self.chunk = min(CHUNK, n + 1)
         self.base = 0
         self._sample()
+        runs = len(controllers)
         self.start = _per_run("q0", q0, self.q_ref[0], runs, nq)
         start_velocity = _per_run("dq0", dq0, self.dq_ref[0], runs, nv)
         if options.sensor is not None:
@@ -662,6 +665,7 @@ class _Batch:
             options.integrator,
             options.coulomb_sign,
             options.engine,
+            options.threads,
         )
         self.advance_physics: Callable[[int, float], float] = self.physics.advance
         limits = [p.effort_limit for p in plants]
@@ -879,8 +883,11 @@ class _Batch:
     ) -> TrackingState:
         """What run b's controller sees of true state ``x``: sensed, delayed."""
         sensors = self.sensors
+        # x.q and x.dq are rows of the chunk buffer, rewritten a chunk later:
+        # a state held back by a delay that long would read the new ones
+        q, dq = x.q.copy(), x.dq.copy()
         if sensors is not None:
-            q_m, dq_m = sensors[b].measure(x.q, x.dq)
+            q_m, dq_m = sensors[b].measure(q, dq)
             x = TrackingState(
                 x.t,
                 q_m,
@@ -889,6 +896,8 @@ class _Batch:
                 self.dynamics.difference(q_m, q_d),
                 dq_d - dq_m,
             )
+        else:
+            x = x._replace(q=q, dq=dq)
         pending = self.pending[b]
         pending.append(x)
         return pending[0]
@@ -914,12 +923,20 @@ class _Batch:
         )
 
     def _ungroup(
-        self, group: _Group, x: BatchState, j: int, k: int, t: float, tau
+        self,
+        group: _Group,
+        x: BatchState,
+        j: int,
+        k: int,
+        t: float,
+        tau,
+        advance_only: bool = False,
     ) -> None:
         """Run a group's laws one by one from instant k on (its batch raised).
 
         At instant k each run takes its row of ``x``, the states its batch
-        saw; the lanes start with the next instant.
+        saw (only to advance, with ``advance_only``: the batch computed its
+        torques); the lanes start with the next instant.
         """
         self.groups.remove(group)
         lanes: list[_Lane] = []
@@ -930,7 +947,13 @@ class _Batch:
         self.lanes = self.lanes + lanes
         for i, lane in enumerate(lanes):
             seen = TrackingState(x.t, x.q[i], x.dq[i], x.reference, x.e[i], x.de[i])
-            self._lane_step(lane, seen, j, k, t, tau)
+            if not advance_only:
+                self._lane_step(lane, seen, j, k, t, tau)
+                continue
+            try:
+                lane[2](seen, self.period)
+            except Exception as error:
+                self._controller_failed(lane[0], k, t, "advance", error)
 
     def _compute_groups(
         self, j: int, k: int, t: float, r: ReferencePoint, Q, V, E, DE, q_d, dq_d, tau
@@ -950,12 +973,16 @@ class _Batch:
             if group.states is not None:
                 group.states[j, group.slots] = law.state
             if not last:
+                state = law.state
+                saved = None if state is None else state.copy()
                 try:
                     law.advance(x, self.period)
-                except Exception as error:
-                    # part of the batch may have moved: none of it can go on
-                    for b in tuple(group.runs):
-                        self._controller_failed(b, k, t, "advance", error)
+                except Exception:
+                    # back to where the batch was, then the laws one by one
+                    # say which of them raises
+                    if state is not None:
+                        state[...] = saved
+                    self._ungroup(group, x, j, k, t, tau, advance_only=True)
 
     def _lane_step(
         self, lane: _Lane, measured: TrackingState, j: int, k: int, t: float, tau

@@ -19,7 +19,7 @@ from robust_ctrl.controllers.base import (
     TrackingState,
     law_batch,
 )
-from robust_ctrl.controllers.pd import PDController
+from robust_ctrl.controllers.pd import PDController, PIDController
 from robust_ctrl.controllers.pd_smc import PDSlidingModeController
 from robust_ctrl.controllers.registry import registration
 from robust_ctrl.controllers.smc import SlidingModeController
@@ -316,12 +316,14 @@ def test_bad_batches_are_refused_with_their_names(paper, ur5):
     laws = [paper.controller("pd") for _ in range(2)]
     with pytest.raises(ConfigurationError, match=r"one per controller \(2\), got 3"):
         simulate_many([paper.plant()] * 3, laws, paper.reference, 0.01)
-    with pytest.raises(ConfigurationError, match=r"plant\[1\] has joints"):
+    with pytest.raises(
+        ConfigurationError, match=r"plant\[1\] has joints \[\(.shoulder_pan_joint"
+    ):
         simulate_many([paper.plant(), ur5.plant()], laws, paper.reference, 0.01)
     with pytest.raises(TypeError, match=r"plant\[1\] must be"):
         simulate_many([paper.plant(), "scara"], laws, paper.reference, 0.01)
     with pytest.raises(
-        ConfigurationError, match=r"q0 must be finite with shape \(4,\) or \(2, 4\)"
+        ConfigurationError, match=r"q0 must have shape \(4,\) or \(2, 4\)"
     ):
         simulate_many(paper.plant(), laws, paper.reference, 0.01, q0=np.zeros((3, 4)))
     nan = np.zeros((2, 4))
@@ -385,3 +387,122 @@ def test_the_compiled_loop_hands_a_non_finite_torque_to_the_python_rows(paper):
     assert isinstance(bad, SimulationDiverged) and "non-finite torque" in str(bad)
     assert bad.time == 0.0 and bad.joint == 0
     np.testing.assert_array_equal(outcomes["python"][1].q, outcomes["native"][1].q)
+
+
+class StuckIntegral(LawBatch):
+    """A PID batch whose advance always raises: its laws then run one by one."""
+
+    def __init__(self, controllers):
+        super().__init__(controllers)
+        self.inner = PIDController.batch(controllers)
+
+    def compute(self, x):
+        return self.inner.compute(x)
+
+    def advance(self, x, dt):
+        self.inner.integral += 1.0  # moves, then raises: must be undone
+        raise FloatingPointError("integral table overflow")
+
+    @property
+    def state(self):
+        return self.inner.integral
+
+
+class WindsUp(PIDController):
+    """A PID law with a failing batch, whose own advance raises from ``t_raise``."""
+
+    def __init__(self, t_raise=np.inf):
+        super().__init__(4)
+        self.t_raise = t_raise
+
+    def advance(self, x, dt):
+        if x.t >= self.t_raise:
+            raise OverflowError("integral wound up")
+        super().advance(x, dt)
+
+    @classmethod
+    def batch(cls, controllers):
+        return StuckIntegral(controllers)
+
+
+def test_a_batch_whose_advance_raises_is_undone_and_run_law_by_law(paper):
+    plant = paper.plant()
+    options = paper.options
+    outcomes = simulate_many(
+        plant, [WindsUp(), WindsUp(t_raise=0.1)], paper.reference, 0.2, options=options
+    )
+    alone = simulate(plant, PIDController(4), paper.reference, 0.2, options=options)
+    np.testing.assert_array_equal(outcomes[0].q, alone.q)
+    np.testing.assert_array_equal(outcomes[0].controller_state, alone.controller_state)
+    assert isinstance(outcomes[1], ControllerFailed)
+    assert "WindsUp.advance raised OverflowError" in str(outcomes[1])
+
+
+def test_a_delay_longer_than_a_chunk_reads_the_states_it_measured(paper, monkeypatch):
+    # the delayed states must not be the chunk buffer's rows, which a delay
+    # of more than a chunk would read after they were rewritten: SMC's RNEA
+    # reads q and dq themselves
+    from robust_ctrl import simulation
+
+    options = paper.options.replace(delay=100, check_period=False)
+    names = ["smc_sat", "computed_torque"]
+
+    def run():
+        return simulate_many(
+            paper.plant(),
+            [paper.controller(n) for n in names],
+            paper.reference,
+            0.05,
+            options=options,
+        )
+
+    long_chunks = run()
+    monkeypatch.setattr(simulation, "CHUNK", 64)
+    short_chunks = run()
+    for a, b in zip(long_chunks, short_chunks):
+        np.testing.assert_array_equal(a.tau, b.tau)
+
+
+FORKED = """
+import multiprocessing, sys
+import numpy as np
+from robust_ctrl.paper import PaperScenario
+from robust_ctrl.simulation import simulate_many
+
+problem = PaperScenario(duration=0.02).problem()
+
+def batch():
+    laws = [problem.controller("pd") for _ in range(64)]
+    outcomes = simulate_many(problem.plant(), laws, problem.reference, 0.02,
+                             options=problem.options, threads=2, check_period=False)
+    return outcomes[-1].q
+
+def child(queue):
+    queue.put(batch())
+
+if __name__ == "__main__":
+    mine = batch()  # OpenMP's threads start here, in the parent
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    process = context.Process(target=child, args=(queue,))
+    process.start()
+    theirs = queue.get(timeout=60)
+    process.join(60)
+    print("same" if np.array_equal(mine, theirs) else "different", process.exitcode)
+"""
+
+
+@pytest.mark.skipif(not native_available(), reason="the compiled engine was not built")
+def test_a_process_forked_after_two_threads_stepped_does_not_hang(tmp_path):
+    # GNU libgomp hangs in a forked child's first parallel region when the
+    # parent had started OpenMP threads; the child must step on one thread
+    import subprocess
+    import sys
+
+    script = tmp_path / "forked.py"
+    script.write_text(FORKED)
+    result = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["same", "0"]

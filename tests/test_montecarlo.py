@@ -56,6 +56,25 @@ def test_same_seed_same_table_with_any_worker_count(base, reference_table, tmp_p
     assert read_campaign(out).nv == 4
 
 
+@pytest.mark.parametrize(
+    "distribution",
+    [UncertaintyDistribution(), DISTRIBUTION],
+    ids=["compiled-loop", "disturbed-and-noisy"],
+)
+def test_the_table_does_not_depend_on_the_task_size(base, distribution):
+    # tasks of 1, 3 (the last shorter) and all draws: the same rows, bit for
+    # bit; undisturbed draws run one batch per task on the compiled loop,
+    # disturbed and noisy ones on the Python engine, draw by draw
+    laws = ("smc_sgn", "pd_smc", "adaptive_switching", "pid")
+    tables = [
+        run_campaign(base, distribution, laws, 5, seed=3, workers=1, task_size=size)
+        for size in (1, 3, 5)
+    ]
+    assert tables[1].rows == tables[0].rows
+    assert tables[2].rows == tables[0].rows
+    assert {r["status"] for r in tables[0].rows} == {"ok"}
+
+
 def test_table_has_one_row_per_draw_and_controller(reference_table):
     rows = reference_table.rows
     assert [(r["draw"], r["controller"]) for r in rows] == [
