@@ -110,8 +110,9 @@ and print their IAE per link beside the paper's Table 3, then the torque
 chattering, control energy, each switching law's zero-order-hold limit
 against the control period, whether Table 3 is reproduced, and the speed.
 With the defaults (6 s, 1e-4 s period: 8 runs x 60 000 RK4 steps, batched,
-on one core) it takes about 15 s on a free core (measured; more on a
-loaded machine); the time grows as --duration / --physics-step. --json
+the closed loop compiled, on one core) it takes about 6 s (measured on a
+shared core; more on a loaded machine); the time grows as --duration /
+--physics-step. --json
 and --plot also write files; they are checked before anything runs."""
 
 MONTECARLO_DESCRIPTION = """\
@@ -122,10 +123,10 @@ write one row per (draw, controller) to --out (CSV, or Parquet by suffix),
 appended as draws finish; then print the IAE statistics per controller
 (mean, median, 95th percentile, worst). The controllers keep the gains of
 Section 6, designed for the nominal arm. A draw of the default 4
-controllers over 6 s costs about 6 s of CPU time, and --workers processes
-share the draws. Runs keep only their metrics (--record metrics). An
-existing --out is never truncated: pass --overwrite to replace it or
---resume to finish it."""
+controllers over 6 s costs about 2 s of CPU time; --workers processes share
+the draws, in tasks of --task-size draws simulated together. Runs keep only
+their metrics (--record metrics). An existing --out is never truncated:
+pass --overwrite to replace it or --resume to finish it."""
 
 READINGS_DESCRIPTION = """\
 Run the paper's documented readings side by side (docs/paper.md): each

@@ -525,7 +525,7 @@ def make_physics(
     if engine == "auto" and _stepper is None:
         warnings.warn(
             f"{model_unsupported(pin.Model())}; simulating on the Python engine, "
-            "about 2x slower",
+            "about 10x slower",
             NativeEngineWarning,
             stacklevel=3,
         )
