@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Hashable, Sequence
-from typing import Literal, cast
+from typing import Literal, Protocol, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -126,20 +126,11 @@ class AdaptivePDSMC(Controller):
 
     def compute(self, x: TrackingState) -> FloatArray:
         """Adaptive PD-SMC torque, shape (nv,)."""
-        pd = self.kp * x.e + self.kd * x.de
-        if self.adaptation == "additive":
-            return pd + self.rho_hat  # eq. (42)
-        return pd + self.rho_hat * saturation(self.sliding_variable(x), self.phi)
+        return _torque(self, x, self.adaptation == "additive")
 
     def advance(self, x: TrackingState, dt: float) -> None:
         """One forward-Euler step of the adaptation law (eq. 44-45)."""
-        S = self.sliding_variable(x)
-        if self.adaptation == "additive":
-            self.rho_hat += dt * self.L * S
-        else:
-            self.rho_hat += dt * self.L * np.abs(S)
-        if self.rho_max is not None:
-            np.clip(self.rho_hat, -self.rho_max, self.rho_max, out=self.rho_hat)
+        _adapt(self, x, dt, self.adaptation == "additive")
 
     @property
     def state(self) -> FloatArray:
@@ -197,20 +188,11 @@ class AdaptivePDSMCBatch(LawBatch):
 
     def compute(self, x: BatchState) -> FloatArray:
         """Adaptive PD-SMC torques, shape (B, nv)."""
-        pd = self.kp * x.e + self.kd * x.de
-        if self.additive:
-            return pd + self.rho_hat  # eq. (42)
-        return pd + self.rho_hat * saturation(self.gamma * x.e + x.de, self.phi)
+        return _torque(self, x, self.additive)
 
     def advance(self, x: BatchState, dt: float) -> None:
         """One forward-Euler step of every run's adaptation law (eq. 44-45)."""
-        S = self.gamma * x.e + x.de
-        if self.additive:
-            self.rho_hat += dt * self.L * S
-        else:
-            self.rho_hat += dt * self.L * np.abs(S)
-        if self.rho_max is not None:
-            np.clip(self.rho_hat, -self.rho_max, self.rho_max, out=self.rho_hat)
+        _adapt(self, x, dt, self.additive)
 
     @property
     def state(self) -> FloatArray:
@@ -224,6 +206,41 @@ class AdaptivePDSMCBatch(LawBatch):
         if self.rho_max is not None:
             gains["rho_max"] = self.rho_max
         return NativeLaw("adaptive", gains, state=self.rho_hat, additive=self.additive)
+
+
+class _Estimating(Protocol):
+    """What the law's arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
+
+    kp: FloatArray
+    kd: FloatArray
+    L: FloatArray
+    phi: FloatArray
+    gamma: FloatArray
+    rho_hat: FloatArray
+    rho_max: FloatArray | None
+
+
+def _torque(
+    law: _Estimating, x: TrackingState | BatchState, additive: bool
+) -> FloatArray:
+    """The torque of one run or of a batch (the same operations for both)."""
+    pd = law.kp * x.e + law.kd * x.de
+    if additive:
+        return pd + law.rho_hat  # eq. (42)
+    return pd + law.rho_hat * saturation(law.gamma * x.e + x.de, law.phi)
+
+
+def _adapt(
+    law: _Estimating, x: TrackingState | BatchState, dt: float, additive: bool
+) -> None:
+    """One forward-Euler step of rho_hat in place (eq. 44-45), one run or a batch."""
+    S = law.gamma * x.e + x.de
+    if additive:
+        law.rho_hat += dt * law.L * S
+    else:
+        law.rho_hat += dt * law.L * np.abs(S)
+    if law.rho_max is not None:
+        np.clip(law.rho_hat, -law.rho_max, law.rho_max, out=law.rho_hat)
 
 
 def _initial_estimate(rho0: ArrayLike, nv: int) -> FloatArray:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Hashable, Sequence
-from typing import cast
+from typing import Protocol, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -79,12 +79,7 @@ class PDSlidingModeController(Controller):
 
     def compute(self, x: TrackingState) -> FloatArray:
         """PD-SMC torque, shape (nv,)."""
-        S = self.sliding_variable(x)
-        return (
-            self.kp * x.e
-            + self.kd * x.de
-            + self.k * switch(self.switching, S, self.phi)
-        )  # eq. (26)
+        return _torque(self, x)
 
     def velocity_gain(self, x: TrackingState) -> FloatArray:
         """diag(kd)."""
@@ -116,12 +111,7 @@ class PDSlidingModeBatch(LawBatch):
 
     def compute(self, x: BatchState) -> FloatArray:
         """PD-SMC torques, shape (B, nv)."""
-        S = self.gamma * x.e + x.de
-        return (
-            self.kp * x.e
-            + self.kd * x.de
-            + self.k * switch(self.switching, S, self.phi)
-        )  # eq. (26)
+        return _torque(self, x)
 
     def native(self) -> NativeLaw | None:
         """The compiled PD-SMC (sgn or sat)."""
@@ -129,6 +119,25 @@ class PDSlidingModeBatch(LawBatch):
             return None
         gains = {"kp": self.kp, "kd": self.kd, "k": self.k, "phi": self.phi}
         return NativeLaw("pd_smc", {**gains, "gamma": self.gamma}, self.switching)
+
+
+class _Switching(Protocol):
+    """What the law's arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
+
+    kp: FloatArray
+    kd: FloatArray
+    k: FloatArray
+    phi: FloatArray
+    gamma: FloatArray
+    switching: Switching
+
+
+def _torque(law: _Switching, x: TrackingState | BatchState) -> FloatArray:
+    """The torque of one run or of a batch (the same operations for both)."""
+    S = law.gamma * x.e + x.de  # eq. (13)
+    return (
+        law.kp * x.e + law.kd * x.de + law.k * switch(law.switching, S, law.phi)
+    )  # eq. (26)
 
 
 def design(basis: DesignBasis) -> DesignedLaw:
