@@ -235,16 +235,10 @@ def controller_work(problem, name: str, steps: int) -> float:
     return best_of(loop) / steps
 
 
-def run_with(problem, names, engine: str, threads_from: int | None = None):
-    """Wall time of ``problem.run_many(names)`` on an engine."""
-    saved = physics.NATIVE_RUNS_PER_THREAD
-    if threads_from is not None:  # the module's batch-to-threads rule
-        physics.NATIVE_RUNS_PER_THREAD = threads_from
-    try:
-        staged = dataclasses.replace(problem, engine=engine)
-        return best_of(lambda: staged.run_many(names))
-    finally:
-        physics.NATIVE_RUNS_PER_THREAD = saved
+def run_with(problem, names, engine: str, threads: int | None = None):
+    """Wall time of ``problem.run_many(names)`` on an engine (and thread count)."""
+    staged = dataclasses.replace(problem, engine=engine, threads=threads)
+    return best_of(lambda: staged.run_many(names))
 
 
 #: Runs a one-worker campaign in a fresh interpreter; prints the peak RSS
@@ -449,8 +443,8 @@ def main() -> None:
         )
     )
     if "native" in engines:
-        rows["batched_native_1_thread"] = run_with(problem, names, "native", runs + 1)
-        rows["batched_native_2_threads"] = run_with(problem, names, "native", 4)
+        rows["batched_native_1_thread"] = run_with(problem, names, "native", 1)
+        rows["batched_native_2_threads"] = run_with(problem, names, "native", 2)
     aba = 0.5 * (aba_before + aba_call_time(model))
     labels = {
         "sequential_native": "sequential, native",

@@ -106,7 +106,7 @@ __all__ = [
     "tasks_of",
 ]
 
-#: Serialises warning capture across threads (see run_draw).
+#: Serialises warning capture across threads (see run_task).
 _WARNINGS_LOCK = threading.Lock()
 #: Range of drawn disturbance frequencies, in rad / s.
 DISTURBANCE_FREQUENCIES = (0.5, 5.0)

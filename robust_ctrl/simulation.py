@@ -27,6 +27,7 @@ from robust_ctrl.controllers.base import (
     Controller,
     LawBatch,
     TrackingState,
+    batchable,
     law_batch,
 )
 from robust_ctrl.errors import (
@@ -701,7 +702,8 @@ class _Batch:
         """Batch the runs whose laws share a class and a batch key."""
         keys: dict[Any, list[int]] = {}
         for b, controller in enumerate(self.controllers):
-            if law_batch([controller]) is not None:
+            # a probe only: building a batch would rebind the law's state
+            if batchable(controller):
                 keys.setdefault((type(controller), controller.batch_key()), []).append(
                     b
                 )

@@ -242,14 +242,24 @@ class Controller(ABC):
         return None
 
 
+def batchable(controller: Controller) -> bool:
+    """Whether ``controller`` computes in a :class:`LawBatch` of its class.
+
+    Its exact class must define ``batch`` itself (a subclass that does not
+    may compute otherwise), and the instance must not have its own
+    ``compute`` or ``advance``.
+    """
+    own = vars(controller)
+    return "batch" in vars(type(controller)) and not (
+        "compute" in own or "advance" in own
+    )
+
+
 def law_batch(controllers: Sequence[Controller]) -> LawBatch | None:
     """The batch of ``controllers`` (one class, one key), or None if unbatched."""
-    kind = type(controllers[0])
-    # an instance whose compute or advance was replaced runs on its own
-    replaced = any("compute" in vars(c) or "advance" in vars(c) for c in controllers)
-    if "batch" not in vars(kind) or replaced:
+    if not all(batchable(c) for c in controllers):
         return None
-    return kind.batch(controllers)
+    return type(controllers[0]).batch(controllers)
 
 
 def stacked(controllers: Sequence[Controller], name: str) -> FloatArray:
