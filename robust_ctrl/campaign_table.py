@@ -23,14 +23,30 @@ from robust_ctrl.outputs import atomic_write, check_output_file, require
 
 #: One row of a campaign table, by column.
 Row = dict[str, object]
-#: Metrics stored per joint in every row.
-ROW_METRICS = ("iae", "ise", "max_error", "energy", "tv")
+#: Metrics stored per joint in every row (see
+#: :class:`~robust_ctrl.metrics.TrackingMetrics`).
+ROW_METRICS = (
+    "iae",
+    "ise",
+    "max_error",
+    "energy",
+    "tv",
+    "settled_max_error",
+    "saturation",
+    "position_excess",
+    "velocity_excess",
+)
+#: Layout of the table this version writes; a table of another layout
+#: (older: without the column) is not continued.
+TABLE_FORMAT = 2
 #: Output formats, by suffix.
 FORMATS = (".csv", ".parquet")
 #: Conditions of the base study, the same in every row of one campaign but
 #: ``gains`` (its row's controller's): simulated time (s), control period
 #: (s), physics step (s), integrator, Coulomb sign, delay (control
-#: periods), divergence speed (rad / s) and a fingerprint of the gains.
+#: periods), divergence speed (rad / s), a fingerprint of the gains, the
+#: settle time of the settled error (s), the tracking spec the verdicts
+#: judge ("" for none) and the table's format.
 CONDITION_COLUMNS = (
     "duration",
     "control_period",
@@ -40,14 +56,22 @@ CONDITION_COLUMNS = (
     "delay",
     "divergence_speed",
     "gains",
+    "settle_time",
+    "spec",
+    "table_format",
 )
 #: Columns holding whole numbers and text; every other column is a float.
-INT_COLUMNS = frozenset({"draw", "diverged_joint", "sensor_seed", "delay"})
+INT_COLUMNS = frozenset(
+    {"draw", "diverged_joint", "sensor_seed", "delay", "table_format"}
+)
 STR_COLUMNS = frozenset(
     {
         "controller",
         "status",
         "message",
+        "verdict",
+        "spec_reason",
+        "spec",
         "inertia_scaling",
         "payload_frame",
         "integrator",
@@ -65,9 +89,11 @@ def campaign_columns(nv: int, n_links: int) -> list[str]:
         n_links: Links (joints with degrees of freedom).
 
     Returns:
-        Status columns, then :data:`CONDITION_COLUMNS`, then the drawn
-        parameters' (:func:`~robust_ctrl.montecarlo.draw_parameters`), then
-        ``{metric}_{j}`` for each of :data:`ROW_METRICS`.
+        Status columns, the verdict against the spec (``verdict``: ``pass``,
+        ``fail`` or "" without a spec; ``spec_value``: the violation, <= 1
+        passes; ``spec_reason``), then :data:`CONDITION_COLUMNS`, then the
+        drawn parameters' (:func:`~robust_ctrl.montecarlo.draw_parameters`),
+        then ``{metric}_{j}`` for each of :data:`ROW_METRICS`.
     """
     columns = [
         "draw",
@@ -76,6 +102,9 @@ def campaign_columns(nv: int, n_links: int) -> list[str]:
         "diverged_time",
         "diverged_joint",
         "message",
+        "verdict",
+        "spec_value",
+        "spec_reason",
         *CONDITION_COLUMNS,
     ]
     columns += [f"mass_{i + 1}" for i in range(n_links)]
@@ -310,6 +339,12 @@ def _other_columns(
             f"under (no {missing} columns: written by an older robust_ctrl), so "
             "it cannot be checked against this study; pass overwrite=True "
             "(--overwrite) to replace it"
+        )
+    if {"draw", "controller"} <= set(columns) and "table_format" not in columns:
+        return (
+            f"out: {str(source)!r} is a campaign table of an older layout (before "
+            f"table format {TABLE_FORMAT}), which this version does not continue; "
+            "pass overwrite=True (--overwrite) or write to a new file"
         )
     return (
         f"out: {str(source)!r} has not this campaign's columns "

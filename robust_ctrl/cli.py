@@ -1,4 +1,4 @@
-"""Command line: ``robust-ctrl benchmark | readings | montecarlo | urdf``.
+"""Command line: ``robust-ctrl benchmark | readings | montecarlo | robustness | urdf``.
 
 Every expected error (an option out of range, an output that cannot be
 written, a missing extra, an unreachable scheduler) is found before the
@@ -22,6 +22,8 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, NoReturn
+
+import numpy as np
 
 from robust_ctrl.campaign_table import TableFile, campaign_columns, one_line
 from robust_ctrl.controllers import CONTROLLER_NAMES
@@ -47,12 +49,28 @@ from robust_ctrl.readings import (
     run_readings,
 )
 from robust_ctrl.robots.scara import write_scara_urdf
+from robust_ctrl.robustness.study import format_study, run_study, study_to_json
 from robust_ctrl.simulation import instants_of
+from robust_ctrl.spec import TrackingSpec
 from robust_ctrl.uncertainty import UncertaintyDistribution
 
 PROG = "robust-ctrl"
 #: Controllers of a campaign unless told: the paper's three and a baseline.
 CAMPAIGN_CONTROLLERS = ("smc_sgn", "pd_smc", "adaptive_additive", "computed_torque")
+#: Controllers of a robustness study unless told: SMC with a layer (sgn
+#: chatters at any margin), PD-SMC, both adaptive readings, a baseline.
+ROBUSTNESS_CONTROLLERS = (
+    "smc_sat",
+    "pd_smc",
+    "adaptive_additive",
+    "adaptive_switching",
+    "computed_torque",
+)
+#: Duration of a robustness study's runs unless told, in s: 2 s with the
+#: settle time at 1 s, enough to settle at Section 6's gains.
+ROBUSTNESS_DURATION = 2.0
+#: Largest --budget of a worst-case search.
+MAX_BUDGET = 100_000
 #: How long to wait for a Dask scheduler unless told, in s.
 SCHEDULER_TIMEOUT = 5.0
 #: Exit status of a refused command line or configuration (argparse's).
@@ -140,6 +158,21 @@ IAE values have Table 3's magnitudes; C4 its torque is smoother), whether
 the simulated numbers reproduce it, with the number the verdict rests on.
 The paper's own Table 3 is checked the same way in the first row. The nine
 readings at the paper's 6 s take about a minute of CPU time."""
+
+ROBUSTNESS_DESCRIPTION = """\
+How robust is each law on the paper's SCARA (Section 6's gains)? For every
+chosen controller: the robustness margin alpha found (the largest scale of
+the declared box, alpha = 1 being +-15 % mass and friction on every link,
+whose worst case found still meets --spec), found by bisection on alpha
+with a worst-case search at each (vertices, a Latin hypercube, then CMA-ES,
+--budget runs each, every generation one batch); beside it the sufficient
+margin the continuous-time theory guarantees where it has one (SMC: k above
+the model mismatch; PD-SMC: k above |rho|), the worst member of the
+declared box and why it fails or holds, and Monte Carlo's worst over the
+same box at the same budget. The default spec is the design's: settled
+error (after half the duration) at most 5 % of each joint's motion, at most
+5 % of the time at an effort limit, joint limits held. With the defaults (5
+laws, --budget 32, 2 s runs) it takes a few minutes on one core."""
 
 URDF_DESCRIPTION = """\
 Write the SCARA of the paper's Table 2 as a URDF file to PATH (the same
@@ -289,6 +322,30 @@ def _add_controllers(parser: argparse.ArgumentParser, default: Sequence[str]) ->
     )
 
 
+def spec_argument(text: str) -> TrackingSpec:
+    """``--spec``: ``key=value,...`` (see :meth:`TrackingSpec.parse`)."""
+    try:
+        return TrackingSpec.parse(text)
+    except ConfigurationError as error:
+        raise argparse.ArgumentTypeError(
+            str(error).removeprefix("--spec: ")
+        ) from None
+
+
+def _add_spec(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    parser.add_argument(
+        "--spec",
+        type=spec_argument,
+        metavar="KEY=VALUE,...",
+        help="what a run must achieve, judged on every run: max_error (rad, m "
+        "for a prismatic joint), settle_time (s), max_saturation (fraction of "
+        "the time at an effort limit), limits (true/false); a value is a number "
+        "or a per-joint list in brackets, e.g. "
+        "max_error=[0.01 0.01 0.002 0.01],settle_time=1,max_saturation=0.05 "
+        "(default: the design's default spec)",
+    )
+
+
 def _add_progress(parser: argparse._ArgumentGroup) -> None:
     parser.add_argument(
         "--no-progress",
@@ -435,6 +492,15 @@ def _montecarlo_parser(parser: argparse.ArgumentParser) -> None:
         help="seed of every draw, >= 0 (default %(default)s)",
     )
     _add_controllers(parser, CAMPAIGN_CONTROLLERS)
+    parser.add_argument(
+        "--spec",
+        type=spec_argument,
+        metavar="KEY=VALUE,...",
+        help="judge every row against this spec (verdict, spec_value, "
+        "spec_reason columns): keys max_error (rad, m), settle_time (s), "
+        "max_saturation, limits, e.g. max_error=0.01,settle_time=3; a per-joint "
+        "value in brackets, [0.01 0.01 0.002 0.01] (default: no verdict)",
+    )
     drawn = parser.add_argument_group("what is drawn (uniformly, per draw)")
     drawn.add_argument(
         "--mass",
@@ -532,6 +598,79 @@ def _montecarlo_parser(parser: argparse.ArgumentParser) -> None:
     _add_progress(outputs)
 
 
+def _robustness_parser(parser: argparse.ArgumentParser) -> None:
+    _add_controllers(parser, ROBUSTNESS_CONTROLLERS)
+    search = parser.add_argument_group("search")
+    search.add_argument(
+        "--budget",
+        type=count(1, MAX_BUDGET),
+        default=32,
+        metavar="N",
+        help="runs per worst-case search, and Monte Carlo draws beside it "
+        "(default %(default)s)",
+    )
+    search.add_argument(
+        "--steps",
+        type=count(0, 20),
+        default=4,
+        metavar="N",
+        help="bisection searches on alpha once it is bracketed, <= 20 "
+        "(default %(default)s)",
+    )
+    search.add_argument(
+        "--monte-carlo",
+        type=count(1, MAX_RUNS),
+        nargs="*",
+        default=[],
+        metavar="N",
+        help="further Monte Carlo sample sizes to compare with (default: the "
+        "budget only)",
+    )
+    search.add_argument(
+        "--seed",
+        type=count(0),
+        metavar="N",
+        default=0,
+        help="seed of every search and draw, >= 0 (default %(default)s)",
+    )
+    _add_spec(search)
+    box = parser.add_argument_group("the declared box (alpha = 1)")
+    box.add_argument(
+        "--mass",
+        type=fraction,
+        metavar="FRACTION",
+        default=0.15,
+        help="half-width of the mass factors per link, in [0, 1) (default "
+        "%(default)s; inertias keep their value, as the paper's)",
+    )
+    box.add_argument(
+        "--friction",
+        type=fraction,
+        metavar="FRACTION",
+        default=0.15,
+        help="half-width of the viscous and Coulomb factors, in [0, 1) "
+        "(default %(default)s)",
+    )
+    defaults = PaperScenario(duration=ROBUSTNESS_DURATION)
+    _add_scenario(parser, defaults, recording=False)
+    outputs = parser.add_argument_group("outputs")
+    outputs.add_argument(
+        "--workers",
+        type=count(1, MAX_WORKERS),
+        metavar="N",
+        default=1,
+        help="process pool for the runs; 1: in this process, one batch per "
+        "generation (default %(default)s)",
+    )
+    outputs.add_argument(
+        "--json",
+        type=path,
+        metavar="PATH",
+        help="also write the study as JSON to this file (default: none)",
+    )
+    _add_progress(outputs)
+
+
 def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
     """The command line, and each subcommand's parser by name."""
     parser = _Parser(
@@ -563,6 +702,12 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
             "robustness campaign over random plants (Section 6 base)",
             MONTECARLO_DESCRIPTION,
             _montecarlo_parser,
+        ),
+        (
+            "robustness",
+            "margins and worst cases of each law over the declared box",
+            ROBUSTNESS_DESCRIPTION,
+            _robustness_parser,
         ),
         ("urdf", "write the SCARA URDF (Table 2)", URDF_DESCRIPTION, None),
     ):
@@ -837,6 +982,7 @@ def _montecarlo(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     _check_run(scenario, "--duration, --control-period")
     base = scenario.problem()
+    _check_spec(args.spec, args.duration, base.nominal.nv)
     if args.resume:
         _check_resume(out, base.nominal.nv, len(base.nominal.joint_names))
     client = None
@@ -856,11 +1002,18 @@ def _montecarlo(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             resume=args.resume,
             progress=progress,
+            spec=args.spec,
         )
     finally:
         if client is not None:
             client.close()
     print(result.format_summary())
+    if args.spec is not None:
+        passed = sum(r["verdict"] == "pass" for r in result.rows)
+        print(
+            f"spec ({args.spec.describe()}): {passed} of {len(result.rows)} runs "
+            "pass (verdict and spec_reason columns)"
+        )
     print(
         f"wrote {out} ({len(result.rows)} rows, {len(result.failures())} "
         "diverged or failed)"
@@ -888,6 +1041,65 @@ def _montecarlo(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return EXIT_FAILED
+    return 0
+
+
+def _check_spec(spec: TrackingSpec | None, duration: float, nv: int) -> None:
+    """Refuse a spec no run of ``duration`` s on ``nv`` joints can be judged by."""
+    if spec is None:
+        return
+    if spec.settle_time is not None and spec.settle_time >= duration:
+        raise ConfigurationError(
+            f"--spec: settle_time ({spec.settle_time:g} s) must be shorter than "
+            f"--duration ({duration:g} s)"
+        )
+    for name in ("max_error", "max_saturation"):
+        value = getattr(spec, name)
+        if value is not None and len(np.atleast_1d(value)) not in (1, nv):
+            raise ConfigurationError(
+                f"--spec: {name} has {len(np.atleast_1d(value))} values; the arm "
+                f"has {nv} joints (give one, or one per joint)"
+            )
+
+
+def _robustness(args: argparse.Namespace) -> int:
+    names = _distinct(args.controllers)
+    if args.json is not None:
+        check_output_file(args.json, "--json")
+    progress = _progress(args)
+    scenario = _scenario(args)
+    _check_run(scenario, "--duration, --control-period")
+    problem = scenario.problem()
+    _check_spec(args.spec, args.duration, problem.nominal.nv)
+    spec = args.spec or problem.design.default_spec()
+    declared = UncertaintyDistribution(
+        mass=args.mass, friction=args.friction, inertia_scaling="none"
+    )
+    executor = None
+    if args.workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        executor = ProcessPoolExecutor(args.workers)
+    try:
+        study = run_study(
+            problem,
+            names,
+            spec,
+            declared,
+            args.budget,
+            args.seed,
+            steps=args.steps,
+            monte_carlo=args.monte_carlo,
+            executor=executor,
+            progress=progress,
+        )
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    print(format_study(study))
+    if args.json is not None:
+        with _writing("--json", args.json), atomic_write(args.json) as handle:
+            json.dump(study_to_json(study), handle, indent=2)
     return 0
 
 
@@ -924,6 +1136,7 @@ _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "benchmark": _benchmark,
     "readings": _readings,
     "montecarlo": _montecarlo,
+    "robustness": _robustness,
     "urdf": _urdf,
 }
 

@@ -90,12 +90,17 @@ class DesignNotice(RobustCtrlWarning):
 
 
 class InfeasibleReferenceError(RobustCtrlError, ValueError):
-    """The reference needs more torque than a joint's effort limit allows.
+    """The reference needs more than a joint allows: torque, position or speed.
 
     Attributes:
         joints: Names of the joints whose limit is exceeded.
-        required: Worst-case torque each needs over the uncertainty set, N m.
-        limits: Their effort limits, N m.
+        required: What each needs: worst-case torque over the uncertainty
+            set (N m), or the position (rad, m) or speed the reference
+            reaches.
+        limits: Their limits, in the same unit.
+        kinds: Per joint, ``"torque"``, ``"position"`` or ``"velocity"``.
+        times: Per joint, when the reference first reaches the worst
+            excess, in s (NaN for torque: the worst over the whole set).
     """
 
     def __init__(
@@ -104,8 +109,12 @@ class InfeasibleReferenceError(RobustCtrlError, ValueError):
         joints: list[str],
         required: list[float],
         limits: list[float],
+        kinds: list[str] | None = None,
+        times: list[float] | None = None,
     ) -> None:
         super().__init__(message)
         self.joints = joints
         self.required = required
         self.limits = limits
+        self.kinds = ["torque"] * len(joints) if kinds is None else kinds
+        self.times = [float("nan")] * len(joints) if times is None else times

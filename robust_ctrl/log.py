@@ -20,12 +20,15 @@ import numpy as np
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.limits import JointLimits
 from robust_ctrl.metrics import (
     TrackingMetrics,
+    at_limit,
     control_energy,
     integral_absolute_error,
     integral_squared_error,
     integral_time_absolute_error,
+    settled,
     total_variation,
 )
 from robust_ctrl.outputs import atomic_write, require
@@ -49,7 +52,7 @@ SERIES = (
 )
 #: Marks a ``.npz`` written by :meth:`SimulationLog.save`, with its layout.
 _FORMAT_KEY = "robust_ctrl_simulation_log"
-_FORMAT_VERSION = 1
+_FORMAT_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,10 @@ class SimulationLog:
         gamma: The controller's gamma used for S, shape (nv,).
         dof_names: The plant's degree-of-freedom names (nv of them), or None
             when the log was built without them.
+        limits: The plant's joint limits (effort: those applied), for the
+            saturation and limit metrics; none when None.
+        settle_time: From when the settled error is measured, in s; half
+            of the last time when None.
     """
 
     t: FloatArray
@@ -91,11 +98,19 @@ class SimulationLog:
     controller_state: FloatArray
     gamma: FloatArray
     dof_names: tuple[str, ...] | None = None
+    limits: JointLimits | None = None
+    settle_time: float | None = None
 
     def truncated(self, rows: int) -> SimulationLog:
         """The first ``rows`` rows of every time series."""
         fields = {name: getattr(self, name)[:rows] for name in SERIES}
-        return SimulationLog(**fields, gamma=self.gamma, dof_names=self.dof_names)
+        return SimulationLog(
+            **fields,
+            gamma=self.gamma,
+            dof_names=self.dof_names,
+            limits=self.limits,
+            settle_time=self.settle_time,
+        )
 
     @property
     def t_end(self) -> float:
@@ -109,7 +124,15 @@ class SimulationLog:
         Raises:
             ValueError: If the log has fewer than two instants.
         """
-        return TrackingMetrics.from_log(self.t, self.e, self.tau)
+        return TrackingMetrics.from_log(
+            self.t,
+            self.e,
+            self.tau,
+            q=self.q,
+            dq=self.dq,
+            limits=self.limits,
+            settle_time=self.settle_time,
+        )
 
     def to_dataframe(self) -> pandas.DataFrame:
         """The log as a table, one row per recorded instant.
@@ -162,6 +185,10 @@ class SimulationLog:
         arrays["gamma"] = self.gamma
         if self.dof_names is not None:
             arrays["dof_names"] = np.array(self.dof_names, dtype=str)
+        if self.limits is not None:
+            arrays.update(self.limits.arrays())
+        if self.settle_time is not None:
+            arrays["settle_time"] = np.array(float(self.settle_time))
         arrays[_FORMAT_KEY] = np.array(_FORMAT_VERSION)
         with atomic_write(target, "wb") as handle:
             np.savez(handle, **arrays)
@@ -217,9 +244,16 @@ class SimulationLog:
                 f"reads format {_FORMAT_VERSION}"
             )
         names = stored.pop("dof_names", None)
+        settle = stored.pop("settle_time", None)
         return cls(
             **{name: stored[name] for name in (*SERIES, "gamma")},
             dof_names=None if names is None else tuple(str(n) for n in names),
+            limits=(
+                JointLimits.from_arrays(stored)
+                if "limits_effort" in stored
+                else None
+            ),
+            settle_time=None if settle is None else float(settle),
         )
 
 
@@ -256,9 +290,16 @@ class RunningMetrics:
 
     Each chunk is joined to the last row of the previous one, so the
     trapezoid and the total variation see every interval exactly once.
+
+    Args:
+        nv: Degrees of freedom.
+        limits: The plant's joint limits; none when None.
+        settle_time: From when the settled error is measured, in s.
     """
 
-    def __init__(self, nv: int) -> None:
+    def __init__(
+        self, nv: int, limits: JointLimits | None = None, settle_time: float = 0.0
+    ) -> None:
         self.instants = 0
         self.last: tuple[float, FloatArray, FloatArray] | None = None
         zero = np.zeros(nv)
@@ -266,11 +307,29 @@ class RunningMetrics:
         self.energy, self.tv = zero.copy(), zero.copy()
         self.max_error, self.peak_torque = zero.copy(), zero.copy()
         self.t_start = 0.0
+        self.limits = JointLimits.none(nv) if limits is None else limits
+        self.settle_time = float(settle_time)
+        self.settled_max = np.full(nv, np.nan)
+        self.at_limit = np.zeros(nv, dtype=np.int64)
+        self.last_at_limit = np.zeros(nv, dtype=np.int64)
+        self.excess = [zero.copy(), zero.copy()]
+        self.excess_time = [np.full(nv, np.nan), np.full(nv, np.nan)]
 
-    def add(self, t: FloatArray, e: FloatArray, tau: FloatArray) -> None:
-        """Take instants t (m,), errors e (m, nv) and torques tau (m, nv)."""
+    def add(
+        self,
+        t: FloatArray,
+        e: FloatArray,
+        tau: FloatArray,
+        q: FloatArray | None = None,
+        dq: FloatArray | None = None,
+    ) -> None:
+        """Take instants t (m,), errors e (m, nv), torques tau (m, nv).
+
+        ``q`` (m, nq) and ``dq`` (m, nv), when given, feed the limit metrics.
+        """
         if t.shape[0] == 0:
             return
+        self._add_verdict_metrics(t, e, tau, q, dq)
         if self.last is None:
             self.t_start = float(t[0])
         else:
@@ -290,6 +349,35 @@ class RunningMetrics:
             self.tv += total_variation(tau)
         self.last = (float(t[-1]), e[-1].copy(), tau[-1].copy())
 
+    def _add_verdict_metrics(
+        self,
+        t: FloatArray,
+        e: FloatArray,
+        tau: FloatArray,
+        q: FloatArray | None,
+        dq: FloatArray | None,
+    ) -> None:
+        """Settled error, time at the effort limit and limit excess of a chunk."""
+        late = settled(t, self.settle_time)
+        if np.any(late):
+            self.settled_max = np.fmax(self.settled_max, np.abs(e[late]).max(axis=0))
+        limited = at_limit(tau, self.limits.effort)
+        self.at_limit += limited.sum(axis=0)
+        self.last_at_limit = limited[-1].astype(np.int64)
+        excesses = (
+            None if q is None else self.limits.position_excess(q),
+            None if dq is None else self.limits.velocity_excess(dq),
+        )
+        for i, excess in enumerate(excesses):
+            if excess is None:
+                continue
+            rows = np.argmax(excess, axis=0)
+            peak = excess[rows, np.arange(excess.shape[1])]
+            # strictly larger: the first time the worst excess is reached
+            worse = peak > self.excess[i]
+            self.excess[i] = np.where(worse, peak, self.excess[i])
+            self.excess_time[i] = np.where(worse, t[rows], self.excess_time[i])
+
     def result(self) -> TrackingMetrics | None:
         """The metrics so far; None before two instants."""
         if self.instants < 2 or self.last is None:
@@ -304,6 +392,14 @@ class RunningMetrics:
             energy=self.energy.copy(),
             peak_torque=self.peak_torque.copy(),
             tv=self.tv.copy(),
+            settle_time=self.settle_time,
+            settled_max_error=self.settled_max.copy(),
+            # the last instant's torque is held after the run: not counted
+            saturation=(self.at_limit - self.last_at_limit) / (self.instants - 1),
+            position_excess=self.excess[0].copy(),
+            position_excess_time=self.excess_time[0].copy(),
+            velocity_excess=self.excess[1].copy(),
+            velocity_excess_time=self.excess_time[1].copy(),
         )
 
 
@@ -330,6 +426,8 @@ class LogRecorder:
         states: Size of the controller's state.
         gamma: The controller's gamma for S, shape (nv,).
         dof_names: The plant's degree-of-freedom names.
+        limits: The plant's joint limits, kept with the log.
+        settle_time: From when the settled error is measured, in s.
     """
 
     def __init__(
@@ -341,11 +439,14 @@ class LogRecorder:
         states: int,
         gamma: FloatArray,
         dof_names: tuple[str, ...] | None,
+        limits: JointLimits | None = None,
+        settle_time: float | None = None,
     ) -> None:
         rows = recorded_rows(instants, every)
         self.every = every
         self.gamma = gamma
         self.dof_names = dof_names
+        self.limits, self.settle_time = limits, settle_time
         widths = (nq, nv, nq, nv, nv, nv, nv, nv, states)
         self.t = np.empty(rows)
         self.series = [np.empty((rows, width)) for width in widths]
@@ -404,6 +505,8 @@ class LogRecorder:
             controller_state=state,
             gamma=self.gamma,
             dof_names=self.dof_names,
+            limits=self.limits,
+            settle_time=self.settle_time,
         )
 
 
@@ -416,6 +519,8 @@ class SummaryRecorder:
         states: Size of the controller's state.
         gamma: The controller's gamma, shape (nv,).
         dof_names: The plant's degree-of-freedom names.
+        limits: The plant's joint limits, for the limit metrics.
+        settle_time: From when the settled error is measured, in s.
     """
 
     def __init__(
@@ -425,8 +530,10 @@ class SummaryRecorder:
         states: int,
         gamma: FloatArray,
         dof_names: tuple[str, ...] | None,
+        limits: JointLimits | None = None,
+        settle_time: float = 0.0,
     ) -> None:
-        self.metrics = RunningMetrics(nv)
+        self.metrics = RunningMetrics(nv, limits, settle_time)
         self.gamma = gamma
         self.dof_names = dof_names
         self.final = (np.full(nq, np.nan), np.full(nv, np.nan), np.zeros(states))
@@ -437,7 +544,7 @@ class SummaryRecorder:
         if t.shape[0] == 0:
             return
         q, dq, e, tau, state = (series[i] for i in (0, 1, 5, 7, 8))
-        self.metrics.add(t, e, tau)
+        self.metrics.add(t, e, tau, q, dq)
         self.final = (q[-1].copy(), dq[-1].copy(), state[-1].copy())
         self.t_end = float(t[-1])
 

@@ -40,6 +40,7 @@ import dataclasses
 import functools
 import hashlib
 import itertools
+import math
 import os
 import re
 import threading
@@ -59,6 +60,7 @@ from robust_ctrl.campaign_pool import run_draws
 from robust_ctrl.campaign_table import (
     CONDITION_COLUMNS,
     ROW_METRICS,
+    TABLE_FORMAT,
     Row,
     campaign_columns,
     finished_rows,
@@ -75,6 +77,7 @@ from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.scheduler import connect_scheduler, parse_scheduler_address
 from robust_ctrl.sensor import Sensor
 from robust_ctrl.simulation import check_control_period, instants_of, simulate_many
+from robust_ctrl.spec import TrackingSpec, Verdict
 from robust_ctrl.uncertainty import (
     UncertaintyDistribution,
     add_payload,
@@ -97,8 +100,11 @@ __all__ = [
     "draw_conditions",
     "draw_parameters",
     "gains_fingerprint",
+    "lean_problem",
     "parse_scheduler_address",
+    "problem_for",
     "read_campaign",
+    "rows_of_failure",
     "run_campaign",
     "run_draw",
     "run_task",
@@ -289,14 +295,16 @@ def study_conditions(
     """The :data:`CONDITION_COLUMNS` of each controller's rows.
 
     Args:
-        base: The study the campaign perturbs.
+        base: The study the campaign perturbs (its ``spec`` judges the rows).
         controllers: Controller keys.
 
     Returns:
         Per key: ``duration``, ``control_period``, ``physics_step`` (s, the
         step used: the period when none is set), ``integrator``,
-        ``coulomb_sign``, ``delay``, ``divergence_speed`` and ``gains``
-        (:func:`gains_fingerprint`; "" for a controller the design lacks).
+        ``coulomb_sign``, ``delay``, ``divergence_speed``, ``gains``
+        (:func:`gains_fingerprint`; "" for a controller the design lacks),
+        ``settle_time`` (s), ``spec`` (:meth:`TrackingSpec.describe`, ""
+        for none) and ``table_format``.
     """
     options = base.options
     shared: Row = {
@@ -307,6 +315,9 @@ def study_conditions(
         "coulomb_sign": str(options.coulomb_sign),
         "delay": int(options.delay),
         "divergence_speed": float(options.divergence_speed),
+        "settle_time": float(options.settle_time_of(base.duration)),
+        "spec": "" if base.spec is None else one_line(base.spec.describe()),
+        "table_format": TABLE_FORMAT,
     }
     laws = base.design.laws
     # a key the design lacks fails every run with its own message
@@ -319,9 +330,13 @@ def study_conditions(
     }
 
 
-def _problem_for(
+def problem_for(
     base: TrackingProblem, distribution: UncertaintyDistribution, draw: Draw
 ) -> TrackingProblem:
+    """The study of one draw: its true model, disturbance, initial state, noise.
+
+    Runs record metrics only, on one thread (a campaign worker is a core).
+    """
     true = scale_links(
         base.nominal,
         draw.mass,
@@ -363,13 +378,15 @@ def _rows(
     nv: int,
     outcomes: Sequence[object],
     notes: Sequence[str] = (),
+    spec: TrackingSpec | None = None,
 ) -> list[Row]:
     """One row per controller of ``conditions`` (:func:`study_conditions`).
 
     An outcome is a run's log or summary (anything with ``.metrics``, a
     :class:`~robust_ctrl.metrics.TrackingMetrics`), the :class:`RunFailed`
     that ended it (status ``diverged`` or ``failed``, with its time and
-    joint) or a message (status ``failed``).
+    joint) or a message (status ``failed``). With a ``spec`` every row
+    carries its verdict (a run that did not finish fails it).
     """
     parameters = draw_parameters(draw, distribution)
     rows = []
@@ -381,6 +398,9 @@ def _rows(
             "diverged_time": None,
             "diverged_joint": None,
             "message": "",
+            "verdict": "",
+            "spec_value": None,
+            "spec_reason": "",
             **conditions[name],
             **parameters,
         }
@@ -402,10 +422,62 @@ def _rows(
         else:
             for metric in ROW_METRICS:
                 row.update(_per_joint(metric, getattr(metrics, metric), nv))
+        if spec is not None:
+            row.update(_verdict_columns(spec, outcome))
         mine = _notes_of(name, conditions, notes)
         row["message"] = one_line("; ".join(filter(None, [str(row["message"]), *mine])))
         rows.append(row)
     return rows
+
+
+def rows_of_failure(
+    base: TrackingProblem,
+    distribution: UncertaintyDistribution,
+    controllers: Sequence[str],
+    task: Task,
+    message: str,
+) -> list[Row]:
+    """The rows of a task that could not run (status ``failed``, with why)."""
+    conditions = study_conditions(base, controllers)
+    failed = [message] * len(controllers)
+    return [
+        row
+        for draw in task.draws
+        for row in _rows(
+            draw, distribution, conditions, base.nominal.nv, failed, (), base.spec
+        )
+    ]
+
+
+def lean_problem(base: TrackingProblem) -> TrackingProblem:
+    """``base`` without visual and collision geometry: lighter to ship to workers.
+
+    Geometry is not simulated.
+    """
+    return dataclasses.replace(
+        base,
+        nominal=dataclasses.replace(
+            base.nominal, visual_model=None, collision_model=None
+        ),
+        true=dataclasses.replace(base.true, visual_model=None, collision_model=None),
+    )
+
+
+def _verdict_columns(spec: TrackingSpec, outcome: object) -> Row:
+    """``verdict``, ``spec_value`` and ``spec_reason`` of one run's outcome."""
+    if isinstance(outcome, str):
+        verdict = Verdict(False, math.inf, (f"the run failed: {outcome}",))
+    elif isinstance(outcome, RunFailed):
+        verdict = spec.verdict(outcome)
+    else:
+        verdict = spec.verdict(
+            getattr(outcome, "metrics", None), getattr(outcome, "dof_names", None)
+        )
+    return {
+        "verdict": "pass" if verdict.passed else "fail",
+        "spec_value": verdict.value,
+        "spec_reason": one_line("; ".join(verdict.reasons)),
+    }
 
 
 def _notes_of(name: str, controllers: Iterable[str], notes: Sequence[str]) -> list[str]:
@@ -471,7 +543,7 @@ def run_task(
         for draw in task.draws:
             with _recorded(notes[draw.index]):
                 try:
-                    problem = _problem_for(base, distribution, draw)
+                    problem = problem_for(base, distribution, draw)
                     plant, runs = problem.closed_loops(controllers)
                     if problem.options.check_period:
                         n = instants_of(problem.duration, problem.control_period)
@@ -508,7 +580,13 @@ def run_task(
         row
         for draw in task.draws
         for row in _rows(
-            draw, distribution, conditions, nv, outcomes[draw.index], notes[draw.index]
+            draw,
+            distribution,
+            conditions,
+            nv,
+            outcomes[draw.index],
+            notes[draw.index],
+            base.spec,
         )
     ]
 
@@ -662,6 +740,7 @@ def run_campaign(
     resume: bool = False,
     progress: bool = False,
     on_result: Callable[[list[Row]], None] | None = None,
+    spec: TrackingSpec | None = None,
 ) -> CampaignResult:
     """Run a campaign and return (and optionally save) its table.
 
@@ -707,6 +786,9 @@ def run_campaign(
             are not recorded: resume with the same ones.
         progress: Show a tqdm progress bar.
         on_result: Called with each draw's rows as they arrive.
+        spec: Judge every row against it (``verdict``, ``spec_value``,
+            ``spec_reason``); ``base.spec`` when None (``for_robot``
+            problems carry their design's default spec).
 
     Returns:
         The sorted table.
@@ -744,6 +826,8 @@ def run_campaign(
         )
     if out is None and (overwrite or resume):
         raise ConfigurationError("overwrite and resume need an out file")
+    if spec is not None:
+        base = dataclasses.replace(base, spec=spec)
     controllers = tuple(controllers)
     # a duration or delay no run can take would fail every draw, one by one
     instants = instants_of(base.duration, base.options.control_period)
@@ -765,27 +849,12 @@ def run_campaign(
         table.start(rows)
     done = {int(str(r["draw"])) for r in rows}
     todo = [d for d in draws if d.index not in done]
-    # Geometry is not simulated; leaving it behind keeps the tasks small.
-    lean = dataclasses.replace(
-        base,
-        nominal=dataclasses.replace(
-            base.nominal, visual_model=None, collision_model=None
-        ),
-        true=dataclasses.replace(base.true, visual_model=None, collision_model=None),
-    )
+    lean = lean_problem(base)
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=runs, initial=len(done), unit="draw")
-
-    def failed_rows(task: Task, message: str) -> list[Row]:
-        failed = [message] * len(controllers)
-        return [
-            row
-            for draw in task.draws
-            for row in _rows(draw, distribution, conditions, nv, failed)
-        ]
 
     def accept(task_rows: list[Row]) -> None:
         for draw_rows in _by_draw(task_rows):
@@ -812,7 +881,7 @@ def run_campaign(
     run_draws(
         functools.partial(run_task, lean, distribution, controllers=controllers),
         tasks_of(todo, task_size),
-        failed_rows,
+        functools.partial(rows_of_failure, base, distribution, controllers),
         accept,
         finish,
         executor=executor,

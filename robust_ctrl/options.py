@@ -108,6 +108,9 @@ class RunOptions:
         record_every: With ``record="full"``, keep every k-th control
             instant (and always the last); >= 1, and 1 with
             ``record="metrics"``.
+        settle_time: From when a run's settled error (max |e| at
+            t >= settle_time, :class:`~robust_ctrl.metrics.TrackingMetrics`)
+            is measured, in s; finite, >= 0; half the duration when None.
 
     Raises:
         ConfigurationError: On an option out of its range or set of names;
@@ -126,6 +129,7 @@ class RunOptions:
     divergence_speed: float = DEFAULT_DIVERGENCE_SPEED
     record: Recording = "full"
     record_every: int = 1
+    settle_time: float | None = None
 
     def __post_init__(self) -> None:
         def normalize(name: str, value: Any) -> None:
@@ -178,11 +182,23 @@ class RunOptions:
         )
         _one_of("record", self.record, Recording)
         normalize("record_every", as_count("record_every", self.record_every, 1))
+        if self.settle_time is not None:
+            settle = float(self.settle_time)
+            if not math.isfinite(settle) or settle < 0.0:
+                raise ConfigurationError(
+                    f"settle_time must be finite and >= 0 s (or None: half the "
+                    f"duration), got {self.settle_time!r}"
+                )
+            normalize("settle_time", settle)
         if self.record_every != 1 and self.record != "full":
             raise ConfigurationError(
                 f"record_every ({self.record_every}) applies to record='full' "
                 f"only; with record={self.record!r} nothing is logged per instant"
             )
+
+    def settle_time_of(self, duration: float) -> float:
+        """The settle time of a run of ``duration`` s (half of it by default)."""
+        return 0.5 * duration if self.settle_time is None else self.settle_time
 
     @property
     def step(self) -> float:

@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike
 from robust_ctrl._validation import FloatArray, as_vector
 from robust_ctrl.dynamics import RigidBodyDynamics
 from robust_ctrl.friction import CoulombModel, JointFriction
+from robust_ctrl.limits import JointLimits
 from robust_ctrl.model import RobotModel
 
 #: External disturbance tau_d(t, q, dq) -> shape (nv,), in N m (eq. 1).
@@ -123,6 +124,22 @@ class Plant:
         if self.disturbance is None:
             return np.zeros(self.nv)
         return as_vector("disturbance(t, q, dq)", self.disturbance(t, q, dq), self.nv)
+
+    @property
+    def limits(self) -> JointLimits:
+        """Joint limits of the plant's runs.
+
+        The model's position and velocity limits (none when the dynamics
+        carry no Pinocchio model) and the effort limits this plant applies
+        (none when it applies none).
+        """
+        model = getattr(self.dynamics, "model", None)
+        declared = (
+            JointLimits.from_model(model)
+            if model is not None and model.nv == self.nv
+            else JointLimits.none(self.nv)
+        )
+        return declared.with_effort(self.effort_limit)
 
     def saturate(self, tau: FloatArray) -> FloatArray:
         """Clip tau to the effort limits (identity when there are none)."""

@@ -34,6 +34,7 @@ from robust_ctrl.simulation import (
     SimulationLog,
     simulate_many,
 )
+from robust_ctrl.spec import TrackingSpec, Verdict
 from robust_ctrl.uncertainty import UncertaintyDistribution
 
 #: Control period when none is given, in s: 1 kHz, the servo rate of most
@@ -69,7 +70,12 @@ class TrackingProblem(CarriesRunOptions):
         dq0: Initial velocity (nv,); the reference's when None.
         disturbance: tau_d(t, q, dq), or None.
         allow_infeasible: Run even when the reference needs more torque than
-            the effort limits allow (to study saturation).
+            the effort limits allow (to study saturation), or leaves the
+            joints' position or velocity limits.
+        spec: What a run must achieve (:class:`~robust_ctrl.spec.TrackingSpec`),
+            judged by :meth:`verdict`; ``for_robot`` gives
+            ``design.default_spec()`` when none is given. Its settle time,
+            when it states one, is the runs' ``settle_time``.
 
     Besides these, the constructor (and so ``dataclasses.replace``) takes any
     :class:`RunOptions` field by name, e.g. ``replace(problem, sensor=s)``,
@@ -88,6 +94,7 @@ class TrackingProblem(CarriesRunOptions):
     dq0: FloatArray | None
     disturbance: Disturbance | None
     allow_infeasible: bool
+    spec: TrackingSpec | None
 
     def __init__(
         self,
@@ -104,6 +111,7 @@ class TrackingProblem(CarriesRunOptions):
         dq0: FloatArray | None = None,
         disturbance: Disturbance | None = None,
         allow_infeasible: bool = False,
+        spec: TrackingSpec | None = None,
         **run_options: Any,
     ) -> None:
         """See the class; ``run_options`` are :class:`RunOptions` fields.
@@ -111,21 +119,26 @@ class TrackingProblem(CarriesRunOptions):
         Raises:
             ConfigurationError: On an unknown or out-of-range run option.
         """
+        check_type(
+            "spec", spec, TrackingSpec, "robust_ctrl.TrackingSpec", optional=True
+        )
+        run = (RunOptions() if options is None else options).replace(**run_options)
+        if spec is not None and spec.settle_time is not None:
+            run = run.replace(settle_time=spec.settle_time)
         fields = {
             "nominal": nominal,
             "true": true,
             "reference": reference,
             "design": design,
             "duration": duration,
-            "options": (RunOptions() if options is None else options).replace(
-                **run_options
-            ),
+            "options": run,
             "coulomb_model": coulomb_model,
             "effort_limits": effort_limits,
             "q0": q0,
             "dq0": dq0,
             "disturbance": disturbance,
             "allow_infeasible": allow_infeasible,
+            "spec": spec,
         }
         for name, value in fields.items():
             object.__setattr__(self, name, value)
@@ -272,6 +285,7 @@ class TrackingProblem(CarriesRunOptions):
             control_period=control_period,
             physics_step=design.physics_step if physics_step is None else physics_step,
         )
+        fields.setdefault("spec", design.default_spec())
         return cls(nominal, true, reference, design, duration, run_options, **fields)
 
     def plant(self) -> Plant:
@@ -315,8 +329,8 @@ class TrackingProblem(CarriesRunOptions):
             InfeasibleReferenceError: If effort limits apply and the reference
                 needs more torque than one allows (unless ``allow_infeasible``).
         """
-        error = self.design.infeasibility_error()
-        if self.effort_limits and error is not None and not self.allow_infeasible:
+        error = self.design.infeasibility_error(torque=self.effort_limits)
+        if error is not None and not self.allow_infeasible:
             raise error
         laws = [self.controller(c) if isinstance(c, str) else c for c in controllers]
         return self.plant(), laws
@@ -353,6 +367,27 @@ class TrackingProblem(CarriesRunOptions):
             dq0=self.dq0,
             options=self.options.replace(**overrides),
         )
+
+    def verdict(
+        self, outcome: Outcome, spec: TrackingSpec | None = None
+    ) -> Verdict:
+        """Judge a run of this problem against ``spec`` (this problem's when None).
+
+        Args:
+            outcome: What :meth:`run` returned or :meth:`run_many` gave.
+            spec: The spec; the problem's own when None.
+
+        Raises:
+            ConfigurationError: If there is no spec, or the run's settled
+                error was measured from another settle time than the spec's.
+        """
+        spec = self.spec if spec is None else spec
+        if spec is None:
+            raise ConfigurationError(
+                "this problem has no spec: pass spec=TrackingSpec(...)"
+            )
+        metrics = outcome if isinstance(outcome, RunFailed) else outcome.metrics
+        return spec.verdict(metrics, self.nominal.dof_names)
 
     def run(
         self, controller: str | Controller, **overrides: Any

@@ -649,11 +649,14 @@ class _Batch:
         self.controllers = list(controllers)
         gammas = [c.gamma.copy() for c in controllers]
         names = tuple(dynamics.dof_names)
+        settle = options.settle_time_of(n * period)
         self.recorders: list[LogRecorder | SummaryRecorder] = [
-            LogRecorder(n + 1, options.record_every, nq, nv, k, gamma, names)
+            LogRecorder(
+                n + 1, options.record_every, nq, nv, k, gamma, names, p.limits, settle
+            )
             if options.record == "full"
-            else SummaryRecorder(nq, nv, k, gamma, names)
-            for k, gamma in zip(sizes, gammas, strict=True)
+            else SummaryRecorder(nq, nv, k, gamma, names, p.limits, settle)
+            for k, gamma, p in zip(sizes, gammas, plants, strict=True)
         ]
         self.buffer = BatchLog.empty(self.chunk + 1, runs, nq, nv)
         self.buffer.q[0], self.buffer.dq[0] = self.start, start_velocity

@@ -54,8 +54,14 @@ def test_save_and_load_round_trip_exactly(log, tmp_path):
     loaded = SimulationLog.load(path)
     for field in dataclasses.fields(SimulationLog):
         ours, theirs = getattr(log, field.name), getattr(loaded, field.name)
-        if field.name == "dof_names":
+        if field.name in ("dof_names", "settle_time"):
             assert ours == theirs
+        elif field.name == "limits":
+            assert ours is not None
+            for name, array in ours.arrays().items():
+                stored = theirs.arrays()[name]
+                assert np.array_equal(array, stored), name
+                assert array.dtype == stored.dtype, name
         else:
             assert np.array_equal(ours, theirs), field.name
             assert ours.dtype == theirs.dtype and ours.shape == theirs.shape

@@ -12,7 +12,7 @@ from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.montecarlo import (
     ROW_METRICS,
     UncertaintyDistribution,
-    _problem_for,
+    problem_for,
     draw_conditions,
     draw_parameters,
     read_campaign,
@@ -347,7 +347,7 @@ def test_metrics_only_campaign_equals_metrics_of_full_logs(base, reference_table
     # draws, integrated afterwards by TrackingMetrics.from_log, must agree
     draws = draw_conditions(DISTRIBUTION, base.nominal, 4, seed=11)
     for draw in draws[:2]:
-        problem = _problem_for(base, DISTRIBUTION, draw)
+        problem = problem_for(base, DISTRIBUTION, draw)
         assert problem.options.record == "metrics"
         logs = problem.run_many(CONTROLLERS, record="full")
         for name, log in zip(CONTROLLERS, logs, strict=True):

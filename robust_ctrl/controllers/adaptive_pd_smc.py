@@ -310,6 +310,17 @@ def design_switching(basis: DesignBasis) -> DesignedLaw:
     return _design(basis, "switching_gain")
 
 
+def envelope(basis: DesignBasis, parameters: Parameters) -> FloatArray:
+    """Near the reference tau is rho_hat (times sw(S)): at most rho_max.
+
+    Without a bound the estimate tends to the torque the reference needs.
+    """
+    rho_max = parameters.get("rho_max")
+    if rho_max is None:
+        return basis.required_torque
+    return np.maximum(basis.required_torque, np.asarray(rho_max, dtype=float))
+
+
 def paper(nv: int) -> Parameters:
     """Section 6: kp 300, kd 60, L 100, phi 0.02, rho_hat(0) on 4 joints.
 
@@ -333,6 +344,7 @@ register(
     design=design_additive,
     paper=paper,
     options={"adaptation": "additive"},
+    envelope=envelope,
 )
 register(
     "adaptive_switching",
@@ -342,4 +354,5 @@ register(
     design=design_switching,
     paper=paper,
     options={"adaptation": "switching_gain"},
+    envelope=envelope,
 )

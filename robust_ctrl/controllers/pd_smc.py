@@ -161,6 +161,16 @@ def design(basis: DesignBasis) -> DesignedLaw:
     )
 
 
+def envelope(basis: DesignBasis, parameters: Parameters) -> FloatArray:
+    """Near the reference the PD part vanishes and k sw(S) carries rho: |tau| <= k.
+
+    Never below the torque the reference needs (a k under |rho| is the
+    bound's problem, reported by it).
+    """
+    k = np.abs(np.asarray(parameters["k"], dtype=float))
+    return np.maximum(basis.required_torque, k)
+
+
 def paper(nv: int) -> Parameters:
     """Section 6's PD gains, phi = 0.02, k = :data:`DEFAULT_PD_SMC_GAIN`."""
     return {
@@ -180,4 +190,5 @@ register(
     design=design,
     paper=paper,
     bound="required_torque",
+    envelope=envelope,
 )

@@ -58,6 +58,10 @@ class Registration:
         bound: The :class:`DesignBasis` bound the switching gain ``k`` must
             exceed (``"mismatch"`` for SMC, eq. 24-25; ``"required_torque"``,
             |rho|, for PD-SMC, Theorem 1), or None.
+        envelope: The largest |tau| per joint the law may command near the
+            reference with ``parameters``, in N m, shape (nv,): what must fit
+            under the effort limits (e.g. SMC: the torque the reference needs
+            plus its switching gain). None: the torque the reference needs.
     """
 
     name: str
@@ -68,6 +72,13 @@ class Registration:
     paper: Callable[[int], Parameters]
     options: Mapping[str, Any] = field(default_factory=dict)
     bound: str | None = None
+    envelope: Callable[[DesignBasis, Parameters], FloatArray] | None = None
+
+    def torque_envelope(self, basis: DesignBasis, parameters: Parameters) -> FloatArray:
+        """The law's torque envelope (see ``envelope``), shape (nv,), N m."""
+        if self.envelope is None:
+            return basis.required_torque
+        return self.envelope(basis, parameters)
 
     def build(self, nominal: NominalModel, parameters: Parameters) -> Controller:
         """A fresh controller with ``parameters``.
@@ -95,6 +106,7 @@ def register(
     paper: Callable[[int], Parameters],
     options: Mapping[str, Any] | None = None,
     bound: str | None = None,
+    envelope: Callable[[DesignBasis, Parameters], FloatArray] | None = None,
 ) -> None:
     """Add a controller key (see :class:`Registration` for the arguments).
 
@@ -104,7 +116,15 @@ def register(
     if name in _REGISTRY:
         raise ValueError(f"controller {name!r} is already registered")
     _REGISTRY[name] = Registration(
-        name, label, law, model_based, design, paper, dict(options or {}), bound
+        name,
+        label,
+        law,
+        model_based,
+        design,
+        paper,
+        dict(options or {}),
+        bound,
+        envelope,
     )
 
 

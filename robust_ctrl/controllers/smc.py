@@ -193,6 +193,11 @@ def design(basis: DesignBasis) -> DesignedLaw:
     )
 
 
+def envelope(basis: DesignBasis, parameters: Parameters) -> FloatArray:
+    """u_eq (at most the torque the reference needs) plus the switching gain k."""
+    return basis.required_torque + np.abs(np.asarray(parameters["k"], dtype=float))
+
+
 def paper(nv: int) -> Parameters:
     """Section 6: gamma = 5, phi = 0.02, k = :data:`DEFAULT_SMC_GAIN`."""
     return {
@@ -210,6 +215,7 @@ register(
     design=design,
     paper=paper,
     bound="mismatch",
+    envelope=envelope,
     options={"switching": "sign"},
 )
 register(
@@ -220,5 +226,6 @@ register(
     design=design,
     paper=paper,
     bound="mismatch",
+    envelope=envelope,
     options={"switching": "sat"},
 )

@@ -15,7 +15,9 @@ rate — never the true plant. Everything it needs is computed here once:
   each link's mass factor and in the payload mass, so its extremes over the
   box are sums of per-parameter extremes, exact at each sample;
 * the coupling factors that turn a per-joint gain budget into a bound on the
-  zero-order-hold loop, computed with the full M^-1 (not its diagonal).
+  zero-order-hold loop, computed with the full M^-1 (not its diagonal);
+* where the reference leaves the joints' position and velocity limits,
+  sampled finely (a limit is a property of the problem, like a torque).
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ import pinocchio as pin
 
 from robust_ctrl._validation import FloatArray, as_positive
 from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.limits import JointLimits
+from robust_ctrl.metrics import worst_excess
 from robust_ctrl.model import RobotModel
 from robust_ctrl.reference import Reference
 from robust_ctrl.uncertainty import UncertaintyDistribution, add_payload, scale_links
@@ -51,6 +55,8 @@ LINEAR_SHARE = 0.5
 DEFAULT_BANDWIDTH = 50.0
 #: Reference samples the design checks, over the run's duration.
 DESIGN_SAMPLES = 64
+#: Reference samples the position and velocity limits are checked at.
+LIMIT_SAMPLES = 4097
 #: Largest physics step under a held torque, in s.
 MAX_PHYSICS_STEP = 1e-4
 #: Largest h lambda of the plant's own velocity modes (M^-1 V, viscous
@@ -118,6 +124,14 @@ class DesignBasis:
             the fastest mode of a gain g M_o is at most g nu.
         plant_mode: Fastest mode of the plant's own viscous damping,
             max lambda_max(M_light^-1 V_max), in 1 / s.
+        motion: Peak-to-peak motion of each joint along the reference, in
+            rad (m), over :data:`LIMIT_SAMPLES` samples.
+        position_excess: Worst excursion of the reference past a position
+            limit of the nominal model, in rad (m); 0 where it stays inside.
+        position_excess_time: When it is first reached, in s (NaN: none).
+        position_reached: The position there, in rad (m) (NaN: none).
+        velocity_excess: Worst |dq_d| past the velocity limit, rad / s (m / s).
+        velocity_excess_time: When it is first reached, in s (NaN: none).
     """
 
     nominal: RobotModel
@@ -137,6 +151,12 @@ class DesignBasis:
     diagonal_coupling: float
     full_coupling: float
     plant_mode: float
+    motion: FloatArray
+    position_excess: FloatArray
+    position_excess_time: FloatArray
+    position_reached: FloatArray
+    velocity_excess: FloatArray
+    velocity_excess_time: FloatArray
 
     @classmethod
     def build(
@@ -265,6 +285,22 @@ class DesignBasis:
         plant_mode = max(
             _largest_mode(light_mass[k], np.diag(viscous_max)) for k in range(samples)
         )
+        fine = np.linspace(0.0, duration, LIMIT_SAMPLES)
+        q_fine, dq_fine, _ = reference.sample_many(fine)
+        limits = JointLimits.from_model(nominal.model)
+        beyond = limits.position_excess(q_fine)
+        position_excess, position_time = worst_excess(fine, beyond)
+        worst_row = np.argmax(beyond, axis=0)
+        has = limits.position_index >= 0
+        reached = np.full(nominal.nv, np.nan)
+        reached[has] = q_fine[worst_row[has], limits.position_index[has]]
+        reached[position_excess <= 0.0] = np.nan
+        velocity_excess, velocity_time = worst_excess(
+            fine, limits.velocity_excess(dq_fine)
+        )
+        displacement = np.array(
+            [pin.difference(nominal.model, q_fine[0], q) for q in q_fine]
+        )
         return cls(
             nominal=nominal,
             uncertainty=uncertainty,
@@ -283,6 +319,12 @@ class DesignBasis:
             diagonal_coupling=mu,
             full_coupling=nu,
             plant_mode=plant_mode,
+            motion=displacement.max(axis=0) - displacement.min(axis=0),
+            position_excess=position_excess,
+            position_excess_time=position_time,
+            position_reached=reached,
+            velocity_excess=velocity_excess,
+            velocity_excess_time=velocity_time,
         )
 
     @property

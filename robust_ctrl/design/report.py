@@ -15,6 +15,7 @@ import dataclasses
 import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -24,13 +25,28 @@ from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.controllers.registry import Parameters, registration
 from robust_ctrl.design.basis import ZOH_LIMIT, DesignBasis
 from robust_ctrl.errors import DesignWarning, InfeasibleReferenceError
+from robust_ctrl.limits import JointLimits
 from robust_ctrl.nominal import NominalModel
 from robust_ctrl.reference import ReferencePoint
 from robust_ctrl.simulation import held_mode
+from robust_ctrl.spec import TrackingSpec, default_spec
+from robust_ctrl.units import dof_units
 
 #: Fraction of the requested bandwidth below which a joint counts as not
 #: held at the rate (a DesignWarning names it).
 MIN_BANDWIDTH_FRACTION = 0.5
+NAN = float("nan")
+
+
+class _Excess(NamedTuple):
+    """One way a reference leaves what a joint allows."""
+
+    joint: int
+    kind: str
+    value: float
+    limit: float
+    time: float
+    text: str
 
 
 @dataclass(frozen=True)
@@ -50,6 +66,9 @@ class LawReport:
             the reference and the lightest member of the set (stable < 2).
         zoh_joint: Joint that moves most in that mode.
         zoh_term: ``"linear"`` or ``"layer"``: the term that dominates it.
+        envelope: Largest |tau| per joint the law may command near the
+            reference, N m (N): the torque needed plus what its switching
+            gain or adaptive bound adds (``Registration.envelope``).
         notes: Further lines of the report.
     """
 
@@ -61,6 +80,7 @@ class LawReport:
     zoh: float
     zoh_joint: int
     zoh_term: str
+    envelope: FloatArray
     notes: tuple[str, ...] = ()
 
 
@@ -103,6 +123,7 @@ def _check(
         basis.control_period * fastest,
         joint,
         term,
+        entry.torque_envelope(basis, parameters),
         notes,
     )
 
@@ -226,6 +247,30 @@ class DesignReport:
         need = self.basis.required_torque
         return [int(j) for j in np.flatnonzero(need > self.effort_limit())]
 
+    def overdriven(self) -> dict[str, list[int]]:
+        """Per law, the joints its torque envelope takes past the effort limit.
+
+        Joints whose needed torque alone exceeds the limit are left to
+        :meth:`infeasible`: no law fits there.
+        """
+        limit = self.effort_limit()
+        need = self.basis.required_torque
+        out = {}
+        for name, law in self.laws.items():
+            joints = np.flatnonzero((law.envelope > limit) & (need <= limit))
+            if joints.size:
+                out[name] = [int(j) for j in joints]
+        return out
+
+    def default_spec(self) -> TrackingSpec:
+        """The tracking spec a study of this design is judged by when none is given.
+
+        See :func:`robust_ctrl.spec.default_spec`: settle time half the
+        duration, max |e| 5 % of each joint's motion (at least 1e-3 rad or
+        m), at most 5 % of the time at an effort limit, limits held.
+        """
+        return default_spec(self.basis.motion, float(self.basis.times[-1]))
+
     def unmet(self) -> dict[str, list[str]]:
         """Per law, the joints the rate holds below half the bandwidth."""
         names = self.joint_names
@@ -237,25 +282,76 @@ class DesignReport:
                 out[name] = joints
         return out
 
-    def infeasibility_error(self) -> InfeasibleReferenceError | None:
-        """The error a run of an infeasible reference raises, or None."""
-        bad = self.infeasible()
-        if not bad:
-            return None
+    def infeasibility_error(
+        self, torque: bool = True
+    ) -> InfeasibleReferenceError | None:
+        """The error a run of an infeasible reference raises, or None.
+
+        A reference is infeasible where it leaves a joint's position or
+        velocity limits (always checked, :data:`LIMIT_SAMPLES` samples) or,
+        with ``torque``, where the torque it needs over the declared set
+        exceeds an effort limit.
+        """
+        b = self.basis
         names = self.joint_names
-        need = self.basis.required_torque
-        limit = self.effort_limit()
-        parts = ", ".join(
-            f"{names[j]} needs {need[j]:.3g} N m (limit {limit[j]:.3g} N m)"
-            for j in bad
-        )
+        units = dof_units(b.nominal.model)
+        limits = JointLimits.from_model(b.nominal.model)
+        found: list[_Excess] = []
+        for j in map(int, np.flatnonzero(b.position_excess > 0.0)):
+            t, q = float(b.position_excess_time[j]), float(b.position_reached[j])
+            bound = float(limits.upper[j] if q > limits.upper[j] else limits.lower[j])
+            unit = units[j].position
+            text = (
+                f"{names[j]} reaches {q:.4g} {unit} at t = {t:.4g} s, "
+                f"{b.position_excess[j]:.3g} {unit} past its position limit "
+                f"{bound:.4g} {unit}"
+            )
+            found.append(_Excess(j, "position", q, bound, t, text))
+        for j in map(int, np.flatnonzero(b.velocity_excess > 0.0)):
+            t, bound = float(b.velocity_excess_time[j]), float(limits.velocity[j])
+            speed = bound + float(b.velocity_excess[j])
+            unit = units[j].velocity
+            text = (
+                f"{names[j]} moves at {speed:.4g} {unit} at t = {t:.4g} s against "
+                f"its velocity limit {bound:.4g} {unit}"
+            )
+            found.append(_Excess(j, "velocity", speed, bound, t, text))
+        if torque:
+            need, limit = b.required_torque, self.effort_limit()
+            for j in self.infeasible():
+                unit = units[j].effort
+                text = (
+                    f"{names[j]} needs {need[j]:.3g} {unit} (limit {limit[j]:.3g} "
+                    f"{unit})"
+                )
+                found.append(
+                    _Excess(j, "torque", float(need[j]), float(limit[j]), NAN, text)
+                )
+        if not found:
+            return None
+        kinds = {excess.kind for excess in found}
+        ways = []
+        if kinds & {"position", "velocity"}:
+            ways.append(
+                "move the reference's centre or shrink its amplitude into the "
+                "joint limits, or slow it"
+            )
+        if "torque" in kinds:
+            ways.append(
+                "slow or shrink the reference, lighten the payload, or pick an "
+                "arm with stronger actuators"
+            )
+        scope = " over the declared uncertainty" if "torque" in kinds else ""
         return InfeasibleReferenceError(
-            f"the reference is infeasible over the declared uncertainty: {parts}; "
-            "slow or shrink the reference, lighten the payload, or pick an arm "
-            "with stronger actuators",
-            [names[j] for j in bad],
-            [float(need[j]) for j in bad],
-            [float(limit[j]) for j in bad],
+            f"the reference is infeasible{scope}: "
+            + ", ".join(excess.text for excess in found)
+            + "; "
+            + "; ".join(ways),
+            [names[excess.joint] for excess in found],
+            [excess.value for excess in found],
+            [excess.limit for excess in found],
+            [excess.kind for excess in found],
+            [excess.time for excess in found],
         )
 
     def warn(self, stacklevel: int = 2) -> None:
@@ -267,6 +363,33 @@ class DesignReport:
         error = self.infeasibility_error()
         if error is not None:
             warnings.warn(str(error), DesignWarning, stacklevel=stacklevel)
+        overdriven = self.overdriven()
+        if overdriven:
+            limit, names = self.effort_limit(), self.joint_names
+            units = dof_units(self.basis.nominal.model)
+            need = self.basis.required_torque
+            joints = sorted({j for js in overdriven.values() for j in js})
+            parts = []
+            for j in joints:
+                unit = units[j].effort
+                laws = ", ".join(
+                    f"{name} {self.laws[name].envelope[j]:.3g}"
+                    for name, js in overdriven.items()
+                    if j in js
+                )
+                parts.append(
+                    f"on {names[j]} (needs {need[j]:.3g} {unit}, limit "
+                    f"{limit[j]:.3g} {unit}) {laws}"
+                )
+            warnings.warn(
+                "these laws cannot fit under the effort limits with their "
+                "switching gain or adaptive bound on top of the torque the "
+                "reference needs, and will saturate: "
+                + "; ".join(parts)
+                + " (a run reports the time spent at the limit: metrics.saturation)",
+                DesignWarning,
+                stacklevel=stacklevel,
+            )
         unmet = self.unmet()
         if not unmet:
             return
@@ -324,6 +447,11 @@ class DesignReport:
             "  (kg m^2 or kg, N m or N; M_eff = 1 / (M^-1)_ii of the lightest arm, "
             "which shapes the gain budget; limit inf = unknown)"
         )
+        error = self.infeasibility_error(torque=False)
+        if error is not None:
+            lines.append(f"  REFERENCE OUTSIDE THE JOINT LIMITS: {error}")
+        lines.append(f"  default tracking spec: {self.default_spec().describe()}")
+        overdriven = self.overdriven()
         for name, law in self.laws.items():
             status = "ok" if law.zoh < ZOH_LIMIT else "UNSTABLE under zero-order hold"
             lines += [
@@ -343,6 +471,11 @@ class DesignReport:
                 lines.append(
                     f"  {'bound':<16}" + " ".join(f"{v:>10.4g}" for v in values)
                 )
+            lines.append(
+                f"  {'|tau| envelope':<16}"
+                + " ".join(f"{v:>10.4g}" for v in law.envelope)
+                + ("  EXCEEDS AN EFFORT LIMIT" if name in overdriven else "")
+            )
             if np.all(np.isfinite(law.reached)):
                 lines.append(
                     f"  {'bandwidth':<16}"

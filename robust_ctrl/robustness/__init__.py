@@ -1,0 +1,36 @@
+"""How robust is a design: verdicts, worst cases and margins.
+
+* :class:`TrackingSpec` / :class:`Verdict` (:mod:`robust_ctrl.spec`): what a
+  run must achieve, and the judgement of a run against it;
+* :class:`UncertaintyBox` (:mod:`.box`): the declared uncertainty as a box
+  of named parameters, scaled by alpha;
+* :func:`worst_case` (:mod:`.search`): the member of the box that breaks a
+  law the most, found by vertices, a Latin hypercube and CMA-ES, each
+  generation one batch of runs;
+* :func:`robustness_margin` (:mod:`.margin`): the largest alpha for which the
+  worst case found still meets the spec, beside the sufficient margin the
+  continuous-time theory gives;
+* :func:`verify` (:mod:`.verify`): design, then verify, redesigning while
+  the spec fails.
+"""
+
+from robust_ctrl.robustness.box import UncertaintyBox
+from robust_ctrl.robustness.margin import Margin, robustness_margin, sufficient_margin
+from robust_ctrl.robustness.search import Evaluation, WorstCase, worst_case
+from robust_ctrl.robustness.verify import Verification, verify
+from robust_ctrl.spec import TrackingSpec, Verdict, default_spec
+
+__all__ = [
+    "Evaluation",
+    "Margin",
+    "TrackingSpec",
+    "UncertaintyBox",
+    "Verdict",
+    "Verification",
+    "WorstCase",
+    "default_spec",
+    "robustness_margin",
+    "sufficient_margin",
+    "verify",
+    "worst_case",
+]

@@ -1,0 +1,298 @@
+"""The declared uncertainty as a box of parameters, scaled by alpha.
+
+An :class:`~robust_ctrl.uncertainty.UncertaintyDistribution` declares
+independent ranges: per-link mass factors 1 +- m, per-joint viscous and
+Coulomb factors 1 +- f, a payload in [0, P], a sinusoidal disturbance of
+amplitude in [0, D] per joint (frequency and phase free), an initial error
+in [-e0, e0]. :class:`UncertaintyBox` is that set as coordinates a search
+can move in, each parameter named as its campaign-table column, and the box
+scaled by alpha (alpha = 1 is what the user declared): half-widths alpha m
+and alpha f, payload up to alpha P, amplitude up to alpha D, initial error up
+to alpha e0. Frequencies and phases are not scaled: they are free within
+their range at every alpha.
+
+Only the parameters that can change a run are searched: a friction factor
+on a joint whose nominal friction is zero, or a range of zero width, is
+left out (its value stays nominal), so a search moves in as few dimensions
+as the declaration allows. Sensor noise is not searched (a noise sequence
+is not a parameter of the plant); its seed is fixed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from robust_ctrl._validation import FloatArray
+from robust_ctrl.disturbance import SinusoidalDisturbance
+from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.model import RobotModel
+from robust_ctrl.montecarlo import DISTURBANCE_FREQUENCIES, Draw, draw_parameters
+from robust_ctrl.uncertainty import UncertaintyDistribution
+
+#: Largest alpha is this fraction of 1 / (the largest relative half-width):
+#: at 1 / half-width a factor reaches zero (a massless link).
+ALPHA_LIMIT_FRACTION = 0.999
+
+
+def scaled_distribution(
+    declared: UncertaintyDistribution, alpha: float
+) -> UncertaintyDistribution:
+    """``declared`` with every range scaled by ``alpha`` (frequencies, noise kept).
+
+    Half-widths of the mass and friction factors, the largest payload, the
+    disturbance amplitude and the initial error are multiplied by ``alpha``.
+    """
+    return dataclasses.replace(
+        declared,
+        mass=alpha * declared.mass,
+        friction=alpha * declared.friction,
+        payload_mass=alpha * declared.payload_mass,
+        disturbance=alpha * declared.disturbance,
+        initial_error=alpha * declared.initial_error,
+    )
+
+
+@dataclass(frozen=True)
+class UncertaintyBox:
+    """The declared set as named coordinates, at a scale alpha.
+
+    Build it with :meth:`of`. Coordinates run over [0, 1] in every searched
+    dimension (:meth:`point` maps them to parameters), so a search sees a
+    unit cube whatever the units.
+
+    Attributes:
+        declared: The distribution as the user declared it (alpha = 1).
+        alpha: Scale of the box; in [0, :attr:`largest_alpha`].
+        names: The searched parameters, as campaign-table columns.
+        lower: Their lowest values at this alpha, shape (d,).
+        upper: Their highest values at this alpha, shape (d,).
+        n_links: Links of the robot (joints with degrees of freedom).
+        nv: Degrees of freedom.
+        sensor_seed: The fixed seed of the sensor noise (when noise is
+            declared).
+    """
+
+    declared: UncertaintyDistribution
+    alpha: float
+    names: tuple[str, ...]
+    lower: FloatArray
+    upper: FloatArray
+    n_links: int
+    nv: int
+    sensor_seed: int
+
+    @classmethod
+    def of(
+        cls,
+        declared: UncertaintyDistribution,
+        robot: RobotModel,
+        alpha: float = 1.0,
+        sensor_seed: int = 0,
+    ) -> UncertaintyBox:
+        """The box of ``declared`` on ``robot`` at scale ``alpha``.
+
+        Raises:
+            ConfigurationError: If ``alpha`` is negative, not finite, or
+                beyond :meth:`largest_alpha_of` (a factor would reach zero).
+        """
+        largest = cls.largest_alpha_of(declared)
+        if not (math.isfinite(alpha) and 0.0 <= alpha <= largest):
+            raise ConfigurationError(
+                f"alpha must be in [0, {largest:.6g}] (beyond it a mass or "
+                f"friction factor reaches zero), got {alpha!r}"
+            )
+        d = declared
+        names: list[str] = []
+        lower: list[float] = []
+        upper: list[float] = []
+
+        # what is searched follows the declaration, not alpha: the same
+        # coordinates then name the same member direction at every alpha
+        def add(name: str, searched: bool, low: float, high: float) -> None:
+            if searched:
+                names.append(name)
+                lower.append(low)
+                upper.append(high)
+
+        a = alpha
+        for i in range(len(robot.joint_names)):
+            add(f"mass_{i + 1}", d.mass > 0.0, 1.0 - a * d.mass, 1.0 + a * d.mass)
+        for prefix, nominal in (("viscous", robot.viscous), ("coulomb", robot.coulomb)):
+            for j in range(robot.nv):
+                add(
+                    f"{prefix}_{j + 1}",
+                    d.friction > 0.0 and nominal[j] != 0.0,
+                    1.0 - a * d.friction,
+                    1.0 + a * d.friction,
+                )
+        payload = d.payload_frame is not None and d.payload_mass > 0.0
+        add("payload", payload, 0.0, a * d.payload_mass)
+        disturbed = d.disturbance > 0.0
+        for j in range(robot.nv):
+            add(f"disturbance_amplitude_{j + 1}", disturbed, 0.0, a * d.disturbance)
+        for j in range(robot.nv):
+            add(f"disturbance_frequency_{j + 1}", disturbed, *DISTURBANCE_FREQUENCIES)
+        for j in range(robot.nv):
+            add(f"disturbance_phase_{j + 1}", disturbed, 0.0, 2.0 * math.pi)
+        for j in range(robot.nv):
+            add(
+                f"initial_error_{j + 1}",
+                d.initial_error > 0.0,
+                -a * d.initial_error,
+                a * d.initial_error,
+            )
+        return cls(
+            declared,
+            float(alpha),
+            tuple(names),
+            np.array(lower),
+            np.array(upper),
+            len(robot.joint_names),
+            robot.nv,
+            int(sensor_seed),
+        )
+
+    @staticmethod
+    def largest_alpha_of(declared: UncertaintyDistribution) -> float:
+        """The largest scale of ``declared``: a factor would reach zero past it.
+
+        :data:`ALPHA_LIMIT_FRACTION` / max(mass, friction); inf when neither
+        is declared.
+        """
+        widest = max(declared.mass, declared.friction)
+        return math.inf if widest == 0.0 else ALPHA_LIMIT_FRACTION / widest
+
+    @property
+    def largest_alpha(self) -> float:
+        """:meth:`largest_alpha_of` the declared distribution."""
+        return self.largest_alpha_of(self.declared)
+
+    @property
+    def dimension(self) -> int:
+        """Number of searched parameters, d."""
+        return len(self.names)
+
+    def scaled(self, alpha: float, robot: RobotModel) -> UncertaintyBox:
+        """The same declaration at another ``alpha``."""
+        return self.of(self.declared, robot, alpha, self.sensor_seed)
+
+    def distribution(self) -> UncertaintyDistribution:
+        """The declared distribution at this alpha (what a campaign would draw)."""
+        return scaled_distribution(self.declared, self.alpha)
+
+    def values(self, unit: FloatArray) -> FloatArray:
+        """Parameters of unit coordinates ``unit`` (d,) in [0, 1]."""
+        unit = np.clip(np.asarray(unit, dtype=float), 0.0, 1.0)
+        return self.lower + unit * (self.upper - self.lower)
+
+    def draw(self, unit: FloatArray, index: int) -> Draw:
+        """The member at unit coordinates ``unit`` as a campaign draw.
+
+        Parameters the box does not search keep their nominal values (factor
+        1, no payload, no disturbance, no initial error).
+        """
+        chosen = dict(zip(self.names, self.values(unit), strict=True))
+
+        def joints(prefix: str, count: int, default: float) -> FloatArray:
+            return np.array(
+                [chosen.get(f"{prefix}_{j + 1}", default) for j in range(count)]
+            )
+
+        nv = self.nv
+        disturbance = None
+        if self.declared.disturbance > 0.0:
+            middle = 0.5 * sum(DISTURBANCE_FREQUENCIES)
+            disturbance = SinusoidalDisturbance(
+                joints("disturbance_amplitude", nv, 0.0),
+                joints("disturbance_frequency", nv, middle),
+                joints("disturbance_phase", nv, 0.0),
+            )
+        return Draw(
+            index=index,
+            mass=joints("mass", self.n_links, 1.0),
+            viscous=joints("viscous", nv, 1.0),
+            coulomb=joints("coulomb", nv, 1.0),
+            payload=float(chosen.get("payload", 0.0)),
+            disturbance=disturbance,
+            initial_error=joints("initial_error", nv, 0.0),
+            sensor_seed=self.sensor_seed,
+        )
+
+    def parameters(self, unit: FloatArray) -> dict[str, object]:
+        """Every drawn parameter of the member at ``unit``, by table column."""
+        return draw_parameters(self.draw(unit, 0), self.distribution())
+
+    def vertices(self) -> list[FloatArray]:
+        """The box's vertices that matter, in unit coordinates.
+
+        All heavy (every mass factor high, the payload at its largest) and
+        all light (low, no payload), each with friction high and low, and the
+        heavy and light arms with the payload the other way round;
+        disturbance amplitudes at their largest (frequency and phase at the
+        middle of their range), initial errors at both corners. Duplicates
+        (when a group is not searched) appear once.
+        """
+        groups = {
+            "mass": [n.startswith("mass_") for n in self.names],
+            "friction": [n.startswith(("viscous_", "coulomb_")) for n in self.names],
+            "payload": [n == "payload" for n in self.names],
+            "error": [n.startswith("initial_error_") for n in self.names],
+        }
+        masks = {k: np.array(v, dtype=bool) for k, v in groups.items()}
+        amplitude = np.array(
+            [n.startswith("disturbance_amplitude_") for n in self.names], dtype=bool
+        )
+        base = np.full(self.dimension, 0.5)
+        base[amplitude] = 1.0
+        found: list[FloatArray] = []
+        for mass, friction, payload, error in (
+            (1, 1, 1, 1),
+            (0, 0, 0, 0),
+            (1, 0, 1, 0),
+            (0, 1, 0, 1),
+            (1, 1, 0, 0),
+            (0, 0, 1, 1),
+        ):
+            x = base.copy()
+            for mask, level in (
+                (masks["mass"], mass),
+                (masks["friction"], friction),
+                (masks["payload"], payload),
+                (masks["error"], error),
+            ):
+                x[mask] = float(level)
+            if not any(np.array_equal(x, y) for y in found):
+                found.append(x)
+        return found
+
+    def space_filling(self, count: int, rng: np.random.Generator) -> FloatArray:
+        """``count`` points of a Latin hypercube of the unit box, (count, d).
+
+        Every dimension's range is cut into ``count`` strata, each holding
+        one point, so even a small design spreads over every parameter.
+        """
+        d = self.dimension
+        strata = np.array([rng.permutation(count) for _ in range(d)]).T
+        return (strata + rng.uniform(size=(count, d))) / count
+
+    def describe(self) -> str:
+        """What is searched, in one line (for reports)."""
+        d = self.declared
+        parts = [f"alpha = {self.alpha:.4g}"]
+        if d.mass > 0.0:
+            parts.append(f"mass x (1 +- {self.alpha * d.mass:.3g})")
+        if d.friction > 0.0:
+            parts.append(f"friction x (1 +- {self.alpha * d.friction:.3g})")
+        if d.payload_frame is not None and d.payload_mass > 0.0:
+            parts.append(
+                f"payload 0-{self.alpha * d.payload_mass:.3g} kg on {d.payload_frame!r}"
+            )
+        if d.disturbance > 0.0:
+            parts.append(f"disturbance <= {self.alpha * d.disturbance:.3g} N m")
+        if d.initial_error > 0.0:
+            parts.append(f"initial error <= {self.alpha * d.initial_error:.3g}")
+        return f"{', '.join(parts)}: {self.dimension} parameters"

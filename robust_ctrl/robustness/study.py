@@ -1,0 +1,266 @@
+"""A robustness study of several laws: what ``robust-ctrl robustness`` prints.
+
+Per law: the robustness margin found (:func:`robustness_margin`) beside the
+sufficient one where the theory gives it, the worst member at alpha = 1 and
+its verdict, and Monte Carlo's worst over the same box at the same budget
+(and optionally at larger ones), with the runs and the wall time each took.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from concurrent.futures import Executor
+from dataclasses import dataclass
+
+from robust_ctrl.campaign_table import Row
+from robust_ctrl.controllers.registry import label
+from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.robustness.box import UncertaintyBox
+from robust_ctrl.robustness.margin import Margin, robustness_margin
+from robust_ctrl.robustness.search import WorstCase, monte_carlo_worst
+from robust_ctrl.spec import TrackingSpec
+from robust_ctrl.uncertainty import UncertaintyDistribution
+
+
+@dataclass(frozen=True)
+class MonteCarloWorst:
+    """The worst of a Monte Carlo sample of the box.
+
+    Attributes:
+        runs: Draws.
+        value: Worst spec violation among them.
+        row: Its campaign row.
+        seconds: Wall time.
+    """
+
+    runs: int
+    value: float
+    row: Row
+    seconds: float
+
+
+@dataclass(frozen=True)
+class LawRobustness:
+    """One law's robustness.
+
+    Attributes:
+        law: Controller key.
+        margin: The margin search (its ``steps`` include alpha = 1).
+        worst: The worst member found at alpha = 1 (the declared box; the
+            nominal arm when even it fails the spec, and alpha = 1 was not
+            searched).
+        monte_carlo: Monte Carlo's worst at the budget and the larger samples.
+        seconds: Wall time of the margin search.
+    """
+
+    law: str
+    margin: Margin
+    worst: WorstCase
+    monte_carlo: tuple[MonteCarloWorst, ...]
+    seconds: float
+
+
+@dataclass(frozen=True)
+class RobustnessStudy:
+    """Robustness of several laws on one problem.
+
+    Attributes:
+        robot: The robot's name.
+        box: What was searched at alpha = 1 (:meth:`UncertaintyBox.describe`).
+        spec: The spec.
+        budget: Runs per worst-case search.
+        seed: Seed of the searches and of the Monte Carlo draws.
+        laws: Per law, its robustness.
+        duration: Of each run, in s.
+    """
+
+    robot: str
+    box: str
+    spec: TrackingSpec
+    budget: int
+    seed: int
+    laws: tuple[LawRobustness, ...]
+    duration: float
+
+
+def run_study(
+    problem: TrackingProblem,
+    controllers: Sequence[str],
+    spec: TrackingSpec,
+    uncertainty: UncertaintyDistribution | None = None,
+    budget: int = 64,
+    seed: int = 0,
+    *,
+    steps: int = 4,
+    monte_carlo: Sequence[int] = (),
+    executor: Executor | None = None,
+    progress: bool = False,
+) -> RobustnessStudy:
+    """Margin, worst case and Monte Carlo baselines of every law.
+
+    Args:
+        problem: The study (gains designed or given).
+        controllers: Laws.
+        spec: What a run must achieve.
+        uncertainty: The declared box; the design's when None.
+        budget: Runs per worst-case search, and of the first Monte Carlo
+            baseline.
+        seed: Seed of every search and draw.
+        steps: Bisection searches of the margin.
+        monte_carlo: Further Monte Carlo sample sizes (e.g. 1024).
+        executor: Where the runs go (see :func:`worst_case`).
+        progress: A progress bar per law (tqdm, on stderr).
+
+    Returns:
+        The study.
+    """
+    declared = problem.design.basis.uncertainty if uncertainty is None else uncertainty
+    laws = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(controllers), unit="law")
+    try:
+        for law in controllers:
+            start = time.perf_counter()
+            margin = robustness_margin(
+                problem,
+                law,
+                declared,
+                spec,
+                budget,
+                seed,
+                steps=steps,
+                executor=executor,
+            )
+            seconds = time.perf_counter() - start
+            worst = margin.at(1.0) or margin.searches[-1]
+            samples = []
+            for runs in dict.fromkeys([budget, *monte_carlo]):
+                start = time.perf_counter()
+                value, row, _ = monte_carlo_worst(
+                    problem,
+                    law,
+                    declared,
+                    spec,
+                    "violation",
+                    runs,
+                    seed,
+                    executor=executor,
+                )
+                samples.append(
+                    MonteCarloWorst(runs, value, row, time.perf_counter() - start)
+                )
+            laws.append(LawRobustness(law, margin, worst, tuple(samples), seconds))
+            if bar is not None:
+                bar.update()
+    finally:
+        if bar is not None:
+            bar.close()
+    return RobustnessStudy(
+        robot=problem.nominal.name,
+        box=UncertaintyBox.of(declared, problem.nominal).describe(),
+        spec=spec,
+        budget=budget,
+        seed=seed,
+        laws=tuple(laws),
+        duration=problem.duration,
+    )
+
+
+def _value(value: float) -> str:
+    return "inf (diverged)" if math.isinf(value) else f"{value:.3g}"
+
+
+def format_study(study: RobustnessStudy) -> str:
+    """The study as text: a table per law, then each worst member."""
+    lines = [
+        f"Robustness of {study.robot!r}: {study.box}; {study.duration:g} s runs, "
+        f"{study.budget} runs per search, seed {study.seed}",
+        f"spec: {study.spec.describe()} (violation <= 1 passes)",
+        "",
+        "alpha scales the declared box (1 = as declared). Found: the largest alpha "
+        "whose worst case found meets the spec (an upper estimate: a search can "
+        "miss the true worst). Sufficient: what the continuous-time theory "
+        "guarantees (switching gain above its bound along the reference).",
+        "",
+        f"{'law':<34}{'alpha found':>12}{'sufficient':>12}{'worst @1':>12}"
+        + "".join(f"{f'MC {m.runs}':>12}" for m in study.laws[0].monte_carlo)
+        + f"{'runs':>8}{'time s':>9}",
+    ]
+    for entry in study.laws:
+        m = entry.margin
+        found = f"{m.alpha:.3g}" + ("+" if m.at_limit else "")
+        sufficient = (
+            "-" if m.sufficient.alpha is None else f"{m.sufficient.alpha:.3g}"
+        )
+        lines.append(
+            f"{label(entry.law) + ' [' + entry.law + ']':<34}{found:>12}"
+            f"{sufficient:>12}{_value(entry.worst.value):>12}"
+            + "".join(f"{_value(mc.value):>12}" for mc in entry.monte_carlo)
+            + f"{m.evaluations + sum(mc.runs for mc in entry.monte_carlo):>8}"
+            f"{entry.seconds + sum(mc.seconds for mc in entry.monte_carlo):>9.1f}"
+        )
+    if any(entry.margin.at_limit for entry in study.laws):
+        lines.append("  (+: nothing failed up to the largest alpha the box allows)")
+    for entry in study.laws:
+        w = entry.worst
+        verdict = "meets the spec" if w.value <= 1.0 else "FAILS the spec"
+        reason = w.row.get("spec_reason") or w.row.get("message") or ""
+        lines += [
+            "",
+            f"{entry.law}: {entry.margin.sufficient}",
+            f"  worst member of the declared box ({verdict}, violation "
+            f"{_value(w.value)}): {w.describe()}",
+        ]
+        if reason:
+            lines.append(f"  why: {reason}")
+        if entry.margin.breaking is not None and entry.margin.breaking is not w:
+            b = entry.margin.breaking
+            why = b.row.get("spec_reason") or b.row.get("message") or ""
+            lines.append(f"  breaks at alpha {b.box.alpha:.3g}: {why}")
+    return "\n".join(lines)
+
+
+def study_to_json(study: RobustnessStudy) -> dict:
+    """The study as plain data."""
+
+    def finite(value: float) -> float | str:
+        return value if math.isfinite(value) else "inf"
+
+    return {
+        "robot": study.robot,
+        "box": study.box,
+        "spec": study.spec.describe(),
+        "budget": study.budget,
+        "seed": study.seed,
+        "duration": study.duration,
+        "laws": {
+            entry.law: {
+                "alpha_found": entry.margin.alpha,
+                "alpha_at_limit": entry.margin.at_limit,
+                "largest_alpha": entry.margin.largest_alpha,
+                "sufficient_alpha": entry.margin.sufficient.alpha,
+                "sufficient_premise": entry.margin.sufficient.premise,
+                "steps": [
+                    {"alpha": a, "worst": finite(v), "met": met}
+                    for a, v, met in entry.margin.steps
+                ],
+                "worst_at_1": finite(entry.worst.value),
+                "worst_member": {
+                    n: entry.worst.parameters[n] for n in entry.worst.box.names
+                },
+                "worst_reason": entry.worst.row.get("spec_reason"),
+                "monte_carlo": [
+                    {"runs": mc.runs, "worst": finite(mc.value), "seconds": mc.seconds}
+                    for mc in entry.monte_carlo
+                ],
+                "evaluations": entry.margin.evaluations,
+                "seconds": entry.seconds,
+            }
+            for entry in study.laws
+        },
+    }
