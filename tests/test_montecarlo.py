@@ -12,9 +12,9 @@ from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.montecarlo import (
     ROW_METRICS,
     UncertaintyDistribution,
-    problem_for,
     draw_conditions,
     draw_parameters,
+    problem_for,
     read_campaign,
     run_campaign,
 )

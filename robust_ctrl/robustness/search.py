@@ -289,7 +289,9 @@ def worst_case(
             largest |e_j| over joints at t >= the settle time, each in its
             own unit), ``"iae"`` (summed IAE) or ``"violation"`` (needs a
             spec).
-        budget: Runs to spend; >= 1.
+        budget: Most runs to spend; >= 1 (one fewer when the last run, the
+            worst member snapped onto the faces it is near, would repeat
+            one; fewer when a member diverges: nothing is worse).
         seed: Seed of the space-filling design and of CMA-ES (the same seed
             gives the same search, whatever the executor).
         alpha: Scale of the box (1: as declared).
