@@ -58,8 +58,8 @@ METRICS: tuple[str, ...] = ("settled_max_error", "iae", "violation")
 #: Step size of CMA-ES in unit coordinates (a third of the box's width).
 CMA_SIGMA = 0.3
 #: Smallest population of a CMA-ES generation: a batch this large keeps the
-#: per-period Python work of the batch thin.
-MIN_POPULATION = 8
+#: per-period work of the batch thin.
+MIN_POPULATION = 16
 #: Share of the budget spent on the Latin hypercube before CMA-ES.
 SPACE_FILLING_SHARE = 0.25
 #: Unit coordinates this close to a face are moved onto it when the worst
