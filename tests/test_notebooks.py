@@ -18,6 +18,9 @@ def test_there_are_notebooks():
 def test_notebook_runs(path, tmp_path, monkeypatch):
     # notebook 04's readings at 1 s keep its verdicts computed, and the suite short
     monkeypatch.setenv("ROBUST_CTRL_READINGS_DURATION", "1.0")
+    # notebook 05's searches: few runs of 0.5 s keep every cell and the suite short
+    monkeypatch.setenv("ROBUST_CTRL_ROBUSTNESS_BUDGET", "6")
+    monkeypatch.setenv("ROBUST_CTRL_ROBUSTNESS_DURATION", "0.5")
     notebook = nbformat.read(path, as_version=4)
     NotebookClient(
         notebook,

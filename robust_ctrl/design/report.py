@@ -368,9 +368,8 @@ class DesignReport:
             limit, names = self.effort_limit(), self.joint_names
             units = dof_units(self.basis.nominal.model)
             need = self.basis.required_torque
-            joints = sorted({j for js in overdriven.values() for j in js})
             parts = []
-            for j in joints:
+            for j in sorted({j for js in overdriven.values() for j in js}):
                 unit = units[j].effort
                 laws = ", ".join(
                     f"{name} {self.laws[name].envelope[j]:.3g}"

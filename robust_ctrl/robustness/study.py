@@ -19,7 +19,7 @@ from robust_ctrl.controllers.registry import label
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.margin import Margin, robustness_margin
-from robust_ctrl.robustness.search import WorstCase, monte_carlo_worst
+from robust_ctrl.robustness.search import WorstCase, monte_carlo_worst, worst_case
 from robust_ctrl.spec import TrackingSpec
 from robust_ctrl.uncertainty import UncertaintyDistribution
 
@@ -48,11 +48,11 @@ class LawRobustness:
     Attributes:
         law: Controller key.
         margin: The margin search (its ``steps`` include alpha = 1).
-        worst: The worst member found at alpha = 1 (the declared box; the
-            nominal arm when even it fails the spec, and alpha = 1 was not
-            searched).
+        worst: The worst member found at alpha = 1 (the declared box).
         monte_carlo: Monte Carlo's worst at the budget and the larger samples.
-        seconds: Wall time of the margin search.
+        seconds: Wall time of the margin search (and of the search at
+            alpha = 1 when the margin did not reach it).
+        evaluations: Runs of those searches.
     """
 
     law: str
@@ -60,6 +60,7 @@ class LawRobustness:
     worst: WorstCase
     monte_carlo: tuple[MonteCarloWorst, ...]
     seconds: float
+    evaluations: int
 
 
 @dataclass(frozen=True)
@@ -136,8 +137,19 @@ def run_study(
                 steps=steps,
                 executor=executor,
             )
+            # when even the nominal arm fails, the margin stops at alpha = 0:
+            # the declared box is still what a user asks about
+            worst = margin.at(1.0) or worst_case(
+                problem,
+                law,
+                declared,
+                spec,
+                "violation",
+                budget,
+                seed,
+                executor=executor,
+            )
             seconds = time.perf_counter() - start
-            worst = margin.at(1.0) or margin.searches[-1]
             samples = []
             for runs in dict.fromkeys([budget, *monte_carlo]):
                 start = time.perf_counter()
@@ -154,7 +166,12 @@ def run_study(
                 samples.append(
                     MonteCarloWorst(runs, value, row, time.perf_counter() - start)
                 )
-            laws.append(LawRobustness(law, margin, worst, tuple(samples), seconds))
+            searched = margin.evaluations + (
+                0 if margin.at(1.0) is worst else worst.evaluations
+            )
+            laws.append(
+                LawRobustness(law, margin, worst, tuple(samples), seconds, searched)
+            )
             if bar is not None:
                 bar.update()
     finally:
@@ -177,6 +194,7 @@ def _value(value: float) -> str:
 
 def format_study(study: RobustnessStudy) -> str:
     """The study as text: a table per law, then each worst member."""
+    width = 2 + max(len(label(entry.law)) for entry in study.laws)
     lines = [
         f"Robustness of {study.robot!r}: {study.box}; {study.duration:g} s runs, "
         f"{study.budget} runs per search, seed {study.seed}",
@@ -187,7 +205,7 @@ def format_study(study: RobustnessStudy) -> str:
         "miss the true worst). Sufficient: what the continuous-time theory "
         "guarantees (switching gain above its bound along the reference).",
         "",
-        f"{'law':<34}{'alpha found':>12}{'sufficient':>12}{'worst @1':>12}"
+        f"{'law':<{width}}{'alpha found':>12}{'sufficient':>12}{'worst @1':>12}"
         + "".join(f"{f'MC {m.runs}':>12}" for m in study.laws[0].monte_carlo)
         + f"{'runs':>8}{'time s':>9}",
     ]
@@ -198,10 +216,10 @@ def format_study(study: RobustnessStudy) -> str:
             "-" if m.sufficient.alpha is None else f"{m.sufficient.alpha:.3g}"
         )
         lines.append(
-            f"{label(entry.law) + ' [' + entry.law + ']':<34}{found:>12}"
+            f"{label(entry.law):<{width}}{found:>12}"
             f"{sufficient:>12}{_value(entry.worst.value):>12}"
             + "".join(f"{_value(mc.value):>12}" for mc in entry.monte_carlo)
-            + f"{m.evaluations + sum(mc.runs for mc in entry.monte_carlo):>8}"
+            + f"{entry.evaluations + sum(mc.runs for mc in entry.monte_carlo):>8}"
             f"{entry.seconds + sum(mc.seconds for mc in entry.monte_carlo):>9.1f}"
         )
     if any(entry.margin.at_limit for entry in study.laws):
@@ -258,7 +276,7 @@ def study_to_json(study: RobustnessStudy) -> dict:
                     {"runs": mc.runs, "worst": finite(mc.value), "seconds": mc.seconds}
                     for mc in entry.monte_carlo
                 ],
-                "evaluations": entry.margin.evaluations,
+                "evaluations": entry.evaluations,
                 "seconds": entry.seconds,
             }
             for entry in study.laws
