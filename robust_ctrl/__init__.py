@@ -11,6 +11,7 @@ from robust_ctrl.controllers.smc import SlidingModeController
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.report import DesignReport
 from robust_ctrl.errors import (
+    ArgumentTypeError,
     ConfigurationError,
     ControllerFailed,
     ControlPeriodWarning,
@@ -25,6 +26,8 @@ from robust_ctrl.errors import (
     RobustCtrlWarning,
     RunFailed,
     SimulationDiverged,
+    StallError,
+    StallWarning,
     UnsupportedModelError,
 )
 from robust_ctrl.friction import JointFriction
@@ -50,6 +53,7 @@ from robust_ctrl.simulation import simulate, simulate_many
 __all__ = [
     "CONTROLLER_NAMES",
     "AdaptivePDSMC",
+    "ArgumentTypeError",
     "ComputedTorqueController",
     "ConfigurationError",
     "ControlPeriodWarning",
@@ -86,6 +90,8 @@ __all__ = [
     "SimulationLog",
     "Sinusoid",
     "SlidingModeController",
+    "StallError",
+    "StallWarning",
     "TrackingMetrics",
     "TrackingProblem",
     "TrackingState",

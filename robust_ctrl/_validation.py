@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.errors import ArgumentTypeError, ConfigurationError
 
 FloatArray = NDArray[np.floating]
 IntArray = NDArray[np.integer]
@@ -38,11 +38,14 @@ def check_type(
         hint: Appended to the message, e.g. how to build the right object.
 
     Raises:
-        TypeError: Naming ``name``, what it expects and what it got.
+        ArgumentTypeError: (a TypeError) Naming ``name``, what it expects and
+            what it got.
     """
     if (optional and value is None) or isinstance(value, kind):
         return
-    raise TypeError(f"{name} must be a {expected}, got {type(value).__name__}{hint}")
+    raise ArgumentTypeError(
+        f"{name} must be a {expected}, got {type(value).__name__}{hint}"
+    )
 
 
 def floats(name: str, value: Any, expected: str) -> FloatArray:
@@ -67,12 +70,12 @@ def as_count(name: str, value: Any, least: int = 1) -> int:
         ``value`` as an ``int``.
 
     Raises:
-        TypeError: If ``value`` is not an integer (a float such as 2.5 or
-            4.0, a bool, a string).
+        ArgumentTypeError: (a TypeError) If ``value`` is not an integer (a
+            float such as 2.5 or 4.0, a bool, a string).
         ConfigurationError: If ``value`` is below ``least``.
     """
     if isinstance(value, bool) or not isinstance(value, Integral):
-        raise TypeError(
+        raise ArgumentTypeError(
             f"{name} must be a whole number >= {least}, got {value!r} "
             f"({type(value).__name__})"
         )

@@ -2,7 +2,8 @@
 
 Every error a user can act on derives from :class:`RobustCtrlError`, every
 warning from :class:`RobustCtrlWarning`; configuration errors also derive from
-``ValueError`` so that code catching ``ValueError`` keeps working.
+``ValueError`` (an argument of the wrong type from ``TypeError``) so that code
+catching those keeps working. Anything else the toolkit raises is a bug.
 """
 
 from __future__ import annotations
@@ -23,6 +24,10 @@ class ConfigurationError(RobustCtrlError, ValueError):
 
     The message names the parameter and what it expects.
     """
+
+
+class ArgumentTypeError(RobustCtrlError, TypeError):
+    """An argument is not of the type expected; the message names both."""
 
 
 class UnsupportedModelError(RobustCtrlError, ValueError):
@@ -61,12 +66,36 @@ class ControllerFailed(RunFailed):
     """A controller raised while computing or advancing; the cause is chained."""
 
 
+class StallError(RobustCtrlError, RuntimeError):
+    """An online controller was called after more time than it may integrate.
+
+    Raised by :class:`robust_ctrl.online.OnlineController` when the time since
+    the previous call exceeds its ``max_step`` (a stalled loop, a clock jump);
+    the controller is unchanged.
+
+    Attributes:
+        t: Time of the refused call, in s.
+        previous: Time of the previous call, in s.
+        max_step: The longest elapsed time the controller integrates, in s.
+    """
+
+    def __init__(self, message: str, t: float, previous: float, max_step: float):
+        super().__init__(message)
+        self.t = t
+        self.previous = previous
+        self.max_step = max_step
+
+
 class MeshcatServerError(RobustCtrlError, RuntimeError):
     """The Meshcat server could not be started."""
 
 
 class ControlPeriodWarning(RobustCtrlWarning):
     """The control period is above the estimated zero-order-hold stability limit."""
+
+
+class StallWarning(RobustCtrlWarning):
+    """An online controller integrated less time than elapsed (``on_stall="clamp"``)."""
 
 
 class GainConditionWarning(RobustCtrlWarning):
