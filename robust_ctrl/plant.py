@@ -33,6 +33,22 @@ def _effort_limit(value: ArrayLike, nv: int) -> FloatArray:
     return limit
 
 
+def actuator_limits(robot: RobotModel) -> FloatArray | None:
+    """The effort limits a robot's description declares, as clipping bounds.
+
+    A joint whose ``effortLimit`` is 0 (unknown in its URDF) is unlimited.
+
+    Args:
+        robot: The robot.
+
+    Returns:
+        Shape (nv,), in N m (N for prismatic joints), inf where unlimited; None
+        when no joint has a limit.
+    """
+    limits = np.where(robot.effort_limit > 0.0, robot.effort_limit, np.inf)
+    return limits if bool(np.any(np.isfinite(limits))) else None
+
+
 class ForwardDynamics(Protocol):
     """What a plant needs of a rigid-body model."""
 

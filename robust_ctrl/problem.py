@@ -12,8 +12,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from robust_ctrl._validation import FloatArray, as_positive, check_type
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import Controller
@@ -24,8 +22,9 @@ from robust_ctrl.errors import ConfigurationError, DesignNotice, RunFailed
 from robust_ctrl.friction import CoulombModel, JointFriction
 from robust_ctrl.model import RobotModel
 from robust_ctrl.nominal import NominalModel
+from robust_ctrl.online import OnlineController
 from robust_ctrl.options import CarriesRunOptions, RunOptions
-from robust_ctrl.plant import Disturbance, Plant
+from robust_ctrl.plant import Disturbance, Plant, actuator_limits
 from robust_ctrl.reference import Reference, default_reference
 from robust_ctrl.simulation import (
     ControlPeriodWarning,
@@ -279,13 +278,11 @@ class TrackingProblem(CarriesRunOptions):
 
         A joint whose ``effortLimit`` is 0 (unknown in its URDF) is unlimited.
         """
-        limits = np.where(self.true.effort_limit > 0.0, self.true.effort_limit, np.inf)
-        use_limits = self.effort_limits and bool(np.any(np.isfinite(limits)))
         return Plant.from_model(
             self.true,
             self.coulomb_model,
             self.disturbance,
-            limits if use_limits else None,
+            actuator_limits(self.true) if self.effort_limits else None,
         )
 
     def nominal_model(self) -> NominalModel:
@@ -320,6 +317,37 @@ class TrackingProblem(CarriesRunOptions):
             raise error
         laws = [self.controller(c) if isinstance(c, str) else c for c in controllers]
         return self.plant(), laws
+
+    def online(self, controller: str | Controller, **options: Any) -> OnlineController:
+        """A controller of this problem for a loop of one's own (a robot, MuJoCo).
+
+        It clips to the true robot's effort limits when ``effort_limits`` is
+        set (and not otherwise), at this problem's control period, so driven
+        at the instants of :meth:`run` with its states it returns that run's
+        torques bit for bit (the loop's own sensor replaces ``sensor`` and
+        ``delay``, which it does not apply).
+
+        Args:
+            controller: A key (a fresh law, designed gains) or an instance.
+            **options: ``max_step`` or ``on_stall`` of
+                :class:`OnlineController`.
+
+        Returns:
+            The online controller.
+
+        Raises:
+            InfeasibleReferenceError: If effort limits apply and the reference
+                needs more torque than one allows (unless ``allow_infeasible``).
+        """
+        _, (law,) = self.closed_loops([controller])
+        return OnlineController(
+            law,
+            self.reference,
+            self.true,
+            control_period=self.control_period,
+            clip=self.effort_limits,
+            **options,
+        )
 
     def run_many(
         self, controllers: Sequence[str | Controller], **overrides: Any

@@ -8,6 +8,7 @@ from robust_ctrl.controllers.base import Controller
 from robust_ctrl.controllers.registry import make_controller
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.report import DesignReport
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.metrics import integral_absolute_error
 from robust_ctrl.model import RobotModel
 from robust_ctrl.nominal import NominalModel
@@ -181,15 +182,20 @@ def online_pd(scara):
     ],
 )
 def test_bad_arguments_raise_naming_them(online_pd, t, q, v, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ConfigurationError, match=message):
         online_pd(t, q, v)
 
 
 def test_time_going_back_or_off_the_period_raises(online_pd):
     online_pd(0.5, np.zeros(4), np.zeros(4))
-    with pytest.raises(ValueError, match=r"t must not be earlier .* t = 0\.5 s"):
+    with pytest.raises(
+        ConfigurationError, match=r"t must not be earlier .* t = 0\.5 s"
+    ):
         online_pd(0.4, np.zeros(4), np.zeros(4))
-    with pytest.raises(ValueError, match=r"t must be control_period = 0\.001 s after"):
+    with pytest.raises(
+        ConfigurationError,
+        match=r"t must be a whole number of control_period = 0\.001 s after",
+    ):
         online_pd(0.5015, np.zeros(4), np.zeros(4))
     online_pd(0.501, np.zeros(4), np.zeros(4))
 
