@@ -79,10 +79,10 @@ class OnlineController:
     A stall (an elapsed time beyond ``max_step``) is refused by default: the
     law would integrate the whole gap, and after 5 s at rest a PID's integral
     or an adaptive gain has wound up beyond the actuators' limits (a PID with
-    0.02 rad of error: 11 kN m on a 300 N m SCARA joint). Going on from a stall is the loop
-    owner's decision (re-home, or :meth:`reset` and start again), so it is
-    raised where it happened; ``on_stall="clamp"`` instead integrates only
-    ``max_step`` and warns.
+    0.02 rad of error: 11 kN m on a 300 N m SCARA joint). Going on from a
+    stall is the loop owner's decision (re-home, or :meth:`reset` and start
+    again), so it is raised where it happened; ``on_stall="clamp"`` instead
+    integrates only ``max_step`` and warns.
 
     The law is reset on construction, as :func:`simulate` resets it.
 
