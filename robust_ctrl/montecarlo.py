@@ -180,9 +180,11 @@ def draw_conditions(
     """Sample ``runs`` draws from one seed (the same list for the same seed).
 
     Raises:
-        ConfigurationError: If ``runs`` < 1.
+        ConfigurationError: If ``runs`` < 1 or ``seed`` is not a whole number
+            >= 0.
     """
     _whole("runs", runs, 1)
+    _whole("seed", seed, 0)
     rng = np.random.default_rng(seed)
     n_links = len(robot.joint_names)
     nv = robot.nv
@@ -713,8 +715,8 @@ def run_campaign(
 
     Raises:
         ConfigurationError: On ``runs``, ``workers`` or ``task_size`` < 1,
-            ``worker_retries``
-            < 0 (or > 0 with an ``executor``), an unknown controller, or an
+            ``seed`` < 0, ``worker_retries`` < 0 (or > 0 with an
+            ``executor``), an unknown controller, or an
             ``out`` that cannot be written, has another suffix, needs a
             missing pyarrow, exists or has a sidecar (without ``overwrite``
             or ``resume``), or (with ``resume``) holds another campaign, was
