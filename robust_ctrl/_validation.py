@@ -17,6 +17,12 @@ from robust_ctrl.errors import ArgumentTypeError, ConfigurationError
 FloatArray = NDArray[np.floating]
 IntArray = NDArray[np.integer]
 
+#: Largest gain entry accepted: beyond what any actuator realises in any unit
+#: (N m / rad, N m s / rad, N m, 1 / s), and far enough below float64's 1.8e308
+#: that products with masses, inverse masses and errors stay finite (a
+#: kd = 1e308 overflowed M^-1 K in the control-period check).
+GAIN_LIMIT = 1e12
+
 
 def check_type(
     name: str,
@@ -131,8 +137,8 @@ def as_gain(
 
     Raises:
         ConfigurationError: (a ValueError) On an entry that is not a number,
-            a wrong shape, a non-finite entry, or an entry that is negative
-            (or zero, unless ``allow_zero``).
+            a wrong shape, a non-finite entry, an entry that is negative (or
+            zero, unless ``allow_zero``) or above :data:`GAIN_LIMIT`.
     """
     array = floats(name, value, f"a scalar or shape ({size},)")
     if array.shape == ():
@@ -146,7 +152,28 @@ def as_gain(
             f"{name} must be {bound} in every entry, "
             f"got {array[index]} at index {index}"
         )
+    if np.any(array > GAIN_LIMIT):
+        index = int(np.flatnonzero(array > GAIN_LIMIT)[0])
+        raise ConfigurationError(
+            f"{name} must be <= {GAIN_LIMIT:g} in every entry (no actuator "
+            f"realises more), got {array[index]} at index {index}"
+        )
     return array
+
+
+def as_real(name: str, value: Any) -> float:
+    """Return ``value`` as a float (NaN and inf kept for the caller to judge).
+
+    Raises:
+        ConfigurationError: (a ValueError) If ``value`` is a bool, a string
+            or not a number.
+    """
+    if not isinstance(value, bool | str):
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            pass
+    raise ConfigurationError(f"{name} must be a number, got {value!r}")
 
 
 def as_positive(name: str, value: float) -> float:

@@ -30,6 +30,14 @@ class ArgumentTypeError(RobustCtrlError, TypeError):
     """An argument is not of the type expected; the message names both."""
 
 
+class MissingFileError(RobustCtrlError, FileNotFoundError):
+    """A path the user gave does not exist; the message names it."""
+
+
+class FolderGivenError(RobustCtrlError, IsADirectoryError):
+    """A path the user gave is a folder where a file is expected."""
+
+
 class UnsupportedModelError(RobustCtrlError, ValueError):
     """The model has a feature the controllers do not handle (e.g. a free base)."""
 

@@ -7,7 +7,14 @@ from typing import Literal
 
 import numpy as np
 
-from robust_ctrl._validation import FloatArray, as_gain, as_positive, as_vector
+from robust_ctrl._validation import (
+    FloatArray,
+    as_gain,
+    as_positive,
+    as_vector,
+    floats,
+)
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
 
 CoulombModel = Literal["sign", "smooth"]
@@ -41,10 +48,12 @@ class JointFriction:
     smoothing_velocity: float = DEFAULT_SMOOTHING_VELOCITY
 
     def __post_init__(self) -> None:
-        viscous = np.asarray(self.viscous, dtype=float)
+        viscous = floats("viscous", self.viscous, "shape (nv,)")
         nv = viscous.shape[0] if viscous.ndim == 1 else -1
         if nv < 0:
-            raise ValueError(f"viscous must be a vector, got shape {viscous.shape}")
+            raise ConfigurationError(
+                f"viscous must be a vector, got shape {viscous.shape}"
+            )
         object.__setattr__(
             self, "viscous", as_gain("viscous", viscous, nv, allow_zero=True)
         )
@@ -52,7 +61,7 @@ class JointFriction:
             self, "coulomb", as_gain("coulomb", self.coulomb, nv, allow_zero=True)
         )
         if self.coulomb_model not in ("sign", "smooth"):
-            raise ValueError(
+            raise ConfigurationError(
                 f"coulomb_model must be 'sign' or 'smooth', got {self.coulomb_model!r}"
             )
         object.__setattr__(

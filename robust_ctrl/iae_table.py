@@ -225,7 +225,7 @@ def run_benchmark(
     """
     unknown = [n for n in names if n not in CONTROLLER_NAMES]
     if unknown:
-        raise ValueError(
+        raise ConfigurationError(
             f"unknown controllers {unknown}; choose from {CONTROLLER_NAMES}"
         )
     if scenario.options.record_every != 1:

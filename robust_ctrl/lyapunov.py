@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike
 
 from robust_ctrl._validation import FloatArray, as_gain
 from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.friction import JointFriction
 from robust_ctrl.simulation import SimulationLog
 
@@ -65,7 +66,7 @@ def adaptive_lyapunov(
     nv = log.S.shape[1]
     L = as_gain("adaptation_rate", adaptation_rate, nv)
     if log.controller_state.shape[1] != nv:
-        raise ValueError(
+        raise ConfigurationError(
             f"log.controller_state must be rho_hat of shape (T, {nv}), "
             f"got {log.controller_state.shape}"
         )

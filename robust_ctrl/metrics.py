@@ -11,13 +11,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
+from robust_ctrl.errors import ConfigurationError
 
 
 def _check(t: FloatArray, signal: FloatArray) -> None:
     if t.ndim != 1 or t.shape[0] < 2:
-        raise ValueError(f"t must have shape (T,) with T >= 2, got {t.shape}")
+        raise ConfigurationError(f"t must have shape (T,) with T >= 2, got {t.shape}")
     if signal.ndim != 2 or signal.shape[0] != t.shape[0]:
-        raise ValueError(
+        raise ConfigurationError(
             f"signal must have shape ({t.shape[0]}, nv), got {signal.shape}"
         )
 
@@ -50,7 +51,9 @@ def root_mean_square(t: FloatArray, e: FloatArray) -> FloatArray:
 def max_absolute(signal: FloatArray) -> FloatArray:
     """Max |signal| per joint (peak error or peak torque)."""
     if signal.ndim != 2 or signal.shape[0] == 0:
-        raise ValueError(f"signal must have shape (T, nv), T >= 1, got {signal.shape}")
+        raise ConfigurationError(
+            f"signal must have shape (T, nv), T >= 1, got {signal.shape}"
+        )
     return np.max(np.abs(signal), axis=0)
 
 
@@ -62,7 +65,9 @@ def control_energy(t: FloatArray, tau: FloatArray) -> FloatArray:
 def total_variation(tau: FloatArray) -> FloatArray:
     """Chattering index: sum |tau[k+1] - tau[k]| per joint, in N m."""
     if tau.ndim != 2 or tau.shape[0] < 2:
-        raise ValueError(f"tau must have shape (T, nv), T >= 2, got {tau.shape}")
+        raise ConfigurationError(
+            f"tau must have shape (T, nv), T >= 2, got {tau.shape}"
+        )
     return np.sum(np.abs(np.diff(tau, axis=0)), axis=0)
 
 

@@ -42,6 +42,7 @@ by construction and is not checked again.
 
 from __future__ import annotations
 
+import os
 import xml.etree.ElementTree as ElementTree
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -51,8 +52,14 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from robust_ctrl._validation import FloatArray, as_vector
-from robust_ctrl.errors import InconsistentModelError, UnsupportedModelError
+from robust_ctrl._validation import FloatArray, as_vector, check_type, floats
+from robust_ctrl.errors import (
+    ConfigurationError,
+    FolderGivenError,
+    InconsistentModelError,
+    MissingFileError,
+    UnsupportedModelError,
+)
 
 #: Joint types a fixed-base arm controller cannot serve: they make the base
 #: float, so joint torques alone do not actuate every degree of freedom.
@@ -275,7 +282,7 @@ def _refuse_mimics(model: pin.Model, mimics: Mapping[str, str]) -> None:
 
 def _names_list(argument: str, joint_names: Iterable[str]) -> list[str]:
     if isinstance(joint_names, str):
-        raise ValueError(
+        raise ConfigurationError(
             f"{argument} must be a list of joint names, got the string {joint_names!r}"
         )
     return list(dict.fromkeys(joint_names))
@@ -293,7 +300,7 @@ def _reduced(
     valid = [model.names[j] for j in range(1, model.njoints)]
     for name in joint_names:
         if name not in valid:
-            raise ValueError(
+            raise ConfigurationError(
                 f"{argument}: joint {name!r} does not exist; joints are {valid}"
             )
     if configuration is None:
@@ -304,7 +311,7 @@ def _reduced(
         )
         q = as_vector(name, configuration, model.nq)
         if not pin.isNormalized(model, q, 1e-9):
-            raise ValueError(
+            raise ConfigurationError(
                 f"{name} is not normalized (a quaternion or a unit complex of a "
                 "joint does not have norm 1)"
             )
@@ -317,7 +324,7 @@ def _reduced(
     except (ValueError, RuntimeError) as error:
         # e.g. Pinocchio 4.1 cannot reduce a model in which a link and a
         # joint share a name ("Several frames match the filter")
-        raise ValueError(
+        raise ConfigurationError(
             f"{argument}: pin.buildReducedModel could not lock {joint_names}: {error}"
         ) from error
     geoms = list(geoms)
@@ -333,7 +340,7 @@ def _with_armature(model: pin.Model, values: Armature) -> pin.Model:
     if isinstance(values, Mapping):
         unknown = sorted(set(values) - set(names))
         if unknown:
-            raise ValueError(
+            raise ConfigurationError(
                 f"armature: joint {unknown[0]!r} does not exist; degrees of "
                 f"freedom are {names}"
             )
@@ -341,17 +348,17 @@ def _with_armature(model: pin.Model, values: Armature) -> pin.Model:
         for name, value in values.items():
             armature[names.index(name)] = float(value)
     else:
-        armature = np.asarray(values, dtype=float)
+        armature = floats("armature", values, f"a scalar or shape ({nv},)")
         if armature.shape == ():
             armature = np.full(nv, float(armature))
         if armature.shape != (nv,):
-            raise ValueError(
+            raise ConfigurationError(
                 f"armature must be a scalar, shape ({nv},) or a mapping from "
                 f"degree-of-freedom name, got shape {armature.shape}"
             )
     bad = np.flatnonzero(~np.isfinite(armature) | (armature < 0.0))
     if bad.size:
-        raise ValueError(
+        raise ConfigurationError(
             f"armature must be finite and >= 0, got {armature[bad[0]]} for "
             f"{names[bad[0]]!r}"
         )
@@ -395,6 +402,13 @@ class RobotModel:
     name: str = ""
 
     def __post_init__(self) -> None:
+        check_type(
+            "model",
+            self.model,
+            pin.Model,
+            "pinocchio.Model",
+            hint=" (load a URDF with RobotModel.from_urdf(path))",
+        )
         check_model(self.model)
         if not self.name:
             self.name = self.model.name
@@ -516,26 +530,28 @@ class RobotModel:
             The robot model.
 
         Raises:
-            FileNotFoundError: If ``path`` does not exist.
-            IsADirectoryError: If ``path`` is a folder.
-            ValueError: If the file is not a valid URDF, or on the errors of
-                :meth:`from_pinocchio`.
+            MissingFileError: (a FileNotFoundError) If ``path`` does not
+                exist.
+            FolderGivenError: (an IsADirectoryError) If ``path`` is a folder.
+            ConfigurationError: (a ValueError) If the file is not a valid
+                URDF, or on the errors of :meth:`from_pinocchio`.
             UnsupportedModelError: If a moving joint has a ``<mimic>`` that
                 is not locked, or see :func:`check_model`.
             InconsistentModelError: If a moving joint has a negative effort
                 limit, or see :func:`check_model`.
         """
+        check_type("path", path, (str, os.PathLike), "path (str or pathlib.Path)")
         urdf = Path(path)
         if urdf.is_dir():
-            raise IsADirectoryError(
+            raise FolderGivenError(
                 f"URDF path {str(urdf)!r} is a folder; pass the .urdf file in it"
             )
         if not urdf.is_file():
-            raise FileNotFoundError(f"URDF path {str(urdf)!r} does not exist")
+            raise MissingFileError(f"URDF path {str(urdf)!r} does not exist")
         try:
             text = urdf.read_text()
         except UnicodeDecodeError as error:
-            raise ValueError(
+            raise ConfigurationError(
                 f"URDF path {str(urdf)!r} is not a valid URDF: not text ({error})"
             ) from error
         mimics = _scan_urdf(text)
@@ -544,7 +560,7 @@ class RobotModel:
                 str(urdf), package_dirs or [str(urdf.parent)]
             )
         except (ValueError, RuntimeError) as error:
-            raise ValueError(
+            raise ConfigurationError(
                 f"URDF path {str(urdf)!r} is not a valid URDF: {error}"
             ) from error
         return cls._assemble(
@@ -597,7 +613,7 @@ class RobotModel:
                 model, xml, pin.GeometryType.COLLISION
             )
         except (ValueError, RuntimeError) as error:
-            raise ValueError(f"xml is not a valid URDF: {error}") from error
+            raise ConfigurationError(f"xml is not a valid URDF: {error}") from error
         return cls._assemble(
             model,
             visual,
@@ -650,10 +666,11 @@ class RobotModel:
         """
         from example_robot_data.robots_loader import load_full
 
+        check_type("name", name, str, "robot name (str)")
         try:
             wrapper, _, description, _ = load_full(name)
         except (ValueError, KeyError, RuntimeError) as error:
-            raise ValueError(
+            raise ConfigurationError(
                 f"example-robot-data has no robot {name!r}: {error}"
             ) from error
         described = Path(description)

@@ -6,6 +6,7 @@ from typing import cast
 
 from robust_ctrl._validation import FloatArray, check_type
 from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.friction import JointFriction
 from robust_ctrl.model import RobotModel
 
@@ -27,7 +28,7 @@ class NominalModel(RigidBodyDynamics):
             friction if friction is not None else JointFriction.from_model(robot)
         )
         if self.friction.nv != self.nv:
-            raise ValueError(
+            raise ConfigurationError(
                 f"friction must have nv = {self.nv} entries, got {self.friction.nv}"
             )
 

@@ -33,7 +33,7 @@ import pinocchio as pin
 from robust_ctrl._validation import FloatArray, IntArray
 from robust_ctrl.controllers.base import NativeLaw
 from robust_ctrl.dynamics import RigidBodyDynamics
-from robust_ctrl.errors import NativeEngineWarning
+from robust_ctrl.errors import ConfigurationError, NativeEngineWarning
 from robust_ctrl.options import CoulombSign, Engine, Integrator
 from robust_ctrl.plant import Plant
 
@@ -108,7 +108,9 @@ def native_body(model: pin.Model) -> Any:
     """
     reason = model_unsupported(model)
     if reason is not None:
-        raise ValueError(f"the native engine cannot rebuild this model: {reason}")
+        raise ConfigurationError(
+            f"the native engine cannot rebuild this model: {reason}"
+        )
     joints = range(1, model.njoints)
     models = [model.joints[j] for j in joints]
     return _stepper.Body(
@@ -159,7 +161,7 @@ def plant_index(
     if isinstance(plants, Plant):
         return [plants], [0] * (1 if runs is None else runs)
     if runs is not None and len(plants) != runs:
-        raise ValueError(
+        raise ConfigurationError(
             f"plants must hold one plant per run ({runs}), got {len(plants)}"
         )
     distinct: dict[int, int] = {}
@@ -377,7 +379,9 @@ class NativePhysics:
         for plant in unique:
             reason = native_unsupported(plant)
             if reason is not None:
-                raise ValueError(f"engine='native' cannot run this plant: {reason}")
+                raise ConfigurationError(
+                    f"engine='native' cannot run this plant: {reason}"
+                )
         frictions = [plant.friction for plant in unique]
         self.stepper = _stepper.Stepper(
             bodies=[
@@ -471,7 +475,9 @@ def resolve_engine(
         ValueError: On an unknown engine, or ``"native"`` where it cannot run.
     """
     if engine not in ("auto", "native", "python"):
-        raise ValueError(f"engine must be 'auto', 'native' or 'python', got {engine!r}")
+        raise ConfigurationError(
+            f"engine must be 'auto', 'native' or 'python', got {engine!r}"
+        )
     if engine == "python":
         return "python"
     plants = plant_index(plant)[0]
@@ -479,7 +485,7 @@ def resolve_engine(
     if reason is None:
         return "native"
     if engine == "native":
-        raise ValueError(f"engine='native' cannot run this plant: {reason}")
+        raise ConfigurationError(f"engine='native' cannot run this plant: {reason}")
     return "python"
 
 

@@ -13,8 +13,9 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike
 
-from robust_ctrl._validation import FloatArray, as_vector
+from robust_ctrl._validation import FloatArray, as_vector, floats
 from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.friction import CoulombModel, JointFriction
 from robust_ctrl.model import RobotModel
 
@@ -23,10 +24,10 @@ Disturbance = Callable[[float, FloatArray, FloatArray], FloatArray]
 
 
 def _effort_limit(value: ArrayLike, nv: int) -> FloatArray:
-    limit = np.asarray(value, dtype=float)
+    limit = floats("effort_limit", value, f"a scalar or shape ({nv},)")
     limit = np.full(nv, float(limit)) if limit.shape == () else limit
     if limit.shape != (nv,) or np.any(np.isnan(limit)) or np.any(limit <= 0.0):
-        raise ValueError(
+        raise ConfigurationError(
             f"effort_limit must be a scalar or shape ({nv},) with entries > 0 "
             f"(inf for none), got {value!r}"
         )
@@ -100,7 +101,7 @@ class Plant:
             friction if friction is not None else JointFriction.none(self.nv)
         )
         if self.friction.nv != self.nv:
-            raise ValueError(
+            raise ConfigurationError(
                 f"friction must have nv = {self.nv} entries, got {self.friction.nv}"
             )
         self.disturbance = disturbance

@@ -18,7 +18,12 @@ from robust_ctrl.controllers.base import Controller
 from robust_ctrl.controllers.registry import Parameters, registration
 from robust_ctrl.design.basis import DEFAULT_BANDWIDTH, DesignBasis
 from robust_ctrl.design.report import DesignReport
-from robust_ctrl.errors import ConfigurationError, DesignNotice, RunFailed
+from robust_ctrl.errors import (
+    ArgumentTypeError,
+    ConfigurationError,
+    DesignNotice,
+    RunFailed,
+)
 from robust_ctrl.friction import CoulombModel, JointFriction
 from robust_ctrl.model import RobotModel
 from robust_ctrl.nominal import NominalModel
@@ -220,19 +225,27 @@ class TrackingProblem(CarriesRunOptions):
             "robust_ctrl.RunOptions or None",
             optional=True,
         )
+        if isinstance(controllers, str) or not isinstance(controllers, Sequence):
+            raise ArgumentTypeError(
+                f"controllers must be a sequence of controller keys, got "
+                f"{controllers!r}"
+            )
+        check_type("parameters", parameters, Mapping, "mapping", optional=True)
+        for name, replaced in (parameters or {}).items():
+            check_type(f"parameters[{name!r}]", replaced, Mapping, "mapping of gains")
         true = nominal if true is None else true
         if (true.nq, true.nv, true.dof_names) != (
             nominal.nq,
             nominal.nv,
             nominal.dof_names,
         ):
-            raise ValueError(
+            raise ConfigurationError(
                 f"true model joints {true.dof_names} differ from the nominal "
                 f"model's {nominal.dof_names}"
             )
         reference = default_reference(nominal.model) if reference is None else reference
         if (reference.nq, reference.nv) != (nominal.nq, nominal.nv):
-            raise ValueError(
+            raise ConfigurationError(
                 f"reference has (nq, nv) = ({reference.nq}, {reference.nv}); the "
                 f"model has ({nominal.nq}, {nominal.nv})"
             )

@@ -17,7 +17,14 @@ import numpy.typing as npt
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from robust_ctrl._validation import FloatArray, as_positive, as_vector, check_type
+from robust_ctrl._validation import (
+    FloatArray,
+    as_positive,
+    as_vector,
+    check_type,
+    floats,
+)
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
 
 
@@ -45,11 +52,13 @@ class Reference(ABC):
     """
 
     def __init__(self, origin: ArrayLike, nv: int, model: pin.Model | None = None):
-        origin = np.asarray(origin, dtype=float)
+        origin = floats("origin", origin, "shape (nq,)")
         if model is not None and model.nv != nv:
-            raise ValueError(f"reference has nv = {nv}, model has nv = {model.nv}")
+            raise ConfigurationError(
+                f"reference has nv = {nv}, model has nv = {model.nv}"
+            )
         if model is None and origin.ndim == 1 and origin.shape[0] > nv:
-            raise ValueError(
+            raise ConfigurationError(
                 f"origin has {origin.shape[0]} entries for {nv} velocities: a model "
                 "is needed for a reference with nq != nv (pass model=)"
             )
@@ -90,7 +99,9 @@ class Reference(ABC):
         for name, values in (("q", q), ("dq", dx), ("ddq", ddx)):
             if not np.all(np.isfinite(values)):
                 k = int(np.flatnonzero(~np.all(np.isfinite(values), axis=1))[0])
-                raise ValueError(f"reference {name} is not finite at t = {times[k]} s")
+                raise ConfigurationError(
+                    f"reference {name} is not finite at t = {times[k]} s"
+                )
         return q, dx, ddx
 
     def sample(self, t: float) -> ReferencePoint:
@@ -106,7 +117,7 @@ class Reference(ABC):
             and np.all(np.isfinite(dx))
             and np.all(np.isfinite(ddx))
         ):
-            raise ValueError(f"reference is not finite at t = {t} s")
+            raise ConfigurationError(f"reference is not finite at t = {t} s")
         return ReferencePoint(q, dx, ddx)
 
 
@@ -150,11 +161,13 @@ class Sinusoid(Reference):
         *,
         waveform: Waveform | Sequence[Waveform] = "sin",
     ) -> None:
-        amplitude = np.asarray(amplitude, dtype=float)
+        amplitude = floats("amplitude", amplitude, "shape (nv,)")
         nv = amplitude.shape[0] if amplitude.ndim == 1 else -1
         if nv < 0:
-            raise ValueError(f"amplitude must be a vector, got shape {amplitude.shape}")
-        super().__init__(offset, nv, model)
+            raise ConfigurationError(
+                f"amplitude must be a vector, got shape {amplitude.shape}"
+            )
+        super().__init__(floats("offset", offset, "shape (nq,)"), nv, model)
         self.amplitude = as_vector("amplitude", amplitude, nv)
         self.frequency = as_vector(
             "frequency",
@@ -201,18 +214,18 @@ def _waveforms(waveform: object, nv: int) -> tuple[Waveform, ...]:
     elif isinstance(waveform, Iterable):
         entries = list(waveform)
     else:
-        raise ValueError(
+        raise ConfigurationError(
             f"waveform must be 'sin', 'cos' or a sequence of {nv} of them, "
             f"got {waveform!r}"
         )
     if len(entries) != nv:
-        raise ValueError(
+        raise ConfigurationError(
             f"waveform must have {nv} entries (one per joint), got {len(entries)}"
         )
     checked: list[Waveform] = []
     for index, entry in enumerate(entries):
         if entry not in WAVEFORMS:
-            raise ValueError(
+            raise ConfigurationError(
                 "waveform must be 'sin' or 'cos' in every entry, "
                 f"got {entry!r} at index {index}"
             )
@@ -288,7 +301,9 @@ class Quintic(Reference):
         duration: float,
         model: pin.Model | None = None,
     ) -> None:
-        start = np.asarray(start, dtype=float)
+        start = floats("start", start, "shape (nq,)")
+        if start.ndim != 1:
+            raise ConfigurationError(f"start must be a vector, got shape {start.shape}")
         nv = model.nv if model is not None else start.shape[0]
         super().__init__(start, nv, model)
         goal = as_vector("goal", goal, self.nq)
@@ -334,15 +349,17 @@ class SampledTrajectory(Reference):
         # scipy costs a quarter second to import: only a sampled reference needs it
         from scipy.interpolate import CubicSpline
 
-        times = np.asarray(times, dtype=float)
-        positions = np.asarray(positions, dtype=float)
+        times = floats("times", times, "shape (T,)")
+        positions = floats("positions", positions, "shape (T, nq)")
         if times.ndim != 1 or times.shape[0] < 2:
-            raise ValueError(f"times must have shape (T,), T >= 2, got {times.shape}")
+            raise ConfigurationError(
+                f"times must have shape (T,), T >= 2, got {times.shape}"
+            )
         if not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0.0):
-            raise ValueError("times must be finite and strictly increasing")
+            raise ConfigurationError("times must be finite and strictly increasing")
         nq = model.nq if model is not None else positions.shape[-1]
         if positions.shape != (times.shape[0], nq):
-            raise ValueError(
+            raise ConfigurationError(
                 f"positions must have shape ({times.shape[0]}, {nq}), "
                 f"got {positions.shape}"
             )
@@ -355,7 +372,7 @@ class SampledTrajectory(Reference):
                 [pin.difference(model, positions[0], p) for p in positions]
             )
         if not np.all(np.isfinite(offsets)):
-            raise ValueError("positions must be finite")
+            raise ConfigurationError("positions must be finite")
         self.times = times
         self.offsets = offsets
         spline = CubicSpline(times, offsets, axis=0, bc_type="natural")

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from robust_ctrl._validation import FloatArray, as_gain, as_positive
-from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.errors import ArgumentTypeError, ConfigurationError
 from robust_ctrl.plant import ForwardDynamics
 
 VelocitySource = Literal["measured", "filtered_difference"]
@@ -56,7 +56,7 @@ class Sensor:
     def __post_init__(self) -> None:
         if self.seed is not None:
             if isinstance(self.seed, bool) or not isinstance(self.seed, Integral):
-                raise TypeError(
+                raise ArgumentTypeError(
                     f"seed must be a whole number >= 0 or None, got {self.seed!r} "
                     f"({type(self.seed).__name__})"
                 )

@@ -31,6 +31,7 @@ from robust_ctrl.controllers.base import (
     law_batch,
 )
 from robust_ctrl.errors import (
+    ArgumentTypeError,
     ConfigurationError,
     ControllerFailed,
     ControlPeriodWarning,
@@ -90,7 +91,10 @@ Outcome = SimulationLog | RunSummary | RunFailed
 
 
 def held_mode(
-    inverse_mass: FloatArray, linear: FloatArray, layer: FloatArray
+    inverse_mass: FloatArray,
+    linear: FloatArray,
+    layer: FloatArray,
+    law: str = "the law",
 ) -> tuple[float, int, str]:
     """Fastest velocity mode of a held-torque loop, and where it lives.
 
@@ -99,13 +103,31 @@ def held_mode(
         linear: The laws's linear velocity gain K (viscous friction included),
             shape (nv, nv), in N m s / rad.
         layer: The switching term's gain inside its layer, shape (nv,).
+        law: How an error names the law.
 
     Returns:
         The largest eigenvalue lambda of M^-1 (K + diag(layer)) in 1 / s, the
         joint with the largest velocity in its mode, and ``"layer"`` or
         ``"linear"``: the term that stores more of the mode's power.
+
+    Raises:
+        ConfigurationError: If M^-1 (K + diag(layer)) is not finite (a gain,
+            or a layer gain k / phi, beyond float64) or has no eigenvalues.
     """
-    modes, vectors = np.linalg.eig(inverse_mass @ (linear + np.diag(layer)))
+    with np.errstate(over="ignore", invalid="ignore"):
+        matrix = inverse_mass @ (linear + np.diag(layer))
+    if not np.all(np.isfinite(matrix)):
+        raise ConfigurationError(
+            f"{law}'s velocity gain (layer gain included) is too large: "
+            "M^-1 (K + L) is not finite; lower its gains (kd, k / phi, "
+            "rho / phi)"
+        )
+    try:
+        modes, vectors = np.linalg.eig(matrix)
+    except np.linalg.LinAlgError as error:
+        raise ConfigurationError(
+            f"{law}'s held loop has no eigenvalues ({error}): check its gains"
+        ) from None
     k = int(np.argmax(np.abs(modes)))
     u = np.real(vectors[:, k])
     joint = int(np.argmax(np.abs(u)))
@@ -143,7 +165,10 @@ def zoh_limit(
         x = TrackingState(float(t), r.q, r.dq, r, zero, zero)
         linear = controller.velocity_gain(x) + np.diag(plant.friction.viscous)
         mode = held_mode(
-            plant.inverse_mass_matrix(x.q), linear, controller.layer_gain(x)
+            plant.inverse_mass_matrix(x.q),
+            linear,
+            controller.layer_gain(x),
+            type(controller).__name__,
         )
         if mode[0] > fastest:
             fastest, joint, term = mode
@@ -445,7 +470,7 @@ def _check_types(
         check_type("plant", plant, Plant, "robust_ctrl.Plant or a sequence of them")
     check_type("reference", reference, Reference, "robust_ctrl.reference.Reference")
     if isinstance(controllers, Controller) or not isinstance(controllers, Sequence):
-        raise TypeError(
+        raise ArgumentTypeError(
             f"controllers must be a sequence of Controller, got "
             f"{type(controllers).__name__}"
         )

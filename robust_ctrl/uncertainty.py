@@ -11,7 +11,16 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from robust_ctrl._validation import FloatArray, as_gain, as_vector
+from robust_ctrl._validation import (
+    FloatArray,
+    as_gain,
+    as_positive,
+    as_real,
+    as_vector,
+    check_type,
+    floats,
+)
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
 
 InertiaScaling = Literal["none", "with_mass"]
@@ -38,7 +47,7 @@ def _factors(name: str, value: Factors, names: list[str], allow_zero: bool):
     if isinstance(value, Mapping):
         unknown = sorted(set(value) - set(names))
         if unknown:
-            raise ValueError(
+            raise ConfigurationError(
                 f"{name}: joint {unknown[0]!r} does not exist; joints are {names}"
             )
         value = [value.get(n, 1.0) for n in names]
@@ -78,7 +87,7 @@ def scale_links(
             mass factor.
     """
     if inertia_scaling not in ("none", "with_mass"):
-        raise ValueError(
+        raise ConfigurationError(
             f"inertia_scaling must be 'none' or 'with_mass', got {inertia_scaling!r}"
         )
     perturbed = robot.copy()
@@ -129,20 +138,20 @@ def paper_uncertainty(
         ValueError: If ``sign`` is not ±1, ``level`` is outside [0, 1), or a
             link index is out of range.
     """
-    if sign not in (-1, 1):
-        raise ValueError(f"sign must be +1 or -1, got {sign!r}")
-    if not 0.0 <= level < 1.0:
-        raise ValueError(f"level must be in [0, 1), got {level!r}")
+    if isinstance(sign, bool) or sign not in (-1, 1):
+        raise ConfigurationError(f"sign must be +1 or -1, got {sign!r}")
+    if not 0.0 <= as_real("level", level) < 1.0:
+        raise ConfigurationError(f"level must be in [0, 1), got {level!r}")
     n_links = len(_dof_joints(robot.model))
     if robot.nv != n_links:
-        raise ValueError(
+        raise ConfigurationError(
             "paper_uncertainty needs one degree of freedom per joint; "
             "use scale_links for this model"
         )
     factors = np.ones(n_links)
     for link in links:
         if not 0 <= link < n_links:
-            raise ValueError(f"links must be in [0, {n_links}), got {link}")
+            raise ConfigurationError(f"links must be in [0, {n_links}), got {link}")
         factors[link] = 1.0 + sign * level
     return scale_links(
         robot, factors, factors, factors, inertia_scaling=inertia_scaling
@@ -167,8 +176,8 @@ def random_link_scaling(
     Returns:
         The perturbed robot.
     """
-    if not 0.0 <= level < 1.0:
-        raise ValueError(f"level must be in [0, 1), got {level!r}")
+    if not 0.0 <= as_real("level", level) < 1.0:
+        raise ConfigurationError(f"level must be in [0, 1), got {level!r}")
     n_links = len(_dof_joints(robot.model))
     low, high = 1.0 - level, 1.0 + level
     return scale_links(
@@ -202,23 +211,33 @@ def add_payload(
         The loaded robot.
 
     Raises:
-        ValueError: If ``frame`` does not exist or the payload is not physical.
+        ConfigurationError: (a ValueError) If ``frame`` does not exist or the
+            payload is not physical (mass not > 0, a com or inertia of the
+            wrong shape, an inertia not symmetric positive semi-definite).
     """
+    check_type("frame", frame, str, "frame name (str)")
     if not robot.model.existFrame(frame):
         names = [f.name for f in robot.model.frames]
-        raise ValueError(f"frame {frame!r} does not exist; frames are {names}")
-    if not np.isfinite(mass) or mass <= 0.0:
-        raise ValueError(f"mass must be > 0, got {mass!r}")
+        raise ConfigurationError(f"frame {frame!r} does not exist; frames are {names}")
+    mass = as_positive("mass", mass)
     lever = np.zeros(3) if com is None else as_vector("com", com, 3)
+    expected = "a symmetric (3, 3) matrix"
     inertia = (
         np.zeros((3, 3))
         if rotational_inertia is None
-        else np.asarray(rotational_inertia, dtype=float)
+        else floats("rotational_inertia", rotational_inertia, expected)
     )
-    if inertia.shape != (3, 3) or not np.allclose(inertia, inertia.T):
-        raise ValueError("rotational_inertia must be a symmetric (3, 3) matrix")
+    if (
+        inertia.shape != (3, 3)
+        or not np.all(np.isfinite(inertia))
+        or not np.allclose(inertia, inertia.T)
+    ):
+        raise ConfigurationError(
+            f"rotational_inertia must be {expected} of finite numbers, got "
+            f"shape {inertia.shape}"
+        )
     if np.linalg.eigvalsh(inertia).min() < 0.0:
-        raise ValueError("rotational_inertia must be positive semi-definite")
+        raise ConfigurationError("rotational_inertia must be positive semi-definite")
     loaded = robot.copy()
     model = loaded.model
     placement = model.frames[model.getFrameId(frame)].placement
@@ -255,8 +274,10 @@ class UncertaintyDistribution:
 
     def __post_init__(self) -> None:
         for name in ("mass", "friction"):
-            if not 0.0 <= getattr(self, name) < 1.0:
-                raise ValueError(f"{name} must be in [0, 1), got {getattr(self, name)}")
+            if not 0.0 <= as_real(name, getattr(self, name)) < 1.0:
+                raise ConfigurationError(
+                    f"{name} must be in [0, 1), got {getattr(self, name)}"
+                )
         for name in (
             "payload_mass",
             "disturbance",
@@ -264,8 +285,8 @@ class UncertaintyDistribution:
             "velocity_noise",
             "initial_error",
         ):
-            value = getattr(self, name)
+            value = as_real(name, getattr(self, name))
             if not math.isfinite(value) or value < 0.0:
-                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+                raise ConfigurationError(f"{name} must be finite and >= 0, got {value}")
         if self.payload_mass > 0.0 and self.payload_frame is None:
-            raise ValueError("payload_mass > 0 needs a payload_frame")
+            raise ConfigurationError("payload_mass > 0 needs a payload_frame")

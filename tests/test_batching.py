@@ -365,13 +365,14 @@ def test_the_compiled_loop_is_the_python_loop_to_the_bit(request, robot):
 
 @pytest.mark.skipif(not native_available(), reason="the compiled engine was not built")
 def test_the_compiled_loop_hands_a_non_finite_torque_to_the_python_rows(paper):
-    # kp = 1e308 on an error of 2 rad is an infinite torque at t = 0; with
-    # effort limits the loop must stop that run before clipping hides it
+    # kp = 1e12 (the largest gain taken) on an error of 1e300 rad is an
+    # infinite torque at t = 0; with effort limits the loop must stop that
+    # run before clipping hides it
     limited = Plant.from_model(paper.true, effort_limit=50.0)
-    q0 = paper.reference.sample(0.0).q + np.array([2.0, 0.0, 0.0, 0.0])
+    q0 = paper.reference.sample(0.0).q + np.array([1e300, 0.0, 0.0, 0.0])
     outcomes = {}
     for engine in ("python", "native"):
-        laws = [PDController(4, kp=1e308), PDController(4)]
+        laws = [PDController(4, kp=1e12), PDController(4)]
         outcomes[engine] = simulate_many(
             limited,
             laws,

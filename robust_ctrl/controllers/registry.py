@@ -12,8 +12,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from robust_ctrl._validation import FloatArray
+from robust_ctrl._validation import FloatArray, check_type
 from robust_ctrl.controllers.base import Controller
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.nominal import NominalModel
 
 if TYPE_CHECKING:
@@ -79,7 +80,7 @@ class Registration:
         try:
             return self.law(first, **self.options, **parameters)
         except TypeError as error:
-            raise ValueError(f"parameters of {self.name!r}: {error}") from error
+            raise ConfigurationError(f"parameters of {self.name!r}: {error}") from error
 
 
 _REGISTRY: dict[str, Registration] = {}
@@ -102,7 +103,7 @@ def register(
         ValueError: If ``name`` is already registered.
     """
     if name in _REGISTRY:
-        raise ValueError(f"controller {name!r} is already registered")
+        raise ConfigurationError(f"controller {name!r} is already registered")
     _REGISTRY[name] = Registration(
         name, label, law, model_based, design, paper, dict(options or {}), bound
     )
@@ -119,10 +120,11 @@ def registration(name: str) -> Registration:
     Raises:
         ValueError: If ``name`` is not registered (the message lists the keys).
     """
+    check_type("name", name, str, "controller key (str)")
     try:
         return _REGISTRY[name]
     except KeyError:
-        raise ValueError(
+        raise ConfigurationError(
             f"unknown controller {name!r}; choose from {controller_names()}"
         ) from None
 

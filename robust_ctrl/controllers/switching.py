@@ -7,6 +7,7 @@ from typing import Literal
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
+from robust_ctrl.errors import ConfigurationError
 
 Switching = Literal["sign", "sat", "tanh"]
 SWITCHINGS = ("sign", "sat", "tanh")
@@ -18,7 +19,9 @@ PAPER_BOUNDARY_LAYER = 0.02
 def check_switching(switching: str) -> None:
     """Raise ValueError unless ``switching`` is one of :data:`SWITCHINGS`."""
     if switching not in SWITCHINGS:
-        raise ValueError(f"switching must be one of {SWITCHINGS}, got {switching!r}")
+        raise ConfigurationError(
+            f"switching must be one of {SWITCHINGS}, got {switching!r}"
+        )
 
 
 def saturation(S: FloatArray, phi: FloatArray) -> FloatArray:

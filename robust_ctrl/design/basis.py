@@ -28,6 +28,7 @@ import pinocchio as pin
 
 from robust_ctrl._validation import FloatArray, as_positive
 from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
 from robust_ctrl.reference import Reference
 from robust_ctrl.uncertainty import UncertaintyDistribution, add_payload, scale_links
@@ -176,11 +177,11 @@ class DesignBasis:
         bandwidth = as_positive("bandwidth", bandwidth)
         duration = as_positive("duration", duration)
         if samples < 2:
-            raise ValueError(f"samples must be >= 2, got {samples}")
+            raise ConfigurationError(f"samples must be >= 2, got {samples}")
         u = uncertainty
         frame = u.payload_frame
         if frame is not None and not nominal.model.existFrame(frame):
-            raise ValueError(
+            raise ConfigurationError(
                 f"uncertainty.payload_frame {frame!r} is not a frame of "
                 f"{nominal.name!r}"
             )

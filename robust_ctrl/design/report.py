@@ -23,7 +23,11 @@ from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.controllers.registry import Parameters, registration
 from robust_ctrl.design.basis import ZOH_LIMIT, DesignBasis
-from robust_ctrl.errors import DesignWarning, InfeasibleReferenceError
+from robust_ctrl.errors import (
+    ConfigurationError,
+    DesignWarning,
+    InfeasibleReferenceError,
+)
 from robust_ctrl.nominal import NominalModel
 from robust_ctrl.reference import ReferencePoint
 from robust_ctrl.simulation import held_mode
@@ -91,6 +95,7 @@ def _check(
             basis.light_inverse[k],
             controller.velocity_gain(x) + viscous,
             controller.layer_gain(x),
+            name,
         )
         if mode[0] > fastest:
             fastest, joint, term = mode
@@ -188,7 +193,7 @@ class DesignReport:
             ValueError: If the report has no such law.
         """
         if name not in self.laws:
-            raise ValueError(
+            raise ConfigurationError(
                 f"the design has no controller {name!r}; it has {tuple(self.laws)}"
             )
         return self.laws[name].parameters

@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from robust_ctrl._validation import check_type, floats
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
 
 if TYPE_CHECKING:
@@ -44,11 +46,13 @@ CHECKED_IN_URDF = (
 
 
 def _tuple(name: str, values: tuple[float, ...], size: int) -> tuple[float, ...]:
-    array = np.asarray(values, dtype=float)
+    array = floats(name, values, f"{size} entries")
     if array.shape != (size,):
-        raise ValueError(f"{name} must have {size} entries, got shape {array.shape}")
+        raise ConfigurationError(
+            f"{name} must have {size} entries, got shape {array.shape}"
+        )
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, got {values}")
+        raise ConfigurationError(f"{name} must be finite, got {values}")
     return tuple(float(v) for v in array)
 
 
@@ -120,18 +124,20 @@ class ScaraParameters:
         ):
             values = getattr(self, name)
             if min(values) <= 0.0:
-                raise ValueError(f"{name} must all be > 0, got {values}")
+                raise ConfigurationError(f"{name} must all be > 0, got {values}")
         for name in ("viscous", "coulomb"):
             values = getattr(self, name)
             if min(values) < 0.0:
-                raise ValueError(f"{name} must all be >= 0, got {values}")
+                raise ConfigurationError(f"{name} must all be >= 0, got {values}")
         if not np.isfinite(self.gravity) or self.gravity < 0.0:
-            raise ValueError(f"gravity must be finite and >= 0, got {self.gravity}")
+            raise ConfigurationError(
+                f"gravity must be finite and >= 0, got {self.gravity}"
+            )
         if any(
             lo >= up
             for lo, up in zip(self.lower_limits, self.upper_limits, strict=True)
         ):
-            raise ValueError(
+            raise ConfigurationError(
                 "lower_limits must be below upper_limits, got "
                 f"{self.lower_limits} and {self.upper_limits}"
             )
@@ -414,9 +420,12 @@ def load_scara(
         ``model.friction`` (h).
 
     Raises:
-        FileNotFoundError: If ``urdf_path`` does not exist.
-        ValueError: If the URDF cannot be parsed.
+        ArgumentTypeError: If ``params`` is not a :class:`ScaraParameters`.
+        MissingFileError: (a FileNotFoundError) If ``urdf_path`` does not
+            exist.
+        ConfigurationError: (a ValueError) If the URDF cannot be parsed.
     """
+    check_type("params", params, ScaraParameters, "robust_ctrl.ScaraParameters")
     if urdf_path is not None:
         return RobotModel.from_urdf(urdf_path)
     robot = RobotModel.from_urdf_string(_urdf_text(params), name="scara")
