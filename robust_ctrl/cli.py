@@ -3,13 +3,16 @@
 Every expected error (an option out of range, an output that cannot be
 written, a missing extra, an unreachable scheduler) is found before the
 first simulated step and printed as one line, ``robust-ctrl: error: ...``
-naming the option, with exit status 2, as argparse does; a traceback means
-a bug. Ctrl-C exits with status 130.
+naming the option, with exit status 2, as argparse does. Only the toolkit's
+own errors (:class:`~robust_ctrl.errors.RobustCtrlError`) and OS errors on
+the user's paths are read so; anything else is a bug, shown with its
+traceback and a line saying so, exit status 1. Ctrl-C exits with status 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib.metadata
 import importlib.util
 import json
@@ -17,6 +20,7 @@ import math
 import os
 import re
 import sys
+import traceback
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -59,6 +63,8 @@ SCHEDULER_TIMEOUT = 5.0
 EXIT_USAGE = 2
 #: Exit status of a campaign whose every run failed with an error.
 EXIT_FAILED = 1
+#: Exit status of an error that is a bug (its traceback shown).
+EXIT_BUG = 1
 #: Exit status after Ctrl-C (128 + SIGINT).
 EXIT_INTERRUPTED = 130
 #: Largest --duration, in s (11.6 days): a sanity bound, far beyond any
@@ -936,7 +942,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Returns:
         The exit status: 0 on success, 2 on a refused command line or
-        configuration (one line on stderr), 130 after Ctrl-C.
+        configuration (one line on stderr), 1 on a bug (its traceback and a
+        line saying it is one), 130 after Ctrl-C.
     """
     parser, commands = _parser()
     try:
@@ -951,8 +958,54 @@ def main(argv: Sequence[str] | None = None) -> int:
             saved = f"; the finished draws are in {args.out} (--resume continues)"
         print(f"{PROG}: interrupted{saved}", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except (RobustCtrlError, ValueError, OSError) as error:
+    except RobustCtrlError as error:
         return _fail(_one_line(str(error), _option_names(commands[args.command])))
+    except OSError as error:
+        if not _on_user_path(error, args):
+            return _bug(error)
+        return _fail(_one_line(str(error), _option_names(commands[args.command])))
+    except Exception as error:  # anything else is a bug: shown whole
+        return _bug(error)
+
+
+#: Errors of the machine rather than of the toolkit, whatever the path:
+#: no space left, a quota, a file-size limit.
+_MACHINE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+
+
+def _on_user_path(error: OSError, args: argparse.Namespace) -> bool:
+    """Whether ``error`` concerns a path the user gave (or the machine's limits).
+
+    A failure on a path the toolkit chose itself (a package's data, a
+    cache) is a bug and shown as one.
+    """
+    if error.errno in _MACHINE_ERRNOS:
+        return True
+    given = [Path(v).absolute() for v in vars(args).values() if isinstance(v, Path)]
+    for name in (error.filename, error.filename2):
+        if not isinstance(name, str | bytes | os.PathLike):
+            continue
+        failed = Path(os.fsdecode(name)).absolute()
+        # a temporary sibling of an output, a figure in an output folder
+        if any(
+            failed == p or p in failed.parents or failed.parent == p.parent
+            for p in given
+        ):
+            return True
+    return False
+
+
+def _bug(error: BaseException) -> int:
+    """Show an unexpected error whole: it is a bug, not the user's input."""
+    traceback.print_exception(error)
+    print(
+        f"{PROG}: internal error: {type(error).__name__} is a bug in "
+        f"robust_ctrl {_version()}, not a fault of the command line; please "
+        "report it to the robust_ctrl maintainers (the project's issue "
+        "tracker) with the command and the traceback above",
+        file=sys.stderr,
+    )
+    return EXIT_BUG
 
 
 if __name__ == "__main__":
