@@ -9,6 +9,7 @@ import numpy as np
 
 from robust_ctrl._validation import (
     FloatArray,
+    as_count,
     as_gain,
     as_positive,
     as_vector,
@@ -83,6 +84,7 @@ class JointFriction:
     @classmethod
     def none(cls, nv: int) -> JointFriction:
         """No friction on ``nv`` degrees of freedom."""
+        nv = as_count("nv", nv)
         return cls(np.zeros(nv), np.zeros(nv))
 
     @property

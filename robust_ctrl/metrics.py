@@ -10,8 +10,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robust_ctrl._validation import FloatArray
+from robust_ctrl._validation import FloatArray, floats
 from robust_ctrl.errors import ConfigurationError
+
+
+def _arrays(
+    t: FloatArray, signal: FloatArray, name: str = "e"
+) -> tuple[FloatArray, FloatArray]:
+    """``t`` and ``signal`` as float arrays, or an error naming the one at fault."""
+    return floats("t", t, "shape (T,)"), floats(name, signal, "shape (T, nv)")
 
 
 def _check(t: FloatArray, signal: FloatArray) -> None:
@@ -30,26 +37,32 @@ def _integral(t: FloatArray, signal: FloatArray) -> FloatArray:
 
 def integral_absolute_error(t: FloatArray, e: FloatArray) -> FloatArray:
     """IAE = ∫ |e| dt per joint (eq. 71), in rad s (m s)."""
+    t, e = _arrays(t, e)
     return _integral(t, np.abs(e))
 
 
 def integral_squared_error(t: FloatArray, e: FloatArray) -> FloatArray:
     """ISE = ∫ e^2 dt per joint, in rad^2 s."""
+    t, e = _arrays(t, e)
     return _integral(t, e * e)
 
 
 def integral_time_absolute_error(t: FloatArray, e: FloatArray) -> FloatArray:
     """ITAE = ∫ t |e| dt per joint, in rad s^2."""
+    t, e = _arrays(t, e)
+    _check(t, e)
     return _integral(t, t[:, None] * np.abs(e))
 
 
 def root_mean_square(t: FloatArray, e: FloatArray) -> FloatArray:
     """sqrt(ISE / duration) per joint, in rad."""
+    t, e = _arrays(t, e)
     return np.sqrt(integral_squared_error(t, e) / (t[-1] - t[0]))
 
 
 def max_absolute(signal: FloatArray) -> FloatArray:
     """Max |signal| per joint (peak error or peak torque)."""
+    signal = floats("signal", signal, "shape (T, nv)")
     if signal.ndim != 2 or signal.shape[0] == 0:
         raise ConfigurationError(
             f"signal must have shape (T, nv), T >= 1, got {signal.shape}"
@@ -59,11 +72,13 @@ def max_absolute(signal: FloatArray) -> FloatArray:
 
 def control_energy(t: FloatArray, tau: FloatArray) -> FloatArray:
     """∫ tau^2 dt per joint, in N^2 m^2 s."""
+    t, tau = _arrays(t, tau, "tau")
     return _integral(t, tau * tau)
 
 
 def total_variation(tau: FloatArray) -> FloatArray:
     """Chattering index: sum |tau[k+1] - tau[k]| per joint, in N m."""
+    tau = floats("tau", tau, "shape (T, nv)")
     if tau.ndim != 2 or tau.shape[0] < 2:
         raise ConfigurationError(
             f"tau must have shape (T, nv), T >= 2, got {tau.shape}"

@@ -285,6 +285,7 @@ def _names_list(argument: str, joint_names: Iterable[str]) -> list[str]:
         raise ConfigurationError(
             f"{argument} must be a list of joint names, got the string {joint_names!r}"
         )
+    check_type(argument, joint_names, Iterable, "list of joint names")
     return list(dict.fromkeys(joint_names))
 
 

@@ -23,6 +23,10 @@ class NominalModel(RigidBodyDynamics):
     """
 
     def __init__(self, robot: RobotModel, friction: JointFriction | None = None):
+        check_type("robot", robot, RobotModel, "robust_ctrl.RobotModel")
+        check_type(
+            "friction", friction, JointFriction, "JointFriction or None", optional=True
+        )
         super().__init__(robot)
         self.friction = (
             friction if friction is not None else JointFriction.from_model(robot)

@@ -11,6 +11,8 @@ import pytest
 from robust_ctrl import (
     AdaptivePDSMC,
     ComputedTorqueController,
+    DesignBasis,
+    JointFriction,
     NominalModel,
     OnlineController,
     PDController,
@@ -22,9 +24,11 @@ from robust_ctrl import (
     RobustCtrlError,
     RunOptions,
     SampledTrajectory,
+    ScaraParameters,
     Sinusoid,
     SlidingModeController,
     TrackingProblem,
+    integral_absolute_error,
     load_scara,
     make_controller,
     paper_reference,
@@ -94,6 +98,10 @@ CASES = [
     ),
     ("scara-params-type", lambda: load_scara("table 2"), TypeError, "params"),
     ("armature-text", lambda: SCARA.with_armature("heavy"), ValueError, "armature"),
+    ("lock-not-a-list", lambda: SCARA.locked(None), TypeError, "joint_names"),
+    ("nominal-type", lambda: NominalModel("scara"), TypeError, "robot"),
+    ("scara-gravity-text", lambda: ScaraParameters(gravity="g"), ValueError, "gravity"),
+    ("friction-none-nv", lambda: JointFriction.none(-1), ValueError, "nv"),
     # uncertainty and payload
     ("level-text", lambda: paper_uncertainty(SCARA, level="high"), ValueError, "level"),
     ("payload-frame-type", lambda: add_payload(SCARA, None, 1.0), TypeError, "frame"),
@@ -346,6 +354,20 @@ CASES = [
         ),
         TypeError,
         "parameters['pd']",
+    ),
+    (
+        "design-uncertainty-type",
+        lambda: DesignBasis.build(SCARA, REFERENCE, 0.15, 1e-3),
+        TypeError,
+        "uncertainty",
+    ),
+    # metrics
+    ("iae-text", lambda: integral_absolute_error(np.arange(3.0), "e"), ValueError, "e"),
+    (
+        "iae-shape",
+        lambda: integral_absolute_error(np.arange(3.0), np.zeros((2, 4))),
+        ValueError,
+        "signal",
     ),
     # OnlineController
     (

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from robust_ctrl._validation import FloatArray, as_positive
+from robust_ctrl._validation import FloatArray, as_positive, check_type
 from robust_ctrl.dynamics import RigidBodyDynamics
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
@@ -173,6 +173,14 @@ class DesignBasis:
             ValueError: On a non-positive period, bandwidth or duration, or a
                 payload frame the model does not have.
         """
+        check_type("nominal", nominal, RobotModel, "robust_ctrl.RobotModel")
+        check_type("reference", reference, Reference, "Reference")
+        check_type(
+            "uncertainty",
+            uncertainty,
+            UncertaintyDistribution,
+            "robust_ctrl.uncertainty.UncertaintyDistribution",
+        )
         period = as_positive("control_period", control_period)
         bandwidth = as_positive("bandwidth", bandwidth)
         duration = as_positive("duration", duration)

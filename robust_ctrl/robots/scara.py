@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from robust_ctrl._validation import check_type, floats
+from robust_ctrl._validation import as_real, check_type, floats
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
 
@@ -129,7 +129,8 @@ class ScaraParameters:
             values = getattr(self, name)
             if min(values) < 0.0:
                 raise ConfigurationError(f"{name} must all be >= 0, got {values}")
-        if not np.isfinite(self.gravity) or self.gravity < 0.0:
+        gravity = as_real("gravity", self.gravity)
+        if not np.isfinite(gravity) or gravity < 0.0:
             raise ConfigurationError(
                 f"gravity must be finite and >= 0, got {self.gravity}"
             )
