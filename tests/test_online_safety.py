@@ -205,3 +205,28 @@ def test_a_problem_run_that_saturates_is_replayed_bit_for_bit():
     # the limits bit: some torques sit on them
     assert controller.clipped_calls > 0
     assert np.any(np.isclose(np.abs(tau), limits, rtol=0, atol=0))
+
+
+def test_a_joint_without_a_limit_is_not_clipped(problem):
+    # effortLimit 0 means unknown in a URDF: that joint is left unlimited
+    robot = problem.true.copy()
+    robot.model.effortLimit[1] = 0.0
+    controller = OnlineController(
+        problem.controller("pid"), problem.reference, robot, max_step=10.0
+    )
+    free = OnlineController(
+        problem.controller("pid"),
+        problem.reference,
+        robot,
+        max_step=10.0,
+        clip=False,
+    )
+    for t in (0.5, 0.5 + STALL):
+        wanted, tau = free(*measured(problem, t)), controller(*measured(problem, t))
+    assert abs(wanted[1]) > LIMITS[1]  # beyond what the URDF no longer states
+    assert tau[1] == wanted[1]
+    limited = [0, 2, 3]
+    assert np.array_equal(
+        tau[limited], np.clip(wanted[limited], -LIMITS[limited], LIMITS[limited])
+    )
+    assert "joint2" not in controller.last_clipped
