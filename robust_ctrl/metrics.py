@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from robust_ctrl._validation import FloatArray
+from robust_ctrl._validation import FloatArray, floats
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.limits import JointLimits
 
 BoolArray = NDArray[np.bool_]
@@ -24,11 +25,18 @@ BoolArray = NDArray[np.bool_]
 SETTLE_TOLERANCE = 1e-12
 
 
+def _arrays(
+    t: FloatArray, signal: FloatArray, name: str = "e"
+) -> tuple[FloatArray, FloatArray]:
+    """``t`` and ``signal`` as float arrays, or an error naming the one at fault."""
+    return floats("t", t, "shape (T,)"), floats(name, signal, "shape (T, nv)")
+
+
 def _check(t: FloatArray, signal: FloatArray) -> None:
     if t.ndim != 1 or t.shape[0] < 2:
-        raise ValueError(f"t must have shape (T,) with T >= 2, got {t.shape}")
+        raise ConfigurationError(f"t must have shape (T,) with T >= 2, got {t.shape}")
     if signal.ndim != 2 or signal.shape[0] != t.shape[0]:
-        raise ValueError(
+        raise ConfigurationError(
             f"signal must have shape ({t.shape[0]}, nv), got {signal.shape}"
         )
 
@@ -40,40 +48,52 @@ def _integral(t: FloatArray, signal: FloatArray) -> FloatArray:
 
 def integral_absolute_error(t: FloatArray, e: FloatArray) -> FloatArray:
     """IAE = ∫ |e| dt per joint (eq. 71), in rad s (m s)."""
+    t, e = _arrays(t, e)
     return _integral(t, np.abs(e))
 
 
 def integral_squared_error(t: FloatArray, e: FloatArray) -> FloatArray:
     """ISE = ∫ e^2 dt per joint, in rad^2 s."""
+    t, e = _arrays(t, e)
     return _integral(t, e * e)
 
 
 def integral_time_absolute_error(t: FloatArray, e: FloatArray) -> FloatArray:
     """ITAE = ∫ t |e| dt per joint, in rad s^2."""
+    t, e = _arrays(t, e)
+    _check(t, e)
     return _integral(t, t[:, None] * np.abs(e))
 
 
 def root_mean_square(t: FloatArray, e: FloatArray) -> FloatArray:
     """sqrt(ISE / duration) per joint, in rad."""
+    t, e = _arrays(t, e)
     return np.sqrt(integral_squared_error(t, e) / (t[-1] - t[0]))
 
 
 def max_absolute(signal: FloatArray) -> FloatArray:
     """Max |signal| per joint (peak error or peak torque)."""
+    signal = floats("signal", signal, "shape (T, nv)")
     if signal.ndim != 2 or signal.shape[0] == 0:
-        raise ValueError(f"signal must have shape (T, nv), T >= 1, got {signal.shape}")
+        raise ConfigurationError(
+            f"signal must have shape (T, nv), T >= 1, got {signal.shape}"
+        )
     return np.max(np.abs(signal), axis=0)
 
 
 def control_energy(t: FloatArray, tau: FloatArray) -> FloatArray:
     """∫ tau^2 dt per joint, in N^2 m^2 s."""
+    t, tau = _arrays(t, tau, "tau")
     return _integral(t, tau * tau)
 
 
 def total_variation(tau: FloatArray) -> FloatArray:
     """Chattering index: sum |tau[k+1] - tau[k]| per joint, in N m."""
+    tau = floats("tau", tau, "shape (T, nv)")
     if tau.ndim != 2 or tau.shape[0] < 2:
-        raise ValueError(f"tau must have shape (T, nv), T >= 2, got {tau.shape}")
+        raise ConfigurationError(
+            f"tau must have shape (T, nv), T >= 2, got {tau.shape}"
+        )
     return np.sum(np.abs(np.diff(tau, axis=0)), axis=0)
 
 
@@ -95,7 +115,7 @@ def settled_max_error(t: FloatArray, e: FloatArray, settle_time: float) -> Float
         before it).
     """
     if e.ndim != 2 or t.ndim != 1 or e.shape[0] != t.shape[0]:
-        raise ValueError(f"e must have shape ({t.shape[0]}, nv), got {e.shape}")
+        raise ConfigurationError(f"e must have shape ({t.shape[0]}, nv), got {e.shape}")
     late = settled(t, settle_time)
     if not np.any(late):
         return np.full(e.shape[1], np.nan)
@@ -122,7 +142,9 @@ def saturation_fraction(tau: FloatArray, effort: FloatArray) -> FloatArray:
         Shape (nv,), in [0, 1].
     """
     if tau.ndim != 2 or tau.shape[0] < 2:
-        raise ValueError(f"tau must have shape (T, nv), T >= 2, got {tau.shape}")
+        raise ConfigurationError(
+            f"tau must have shape (T, nv), T >= 2, got {tau.shape}"
+        )
     return np.mean(at_limit(tau[:-1], effort), axis=0)
 
 

@@ -28,8 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from robust_ctrl._validation import FloatArray, as_positive
+from robust_ctrl._validation import FloatArray, as_positive, check_type
 from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.limits import JointLimits
 from robust_ctrl.metrics import worst_excess
 from robust_ctrl.model import RobotModel
@@ -192,15 +193,23 @@ class DesignBasis:
             ValueError: On a non-positive period, bandwidth or duration, or a
                 payload frame the model does not have.
         """
+        check_type("nominal", nominal, RobotModel, "robust_ctrl.RobotModel")
+        check_type("reference", reference, Reference, "Reference")
+        check_type(
+            "uncertainty",
+            uncertainty,
+            UncertaintyDistribution,
+            "robust_ctrl.uncertainty.UncertaintyDistribution",
+        )
         period = as_positive("control_period", control_period)
         bandwidth = as_positive("bandwidth", bandwidth)
         duration = as_positive("duration", duration)
         if samples < 2:
-            raise ValueError(f"samples must be >= 2, got {samples}")
+            raise ConfigurationError(f"samples must be >= 2, got {samples}")
         u = uncertainty
         frame = u.payload_frame
         if frame is not None and not nominal.model.existFrame(frame):
-            raise ValueError(
+            raise ConfigurationError(
                 f"uncertainty.payload_frame {frame!r} is not a frame of "
                 f"{nominal.name!r}"
             )
