@@ -345,7 +345,7 @@ def test_the_robustness_command_prints_and_writes_its_table(tmp_path):
         cwd=tmp_path,
     )
     assert done.returncode == 0, done.stderr
-    assert "alpha found" in done.stdout and "SMC (sat) [smc_sat]" in done.stdout
+    assert "alpha found" in done.stdout and "SMC (sat)  " in done.stdout
     data = json.loads(out.read_text())
     entry = data["laws"]["smc_sat"]
     assert entry["evaluations"] >= 4 and entry["monte_carlo"][0]["runs"] == 4
