@@ -682,7 +682,8 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     parser = _Parser(
         prog=PROG,
         description="Robust trajectory tracking on Pinocchio: the paper's "
-        "benchmark, Monte Carlo campaigns, the SCARA URDF.",
+        "benchmark, Monte Carlo campaigns, robustness margins and worst cases, "
+        "the SCARA URDF.",
         epilog=f"'{PROG} COMMAND --help' describes each command.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
