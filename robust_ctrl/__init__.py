@@ -33,6 +33,7 @@ from robust_ctrl.errors import (
     UnsupportedModelError,
 )
 from robust_ctrl.friction import JointFriction
+from robust_ctrl.limits import JointLimits
 from robust_ctrl.log import RunSummary, SimulationLog
 from robust_ctrl.metrics import TrackingMetrics, integral_absolute_error
 from robust_ctrl.model import RobotModel
@@ -51,6 +52,7 @@ from robust_ctrl.reference import (
 )
 from robust_ctrl.robots.scara import ScaraParameters, load_scara
 from robust_ctrl.simulation import simulate, simulate_many
+from robust_ctrl.spec import TrackingSpec, Verdict
 
 __all__ = [
     "CONTROLLER_NAMES",
@@ -70,6 +72,7 @@ __all__ = [
     "InconsistentModelError",
     "InfeasibleReferenceError",
     "JointFriction",
+    "JointLimits",
     "MeshcatServerError",
     "MissingFileError",
     "NativeEngineWarning",
@@ -98,8 +101,10 @@ __all__ = [
     "StallWarning",
     "TrackingMetrics",
     "TrackingProblem",
+    "TrackingSpec",
     "TrackingState",
     "UnsupportedModelError",
+    "Verdict",
     "default_reference",
     "integral_absolute_error",
     "load_scara",

@@ -14,8 +14,16 @@ import numpy as np
 from robust_ctrl.robots.scara import TABLE_2, load_scara
 
 #: Imported only to generate a URDF (yourdfpy, trimesh), plot, view, make a
-#: data frame or run on Dask.
-HEAVY = ("yourdfpy", "trimesh", "matplotlib", "meshcat", "pandas", "distributed")
+#: data frame, run on Dask or search for a worst case (cma).
+HEAVY = (
+    "yourdfpy",
+    "trimesh",
+    "matplotlib",
+    "meshcat",
+    "pandas",
+    "distributed",
+    "cma",
+)
 
 
 def loaded_after(code: str) -> set[str]:
