@@ -20,6 +20,9 @@ import json
 import math
 import time
 import warnings
+from collections.abc import Iterator
+from concurrent.futures import Executor, ProcessPoolExecutor
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -29,7 +32,7 @@ from robust_ctrl.outputs import atomic_write
 from robust_ctrl.paper import PaperScenario
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.robustness import TrackingSpec, robustness_margin, worst_case
-from robust_ctrl.robustness.search import monte_carlo_worst
+from robust_ctrl.robustness.search import monte_carlo
 from robust_ctrl.uncertainty import UncertaintyDistribution
 
 LAWS = (
@@ -73,34 +76,58 @@ def compare(name: str, problem: TrackingProblem, args: argparse.Namespace) -> di
     header = "".join(f"{'MC ' + str(n):>12}" for n in args.monte_carlo)
     print(f"   {'law':20}{'search':>12}{header}{'s/search run':>14}{'s/MC run':>10}")
     out = {}
-    for law in args.laws:
-        start = time.perf_counter()
-        found = worst_case(problem, law, spec=spec, budget=args.budget, seed=args.seed)
-        search = time.perf_counter() - start
-        samples = []
-        for runs in args.monte_carlo:
+    with executor(args) as pool:
+        for law in args.laws:
             start = time.perf_counter()
-            value, _, _ = monte_carlo_worst(
-                problem, law, spec=spec, runs=runs, seed=args.seed
+            found = worst_case(
+                problem,
+                law,
+                spec=spec,
+                budget=args.budget,
+                seed=args.seed,
+                executor=pool,
+                task_size=args.task_size,
             )
-            samples.append((runs, value, time.perf_counter() - start))
-        per_search = search / found.evaluations
-        per_mc = samples[-1][2] / samples[-1][0]
-        print(
-            f"   {law:20}{found.value:>12.4g}"
-            + "".join(f"{v:>12.4g}" for _, v, _ in samples)
-            + f"{per_search:>14.3g}{per_mc:>10.3g}"
-        )
-        out[law] = {
-            "search": finite(found.value),
-            "evaluations": found.evaluations,
-            "member": found.describe(),
-            "reason": found.row.get("spec_reason"),
-            "monte_carlo": {str(n): finite(v) for n, v, _ in samples},
-            "seconds_per_search_run": per_search,
-            "seconds_per_monte_carlo_run": per_mc,
-        }
+            search = time.perf_counter() - start
+            start = time.perf_counter()
+            # the first n draws of the largest sample are the campaign of n
+            draws = monte_carlo(
+                problem,
+                law,
+                spec=spec,
+                runs=max(args.monte_carlo),
+                seed=args.seed,
+                executor=pool,
+                task_size=args.task_size,
+            )
+            per_mc = (time.perf_counter() - start) / len(draws)
+            sampled = {n: max(d.value for d in draws[:n]) for n in args.monte_carlo}
+            per_search = search / found.evaluations
+            print(
+                f"   {law:20}{found.value:>12.4g}"
+                + "".join(f"{v:>12.4g}" for v in sampled.values())
+                + f"{per_search:>14.3g}{per_mc:>10.3g}"
+            )
+            out[law] = {
+                "search": finite(found.value),
+                "evaluations": found.evaluations,
+                "member": found.describe(),
+                "reason": found.row.get("spec_reason"),
+                "monte_carlo": {str(n): finite(v) for n, v in sampled.items()},
+                "seconds_per_search_run": per_search,
+                "seconds_per_monte_carlo_run": per_mc,
+            }
     return out
+
+
+@contextmanager
+def executor(args: argparse.Namespace) -> Iterator[Executor | None]:
+    """A process pool of --workers (None: in this process), shut down after."""
+    if args.workers <= 1:
+        yield None
+        return
+    with ProcessPoolExecutor(args.workers) as pool:
+        yield pool
 
 
 def margins(problem: TrackingProblem, args: argparse.Namespace) -> dict:
@@ -113,37 +140,55 @@ def margins(problem: TrackingProblem, args: argparse.Namespace) -> dict:
     common = problem.design.default_spec()
     out: dict = {"design_spec": common.describe(), "laws": {}}
     print(f"\n== margins on the SCARA (budget {args.margin_budget} per alpha)")
-    for law in args.laws:
-        nominal = problem.run(law, record="metrics").metrics.settled_max_error
-        degraded = TrackingSpec(
-            max_error=np.maximum(DEGRADATION * nominal, 1e-4),
-            settle_time=common.settle_time,
-            max_saturation=common.max_saturation,
-        )
-        entry = {}
-        for name, spec in (("design_spec", common), ("twice_nominal", degraded)):
-            start = time.perf_counter()
-            margin = robustness_margin(
-                problem, law, spec=spec, budget=args.margin_budget, seed=args.seed
-            )
-            seconds = time.perf_counter() - start
-            print(f"   [{name}] {margin}  [{margin.evaluations} runs, {seconds:.0f} s]")
-            breaking = margin.breaking
-            entry[name] = {
-                "alpha": margin.alpha,
-                "at_limit": margin.at_limit,
-                "sufficient": margin.sufficient.alpha,
-                "sufficient_text": str(margin.sufficient),
-                "breaking_alpha": None if breaking is None else breaking.box.alpha,
-                "breaking_reason": None
-                if breaking is None
-                else breaking.row.get("spec_reason"),
-                "evaluations": margin.evaluations,
-                "seconds": seconds,
-            }
-        entry["nominal_settled_max_error"] = nominal.tolist()
-        out["laws"][law] = entry
+    with executor(args) as pool:
+        for law in args.laws:
+            out["laws"][law] = margins_of(problem, law, common, pool, args)
     return out
+
+
+def margins_of(
+    problem: TrackingProblem,
+    law: str,
+    common: TrackingSpec,
+    pool: Executor | None,
+    args: argparse.Namespace,
+) -> dict:
+    """One law's margin under the design's spec and under twice its nominal error."""
+    nominal = problem.run(law, record="metrics").metrics.settled_max_error
+    degraded = TrackingSpec(
+        max_error=np.maximum(DEGRADATION * nominal, 1e-4),
+        settle_time=common.settle_time,
+        max_saturation=common.max_saturation,
+    )
+    entry = {}
+    for name, spec in (("design_spec", common), ("twice_nominal", degraded)):
+        start = time.perf_counter()
+        margin = robustness_margin(
+            problem,
+            law,
+            spec=spec,
+            budget=args.margin_budget,
+            seed=args.seed,
+            executor=pool,
+            task_size=args.task_size,
+        )
+        seconds = time.perf_counter() - start
+        print(f"   [{name}] {margin}  [{margin.evaluations} runs, {seconds:.0f} s]")
+        breaking = margin.breaking
+        entry[name] = {
+            "alpha": margin.alpha,
+            "at_limit": margin.at_limit,
+            "sufficient": margin.sufficient.alpha,
+            "sufficient_text": str(margin.sufficient),
+            "breaking_alpha": None if breaking is None else breaking.box.alpha,
+            "breaking_reason": None
+            if breaking is None
+            else breaking.row.get("spec_reason"),
+            "evaluations": margin.evaluations,
+            "seconds": seconds,
+        }
+    entry["nominal_settled_max_error"] = nominal.tolist()
+    return entry
 
 
 def targets(results: dict) -> list[dict]:
@@ -203,6 +248,16 @@ def main() -> None:
     parser.add_argument("--robots", nargs="+", default=["scara", "ur5"])
     parser.add_argument("--no-margins", action="store_true")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="process pool for the runs of search and Monte Carlo alike "
+        "(1: in this process)",
+    )
+    parser.add_argument(
+        "--task-size", type=int, default=8, help="runs per task on the pool"
+    )
     parser.add_argument("--json", help="also write the results here")
     args = parser.parse_args()
     start = time.perf_counter()

@@ -1096,7 +1096,7 @@ def _robustness(args: argparse.Namespace) -> int:
             args.budget,
             args.seed,
             steps=args.steps,
-            monte_carlo=args.monte_carlo,
+            samples_of=args.monte_carlo,
             executor=executor,
             progress=progress,
         )

@@ -34,7 +34,7 @@ from robust_ctrl.robustness import (
     verify,
     worst_case,
 )
-from robust_ctrl.robustness.search import monte_carlo_worst
+from robust_ctrl.robustness.search import monte_carlo
 from robust_ctrl.simulation import simulate_many
 from robust_ctrl.uncertainty import UncertaintyDistribution, scale_links
 
@@ -164,9 +164,13 @@ def test_the_worst_vertex_found_by_enumeration_is_found_by_the_search(
 def test_the_search_beats_monte_carlo_at_the_same_budget(arm, problem, enumerated):
     _, values = enumerated
     found = worst_case(problem, "pd", BOX, budget=24, seed=0)
-    sampled, row, runs = monte_carlo_worst(problem, "pd", BOX, runs=24, seed=0)
-    assert runs == 24 and row["status"] == "ok"
+    draws = monte_carlo(problem, "pd", BOX, runs=24, seed=0)
+    assert len(draws) == 24 and all(d.row["status"] == "ok" for d in draws)
+    sampled = max(d.value for d in draws)
     assert found.value >= sampled
+    # the first 8 of 24 draws are the campaign of 8 (the same seed)
+    eight = monte_carlo(problem, "pd", BOX, runs=8, seed=0)
+    assert [d.value for d in eight] == [d.value for d in draws[:8]]
     # Monte Carlo's worst is a member of the box: never above its worst vertex
     assert sampled <= values.max() * (1 + 1e-9)
 

@@ -427,7 +427,7 @@ def _cma(evaluate: Evaluator, d: int, budget: int, seed: int) -> None:
         np.random.set_state(state)  # noqa: NPY002
 
 
-def monte_carlo_worst(
+def monte_carlo(
     problem: TrackingProblem,
     law: str,
     uncertainty: UncertaintyDistribution | None = None,
@@ -438,21 +438,23 @@ def monte_carlo_worst(
     *,
     executor: Executor | None = None,
     task_size: int | None = None,
-) -> tuple[float, Row, int]:
-    """The worst of ``runs`` campaign draws of the box: the baseline a search beats.
+) -> tuple[Evaluation, ...]:
+    """``runs`` campaign draws of the box, scored: the baseline a search beats.
 
-    The draws are a campaign's (:func:`~robust_ctrl.montecarlo.draw_conditions`,
-    the same seed gives the same draws), run by the same batches as
-    :func:`worst_case`, and scored by the same metric.
+    The draws are a campaign's (:func:`~robust_ctrl.montecarlo.draw_conditions`:
+    the same seed gives the same draws, and the first n of a larger sample
+    are the sample of n), run by the same batches as :func:`worst_case`, and
+    scored by the same metric. The worst of the first n is the worst of a
+    campaign of n draws.
 
     Returns:
-        (worst value, its row, runs).
+        Every draw's evaluation, in draw order (``unit`` is NaN: a draw is
+        not placed in the box's coordinates).
     """
     metric = metric or ("violation" if spec is not None else "settled_max_error")
     _check(problem, law, metric, runs)
     declared = problem.design.basis.uncertainty if uncertainty is None else uncertainty
     box = UncertaintyBox.of(declared, problem.nominal)
     evaluate = Evaluator(problem, law, box, metric, spec, executor, task_size)
-    values = evaluate.run(draw_conditions(declared, problem.nominal, runs, seed))
-    worst = int(np.argmax(values))
-    return float(values[worst]), evaluate.trace[worst].row, runs
+    evaluate.run(draw_conditions(declared, problem.nominal, runs, seed))
+    return tuple(evaluate.trace)

@@ -19,7 +19,7 @@ from robust_ctrl.controllers.registry import label
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.margin import Margin, robustness_margin
-from robust_ctrl.robustness.search import WorstCase, monte_carlo_worst, worst_case
+from robust_ctrl.robustness.search import WorstCase, monte_carlo, worst_case
 from robust_ctrl.spec import TrackingSpec
 from robust_ctrl.uncertainty import UncertaintyDistribution
 
@@ -32,7 +32,7 @@ class MonteCarloWorst:
         runs: Draws.
         value: Worst spec violation among them.
         row: Its campaign row.
-        seconds: Wall time.
+        seconds: Wall time (its share of the largest sample's, which holds it).
     """
 
     runs: int
@@ -95,7 +95,7 @@ def run_study(
     seed: int = 0,
     *,
     steps: int = 4,
-    monte_carlo: Sequence[int] = (),
+    samples_of: Sequence[int] = (),
     executor: Executor | None = None,
     progress: bool = False,
 ) -> RobustnessStudy:
@@ -110,7 +110,7 @@ def run_study(
             baseline.
         seed: Seed of every search and draw.
         steps: Bisection searches of the margin.
-        monte_carlo: Further Monte Carlo sample sizes (e.g. 1024).
+        samples_of: Further Monte Carlo sample sizes (e.g. 1024).
         executor: Where the runs go (see :func:`worst_case`).
         progress: A progress bar per law (tqdm, on stderr).
 
@@ -150,21 +150,26 @@ def run_study(
                 executor=executor,
             )
             seconds = time.perf_counter() - start
+            sizes = sorted({budget, *samples_of})
+            start = time.perf_counter()
+            # one sample of the largest size: the first n draws are the
+            # campaign of n (same seed)
+            draws = monte_carlo(
+                problem,
+                law,
+                declared,
+                spec,
+                "violation",
+                sizes[-1],
+                seed,
+                executor=executor,
+            )
+            each = (time.perf_counter() - start) / len(draws)
             samples = []
-            for runs in dict.fromkeys([budget, *monte_carlo]):
-                start = time.perf_counter()
-                value, row, _ = monte_carlo_worst(
-                    problem,
-                    law,
-                    declared,
-                    spec,
-                    "violation",
-                    runs,
-                    seed,
-                    executor=executor,
-                )
+            for runs in sizes:
+                worst_draw = max(draws[:runs], key=lambda e: e.value)
                 samples.append(
-                    MonteCarloWorst(runs, value, row, time.perf_counter() - start)
+                    MonteCarloWorst(runs, worst_draw.value, worst_draw.row, each * runs)
                 )
             searched = margin.evaluations + (
                 0 if margin.at(1.0) is worst else worst.evaluations
