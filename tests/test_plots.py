@@ -114,7 +114,7 @@ def test_dof_units_follow_the_motion_of_each_joint(scara):
 
 def test_link_figure_labels_the_prismatic_joint_in_m_and_n(logs, scara):
     joint = 2  # the quill: prismatic per the motion test above
-    figure = link_figure(logs, joint, robot=scara, error_scale="linear")
+    figure = link_figure(logs, joint, robot=scara, zoom=False)
     position, error, torque = figure.axes
     assert position.get_ylabel() == "position (m)"
     assert error.get_ylabel() == "error (m)"
@@ -122,27 +122,27 @@ def test_link_figure_labels_the_prismatic_joint_in_m_and_n(logs, scara):
     assert torque.get_xlabel() == "time (s)"
     assert "joint3 (prismatic)" in position.get_title(loc="left")
     assert "joint3" in figure.get_suptitle()
-    # the reference is drawn last, above every run, dashed, from q_ref
+    # the reference, from q_ref, is a wide band under every run: a run that
+    # tracks it exactly is drawn on top of it, not hidden beneath
     reference = position.lines[-1]
     np.testing.assert_array_equal(
         reference.get_ydata(), logs["smc_sgn"].q_ref[:, joint]
     )
-    assert reference.get_linestyle() == "--"
-    assert all(
-        reference.get_zorder() > line.get_zorder() for line in position.lines[:-1]
-    )
+    for line in position.lines[:-1]:
+        assert reference.get_zorder() < line.get_zorder()
+        assert reference.get_linewidth() > 2 * line.get_linewidth()
     legend = [t.get_text() for t in figure.legends[0].get_texts()]
     assert legend[-1] == "reference q_d"
     for key in KEYS:
         assert any(text.startswith(label(key)) for text in legend), (key, legend)
     with pytest.raises(ConfigurationError, match="disagrees with dof 'joint3'"):
         link_figure(logs, joint, "rad", robot=scara)
-    revolute = link_figure(logs, 0, robot=scara, error_scale="linear")
+    revolute = link_figure(logs, 0, robot=scara, zoom=False)
     assert revolute.axes[2].get_ylabel() == "torque (N m)"
 
 
 def test_sgn_torque_is_drawn_as_its_moving_average_over_the_raw_trace(logs, scara):
-    torque = link_figure(logs, 0, robot=scara).axes[2]
+    torque = link_figure(logs, 0, robot=scara).axes[-1]
     tau = logs["smc_sgn"].tau[:, 0]
     assert np.ptp(tau) > 15.0  # the +-10 N m switching of sgn
     raw = [line for line in torque.lines if line.get_alpha() is not None]
@@ -155,6 +155,43 @@ def test_sgn_torque_is_drawn_as_its_moving_average_over_the_raw_trace(logs, scar
         mean.get_ydata(), np.convolve(tau, np.ones(n) / n, mode="valid"), atol=1e-9
     )
     assert np.std(mean.get_ydata()) < 0.3 * np.std(tau)  # the band is averaged out
+
+
+def test_errors_are_signed_and_linear_zoomed_where_peaks_span_decades(logs, scara):
+    for joint in range(4):
+        figure = link_figure(logs, joint, robot=scara)
+        peaks = [np.abs(log.e[:, joint]).max() for log in logs.values()]
+        spans = max(peaks) > 100 * min(peaks)
+        assert len(figure.axes) == (4 if spans else 3), joint
+        panels = figure.axes[1:3] if spans else figure.axes[1:2]
+        for panel in panels:
+            assert panel.get_yscale() == "linear"
+            runs = [line for line in panel.lines if len(line.get_ydata()) > 2]
+            for key, line in zip(KEYS, runs, strict=True):
+                # the error itself, sign included (not |e|)
+                np.testing.assert_array_equal(line.get_ydata(), logs[key].e[:, joint])
+        if spans:
+            low, high = figure.axes[2].get_ylim()
+            assert low < -min(peaks) and high > min(peaks)  # the small run fits
+            assert high < 0.1 * max(peaks)  # ... magnified at least 10 times
+            assert "the same errors" in figure.axes[2].get_title(loc="left")
+    # SMC (sgn) and the adaptive law differ by decades on joint 3 at 0.2 s
+    assert len(link_figure(logs, 2, robot=scara).axes) == 4
+    assert len(link_figure(logs, 2, robot=scara, zoom=False).axes) == 3
+
+
+def test_a_chattering_band_does_not_set_the_torque_axis(logs, scara):
+    torque = link_figure(logs, 0, robot=scara).axes[-1]
+    tau = logs["smc_sgn"].tau[:, 0]
+    mean = next(line for line in torque.lines if "moving average" in line.get_label())
+    # the axis holds the averages and the smooth run, not the raw +-k band
+    drawn = np.concatenate([mean.get_ydata(), logs["adaptive_additive"].tau[:, 0]])
+    low, high = torque.get_ylim()
+    assert low <= drawn.min() and high >= drawn.max()
+    assert high - low < 1.2 * np.ptp(drawn)
+    assert tau.max() > high  # the raw band reaches beyond: clipped
+    # the legend gives the band the axis clips, in the effort's unit
+    assert f"[{tau.min():.3g}, {tau.max():.3g}] N m" in mean.get_label()
 
 
 def test_only_a_trace_that_chatters_is_smoothed():
@@ -300,8 +337,8 @@ def test_bad_plot_input_is_refused(logs, scara):
         link_figure({"x": logs["smc_sgn"].truncated(0)}, 0)
     with pytest.raises(ConfigurationError, match="unit must be 'rad' or 'm'"):
         link_figure(logs, 0, "deg")
-    with pytest.raises(ConfigurationError, match="error_scale must be"):
-        link_figure(logs, 0, error_scale="symlog")
+    with pytest.raises(ConfigurationError, match="zoom must be True, False or None"):
+        link_figure(logs, 0, zoom="log")
     with pytest.raises(ConfigurationError, match="dof_names must have 4 names"):
         link_figure(logs, 0, dof_names=["a"])
     with pytest.raises(ConfigurationError, match="robot has nv = 4"):

@@ -9,11 +9,14 @@ joints are numbered and, where a unit cannot be known, none is claimed.
 Run labels that are controller keys (``"smc_sgn"``) are shown by their
 registry names ("SMC (sgn)").
 
-Readability rules every figure follows: the reference is drawn last, black
-and dashed, above the runs; a trace that chatters (switches faster than the
-figure can show, e.g. sgn SMC's +-k every step) is drawn faint with its
-moving average on top, and the legend says so; values that span decades get
-a log axis; legends sit outside the data.
+Readability rules every figure follows: the reference is a wide grey band
+under the runs, so that a run tracking it exactly stays visible on it; a
+trace that chatters (switches faster than the figure can show, e.g. sgn
+SMC's +-k every step) is drawn faint with its moving average on top, the axis
+is scaled to the averages and the legend gives the raw band it clips;
+errors are signed and linear, with a second, zoomed panel when the runs'
+errors differ by more than ``ZOOM_RATIO``; positive values that span decades
+(IAE, V) get a log axis; legends sit outside the data.
 """
 
 from __future__ import annotations
@@ -51,8 +54,22 @@ CHATTER_FRACTION = 0.02
 #: Positive values spanning more than this factor get a log axis.
 DECADE_SPAN = 10.0
 
-#: Style of the reference: above every run, thin, black, dashed.
-REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2, "zorder": 5}
+#: The error panel gets a zoomed twin when the runs' peak errors differ by
+#: more than this factor (the smaller run would be a flat line otherwise).
+ZOOM_RATIO = 100.0
+
+#: Margin around the drawn data when an axis is scaled to part of it.
+MARGIN = 0.08
+
+#: Style of the reference: a wide grey band under every run (zorder 1; the
+#: runs draw at matplotlib's 2), so that a run on it shows on top of it.
+REFERENCE_STYLE = {
+    "color": "0.55",
+    "linewidth": 5.0,
+    "alpha": 0.45,
+    "solid_capstyle": "butt",
+    "zorder": 1,
+}
 
 #: What ``robot=`` accepts.
 Robot: TypeAlias = "RobotModel | pin.Model"
@@ -156,26 +173,46 @@ def _chatters(y: FloatArray, n: int, panel_range: float) -> bool:
     return bool(chattering.mean() > CHATTER_FRACTION)
 
 
-def _traces(axis: Axes, traces: Mapping[str, tuple[FloatArray, FloatArray]]) -> None:
-    """Plot each (t, y); chattering ones faint, with their moving average."""
+def _traces(
+    axis: Axes, traces: Mapping[str, tuple[FloatArray, FloatArray]], unit: str = ""
+) -> None:
+    """Plot each (t, y); chattering ones faint, with their moving average.
+
+    When a trace chatters, the axis is scaled to the averages and the other
+    traces (the raw band would flatten them) and the legend gives the band,
+    in ``unit`` (e.g. " N m").
+    """
     finite = [y[np.isfinite(y)] for _, y in traces.values()]
     panel_range = max((float(np.ptp(y)) for y in finite if y.size), default=0.0)
+    shown: list[FloatArray] = []
+    clipped = False
     for index, (name, (t, y)) in enumerate(traces.items()):
         color = f"C{index}"
         n = _window(t.size)
         if _chatters(y, n, panel_range):
-            axis.plot(t, y, color=color, linewidth=0.5, alpha=0.25, rasterized=True)
+            axis.plot(t, y, color=color, linewidth=0.5, alpha=0.15, rasterized=True)
             tm, mean = _moving_average(t, y, n)
             window = 1e3 * (t[-1] - t[0]) * n / max(t.size - 1, 1)
+            band = y[np.isfinite(y)]
             axis.plot(
                 tm,
                 mean,
                 color=color,
                 linewidth=1.5,
-                label=f"{name}: {window:.3g} ms moving average (raw, faint, chatters)",
+                label=f"{name}: {window:.3g} ms moving average (raw, faint, "
+                f"chatters within [{band.min():.3g}, {band.max():.3g}]{unit})",
             )
+            shown.append(mean)
+            clipped = True
         else:
             axis.plot(t, y, color=color, linewidth=1.5, label=name)
+            shown.append(y)
+    values = np.concatenate(shown) if shown else np.zeros(0)
+    values = values[np.isfinite(values)]
+    if clipped and values.size:
+        low, high = float(values.min()), float(values.max())
+        pad = MARGIN * max(high - low, 1e-12 * max(abs(low), abs(high), 1.0))
+        axis.set_ylim(low - pad, high + pad)
 
 
 def _positions(
@@ -224,9 +261,9 @@ def link_figure(
     dof_names: Sequence[str] | None = None,
     units: Sequence[DofUnits] | None = None,
     conditions: str = "",
-    error_scale: str = "auto",
+    zoom: bool | None = None,
 ) -> Figure:
-    """Figures 3-6: (a) position vs reference, (b) tracking error, (c) torque.
+    """Figures 3-6: (a) position vs reference, (b) signed error, (c) torque.
 
     Args:
         logs: Run label or controller key -> run, e.g.
@@ -239,25 +276,28 @@ def link_figure(
         dof_names: Names of the dofs, length nv (the robot's by default).
         units: Units of the dofs, length nv (the robot's by default).
         conditions: What the runs are, for the title (e.g. the scenario).
-        error_scale: "linear", "log" (|e| on a log axis) or "auto" (log
-            when the runs' peak errors differ by more than 100 times).
+        zoom: Add panel (b, zoomed): the same signed errors scaled to the
+            run of smallest peak error; by default when the runs' peak
+            errors differ by more than ``ZOOM_RATIO``.
 
     Returns:
-        A figure with three stacked axes sharing time and one legend below.
+        A figure with three stacked axes (four with the zoomed error)
+        sharing time and one legend below.
 
     Raises:
         ValueError: If ``logs`` is empty, a log is empty, or ``joint`` is out
             of range.
         ConfigurationError: If ``unit`` is not "rad" or "m" or disagrees with
-            the robot's, ``error_scale`` is unknown, a length does not match
-            nv, or the logs have nq != nv and no robot is given.
+            the robot's, ``zoom`` is not a bool or None, a length does not
+            match nv, or the logs have nq != nv and no robot is given.
     """
     nv = _check_logs(logs, joint)
     if unit not in (None, "rad", "m"):
         raise ConfigurationError(f"unit must be 'rad' or 'm', got {unit!r}")
-    if error_scale not in ("auto", "linear", "log"):
+    if zoom is not None and not isinstance(zoom, bool):
         raise ConfigurationError(
-            f"error_scale must be 'auto', 'linear' or 'log', got {error_scale!r}"
+            f"zoom must be True, False or None (when the peaks differ by more "
+            f"than {ZOOM_RATIO:g} times), got {zoom!r}"
         )
     first = next(iter(logs.values()))
     dofs = _dofs(nv, robot, dof_names, units, getattr(first, "dof_names", None))
@@ -272,8 +312,12 @@ def link_figure(
     dof = dofs.units[joint] if dofs.units is not None else REVOLUTE
     runs = {_run_label(k): log for k, log in logs.items()}
 
-    figure = Figure(figsize=(8.0, 9.0), layout="constrained")
-    position, error, torque = figure.subplots(3, 1, sharex=True)
+    peaks = np.array([np.abs(log.e[:, joint]).max() for log in runs.values()])
+    if zoom is None:
+        zoom = bool(peaks.min() > 0.0 and peaks.max() > ZOOM_RATIO * peaks.min())
+    figure = Figure(figsize=(8.0, 11.0 if zoom else 9.0), layout="constrained")
+    axes = list(figure.subplots(4 if zoom else 3, 1, sharex=True))
+    position, error, torque = axes[0], axes[1], axes[-1]
     _traces(
         position,
         {
@@ -287,32 +331,37 @@ def link_figure(
         label="reference q_d",
         **REFERENCE_STYLE,
     )
-    peaks = np.array([np.abs(log.e[:, joint]).max() for log in runs.values()])
-    log_error = error_scale == "log" or (
-        error_scale == "auto"
-        and peaks.min() > 0.0
-        and peaks.max() > 100.0 * peaks.min()
-    )
-    if log_error:
-        _traces(error, {k: (log.t, np.abs(log.e[:, joint])) for k, log in runs.items()})
-        error.set_yscale("log")
-        positive = np.abs(np.concatenate([log.e[:, joint] for log in runs.values()]))
-        floor = max(peaks.min() * 1e-2, peaks.max() * 1e-8)
-        error.set_ylim(max(floor, positive[positive > 0].min()), 2.0 * peaks.max())
-        error_label = f"|error| ({dof.position}, log)"
-    else:
-        _traces(error, {k: (log.t, log.e[:, joint]) for k, log in runs.items()})
-        error_label = f"error ({dof.position})"
-    _traces(torque, {k: (log.t, log.tau[:, joint]) for k, log in runs.items()})
-    effort = "force" if dof.linear else "torque"
-    for axis, name, letter in (
+    errors = {k: (log.t, log.e[:, joint]) for k, log in runs.items()}
+    _traces(error, errors, f" {dof.position}")
+    panels = [
         (position, f"position ({dof.position})", "a"),
-        (error, error_label, "b"),
-        (torque, f"{effort} ({dof.effort})", "c"),
-    ):
+        (error, f"error ({dof.position})", "b"),
+    ]
+    if zoom:
+        zoomed = axes[2]
+        _traces(zoomed, errors, f" {dof.position}")
+        smallest = int(np.argmin(peaks))
+        reach = 1.3 * peaks[smallest] if peaks[smallest] > 0.0 else 1.0
+        zoomed.set_ylim(-reach, reach)
+        zoomed.axhline(0.0, color="grey", linewidth=0.6)
+        panels.append((zoomed, f"error ({dof.position}), zoomed", "b'"))
+    _traces(
+        torque,
+        {k: (log.t, log.tau[:, joint]) for k, log in runs.items()},
+        f" {dof.effort}",
+    )
+    effort = "force" if dof.linear else "torque"
+    panels.append((torque, f"{effort} ({dof.effort})", "c"))
+    for axis, name, letter in panels:
         axis.set_ylabel(name)
         axis.set_title(f"{letter}) {dofs.title(joint)}", loc="left")
         axis.grid(True, alpha=0.3)
+    if zoom:
+        axes[2].set_title(
+            f"b') {dofs.title(joint)}: the same errors ×{peaks.max() / reach:,.0f}, "
+            f"to show {list(runs)[smallest]}'s (others clipped)",
+            loc="left",
+        )
     torque.set_xlabel("time (s)")
     figure.suptitle(
         _title(
@@ -322,7 +371,7 @@ def link_figure(
     handles, labels = torque.get_legend_handles_labels()
     handles += position.lines[-1:]
     labels += ["reference q_d"]
-    figure.legend(handles, labels, loc="outside lower center", ncols=2)
+    figure.legend(handles, labels, loc="outside lower center", ncols=1)
     return figure
 
 
@@ -430,7 +479,8 @@ def _per_dof(
     figure = Figure(figsize=(8.0, 1.7 * nv + 1.2), layout="constrained")
     axes = figure.subplots(nv, 1, sharex=True, squeeze=False)[:, 0]
     for j, axis in enumerate(axes):
-        _traces(axis, {dofs.title(j): (t, series[:, j])})
+        unit = "" if dofs.units is None else f" {getattr(dofs.units[j], field)}"
+        _traces(axis, {dofs.title(j): (t, series[:, j])}, unit)
         axis.set_ylabel(f"{symbol}{dofs.unit(j, field)}")
         smoothed = [
             str(line.get_label()).removeprefix(f"{dofs.title(j)}: ")
