@@ -31,8 +31,15 @@ import numpy as np
 
 from robust_ctrl.campaign_table import TableFile, campaign_columns, one_line
 from robust_ctrl.controllers import CONTROLLER_NAMES
+from robust_ctrl.controllers.registry import label
 from robust_ctrl.errors import ConfigurationError, RobustCtrlError
-from robust_ctrl.iae_table import format_report, run_benchmark, save_figures, to_json
+from robust_ctrl.iae_table import (
+    figure_files,
+    format_report,
+    run_benchmark,
+    save_figures,
+    to_json,
+)
 from robust_ctrl.montecarlo import (
     connect_scheduler,
     parse_scheduler_address,
@@ -52,11 +59,12 @@ from robust_ctrl.readings import (
     readings_to_json,
     run_readings,
 )
-from robust_ctrl.robots.scara import write_scara_urdf
+from robust_ctrl.robots.scara import load_scara, write_scara_urdf
 from robust_ctrl.robustness.study import format_study, run_study, study_to_json
 from robust_ctrl.simulation import instants_of
 from robust_ctrl.spec import TrackingSpec
 from robust_ctrl.uncertainty import UncertaintyDistribution
+from robust_ctrl.units import dof_units
 
 PROG = "robust-ctrl"
 #: Controllers of a campaign unless told: the paper's three and a baseline.
@@ -146,7 +154,11 @@ error, all from one --seed), simulate every chosen controller on each, and
 write one row per (draw, controller) to --out (CSV, or Parquet by suffix),
 appended as draws finish; then print the IAE statistics per controller
 (mean, median, 95th percentile, worst). The controllers keep the gains of
-Section 6, designed for the nominal arm. A draw of the default 4
+Section 6, designed for the nominal arm. The draws differ from the
+benchmark's paper conditions (links 1-3 at exactly +15 %, inertia
+unchanged): every link's mass factor is drawn, link 4's included, each
+link's rotational inertia scales with its mass (a density change), and the
+friction factors are drawn for all four joints. A draw of the default 4
 controllers over 6 s costs about 2 s of CPU time; --workers processes share
 the draws, in tasks of --task-size draws simulated together. Runs keep only
 their metrics (--record metrics). An existing --out is never truncated:
@@ -163,7 +175,9 @@ beats SMC on every link; C2 its summed IAE is about 30 % of SMC's; C3 the
 IAE values have Table 3's magnitudes; C4 its torque is smoother), whether
 the simulated numbers reproduce it, with the number the verdict rests on.
 The paper's own Table 3 is checked the same way in the first row. The nine
-readings at the paper's 6 s take about a minute of CPU time."""
+readings at the paper's 6 s took 19 s end to end (18 s of CPU, native
+engine; measured on a shared 2-core machine, more when it is loaded), with
+a progress bar per reading."""
 
 ROBUSTNESS_DESCRIPTION = """\
 How robust is each law on the paper's SCARA (Section 6's gains)? For every
@@ -321,7 +335,9 @@ def _add_controllers(parser: argparse.ArgumentParser, default: Sequence[str]) ->
         default=list(default),
         choices=CONTROLLER_NAMES,
         metavar="NAME",
-        help=f"controllers to run, among {', '.join(CONTROLLER_NAMES)} "
+        help="controllers to run, by key, among "
+        + ", ".join(f"{name} ({label(name)})" for name in CONTROLLER_NAMES)
+        + " "
         "(default: "
         + ("all" if tuple(default) == CONTROLLER_NAMES else " ".join(default))
         + ")",
@@ -352,7 +368,7 @@ def _add_spec(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None
     )
 
 
-def _add_progress(parser: argparse._ArgumentGroup) -> None:
+def _add_progress(parser: argparse._ActionsContainer) -> None:
     parser.add_argument(
         "--no-progress",
         action="store_true",
@@ -416,8 +432,14 @@ def _benchmark_parser(parser: argparse.ArgumentParser) -> None:
         type=path,
         metavar="DIR",
         help="also save Figure 7 and the per-link Figures 3-6 as PNG files "
-        "in DIR, created (after the runs) if needed; needs matplotlib "
+        "in DIR, created (after the runs) if needed; figures DIR already "
+        "holds are not replaced unless --overwrite; needs matplotlib "
         "(default: none)",
+    )
+    outputs.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the figures --plot DIR already holds",
     )
     outputs.add_argument(
         "--one-by-one",
@@ -461,6 +483,7 @@ def _readings_parser(parser: argparse.ArgumentParser) -> None:
         help="also write the verdicts and every IAE as JSON to this file "
         "(its folder must exist; default: none)",
     )
+    _add_progress(parser)
 
 
 def _montecarlo_parser(parser: argparse.ArgumentParser) -> None:
@@ -513,7 +536,8 @@ def _montecarlo_parser(parser: argparse.ArgumentParser) -> None:
         type=fraction,
         metavar="FRACTION",
         default=0.15,
-        help="half-width of the mass factors 1 +- mass per link, in [0, 1) "
+        help="half-width of the mass factors 1 +- mass of every link (link 4 "
+        "too; rotational inertia scales with mass), in [0, 1) "
         "(default %(default)s)",
     )
     drawn.add_argument(
@@ -521,8 +545,8 @@ def _montecarlo_parser(parser: argparse.ArgumentParser) -> None:
         type=fraction,
         metavar="FRACTION",
         default=0.15,
-        help="half-width of the viscous and Coulomb friction factors, in "
-        "[0, 1) (default %(default)s)",
+        help="half-width of the viscous and Coulomb friction factors of every "
+        "joint, in [0, 1) (default %(default)s)",
     )
     drawn.add_argument(
         "--payload",
@@ -706,7 +730,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
         ),
         (
             "montecarlo",
-            "robustness campaign over random plants (Section 6 base)",
+            "robustness campaign over random plants around Section 6's SCARA",
             MONTECARLO_DESCRIPTION,
             _montecarlo_parser,
         ),
@@ -870,6 +894,12 @@ def _benchmark(args: argparse.Namespace) -> int:
             raise ConfigurationError("--plot: the figures need --record full")
         require("matplotlib", "plots", "--plot")
         _check_new_folder(args.plot, "--plot")
+        existing = [f for f in figure_files(args.plot, load_scara().nv) if f.exists()]
+        if existing and not args.overwrite:
+            raise ConfigurationError(
+                f"--plot: {str(existing[0])!r} exists ({len(existing)} of the "
+                "figures do); pass --overwrite to replace them"
+            )
     _distinct_outputs([("--json", args.json), ("--plot", args.plot)])
     progress = _progress(args)
     scenario = _scenario(
@@ -1014,7 +1044,11 @@ def _montecarlo(args: argparse.Namespace) -> int:
     finally:
         if client is not None:
             client.close()
-    print(result.format_summary())
+    print(
+        result.format_summary(
+            dof_names=base.nominal.dof_names, units=dof_units(base.nominal.model)
+        )
+    )
     if args.spec is not None:
         passed = sum(r["verdict"] == "pass" for r in result.rows)
         print(
@@ -1117,9 +1151,12 @@ def _readings(args: argparse.Namespace) -> int:
     chosen = [r for r in ALL_READINGS if r.name in wanted]
     for reading in chosen:
         _check_run(reading.paper_scenario(args.duration, args.engine))
+    progress = _progress(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = run_readings(chosen, duration=args.duration, engine=args.engine)
+        result = run_readings(
+            chosen, duration=args.duration, engine=args.engine, progress=progress
+        )
     print(format_readings(result))
     # the simulator's warnings, once each, under the table they qualify
     raised = dict.fromkeys(f"{type(w.message).__name__}: {w.message}" for w in caught)

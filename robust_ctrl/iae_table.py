@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import sys
 import time
 import warnings
 from dataclasses import dataclass
@@ -17,11 +16,13 @@ from robust_ctrl._validation import FloatArray
 from robust_ctrl.bounds import mismatch_along_reference, rho_along_reference
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import TrackingState
+from robust_ctrl.controllers.registry import label
 from robust_ctrl.errors import ConfigurationError, RunFailed
 from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.paper import TABLE_3, PaperScenario
 from robust_ctrl.physics import resolve_engine
 from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.progress import progress_bar
 from robust_ctrl.simulation import (
     Outcome,
     RunSummary,
@@ -281,25 +282,12 @@ def _run_groups(
     problem: TrackingProblem, groups: list[list[str]], progress: bool
 ) -> list[Outcome]:
     """Each group batched, one group after another, a bar ticking per run."""
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=sum(len(g) for g in groups),
-            unit="run",
-            desc="benchmark",
-            file=sys.stderr,
-        )
     outcomes: list[Outcome] = []
-    try:
+    total = sum(len(g) for g in groups)
+    with progress_bar(total, "run", "benchmark", progress) as advance:
         for group in groups:
             outcomes += problem.run_many(group)
-            if bar is not None:
-                bar.update(len(group))
-    finally:
-        if bar is not None:
-            bar.close()
+            advance(len(group))
     return outcomes
 
 
@@ -441,8 +429,12 @@ def _shown(value: object) -> object:
     return value
 
 
-def _row(label: str, values, fmt: str = "{:>10.4g}") -> str:
-    return f"{label:<22}" + "".join(fmt.format(v) for v in values)
+#: Width of the row names of the report's tables: the longest registry name.
+_NAME_WIDTH = max(len(label(name)) for name in CONTROLLER_NAMES) + 2
+
+
+def _row(name: str, values, fmt: str = "{:>10.4g}") -> str:
+    return f"{name:<{_NAME_WIDTH}}" + "".join(fmt.format(v) for v in values)
 
 
 def format_report(result: BenchmarkResult) -> str:
@@ -486,9 +478,9 @@ def format_report(result: BenchmarkResult) -> str:
         lines += ["", title, f"  {meaning}", header]
         for name, r in results.items():
             if r.metrics is None:
-                lines.append(f"{name:<22}diverged: {r.diverged}")
+                lines.append(f"{label(name):<{_NAME_WIDTH}}diverged: {r.diverged}")
             else:
-                lines.append(_row(name, getattr(r.metrics, field)))
+                lines.append(_row(label(name), getattr(r.metrics, field)))
         if field == "iae":
             lines.append(_row("paper: proposed", TABLE_3["proposed"]))
             lines.append(_row("paper: SMC", TABLE_3["smc"]))
@@ -499,11 +491,11 @@ def format_report(result: BenchmarkResult) -> str:
         _row("paper (Table 3)", np.divide(TABLE_3["proposed"], TABLE_3["smc"])),
     ]
     ours = {k: r.metrics.iae for k, r in results.items() if r.metrics is not None}
-    for adaptive in ("adaptive_additive", "adaptive_switching"):
-        for smc in ("smc_sgn", "smc_sat"):
-            if adaptive in ours and smc in ours:
-                label = f"{adaptive.removeprefix('adaptive_')} / {smc}"
-                lines.append(_row(label, ours[adaptive] / ours[smc]))
+    for smc in ("smc_sgn", "smc_sat"):
+        over = [a for a in ("adaptive_additive", "adaptive_switching") if a in ours]
+        if smc in ours and over:
+            lines.append(f"  over {label(smc)}:")
+            lines += [_row(label(a), ours[a] / ours[smc]) for a in over]
     lines += ["", _verdict(ours), ""]
     lines += _layer_section(result)
     lines += [
@@ -572,10 +564,10 @@ def _layer_section(result: BenchmarkResult) -> list[str]:
         elif limit.stateful:
             where += ", at the law's initial state"
         lines += [
-            f"  {name:<20}limit {limit.limit:.3g} s ({where}); the period "
-            f"{period:.3g} s {verdict}",
-            f"  {'':<20}{limit.joint} torque: total variation {limit.tv:.4g} N m, "
-            + swing,
+            f"  {label(name):<{_NAME_WIDTH}}limit {limit.limit:.3g} s ({where}); "
+            f"the period {period:.3g} s {verdict}",
+            f"  {'':<{_NAME_WIDTH}}{limit.joint} torque: total variation "
+            f"{limit.tv:.4g} N m, " + swing,
         ]
     if not shown:
         lines.append("  no law here has a switching layer")
@@ -610,9 +602,19 @@ def _verdict(ours: dict[str, np.ndarray]) -> str:
     return (
         f"Table 3 reproduced: {'yes' if reproduced else 'NO'}. The paper has the "
         "proposed law beat SMC on every link; here the default adaptive law beats "
-        f"SMC (sgn) on {f'links {links}' if links else 'no link'}, and its IAE is "
-        f"{np.array2string(scale, precision=2)} times the paper's."
+        f"{label('smc_sgn')} on {f'links {links}' if links else 'no link'}, and "
+        f"its IAE is {np.array2string(scale, precision=2)} times the paper's."
     )
+
+
+def figure_files(folder: Path, nv: int) -> list[Path]:
+    """The files :func:`save_figures` writes in ``folder`` for ``nv`` links.
+
+    Figure 7 (IAE bars), then Figures 3 to 2 + nv, one per link.
+    """
+    return [folder / "fig7_iae.png"] + [
+        folder / f"fig{joint + 3}_link{joint + 1}.png" for joint in range(nv)
+    ]
 
 
 def save_figures(result: BenchmarkResult, folder: Path) -> list[Path]:
@@ -648,7 +650,8 @@ def save_figures(result: BenchmarkResult, folder: Path) -> list[Path]:
     }
     diverged = [name for name, r in runs.items() if r.metrics is None]
     note = f"; diverged, not shown: {', '.join(diverged)}" if diverged else ""
-    written = [folder / "fig7_iae.png"]
+    files = figure_files(folder, robot.nv)
+    written = files[:1]
     iae_bars(iae, paper=paper, robot=robot, conditions=conditions + note).savefig(
         written[0], dpi=120
     )
@@ -661,7 +664,7 @@ def save_figures(result: BenchmarkResult, folder: Path) -> list[Path]:
     if all(name in logs for name in pair):
         logs = {name: logs[name] for name in pair}
     for joint in range(robot.nv if logs else 0):
-        path = folder / f"fig{joint + 3}_link{joint + 1}.png"
+        path = files[1 + joint]
         figure = link_figure(logs, joint, robot=robot, conditions=conditions)
         figure.savefig(path, dpi=120)
         written.append(path)

@@ -83,6 +83,7 @@ from robust_ctrl.uncertainty import (
     add_payload,
     scale_links,
 )
+from robust_ctrl.units import DofUnits
 
 __all__ = [
     "CONDITION_COLUMNS",
@@ -676,17 +677,53 @@ class CampaignResult:
             out[name] = RunStatistics.of(self.values(name, metric), failed)
         return out
 
-    def format_summary(self, metric: str = "iae") -> str:
-        """The summary as a text table."""
-        lines = [f"{metric.upper()} per joint over the campaign"]
+    def format_summary(
+        self,
+        metric: str = "iae",
+        dof_names: Sequence[str] | None = None,
+        units: Sequence[DofUnits] | None = None,
+    ) -> str:
+        """The summary as a text table: a row per statistic, a column per joint.
+
+        Args:
+            metric: A metric of the rows, e.g. ``"iae"``.
+            dof_names: Column names, length nv ("joint 1", ... by default).
+            units: Units of the joints, length nv, for the column headers
+                (none claimed by default).
+
+        Returns:
+            The table, each controller under its registry name.
+
+        Raises:
+            ConfigurationError: If a length is not nv, or ``metric`` has no
+                unit while ``units`` are given.
+        """
+        names = [f"joint {j + 1}" for j in range(self.nv)]
+        names = list(names if dof_names is None else dof_names)
+        if len(names) != self.nv or (units is not None and len(units) != self.nv):
+            raise ConfigurationError(
+                f"dof_names and units must have {self.nv} entries each"
+            )
+        headers = [
+            name if units is None else f"{name} ({units[j].metric(metric)})"
+            for j, name in enumerate(names)
+        ]
+        widths = [max(len(h), 10) + 2 for h in headers]
+        columns = list(zip(headers, widths, strict=True))
+        lines = [
+            f"{metric.upper()} per joint over the finished runs of each controller",
+            f"  {'statistic':<9}" + "".join(f"{h:>{w}}" for h, w in columns),
+        ]
         for name, stats in self.summary(metric).items():
             lines.append(
-                f"{name}: {stats.runs} runs finished, {stats.failed} diverged or failed"
+                f"{registration(name).label}: {stats.runs} runs finished, "
+                f"{stats.failed} diverged or failed"
             )
             if stats.runs:
                 for key in ("mean", "median", "p95", "worst"):
-                    row = getattr(stats, key)
-                    lines.append(f"  {key:<7}" + "".join(f"{v:>11.4g}" for v in row))
+                    cells = zip(getattr(stats, key), widths, strict=True)
+                    values = "".join(f"{v:>{w}.4g}" for v, w in cells)
+                    lines.append(f"  {key:<9}{values}")
         return "\n".join(lines)
 
 

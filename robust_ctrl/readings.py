@@ -38,6 +38,7 @@ from robust_ctrl.iae_table import RunResult
 from robust_ctrl.paper import PAPER_DURATION, TABLE_3, PaperScenario
 from robust_ctrl.physics import Engine, resolve_engine
 from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.progress import progress_bar
 
 #: The laws every reading runs, by their key in a reading's runs: SMC and
 #: the adaptive law's two readings of eq. (44).
@@ -412,6 +413,7 @@ def run_readings(
     readings: Sequence[Reading] = ALL_READINGS,
     duration: float = PAPER_DURATION,
     engine: Engine = "auto",
+    progress: bool = False,
 ) -> ReadingsResult:
     """Run every reading (three laws each, one batched run per reading).
 
@@ -419,6 +421,7 @@ def run_readings(
         readings: The readings, e.g. :data:`ALL_READINGS`; names unique.
         duration: Simulated time of each run, in s; > 0 (the paper's 6 s).
         engine: Physics engine, ``"auto"``, ``"native"`` or ``"python"``.
+        progress: Show a tqdm bar on stderr, advancing per reading.
 
     Returns:
         The outcomes, in the order of ``readings``.
@@ -434,11 +437,15 @@ def run_readings(
         )
     duration = as_positive("duration", duration)
     start = time.perf_counter()
-    outcomes = tuple(run_reading(r, duration, engine) for r in readings)
+    outcomes = []
+    with progress_bar(len(readings), "reading", "readings", progress) as advance:
+        for reading in readings:
+            outcomes.append(run_reading(reading, duration, engine))
+            advance(1)
     wall = time.perf_counter() - start
     engines = sorted({o.engine for o in outcomes})
     return ReadingsResult(
-        float(duration), "/".join(engines), outcomes, paper_verdicts(), wall
+        float(duration), "/".join(engines), tuple(outcomes), paper_verdicts(), wall
     )
 
 

@@ -461,6 +461,34 @@ def test_progress_bar_only_on_a_terminal():
     assert status == 0 and shown == ""
 
 
+def test_readings_show_a_progress_bar_on_a_terminal():
+    argv = ["readings", "--duration", "0.01", "--readings", "default", "smc_sat"]
+    status, shown = on_a_terminal(argv)
+    assert status == 0 and "readings" in shown and "2/2" in shown
+    status, shown = on_a_terminal([*argv, "--no-progress"])
+    assert status == 0 and shown == ""
+
+
+def test_benchmark_plot_refuses_existing_figures_unless_overwrite(tmp_path):
+    folder = tmp_path / "figures"
+    folder.mkdir()
+    (folder / "fig4_link2.png").write_bytes(b"an earlier figure")
+    argv = ["benchmark", "--duration", "0.002", "--controllers", "pd"]
+    argv += ["--plot", str(folder)]
+    start = time.monotonic()
+    refused = run(argv)
+    assert refused.returncode == 2 and refused.stdout == ""  # nothing ran
+    assert time.monotonic() - start < QUICK
+    lines = refused.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("robust-ctrl: error: --plot: ")
+    assert "fig4_link2.png" in lines[0] and "--overwrite" in lines[0]
+    assert (folder / "fig4_link2.png").read_bytes() == b"an earlier figure"
+    assert not (folder / "fig7_iae.png").exists()
+    replaced = run([*argv, "--overwrite"])
+    assert replaced.returncode == 0, replaced.stderr
+    assert (folder / "fig4_link2.png").read_bytes()[:4] == b"\x89PNG"
+
+
 def test_campaign_resumes_and_overwrites_through_the_script(tmp_path):
     out = tmp_path / "mc.csv"
     argv = ["montecarlo", "--duration", "0.01", "--controllers", "pd"]

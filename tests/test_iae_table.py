@@ -41,6 +41,32 @@ def test_benchmark_json_has_the_documented_schema(tmp_path, capsys):
     assert data["conditions"]["control_period"] == 1e-4
 
 
+def test_each_controller_has_its_registry_name_in_the_report_and_the_readme():
+    from robust_ctrl.controllers.registry import label
+
+    result = run_benchmark(PaperScenario(duration=0.01))
+    report = format_report(result).splitlines()
+    at = report.index("IAE (eq. 71), rad s (link 3: m s)")
+    rows = report[at + 3 : at + 3 + len(CONTROLLER_NAMES)]
+    for key, row in zip(CONTROLLER_NAMES, rows, strict=True):
+        name, values = row[: -4 * 10].rstrip(), row[-4 * 10 :].split()
+        assert name == label(key)
+        np.testing.assert_allclose(
+            [float(v) for v in values], result.runs[key].metrics.iae, rtol=1e-3
+        )
+    # the README's table: one row per key, named by its label
+    readme = (ROOT / "README.md").read_text()
+    table = readme[readme.index("| IAE (rad s") :].split("\n\n")[0]
+    named = {}
+    for line in table.splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if cells[1].startswith("`"):
+            named[cells[1].strip("`")] = cells[0]
+    assert set(named) == set(CONTROLLER_NAMES)
+    for key, name in named.items():
+        assert name.startswith(label(key)), (key, name)
+
+
 def test_benchmark_iae_is_the_metric_of_the_scenario_run(tmp_path):
     out = tmp_path / "iae.json"
     main(
@@ -90,7 +116,7 @@ def layer_section(report):
 
 
 def pd_smc_lines(section):
-    at = next(i for i, line in enumerate(section) if line.strip().startswith("pd_smc"))
+    at = next(i for i, line in enumerate(section) if line.strip().startswith("PD-SMC "))
     return section[at] + section[at + 1]
 
 
@@ -101,7 +127,7 @@ def test_layer_section_names_pd_smc_chattering_on_joint4_at_the_default_period()
     line = pd_smc_lines(section)
     assert "joint4" in line and "exceeds it" in line and "chatters" in line
     # pd has no switching layer and holds its limit: not listed
-    assert not any(s.strip().startswith("pd ") for s in section)
+    assert not any(s.strip().startswith("PD ") for s in section)
     # the simulator's own warning is folded into the line, not repeated raw
     assert not any(s.strip().startswith("warning") for s in section)
     assert any("PDSlidingModeController" in m for _, m in result.warnings)
@@ -151,7 +177,7 @@ def test_benchmark_script_runs(tmp_path):
         timeout=120,
         check=True,
     )
-    assert "smc_sgn" in result.stdout
+    assert "SMC (sgn)" in result.stdout
 
 
 def test_urdf_command_writes_the_checked_in_file(tmp_path):
@@ -191,7 +217,9 @@ def test_layer_section_judges_the_adaptive_layer_at_the_estimate_its_run_reached
     assert scenario.control_period < limit.initial_limit
     assert limit.limit < limit.initial_limit and limit.state_time == pytest.approx(0.5)
     line = next(
-        s for s in layer_section(format_report(result)) if "adaptive_switching" in s
+        s
+        for s in layer_section(format_report(result))
+        if "adaptive PD-SMC (switching gain)" in s
     )
     assert "exceeds it once the state has grown" in line
 

@@ -88,6 +88,65 @@ def test_table_has_one_row_per_draw_and_controller(reference_table):
     assert stats.runs == 4 and stats.failed == 0
 
 
+def test_summary_has_column_headers_with_units_and_registry_names(
+    base, reference_table
+):
+    from robust_ctrl.controllers.registry import label
+    from robust_ctrl.units import dof_units
+
+    text = reference_table.format_summary(
+        dof_names=base.nominal.dof_names, units=dof_units(base.nominal.model)
+    )
+    lines = text.splitlines()
+    # a header row: one column per joint, each with its IAE unit (eq. 71);
+    # joint3 of the SCARA slides
+    assert lines[1].split() == [
+        "statistic",
+        "joint1",
+        "(rad",
+        "s)",
+        "joint2",
+        "(rad",
+        "s)",
+        "joint3",
+        "(m",
+        "s)",
+        "joint4",
+        "(rad",
+        "s)",
+    ]
+    for key in CONTROLLERS:
+        at = lines.index(f"{label(key)}: 4 runs finished, 0 diverged or failed")
+        mean = [float(v) for v in lines[at + 1].split()[1:]]
+        assert lines[at + 1].split()[0] == "mean"
+        values = reference_table.values(key)
+        np.testing.assert_allclose(mean, values.mean(axis=0), rtol=1e-3)
+        worst = [float(v) for v in lines[at + 4].split()[1:]]
+        np.testing.assert_allclose(worst, values.max(axis=0), rtol=1e-3)
+    with pytest.raises(ConfigurationError, match="must have 4 entries"):
+        reference_table.format_summary(dof_names=["a"])
+
+
+def test_help_says_how_the_default_draws_differ_from_the_paper(base, capsys):
+    with pytest.raises(SystemExit):
+        main(["montecarlo", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "link 4's included" in text and "scales with its mass" in text
+    assert "Section 6 base" not in text
+    # what it says is what the defaults draw: link 4's mass varies, and the
+    # drawn plant's rotational inertia follows each link's mass
+    draws = draw_conditions(UncertaintyDistribution(), base.nominal, 8, seed=0)
+    assert np.ptp([d.mass[3] for d in draws]) > 0.01
+    plant = problem_for(base, UncertaintyDistribution(), draws[0]).true.model
+    nominal = base.nominal.model
+    for joint in range(1, nominal.njoints):
+        ratio = plant.inertias[joint].mass / nominal.inertias[joint].mass
+        np.testing.assert_allclose(ratio, draws[0].mass[joint - 1], rtol=1e-12)
+        np.testing.assert_allclose(
+            plant.inertias[joint].inertia, ratio * nominal.inertias[joint].inertia
+        )
+
+
 def test_draws_are_reproducible_and_inside_the_distribution(base):
     a = draw_conditions(DISTRIBUTION, base.nominal, 20, seed=3)
     b = draw_conditions(DISTRIBUTION, base.nominal, 20, seed=3)
@@ -307,7 +366,7 @@ def test_cli_campaign_writes_table_and_plot(tmp_path, capsys):
         )
         == 0
     )
-    assert "IAE per joint over the campaign" in capsys.readouterr().out
+    assert "IAE per joint over the finished runs" in capsys.readouterr().out
     with out.open() as handle:
         assert len(list(csv.DictReader(handle))) == 4
     assert png.stat().st_size > 1000

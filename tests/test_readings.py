@@ -107,6 +107,12 @@ def short_run():
     return result, time.perf_counter() - start
 
 
+def test_the_progress_bar_ticks_once_per_reading(capsys):
+    run_readings(ALL_READINGS[:2], duration=SHORT, progress=True)
+    shown = capsys.readouterr().err
+    assert "readings" in shown and "2/2" in shown
+
+
 def test_a_short_run_of_every_reading_runs_them_all_in_order(short_run):
     result, wall = short_run
     assert [o.reading.name for o in result.outcomes] == [r.name for r in ALL_READINGS]
