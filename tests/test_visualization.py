@@ -1,5 +1,6 @@
 import base64
 import html
+import io
 import json
 import os
 import re
@@ -10,6 +11,7 @@ from pathlib import Path
 
 import meshcat
 import numpy as np
+import PIL.Image
 import pinocchio as pin
 import pytest
 import umsgpack
@@ -19,6 +21,7 @@ from meshcat.animation import Animation
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
 from robust_ctrl.paper import PaperScenario
+from robust_ctrl.simulation import SimulationLog
 from robust_ctrl.visualization.meshcat import (
     GHOST_COLOR,
     RobotScene,
@@ -169,7 +172,6 @@ def test_camera_frames_every_end_effector_and_label_over_the_replay(short_logs, 
     x, z, minus_y = position  # the camera node is Y-up
     camera = np.array([x, -minus_y, z])
     shift = placed["/meshcat"][:3, 3]
-    np.testing.assert_allclose(placed["/Grid"][:3, 3], shift)
     assert camera[0] > 0 and camera[2] > 0  # from the front, above
     data = robot.model.createData()
     tool = robot.model.getFrameId("tool0")
@@ -188,17 +190,158 @@ def test_camera_frames_every_end_effector_and_label_over_the_replay(short_logs, 
     assert np.abs(corners).max() > 0.3  # and the robots are not specks
 
 
+def label_boards(page):
+    """Label node -> (its text, its image as an array, its board's size)."""
+    boards = {}
+    for c in scene_commands(page):
+        if c["type"] == "set_object" and c["path"].startswith("/meshcat/labels/"):
+            (image,) = c["object"]["images"]
+            png = base64.b64decode(image["url"].split(",", 1)[1])
+            (geometry,) = c["object"]["geometries"]
+            size = (geometry["width"], geometry["height"])
+            pixels = np.asarray(PIL.Image.open(io.BytesIO(png)).convert("RGBA"))
+            boards[c["path"]] = (c["object"]["object"]["name"], pixels, size)
+    return boards
+
+
 def test_arms_are_labelled_with_the_callers_names(replay):
     _, page, _ = replay
-    texts = {
-        c["path"]: [t["text"] for t in c["object"]["textures"]]
-        for c in scene_commands(page)
-        if c["type"] == "set_object" and c["path"].startswith("/meshcat/labels/")
-    }
+    texts = {path: board[0] for path, board in label_boards(page).items()}
     assert texts == {
-        "/meshcat/labels/smc_sgn": ["SMC (sgn)"],
-        "/meshcat/labels/adaptive_pd_smc": ["adaptive PD-SMC"],
+        "/meshcat/labels/smc_sgn": "SMC (sgn)",
+        "/meshcat/labels/adaptive_pd_smc": "adaptive PD-SMC",
     }
+
+
+def test_labels_have_one_size_and_float_above_their_arms(short_logs, replay):
+    robot, logs = short_logs
+    _, page, _ = replay
+    boards = label_boards(page)
+    placed = transforms(scene_commands(page))
+    heights, sizes = [], set()
+    for text, pixels, size in boards.values():
+        ink = (pixels[..., 3] > 200) & (pixels[..., :3].max(axis=2) < 80)
+        columns = np.flatnonzero(ink.any(axis=0))
+        glyphs = np.split(columns, np.flatnonzero(np.diff(columns) > 1) + 1)
+        # a capital of "SMC", which both labels hold: its height on the
+        # board, in m, is the font's size there
+        glyph = glyphs[0] if text.startswith("SMC") else glyphs[-1]
+        rows = np.flatnonzero(ink[:, glyph].any(axis=1))
+        heights.append(np.ptp(rows) / pixels.shape[0] * size[1])
+        sizes.add(size)
+    assert len(sizes) == 1 and heights[0] == pytest.approx(heights[1], rel=0.05)
+    data = robot.model.createData()
+    for node, log in zip(("smc_sgn", "adaptive_pd_smc"), logs.values(), strict=True):
+        highest = -np.inf
+        for q in (*log.q[::20], *log.q_ref[::20]):
+            pin.framesForwardKinematics(robot.model, data, q)
+            highest = max(highest, max(f.translation[2] for f in data.oMf))
+        board = placed[f"/meshcat/labels/{node}"]
+        height = next(iter(sizes))[1]
+        # the board's lowest edge, tilted back with the camera, above the arm
+        lowest = board[2, 3] - abs(board[2, 1]) * height / 2
+        assert lowest > highest, (node, lowest, highest)
+
+
+def test_the_arms_stand_on_a_floor_seen_from_above(short_logs, replay):
+    robot, logs = short_logs
+    scene, page, _ = replay
+    commands = scene_commands(page)
+    hidden = {
+        c["path"]
+        for c in commands
+        if c["type"] == "set_property"
+        and c["property"] == "visible"
+        and c["value"] is False
+    }
+    assert {"/Grid", "/Axes"} <= hidden  # meshcat's grid drew through the arms
+    (floor,) = [
+        c
+        for c in commands
+        if c["type"] == "set_object" and c["path"] == "/meshcat/floor"
+    ]
+    thickness = floor["object"]["geometries"][0]["depth"]
+    placed = transforms(commands)
+    shift = placed["/meshcat"][:3, 3]
+    top = placed["/meshcat/floor"][2, 3] + thickness / 2 + shift[2]
+    assert top == pytest.approx(scene.floor_height)
+    data = robot.model.createData()
+    lowest = np.inf
+    for log in logs.values():
+        for q in (*log.q[::20], *log.q_ref[::20]):
+            pin.framesForwardKinematics(robot.model, data, q)
+            lowest = min(lowest, min(f.translation[2] for f in data.oMf))
+    assert top <= lowest + shift[2] + 1e-9  # nothing sinks into the floor
+    assert scene.camera_position[2] > top + 0.5  # the camera looks down on it
+
+
+def ur5_logs(robot):
+    """Two short runs of the UR5: one on its reference, one lagging behind it."""
+    t = np.linspace(0.0, 1.0, 31)
+    start = np.array([0.0, -1.2, 1.0, -0.5, 0.3, 0.0])
+    q_ref = start + np.outer(np.sin(2 * t), [0.6, -0.5, 0.8, 0.3, 0.4, 0.2])
+    logs = {}
+    for name, lag in (("on", 0.0), ("behind", 0.3)):
+        q = q_ref - lag * (q_ref - q_ref[0])
+        zeros = np.zeros_like(q)
+        logs[name] = SimulationLog(
+            t=t,
+            q=q,
+            dq=zeros,
+            q_ref=q_ref,
+            dq_ref=zeros,
+            ddq_ref=zeros,
+            e=q_ref - q,
+            de=zeros,
+            tau=zeros,
+            S=zeros,
+            controller_state=zeros,
+            gamma=np.ones(6),
+        )
+    return logs
+
+
+@pytest.fixture(scope="module")
+def ur5_replay():
+    robot = RobotModel.from_example_robot_data("ur5")
+    with MeshcatServer() as server:
+        scene = replay_runs(
+            meshcat.Visualizer(zmq_url=server.zmq_url), robot, ur5_logs(robot), 1.5
+        )
+        page = scene.static_html()
+    return robot, page
+
+
+def test_the_ghost_of_a_mesh_robot_is_translucent(ur5_replay):
+    robot, page = ur5_replay
+    visuals = {
+        c["path"]: c["object"]
+        for c in scene_commands(page)
+        if c["type"] == "set_object" and "/visuals/" in c["path"]
+    }
+    assert all(g.meshPath.endswith(".dae") for g in robot.visual_model.geometryObjects)
+    assert len(visuals) == 4 * robot.visual_model.ngeoms
+    for path, drawn in visuals.items():
+        # a Collada "_meshfile_object" would draw with the file's materials
+        assert drawn["object"]["type"] == "Mesh", path
+        (material,) = drawn["materials"]
+        if "_reference/" in path:
+            assert material["transparent"], path
+            assert material["opacity"] == pytest.approx(GHOST_COLOR[3]), path
+            assert material["opacity"] < 1.0, path
+        else:
+            assert not material.get("transparent", False), path
+
+
+def test_a_mesh_replay_is_light_enough_to_open_quickly(ur5_replay):
+    robot, page = ur5_replay
+    meshes = sum(
+        os.path.getsize(g.meshPath) for g in robot.visual_model.geometryObjects
+    )
+    # two arms and their ghosts: the Collada files alone, four times over,
+    # were 26.6 MB (38 MB as the page sent them)
+    assert len(page) < 12e6
+    assert len(page) < 0.45 * 4 * meshes
 
 
 def test_embedded_replay_is_the_standalone_page_escaped_in_an_iframe(replay):
@@ -241,9 +384,22 @@ def test_html_replay_draws_the_robots_in_chromium(short_logs, tmp_path):
         replay_html = scene.save_html(tmp_path / "replay.html")
         distance = float(np.linalg.norm(scene.camera_position))
         viewer.delete()
-        # the same camera and grid with no robot
+        # the same camera, floor and labels, the robots hidden
         empty = RobotScene(viewer)
-        empty.look_at(-scene.shift, distance)
+        framed = {}
+        for i, (name, log) in enumerate(
+            zip(("smc_sgn", "adaptive_pd_smc"), logs.values())
+        ):
+            offset = [0.0, 1.2 * i, 0.0]
+            empty.add(name, robot, offset=offset)
+            empty.add(f"{name}_reference", robot, GHOST_COLOR, offset=offset)
+            framed[name], framed[f"{name}_reference"] = log.q, log.q_ref
+        empty.frame(
+            framed, {"smc_sgn": LABELS["smc"], "adaptive_pd_smc": LABELS["adaptive"]}
+        )
+        np.testing.assert_allclose(empty.camera_position, scene.camera_position)
+        for name in framed:
+            viewer[name].set_property("visible", False)
         empty_html = empty.save_html(tmp_path / "empty.html")
         collapsed = RobotScene(viewer)
         trajectories = {}

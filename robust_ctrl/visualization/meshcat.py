@@ -9,13 +9,23 @@ no server (:meth:`RobotScene.save_html`, :meth:`RobotScene.embed`).
 
 The viewer's camera always looks at the scene's origin (meshcat 0.3.2's orbit
 controls target it whatever the camera node's transform), so
-:meth:`RobotScene.frame` moves the scene, grid and axes included, to put the
-robots' bounding box there.
+:meth:`RobotScene.frame` moves the scene to put the robots' bounding box
+there, and lays a floor under the lowest point they reach (meshcat's own grid,
+20 m wide at the base height, is hidden: seen from above the robots it was
+drawn through whatever dipped below it).
+
+Meshes are sent as binary triangles (the geometry Pinocchio loaded), not as
+the mesh files: a Collada file's own materials override any colour (a ghost
+stayed opaque, identical to its arm), and its text is several times the size
+of the triangles (a two-arm UR5 replay with ghosts was 38 MB as Collada).
+Each robot then has one colour per visual, its URDF's (Collada textures are
+not drawn). Each mesh is converted once per scene.
 """
 
 from __future__ import annotations
 
 import html
+import io
 import re
 import time
 from collections.abc import Mapping, Sequence
@@ -27,7 +37,9 @@ import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation
+from PIL import Image, ImageDraw, ImageFont
 from pinocchio.visualize import MeshcatVisualizer
+from pinocchio.visualize.meshcat_visualizer import loadMesh
 
 from robust_ctrl._validation import FloatArray, as_positive, as_vector
 from robust_ctrl.errors import ConfigurationError
@@ -50,11 +62,23 @@ VIEW_DIRECTION = (1.0, -0.35, 0.75)
 FRAMING_MARGIN = 1.1
 #: Configurations sampled per trajectory for the bounding box.
 BOUNDS_SAMPLES = 200
-#: Label font height on its 256 px canvas, in px (shrunk to fit the text).
-LABEL_FONT_PX = 32
+#: Label image, in px (powers of two, as WebGL textures like them): one
+#: line of text, the same font size on every label of a scene.
+LABEL_IMAGE = (1024, 128)
+#: Largest label font, in px of the label image (smaller when the longest
+#: label would not fit its width).
+LABEL_FONT_PX = 80
 #: A label board is this share of the distance to the nearest other labelled
-#: robot wide (between 0.2 and 0.6 m), so neighbouring labels never touch.
-LABEL_ROOM = 0.5
+#: robot wide (between 0.4 and 1.2 m), so neighbouring labels never touch;
+#: every board of a scene has the width of the narrowest.
+LABEL_ROOM = 0.8
+#: Gap between the top of a robot's reach and the bottom of its label, m.
+LABEL_CLEARANCE = 0.05
+#: RGB of the floor, and its margin around the robots' footprint, in m.
+FLOOR_COLOR = 0xD8D8D8
+FLOOR_MARGIN = 0.4
+#: Thickness of the floor board, m (its top is the floor).
+FLOOR_THICKNESS = 0.01
 
 
 def trajectory_of(robot: RobotModel, log: SimulationLog, reference: bool = False):
@@ -82,22 +106,88 @@ def trajectory_of(robot: RobotModel, log: SimulationLog, reference: bool = False
     return log.t, q
 
 
-class _TextTexture(mg.Texture):
-    """meshcat's ``_text`` texture: text drawn on a 256 x 256 canvas."""
+class _NamedMesh(mg.Mesh):
+    """A mesh whose three.js object carries a name (a label keeps its text)."""
 
-    def __init__(self, text: str, font_px: int = LABEL_FONT_PX) -> None:
-        super().__init__()
-        self.text = text
-        self.font_px = font_px
+    def __init__(self, geometry: Any, material: Any, name: str) -> None:
+        super().__init__(geometry, material)
+        self.name = name
 
-    def lower(self, object_data: Any) -> dict[str, Any]:
-        return {
-            "uuid": self.uuid,
-            "type": "_text",
-            "text": self.text,
-            "font_size": self.font_px,
-            "font_face": "sans-serif",
-        }
+    def lower(self) -> dict[str, Any]:
+        data: dict[str, Any] = super().lower()
+        data["object"]["name"] = self.name
+        return data
+
+
+#: What Pillow's default font is: scalable with FreeType, a bitmap without.
+_Font = ImageFont.FreeTypeFont | ImageFont.ImageFont
+
+
+def _label_font(texts: Sequence[str]) -> _Font:
+    """One font for every label: the largest at which the longest fits."""
+    width = LABEL_IMAGE[0] * 0.92
+    size = LABEL_FONT_PX
+    while size > 8:
+        font = ImageFont.load_default(size=size)
+        if all(font.getlength(text) <= width for text in texts):
+            return font
+        size -= 4
+    return ImageFont.load_default(size=size)
+
+
+def _label_image(text: str, font: _Font) -> bytes:
+    """``text`` in black on a white band just wider than it, centred, PNG.
+
+    The rest of the :data:`LABEL_IMAGE` is transparent, so that a short
+    label covers no more of the scene than its text.
+    """
+    image = Image.new("RGBA", LABEL_IMAGE, (255, 255, 255, 0))
+    draw = ImageDraw.Draw(image)
+    middle = (LABEL_IMAGE[0] / 2, LABEL_IMAGE[1] / 2)
+    left, top, right, bottom = draw.textbbox(middle, text, font=font, anchor="mm")
+    pad = (bottom - top) // 4
+    draw.rounded_rectangle(
+        (left - pad, top - pad, right + pad, bottom + pad),
+        radius=pad,
+        fill=(255, 255, 255, 200),
+    )
+    draw.text(middle, text, fill=(0, 0, 0, 255), font=font, anchor="mm")
+    buffer = io.BytesIO()
+    image.save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+class _SceneVisualizer(MeshcatVisualizer):
+    """Pinocchio's visualizer, drawing meshes from their loaded triangles.
+
+    Args:
+        meshes: The scene's cache, mesh file -> triangles, filled on first use.
+        *args: As :class:`MeshcatVisualizer`.
+    """
+
+    def __init__(self, meshes: dict[tuple[str, bytes], Any], *args: Any) -> None:
+        super().__init__(*args)
+        self._meshes = meshes
+
+    def loadMeshFromFile(  # noqa: N802 - Pinocchio's method
+        self, geometry_object: pin.GeometryObject
+    ) -> Any:
+        """The mesh as binary triangles, colour and opacity then applying.
+
+        Pinocchio loaded the file's triangles already scaled; the viewer
+        scales every placement by ``meshScale`` again, so the triangles are
+        sent in the file's own units.
+        """
+        geometry = geometry_object.geometry
+        if not hasattr(geometry, "tri_indices"):  # not a triangle mesh
+            return super().loadMeshFromFile(geometry_object)
+        scale = np.asarray(geometry_object.meshScale, dtype=float)
+        key = (geometry_object.meshPath, scale.tobytes())
+        if key not in self._meshes:
+            triangles = loadMesh(geometry)
+            triangles.vertices = (triangles.vertices / scale).astype(np.float32)
+            self._meshes[key] = triangles
+        return self._meshes[key]
 
 
 def _translation(offset: FloatArray) -> FloatArray:
@@ -131,6 +221,8 @@ class RobotScene:
         camera_position: Where :meth:`frame` put the camera, shape (3,), m, in
             the viewer's frame (robots shifted by :attr:`shift`); None before.
         shift: Translation :meth:`frame` applied to the scene, shape (3,), m.
+        floor_height: Height of the floor :meth:`frame` laid, m, in the
+            viewer's frame; None before.
     """
 
     def __init__(self, viewer: meshcat.Visualizer) -> None:
@@ -139,6 +231,8 @@ class RobotScene:
         self._offsets: dict[str, FloatArray] = {}
         self.camera_position: FloatArray | None = None
         self.shift: FloatArray = np.zeros(3)
+        self.floor_height: float | None = None
+        self._meshes: dict[tuple[str, bytes], Any] = {}
 
     def add(
         self,
@@ -167,7 +261,9 @@ class RobotScene:
             raise ConfigurationError(
                 f"name must be a non-empty node name without '/', got {name!r}"
             )
-        viz = MeshcatVisualizer(robot.model, robot.collision_model, robot.visual_model)
+        viz = _SceneVisualizer(
+            self._meshes, robot.model, robot.collision_model, robot.visual_model
+        )
         viz.initViewer(viewer=self.viewer)
         viz.loadViewerModel(
             rootNodeName=name, visual_color=None if color is None else list(color)
@@ -278,9 +374,9 @@ class RobotScene:
             local = []
             for geometry in viz.visual_model.geometryObjects:
                 geometry.geometry.computeLocalAABB()
+                # Pinocchio loads a mesh already scaled by meshScale
                 box = geometry.geometry.aabb_local
-                scale = np.asarray(geometry.meshScale)
-                local.append(_box_corners(box.min_ * scale, box.max_ * scale))
+                local.append(_box_corners(box.min_, box.max_))
             points = []
             for row in rows:
                 pin.forwardKinematics(viz.model, data, q[row])
@@ -301,11 +397,13 @@ class RobotScene:
         labels: Mapping[str, str] | None = None,
         aspect: float = DEFAULT_ASPECT,
     ) -> None:
-        """Label the robots and point the camera to see them over the replay.
+        """Label the robots, lay a floor and point the camera to see them.
 
-        The scene (robots, grid, axes) is shifted to put the centre of the
-        robots' joint bounding box at the origin the camera looks at; the
-        camera looks at it from ``VIEW_DIRECTION`` (front-above), at the
+        The scene is shifted to put the centre of the robots' joint bounding
+        box at the origin the camera looks at; a floor is laid just under the
+        lowest point any robot reaches (meshcat's grid is hidden); each label
+        floats above its robot's reach, every label of the scene at one size;
+        the camera looks from ``VIEW_DIRECTION`` (front-above), at the
         smallest distance at which every corner of the box and every label
         lies inside meshcat's default view (``CAMERA_FOV`` vertical, width /
         height >= ``aspect``), times ``FRAMING_MARGIN``.
@@ -319,22 +417,27 @@ class RobotScene:
             ConfigurationError: If a label names no robot of the scene.
         """
         aspect = as_positive("aspect", aspect)
+        labels = dict(labels or {})
         back, right, up = _camera_axes(np.asarray(VIEW_DIRECTION))
         boxes = self.bounds(trajectories)
         lo = np.min([box[0] for box in boxes.values()], axis=0)
         hi = np.max([box[1] for box in boxes.values()], axis=0)
-        corners = [_box_corners(lo, hi)]
-        for name, text in (labels or {}).items():
+        for name in labels:
             if name not in boxes:
                 raise ConfigurationError(
                     f"labels[{name!r}] names no robot of the trajectories {list(boxes)}"
                 )
-            corners.append(
-                self._label(name, text, boxes, list(labels or {}), back, right, up)
-            )
+        corners = [_box_corners(lo, hi)]
+        if labels:
+            font = _label_font(list(labels.values()))
+            width = self._label_width(boxes, list(labels))
+            for name, text in labels.items():
+                corners.append(
+                    self._label(name, text, boxes[name], font, width, back, right, up)
+                )
         self.shift = as_vector("shift", -(lo + hi) / 2, 3)
-        for node in (self.viewer, self.viewer["/Grid"], self.viewer["/Axes"]):
-            node.set_transform(_translation(self.shift))
+        self.viewer.set_transform(_translation(self.shift))
+        self._lay_floor(lo, hi)
         relative = np.concatenate(corners) + self.shift
         half_v = np.tan(np.radians(CAMERA_FOV) / 2)
         depth = relative @ back
@@ -345,33 +448,68 @@ class RobotScene:
         self.camera_position = as_vector("camera_position", distance * back, 3)
         self._place_camera(self.camera_position)
 
+    def _lay_floor(self, lo: FloatArray, hi: FloatArray) -> None:
+        """A floor board whose top is the lowest point of the box [lo, hi].
+
+        Meshcat's grid and axes, at the scene's origin, are hidden: the
+        floor shows the ground, and the axes would stand across the robots.
+        """
+        for helper in ("/Grid", "/Axes"):
+            self.viewer[helper].set_property("visible", False)
+        size = hi[:2] - lo[:2] + 2 * FLOOR_MARGIN
+        board = mg.Box([size[0], size[1], FLOOR_THICKNESS])
+        node = self.viewer["floor"]
+        node.set_object(board, mg.MeshLambertMaterial(color=FLOOR_COLOR))
+        centre = np.array([*(lo[:2] + hi[:2]) / 2, lo[2] - FLOOR_THICKNESS / 2])
+        node.set_transform(_translation(centre))
+        self.floor_height = float(lo[2] + self.shift[2])
+
+    @staticmethod
+    def _label_width(boxes: Mapping[str, FloatArray], labelled: Sequence[str]) -> float:
+        """One board width for every label: room between the closest two."""
+        # only the labelled robots are neighbours: a ghost sits on its robot,
+        # a few millimetres off, and would shrink the board to nothing
+        centres = [(boxes[n][0] + boxes[n][1])[:2] / 2 for n in labelled]
+        gaps = [
+            float(np.linalg.norm(a - b))
+            for i, a in enumerate(centres)
+            for b in centres[i + 1 :]
+        ]
+        return float(np.clip(LABEL_ROOM * min(gaps, default=1.5), 0.4, 1.2))
+
     def _label(
         self,
         name: str,
         text: str,
-        boxes: Mapping[str, FloatArray],
-        labelled: Sequence[str],
+        box: FloatArray,
+        font: _Font,
+        width: float,
         back: FloatArray,
         right: FloatArray,
         up: FloatArray,
     ) -> FloatArray:
-        """Put ``text`` above robot ``name``, facing the camera; its corners."""
-        box = boxes[name]
-        here = (box[0] + box[1]) / 2
-        # only the other labelled robots are neighbours: a ghost sits on its
-        # robot, a few millimetres off, and would shrink the board to nothing
-        gaps = [
-            np.linalg.norm(((boxes[n][0] + boxes[n][1]) / 2 - here)[:2])
-            for n in labelled
-            if n != name
-        ]
-        # square canvas: the text fills its middle strip, so the board is
-        # sized by the room between neighbours along the row
-        width = float(np.clip(LABEL_ROOM * min(gaps, default=1.0), 0.2, 0.6))
-        centre = np.array([here[0], here[1], box[1][2] + 0.1 * width])
-        board = mg.Mesh(
-            mg.Box([width, width, 1e-3]),
-            mg.MeshBasicMaterial(map=_TextTexture(text), transparent=True, side=0),
+        """Put ``text`` above the box of robot ``name``, facing the camera.
+
+        Returns:
+            The board's corners, shape (4, 3), m, in the scene before shift.
+        """
+        height = width * LABEL_IMAGE[1] / LABEL_IMAGE[0]
+        # on the far top edge of the robot's reach, seen from the camera: the
+        # highest point of the box on screen, so the label is drawn above the
+        # whole robot rather than across it; the board tilts back with the
+        # camera, and its lowest edge clears the reach
+        away = -back[:2] / np.linalg.norm(back[:2])
+        half = (box[1][:2] - box[0][:2]) / 2
+        middle = (box[0][:2] + box[1][:2]) / 2 + away * float(np.abs(away) @ half)
+        centre = np.array(
+            [*middle, box[1][2] + LABEL_CLEARANCE + abs(up[2]) * height / 2]
+        )
+        texture = mg.ImageTexture(mg.PngImage(_label_image(text, font)))
+        board = _NamedMesh(
+            mg.Box([width, height, 1e-6]),
+            # front side only: the back face would show the text mirrored
+            mg.MeshBasicMaterial(map=texture, transparent=True, side=0),
+            text,
         )
         node = self.viewer[f"labels/{name}"]
         node.set_object(board)
@@ -379,10 +517,9 @@ class RobotScene:
         transform[:3, :3] = np.column_stack([right, up, back])
         transform[:3, 3] = centre
         node.set_transform(transform)
-        half = width / 2
         return np.array(
             [
-                centre + sx * half * right + sy * half * up
+                centre + sx * width / 2 * right + sy * height / 2 * up
                 for sx in (-1, 1)
                 for sy in (-1, 1)
             ]
