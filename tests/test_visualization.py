@@ -333,6 +333,53 @@ def test_the_ghost_of_a_mesh_robot_is_translucent(ur5_replay):
             assert not material.get("transparent", False), path
 
 
+def test_a_scaled_mesh_is_scaled_once(tmp_path):
+    mesh = RobotModel.from_example_robot_data("ur5").visual_model.geometryObjects[0]
+    visual = (
+        '<visual><geometry><mesh filename="{}" scale="{s} {s} {s}"/></geometry>'
+        "</visual>"
+    )
+    inertial = (
+        '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" '
+        'ixy="0" ixz="0" iyz="0"/></inertial>'
+    )
+    urdf = tmp_path / "scaled.urdf"
+    urdf.write_text(
+        '<robot name="scaled">'
+        f'<link name="base">{visual.format(mesh.meshPath, s=1)}</link>'
+        f'<link name="twice">{inertial}{visual.format(mesh.meshPath, s=2)}</link>'
+        '<joint name="turn" type="revolute"><parent link="base"/><child link="twice"/>'
+        '<axis xyz="0 0 1"/><limit effort="1" velocity="1" lower="-1" upper="1"/>'
+        "</joint></robot>"
+    )
+    robot = RobotModel.from_urdf(urdf)
+    with MeshcatServer() as server:
+        scene = RobotScene(meshcat.Visualizer(zmq_url=server.zmq_url))
+        scene.add("arm", robot)
+        (box,) = scene.bounds({"arm": np.zeros((1, 1))}).values()
+        page = scene.static_html()
+    one, two = (mesh.geometry.vertices() for mesh in robot.visual_model.geometryObjects)
+    np.testing.assert_allclose(np.ptp(two, axis=0), 2 * np.ptp(one, axis=0), rtol=1e-6)
+    # the box holds the twice-as-large copy, not a four-times one
+    np.testing.assert_allclose(box[1] - box[0], np.ptp(two, axis=0), rtol=1e-6)
+    # both are sent in the file's units; the viewer scales the second by 2
+    sent = [
+        np.frombuffer(
+            c["object"]["geometries"][0]["data"]["attributes"]["position"][
+                "array"
+            ].data,
+            np.float32,
+        ).reshape(-1, 3)
+        for c in scene_commands(page)
+        if c["type"] == "set_object" and "/visuals/" in c["path"]
+    ]
+    assert len(sent) == 2
+    for vertices in sent:
+        np.testing.assert_allclose(
+            np.ptp(vertices, axis=0), np.ptp(one, axis=0), rtol=1e-6
+        )
+
+
 def test_a_mesh_replay_is_light_enough_to_open_quickly(ur5_replay):
     robot, page = ur5_replay
     meshes = sum(
