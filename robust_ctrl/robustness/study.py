@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from robust_ctrl.campaign_table import Row
 from robust_ctrl.controllers.registry import label
 from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.progress import progress_bar
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.margin import Margin, robustness_margin
 from robust_ctrl.robustness.search import WorstCase, monte_carlo, worst_case
@@ -119,12 +120,7 @@ def run_study(
     """
     declared = problem.design.basis.uncertainty if uncertainty is None else uncertainty
     laws = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(controllers), unit="law")
-    try:
+    with progress_bar(len(controllers), "law", "robustness", progress) as advance:
         for law in controllers:
             start = time.perf_counter()
             margin = robustness_margin(
@@ -177,11 +173,7 @@ def run_study(
             laws.append(
                 LawRobustness(law, margin, worst, tuple(samples), seconds, searched)
             )
-            if bar is not None:
-                bar.update()
-    finally:
-        if bar is not None:
-            bar.close()
+            advance(1)
     return RobustnessStudy(
         robot=problem.nominal.name,
         box=UncertaintyBox.of(declared, problem.nominal).describe(),
