@@ -14,9 +14,11 @@ pools of its own that it replaces when a worker dies:
 
 from __future__ import annotations
 
+import asyncio
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
@@ -25,7 +27,6 @@ from concurrent.futures import (
     Executor,
     Future,
     ProcessPoolExecutor,
-    as_completed,
     wait,
 )
 from concurrent.futures.process import BrokenProcessPool
@@ -36,6 +37,8 @@ from robust_ctrl.campaign_table import Row
 
 #: How long interrupted workers get to exit before they are killed, in s.
 TERMINATE_GRACE = 2.0
+#: How often a caller's executor is asked which futures are done, in s.
+EXECUTOR_POLL = 0.2
 
 
 class Indexed(Protocol):
@@ -137,15 +140,26 @@ class _Pool:
             initializer=_start_worker,
             initargs=(self.started,),
         )
+        # this pool's workers are the children started after it: the ones
+        # alive now belong to earlier pools (ended) or to the caller
+        self.others = {p.pid for p in multiprocessing.active_children()}
         self.processes: dict[int, Any] = {}
         self.running: dict[int, int] = {}
 
     def submit(self, task: Callable[[Any], list[Row]], draw: Indexed) -> Future:
         future = self.executor.submit(_run_in_worker, task, draw)
-        # the pool forgets its processes when it shuts down: keep them, to
-        # read how each one ended
-        self.processes.update(self.executor._processes)
+        self.keep_workers()
         return future
+
+    def keep_workers(self) -> None:
+        """Keep the pool's worker processes, to read how each one ended.
+
+        The executor starts its workers inside ``submit`` and forgets them
+        when it shuts down; ``active_children`` lists them while alive.
+        """
+        for process in multiprocessing.active_children():
+            if process.pid is not None and process.pid not in self.others:
+                self.processes.setdefault(process.pid, process)
 
     def drain(self) -> None:
         while not self.started.empty():
@@ -185,8 +199,8 @@ class _Pool:
 
     def terminate(self) -> None:
         """End every worker now (SIGTERM, then SIGKILL after a grace period)."""
-        current = self.executor._processes or {}
-        processes = list(self.processes.values()) + list(current.values())
+        self.keep_workers()
+        processes = list(self.processes.values())
         for process in processes:
             if process.is_alive():
                 process.terminate()
@@ -270,6 +284,20 @@ def _run_on_own_pools(
         pending.extendleft(reversed(sorted(retry, key=lambda d: d.index)))
 
 
+def _worker_died(error: BaseException) -> bool:
+    """Whether an executor's error says the task's own worker died running it.
+
+    Dask's ``KilledWorker`` blames the task for the workers that died while
+    it ran (``distributed.scheduler.allowed-failures`` times): its run ended
+    it, so it is a failed result. Every other error (cancelled, lost with the
+    scheduler, a broken pool that cannot say whose the death was) is the
+    executor's.
+    """
+    distributed = sys.modules.get("distributed")
+    killed = getattr(distributed, "KilledWorker", None)
+    return killed is not None and isinstance(error, killed)
+
+
 def _run_on_executor(
     executor: Executor,
     task: Callable[[T], list[Row]],
@@ -277,25 +305,55 @@ def _run_on_executor(
     failed_rows: Callable[[T, str], list[Row]],
     accept: Callable[[list[Row]], None],
     futures: list[Future],
-) -> None:
-    """Run ``draws`` on a caller's executor; a task that raises is failed rows.
+) -> list[T]:
+    """Run ``draws`` on a caller's executor; return those that are missing.
 
-    The task never raises, so an error here is the executor's: a Dask worker
-    lost (``KilledWorker``), a cancelled task, a result that did not arrive.
+    The task never raises, so an error here is the executor's: a draw whose
+    worker died while running it (Dask's ``KilledWorker``) is failed rows;
+    one that was cancelled, lost with the scheduler or never submitted (the
+    executor shut down) is missing, not a result.
     """
     owner = {}
+    missing = []
     for draw in draws:
-        future = executor.submit(task, draw)
+        try:
+            future = executor.submit(task, draw)
+        except RuntimeError:
+            # shut down or broken: nothing more can start on it
+            missing.append(draw)
+            continue
         futures.append(future)
         owner[future] = draw
-    for future in as_completed(futures):
-        try:
-            rows = future.result()
-        except Exception as error:
-            rows = failed_rows(
-                owner[future], f"lost on the executor: {type(error).__name__}: {error}"
-            )
-        accept(rows)
+    pending = list(futures)
+    while pending:
+        # a future cancelled by its executor's shutdown(cancel_futures=True)
+        # is done but never reported to waiters (as_completed would hang):
+        # wait with a timeout and ask each future
+        wait(pending, timeout=EXECUTOR_POLL, return_when=FIRST_COMPLETED)
+        done = {f for f in pending if f.done()}
+        pending = [f for f in pending if f not in done]
+        for future in done:
+            _collect(future, owner[future], failed_rows, accept, missing)
+    return sorted(missing, key=lambda d: d.index)
+
+
+def _collect(
+    future: Future,
+    draw: T,
+    failed_rows: Callable[[T, str], list[Row]],
+    accept: Callable[[list[Row]], None],
+    missing: list[T],
+) -> None:
+    """Accept a done future's rows, or its draw's failed rows, or miss it."""
+    try:
+        rows = future.result()
+    # asyncio's CancelledError (Dask's cancelled futures) is no Exception
+    except (Exception, asyncio.CancelledError) as error:
+        if not _worker_died(error):
+            missing.append(draw)
+            return
+        rows = failed_rows(draw, f"worker died: {type(error).__name__}: {error}")
+    accept(rows)
 
 
 def run_draws(
@@ -308,7 +366,7 @@ def run_draws(
     executor: Executor | None,
     workers: int,
     worker_retries: int,
-) -> None:
+) -> list[T]:
     """Run ``task(draw)`` for every draw, each draw's rows to ``accept``.
 
     Args:
@@ -321,9 +379,15 @@ def run_draws(
         finish: Called last whatever happens, with SIGTERM / SIGINT still
             held off (e.g. to save the table).
         executor: Where to run; process pools of ``workers`` when None.
+            On it, a draw that was cancelled, lost with the scheduler or
+            never submitted is missing: neither accepted nor failed rows.
         workers: Process-pool size when ``executor`` is None; >= 1.
         worker_retries: Reruns of a draw whose process-pool worker died
             before it is failed rows; >= 0.
+
+    Returns:
+        The missing draws, in index order (none on process pools, which
+        run every draw to a result).
 
     Raises:
         KeyboardInterrupt: On SIGINT (or from ``accept``), after the
@@ -332,6 +396,7 @@ def run_draws(
     """
     pools: list[_Pool] = []
     futures: list[Future] = []
+    missing: list[T] = []
     try:
         with _stop_on_signals() as guard:
             try:
@@ -340,7 +405,7 @@ def run_draws(
                         workers, worker_retries, task, draws, failed_rows, accept, pools
                     )
                 else:
-                    _run_on_executor(
+                    missing = _run_on_executor(
                         executor, task, draws, failed_rows, accept, futures
                     )
             except BaseException:
@@ -360,3 +425,4 @@ def run_draws(
             raise KeyboardInterrupt from None
         # the shell's code for death by a signal, as if it had not been caught
         raise SystemExit(128 + stopped.signum) from None
+    return missing

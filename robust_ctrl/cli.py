@@ -25,7 +25,11 @@ from typing import Any, NoReturn
 
 from robust_ctrl.campaign_table import TableFile, campaign_columns, one_line
 from robust_ctrl.controllers import CONTROLLER_NAMES
-from robust_ctrl.errors import ConfigurationError, RobustCtrlError
+from robust_ctrl.errors import (
+    CampaignIncomplete,
+    ConfigurationError,
+    RobustCtrlError,
+)
 from robust_ctrl.iae_table import format_report, run_benchmark, save_figures, to_json
 from robust_ctrl.montecarlo import (
     connect_scheduler,
@@ -59,6 +63,8 @@ SCHEDULER_TIMEOUT = 5.0
 EXIT_USAGE = 2
 #: Exit status of a campaign whose every run failed with an error.
 EXIT_FAILED = 1
+#: Exit status of a campaign whose executor lost draws (``--resume`` runs them).
+EXIT_INCOMPLETE = 3
 #: Exit status after Ctrl-C (128 + SIGINT).
 EXIT_INTERRUPTED = 130
 #: Largest --duration, in s (11.6 days): a sanity bound, far beyond any
@@ -936,7 +942,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Returns:
         The exit status: 0 on success, 2 on a refused command line or
-        configuration (one line on stderr), 130 after Ctrl-C.
+        configuration (one line on stderr), 3 when a campaign's executor
+        lost draws (one line; ``--resume`` runs them), 130 after Ctrl-C.
     """
     parser, commands = _parser()
     try:
@@ -945,6 +952,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(" ".join(str(error).split()))
     try:
         return _COMMANDS[args.command](args)
+    except CampaignIncomplete as error:
+        print(f"{PROG}: error: {_one_line(str(error), {})}", file=sys.stderr)
+        return EXIT_INCOMPLETE
     except KeyboardInterrupt:
         saved = ""
         if args.command == "montecarlo" and args.out.exists():

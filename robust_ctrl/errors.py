@@ -61,6 +61,24 @@ class ControllerFailed(RunFailed):
     """A controller raised while computing or advancing; the cause is chained."""
 
 
+class CampaignIncomplete(RobustCtrlError):
+    """Draws of a campaign never ran, or their results never came back.
+
+    Raised after the finished rows are written: the missing draws (never
+    started, cancelled, lost with a Dask scheduler, an executor shut down)
+    are not rows, and resuming the campaign runs exactly them.
+
+    Attributes:
+        missing: How many draws are missing.
+        total: How many draws the campaign has.
+    """
+
+    def __init__(self, message: str, missing: int, total: int) -> None:
+        super().__init__(message)
+        self.missing = missing
+        self.total = total
+
+
 class MeshcatServerError(RobustCtrlError, RuntimeError):
     """The Meshcat server could not be started."""
 

@@ -18,6 +18,10 @@ Nothing is lost to a fault:
   signal 9``; rerun first ``worker_retries`` times, none by default); the
   tasks lost with it (the pool ends every worker) run again on a fresh
   pool (:mod:`robust_ctrl.campaign_pool`);
+* a draw an executor never ran or whose result it lost (cancelled, the
+  Dask scheduler gone) is no row: once the finished rows are saved,
+  :func:`run_campaign` raises :class:`~robust_ctrl.errors.CampaignIncomplete`
+  and ``resume=True`` runs exactly the missing draws;
 * SIGTERM and SIGINT end every worker, keep the finished rows and leave
   :func:`run_campaign` with ``SystemExit(143)`` / ``KeyboardInterrupt``;
 * rows are appended to a sidecar beside the output as each draw finishes
@@ -67,9 +71,13 @@ from robust_ctrl.campaign_table import (
     read_table,
 )
 from robust_ctrl.controllers import CONTROLLER_NAMES
-from robust_ctrl.controllers.registry import registration
 from robust_ctrl.disturbance import SinusoidalDisturbance
-from robust_ctrl.errors import ConfigurationError, RunFailed, SimulationDiverged
+from robust_ctrl.errors import (
+    CampaignIncomplete,
+    ConfigurationError,
+    RunFailed,
+    SimulationDiverged,
+)
 from robust_ctrl.model import RobotModel
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.scheduler import connect_scheduler, parse_scheduler_address
@@ -362,14 +370,15 @@ def _rows(
     conditions: Mapping[str, Row],
     nv: int,
     outcomes: Sequence[object],
-    notes: Sequence[str] = (),
+    notes: Mapping[str, Sequence[str]] | None = None,
 ) -> list[Row]:
     """One row per controller of ``conditions`` (:func:`study_conditions`).
 
     An outcome is a run's log or summary (anything with ``.metrics``, a
     :class:`~robust_ctrl.metrics.TrackingMetrics`), the :class:`RunFailed`
     that ended it (status ``diverged`` or ``failed``, with its time and
-    joint) or a message (status ``failed``).
+    joint) or a message (status ``failed``). ``notes`` are, per controller
+    key, the warnings its run raised, appended to its row's message.
     """
     parameters = draw_parameters(draw, distribution)
     rows = []
@@ -402,28 +411,10 @@ def _rows(
         else:
             for metric in ROW_METRICS:
                 row.update(_per_joint(metric, getattr(metrics, metric), nv))
-        mine = _notes_of(name, conditions, notes)
+        mine = [] if notes is None else notes[name]
         row["message"] = one_line("; ".join(filter(None, [str(row["message"]), *mine])))
         rows.append(row)
     return rows
-
-
-def _notes_of(name: str, controllers: Iterable[str], notes: Sequence[str]) -> list[str]:
-    """The warnings that concern controller ``name``.
-
-    A warning naming a law's class (``... for PDSlidingModeController``)
-    belongs to the rows of that law; one naming none, to every row.
-    """
-    # whole words: SlidingModeController is inside PDSlidingModeController
-    classes = {
-        c: re.compile(rf"\b{registration(c).law.__name__}\b") for c in controllers
-    }
-    own = classes[name]
-    return [
-        note
-        for note in notes
-        if own.search(note) or not any(c.search(note) for c in classes.values())
-    ]
 
 
 def run_draw(
@@ -451,11 +442,11 @@ def run_task(
     plant), or one per draw when the distribution draws sensor noise (each
     draw has its own noise seed). Never raises: a divergence, or any error
     while building or running a draw, becomes its rows' status and message.
-    The warnings raised while a draw is built and its control period checked
-    go to that draw's rows (to the law they name); those of the batch, to
-    every draw of it, except numpy's floating-point warnings, which are off
-    in the batch (a diverging run's overflow names no law, and its status
-    says it diverged).
+    The warnings raised while a law is built and its control period checked
+    go to that law's row of its draw; those of the draw's plant, to all its
+    rows; those of the batch, to every row of it, except numpy's
+    floating-point warnings, which are off in the batch (a diverging run's
+    overflow names no law, and its status says it diverged).
 
     Returns:
         Rows with the columns of :func:`campaign_columns`, draw by draw.
@@ -463,29 +454,21 @@ def run_task(
     controllers = tuple(controllers)
     laws = len(controllers)
     outcomes: dict[int, list[object]] = {}
-    notes: dict[int, list[str]] = {d.index: [] for d in task.draws}
+    # per draw, per law: the warnings raised while that law was built and
+    # checked are its own; those of the draw's plant or batch, every law's
+    notes: dict[int, dict[str, list[str]]] = {
+        d.index: {name: [] for name in controllers} for d in task.draws
+    }
     ready: list[tuple[Draw, TrackingProblem, Any, list[Any]]] = []
     # the warnings filter is process-wide: tasks on a thread pool record
     # their warnings one at a time, or they would catch each other's
     with _WARNINGS_LOCK:
         for draw in task.draws:
-            with _recorded(notes[draw.index]):
-                try:
-                    problem = _problem_for(base, distribution, draw)
-                    plant, runs = problem.closed_loops(controllers)
-                    if problem.options.check_period:
-                        n = instants_of(problem.duration, problem.control_period)
-                        check_control_period(
-                            [plant] * laws,
-                            runs,
-                            problem.reference,
-                            n,
-                            problem.control_period,
-                        )
-                    ready.append((draw, problem, plant, runs))
-                except Exception as error:
-                    # one bad draw must not stop the others: record it, go on
-                    outcomes[draw.index] = [f"{type(error).__name__}: {error}"] * laws
+            try:
+                ready.append(_build_draw(base, distribution, draw, notes[draw.index]))
+            except Exception as error:
+                # one bad draw must not stop the others: record it, go on
+                outcomes[draw.index] = [f"{type(error).__name__}: {error}"] * laws
         noisy = distribution.position_noise > 0.0 or distribution.velocity_noise > 0.0
         batches = [[r] for r in ready] if noisy else [ready] if ready else []
         for batch in batches:
@@ -501,7 +484,8 @@ def run_task(
                     results = [[message] * laws for _ in batch]
             for (draw, *_), result in zip(batch, results, strict=True):
                 outcomes[draw.index] = result
-                notes[draw.index].extend(shared)
+                for own in notes[draw.index].values():
+                    own.extend(shared)
     conditions = study_conditions(base, controllers)
     nv = base.nominal.nv
     return [
@@ -511,6 +495,40 @@ def run_task(
             draw, distribution, conditions, nv, outcomes[draw.index], notes[draw.index]
         )
     ]
+
+
+def _build_draw(
+    base: TrackingProblem,
+    distribution: UncertaintyDistribution,
+    draw: Draw,
+    notes: dict[str, list[str]],
+) -> tuple[Draw, TrackingProblem, Any, list[Any]]:
+    """A draw's problem, plant and laws (periods checked), ready to simulate.
+
+    Each law is built and its control period checked on its own, so that
+    the warnings it raises go to ``notes[key]`` only (a layer warning of
+    ``smc_sat`` is not ``smc_sgn``'s, though both are one class); those of
+    the draw's problem and plant go to every key.
+    """
+    common: list[str] = []
+    try:
+        with _recorded(common):
+            problem = _problem_for(base, distribution, draw)
+            plant, _ = problem.closed_loops(())
+        n = instants_of(problem.duration, problem.control_period)
+        runs = []
+        for name, own in notes.items():
+            with _recorded(own):
+                law = problem.controller(name)
+                if problem.options.check_period:
+                    check_control_period(
+                        [plant], [law], problem.reference, n, problem.control_period
+                    )
+            runs.append(law)
+    finally:
+        for own in notes.values():
+            own[:0] = common
+    return draw, problem, plant, runs
 
 
 @contextmanager
@@ -721,6 +739,9 @@ def run_campaign(
             run under other conditions (the condition named, with both
             values) or records none (written before tables held their
             conditions) — all before any run starts.
+        CampaignIncomplete: If draws are missing on an ``executor``
+            (cancelled, lost with the scheduler, never submitted), after the
+            finished rows are saved; ``resume=True`` runs exactly those.
         KeyboardInterrupt: On SIGINT (or from ``on_result``), after the
             workers are ended and the finished rows saved.
         SystemExit: With code 143 on SIGTERM, after the same.
@@ -809,7 +830,7 @@ def run_campaign(
     if task_size is None:
         # every worker gets a task, none more than TASK_SIZE draws
         task_size = max(1, min(TASK_SIZE, -(-len(todo) // pool_size)))
-    run_draws(
+    missing = run_draws(
         functools.partial(run_task, lean, distribution, controllers=controllers),
         tasks_of(todo, task_size),
         failed_rows,
@@ -819,6 +840,15 @@ def run_campaign(
         workers=pool_size,
         worker_retries=worker_retries,
     )
+    lost = sum(len(task.draws) for task in missing)
+    if lost:
+        kept = "" if out is None else f"; the finished draws are in {str(out)!r}"
+        raise CampaignIncomplete(
+            f"{lost} of {runs} draws are missing: they never ran or their results "
+            f"were lost on the executor{kept}; resume=True (--resume) runs them",
+            lost,
+            runs,
+        )
     return CampaignResult(rows, controllers, nv)
 
 

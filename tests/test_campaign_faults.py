@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.errors import CampaignIncomplete, ConfigurationError
 from robust_ctrl.montecarlo import (
     CONDITION_COLUMNS,
     UncertaintyDistribution,
@@ -522,7 +522,8 @@ def test_overwrite_that_fails_before_a_draw_leaves_the_old_table(base, tmp_path)
     out, old = _old_table(tmp_path)
     closed = ThreadPoolExecutor(1)
     closed.shutdown()
-    with pytest.raises(RuntimeError, match="shutdown"):
+    # nothing could start on it: every draw is missing, none is a result
+    with pytest.raises(CampaignIncomplete, match="2 of 2 draws are missing"):
         run_campaign(
             base,
             DISTRIBUTION,
@@ -760,3 +761,137 @@ def test_dask_scheduler_campaign_equals_the_process_pool(base, straight):
                 executor=client.get_executor(),
             )
     assert result.rows == _rows_of(straight, {0, 1})
+
+
+def test_draws_an_executor_cancels_are_missing_and_resume_runs_them(
+    base, straight, tmp_path
+):
+    out = tmp_path / "mc.csv"
+    pool = ThreadPoolExecutor(1)
+
+    def shut_down_after_the_first(rows):
+        # a real executor shut down under the campaign: its queued tasks are
+        # cancelled, never run
+        pool.shutdown(wait=False, cancel_futures=True)
+
+    with pytest.raises(CampaignIncomplete, match=r"draws are missing") as caught:
+        run_campaign(
+            base,
+            DISTRIBUTION,
+            CONTROLLERS,
+            RUNS,
+            seed=SEED,
+            executor=pool,
+            task_size=1,
+            out=out,
+            on_result=shut_down_after_the_first,
+        )
+    kept = read_campaign(out).rows
+    # the draw that ran is a row, the cancelled ones are none (not "failed")
+    assert caught.value.missing == RUNS - len(kept) // len(CONTROLLERS) > 0
+    assert caught.value.total == RUNS
+    assert all(r["status"] == "ok" for r in kept)
+    assert kept == _rows_of(straight, {r["draw"] for r in kept})
+    ran = []
+    resumed = run_campaign(
+        base,
+        DISTRIBUTION,
+        CONTROLLERS,
+        RUNS,
+        seed=SEED,
+        workers=2,
+        out=out,
+        resume=True,
+        on_result=ran.append,
+    )
+    assert len(ran) == caught.value.missing
+    assert resumed.rows == _rows_of(straight, range(RUNS))
+
+
+def _free_port():
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def test_a_killed_dask_scheduler_leaves_missing_draws_that_resume_runs(tmp_path):
+    pytest.importorskip("distributed")
+    from robust_ctrl.cli import main
+
+    common = [
+        "montecarlo",
+        "--runs",
+        "12",
+        "--task-size",
+        "1",
+        "--duration",
+        "0.3",
+        "--controllers",
+        *CONTROLLERS,
+        "--seed",
+        str(SEED),
+        "--no-progress",
+    ]
+    uninterrupted = tmp_path / "straight.csv"
+    assert main([*common, "--out", str(uninterrupted), "--workers", "2"]) == 0
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    out = tmp_path / "mc.csv"
+    started = []
+    try:
+        scheduler = subprocess.Popen(
+            [
+                *(sys.executable, "-m", "distributed.cli.dask_scheduler"),
+                *("--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1]),
+                "--no-dashboard",
+            ],
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        started.append(scheduler)
+        worker = subprocess.Popen(
+            [
+                *(sys.executable, "-m", "distributed.cli.dask_worker", address),
+                *("--nthreads", "1", "--nworkers", "1", "--no-dashboard"),
+            ],
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        started.append(worker)
+        campaign = subprocess.Popen(
+            [
+                *(sys.executable, "-m", "robust_ctrl.cli", *common),
+                *("--out", str(out), "--scheduler", address),
+                *("--scheduler-timeout", "30"),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        started.append(campaign)
+        deadline = time.monotonic() + 60.0
+        while _data_lines(_sidecar(out)) == 0:
+            assert campaign.poll() is None, "the campaign ended before a row"
+            assert time.monotonic() < deadline, "no row within 60 s"
+            time.sleep(0.01)
+        scheduler.kill()
+        _, stderr = campaign.communicate(timeout=60.0)
+    finally:
+        for process in started:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert campaign.returncode == 3
+    last = stderr.strip().splitlines()[-1]
+    kept = {r["draw"] for r in read_campaign(out).rows}
+    missing = 12 - len(kept)
+    assert 0 < missing < 12, "the scheduler died before or after every draw"
+    assert last == (
+        f"robust-ctrl: error: {missing} of 12 draws are missing: they never ran "
+        "or their results were lost on the executor; the finished draws are in "
+        f"{str(out)!r}; --resume runs them"
+    )
+    # no row says "lost": what is there ran
+    assert all(r["status"] == "ok" for r in read_campaign(out).rows)
+    assert main([*common, "--out", str(out), "--resume", "--workers", "2"]) == 0
+    assert out.read_bytes() == uninterrupted.read_bytes()

@@ -390,3 +390,22 @@ def test_a_period_warning_lands_on_the_rows_of_the_law_it_names(base):
     assert "exceeds the estimated zero-order-hold stability limit" in by_law["pd_smc"]
     # SlidingModeController is a part of the name PDSlidingModeController
     assert by_law["smc_sgn"] == ""
+
+
+def test_each_row_carries_the_warnings_of_its_own_law_only(base):
+    # smc_sgn and smc_sat are one class (SlidingModeController), and so are
+    # adaptive_additive and adaptive_switching (AdaptivePDSMC): smc_sat's
+    # layer warning and the switching reading's unbounded-layer warning
+    # must stay on their own rows
+    laws = ("smc_sgn", "smc_sat", "adaptive_additive", "adaptive_switching")
+    together = run_campaign(base, UncertaintyDistribution(), laws, 1, seed=3, workers=1)
+    by_law = {r["controller"]: r["message"] for r in together.rows}
+    assert "for SlidingModeController" in by_law["smc_sat"]
+    assert "nothing bounds" in by_law["adaptive_switching"]
+    # the second path: each law in a campaign of its own, where no other
+    # law's warning can reach its row
+    for name in laws:
+        (alone,) = run_campaign(
+            base, UncertaintyDistribution(), (name,), 1, seed=3, workers=1
+        ).rows
+        assert by_law[name] == alone["message"], name
