@@ -9,7 +9,9 @@ pools of its own that it replaces when a worker dies:
   with it are not to blame and run again on a fresh pool;
 * SIGTERM and SIGINT end every worker (SIGTERM, then SIGKILL after
   :data:`TERMINATE_GRACE`) and leave with ``SystemExit(143)`` /
-  ``KeyboardInterrupt``, once the caller's clean-up has run.
+  ``KeyboardInterrupt``, once the caller's clean-up has run;
+* a campaign process that dies by any signal (``kill -9`` included) takes
+  its workers with it (:func:`~robust_ctrl.lifetime.end_with_owner`).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from contextlib import contextmanager
 from typing import Any, Protocol, TypeVar
 
 from robust_ctrl.campaign_table import Row
+from robust_ctrl.lifetime import end_with_owner
 
 #: How long interrupted workers get to exit before they are killed, in s.
 TERMINATE_GRACE = 2.0
@@ -106,9 +109,11 @@ def _stop_on_signals() -> Iterator[_SignalGuard]:
 _STARTED: Any = None
 
 
-def _start_worker(started: Any) -> None:
+def _start_worker(started: Any, owner: int) -> None:
     global _STARTED
     _STARTED = started
+    # a worker of a dead campaign (kill -9 included) would run on forever
+    end_with_owner(owner)
     # the campaign process decides: Ctrl-C reaches the whole process group,
     # and the handlers a forked worker inherits would raise in it
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -138,7 +143,7 @@ class _Pool:
             workers,
             mp_context=context,
             initializer=_start_worker,
-            initargs=(self.started,),
+            initargs=(self.started, os.getpid()),
         )
         # this pool's workers are the children started after it: the ones
         # alive now belong to earlier pools (ended) or to the caller

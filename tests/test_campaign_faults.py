@@ -895,3 +895,34 @@ def test_a_killed_dask_scheduler_leaves_missing_draws_that_resume_runs(tmp_path)
     assert all(r["status"] == "ok" for r in read_campaign(out).rows)
     assert main([*common, "--out", str(out), "--resume", "--workers", "2"]) == 0
     assert out.read_bytes() == uninterrupted.read_bytes()
+
+
+def test_workers_end_within_seconds_of_their_parents_kill_9(tmp_path):
+    out = tmp_path / "mc.csv"
+    campaign = subprocess.Popen(
+        [sys.executable, "-c", CAMPAIGN_SCRIPT, str(out), "40"],
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 60.0
+        while _data_lines(_sidecar(out)) == 0:
+            assert campaign.poll() is None, "the campaign ended before a row"
+            assert time.monotonic() < deadline, "no row within 60 s"
+            time.sleep(0.02)
+        workers = _children(campaign.pid)
+        assert len(workers) == 2
+        campaign.kill()
+        campaign.wait()
+        killed = time.monotonic()
+        while [pid for pid in workers if _alive(pid)]:
+            assert time.monotonic() - killed < 5.0, "a worker outlived its parent"
+            time.sleep(0.02)
+    finally:
+        # whatever survived: the campaign's session
+        for pid in _group(campaign.pid):
+            os.kill(pid, signal.SIGKILL)
+        if campaign.poll() is None:
+            campaign.kill()
+            campaign.wait()
+    took = time.monotonic() - killed
+    print(f"workers gone {took:.3f} s after the parent's kill -9")

@@ -42,6 +42,7 @@ from types import TracebackType
 from typing import IO, Any, NoReturn, TypeVar
 
 from robust_ctrl.errors import ConfigurationError, MeshcatServerError
+from robust_ctrl.lifetime import OWNER_POLL_PERIOD, owner_gone
 
 #: Loopback address every socket of the server binds to.
 LOOPBACK = "127.0.0.1"
@@ -51,9 +52,6 @@ DEFAULT_WEB_PORT = 7000
 DEFAULT_ZMQ_PORT = 6000
 #: Ports tried from the first one before giving up.
 PORT_ATTEMPTS = 100
-#: How often the server checks that its parent is its owner, in s (the
-#: lifeline pipe reports the owner's end at once; this is the fallback).
-OWNER_POLL_PERIOD = 0.5
 #: How long to wait for the server to report its addresses, in s.
 START_TIMEOUT = 20.0
 
@@ -143,9 +141,7 @@ def _serve(
             loop.stop()
 
     def check_parent() -> None:
-        # Re-parenting is immediate when the owner ends, even while it lingers
-        # as a zombie that os.kill still finds.
-        if os.getppid() != owner:
+        if owner_gone(owner):
             loop.stop()
 
     loop.add_handler(lifeline, lifeline_event, loop.READ | loop.ERROR)
