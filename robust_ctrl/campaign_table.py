@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -108,12 +109,23 @@ def one_line(text: str) -> str:
     return " ".join(text.split())
 
 
+#: What each status is: a run's result (ok, diverged) or its failure.
+STATUSES = ("ok", "diverged", "failed")
+
+
 def _typed(column: str, text: str) -> object:
     if column in STR_COLUMNS:
         return text
     if text == "":
         return None
     return int(text) if column in INT_COLUMNS else float(text)
+
+
+def _kind(column: str) -> str:
+    """What a cell of ``column`` holds, for messages."""
+    if column in STR_COLUMNS:
+        return "text"
+    return "a whole number" if column in INT_COLUMNS else "a number"
 
 
 def _read_csv(path: Path) -> tuple[list[str], list[Row]]:
@@ -133,12 +145,16 @@ def _read_csv(path: Path) -> tuple[list[str], list[Row]]:
                 f"out: line {number} of {str(path)!r} has {len(values)} fields, "
                 f"the header {len(columns)}: not a campaign table"
             )
-        try:
-            rows.append({c: _typed(c, v) for c, v in zip(columns, values, strict=True)})
-        except ValueError as error:
-            raise ConfigurationError(
-                f"out: line {number} of {str(path)!r}: {error}"
-            ) from error
+        row: Row = {}
+        for column, value in zip(columns, values, strict=True):
+            try:
+                row[column] = _typed(column, value)
+            except ValueError:
+                raise ConfigurationError(
+                    f"out: line {number} of {str(path)!r}: column {column!r} holds "
+                    f"{value!r}, not {_kind(column)}"
+                ) from None
+        rows.append(row)
     return columns, rows
 
 
@@ -154,10 +170,85 @@ def _arrow_schema(columns: Sequence[str]) -> Any:
 
 
 def _read_parquet(path: Path) -> tuple[list[str], list[Row]]:
+    """Columns and rows of a campaign Parquet file, its column types checked."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     table = pq.read_table(path)
+    for field in table.schema:
+        kind = field.type
+        if pa.types.is_null(kind):  # every cell empty
+            continue
+        if field.name in STR_COLUMNS:
+            fits = pa.types.is_string(kind) or pa.types.is_large_string(kind)
+        elif field.name in INT_COLUMNS:
+            fits = pa.types.is_integer(kind)
+        else:
+            fits = pa.types.is_floating(kind) or pa.types.is_integer(kind)
+        if not fits:
+            raise ConfigurationError(
+                f"out: {str(path)!r}: column {field.name!r} is of type {kind}, "
+                f"not {_kind(field.name)}"
+            )
     return list(table.column_names), table.to_pylist()
+
+
+def table_shape(columns: Sequence[str]) -> tuple[int, int]:
+    """The (nv, n_links) a campaign table's columns are numbered for.
+
+    nv is the most joints any per-joint family numbers (``viscous_j``,
+    ``iae_j``, ...), so that a table lacking a whole family still counts
+    its joints; n_links is the number of ``mass_i`` columns.
+    """
+    families = ("viscous", "coulomb", "initial_error", *ROW_METRICS)
+    nv = max(
+        sum(1 for c in columns if re.fullmatch(rf"{family}_\d+", c))
+        for family in families
+    )
+    return nv, sum(1 for c in columns if re.fullmatch(r"mass_\d+", c))
+
+
+def check_table(
+    path: str | Path, columns: Sequence[str], rows: Sequence[Row], nv: int, n_links: int
+) -> None:
+    """Refuse a table a campaign result cannot be read from, naming what is wrong.
+
+    Args:
+        path: Where the table was read (for the message).
+        columns: Its columns.
+        rows: Its typed rows (:func:`read_table`).
+        nv: Degrees of freedom.
+        n_links: Links.
+
+    Raises:
+        ConfigurationError: If a column of :func:`campaign_columns` is
+            missing, or a row has no whole-number ``draw``, no ``controller``,
+            a ``status`` not in :data:`STATUSES`, or is ok with a metric
+            missing; the message names the file, the column and the row.
+    """
+    missing = [c for c in campaign_columns(nv, n_links) if c not in columns]
+    if missing:
+        raise ConfigurationError(
+            f"path: {str(path)!r} is not a campaign table of {nv} joints and "
+            f"{n_links} links: it lacks the column(s) {missing}"
+        )
+    metrics = [f"{m}_{j + 1}" for m in ROW_METRICS for j in range(nv)]
+    for number, row in enumerate(rows, start=1):
+        where = f"path: {str(path)!r}, row {number}"
+        if not isinstance(row["draw"], int) or isinstance(row["draw"], bool):
+            raise ConfigurationError(f"{where}: column 'draw' holds {row['draw']!r}")
+        if not row["controller"]:
+            raise ConfigurationError(f"{where}: column 'controller' is empty")
+        if row["status"] not in STATUSES:
+            raise ConfigurationError(
+                f"{where}: column 'status' holds {row['status']!r}, not one of "
+                f"{STATUSES}"
+            )
+        empty = [c for c in metrics if row["status"] == "ok" and row[c] is None]
+        if empty:
+            raise ConfigurationError(
+                f"{where}: an ok run with no value in column {empty[0]!r}"
+            )
 
 
 def read_table(path: str | Path) -> tuple[list[str], list[Row]]:

@@ -11,7 +11,9 @@ chunk.
 
 from __future__ import annotations
 
+import math
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -50,6 +52,25 @@ SERIES = (
 #: Marks a ``.npz`` written by :meth:`SimulationLog.save`, with its layout.
 _FORMAT_KEY = "robust_ctrl_simulation_log"
 _FORMAT_VERSION = 1
+#: Most bytes the arrays of a loaded log may hold together: 1 GiB, a 6-DOF
+#: run of 40 min at 1 kHz; :meth:`SimulationLog.load` refuses more before
+#: allocating any of it.
+MAX_LOG_BYTES = 2**30
+#: Each array of a saved log: the dtype kinds it may have (floats, text,
+#: whole numbers) and its number of dimensions.
+_MEMBERS = {
+    **{name: ("f", 1 if name == "t" else 2) for name in SERIES},
+    "gamma": ("f", 1),
+    "dof_names": ("U", 1),
+    _FORMAT_KEY: ("iu", 0),
+}
+_KIND_NAMES = {"f": "floats", "U": "text", "iu": "a whole number"}
+#: What reading a damaged or forged archive raises.
+_UNREADABLE = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)
+_HEADER_READERS = {
+    (1, 0): np.lib.format.read_array_header_1_0,
+    (2, 0): np.lib.format.read_array_header_2_0,
+}
 
 
 @dataclass(frozen=True)
@@ -168,12 +189,21 @@ class SimulationLog:
 
     @classmethod
     def load(cls, path: str | Path) -> SimulationLog:
-        """A log written by :meth:`save`.
+        """A log written by :meth:`save`, checked before anything is allocated.
+
+        The file may come from anyone: each array's header is read and
+        checked first (the dtype the log writes, its number of dimensions,
+        no more bytes than the archive holds for it, :data:`MAX_LOG_BYTES`
+        in all), then the shapes against each other (every series has the
+        rows of ``t``, the widths of ``q`` and ``dq``; ``gamma`` and
+        ``dof_names`` have nv entries); only then is it read.
 
         Raises:
             ConfigurationError: If nothing exists at ``path``, it is a folder,
                 or it is not a saved log (e.g. an ``.npy`` array or a text
-                file); the message names the path.
+                file, Python objects, an array of another dtype, shape or
+                size than a log has); the message names the path and the
+                array.
         """
         source = Path(path)
         if source.is_dir():
@@ -192,24 +222,18 @@ class SimulationLog:
                 f"{str(source)!r} is not a log saved by SimulationLog.save "
                 "(not an .npz archive)"
             )
+        headers = _read_headers(source)
+        missing = [n for n in _MEMBERS if n not in headers and n != "dof_names"]
+        if missing:
+            raise _not_a_log(source, f"it lacks {', '.join(missing)}")
+        _check_layout(source, {name: shape for name, (shape, _) in headers.items()})
         try:
             with np.load(source, allow_pickle=False) as archive:
-                stored = {name: archive[name] for name in archive.files}
-        except (OSError, ValueError, zipfile.BadZipFile) as error:
-            reason = (
-                "it holds Python objects, which a saved log never does"
-                if "pickle" in str(error)
-                else f"an .npz archive it cannot read: {error}"
-            )
-            raise ConfigurationError(
-                f"{str(source)!r} is not a log saved by SimulationLog.save ({reason})"
+                stored = {name: archive[name] for name in headers}
+        except _UNREADABLE as error:
+            raise _not_a_log(
+                source, f"an .npz archive it cannot read: {error}"
             ) from error
-        missing = [n for n in (*SERIES, "gamma", _FORMAT_KEY) if n not in stored]
-        if missing:
-            raise ConfigurationError(
-                f"{str(source)!r} is not a log saved by SimulationLog.save "
-                f"(it lacks {', '.join(missing)})"
-            )
         version = int(stored.pop(_FORMAT_KEY))
         if version != _FORMAT_VERSION:
             raise ConfigurationError(
@@ -221,6 +245,109 @@ class SimulationLog:
             **{name: stored[name] for name in (*SERIES, "gamma")},
             dof_names=None if names is None else tuple(str(n) for n in names),
         )
+
+
+def _not_a_log(source: Path, why: str) -> ConfigurationError:
+    return ConfigurationError(
+        f"{str(source)!r} is not a log saved by SimulationLog.save ({why})"
+    )
+
+
+def _read_headers(source: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """The shape and dtype of each array of a log's archive, from headers only.
+
+    Reads the ``.npy`` header of every member :meth:`SimulationLog.load`
+    reads (a few hundred bytes each), never their data, and refuses a dtype
+    the log does not write, a wrong number of dimensions, and a declared
+    size above what the archive records for the member or above
+    :data:`MAX_LOG_BYTES` in all.
+
+    Raises:
+        ConfigurationError: Naming the path and the array.
+    """
+    headers = {}
+    total = 0
+    try:
+        with zipfile.ZipFile(source) as archive:
+            for info in archive.infolist():
+                name = info.filename.removesuffix(".npy")
+                if name not in _MEMBERS or name in headers:
+                    continue
+                with archive.open(info) as stream:
+                    version = np.lib.format.read_magic(stream)
+                    if version not in _HEADER_READERS:
+                        raise _not_a_log(
+                            source, f"its {name} array has .npy version {version}"
+                        )
+                    shape, _, dtype = _HEADER_READERS[version](stream)
+                    data = info.file_size - stream.tell()
+                kind, ndim = _MEMBERS[name]
+                if dtype.hasobject:
+                    raise _not_a_log(
+                        source,
+                        f"its {name} array holds Python objects, which a saved "
+                        "log never does",
+                    )
+                if dtype.kind not in kind or len(shape) != ndim:
+                    raise _not_a_log(
+                        source,
+                        f"its {name} array is {dtype} of shape {shape}; a log "
+                        f"writes {_KIND_NAMES[kind]} of {ndim} dimensions",
+                    )
+                size = math.prod(shape) * dtype.itemsize
+                if size > data:
+                    raise _not_a_log(
+                        source,
+                        f"its {name} array declares shape {shape} of {dtype}, "
+                        f"{size} bytes, but the archive holds {max(data, 0)} "
+                        "bytes for it",
+                    )
+                total += size
+                if total > MAX_LOG_BYTES:
+                    raise _not_a_log(
+                        source,
+                        f"its arrays, up to {name}, hold more than "
+                        f"MAX_LOG_BYTES = {MAX_LOG_BYTES} bytes",
+                    )
+                headers[name] = (shape, dtype)
+    except _UNREADABLE as error:
+        if isinstance(error, ConfigurationError):
+            raise
+        raise _not_a_log(source, f"an .npz archive it cannot read: {error}") from error
+    return headers
+
+
+def _check_layout(source: Path, shapes: dict[str, tuple[int, ...]]) -> None:
+    """Refuse arrays whose shapes do not fit together as one log's.
+
+    Raises:
+        ConfigurationError: Naming the path and the first array that does
+            not fit (its shape and the expected one).
+    """
+    rows = shapes["t"][0]
+    nq, nv = shapes["q"][1], shapes["dq"][1]
+    expected: dict[str, tuple[int | None, ...]] = {
+        name: (rows, nq if name in ("q", "q_ref") else nv)
+        for name in SERIES
+        if name not in ("t", "controller_state")
+    }
+    expected["controller_state"] = (rows, None)
+    expected["gamma"] = (nv,)
+    expected["dof_names"] = (nv,)
+    expected[_FORMAT_KEY] = ()
+    for name, want in expected.items():
+        shape = shapes.get(name)
+        if shape is None:
+            continue
+        if len(shape) != len(want) or any(
+            w is not None and s != w for s, w in zip(shape, want, strict=True)
+        ):
+            shown = tuple("k" if w is None else w for w in want)
+            raise _not_a_log(
+                source,
+                f"its {name} array has shape {shape}; with {rows} rows of t, "
+                f"nq = {nq} and nv = {nv} a log's has {shown}",
+            )
 
 
 @dataclass(frozen=True)

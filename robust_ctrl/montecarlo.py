@@ -45,7 +45,6 @@ import functools
 import hashlib
 import itertools
 import os
-import re
 import threading
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -65,10 +64,12 @@ from robust_ctrl.campaign_table import (
     ROW_METRICS,
     Row,
     campaign_columns,
+    check_table,
     finished_rows,
     one_line,
     open_output,
     read_table,
+    table_shape,
 )
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.disturbance import SinusoidalDisturbance
@@ -878,19 +879,23 @@ def read_campaign(
         path: A ``.csv`` or ``.parquet`` table.
         controllers: Controller keys in order; those of the table, in order
             of appearance, when None.
-        nv: Degrees of freedom; counted from the ``iae_j`` columns when None.
+        nv: Degrees of freedom; counted from the per-joint columns when None.
 
     Returns:
         The table, rows as stored.
 
     Raises:
-        ConfigurationError: If ``path`` has another suffix, a malformed row,
-            or (Parquet) pyarrow is missing.
+        ConfigurationError: If ``path`` has another suffix, lacks a column
+            of :func:`campaign_columns`, holds a non-number where a number
+            belongs or a row that is no result
+            (:func:`~robust_ctrl.campaign_table.check_table`; the file, the
+            column and the row named), or (Parquet) pyarrow is missing.
         OSError: If it cannot be read.
     """
     columns, rows = read_table(path)
+    counted, n_links = table_shape(columns)
+    nv = counted if nv is None else nv
+    check_table(path, columns, rows, nv, n_links)
     if controllers is None:
         controllers = list(dict.fromkeys(str(r["controller"]) for r in rows))
-    if nv is None:
-        nv = sum(1 for c in columns if re.fullmatch(r"iae_\d+", c))
     return CampaignResult(rows, tuple(controllers), nv)

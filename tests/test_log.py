@@ -112,3 +112,86 @@ def test_dataframe_without_pandas_names_the_extra(log, monkeypatch):
     monkeypatch.setattr(importlib.util, "find_spec", without_pandas)
     with pytest.raises(ConfigurationError, match=r"robust_ctrl\[data\]"):
         log.to_dataframe()
+
+
+# --- untrusted files: refused from their headers, before any allocation ------
+
+
+def _npy(shape, descr="<f8", data=b""):
+    """A .npy member: its header declares ``shape``, ``data`` follows."""
+    import io
+
+    buffer = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        buffer, {"descr": descr, "fortran_order": False, "shape": shape}
+    )
+    return buffer.getvalue() + data
+
+
+def _forged(log, tmp_path, member, content, declared_size=None):
+    """``log`` saved, with one member replaced (and its recorded size, if told)."""
+    import zipfile
+
+    saved = tmp_path / "saved.npz"
+    log.save(saved)
+    forged = tmp_path / f"forged-{member}.npz"
+    with (
+        zipfile.ZipFile(saved) as source,
+        zipfile.ZipFile(forged, "w", zipfile.ZIP_DEFLATED) as target,
+    ):
+        for info in source.infolist():
+            if info.filename != f"{member}.npy":
+                target.writestr(info.filename, source.read(info))
+        target.writestr(f"{member}.npy", content)
+        if declared_size is not None:
+            # the central directory, which readers trust, lies about the size
+            target.getinfo(f"{member}.npy").file_size = declared_size
+    return forged
+
+
+def _refused_quickly(path, *fragments):
+    import time
+
+    start = time.perf_counter()
+    with pytest.raises(ConfigurationError) as caught:
+        SimulationLog.load(path)
+    took = time.perf_counter() - start
+    message = str(caught.value)
+    assert str(path) in message
+    for fragment in fragments:
+        assert fragment in message
+    return took
+
+
+def test_a_small_archive_declaring_gigabytes_is_refused_in_milliseconds(log, tmp_path):
+    # 4 MB of data behind a header declaring (2**27, 4) float64: 4 GiB
+    shape = (2**27, 4)
+    huge = _forged(log, tmp_path, "q", _npy(shape, data=bytes(4 << 20)))
+    took = _refused_quickly(huge, "its q array", f"{2**27 * 4 * 8} bytes")
+    # a declared (2**40,) likewise, not a MemoryError
+    endless = _forged(log, tmp_path, "t", _npy((2**40,)))
+    took = max(took, _refused_quickly(endless, "its t array", str(2**40 * 8)))
+    # a recorded size that matches the header: the stated limit refuses it
+    lying = _forged(log, tmp_path, "q", _npy(shape), declared_size=2**33)
+    took = max(took, _refused_quickly(lying, "MAX_LOG_BYTES"))
+    print(f"slowest refusal {took * 1e3:.1f} ms")
+    assert took < 0.5
+
+
+def test_arrays_that_do_not_fit_together_are_refused_naming_them(log, tmp_path):
+    rows, nv = log.dq.shape
+    short = _forged(
+        log, tmp_path, "tau", _npy((rows - 1, nv), data=bytes(8 * (rows - 1) * nv))
+    )
+    _refused_quickly(short, "its tau array has shape", f"{rows} rows of t")
+    names = np.array(["a", "b"])
+    wrong_names = _forged(
+        log, tmp_path, "dof_names", _npy((2,), names.dtype.str, names.tobytes())
+    )
+    _refused_quickly(wrong_names, "its dof_names array has shape (2,)", f"nv = {nv}")
+    gamma = _forged(log, tmp_path, "gamma", _npy((nv,), "<i8", bytes(8 * nv)))
+    _refused_quickly(gamma, "its gamma array is int64", "floats")
+    flat = _forged(log, tmp_path, "q", _npy((rows,), data=bytes(8 * rows)))
+    _refused_quickly(flat, "its q array", "2 dimensions")
+    # and the untouched log still loads
+    assert SimulationLog.load(tmp_path / "saved.npz").t.shape == (rows,)

@@ -409,3 +409,61 @@ def test_each_row_carries_the_warnings_of_its_own_law_only(base):
             base, UncertaintyDistribution(), (name,), 1, seed=3, workers=1
         ).rows
         assert by_law[name] == alone["message"], name
+
+
+def _edited(source, target, edit):
+    """The CSV ``source`` with ``edit(header, rows)`` applied, as ``target``."""
+    with source.open(newline="") as handle:
+        header, *rows = list(csv.reader(handle))
+    header, rows = edit(header, rows)
+    with target.open("w", newline="") as handle:
+        csv.writer(handle, lineterminator="\n").writerows([header, *rows])
+    return target
+
+
+def test_reading_a_damaged_table_names_the_file_the_column_and_the_row(base, tmp_path):
+    good = tmp_path / "good.csv"
+    run_campaign(base, UncertaintyDistribution(), ("pd",), 2, seed=1, out=good)
+    assert len(read_campaign(good).rows) == 2
+
+    def without_iae_2(header, rows):
+        gone = header.index("iae_2")
+        return (
+            [c for i, c in enumerate(header) if i != gone],
+            [[v for i, v in enumerate(r) if i != gone] for r in rows],
+        )
+
+    def word_in(column, row, word):
+        def edit(header, rows):
+            rows[row][header.index(column)] = word
+            return header, rows
+
+        return edit
+
+    cases = [
+        (without_iae_2, ["lacks the column(s) ['iae_2']"]),
+        (word_in("payload", 1, "heavy"), ["line 3", "'payload'", "'heavy'", "number"]),
+        (word_in("draw", 0, "1.5"), ["line 2", "'draw'", "whole number"]),
+        (word_in("status", 0, "fine"), ["row 1", "'status'", "'fine'"]),
+        (word_in("iae_1", 1, ""), ["row 2", "ok run", "'iae_1'"]),
+    ]
+    for number, (edit, fragments) in enumerate(cases):
+        damaged = _edited(good, tmp_path / f"damaged{number}.csv", edit)
+        with pytest.raises(ConfigurationError) as caught:
+            read_campaign(damaged)
+        message = str(caught.value)
+        assert str(damaged) in message
+        for fragment in fragments:
+            assert fragment in message, (fragment, message)
+    pa = pytest.importorskip("pyarrow")
+    import pyarrow.parquet as pq
+
+    typed = pa.Table.from_pylist(
+        [{**r, "payload": "heavy"} for r in read_campaign(good).rows]
+    )
+    parquet = tmp_path / "damaged.parquet"
+    pq.write_table(typed, parquet)
+    with pytest.raises(
+        ConfigurationError, match=r"damaged\.parquet.*'payload'.*string"
+    ):
+        read_campaign(parquet)
