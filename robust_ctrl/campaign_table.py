@@ -13,14 +13,15 @@ refusing a table run under other conditions.
 from __future__ import annotations
 
 import csv
+import fcntl
 import os
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.outputs import atomic_write, check_output_file, require
+from robust_ctrl.errors import ConfigurationError, OutputFull
+from robust_ctrl.outputs import FULL_ERRORS, atomic_write, check_output_file, require
 
 #: One row of a campaign table, by column.
 Row = dict[str, object]
@@ -315,8 +316,43 @@ class TableFile:
         self.columns = columns
         self.parquet = path.suffix.lower() == ".parquet"
         self.log = path.with_name(path.name + ".partial.csv")
+        self.lock = path.with_name(path.name + ".lock")
         self._handle: Any = None
         self._writer: Any = None
+        self._lock: Any = None
+
+    def hold(self) -> None:
+        """Take the output's lock (``<name>.lock``) until :meth:`finish`.
+
+        Raises:
+            ConfigurationError: If another campaign holds it: the table is
+                being written, and neither overwriting nor resuming it may
+                start.
+        """
+        while self._lock is None:
+            handle = self.lock.open("a")
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                raise ConfigurationError(
+                    f"out: {str(self.path)!r} is being written by another "
+                    f"campaign, which holds {str(self.lock)!r}; wait until it "
+                    "ends before overwriting or resuming it"
+                ) from None
+            # the holder before removes the file as it lets go: a lock taken
+            # on a removed file guards nothing, take the new one's
+            if _same_file(self.lock, handle.fileno()):
+                self._lock = handle
+            else:
+                handle.close()
+
+    def release(self) -> None:
+        """Let go of the lock (and remove its file), if held."""
+        if self._lock is not None:
+            self.lock.unlink(missing_ok=True)
+            self._lock.close()
+            self._lock = None
 
     def exists(self) -> bool:
         """Whether the table or its log is on disk."""
@@ -352,38 +388,77 @@ class TableFile:
         self._writer = self._csv(self._handle)
 
     def append(self, rows: Sequence[Row]) -> None:
-        """Add one draw's rows and push them to the disk."""
-        self._writer.writerows(rows)
-        self._handle.flush()
-        os.fsync(self._handle.fileno())
+        """Add one draw's rows and push them to the disk.
+
+        Raises:
+            OutputFull: If the disk is full or a size limit is reached; the
+                rows appended before are kept, for resuming.
+        """
+        try:
+            self._writer.writerows(rows)
+            self._handle.flush()
+            os.fsync(self._handle.fileno())
+        except OSError as error:
+            if error.errno not in FULL_ERRORS:
+                raise
+            raise OutputFull(
+                f"out: cannot append to {str(self.log)!r}: {error.strerror}; "
+                f"{self._kept()}",
+                str(self.log),
+            ) from error
+
+    def _kept(self) -> str:
+        return (
+            f"the rows of the draws finished before are kept in {str(self.log)!r}: "
+            "make room, then resume=True (--resume) continues"
+        )
 
     def finish(self, rows: Sequence[Row]) -> None:
         """Replace the output by the sorted table ``rows``, then drop the log.
 
         With no rows (a campaign stopped before its first draw), the output
         is left as it was: an overwriting campaign that produced nothing
-        must not have destroyed the table it was to replace.
-        """
-        self.close()
-        if rows and self.parquet:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
+        must not have destroyed the table it was to replace. The lock is
+        let go in any case.
 
-            table = pa.Table.from_pylist(list(rows), schema=_arrow_schema(self.columns))
-            with atomic_write(self.path, "wb") as handle:
-                pq.write_table(table, handle)
-        elif rows:
-            with atomic_write(self.path, "w") as handle:
-                writer = self._csv(handle)
-                writer.writeheader()
-                writer.writerows(rows)
+        Raises:
+            OutputFull: If the disk is full or a size limit is reached; the
+                output is as it was and the log keeps the rows, for resuming.
+        """
+        try:
+            self.close()
+            if rows and self.parquet:
+                import pyarrow as pa
+                import pyarrow.parquet as pq
+
+                schema = _arrow_schema(self.columns)
+                table = pa.Table.from_pylist(list(rows), schema=schema)
+                with atomic_write(self.path, "wb") as handle:
+                    pq.write_table(table, handle)
+            elif rows:
+                with atomic_write(self.path, "w") as handle:
+                    writer = self._csv(handle)
+                    writer.writeheader()
+                    writer.writerows(rows)
+        except OutputFull as error:
+            raise OutputFull(f"out: {error}; {self._kept()}", error.path) from error
+        except ConfigurationError as error:  # e.g. a FIFO with no reader
+            raise ConfigurationError(f"out: {error}; {self._kept()}") from error
+        finally:
+            self.release()
         self.log.unlink(missing_ok=True)
 
     def close(self) -> None:
         """Close the log (the rows appended so far stay on disk)."""
         if self._handle is not None:
-            self._handle.close()
-            self._handle = None
+            handle, self._handle = self._handle, None
+            try:
+                handle.close()
+            except OSError as error:
+                # the rows an append could not write are lost (a torn last
+                # line at most, which reading drops); the file is closed
+                if error.errno not in FULL_ERRORS:
+                    raise
 
     def _csv(self, handle: Any) -> csv.DictWriter:
         return csv.DictWriter(handle, self.columns, lineterminator="\n")
@@ -421,12 +496,14 @@ def open_output(
         resume: Whether an existing table is to be continued.
 
     Returns:
-        The output, not yet started (see :meth:`TableFile.start`).
+        The output, its lock held (see :meth:`TableFile.hold`), not yet
+        started (see :meth:`TableFile.start`).
 
     Raises:
         ConfigurationError: If ``out`` has another suffix, needs a missing
-            pyarrow, cannot be written, or exists without ``overwrite`` or
-            ``resume``; or if both are passed.
+            pyarrow, cannot be written, is being written by another
+            campaign, or exists without ``overwrite`` or ``resume``; or if
+            both are passed.
     """
     path = Path(out)
     if path.suffix.lower() not in FORMATS:
@@ -439,7 +516,9 @@ def open_output(
     table = TableFile(path, columns)
     if overwrite and resume:
         raise ConfigurationError("out: pass overwrite=True or resume=True, not both")
+    table.hold()
     if table.exists() and not (overwrite or resume):
+        table.release()
         found = [str(p) for p in (table.path, table.log) if p.exists()]
         raise ConfigurationError(
             f"out: {' and '.join(map(repr, found))} "
@@ -447,6 +526,14 @@ def open_output(
             "(--overwrite) or resume=True (--resume)"
         )
     return table
+
+
+def _same_file(path: Path, fd: int) -> bool:
+    """Whether ``path`` still names the file open as ``fd``."""
+    try:
+        return os.stat(path).st_ino == os.fstat(fd).st_ino
+    except FileNotFoundError:
+        return False
 
 
 def finished_rows(

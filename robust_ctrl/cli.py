@@ -21,13 +21,14 @@ import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, TextIO
 
 from robust_ctrl.campaign_table import TableFile, campaign_columns, one_line
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.errors import (
     CampaignIncomplete,
     ConfigurationError,
+    OutputFull,
     RobustCtrlError,
 )
 from robust_ctrl.iae_table import format_report, run_benchmark, save_figures, to_json
@@ -352,7 +353,8 @@ def _benchmark_parser(parser: argparse.ArgumentParser) -> None:
         type=path,
         metavar="PATH",
         help="also write the results as JSON to this file (its folder must "
-        "exist; not the --plot folder; default: none)",
+        "exist; not the --plot folder; '-': to stdout, the report then goes "
+        "to stderr; default: none)",
     )
     outputs.add_argument(
         "--plot",
@@ -402,7 +404,8 @@ def _readings_parser(parser: argparse.ArgumentParser) -> None:
         type=path,
         metavar="PATH",
         help="also write the verdicts and every IAE as JSON to this file "
-        "(its folder must exist; default: none)",
+        "(its folder must exist; '-': to stdout, the report then goes to "
+        "stderr; default: none)",
     )
 
 
@@ -717,8 +720,7 @@ def _check_new_folder(folder: Path, option: str) -> None:
 
 def _benchmark(args: argparse.Namespace) -> int:
     names = _distinct(args.controllers)
-    if args.json is not None:
-        check_output_file(args.json, "--json")
+    _check_json(args.json)
     if args.plot is not None:
         if args.record != "full":
             raise ConfigurationError("--plot: the figures need --record full")
@@ -742,24 +744,53 @@ def _benchmark(args: argparse.Namespace) -> int:
         batched=not args.one_by_one,
         progress=progress,
     )
-    print(format_report(result))
+    report = _report_stream(args.json)
+    print(format_report(result), file=report)
     if args.json is not None:
-        with _writing("--json", args.json), atomic_write(args.json) as handle:
-            json.dump(to_json(result), handle, indent=2)
+        _write_json(args.json, to_json(result))
     if args.plot is not None:
         # made only now, so that a refused or interrupted run leaves nothing
         check_output_folder(args.plot, "--plot")
         with _writing("--plot", args.plot):
             for written in save_figures(result, args.plot):
-                print(f"wrote {written}")
+                print(f"wrote {written}", file=report)
     return 0
+
+
+def _to_stdout(json_path: Path | None) -> bool:
+    return json_path is not None and str(json_path) == "-"
+
+
+def _check_json(json_path: Path | None) -> None:
+    """``--json``, checked before the runs (``-`` is standard output)."""
+    if json_path is not None and not _to_stdout(json_path):
+        check_output_file(json_path, "--json")
+
+
+def _report_stream(json_path: Path | None) -> TextIO:
+    """Where the human report goes: stderr when the JSON takes stdout."""
+    return sys.stderr if _to_stdout(json_path) else sys.stdout
+
+
+def _write_json(json_path: Path, data: object) -> None:
+    """``data`` as JSON to ``--json``: a file, or standard output for ``-``."""
+    if _to_stdout(json_path):
+        json.dump(data, sys.stdout, indent=2)
+        print()
+        return
+    with _writing("--json", json_path), atomic_write(json_path) as handle:
+        json.dump(data, handle, indent=2)
 
 
 @contextmanager
 def _writing(option: str, path: Path) -> Iterator[None]:
-    """Turn an OSError while writing an output into one naming its option."""
+    """Turn an error while writing an output into one naming its option."""
     try:
         yield
+    except OutputFull as error:
+        raise OutputFull(f"{option}: {error}", error.path) from error
+    except ConfigurationError as error:
+        raise ConfigurationError(f"{option}: {error}") from error
     except OSError as error:
         raise ConfigurationError(
             f"{option}: cannot write {str(path)!r}: {error.strerror or error}"
@@ -769,6 +800,11 @@ def _writing(option: str, path: Path) -> Iterator[None]:
 def _campaign_output(args: argparse.Namespace) -> Path:
     """``--out``, checked: a known suffix, writable, never truncated silently."""
     out: Path = args.out
+    if str(out) == "-":
+        raise ConfigurationError(
+            "--out: a campaign table cannot go to standard output ('-'): it is "
+            "appended to as draws finish and replaced at the end; give a file"
+        )
     suffix = out.suffix.lower()
     if suffix not in (".csv", ".parquet"):
         raise ConfigurationError(
@@ -898,8 +934,7 @@ def _montecarlo(args: argparse.Namespace) -> int:
 
 
 def _readings(args: argparse.Namespace) -> int:
-    if args.json is not None:
-        check_output_file(args.json, "--json")
+    _check_json(args.json)
     wanted = _distinct(args.readings, "--readings")
     chosen = [r for r in ALL_READINGS if r.name in wanted]
     for reading in chosen:
@@ -907,15 +942,15 @@ def _readings(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result = run_readings(chosen, duration=args.duration, engine=args.engine)
-    print(format_readings(result))
+    report = _report_stream(args.json)
+    print(format_readings(result), file=report)
     # the simulator's warnings, once each, under the table they qualify
     raised = dict.fromkeys(f"{type(w.message).__name__}: {w.message}" for w in caught)
     if raised:
-        print("\nWarnings the runs raised:")
-        print("\n".join(f"  {line}" for line in raised))
+        print("\nWarnings the runs raised:", file=report)
+        print("\n".join(f"  {line}" for line in raised), file=report)
     if args.json is not None:
-        with _writing("--json", args.json), atomic_write(args.json) as handle:
-            json.dump(readings_to_json(result), handle, indent=2)
+        _write_json(args.json, readings_to_json(result))
     return 0
 
 

@@ -79,6 +79,22 @@ class CampaignIncomplete(RobustCtrlError):
         self.total = total
 
 
+class OutputFull(RobustCtrlError):
+    """An output could not be written: the disk is full or a size limit hit.
+
+    The message names the path and says what was kept (the file as it was,
+    or, for a campaign, the rows in its ``.partial.csv`` that resuming
+    continues from).
+
+    Attributes:
+        path: The output.
+    """
+
+    def __init__(self, message: str, path: str) -> None:
+        super().__init__(message)
+        self.path = path
+
+
 class MeshcatServerError(RobustCtrlError, RuntimeError):
     """The Meshcat server could not be started."""
 

@@ -9,6 +9,7 @@ import warnings
 from dataclasses import dataclass
 from dataclasses import field as dataclass_field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -19,6 +20,7 @@ from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.errors import ConfigurationError, RunFailed
 from robust_ctrl.metrics import TrackingMetrics
+from robust_ctrl.outputs import atomic_write
 from robust_ctrl.paper import TABLE_3, PaperScenario
 from robust_ctrl.physics import resolve_engine
 from robust_ctrl.problem import TrackingProblem
@@ -649,9 +651,8 @@ def save_figures(result: BenchmarkResult, folder: Path) -> list[Path]:
     diverged = [name for name, r in runs.items() if r.metrics is None]
     note = f"; diverged, not shown: {', '.join(diverged)}" if diverged else ""
     written = [folder / "fig7_iae.png"]
-    iae_bars(iae, paper=paper, robot=robot, conditions=conditions + note).savefig(
-        written[0], dpi=120
-    )
+    bars = iae_bars(iae, paper=paper, robot=robot, conditions=conditions + note)
+    _save_png(bars, written[0])
     logs = {
         name: r.log
         for name, r in runs.items()
@@ -663,6 +664,12 @@ def save_figures(result: BenchmarkResult, folder: Path) -> list[Path]:
     for joint in range(robot.nv if logs else 0):
         path = folder / f"fig{joint + 3}_link{joint + 1}.png"
         figure = link_figure(logs, joint, robot=robot, conditions=conditions)
-        figure.savefig(path, dpi=120)
+        _save_png(figure, path)
         written.append(path)
     return written
+
+
+def _save_png(figure: Any, path: Path) -> None:
+    """``figure`` as a PNG at ``path``, through the toolkit's one writer."""
+    with atomic_write(path, "wb") as handle:
+        figure.savefig(handle, format="png", dpi=120)

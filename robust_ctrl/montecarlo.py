@@ -781,10 +781,14 @@ def run_campaign(
     rows: list[Row] = []
     conditions = study_conditions(base, controllers)
     if table is not None:
-        if resume:
-            parameters = [draw_parameters(d, distribution) for d in draws]
-            rows = finished_rows(table, parameters, conditions, controllers)
-        table.start(rows)
+        try:
+            if resume:
+                parameters = [draw_parameters(d, distribution) for d in draws]
+                rows = finished_rows(table, parameters, conditions, controllers)
+            table.start(rows)
+        except BaseException:
+            table.release()
+            raise
     done = {int(str(r["draw"])) for r in rows}
     todo = [d for d in draws if d.index not in done]
     # Geometry is not simulated; leaving it behind keeps the tasks small.

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from robust_ctrl.model import RobotModel
+from robust_ctrl.outputs import atomic_write
 
 if TYPE_CHECKING:
     import yourdfpy
@@ -381,7 +382,8 @@ def write_scara_urdf(path: str | Path, params: ScaraParameters = TABLE_2) -> Pat
         The path written.
     """
     destination = Path(path)
-    destination.write_text(scara_urdf_string(params), encoding="utf-8")
+    with atomic_write(destination, "wb") as handle:
+        handle.write(scara_urdf_string(params).encode("utf-8"))
     return destination
 
 
