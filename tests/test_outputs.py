@@ -375,7 +375,7 @@ CAMPAIGN = textwrap.dedent(
 )
 
 
-def test_a_running_campaigns_table_cannot_be_overwritten_or_resumed(tmp_path):
+def test_a_running_campaigns_table_cannot_be_overwritten_or_resumed(tmp_path, capsys):
     out = tmp_path / "mc.csv"
     sidecar = tmp_path / "mc.csv.partial.csv"
     running = subprocess.Popen(
@@ -399,6 +399,14 @@ def test_a_running_campaigns_table_cannot_be_overwritten_or_resumed(tmp_path):
                     out=out,
                     **mode,
                 )
+        # and the command line: one line naming --out, exit 2
+        for mode in ("--overwrite", "--resume"):
+            argv = ["montecarlo", "--runs", "200", "--controllers", "pd"]
+            assert main([*argv, "--out", str(out), mode]) == 2
+            err = capsys.readouterr().err.strip()
+            assert len(err.splitlines()) == 1
+            assert err.startswith("robust-ctrl: error: --out: ")
+            assert "being written by another campaign" in err
         assert running.poll() is None
     finally:
         running.kill()
