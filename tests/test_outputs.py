@@ -502,3 +502,30 @@ def test_a_running_campaigns_table_cannot_be_overwritten_or_resumed(tmp_path, ca
     )
     assert len(again.rows) == 1
     assert not (tmp_path / "mc.csv.lock").exists()
+
+
+def test_an_html_replay_saved_through_a_symlink_and_a_fifo(short_log, tmp_path):
+    meshcat = pytest.importorskip("meshcat")
+    from robust_ctrl.visualization.meshcat import replay_runs
+    from robust_ctrl.visualization.meshcat_server import MeshcatServer
+
+    robot = PaperScenario().problem().nominal
+    with MeshcatServer() as server:
+        viewer = meshcat.Visualizer(zmq_url=server.zmq_url)
+        scene = replay_runs(viewer, robot, {"PD": short_log})
+        real = tmp_path / "real.html"
+        real.write_text("old")
+        link = tmp_path / "replay.html"
+        link.symlink_to(real)
+        scene.save_html(link)
+        fifo = tmp_path / "pipe.html"
+        os.mkfifo(fifo)
+        with Reader(fifo) as reader:
+            scene.save_html(fifo)
+        with pytest.raises(ConfigurationError, match="FIFO that no process reads"):
+            scene.save_html(fifo)
+        # the page asks the server for the scene: while it runs
+        page = scene.static_html()
+    assert link.is_symlink()
+    assert real.read_text() == reader.data.decode() == page
+    assert stat.S_ISFIFO(fifo.lstat().st_mode)
