@@ -13,6 +13,7 @@ import argparse
 import importlib.metadata
 import importlib.util
 import json
+import logging
 import math
 import os
 import re
@@ -884,6 +885,9 @@ def _montecarlo(args: argparse.Namespace) -> int:
     client = None
     if args.scheduler is not None:
         client = connect_scheduler(args.scheduler, args.scheduler_timeout)
+        # a lost scheduler is the one line of CampaignIncomplete, not the
+        # client's traceback of every reconnection it tried
+        logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
     try:
         result = run_campaign(
             base,

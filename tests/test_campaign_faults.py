@@ -882,7 +882,7 @@ def test_a_killed_dask_scheduler_leaves_missing_draws_that_resume_runs(tmp_path)
                 os.killpg(process.pid, signal.SIGKILL)
             process.wait()
     assert campaign.returncode == 3
-    last = stderr.strip().splitlines()[-1]
+    (last,) = stderr.strip().splitlines()
     kept = {r["draw"] for r in read_campaign(out).rows}
     missing = 12 - len(kept)
     assert 0 < missing < 12, "the scheduler died before or after every draw"
