@@ -13,13 +13,15 @@ refusing a table run under other conditions.
 from __future__ import annotations
 
 import csv
+import fcntl
 import os
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.outputs import atomic_write, check_output_file, require
+from robust_ctrl.errors import ConfigurationError, OutputFull
+from robust_ctrl.outputs import FULL_ERRORS, atomic_write, check_output_file, require
 
 #: One row of a campaign table, by column.
 Row = dict[str, object]
@@ -137,12 +139,23 @@ def one_line(text: str) -> str:
     return " ".join(text.split())
 
 
+#: What each status is: a run's result (ok, diverged) or its failure.
+STATUSES = ("ok", "diverged", "failed")
+
+
 def _typed(column: str, text: str) -> object:
     if column in STR_COLUMNS:
         return text
     if text == "":
         return None
     return int(text) if column in INT_COLUMNS else float(text)
+
+
+def _kind(column: str) -> str:
+    """What a cell of ``column`` holds, for messages."""
+    if column in STR_COLUMNS:
+        return "text"
+    return "a whole number" if column in INT_COLUMNS else "a number"
 
 
 def _read_csv(path: Path) -> tuple[list[str], list[Row]]:
@@ -162,12 +175,16 @@ def _read_csv(path: Path) -> tuple[list[str], list[Row]]:
                 f"out: line {number} of {str(path)!r} has {len(values)} fields, "
                 f"the header {len(columns)}: not a campaign table"
             )
-        try:
-            rows.append({c: _typed(c, v) for c, v in zip(columns, values, strict=True)})
-        except ValueError as error:
-            raise ConfigurationError(
-                f"out: line {number} of {str(path)!r}: {error}"
-            ) from error
+        row: Row = {}
+        for column, value in zip(columns, values, strict=True):
+            try:
+                row[column] = _typed(column, value)
+            except ValueError:
+                raise ConfigurationError(
+                    f"out: line {number} of {str(path)!r}: column {column!r} holds "
+                    f"{value!r}, not {_kind(column)}"
+                ) from None
+        rows.append(row)
     return columns, rows
 
 
@@ -183,10 +200,85 @@ def _arrow_schema(columns: Sequence[str]) -> Any:
 
 
 def _read_parquet(path: Path) -> tuple[list[str], list[Row]]:
+    """Columns and rows of a campaign Parquet file, its column types checked."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     table = pq.read_table(path)
+    for field in table.schema:
+        kind = field.type
+        if pa.types.is_null(kind):  # every cell empty
+            continue
+        if field.name in STR_COLUMNS:
+            fits = pa.types.is_string(kind) or pa.types.is_large_string(kind)
+        elif field.name in INT_COLUMNS:
+            fits = pa.types.is_integer(kind)
+        else:
+            fits = pa.types.is_floating(kind) or pa.types.is_integer(kind)
+        if not fits:
+            raise ConfigurationError(
+                f"out: {str(path)!r}: column {field.name!r} is of type {kind}, "
+                f"not {_kind(field.name)}"
+            )
     return list(table.column_names), table.to_pylist()
+
+
+def table_shape(columns: Sequence[str]) -> tuple[int, int]:
+    """The (nv, n_links) a campaign table's columns are numbered for.
+
+    nv is the most joints any per-joint family numbers (``viscous_j``,
+    ``iae_j``, ...), so that a table lacking a whole family still counts
+    its joints; n_links is the number of ``mass_i`` columns.
+    """
+    families = ("viscous", "coulomb", "initial_error", *ROW_METRICS)
+    nv = max(
+        sum(1 for c in columns if re.fullmatch(rf"{family}_\d+", c))
+        for family in families
+    )
+    return nv, sum(1 for c in columns if re.fullmatch(r"mass_\d+", c))
+
+
+def check_table(
+    path: str | Path, columns: Sequence[str], rows: Sequence[Row], nv: int, n_links: int
+) -> None:
+    """Refuse a table a campaign result cannot be read from, naming what is wrong.
+
+    Args:
+        path: Where the table was read (for the message).
+        columns: Its columns.
+        rows: Its typed rows (:func:`read_table`).
+        nv: Degrees of freedom.
+        n_links: Links.
+
+    Raises:
+        ConfigurationError: If a column of :func:`campaign_columns` is
+            missing, or a row has no whole-number ``draw``, no ``controller``,
+            a ``status`` not in :data:`STATUSES`, or is ok with a metric
+            missing; the message names the file, the column and the row.
+    """
+    missing = [c for c in campaign_columns(nv, n_links) if c not in columns]
+    if missing:
+        raise ConfigurationError(
+            f"path: {str(path)!r} is not a campaign table of {nv} joints and "
+            f"{n_links} links: it lacks the column(s) {missing}"
+        )
+    metrics = [f"{m}_{j + 1}" for m in ROW_METRICS for j in range(nv)]
+    for number, row in enumerate(rows, start=1):
+        where = f"path: {str(path)!r}, row {number}"
+        if not isinstance(row["draw"], int) or isinstance(row["draw"], bool):
+            raise ConfigurationError(f"{where}: column 'draw' holds {row['draw']!r}")
+        if not row["controller"]:
+            raise ConfigurationError(f"{where}: column 'controller' is empty")
+        if row["status"] not in STATUSES:
+            raise ConfigurationError(
+                f"{where}: column 'status' holds {row['status']!r}, not one of "
+                f"{STATUSES}"
+            )
+        empty = [c for c in metrics if row["status"] == "ok" and row[c] is None]
+        if empty:
+            raise ConfigurationError(
+                f"{where}: an ok run with no value in column {empty[0]!r}"
+            )
 
 
 def read_table(path: str | Path) -> tuple[list[str], list[Row]]:
@@ -253,8 +345,43 @@ class TableFile:
         self.columns = columns
         self.parquet = path.suffix.lower() == ".parquet"
         self.log = path.with_name(path.name + ".partial.csv")
+        self.lock = path.with_name(path.name + ".lock")
         self._handle: Any = None
         self._writer: Any = None
+        self._lock: Any = None
+
+    def hold(self) -> None:
+        """Take the output's lock (``<name>.lock``) until :meth:`finish`.
+
+        Raises:
+            ConfigurationError: If another campaign holds it: the table is
+                being written, and neither overwriting nor resuming it may
+                start.
+        """
+        while self._lock is None:
+            handle = self.lock.open("a")
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                raise ConfigurationError(
+                    f"out: {str(self.path)!r} is being written by another "
+                    f"campaign, which holds {str(self.lock)!r}; wait until it "
+                    "ends before overwriting or resuming it"
+                ) from None
+            # the holder before removes the file as it lets go: a lock taken
+            # on a removed file guards nothing, take the new one's
+            if _same_file(self.lock, handle.fileno()):
+                self._lock = handle
+            else:
+                handle.close()
+
+    def release(self) -> None:
+        """Let go of the lock (and remove its file), if held."""
+        if self._lock is not None:
+            self.lock.unlink(missing_ok=True)
+            self._lock.close()
+            self._lock = None
 
     def exists(self) -> bool:
         """Whether the table or its log is on disk."""
@@ -290,38 +417,77 @@ class TableFile:
         self._writer = self._csv(self._handle)
 
     def append(self, rows: Sequence[Row]) -> None:
-        """Add one draw's rows and push them to the disk."""
-        self._writer.writerows(rows)
-        self._handle.flush()
-        os.fsync(self._handle.fileno())
+        """Add one draw's rows and push them to the disk.
+
+        Raises:
+            OutputFull: If the disk is full or a size limit is reached; the
+                rows appended before are kept, for resuming.
+        """
+        try:
+            self._writer.writerows(rows)
+            self._handle.flush()
+            os.fsync(self._handle.fileno())
+        except OSError as error:
+            if error.errno not in FULL_ERRORS:
+                raise
+            raise OutputFull(
+                f"out: cannot append to {str(self.log)!r}: {error.strerror}; "
+                f"{self._kept()}",
+                str(self.log),
+            ) from error
+
+    def _kept(self) -> str:
+        return (
+            f"the rows of the draws finished before are kept in {str(self.log)!r}: "
+            "make room, then resume=True (--resume) continues"
+        )
 
     def finish(self, rows: Sequence[Row]) -> None:
         """Replace the output by the sorted table ``rows``, then drop the log.
 
         With no rows (a campaign stopped before its first draw), the output
         is left as it was: an overwriting campaign that produced nothing
-        must not have destroyed the table it was to replace.
-        """
-        self.close()
-        if rows and self.parquet:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
+        must not have destroyed the table it was to replace. The lock is
+        let go in any case.
 
-            table = pa.Table.from_pylist(list(rows), schema=_arrow_schema(self.columns))
-            with atomic_write(self.path, "wb") as handle:
-                pq.write_table(table, handle)
-        elif rows:
-            with atomic_write(self.path, "w") as handle:
-                writer = self._csv(handle)
-                writer.writeheader()
-                writer.writerows(rows)
+        Raises:
+            OutputFull: If the disk is full or a size limit is reached; the
+                output is as it was and the log keeps the rows, for resuming.
+        """
+        try:
+            self.close()
+            if rows and self.parquet:
+                import pyarrow as pa
+                import pyarrow.parquet as pq
+
+                schema = _arrow_schema(self.columns)
+                table = pa.Table.from_pylist(list(rows), schema=schema)
+                with atomic_write(self.path, "wb") as handle:
+                    pq.write_table(table, handle)
+            elif rows:
+                with atomic_write(self.path, "w") as handle:
+                    writer = self._csv(handle)
+                    writer.writeheader()
+                    writer.writerows(rows)
+        except OutputFull as error:
+            raise OutputFull(f"out: {error}; {self._kept()}", error.path) from error
+        except ConfigurationError as error:  # e.g. a FIFO with no reader
+            raise ConfigurationError(f"out: {error}; {self._kept()}") from error
+        finally:
+            self.release()
         self.log.unlink(missing_ok=True)
 
     def close(self) -> None:
         """Close the log (the rows appended so far stay on disk)."""
         if self._handle is not None:
-            self._handle.close()
-            self._handle = None
+            handle, self._handle = self._handle, None
+            try:
+                handle.close()
+            except OSError as error:
+                # the rows an append could not write are lost (a torn last
+                # line at most, which reading drops); the file is closed
+                if error.errno not in FULL_ERRORS:
+                    raise
 
     def _csv(self, handle: Any) -> csv.DictWriter:
         return csv.DictWriter(handle, self.columns, lineterminator="\n")
@@ -365,12 +531,14 @@ def open_output(
         resume: Whether an existing table is to be continued.
 
     Returns:
-        The output, not yet started (see :meth:`TableFile.start`).
+        The output, its lock held (see :meth:`TableFile.hold`), not yet
+        started (see :meth:`TableFile.start`).
 
     Raises:
         ConfigurationError: If ``out`` has another suffix, needs a missing
-            pyarrow, cannot be written, or exists without ``overwrite`` or
-            ``resume``; or if both are passed.
+            pyarrow, cannot be written, is being written by another
+            campaign, or exists without ``overwrite`` or ``resume``; or if
+            both are passed.
     """
     path = Path(out)
     if path.suffix.lower() not in FORMATS:
@@ -383,7 +551,9 @@ def open_output(
     table = TableFile(path, columns)
     if overwrite and resume:
         raise ConfigurationError("out: pass overwrite=True or resume=True, not both")
+    table.hold()
     if table.exists() and not (overwrite or resume):
+        table.release()
         found = [str(p) for p in (table.path, table.log) if p.exists()]
         raise ConfigurationError(
             f"out: {' and '.join(map(repr, found))} "
@@ -391,6 +561,14 @@ def open_output(
             "(--overwrite) or resume=True (--resume)"
         )
     return table
+
+
+def _same_file(path: Path, fd: int) -> bool:
+    """Whether ``path`` still names the file open as ``fd``."""
+    try:
+        return os.stat(path).st_ino == os.fstat(fd).st_ino
+    except FileNotFoundError:
+        return False
 
 
 def finished_rows(

@@ -94,6 +94,40 @@ class StallError(RobustCtrlError, RuntimeError):
         self.max_step = max_step
 
 
+class CampaignIncomplete(RobustCtrlError):
+    """Draws of a campaign never ran, or their results never came back.
+
+    Raised after the finished rows are written: the missing draws (never
+    started, cancelled, lost with a Dask scheduler, an executor shut down)
+    are not rows, and resuming the campaign runs exactly them.
+
+    Attributes:
+        missing: How many draws are missing.
+        total: How many draws the campaign has.
+    """
+
+    def __init__(self, message: str, missing: int, total: int) -> None:
+        super().__init__(message)
+        self.missing = missing
+        self.total = total
+
+
+class OutputFull(RobustCtrlError):
+    """An output could not be written: the disk is full or a size limit hit.
+
+    The message names the path and says what was kept (the file as it was,
+    or, for a campaign, the rows in its ``.partial.csv`` that resuming
+    continues from).
+
+    Attributes:
+        path: The output.
+    """
+
+    def __init__(self, message: str, path: str) -> None:
+        super().__init__(message)
+        self.path = path
+
+
 class MeshcatServerError(RobustCtrlError, RuntimeError):
     """The Meshcat server could not be started."""
 

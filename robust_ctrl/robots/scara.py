@@ -26,6 +26,7 @@ import numpy as np
 from robust_ctrl._validation import as_real, check_type, floats
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
+from robust_ctrl.outputs import atomic_write
 
 if TYPE_CHECKING:
     import yourdfpy
@@ -388,7 +389,8 @@ def write_scara_urdf(path: str | Path, params: ScaraParameters = TABLE_2) -> Pat
         The path written.
     """
     destination = Path(path)
-    destination.write_text(scara_urdf_string(params), encoding="utf-8")
+    with atomic_write(destination, "wb") as handle:
+        handle.write(scara_urdf_string(params).encode("utf-8"))
     return destination
 
 
