@@ -190,3 +190,19 @@ def as_positive(name: str, value: float) -> float:
     if isinstance(value, bool | str) or not np.isfinite(number) or number <= 0.0:
         raise ConfigurationError(f"{name} must be a finite number > 0, got {value!r}")
     return number
+
+
+def as_finite(name: str, value: float) -> float:
+    """Return ``value`` as a finite float.
+
+    Raises:
+        ConfigurationError: (a ValueError) If ``value`` is not a number or not
+            finite.
+    """
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = np.nan
+    if isinstance(value, bool | str) or not np.isfinite(number):
+        raise ConfigurationError(f"{name} must be a finite number, got {value!r}")
+    return number

@@ -370,9 +370,11 @@ def _add_spec(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None
         help="what a run must achieve, judged on every run: max_error (rad, m "
         "for a prismatic joint), settle_time (s), max_saturation (fraction of "
         "the time at an effort limit), limits (true/false); a value is a number "
-        "or a per-joint list in brackets, e.g. "
-        "max_error=[0.01 0.01 0.002 0.01],settle_time=1,max_saturation=0.05 "
-        "(default: the design's default spec)",
+        "or a per-joint list in brackets, items separated by spaces or ';', "
+        "quoted for the shell, e.g. "
+        "--spec 'max_error=[0.01 0.01 0.002 0.01],settle_time=1,max_saturation=0.05'; "
+        "it replaces the default spec whole: a clause not given is not judged "
+        "(default: the design's default spec, printed with the results)",
     )
 
 

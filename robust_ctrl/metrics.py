@@ -23,6 +23,15 @@ BoolArray = NDArray[np.bool_]
 
 #: Relative slack on "t >= settle_time": instants are k T in floating point.
 SETTLE_TOLERANCE = 1e-12
+#: Share of a run after which its errors count as settled, unless told.
+DEFAULT_SETTLE_FRACTION = 0.5
+
+
+def settle_time_of(duration: float, settle_time: float | None = None) -> float:
+    """The settle time of a run of ``duration`` s: ``settle_time``, or half of it."""
+    if settle_time is None:
+        return DEFAULT_SETTLE_FRACTION * duration
+    return float(settle_time)
 
 
 def _arrays(
@@ -233,7 +242,7 @@ class TrackingMetrics:
         """
         nv = e.shape[1]
         limits = JointLimits.none(nv) if limits is None else limits
-        settle = 0.5 * float(t[-1]) if settle_time is None else float(settle_time)
+        settle = settle_time_of(float(t[-1]), settle_time)
         position = (
             limits.position_excess(q) if q is not None else np.zeros((t.shape[0], nv))
         )

@@ -107,6 +107,7 @@ __all__ = [
     "Task",
     "UncertaintyDistribution",
     "campaign_columns",
+    "check_study",
     "connect_scheduler",
     "draw_conditions",
     "draw_parameters",
@@ -462,6 +463,32 @@ def rows_of_failure(
             draw, distribution, conditions, base.nominal.nv, failed, None, base.spec
         )
     ]
+
+
+def check_study(base: TrackingProblem) -> None:
+    """Refuse a study every draw's run would refuse, before any runs.
+
+    A draw that cannot run becomes a failed row: a duration, delay or settle
+    time no run can take would fill a table with them, one by one.
+
+    Raises:
+        ConfigurationError: If the duration is not a whole number of control
+            periods, the delay is not shorter than the run, or the settle
+            time is past its end.
+    """
+    options = base.options
+    instants = instants_of(base.duration, options.control_period)
+    if options.delay >= instants:
+        raise ConfigurationError(
+            f"delay ({options.delay} periods) must be shorter than the run "
+            f"({instants} periods of {options.control_period:g} s)"
+        )
+    settle = options.settle_time_of(base.duration)
+    if settle > base.duration:
+        raise ConfigurationError(
+            f"settle_time ({settle:g} s) must not be past the end of the run "
+            f"({base.duration:g} s): no instant would count as settled"
+        )
 
 
 def lean_problem(base: TrackingProblem) -> TrackingProblem:
@@ -892,13 +919,7 @@ def run_campaign(
     if spec is not None:
         base = dataclasses.replace(base, spec=spec)
     controllers = tuple(controllers)
-    # a duration or delay no run can take would fail every draw, one by one
-    instants = instants_of(base.duration, base.options.control_period)
-    if base.options.delay >= instants:
-        raise ConfigurationError(
-            f"delay ({base.options.delay} periods) must be shorter than the run "
-            f"({instants} periods of {base.options.control_period:g} s)"
-        )
+    check_study(base)
     draws = draw_conditions(distribution, base.nominal, runs, seed)
     nv, n_links = base.nominal.nv, len(base.nominal.joint_names)
     columns = campaign_columns(nv, n_links)

@@ -18,6 +18,7 @@ from typing import Any, Literal, get_args
 
 from robust_ctrl._validation import as_count, as_positive
 from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.metrics import settle_time_of
 from robust_ctrl.sensor import Sensor
 
 Integrator = Literal["rk4", "semi_implicit_euler"]
@@ -198,7 +199,7 @@ class RunOptions:
 
     def settle_time_of(self, duration: float) -> float:
         """The settle time of a run of ``duration`` s (half of it by default)."""
-        return 0.5 * duration if self.settle_time is None else self.settle_time
+        return settle_time_of(duration, self.settle_time)
 
     @property
     def step(self) -> float:

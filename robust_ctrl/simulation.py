@@ -675,6 +675,11 @@ class _Batch:
         gammas = [c.gamma.copy() for c in controllers]
         names = tuple(dynamics.dof_names)
         settle = options.settle_time_of(n * period)
+        if settle > n * period * (1.0 + MULTIPLE_TOLERANCE):
+            raise ConfigurationError(
+                f"settle_time ({settle:g} s) must not be past the end of the run "
+                f"({n * period:g} s): no instant would count as settled"
+            )
         self.recorders: list[LogRecorder | SummaryRecorder] = [
             LogRecorder(
                 n + 1, options.record_every, nq, nv, k, gamma, names, p.limits, settle

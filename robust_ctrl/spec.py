@@ -19,12 +19,10 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import ArrayLike
 
-from robust_ctrl._validation import FloatArray
+from robust_ctrl._validation import FloatArray, check_type, floats
 from robust_ctrl.errors import ConfigurationError, RunFailed
-from robust_ctrl.metrics import TrackingMetrics
+from robust_ctrl.metrics import DEFAULT_SETTLE_FRACTION, TrackingMetrics
 
-#: Fraction of the duration after which errors count as settled by default.
-DEFAULT_SETTLE_FRACTION = 0.5
 #: Default largest error once settled, as a fraction of each joint's motion
 #: (peak to peak) along the reference: 5 % of the move.
 DEFAULT_ERROR_FRACTION = 0.05
@@ -46,10 +44,11 @@ def _per_joint(name: str, value: object, nv: int, upper: float) -> FloatArray:
             f"shape {array.shape}"
         )
     if np.any(~(array > 0.0)) or np.any(array > upper):
+        shown = array.tolist() if array.size > 1 else float(array.flat[0])
         raise ConfigurationError(
             f"spec.{name} must be > 0"
             + (f" and <= {upper:g}" if math.isfinite(upper) else "")
-            + f", got {array.tolist()}"
+            + f", got {shown}"
         )
     return array
 
@@ -101,27 +100,32 @@ class TrackingSpec:
     limits: bool = True
 
     def __post_init__(self) -> None:
-        if self.settle_time is not None and not (
-            math.isfinite(self.settle_time) and self.settle_time >= 0.0
-        ):
-            raise ConfigurationError(
-                f"spec.settle_time must be finite and >= 0 s, got {self.settle_time!r}"
-            )
+        if self.settle_time is not None:
+            settle = floats("spec.settle_time", self.settle_time, "a number of s")
+            if settle.shape != () or not (np.isfinite(settle) and settle >= 0.0):
+                raise ConfigurationError(
+                    "spec.settle_time must be one finite number >= 0 s, got "
+                    f"{self.settle_time!r}"
+                )
+            object.__setattr__(self, "settle_time", float(settle))
         if not isinstance(self.limits, bool):
             raise ConfigurationError(
                 f"spec.limits must be True or False, got {self.limits!r}"
             )
         for name, upper in (("max_error", math.inf), ("max_saturation", 1.0)):
             value = getattr(self, name)
-            if value is not None:
-                array = np.atleast_1d(np.asarray(value, dtype=float))
-                _per_joint(name, array, array.shape[0], upper)
-
-    def settle_time_of(self, duration: float) -> float:
-        """The settle time for a run of ``duration`` s."""
-        if self.settle_time is None:
-            return DEFAULT_SETTLE_FRACTION * duration
-        return float(self.settle_time)
+            if value is None:
+                continue
+            array = floats(f"spec.{name}", value, "a number or one per joint")
+            if array.ndim > 1 or array.size == 0:
+                raise ConfigurationError(
+                    f"spec.{name} must be a number or a list of one per joint, "
+                    f"got {value!r}"
+                )
+            _per_joint(name, array, array.size, upper)
+            # frozen means frozen: keep a number, or a tuple per joint
+            kept = float(array) if array.ndim == 0 else tuple(array.tolist())
+            object.__setattr__(self, name, kept)
 
     def clause_ratios(
         self, metrics: TrackingMetrics
@@ -240,7 +244,7 @@ class TrackingSpec:
             f"{name}: {kind} limit exceeded by {measured[j]:.3g} at t = {when[j]:.4g} s"
         )
 
-    def describe(self, dof_names: Sequence[str] | None = None) -> str:
+    def describe(self) -> str:
         """One line stating every clause, for reports."""
         parts = []
         if self.max_error is not None:
@@ -271,6 +275,7 @@ class TrackingSpec:
         Raises:
             ConfigurationError: Naming the bad key or value.
         """
+        check_type("text", text, str, "str: key=value,...")
         known = {f.name for f in fields(cls)}
         values: dict[str, object] = {}
         # commas separate clauses, except inside brackets
@@ -313,8 +318,8 @@ def _value(key: str, raw: str) -> object:
         return float(raw)
     except ValueError:
         raise ConfigurationError(
-            f"--spec: {key} must be a number or a bracketed list of numbers, "
-            f"got {raw!r}"
+            f"--spec: {key} must be a number or a bracketed list of numbers "
+            f"separated by spaces or ';', got {raw!r}"
         ) from None
 
 
@@ -325,21 +330,21 @@ def _show(value: ArrayLike) -> str:
     return "[" + " ".join(f"{v:.3g}" for v in array) + "]"
 
 
-def default_spec(motion: FloatArray, duration: float) -> TrackingSpec:
+def default_spec(motion: FloatArray) -> TrackingSpec:
     """The spec ``for_robot`` problems carry when none is given.
 
-    Settle time half the duration; max |e| per joint 5 % of its motion
+    Settle time half the duration (of whatever run it judges: a problem
+    made shorter or longer keeps it at half); max |e| per joint 5 % of its motion
     (peak to peak) along the reference, at least 1e-3 rad (m); at the
     effort limit at most 5 % of the time; limits must hold.
 
     Args:
         motion: Peak-to-peak motion of each joint along the reference,
             shape (nv,), in rad (m) (``DesignBasis.motion``).
-        duration: Of the runs, in s.
     """
     return TrackingSpec(
         max_error=np.maximum(DEFAULT_ERROR_FRACTION * motion, DEFAULT_ERROR_FLOOR),
-        settle_time=DEFAULT_SETTLE_FRACTION * duration,
+        settle_time=None,
         max_saturation=DEFAULT_MAX_SATURATION,
         limits=True,
     )

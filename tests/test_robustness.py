@@ -290,9 +290,38 @@ def test_bad_search_input_is_refused_naming_it(problem):
             "needs a spec",
         ),
         (lambda: robustness_margin(problem, "pd", steps=-1), "steps must be"),
+        (lambda: robustness_margin(problem, "pd", budget=0), "budget must be"),
+        (lambda: worst_case(problem, "pd", seed=-1), "seed must be"),
+        (lambda: worst_case(problem, "pd", seed=1.5), "seed must be"),
+        (lambda: worst_case(problem, "pd", alpha="1"), "alpha must be a finite"),
+        (lambda: worst_case(problem, "pd", start=[np.zeros(3)]), r"start\[i\]"),
+        (lambda: worst_case(problem, "pd", uncertainty={"mass": 0.1}), "uncertainty"),
+        (lambda: robustness_margin(problem, "pd", tolerance="x"), "tolerance"),
+        (lambda: verify(problem, controllers="pd"), r"pass \['pd'\]"),
+        (lambda: verify(problem, widen="2"), "widen must be"),
     ):
-        with pytest.raises(ConfigurationError, match=match):
+        with pytest.raises((ConfigurationError, TypeError), match=match):
             call()
+    # a settle time past the end of the runs would judge nothing settled
+    late = TrackingSpec(max_error=0.01, settle_time=2.0)
+    with pytest.raises(
+        ConfigurationError, match=r"settle_time \(2 s\) must not be past"
+    ):
+        worst_case(problem, "pd", BOX, late, budget=2)
+    assert worst_case(problem, "pd", budget=np.int64(2)).evaluations == 2
+
+
+def test_a_one_parameter_box_is_searched_on_a_grid_of_new_points(arm, problem):
+    payload = UncertaintyDistribution(
+        mass=0.0, friction=0.0, payload_frame="fore", payload_mass=1.0
+    )
+    found = worst_case(problem, "pd", payload, budget=6)
+    units = [float(e.unit[0]) for e in found.trace]
+    assert len(units) == len(set(units)) == 6
+    assert {0.0, 1.0} <= set(units)
+    # nearly massless links: the box still holds alpha = 1, as declared
+    wide = UncertaintyBox.of(UncertaintyDistribution(mass=0.9995, friction=0.0), arm)
+    assert wide.largest_alpha == 1.0 and np.allclose(wide.lower[:2], 0.0005)
 
 
 def test_a_diverging_member_scores_inf_and_ends_the_search(arm):

@@ -244,7 +244,10 @@ def test_the_spec_parser_names_what_is_wrong():
         ("max_error=1,max_error=2", "given twice"),
         ("max_error=-1", r"spec.max_error must be > 0"),
         ("max_saturation=2", r"spec.max_saturation must be > 0 and <= 1"),
-        ("settle_time=-1", "settle_time must be finite and >= 0"),
+        ("settle_time=-1", "settle_time must be one finite number >= 0"),
+        ("settle_time=[1 2]", "settle_time must be one finite number"),
+        ("max_error=[0.1,0.2]", "separated by spaces or ';'"),
+        ("max_error=[]", "bracketed list"),
     ):
         with pytest.raises(ConfigurationError, match=match):
             TrackingSpec.parse(text)
@@ -260,8 +263,9 @@ def test_for_robot_problems_carry_the_stated_default_spec(ur5_armature):
     q, _, _ = problem.reference.sample_many(np.linspace(0.0, 2.0, 4097))
     motion = q.max(axis=0) - q.min(axis=0)  # revolute joints: q is the angle
     assert np.allclose(spec.max_error, np.maximum(0.05 * motion, 1e-3), rtol=1e-6)
-    assert spec.settle_time == 1.0 and spec.max_saturation == 0.05 and spec.limits
-    assert problem.options.settle_time == 1.0
+    # half of whatever duration a run has
+    assert spec.settle_time is None and spec.max_saturation == 0.05 and spec.limits
+    assert problem.options.settle_time is None
     assert "default tracking spec: max |e| <=" in str(problem.design)
     summary = problem.run("smc_sat", record="metrics")
     assert problem.verdict(summary).passed
@@ -284,6 +288,20 @@ def test_bad_specs_and_settle_times_are_refused_naming_them():
             spec="max_error=1",
             controllers=["pd"],
         )
+    for kwargs, match in (
+        ({"settle_time": "x"}, "spec.settle_time must be numbers"),
+        ({"settle_time": [1, 2]}, "spec.settle_time must be one finite number"),
+        ({"max_error": "abc"}, "spec.max_error must be numbers"),
+        ({"max_error": []}, "spec.max_error must be a number or a list"),
+        ({"max_error": [[0.1]]}, "spec.max_error must be a number or a list"),
+        ({"limits": "yes"}, "spec.limits must be True or False"),
+    ):
+        with pytest.raises(ConfigurationError, match=match):
+            TrackingSpec(**kwargs)
+    with pytest.raises(TypeError, match="text must be a str"):
+        TrackingSpec.parse(None)
+    per_joint = TrackingSpec(max_error=np.array([0.1, 0.2]))
+    assert per_joint.max_error == (0.1, 0.2)  # frozen: kept as a tuple
     with pytest.raises(ConfigurationError, match="settle_time must be finite and >= 0"):
         simulate(
             Plant.from_model(load_scara()),

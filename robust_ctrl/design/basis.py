@@ -341,6 +341,26 @@ class DesignBasis:
         """Number of degrees of freedom."""
         return self.nominal.nv
 
+    def rebuilt(
+        self, reference: Reference, uncertainty: UncertaintyDistribution
+    ) -> DesignBasis:
+        """This basis for another declared set (same arm, rate, samples).
+
+        Args:
+            reference: The reference it was built from (a basis keeps only
+                its samples).
+            uncertainty: The new declared set.
+        """
+        return DesignBasis.build(
+            self.nominal,
+            reference,
+            uncertainty,
+            self.control_period,
+            self.bandwidth,
+            float(self.times[-1]),
+            len(self.times),
+        )
+
     def gain_budget(self, full_mode: float = 0.0) -> FloatArray:
         """Largest diagonal velocity gain per joint the rate allows, N m s / rad.
 

@@ -274,7 +274,7 @@ class DesignReport:
         duration, max |e| 5 % of each joint's motion (at least 1e-3 rad or
         m), at most 5 % of the time at an effort limit, limits held.
         """
-        return default_spec(self.basis.motion, float(self.basis.times[-1]))
+        return default_spec(self.basis.motion)
 
     def unmet(self) -> dict[str, list[str]]:
         """Per law, the joints the rate holds below half the bandwidth."""

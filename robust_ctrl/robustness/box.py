@@ -160,11 +160,12 @@ class UncertaintyBox:
     def largest_alpha_of(declared: UncertaintyDistribution) -> float:
         """The largest scale of ``declared``: a factor would reach zero past it.
 
-        :data:`ALPHA_LIMIT_FRACTION` / max(mass, friction); inf when neither
-        is declared.
+        :data:`ALPHA_LIMIT_FRACTION` / max(mass, friction), and never below 1
+        (what was declared: every half-width < 1); inf when neither is
+        declared.
         """
         widest = max(declared.mass, declared.friction)
-        return math.inf if widest == 0.0 else ALPHA_LIMIT_FRACTION / widest
+        return math.inf if widest == 0.0 else max(1.0, ALPHA_LIMIT_FRACTION / widest)
 
     @property
     def largest_alpha(self) -> float:

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robust_ctrl._validation import FloatArray
+from robust_ctrl._validation import FloatArray, as_count, as_positive, check_type
 from robust_ctrl.controllers.registry import registration
-from robust_ctrl.design.basis import ZOH_LIMIT, DesignBasis
+from robust_ctrl.design.basis import ZOH_LIMIT
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.robustness.box import UncertaintyBox, scaled_distribution
@@ -125,15 +125,7 @@ def sufficient_margin(
     names = basis.nominal.dof_names
 
     def margin_left(alpha: float) -> FloatArray:
-        scaled = DesignBasis.build(
-            basis.nominal,
-            problem.reference,
-            scaled_distribution(declared, alpha),
-            basis.control_period,
-            basis.bandwidth,
-            float(basis.times[-1]),
-            len(basis.times),
-        )
+        scaled = basis.rebuilt(problem.reference, scaled_distribution(declared, alpha))
         return np.asarray(k - getattr(scaled, bound))
 
     largest = _largest(declared)
@@ -141,8 +133,9 @@ def sufficient_margin(
     if np.all(left > 0.0):
         return Sufficient(law, largest, bound, None, True, premise)
     low, high = 0.0, largest
-    if not np.all(margin_left(0.0) > 0.0):
-        joint = names[int(np.argmin(margin_left(0.0)))]
+    nominal = margin_left(0.0)
+    if not np.all(nominal > 0.0):
+        joint = names[int(np.argmin(nominal))]
         return Sufficient(law, 0.0, bound, joint, False, premise)
     for _ in range(SUFFICIENT_STEPS):
         middle = 0.5 * (low + high)
@@ -164,8 +157,9 @@ class Margin:
             the nominal arm fails it).
         passing: The worst member found at ``alpha`` (meets the spec), or
             None when ``alpha`` is 0 and the nominal arm fails.
-        breaking: The worst member at the first failing alpha tried, or
-            None if none failed up to the largest alpha tried.
+        breaking: The worst member at the lowest alpha found to fail (the
+            top of the final bracket), or None if none failed up to the
+            largest alpha tried.
         largest_alpha: The largest alpha the box allows (just under 1 / the
             largest relative half-width; :data:`ALPHA_CAP` without one).
         at_limit: ``alpha`` is the largest alpha: nothing failed.
@@ -254,16 +248,19 @@ def robustness_margin(
         ConfigurationError: Without a spec, or on a bad law, budget, steps
             or tolerance.
     """
+    check_type("problem", problem, TrackingProblem, "robust_ctrl.TrackingProblem")
     spec = problem.spec if spec is None else spec
     if spec is None:
         raise ConfigurationError(
             "robustness_margin needs a spec: pass spec=TrackingSpec(...) or a "
             "problem that carries one (TrackingProblem.for_robot does)"
         )
+    check_type("spec", spec, TrackingSpec, "robust_ctrl.TrackingSpec")
+    budget = as_count("budget", budget, 1)
+    as_count("seed", seed, 0)
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
         raise ConfigurationError(f"steps must be a whole number >= 0, got {steps!r}")
-    if not (math.isfinite(tolerance) and tolerance > 0.0):
-        raise ConfigurationError(f"tolerance must be > 0, got {tolerance!r}")
+    tolerance = as_positive("tolerance", tolerance)
     declared = problem.design.basis.uncertainty if uncertainty is None else uncertainty
     largest = _largest(declared)
     found: dict[float, WorstCase] = {}

@@ -31,7 +31,13 @@ from typing import Literal
 
 import numpy as np
 
-from robust_ctrl._validation import FloatArray
+from robust_ctrl._validation import (
+    FloatArray,
+    as_count,
+    as_finite,
+    as_vector,
+    check_type,
+)
 from robust_ctrl.campaign_pool import run_draws
 from robust_ctrl.campaign_table import Row
 from robust_ctrl.controllers import CONTROLLER_NAMES
@@ -41,6 +47,7 @@ from robust_ctrl.montecarlo import (
     TASK_SIZE,
     Draw,
     Task,
+    check_study,
     draw_conditions,
     lean_problem,
     problem_for,
@@ -152,12 +159,24 @@ def score(row: Row, metric: str, nv: int) -> float:
     return float(values.max() if metric == "settled_max_error" else values.sum())
 
 
-def _check(problem: TrackingProblem, law: str, metric: str, budget: int) -> None:
-    if not isinstance(problem, TrackingProblem):
-        raise ConfigurationError(
-            "problem must be a robust_ctrl.TrackingProblem, got "
-            + type(problem).__name__
-        )
+def _check(
+    problem: TrackingProblem,
+    law: str,
+    metric: str,
+    budget: int,
+    seed: int,
+    uncertainty: UncertaintyDistribution | None,
+) -> int:
+    """Refuse bad search input by name; the budget as an int."""
+    check_type("problem", problem, TrackingProblem, "robust_ctrl.TrackingProblem")
+    check_type(
+        "uncertainty",
+        uncertainty,
+        UncertaintyDistribution,
+        "robust_ctrl.uncertainty.UncertaintyDistribution or None",
+        optional=True,
+    )
+    as_count("seed", seed, 0)
     if law not in CONTROLLER_NAMES:
         raise ConfigurationError(f"law must be one of {CONTROLLER_NAMES}, got {law!r}")
     if law not in problem.design.laws:
@@ -166,8 +185,7 @@ def _check(problem: TrackingProblem, law: str, metric: str, budget: int) -> None
         )
     if metric not in METRICS:
         raise ConfigurationError(f"metric must be one of {METRICS}, got {metric!r}")
-    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
-        raise ConfigurationError(f"budget must be a whole number >= 1, got {budget!r}")
+    return as_count("budget", budget, 1)
 
 
 class Evaluator:
@@ -197,6 +215,7 @@ class Evaluator:
         self.base = lean_problem(
             problem if spec is None else dataclasses.replace(problem, spec=spec)
         )
+        check_study(self.base)
         self.law, self.box, self.metric = law, box, metric
         self.executor = executor
         self.task_size = TASK_SIZE if task_size is None else task_size
@@ -310,18 +329,19 @@ def worst_case(
             alpha out of range, or ``metric="violation"`` without a spec.
     """
     metric = metric or ("violation" if spec is not None else "settled_max_error")
-    _check(problem, law, metric, budget)
+    budget = _check(problem, law, metric, budget, seed, uncertainty)
     if metric == "violation" and spec is None:
         raise ConfigurationError('metric="violation" needs a spec')
     declared = problem.design.basis.uncertainty if uncertainty is None else uncertainty
     box = UncertaintyBox.of(
         declared,
         problem.nominal,
-        alpha,
+        as_finite("alpha", alpha),
         int(np.random.default_rng([seed, 1]).integers(2**31)),
     )
     evaluate = Evaluator(problem, law, box, metric, spec, executor, task_size)
-    _search(evaluate, box, budget, seed, [np.asarray(s, dtype=float) for s in start])
+    starts = [as_vector("start[i]", s, box.dimension) for s in start]
+    _search(evaluate, box, budget, seed, starts)
     trace = evaluate.trace
     worst = max(trace, key=lambda e: e.value)
     member = evaluate.member(worst)
@@ -364,8 +384,9 @@ def _search(
     if left < 0 or math.isinf(values.max()):
         return
     if d == 1:
-        # CMA-ES needs two dimensions: a grid over the one that is left
-        evaluate(np.linspace(0.0, 1.0, left + 1)[:, None])
+        # CMA-ES needs two dimensions: a grid over the inside of the one
+        # there is (its two ends are vertices, already run)
+        evaluate(np.linspace(0.0, 1.0, left + 3)[1:-1, None])
         return
     if left > 0:
         _cma(evaluate, d, left, int(rng.integers(1, 2**31)))
@@ -452,7 +473,7 @@ def monte_carlo(
         not placed in the box's coordinates).
     """
     metric = metric or ("violation" if spec is not None else "settled_max_error")
-    _check(problem, law, metric, runs)
+    runs = _check(problem, law, metric, runs, seed, uncertainty)
     declared = problem.design.basis.uncertainty if uncertainty is None else uncertainty
     box = UncertaintyBox.of(declared, problem.nominal)
     evaluate = Evaluator(problem, law, box, metric, spec, executor, task_size)

@@ -199,8 +199,11 @@ def format_study(study: RobustnessStudy) -> str:
         "",
         "alpha scales the declared box (1 = as declared). Found: the largest alpha "
         "whose worst case found meets the spec (an upper estimate: a search can "
-        "miss the true worst). Sufficient: what the continuous-time theory "
-        "guarantees (switching gain above its bound along the reference).",
+        "miss the true worst; 0! when even the nominal arm fails it). "
+        "Sufficient: the largest alpha at which the continuous-time theory's "
+        "sliding condition holds (switching gain above its bound along the "
+        "reference): a guarantee of reaching the layer in continuous time, not "
+        "of the spec, and none where sampling breaks the premise (*).",
         "",
         f"{'law':<{width}}{'alpha found':>12}{'sufficient':>12}{'worst @1':>12}"
         + "".join(f"{f'MC {m.runs}':>12}" for m in study.laws[0].monte_carlo)
@@ -208,31 +211,35 @@ def format_study(study: RobustnessStudy) -> str:
     ]
     for entry in study.laws:
         m = entry.margin
+        largest = max(entry.monte_carlo, key=lambda mc: mc.runs)
         found = f"{m.alpha:.3g}" + ("+" if m.at_limit else "")
+        if m.passing is None:
+            found = "0!"
         sufficient = (
             "-" if m.sufficient.alpha is None else f"{m.sufficient.alpha:.3g}"
-        )
+        ) + ("*" if m.sufficient.premise else "")
         lines.append(
             f"{label(entry.law):<{width}}{found:>12}"
             f"{sufficient:>12}{_value(entry.worst.value):>12}"
             + "".join(f"{_value(mc.value):>12}" for mc in entry.monte_carlo)
-            + f"{entry.evaluations + sum(mc.runs for mc in entry.monte_carlo):>8}"
-            f"{entry.seconds + sum(mc.seconds for mc in entry.monte_carlo):>9.1f}"
+            # the samples are prefixes of the largest one: it alone was run
+            + f"{entry.evaluations + largest.runs:>8}"
+            f"{entry.seconds + largest.seconds:>9.1f}"
         )
     if any(entry.margin.at_limit for entry in study.laws):
         lines.append("  (+: nothing failed up to the largest alpha the box allows)")
     for entry in study.laws:
         w = entry.worst
         verdict = "meets the spec" if w.value <= 1.0 else "FAILS the spec"
-        reason = w.row.get("spec_reason") or w.row.get("message") or ""
         lines += [
             "",
             f"{entry.law}: {entry.margin.sufficient}",
             f"  worst member of the declared box ({verdict}, violation "
             f"{_value(w.value)}): {w.describe()}",
         ]
-        if reason:
-            lines.append(f"  why: {reason}")
+        if w.value > 1.0:
+            why = w.row.get("spec_reason") or w.row.get("message") or ""
+            lines.append(f"  why: {why}")
         if entry.margin.breaking is not None and entry.margin.breaking is not w:
             b = entry.margin.breaking
             why = b.row.get("spec_reason") or b.row.get("message") or ""

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robust_ctrl.design.basis import DesignBasis
+from robust_ctrl._validation import as_positive, check_type
 from robust_ctrl.design.report import DesignReport
 from robust_ctrl.errors import ConfigurationError, DesignWarning
 from robust_ctrl.problem import TrackingProblem
@@ -142,9 +142,16 @@ def verify(
         ConfigurationError: Without a spec, for given (not designed) gains,
             or on a bad ``rounds`` or ``widen``.
     """
+    check_type("problem", problem, TrackingProblem, "robust_ctrl.TrackingProblem")
     spec = problem.spec if spec is None else spec
     if spec is None:
         raise ConfigurationError("verify needs a spec: pass spec=TrackingSpec(...)")
+    check_type("spec", spec, TrackingSpec, "robust_ctrl.TrackingSpec")
+    if isinstance(controllers, str):
+        raise ConfigurationError(
+            f"controllers must be a list of keys, got the string {controllers!r} "
+            f"(pass [{controllers!r}])"
+        )
     if not problem.design.for_the_rate:
         raise ConfigurationError(
             "verify redesigns gains: the problem's gains must be designed "
@@ -152,7 +159,7 @@ def verify(
         )
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 1:
         raise ConfigurationError(f"rounds must be a whole number >= 1, got {rounds!r}")
-    if not widen > 1.0:
+    if not as_positive("widen", widen) > 1.0:
         raise ConfigurationError(f"widen must be > 1, got {widen!r}")
     laws = list(problem.design.laws if controllers is None else controllers)
     basis = problem.design.basis
@@ -177,17 +184,11 @@ def verify(
             )
             done.append(Round(law, alpha, worst, _changes(first, design, law)))
             met[law] = bool(worst.value <= 1.0)
-            if met[law] or attempt == rounds - 1 or alpha * widen >= largest:
+            if met[law] or attempt == rounds - 1 or alpha >= largest:
                 break
-            alpha *= widen
-            wider = DesignBasis.build(
-                basis.nominal,
-                problem.reference,
-                scaled_distribution(declared, alpha),
-                basis.control_period,
-                basis.bandwidth,
-                float(basis.times[-1]),
-                len(basis.times),
+            alpha = min(alpha * widen, largest)
+            wider = basis.rebuilt(
+                problem.reference, scaled_distribution(declared, alpha)
             )
             with warnings.catch_warnings():
                 # the wider set's own design warnings are not the user's:
