@@ -494,14 +494,21 @@ def check_study(base: TrackingProblem) -> None:
 def lean_problem(base: TrackingProblem) -> TrackingProblem:
     """``base`` without visual and collision geometry: lighter to ship to workers.
 
-    Geometry is not simulated.
+    Geometry is not simulated. The design's copy of the nominal model goes
+    too: with its meshes, a UR5 study pickled to 187 MB (5 s each way, per
+    task); without them, to tens of kB.
     """
+
+    def lean(robot: RobotModel) -> RobotModel:
+        return dataclasses.replace(robot, visual_model=None, collision_model=None)
+
+    design = base.design
+    basis = dataclasses.replace(design.basis, nominal=lean(design.basis.nominal))
     return dataclasses.replace(
         base,
-        nominal=dataclasses.replace(
-            base.nominal, visual_model=None, collision_model=None
-        ),
-        true=dataclasses.replace(base.true, visual_model=None, collision_model=None),
+        nominal=lean(base.nominal),
+        true=lean(base.true),
+        design=dataclasses.replace(design, basis=basis),
     )
 
 

@@ -1,5 +1,6 @@
 import csv
 import os
+import pickle
 import signal
 from concurrent.futures import ThreadPoolExecutor
 
@@ -9,16 +10,19 @@ import pytest
 from robust_ctrl.cli import main
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.metrics import TrackingMetrics
+from robust_ctrl.model import RobotModel
 from robust_ctrl.montecarlo import (
     ROW_METRICS,
     UncertaintyDistribution,
     draw_conditions,
     draw_parameters,
+    lean_problem,
     problem_for,
     read_campaign,
     run_campaign,
 )
 from robust_ctrl.paper import PaperScenario
+from robust_ctrl.problem import TrackingProblem
 
 CONTROLLERS = ("smc_sat", "adaptive_additive")
 DISTRIBUTION = UncertaintyDistribution(
@@ -526,3 +530,17 @@ def test_reading_a_damaged_table_names_the_file_the_column_and_the_row(base, tmp
         ConfigurationError, match=r"damaged\.parquet.*'payload'.*string"
     ):
         read_campaign(parquet)
+
+
+def test_a_task_ships_no_geometry_of_a_mesh_robot():
+    robot = RobotModel.from_example_robot_data("ur5")
+    problem = TrackingProblem.for_robot(
+        robot, control_period=1e-3, duration=0.1, controllers=["pd"]
+    )
+    # the UR5's meshes, in the study and in its design's copy of the arm,
+    # weigh about 190 MB pickled: none of them may travel with a task
+    assert len(pickle.dumps(problem)) > 50e6
+    lean = lean_problem(problem)
+    assert len(pickle.dumps(lean)) < 1e6
+    assert lean.design.basis.nominal.visual_model is None
+    assert lean.run("pd", record="metrics").metrics is not None
