@@ -227,7 +227,7 @@ class TrackingSpec:
                 return f"{name}: the run stopped before t = {metrics.settle_time:g} s"
             return (
                 f"{name}: max |e| after {metrics.settle_time:g} s is "
-                f"{measured[j]:.3g} > max_error {allowed[j]:.3g}"
+                f"{measured[j]:.4g} > max_error {allowed[j]:.4g}"
             )
         if clause == "max_saturation":
             return (
