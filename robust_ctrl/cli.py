@@ -362,19 +362,22 @@ def spec_argument(text: str) -> TrackingSpec:
         ) from None
 
 
-def _add_spec(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+def _add_spec(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup, default: str
+) -> None:
+    """``--spec``, judged on every run; ``default`` says what runs without it."""
     parser.add_argument(
         "--spec",
         type=spec_argument,
         metavar="KEY=VALUE,...",
-        help="what a run must achieve, judged on every run: max_error (rad, m "
-        "for a prismatic joint), settle_time (s), max_saturation (fraction of "
-        "the time at an effort limit), limits (true/false); a value is a number "
-        "or a per-joint list in brackets, items separated by spaces or ';', "
-        "quoted for the shell, e.g. "
+        help="what a run must achieve, judged on every run (a campaign row's "
+        "verdict, spec_value, spec_reason): max_error (rad, m for a prismatic "
+        "joint), settle_time (s), max_saturation (fraction of the time at an "
+        "effort limit), limits (true/false); a value is a number or a per-joint "
+        "list in brackets, items separated by spaces or ';', quoted for the "
+        "shell, e.g. "
         "--spec 'max_error=[0.01 0.01 0.002 0.01],settle_time=1,max_saturation=0.05'; "
-        "it replaces the default spec whole: a clause not given is not judged "
-        "(default: the design's default spec, printed with the results)",
+        f"a clause not given is not judged (default: {default})",
     )
 
 
@@ -533,15 +536,7 @@ def _montecarlo_parser(parser: argparse.ArgumentParser) -> None:
         help="seed of every draw, >= 0 (default %(default)s)",
     )
     _add_controllers(parser, CAMPAIGN_CONTROLLERS)
-    parser.add_argument(
-        "--spec",
-        type=spec_argument,
-        metavar="KEY=VALUE,...",
-        help="judge every row against this spec (verdict, spec_value, "
-        "spec_reason columns): keys max_error (rad, m), settle_time (s), "
-        "max_saturation, limits, e.g. max_error=0.01,settle_time=3; a per-joint "
-        "value in brackets, [0.01 0.01 0.002 0.01] (default: no verdict)",
-    )
+    _add_spec(parser, "no verdict")
     drawn = parser.add_argument_group("what is drawn (uniformly, per draw)")
     drawn.add_argument(
         "--mass",
@@ -675,7 +670,7 @@ def _robustness_parser(parser: argparse.ArgumentParser) -> None:
         default=0,
         help="seed of every search and draw, >= 0 (default %(default)s)",
     )
-    _add_spec(search)
+    _add_spec(search, "the design's default spec, printed with the results")
     box = parser.add_argument_group("the declared box (alpha = 1)")
     box.add_argument(
         "--mass",

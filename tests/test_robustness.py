@@ -24,7 +24,6 @@ from robust_ctrl.montecarlo import (
     run_campaign,
     run_draw,
 )
-from robust_ctrl.nominal import NominalModel
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.robustness import (
     TrackingSpec,
@@ -158,7 +157,6 @@ def test_the_worst_vertex_found_by_enumeration_is_found_by_the_search(
     twice = worst_case(problem, "pd", BOX, budget=40, seed=3)
     assert twice.value == found.value and twice.parameters == found.parameters
     assert set(found.parameters) >= set(found.box.names)
-    assert np.all(np.diff(found.best_so_far) >= 0.0)
 
 
 def test_the_search_beats_monte_carlo_at_the_same_budget(arm, problem, enumerated):
@@ -222,7 +220,6 @@ def test_the_sufficient_margin_holds_on_every_vertex_of_its_box(arm, problem):
     assert np.all(worst < k)
     assert "sufficient (continuous time) >=" in str(sufficient)
     assert sufficient_margin(problem, "pd").alpha is None
-    assert isinstance(nominal, NominalModel)
 
 
 def test_campaign_rows_carry_their_verdict(arm, problem, tmp_path):

@@ -134,11 +134,6 @@ class WorstCase:
             for name in self.box.names
         )
 
-    @property
-    def best_so_far(self) -> FloatArray:
-        """The worst value found after each evaluation, shape (evaluations,)."""
-        return np.maximum.accumulate([e.value for e in self.trace])
-
 
 def score(row: Row, metric: str, nv: int) -> float:
     """A campaign row's value of ``metric`` (inf for a run that did not finish).
