@@ -17,6 +17,7 @@ from robust_ctrl._validation import (
 )
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
+from robust_ctrl.sign import sgn
 
 CoulombModel = Literal["sign", "smooth"]
 
@@ -25,6 +26,42 @@ CoulombModel = Literal["sign", "smooth"]
 #: stiffness: on the SCARA's joint 4 (M^-1 about 52 / kg m^2) eps = 0.05 gives
 #: about 1e4 / s, inside fixed-step RK4's stability limit at 1e-4 s.
 DEFAULT_SMOOTHING_VELOCITY = 0.05
+
+
+def coulomb_direction(
+    coulomb_model: CoulombModel, smoothing_velocity: float, dq: FloatArray
+) -> FloatArray:
+    """The Coulomb term's direction: sgn(dq), or tanh(dq / eps) when smooth.
+
+    Args:
+        coulomb_model: ``"sign"`` or ``"smooth"``.
+        smoothing_velocity: eps of the smooth model, in rad / s.
+        dq: Joint velocities, shape (nv,) or (B, nv), in rad / s.
+
+    Returns:
+        Unitless directions, the shape of ``dq``.
+    """
+    if coulomb_model == "sign":
+        return sgn(dq)
+    return np.tanh(dq / smoothing_velocity)
+
+
+def friction_torque(
+    viscous: FloatArray, coulomb: FloatArray, dq: FloatArray, direction: FloatArray
+) -> FloatArray:
+    """``v dq + h direction`` (eq. 61): the one friction arithmetic of the laws.
+
+    Args:
+        viscous: v, shape (nv,) or (B, nv), in N m s / rad.
+        coulomb: h, shape (nv,) or (B, nv), in N m.
+        dq: Joint velocities for the viscous part, (nv,) or (B, nv), in rad / s.
+        direction: :func:`coulomb_direction` of the velocity that sets the
+            Coulomb sign, the shape of ``dq``.
+
+    Returns:
+        Friction torque, the shape of ``dq``, in N m.
+    """
+    return viscous * dq + coulomb * direction
 
 
 @dataclass(frozen=True)
@@ -93,10 +130,8 @@ class JointFriction:
         return int(self.viscous.shape[0])
 
     def coulomb_direction(self, dq: FloatArray) -> FloatArray:
-        """sgn(dq) or tanh(dq / eps), shape (nv,)."""
-        if self.coulomb_model == "sign":
-            return np.sign(dq)
-        return np.tanh(dq / self.smoothing_velocity)
+        """sgn(dq) or tanh(dq / eps) (:func:`coulomb_direction`), shape of ``dq``."""
+        return coulomb_direction(self.coulomb_model, self.smoothing_velocity, dq)
 
     def torque(self, dq: FloatArray, direction_from: FloatArray | None = None):
         """Friction torque, shape (nv,), in N m.
@@ -113,7 +148,7 @@ class JointFriction:
         direction = self.coulomb_direction(
             dq if direction_from is None else direction_from
         )
-        return self.viscous * dq + self.coulomb * direction
+        return friction_torque(self.viscous, self.coulomb, dq, direction)
 
     def checked_torque(self, dq: FloatArray) -> FloatArray:
         """:meth:`torque` after checking ``dq`` has shape (nv,) and is finite."""

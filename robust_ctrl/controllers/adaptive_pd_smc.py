@@ -118,11 +118,11 @@ class AdaptivePDSMC(Controller):
         self.rho_max = None if rho_max is None else as_gain("rho_max", rho_max, nv)
         _check_initial_estimate(self.rho0, adaptation, self.rho_max)
         self.adaptation: Adaptation = adaptation
-        self.reset()
+        self.rho_hat: FloatArray = self.rho0.copy()
 
     def reset(self) -> None:
-        """Return rho_hat to rho0."""
-        self.rho_hat = self.rho0.copy()
+        """Return rho_hat to rho0, in place (a batch holds it as its row)."""
+        self.rho_hat[...] = self.rho0
 
     def compute(self, x: TrackingState) -> FloatArray:
         """Adaptive PD-SMC torque, shape (nv,)."""
@@ -139,7 +139,7 @@ class AdaptivePDSMC(Controller):
 
     def _restore(self, state: FloatArray) -> None:
         _check_initial_estimate(state, self.adaptation, self.rho_max, "state")
-        self.rho_hat = state
+        self.rho_hat[...] = state
 
     def velocity_gain(self, x: TrackingState) -> FloatArray:
         """diag(kd)."""

@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import warnings
 from abc import ABC, abstractmethod
-from collections.abc import Hashable, Sequence
-from typing import TYPE_CHECKING, Any, NamedTuple
+from collections.abc import Callable, Hashable, Sequence
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.errors import ConfigurationError, GainConditionWarning
+from robust_ctrl.friction import friction_torque
 from robust_ctrl.reference import ReferencePoint
 
 if TYPE_CHECKING:
@@ -149,7 +150,12 @@ class Controller(ABC):
     gamma: FloatArray
 
     def reset(self) -> None:  # noqa: B027 - stateless laws have nothing to reset
-        """Return to the initial internal state."""
+        """Return to the initial internal state.
+
+        A stateful law writes into its state arrays in place and never
+        rebinds them: a :class:`LawBatch` holds them as rows of its own array
+        (:func:`shared_state`), and a new array would leave the batch behind.
+        """
 
     @abstractmethod
     def compute(self, x: TrackingState) -> FloatArray:
@@ -185,7 +191,10 @@ class Controller(ABC):
         self._restore(values.copy())
 
     def _restore(self, state: FloatArray) -> None:  # noqa: B027 - stateless: nothing
-        """Set the validated internal state (laws with a state override this)."""
+        """Set the validated internal state in place, as :meth:`reset` does.
+
+        Laws with a state override this.
+        """
 
     @abstractmethod
     def velocity_gain(self, x: TrackingState) -> FloatArray:
@@ -267,6 +276,24 @@ def stacked(controllers: Sequence[Controller], name: str) -> FloatArray:
     return np.array([getattr(c, name) for c in controllers], dtype=float)
 
 
+#: Inverse dynamics ``(q, dq, ddq) -> tau`` on a nominal model, in N m: one
+#: run's (nv,) arrays or B runs' (B, nv).
+InverseDynamics = Callable[[FloatArray, FloatArray, FloatArray], FloatArray]
+
+
+class Friction(Protocol):
+    """Nominal friction F_o as a law adds it: one run's or B runs'.
+
+    :class:`~robust_ctrl.friction.JointFriction` for one run,
+    :class:`NominalFriction` for a batch: both by
+    :func:`~robust_ctrl.friction.friction_torque`.
+    """
+
+    def torque(self, dq: FloatArray) -> FloatArray:
+        """F_o(dq), the shape of ``dq`` ((nv,) or (B, nv)), in N m."""
+        ...
+
+
 class NominalFriction:
     """The nominal friction F_o of B runs' laws, coefficients shape (B, nv).
 
@@ -282,7 +309,7 @@ class NominalFriction:
 
     def torque(self, V: FloatArray) -> FloatArray:
         """``v dq + h sgn(dq)`` (or tanh) per run, as JointFriction.torque; (B, nv)."""
-        return self.viscous * V + self.coulomb * self.direction(V)
+        return friction_torque(self.viscous, self.coulomb, V, self.direction(V))
 
 
 def nominal_key(nominal: NominalModel) -> Hashable:
@@ -299,7 +326,9 @@ def shared_state(controllers: Sequence[Controller], name: str) -> FloatArray:
     """Stack the (nv,) state ``name`` of every controller into one (B, nv) array.
 
     Each controller's attribute is rebound to its row (a view), so an
-    in-place update of the array is each controller's update.
+    in-place update of the array is each controller's update, and the
+    controller's own in-place :meth:`Controller.reset` and
+    :meth:`Controller.restore` are the batch's.
     """
     rows = stacked(controllers, name)
     for i, controller in enumerate(controllers):

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Hashable, Sequence
-from typing import cast
+from typing import Protocol, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -12,6 +12,8 @@ from robust_ctrl._validation import FloatArray, as_gain
 from robust_ctrl.controllers.base import (
     BatchState,
     Controller,
+    Friction,
+    InverseDynamics,
     LawBatch,
     NativeLaw,
     NominalFriction,
@@ -55,10 +57,14 @@ class ComputedTorqueController(Controller):
         self.kd = as_gain("kd", kd, self.nv)
         self.gamma = self.kp / self.kd
 
+    @property
+    def friction(self) -> Friction:
+        """The nominal friction F_o added to the inverse dynamics."""
+        return self.nominal.friction
+
     def compute(self, x: TrackingState) -> FloatArray:
         """Computed torque, shape (nv,)."""
-        ddq = x.reference.ddq + self.kd * x.de + self.kp * x.e
-        return self.nominal.inverse_dynamics_with_friction(x.q, x.dq, ddq)
+        return _torque(self, x, self.nominal.inverse_dynamics)
 
     def velocity_gain(self, x: TrackingState) -> FloatArray:
         """M_o(q) diag(kd)."""
@@ -87,10 +93,7 @@ class ComputedTorqueBatch(LawBatch):
 
     def compute(self, x: BatchState) -> FloatArray:
         """Computed torques, shape (B, nv)."""
-        ddq = x.reference.ddq + self.kd * x.de + self.kp * x.e
-        return self.nominal.inverse_dynamics_batch(
-            x.q, x.dq, ddq
-        ) + self.friction.torque(x.dq)
+        return _torque(self, x, self.nominal.inverse_dynamics_batch)
 
     def native(self) -> NativeLaw | None:
         """The compiled computed torque (sgn Coulomb friction)."""
@@ -100,6 +103,25 @@ class ComputedTorqueBatch(LawBatch):
         gains = {"kp": self.kp, "kd": self.kd}
         gains.update(viscous=self.friction.viscous, coulomb=self.friction.coulomb)
         return NativeLaw("computed_torque", gains, nominal=body)
+
+
+class _OuterLoop(Protocol):
+    """What the law's arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
+
+    kp: FloatArray
+    kd: FloatArray
+
+    @property
+    def friction(self) -> Friction:
+        """F_o, one run's or B runs'."""
+
+
+def _torque(
+    law: _OuterLoop, x: TrackingState | BatchState, inverse_dynamics: InverseDynamics
+) -> FloatArray:
+    """The torque of one run or of a batch (the same operations for both)."""
+    ddq = x.reference.ddq + law.kd * x.de + law.kp * x.e
+    return inverse_dynamics(x.q, x.dq, ddq) + law.friction.torque(x.dq)
 
 
 def design(basis: DesignBasis) -> DesignedLaw:

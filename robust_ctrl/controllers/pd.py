@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -54,7 +55,7 @@ class PDController(Controller):
 
     def compute(self, x: TrackingState) -> FloatArray:
         """PD torque, shape (nv,)."""
-        return self.kp * x.e + self.kd * x.de
+        return _pd_torque(self, x)
 
     def velocity_gain(self, x: TrackingState) -> FloatArray:
         """diag(kd)."""
@@ -75,7 +76,7 @@ class PDBatch(LawBatch):
 
     def compute(self, x: BatchState) -> FloatArray:
         """PD torques, shape (B, nv)."""
-        return self.kp * x.e + self.kd * x.de
+        return _pd_torque(self, x)
 
     def native(self) -> NativeLaw:
         """The compiled PD."""
@@ -103,19 +104,19 @@ class PIDController(PDController):
     ) -> None:
         super().__init__(nv, kp, kd)
         self.ki = as_gain("ki", ki, nv, allow_zero=True)
-        self.reset()
+        self.integral: FloatArray = np.zeros(nv)
 
     def reset(self) -> None:
-        """Zero the error integral."""
-        self.integral: FloatArray = np.zeros(self.nv)
+        """Zero the error integral, in place (a batch holds it as its row)."""
+        self.integral[...] = 0.0
 
     def compute(self, x: TrackingState) -> FloatArray:
         """PID torque, shape (nv,)."""
-        return self.kp * x.e + self.ki * self.integral + self.kd * x.de
+        return _pid_torque(self, x)
 
     def advance(self, x: TrackingState, dt: float) -> None:
         """Accumulate ``e dt``."""
-        self.integral += x.e * dt
+        _integrate(self, x, dt)
 
     @property
     def state(self) -> FloatArray:
@@ -123,7 +124,7 @@ class PIDController(PDController):
         return self.integral.copy()
 
     def _restore(self, state: FloatArray) -> None:
-        self.integral = state
+        self.integral[...] = state
 
     @classmethod
     def batch(cls, controllers: Sequence[Controller]) -> LawBatch:
@@ -141,11 +142,11 @@ class PIDBatch(PDBatch):
 
     def compute(self, x: BatchState) -> FloatArray:
         """PID torques, shape (B, nv)."""
-        return self.kp * x.e + self.ki * self.integral + self.kd * x.de
+        return _pid_torque(self, x)
 
     def advance(self, x: BatchState, dt: float) -> None:
         """Accumulate ``e dt`` for every run."""
-        self.integral += x.e * dt
+        _integrate(self, x, dt)
 
     @property
     def state(self) -> FloatArray:
@@ -156,6 +157,35 @@ class PIDBatch(PDBatch):
         """The compiled PID, on this batch's integrals."""
         gains = {"kp": self.kp, "kd": self.kd, "ki": self.ki}
         return NativeLaw("pid", gains, state=self.integral)
+
+
+class _Gains(Protocol):
+    """What the laws' arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
+
+    kp: FloatArray
+    kd: FloatArray
+
+
+class _Integrating(_Gains, Protocol):
+    """PID's gains and error integral, one run's (nv,) or B runs' (B, nv)."""
+
+    ki: FloatArray
+    integral: FloatArray
+
+
+def _pd_torque(law: _Gains, x: TrackingState | BatchState) -> FloatArray:
+    """``kp e + kd de`` of one run or of a batch (the same operations for both)."""
+    return law.kp * x.e + law.kd * x.de
+
+
+def _pid_torque(law: _Integrating, x: TrackingState | BatchState) -> FloatArray:
+    """``kp e + ki ∫e dt + kd de`` of one run or of a batch."""
+    return law.kp * x.e + law.ki * law.integral + law.kd * x.de
+
+
+def _integrate(law: _Integrating, x: TrackingState | BatchState, dt: float) -> None:
+    """One forward-Euler step of the error integral in place, one run or a batch."""
+    law.integral += x.e * dt
 
 
 def design_pd(basis: DesignBasis) -> DesignedLaw:

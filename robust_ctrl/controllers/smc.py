@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Hashable, Sequence
-from typing import Literal, cast, get_args
+from typing import Literal, Protocol, cast, get_args
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -12,6 +12,8 @@ from robust_ctrl._validation import FloatArray, as_gain
 from robust_ctrl.controllers.base import (
     BatchState,
     Controller,
+    Friction,
+    InverseDynamics,
     LawBatch,
     NativeLaw,
     NominalFriction,
@@ -99,17 +101,20 @@ class SlidingModeController(Controller):
         self.switching: Switching = switching
         self.friction_compensation: FrictionCompensation = friction_compensation
 
+    @property
+    def friction(self) -> Friction | None:
+        """The nominal friction F_o that u_eq compensates, or None."""
+        if self.friction_compensation == "none":
+            return None
+        return self.nominal.friction
+
     def equivalent_control(self, x: TrackingState) -> FloatArray:
         """u_eq of eq. (23), shape (nv,), in N m (without F_o if so chosen)."""
-        ddq = x.reference.ddq + self.gamma * x.de
-        if self.friction_compensation == "none":
-            return self.nominal.inverse_dynamics(x.q, x.dq, ddq)
-        return self.nominal.inverse_dynamics_with_friction(x.q, x.dq, ddq)  # eq. (23)
+        return _equivalent_control(self, x, self.nominal.inverse_dynamics)
 
     def compute(self, x: TrackingState) -> FloatArray:
         """SMC torque, shape (nv,)."""
-        S = self.sliding_variable(x)
-        return self.equivalent_control(x) + self.k * switch(self.switching, S, self.phi)
+        return _torque(self, x, self.nominal.inverse_dynamics)
 
     def velocity_gain(self, x: TrackingState) -> FloatArray:
         """M_o(q) diag(gamma): u_eq's feedback on de."""
@@ -145,12 +150,7 @@ class SlidingModeBatch(LawBatch):
 
     def compute(self, x: BatchState) -> FloatArray:
         """SMC torques, shape (B, nv)."""
-        S = self.gamma * x.e + x.de
-        ddq = x.reference.ddq + self.gamma * x.de
-        u_eq = self.nominal.inverse_dynamics_batch(x.q, x.dq, ddq)
-        if self.friction is not None:
-            u_eq = u_eq + self.friction.torque(x.dq)  # eq. (23)
-        return u_eq + self.k * switch(self.switching, S, self.phi)
+        return _torque(self, x, self.nominal.inverse_dynamics_batch)
 
     def native(self) -> NativeLaw | None:
         """The compiled SMC (sgn or sat, sgn Coulomb friction)."""
@@ -168,6 +168,40 @@ class SlidingModeBatch(LawBatch):
         return NativeLaw(
             "smc", gains, self.switching, nominal=body, compensate=friction is not None
         )
+
+
+class _Sliding(Protocol):
+    """What the law's arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
+
+    gamma: FloatArray
+    k: FloatArray
+    phi: FloatArray
+    switching: Switching
+
+    @property
+    def friction(self) -> Friction | None:
+        """F_o (one run's or B runs'), or None when u_eq leaves it out."""
+
+
+def _equivalent_control(
+    law: _Sliding, x: TrackingState | BatchState, inverse_dynamics: InverseDynamics
+) -> FloatArray:
+    """u_eq of one run or of a batch (the same operations for both)."""
+    ddq = x.reference.ddq + law.gamma * x.de
+    u_eq = inverse_dynamics(x.q, x.dq, ddq)
+    friction = law.friction
+    if friction is None:
+        return u_eq
+    return u_eq + friction.torque(x.dq)  # eq. (23)
+
+
+def _torque(
+    law: _Sliding, x: TrackingState | BatchState, inverse_dynamics: InverseDynamics
+) -> FloatArray:
+    """The torque of one run or of a batch (the same operations for both)."""
+    S = law.gamma * x.e + x.de  # eq. (13)
+    u_eq = _equivalent_control(law, x, inverse_dynamics)
+    return u_eq + law.k * switch(law.switching, S, law.phi)  # eq. (24-25)
 
 
 def design(basis: DesignBasis) -> DesignedLaw:

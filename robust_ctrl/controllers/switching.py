@@ -8,6 +8,7 @@ import numpy as np
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.sign import sgn
 
 Switching = Literal["sign", "sat", "tanh"]
 SWITCHINGS = ("sign", "sat", "tanh")
@@ -40,7 +41,7 @@ def switch(switching: Switching, S: FloatArray, phi: FloatArray) -> FloatArray:
         phi: Boundary-layer width, shape (nv,); unused by ``"sign"``.
     """
     if switching == "sign":
-        return np.sign(S)
+        return sgn(S)
     if switching == "sat":
         return saturation(S, phi)
     return np.tanh(S / phi)

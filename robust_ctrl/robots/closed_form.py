@@ -13,7 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from robust_ctrl._validation import FloatArray, as_vector
+from robust_ctrl.friction import friction_torque
 from robust_ctrl.robots.scara import N_JOINTS, TABLE_2, ScaraParameters
+from robust_ctrl.sign import sgn
 
 
 @dataclass(frozen=True)
@@ -108,7 +110,7 @@ class ClosedFormScara:
     def friction(self, dq: FloatArray) -> FloatArray:
         """Friction F_i = v_i dq_i + h_i sgn(dq_i) of eq. (61), shape (4,)."""
         dq = as_vector("dq", dq, N_JOINTS)
-        return self._viscous * dq + self._coulomb * np.sign(dq)
+        return friction_torque(self._viscous, self._coulomb, dq, sgn(dq))
 
     def inverse_dynamics(
         self, q: FloatArray, dq: FloatArray, ddq: FloatArray, *, friction: bool = False
