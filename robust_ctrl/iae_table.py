@@ -18,6 +18,7 @@ from robust_ctrl.bounds import mismatch_along_reference, rho_along_reference
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.controllers.registry import label
+from robust_ctrl.design.zoh import check_times, zoh_limit
 from robust_ctrl.errors import ConfigurationError, RunFailed
 from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.outputs import atomic_write
@@ -25,14 +26,7 @@ from robust_ctrl.paper import TABLE_3, PaperScenario
 from robust_ctrl.physics import resolve_engine
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.progress import progress_bar
-from robust_ctrl.simulation import (
-    Outcome,
-    RunSummary,
-    SimulationLog,
-    check_times,
-    instants_of,
-    zoh_limit,
-)
+from robust_ctrl.simulation import Outcome, RunSummary, SimulationLog, instants_of
 
 #: Rows of a log replayed through bare ``pin.aba`` to time it.
 _ABA_TIMING_ROWS = 4000
@@ -104,7 +98,7 @@ class RunResult:
 class LayerLimit:
     """Zero-order-hold limit of one law under the benchmark's gains.
 
-    The limit is :func:`robust_ctrl.simulation.zoh_limit` along the reference
+    The limit is :func:`robust_ctrl.design.zoh.zoh_limit` along the reference
     at the simulator's own check times; the chattering is read on the joint
     of the fastest mode.
 

@@ -75,6 +75,7 @@ from robust_ctrl.campaign_table import (
 )
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.registry import registration
+from robust_ctrl.design.zoh import check_control_period
 from robust_ctrl.disturbance import SinusoidalDisturbance
 from robust_ctrl.errors import (
     CampaignIncomplete,
@@ -86,7 +87,7 @@ from robust_ctrl.model import RobotModel
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.scheduler import connect_scheduler, parse_scheduler_address
 from robust_ctrl.sensor import Sensor
-from robust_ctrl.simulation import check_control_period, instants_of, simulate_many
+from robust_ctrl.simulation import instants_of, simulate_many
 from robust_ctrl.spec import TrackingSpec, Verdict
 from robust_ctrl.uncertainty import (
     UncertaintyDistribution,

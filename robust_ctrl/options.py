@@ -14,12 +14,11 @@ import argparse
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Literal, get_args
+from typing import Any, ClassVar, Literal, Protocol, get_args, runtime_checkable
 
 from robust_ctrl._validation import as_count, as_positive
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.metrics import settle_time_of
-from robust_ctrl.sensor import Sensor
 
 Integrator = Literal["rk4", "semi_implicit_euler"]
 CoulombSign = Literal["per_stage", "per_step"]
@@ -51,6 +50,24 @@ MAX_SUBSTEPS = 2**31 - 1
 
 #: Most threads of a native batch step.
 MAX_THREADS = 1024
+
+
+@runtime_checkable
+class SensorModel(Protocol):
+    """What :attr:`RunOptions.sensor` holds: a :class:`robust_ctrl.sensor.Sensor`.
+
+    Declared here by what the simulator and the campaigns use of it (a
+    dataclass whose fields a campaign replaces and a scenario records, that
+    starts one measurement pipeline per run), so that the options do not
+    import the sensor, its plant and their dynamics.
+    """
+
+    __dataclass_fields__: ClassVar[dict[str, Any]]
+
+    def start(self, dynamics: Any, period: float) -> Any:
+        """A fresh measurement pipeline for one run of period ``period`` (s)."""
+        ...
+
 
 #: The options the command line sets (the sensor and threads stay
 #: library-only).
@@ -124,7 +141,7 @@ class RunOptions:
     coulomb_sign: CoulombSign = DEFAULT_COULOMB_SIGN
     engine: Engine = "auto"
     threads: int | None = None
-    sensor: Sensor | None = None
+    sensor: SensorModel | None = None
     delay: int = 0
     check_period: bool = True
     divergence_speed: float = DEFAULT_DIVERGENCE_SPEED
@@ -167,7 +184,7 @@ class RunOptions:
                     f"None, got {threads}"
                 )
             normalize("threads", threads)
-        if self.sensor is not None and not isinstance(self.sensor, Sensor):
+        if self.sensor is not None and not isinstance(self.sensor, SensorModel):
             raise ConfigurationError(
                 f"sensor must be a robust_ctrl.sensor.Sensor or None, got "
                 f"{type(self.sensor).__name__}"
@@ -413,7 +430,7 @@ class CarriesRunOptions:
         return self.options.coulomb_sign
 
     @property
-    def sensor(self) -> Sensor | None:
+    def sensor(self) -> SensorModel | None:
         """Measurement model, or None for exact measurement (``options.sensor``)."""
         return self.options.sensor
 

@@ -171,9 +171,9 @@ def test_restore_puts_a_law_where_a_log_row_says():
 
 
 def test_a_grown_adaptive_estimate_lowers_the_zoh_limit(scara):
+    from robust_ctrl.design.zoh import zoh_limit
     from robust_ctrl.paper import paper_reference
     from robust_ctrl.plant import Plant
-    from robust_ctrl.simulation import zoh_limit
 
     plant, reference = Plant.from_model(scara), paper_reference()
     times = np.linspace(0.0, 6.0, 7)

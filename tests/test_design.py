@@ -14,6 +14,7 @@ from robust_ctrl.controllers.pd_smc import PDSlidingModeController
 from robust_ctrl.controllers.registry import make_controller, register, registration
 from robust_ctrl.design.basis import ZOH_TARGET, DesignBasis
 from robust_ctrl.design.report import DesignReport
+from robust_ctrl.design.zoh import zoh_limit
 from robust_ctrl.errors import DesignNotice, DesignWarning, InfeasibleReferenceError
 from robust_ctrl.model import RobotModel
 from robust_ctrl.nominal import NominalModel
@@ -21,7 +22,7 @@ from robust_ctrl.paper import PaperScenario, paper_reference
 from robust_ctrl.plant import Plant
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.reference import default_reference
-from robust_ctrl.simulation import ControlPeriodWarning, zoh_limit
+from robust_ctrl.simulation import ControlPeriodWarning
 from robust_ctrl.uncertainty import UncertaintyDistribution, add_payload, scale_links
 
 PERIOD = 1e-3

@@ -6,6 +6,7 @@ from robust_ctrl.controllers.computed_torque import ComputedTorqueController
 from robust_ctrl.controllers.pd import PDController
 from robust_ctrl.controllers.pd_smc import PDSlidingModeController
 from robust_ctrl.controllers.smc import SlidingModeController
+from robust_ctrl.design.zoh import largest_stable_period
 from robust_ctrl.errors import ConfigurationError, ControllerFailed
 from robust_ctrl.friction import JointFriction
 from robust_ctrl.metrics import integral_absolute_error
@@ -20,7 +21,6 @@ from robust_ctrl.sensor import Sensor
 from robust_ctrl.simulation import (
     ControlPeriodWarning,
     SimulationDiverged,
-    largest_stable_period,
     simulate,
     simulate_many,
 )

@@ -20,10 +20,14 @@ from typing import NamedTuple
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
+
+# up from design/ (whose basis and rules the laws' design functions read):
+# the report asks every registered law for its design and checks it
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.controllers.registry import Parameters, registration
 from robust_ctrl.design.basis import ZOH_LIMIT, DesignBasis
+from robust_ctrl.design.zoh import held_mode
 from robust_ctrl.errors import (
     ConfigurationError,
     DesignWarning,
@@ -32,7 +36,6 @@ from robust_ctrl.errors import (
 from robust_ctrl.limits import JointLimits
 from robust_ctrl.nominal import NominalModel
 from robust_ctrl.reference import ReferencePoint
-from robust_ctrl.simulation import held_mode
 from robust_ctrl.spec import TrackingSpec, default_spec
 from robust_ctrl.units import dof_units
 
