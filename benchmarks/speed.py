@@ -11,9 +11,11 @@ they give the same trajectory.
    the same without the controller's own Python work.
 2. Eight controllers on one plant: sequential, batched row by row, through
    ``pin.abaInParallel``, natively on one and two threads.
-3. MuJoCo (``pip install 'robust_ctrl[bench]'``) stepping the same URDF with the
-   same Python controller and RK4 at the same step, checked to follow the same
-   trajectory before it is timed.
+3. MuJoCo (``pip install 'robust_ctrl[mujoco]'``) stepping the twin of the
+   true arm (:func:`robust_ctrl.mujoco.run_in_mujoco`) with the same Python
+   controller through ``OnlineController`` and RK4 at the same step, checked
+   to follow the same trajectory before it is timed; its time is the whole
+   loop, the online law's work included (the share of ``mj_step`` printed).
 4. Campaign throughput (64 draws x 8 controllers, tasks of 16 draws) on 1
    and 2 worker processes and through Dask, and a worker's peak memory.
 5. The whole IAE benchmark against the bare ABA calls it needs: its
@@ -93,11 +95,10 @@ from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.dynamics import RigidBodyDynamics
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
+from robust_ctrl.mujoco import run_in_mujoco
 from robust_ctrl.outputs import atomic_write, check_output_file
 from robust_ctrl.paper import PaperScenario
 from robust_ctrl.plant import Plant
-from robust_ctrl.reference import ReferencePoint
-from robust_ctrl.robots.scara import TABLE_2, scara_urdf_string
 from robust_ctrl.simulation import simulate_many
 
 REPEATS = 3
@@ -169,44 +170,6 @@ def aba_call_time(model: pin.Model, calls: int = 20000) -> float:
             pin.aba(model, data, q, v, tau)
 
     return best_of(loop) / calls
-
-
-def mujoco_run(problem, controller, duration):
-    """The same closed loop stepped by MuJoCo's RK4; returns (q log, wall s)."""
-    import mujoco
-
-    f = (1.15, 1.15, 1.15, 1.0)
-    urdf = scara_urdf_string(TABLE_2.scaled(mass=f, viscous=f, coulomb=f))
-    model = mujoco.MjModel.from_xml_string(urdf)
-    model.opt.timestep = problem.physics_step
-    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    model.opt.disableflags |= (
-        mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
-    )
-    # MuJoCo's frictionloss is another friction model: Coulomb goes through
-    # qfrc_applied instead, its sign held over the step (as per_step here)
-    coulomb = np.array(model.dof_frictionloss)
-    model.dof_frictionloss[:] = 0.0
-    data = mujoco.MjData(model)
-    n = round(duration / problem.control_period)
-    times = np.arange(n + 1) * problem.control_period
-    q_ref, dq_ref, ddq_ref = problem.reference.sample_many(times)
-    data.qpos[:], data.qvel[:] = problem.q0, problem.dq0
-    log = np.empty((n + 1, 4))
-    controller.reset()
-    start = time.perf_counter()
-    for k in range(n + 1):
-        q, dq = data.qpos.copy(), data.qvel.copy()
-        log[k] = q
-        r = ReferencePoint(q_ref[k], dq_ref[k], ddq_ref[k])
-        x = TrackingState(float(times[k]), q, dq, r, r.q - q, r.dq - dq)
-        tau = controller.compute(x)
-        if k == n:
-            break
-        controller.advance(x, problem.control_period)
-        data.qfrc_applied[:] = tau - coulomb * np.sign(dq)
-        mujoco.mj_step(model, data)
-    return log, time.perf_counter() - start
 
 
 def against_aba(model: pin.Model, timed):
@@ -469,10 +432,8 @@ def main() -> None:
     else:
         print("\n3. MuJoCo RK4 with the same Python controller (adaptive_additive)")
         ours = logs["python"][names.index("adaptive_additive")]
-        log, _ = mujoco_run(
-            problem, problem.controller("adaptive_additive"), args.duration
-        )
-        gap = checks["mujoco_max_q_gap_rad"] = float(np.abs(log - ours.q).max())
+        log = run_in_mujoco(problem, "adaptive_additive", args.duration)
+        gap = checks["mujoco_max_q_gap_rad"] = float(np.abs(log.q - ours.q).max())
         print(
             f"  trajectory check: max |q_mujoco - q_pinocchio| = {gap:.2e} (tolerance 1e-6)"
         )
@@ -481,11 +442,18 @@ def main() -> None:
             for engine in engines:
                 record.target(f"mujoco.ours_over_mujoco.{engine}", None, 1.0, "<=")
         else:
-            wall_mj = min(
-                mujoco_run(
-                    problem, problem.controller("adaptive_additive"), args.duration
-                )[1]
-                for _ in range(REPEATS)
+            fastest = min(
+                (
+                    run_in_mujoco(problem, "adaptive_additive", args.duration)
+                    for _ in range(REPEATS)
+                ),
+                key=lambda run: run.wall_time,
+            )
+            wall_mj = fastest.wall_time
+            print(
+                f"  MuJoCo's loop: {wall_mj / args.duration:.3f} s per simulated "
+                f"second, of which mj_step {fastest.step_time / args.duration:.3f} s "
+                "(the rest: the law through OnlineController)"
             )
             for engine in engines:
                 wall = run_with(problem, ["adaptive_additive"], engine)

@@ -4,22 +4,28 @@
 the time and the measured state it builds the :class:`TrackingState` the
 simulator would build, moves the law's adaptive or integral state forward by
 the time since the previous call, and returns the torque. A user's loop, here
-MuJoCo at 10 kHz (it makes no actuators from a URDF: the torque goes to
-``qfrc_applied``)::
+MuJoCo at 10 kHz on the twin of the arm (:mod:`robust_ctrl.mujoco`: no
+actuators, so the torque goes to ``qfrc_applied``, with the Coulomb friction
+the toolkit's plant applies)::
 
     import mujoco
+    import numpy as np
     from robust_ctrl import AdaptivePDSMC, OnlineController
     from robust_ctrl import load_scara, paper_reference
+    from robust_ctrl.mujoco import mujoco_model
 
-    reference = paper_reference()
-    online = OnlineController(AdaptivePDSMC(4), reference, load_scara())
-    model = mujoco.MjModel.from_xml_path("urdf/scara.urdf")
-    model.opt.timestep = 1e-4
+    robot, reference = load_scara(), paper_reference()
+    online = OnlineController(AdaptivePDSMC(4), reference, robot)
+    model = mujoco_model(robot, timestep=1e-4)
     data = mujoco.MjData(model)
     data.qpos[:], data.qvel[:] = reference.sample(0.0).q, reference.sample(0.0).dq
     for k in range(10_000):  # 1 s
-        data.qfrc_applied[:] = online(k * 1e-4, data.qpos, data.qvel)
+        tau = online(k * 1e-4, data.qpos, data.qvel)
+        data.qfrc_applied[:] = tau - robot.coulomb * np.sign(data.qvel)
         mujoco.mj_step(model, data)
+
+(:func:`robust_ctrl.mujoco.run_in_mujoco` is that loop for a problem's law,
+on any arm.)
 
 Called at the times ``k T`` with the states of a :func:`simulate` run and
 ``control_period=T``, it returns that run's torques bit for bit (clipped to

@@ -1,6 +1,5 @@
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -11,10 +10,12 @@ from robust_ctrl.design.report import DesignReport
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.metrics import integral_absolute_error
 from robust_ctrl.model import RobotModel
+from robust_ctrl.mujoco import run_in_mujoco
 from robust_ctrl.nominal import NominalModel
 from robust_ctrl.online import OnlineController
 from robust_ctrl.paper import paper_reference
 from robust_ctrl.plant import Plant
+from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.reference import Sinusoid, default_reference
 from robust_ctrl.simulation import simulate
 from robust_ctrl.uncertainty import UncertaintyDistribution, paper_uncertainty
@@ -247,46 +248,24 @@ def test_returned_torque_is_a_fresh_array(scara):
 MUJOCO_TOLERANCE = 1e-10
 
 
-def mujoco_closed_loop(online, reference):
-    """q at every control instant of urdf/scara.urdf in MuJoCo, shape (T, nq).
-
-    As benchmarks/speed.py: RK4, no contacts or joint limits, and Coulomb
-    friction moved from MuJoCo's frictionloss (another friction model) to
-    qfrc_applied, its sign taken at the start of each step (per_step).
-    """
-    model = mujoco.MjModel.from_xml_path(str(URDF))
-    model.opt.timestep = STEP
-    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    model.opt.disableflags |= (
-        mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
-    )
-    coulomb = np.array(model.dof_frictionloss)
-    model.dof_frictionloss[:] = 0.0
-    data = mujoco.MjData(model)
-    start = reference.sample(0.0)
-    data.qpos[:], data.qvel[:] = start.q, start.dq
-    n, substeps = round(DURATION / PERIOD), round(PERIOD / STEP)
-    log = np.empty((n + 1, model.nq))
-    for k in range(n + 1):
-        log[k] = data.qpos
-        tau = online(k * PERIOD, data.qpos, data.qvel)
-        for _ in range(substeps if k < n else 0):
-            data.qfrc_applied[:] = tau - coulomb * np.sign(data.qvel)
-            mujoco.mj_step(model, data)
-    return log
-
-
 @pytest.mark.parametrize("name", ["smc_sat", "adaptive_additive"])
 def test_mujoco_driven_online_follows_the_toolkits_simulation(name):
-    robot = RobotModel.from_urdf(URDF)  # the nominal arm, in both engines
-    reference = paper_reference()
-    # RK4 with the Coulomb sign held per step: the simulator's defaults
-    law, log = closed_loop(robot, robot, reference, name)
-    online = OnlineController(law, reference, robot, control_period=PERIOD)
-    q = mujoco_closed_loop(online, reference)
-    assert q.shape == log.q.shape
-    assert np.abs(q - log.q).max() < MUJOCO_TOLERANCE
-    iae_mujoco = integral_absolute_error(log.t, log.q_ref - q)
+    # urdf/scara.urdf in both engines, its Coulomb friction applied per step
+    # (the simulator's default) through qfrc_applied
+    robot = RobotModel.from_urdf(URDF)
+    problem = TrackingProblem.for_robot(
+        robot,
+        reference=paper_reference(),
+        control_period=PERIOD,
+        physics_step=STEP,
+        duration=DURATION,
+        controllers=[name],
+    )
+    log = problem.run(name)
+    twin = run_in_mujoco(problem, name)
+    assert twin.q.shape == log.q.shape
+    assert np.abs(twin.q - log.q).max() < MUJOCO_TOLERANCE
+    iae_mujoco = integral_absolute_error(log.t, log.q_ref - twin.q)
     # the loop tracks (not a trivially equal pair of diverged runs)
     assert np.all(iae_mujoco < 0.05)
     np.testing.assert_allclose(
