@@ -27,7 +27,11 @@ from robust_ctrl.robots.scara import load_scara
 DYNAMICS_TOLERANCE = 1e-12
 #: Largest |q_mujoco - q_toolkit| of the same closed loop, in rad: the same
 #: RK4 steps on the same model by different code (measured 1.4e-15 on the
-#: Kinova, 1.4e-17 on the UR5 over 0.3 s).
+#: Kinova, 1.4e-17 on the UR5 over 0.3 s). It needs tracking errors well
+#: above 1e-8 rad on continuous joints: below, Pinocchio's SO(2) difference
+#: returns 0 when the relative rotation's trace rounds above 2, so one ulp
+#: of q switches e between 0 and its value (a Kinova whose nominal model is
+#: exact tracks to 1e-9 rad and the runs part by 1.3e-10 rad in 1 s).
 TRAJECTORY_TOLERANCE = 1e-12
 PERIOD = 1e-3
 STEP = 1e-4
