@@ -14,8 +14,9 @@ they give the same trajectory.
 3. MuJoCo (``pip install 'robust_ctrl[mujoco]'``) stepping the twin of the
    true arm (:func:`robust_ctrl.mujoco.run_in_mujoco`) with the same Python
    controller through ``OnlineController`` and RK4 at the same step, checked
-   to follow the same trajectory before it is timed; its time is the whole
-   loop, the online law's work included (the share of ``mj_step`` printed).
+   to follow the same trajectory before it is timed. Its time is MuJoCo's
+   stepping plus the law's own compute + advance (the whole loop through
+   ``OnlineController``, whose per-call checks cost more, printed beside).
 4. Campaign throughput (64 draws x 8 controllers, tasks of 16 draws) on 1
    and 2 worker processes and through Dask, and a worker's peak memory.
 5. The whole IAE benchmark against the bare ABA calls it needs: its
@@ -447,13 +448,19 @@ def main() -> None:
                     run_in_mujoco(problem, "adaptive_additive", args.duration)
                     for _ in range(REPEATS)
                 ),
-                key=lambda run: run.wall_time,
+                key=lambda run: run.step_time,
             )
-            wall_mj = fastest.wall_time
+            # MuJoCo's side is its stepping plus the bare law's compute +
+            # advance, as ours is: OnlineController's checks are a user loop's
+            # cost, not the simulator's
+            periods = round(args.duration / problem.control_period)
+            law = periods * controller_work(problem, "adaptive_additive", periods)
+            wall_mj = fastest.step_time + law
             print(
-                f"  MuJoCo's loop: {wall_mj / args.duration:.3f} s per simulated "
-                f"second, of which mj_step {fastest.step_time / args.duration:.3f} s "
-                "(the rest: the law through OnlineController)"
+                f"  MuJoCo's loop through OnlineController: "
+                f"{fastest.wall_time / args.duration:.3f} s per simulated second, "
+                f"of which mj_step {fastest.step_time / args.duration:.3f} s; "
+                f"with the bare law {wall_mj / args.duration:.3f} s"
             )
             for engine in engines:
                 wall = run_with(problem, ["adaptive_additive"], engine)

@@ -415,8 +415,10 @@ def run_in_mujoco(
             disturbance or holds the Coulomb sign per RK4 stage (MuJoCo
             holds ``qfrc_applied`` over a step), ``duration`` or ``timestep``
             do not divide as stated, or an option is not one of its names.
-        SimulationDiverged: If MuJoCo met a non-finite or too large
-            acceleration (it would otherwise reset the state and go on).
+        SimulationDiverged: If a speed exceeds the problem's
+            ``divergence_speed`` (or is not finite) after a period, or MuJoCo
+            met a bad acceleration (it would reset its state and go on); its
+            ``log`` holds the instants before.
         InfeasibleReferenceError: As :meth:`TrackingProblem.online`.
     """
     mj = _mujoco()
@@ -461,30 +463,52 @@ def run_in_mujoco(
     dq = np.empty((periods + 1, robot.nv))
     tau = np.empty((periods + 1, robot.nv))
     bad = mj.mjtWarning.mjWARN_BADQACC
+    speed = problem.options.divergence_speed
     stepping = 0.0
     begin = time.perf_counter()
+
+    def logged(rows: int) -> MujocoLog:
+        """The log of the first ``rows`` control instants."""
+        wall = time.perf_counter() - begin
+        q_ref = problem.reference.sample_many(t[:rows])[0]
+        e = np.array(
+            [
+                pin.difference(robot.model, a, b)
+                for a, b in zip(q[:rows], q_ref, strict=True)
+            ]
+        ).reshape(rows, robot.nv)
+        return MujocoLog(
+            t[:rows], q[:rows], dq[:rows], tau[:rows], q_ref, e, model, wall, stepping
+        )
+
     for k in range(periods + 1):
         q[k] = twin._q(data.qpos)
         dq[k] = data.qvel[dofs]
         tau[k] = online(t[k], q[k], dq[k])
+        if k == periods:
+            break
         started = time.perf_counter()
-        for _ in range(substeps if k < periods else 0):
+        for _ in range(substeps):
             # the Coulomb sign of the step's start, held over its RK4 stages
             direction = friction.coulomb_direction(data.qvel[dofs])
             data.qfrc_applied[dofs] = tau[k] - held * direction
             mj.mj_step(model, data)
         stepping += time.perf_counter() - started
-        if data.warning[bad].number > 0:
-            raise SimulationDiverged(
-                f"MuJoCo met a bad acceleration between t = {t[k]!r} s and the "
-                "next control instant (it resets the state there)",
-                float(t[k]),
-                -1,
-                None,
+        # as the toolkit's simulator: NaN fails the comparison too
+        velocity = data.qvel[dofs]
+        fine = np.abs(velocity) <= speed
+        if data.warning[bad].number > 0 or not fine.all():
+            joint = int(np.flatnonzero(~fine)[0]) if not fine.all() else -1
+            where = (
+                f"on {robot.dof_names[joint]!r} (index {joint}, "
+                f"dq = {velocity[joint]:.3g}, limit {speed:g})"
+                if joint >= 0
+                else "(MuJoCo met a bad acceleration and reset its state)"
             )
-    wall = time.perf_counter() - begin
-    q_ref = problem.reference.sample_many(t)[0]
-    e = np.array(
-        [pin.difference(robot.model, a, b) for a, b in zip(q, q_ref, strict=True)]
-    )
-    return MujocoLog(t, q, dq, tau, q_ref, e, model, wall, stepping)
+            raise SimulationDiverged(
+                f"MuJoCo run diverged at t = {t[k + 1]:.6g} s {where}",
+                float(t[k + 1]),
+                joint,
+                logged(k + 1),
+            )
+    return logged(periods + 1)

@@ -9,9 +9,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from robust_ctrl.controllers.base import Controller
 from robust_ctrl.errors import (
     ConfigurationError,
     DesignWarning,
+    SimulationDiverged,
     UnsupportedModelError,
 )
 from robust_ctrl.model import RobotModel
@@ -307,3 +309,35 @@ def test_run_refusals_name_the_setting(kinova_smc):
         run_in_mujoco(problem, "pd", timestep=3e-4)
     with pytest.raises(ConfigurationError, match=r"duration = 0\.0105 s must be"):
         run_in_mujoco(problem, "pd", 0.0105)
+
+
+class Shove(Controller):
+    """A constant torque on the first joint, whatever the state."""
+
+    def __init__(self, nv, torque):
+        self.nv = nv
+        self.gamma = np.ones(nv)
+        self.torque = np.zeros(nv)
+        self.torque[0] = torque
+
+    def compute(self, x):
+        return self.torque
+
+    def velocity_gain(self, x):
+        return np.zeros((self.nv, self.nv))
+
+
+def test_a_run_past_the_divergence_speed_stops_with_its_log(kinova_smc):
+    problem, _ = kinova_smc
+    # 1e4 N m unclipped on the base joint: hundreds of rad/s^2 per period
+    fast = dataclasses.replace(problem, effort_limits=False, divergence_speed=50.0)
+    with pytest.raises(
+        SimulationDiverged, match=r"on 'j2s6s200_joint_1' \(index 0"
+    ) as e:
+        run_in_mujoco(fast, Shove(6, 1e4))
+    failure = e.value
+    assert failure.joint == 0
+    # the log stops at the last instant within the limit
+    assert failure.log.t[-1] == pytest.approx(failure.time - PERIOD)
+    assert np.abs(failure.log.dq).max() <= 50.0
+    assert failure.log.e.shape == (failure.log.t.size, 6)
