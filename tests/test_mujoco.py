@@ -24,8 +24,9 @@ from robust_ctrl.robots.scara import load_scara
 #: Largest |M_mujoco - M_pinocchio| and |bias_mujoco - nle| allowed, in
 #: kg m^2 and N m. Both engines evaluate the same rigid-body algorithms
 #: (composite rigid bodies, recursive Newton-Euler) in double precision:
-#: measured 2e-15 on M and 1.4e-14 on the bias (UR5, Panda, entries up to
-#: 47 N m); a wrong inertia frame was a 7.4e-3 error in M.
+#: over 20 states, measured at most 5.3e-15 on M and 3.9e-14 on the bias on
+#: the four arms (bias up to 59 N m), 1.1e-13 and 3.4e-13 on the random tree
+#: (bias up to 584 N m); a wrong inertia frame was a 7.4e-3 error in M.
 DYNAMICS_TOLERANCE = 1e-12
 #: Largest |q_mujoco - q_toolkit| of the same closed loop, in rad: the same
 #: RK4 steps on the same model by different code (measured 1.4e-15 on the
