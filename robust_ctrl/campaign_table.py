@@ -40,7 +40,7 @@ ROW_METRICS = (
 )
 #: Layout of the table this version writes; a table of another layout
 #: (older: without the column) is not continued.
-TABLE_FORMAT = 2
+TABLE_FORMAT = 3
 #: Output formats, by suffix.
 FORMATS = (".csv", ".parquet")
 #: Conditions of the base study, the same in every row of one campaign but
@@ -110,7 +110,7 @@ def campaign_columns(nv: int, n_links: int) -> list[str]:
         *CONDITION_COLUMNS,
     ]
     columns += [f"mass_{i + 1}" for i in range(n_links)]
-    for prefix in ("viscous", "coulomb"):
+    for prefix in ("viscous", "coulomb", "viscous_abs", "coulomb_abs"):
         columns += [f"{prefix}_{j + 1}" for j in range(nv)]
     columns.append("payload")
     for prefix in (

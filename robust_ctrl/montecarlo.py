@@ -92,6 +92,7 @@ from robust_ctrl.uncertainty import (
     UncertaintyDistribution,
     add_payload,
     scale_links,
+    with_friction,
 )
 from robust_ctrl.units import DofUnits
 
@@ -141,12 +142,17 @@ class Draw:
     Attributes:
         index: Position in the campaign, from 0.
         mass: Mass factors per link, shape (n_links,).
-        viscous: Viscous friction factors, shape (nv,).
-        coulomb: Coulomb friction factors, shape (nv,).
+        viscous: Viscous friction factors, shape (nv,) (1 where the
+            coefficient is drawn in absolute terms).
+        coulomb: Coulomb friction factors, shape (nv,) (likewise).
         payload: Payload mass, in kg.
         disturbance: tau_d of this run, or None.
         initial_error: Offset of q0 from the reference, shape (nv,), in rad.
         sensor_seed: Seed of this run's measurement noise.
+        viscous_abs: Drawn viscous coefficients that replace the model's,
+            shape (nv,), in N m s / rad; None when drawn as factors.
+        coulomb_abs: Drawn Coulomb levels that replace the model's, shape
+            (nv,), in N m; None when drawn as factors.
     """
 
     index: int
@@ -157,6 +163,8 @@ class Draw:
     disturbance: SinusoidalDisturbance | None
     initial_error: FloatArray
     sensor_seed: int
+    viscous_abs: FloatArray | None = None
+    coulomb_abs: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -206,7 +214,16 @@ def draw_conditions(
     rng = np.random.default_rng(seed)
     n_links = len(robot.joint_names)
     nv = robot.nv
+    viscous_bounds, coulomb_bounds = distribution.friction_bounds(robot)
     draws = []
+
+    def friction(bounds: tuple[FloatArray, FloatArray], absolute: bool):
+        """Factors and absolute values: one draw of nv either way (same stream)."""
+        if absolute:
+            return np.ones(nv), rng.uniform(*bounds)
+        half = distribution.friction
+        return 1.0 + rng.uniform(-half, half, nv), None
+
     for index in range(runs):
         d = distribution
         disturbance = None
@@ -216,16 +233,21 @@ def draw_conditions(
                 rng.uniform(*DISTURBANCE_FREQUENCIES, nv),
                 rng.uniform(0.0, 2.0 * np.pi, nv),
             )
+        mass = 1.0 + rng.uniform(-d.mass, d.mass, n_links)
+        viscous, viscous_abs = friction(viscous_bounds, d.viscous is not None)
+        coulomb, coulomb_abs = friction(coulomb_bounds, d.coulomb is not None)
         draws.append(
             Draw(
                 index=index,
-                mass=1.0 + rng.uniform(-d.mass, d.mass, n_links),
-                viscous=1.0 + rng.uniform(-d.friction, d.friction, nv),
-                coulomb=1.0 + rng.uniform(-d.friction, d.friction, nv),
+                mass=mass,
+                viscous=viscous,
+                coulomb=coulomb,
                 payload=float(rng.uniform(0.0, d.payload_mass)),
                 disturbance=disturbance,
                 initial_error=rng.uniform(-d.initial_error, d.initial_error, nv),
                 sensor_seed=int(rng.integers(2**31)),
+                viscous_abs=viscous_abs,
+                coulomb_abs=coulomb_abs,
             )
         )
     return draws
@@ -245,7 +267,9 @@ def draw_parameters(draw: Draw, distribution: UncertaintyDistribution) -> Row:
     distribution's, recorded so that a table says how it was drawn.
 
     Returns:
-        ``mass_i`` (n_links), ``viscous_j``, ``coulomb_j`` (nv), ``payload``
+        ``mass_i`` (n_links), ``viscous_j``, ``coulomb_j`` (nv, factors),
+        ``viscous_abs_j`` (N m s / rad), ``coulomb_abs_j`` (N m) (nv, the
+        absolute values drawn; None when drawn as factors), ``payload``
         (kg), ``disturbance_amplitude_j`` (N m), ``disturbance_frequency_j``
         (rad / s), ``disturbance_phase_j`` (rad), ``initial_error_j`` (rad),
         ``sensor_seed``, ``position_noise`` (rad), ``velocity_noise``
@@ -262,6 +286,8 @@ def draw_parameters(draw: Draw, distribution: UncertaintyDistribution) -> Row:
         **_per_joint("mass", draw.mass, len(draw.mass)),
         **_per_joint("viscous", draw.viscous, nv),
         **_per_joint("coulomb", draw.coulomb, nv),
+        **_per_joint("viscous_abs", draw.viscous_abs, nv),
+        **_per_joint("coulomb_abs", draw.coulomb_abs, nv),
         "payload": float(draw.payload),
         **_per_joint("disturbance_amplitude", amplitude, nv),
         **_per_joint("disturbance_frequency", frequency, nv),
@@ -358,6 +384,8 @@ def problem_for(
         draw.coulomb,
         inertia_scaling=distribution.inertia_scaling,
     )
+    if draw.viscous_abs is not None or draw.coulomb_abs is not None:
+        true = with_friction(true, draw.viscous_abs, draw.coulomb_abs)
     if draw.payload > 0.0 and distribution.payload_frame is not None:
         true = add_payload(true, distribution.payload_frame, draw.payload)
     start = base.reference.sample(0.0)

@@ -246,13 +246,57 @@ def add_payload(
     return loaded
 
 
+#: Half-width of the relative friction factors when neither ``friction``
+#: nor absolute bounds are given (the paper's 15 %).
+DEFAULT_FRICTION = PAPER_UNCERTAINTY_LEVEL
+
+#: Absolute bounds (lo, hi) of a friction coefficient: each a float (every
+#: joint) or a tuple of nv floats.
+Bounds = tuple[float | tuple[float, ...], float | tuple[float, ...]]
+
+
+def _bounds_of(name: str, value: object) -> Bounds:
+    """``value`` as (lo, hi) with 0 <= lo <= hi, finite; scalars or vectors."""
+    if not isinstance(value, (tuple, list)) or len(value) != 2:
+        raise ConfigurationError(
+            f"{name} must be a pair (lo, hi) of bounds in SI units (a scalar or "
+            f"shape (nv,) each), got {value!r}"
+        )
+    parts = []
+    for end, bound in zip(("lo", "hi"), value, strict=True):
+        array = floats(f"{name} {end}", bound, "a scalar or shape (nv,)")
+        if array.ndim > 1 or not np.all(np.isfinite(array)) or np.any(array < 0.0):
+            raise ConfigurationError(
+                f"{name} {end} must be finite and >= 0, a scalar or shape (nv,), "
+                f"got {bound!r}"
+            )
+        parts.append(float(array) if array.ndim == 0 else tuple(map(float, array)))
+    lo, hi = np.asarray(parts[0]), np.asarray(parts[1])
+    if lo.ndim == hi.ndim == 1 and lo.shape != hi.shape:
+        raise ConfigurationError(
+            f"{name} lo and hi must have the same shape, got {lo.shape} and {hi.shape}"
+        )
+    if np.any(lo > hi):
+        raise ConfigurationError(f"{name} needs lo <= hi in every entry, got {value!r}")
+    return parts[0], parts[1]
+
+
 @dataclass(frozen=True)
 class UncertaintyDistribution:
     """What is drawn for each run (independent uniform draws).
 
+    Friction is declared either relative to the model's (``friction``) or in
+    absolute bounds (``viscous``, ``coulomb``): most URDFs ship zero
+    friction, which no factor changes. The nominal model keeps its own
+    values in both cases; an absolute draw U(lo, hi) replaces the model's
+    value in the true plant.
+
     Attributes:
         mass: Half-width of the mass factors, in [0, 1): m (1 + U(-mass, mass)).
-        friction: Half-width of the viscous and Coulomb factors, in [0, 1).
+        friction: Half-width of the viscous and Coulomb factors, in [0, 1);
+            when not given, :data:`DEFAULT_FRICTION` without absolute bounds
+            and 0 with them (a factor and a bound of the same coefficient
+            are refused, not combined).
         inertia_scaling: ``"with_mass"`` (density change) or ``"none"``.
         payload_frame: Frame carrying a payload, or None for none.
         payload_mass: Largest payload, in kg: U(0, payload_mass).
@@ -260,10 +304,15 @@ class UncertaintyDistribution:
         position_noise: Standard deviation of encoder noise, in rad.
         velocity_noise: Standard deviation of velocity noise, in rad / s.
         initial_error: Half-width of a uniform initial position error, rad.
+        viscous: Absolute bounds (lo, hi) of the true viscous coefficients,
+            in N m s / rad (N s / m), each a scalar or shape (nv,); None:
+            relative to the model's.
+        coulomb: Absolute bounds (lo, hi) of the true Coulomb levels, in
+            N m (N), like ``viscous``.
     """
 
     mass: float = 0.15
-    friction: float = 0.15
+    friction: float = None  # type: ignore[assignment]  # resolved in __post_init__
     inertia_scaling: InertiaScaling = "with_mass"
     payload_frame: str | None = None
     payload_mass: float = 0.0
@@ -271,8 +320,21 @@ class UncertaintyDistribution:
     position_noise: float = 0.0
     velocity_noise: float = 0.0
     initial_error: float = 0.0
+    viscous: Bounds | None = None
+    coulomb: Bounds | None = None
 
     def __post_init__(self) -> None:
+        absolute = [n for n in ("viscous", "coulomb") if getattr(self, n) is not None]
+        for name in absolute:
+            object.__setattr__(self, name, _bounds_of(name, getattr(self, name)))
+        if self.friction is None:
+            object.__setattr__(self, "friction", 0.0 if absolute else DEFAULT_FRICTION)
+        elif absolute and as_real("friction", self.friction) > 0.0:
+            raise ConfigurationError(
+                f"friction (a relative factor, {self.friction}) and {absolute[0]} "
+                f"(absolute bounds) both declare the {absolute[0]} friction: give "
+                f"one (friction=0 with absolute bounds for {' and '.join(absolute)})"
+            )
         for name in ("mass", "friction"):
             if not 0.0 <= as_real(name, getattr(self, name)) < 1.0:
                 raise ConfigurationError(
@@ -290,3 +352,61 @@ class UncertaintyDistribution:
                 raise ConfigurationError(f"{name} must be finite and >= 0, got {value}")
         if self.payload_mass > 0.0 and self.payload_frame is None:
             raise ConfigurationError("payload_mass > 0 needs a payload_frame")
+
+    def friction_bounds(
+        self, robot: RobotModel
+    ) -> tuple[tuple[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]:
+        """The range of the true viscous and Coulomb coefficients on ``robot``.
+
+        Absolute bounds where declared, else the model's values times
+        (1 +- ``friction``).
+
+        Returns:
+            ((lo, hi) viscous, (lo, hi) Coulomb), each array shape (nv,), in
+            N m s / rad and N m.
+
+        Raises:
+            ConfigurationError: If a bound is a vector of another length than nv.
+        """
+        out = []
+        for name, nominal in (("viscous", robot.viscous), ("coulomb", robot.coulomb)):
+            bounds = getattr(self, name)
+            if bounds is None:
+                out.append(
+                    ((1.0 - self.friction) * nominal, (1.0 + self.friction) * nominal)
+                )
+                continue
+            pair = []
+            for end, bound in zip(("lo", "hi"), bounds, strict=True):
+                array = np.asarray(bound, dtype=float)
+                if array.ndim == 1 and array.shape != (robot.nv,):
+                    raise ConfigurationError(
+                        f"{name} {end} must be a scalar or shape ({robot.nv},) for "
+                        f"{robot.name!r}, got shape {array.shape}"
+                    )
+                pair.append(np.broadcast_to(array, (robot.nv,)).copy())
+            out.append((pair[0], pair[1]))
+        return out[0], out[1]
+
+
+def with_friction(
+    robot: RobotModel,
+    viscous: FloatArray | None = None,
+    coulomb: FloatArray | None = None,
+) -> RobotModel:
+    """A copy of ``robot`` with these friction coefficients (None: kept).
+
+    Args:
+        robot: The robot; left unchanged.
+        viscous: Viscous coefficients, shape (nv,), in N m s / rad; >= 0.
+        coulomb: Coulomb levels, shape (nv,), in N m; >= 0.
+
+    Raises:
+        ConfigurationError: On a wrong shape or a negative entry.
+    """
+    changed = robot.copy()
+    if viscous is not None:
+        changed.model.damping = as_gain("viscous", viscous, robot.nv, allow_zero=True)
+    if coulomb is not None:
+        changed.model.friction = as_gain("coulomb", coulomb, robot.nv, allow_zero=True)
+    return changed

@@ -178,7 +178,8 @@ class DesignBasis:
             uncertainty: Declared set: every link's mass and rotational
                 inertia within (1 +- ``mass``) of nominal (independently, so
                 either ``inertia_scaling`` is covered), viscous and Coulomb
-                friction within (1 +- ``friction``), a payload up to
+                friction within (1 +- ``friction``) or their absolute bounds
+                (:meth:`UncertaintyDistribution.friction_bounds`), a payload up to
                 ``payload_mass`` on ``payload_frame``, a disturbance up to
                 ``disturbance`` (noise and initial error do not enter).
             control_period: T, in s; > 0.
@@ -245,6 +246,14 @@ class DesignBasis:
             else None
         )
         viscous, coulomb = nominal.viscous, nominal.coulomb
+        # the true coefficients' range: (1 +- friction) times the model's, or
+        # absolute bounds that need not contain the model's value
+        (viscous_lo, viscous_hi), (coulomb_lo, coulomb_hi) = u.friction_bounds(nominal)
+        coulomb_mismatch = (
+            u.friction * coulomb
+            if u.coulomb is None
+            else np.maximum(np.abs(coulomb_lo - coulomb), np.abs(coulomb_hi - coulomb))
+        )
         nv = nominal.nv
         light_mass = np.empty((samples, nv, nv))
         nominal_mass = np.empty((samples, nv, nv))
@@ -268,11 +277,18 @@ class DesignBasis:
                 s = (unit_payload.inverse_dynamics(q, dq, ddq) - base) * payload
                 low += np.minimum(s, 0.0)
                 high += np.maximum(s, 0.0)
-            viscous_spread = u.friction * np.abs(viscous * dq)
-            low -= viscous_spread
-            high += viscous_spread
+            if u.viscous is None:
+                viscous_spread = u.friction * np.abs(viscous * dq)
+                low -= viscous_spread
+                high += viscous_spread
+            else:
+                # (v - v_o) dq_d is affine in v: its extremes are at lo and hi
+                below = (viscous_lo - viscous) * dq
+                above = (viscous_hi - viscous) * dq
+                low += np.minimum(below, above)
+                high += np.maximum(below, above)
             # the Coulomb sign flips wherever dq_d crosses 0: count it whole
-            coulomb_total = (1.0 + u.friction) * coulomb + u.disturbance
+            coulomb_total = coulomb_hi + u.disturbance
             centre = base + viscous * dq
             required = np.maximum(
                 required,
@@ -281,10 +297,10 @@ class DesignBasis:
             mismatch = np.maximum(
                 mismatch,
                 np.maximum(np.abs(low), np.abs(high))
-                + u.friction * coulomb
+                + coulomb_mismatch
                 + u.disturbance,
             )
-        viscous_max = (1.0 + u.friction) * viscous
+        viscous_max = viscous_hi
         light_inverse = np.linalg.inv(light_mass)
         effective = 1.0 / np.max(np.diagonal(light_inverse, axis1=1, axis2=2), axis=0)
         mu = max(

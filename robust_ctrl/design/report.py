@@ -426,12 +426,28 @@ class DesignReport:
             if u.payload_frame is not None and u.payload_mass > 0.0
             else ""
         )
+        relative = [n for n in ("viscous", "coulomb") if getattr(u, n) is None]
+        friction = (
+            [
+                f"{'' if len(relative) == 2 else relative[0] + ' '}friction "
+                f"+-{100 * u.friction:g} %"
+            ]
+            if relative
+            else []
+        )
+        bounds = u.friction_bounds(b.nominal)
+        for k, (name, unit) in enumerate(
+            (("viscous", "N m s/rad"), ("coulomb", "N m"))
+        ):
+            if getattr(u, name) is not None:
+                lo, hi = bounds[k]
+                friction.append(f"{name} in [{_entries(lo)}, {_entries(hi)}] {unit}")
         lines = [
             f"Design of {b.nominal.name!r}: {self.source}",
             f"  control period {b.control_period:g} s, physics step "
             f"{self.physics_step:g} s, bandwidth {b.bandwidth:g} rad/s",
             f"  declared uncertainty: mass and inertia +-{100 * u.mass:g} %, "
-            f"friction +-{100 * u.friction:g} %{payload}",
+            f"{', '.join(friction)}{payload}",
             f"  coupling of M^-1: mu = {b.diagonal_coupling:.3g} (diagonal gains),"
             f" nu = {b.full_coupling:.3g} (gains times M_o)",
             "",
@@ -490,3 +506,10 @@ class DesignReport:
             )
             lines += [f"  {note}" for note in law.notes]
         return "\n".join(lines)
+
+
+def _entries(values: np.ndarray) -> str:
+    """One number when every joint has it, else the per-joint list."""
+    if np.all(values == values[0]):
+        return f"{values[0]:.4g}"
+    return "(" + ", ".join(f"{v:.4g}" for v in values) + ")"

@@ -38,14 +38,50 @@ from robust_ctrl.uncertainty import UncertaintyDistribution
 ALPHA_LIMIT_FRACTION = 0.999
 
 
+def scaled_bounds(
+    bounds: tuple[FloatArray, FloatArray], nominal: FloatArray, alpha: float
+) -> tuple[FloatArray, FloatArray]:
+    """Absolute friction bounds scaled by ``alpha`` about the model's value.
+
+    ``nominal + alpha (bound - nominal)`` for each end, floored at 0 (a
+    friction coefficient is never negative): alpha = 0 is the model's value,
+    alpha = 1 the declared bounds.
+    """
+    lo, hi = bounds
+    return (
+        np.maximum(nominal + alpha * (lo - nominal), 0.0),
+        np.maximum(nominal + alpha * (hi - nominal), 0.0),
+    )
+
+
 def scaled_distribution(
-    declared: UncertaintyDistribution, alpha: float
+    declared: UncertaintyDistribution, alpha: float, robot: RobotModel | None = None
 ) -> UncertaintyDistribution:
     """``declared`` with every range scaled by ``alpha`` (frequencies, noise kept).
 
     Half-widths of the mass and friction factors, the largest payload, the
-    disturbance amplitude and the initial error are multiplied by ``alpha``.
+    disturbance amplitude and the initial error are multiplied by ``alpha``;
+    absolute friction bounds are scaled about ``robot``'s values
+    (:func:`scaled_bounds`).
+
+    Raises:
+        ConfigurationError: If absolute friction bounds are declared and
+            ``robot`` is None.
     """
+    absolute = {}
+    if declared.viscous is not None or declared.coulomb is not None:
+        if robot is None:
+            raise ConfigurationError(
+                "scaling absolute friction bounds needs the robot (their "
+                "nominal values): pass robot="
+            )
+        bounds = declared.friction_bounds(robot)
+        for k, (name, nominal) in enumerate(
+            (("viscous", robot.viscous), ("coulomb", robot.coulomb))
+        ):
+            if getattr(declared, name) is not None:
+                lo, hi = scaled_bounds(bounds[k], nominal, alpha)
+                absolute[name] = (tuple(lo.tolist()), tuple(hi.tolist()))
     return dataclasses.replace(
         declared,
         mass=alpha * declared.mass,
@@ -53,6 +89,7 @@ def scaled_distribution(
         payload_mass=alpha * declared.payload_mass,
         disturbance=alpha * declared.disturbance,
         initial_error=alpha * declared.initial_error,
+        **absolute,
     )
 
 
@@ -74,6 +111,10 @@ class UncertaintyBox:
         nv: Degrees of freedom.
         sensor_seed: The fixed seed of the sensor noise (when noise is
             declared).
+        viscous_abs: Lowest absolute viscous coefficients at this alpha,
+            shape (nv,) (the value of those not searched), or None when
+            declared as factors.
+        coulomb_abs: Likewise for the Coulomb levels.
     """
 
     declared: UncertaintyDistribution
@@ -84,6 +125,8 @@ class UncertaintyBox:
     n_links: int
     nv: int
     sensor_seed: int
+    viscous_abs: FloatArray | None = None
+    coulomb_abs: FloatArray | None = None
 
     @classmethod
     def of(
@@ -121,7 +164,17 @@ class UncertaintyBox:
         a = alpha
         for i in range(len(robot.joint_names)):
             add(f"mass_{i + 1}", d.mass > 0.0, 1.0 - a * d.mass, 1.0 + a * d.mass)
-        for prefix, nominal in (("viscous", robot.viscous), ("coulomb", robot.coulomb)):
+        bounds = d.friction_bounds(robot)
+        lowest: dict[str, FloatArray | None] = {"viscous": None, "coulomb": None}
+        for k, (prefix, nominal) in enumerate(
+            (("viscous", robot.viscous), ("coulomb", robot.coulomb))
+        ):
+            if getattr(d, prefix) is not None:
+                lo, hi = scaled_bounds(bounds[k], nominal, a)
+                lowest[prefix] = lo
+                for j in range(robot.nv):
+                    add(f"{prefix}_abs_{j + 1}", hi[j] > lo[j], lo[j], hi[j])
+                continue
             for j in range(robot.nv):
                 add(
                     f"{prefix}_{j + 1}",
@@ -154,6 +207,8 @@ class UncertaintyBox:
             len(robot.joint_names),
             robot.nv,
             int(sensor_seed),
+            lowest["viscous"],
+            lowest["coulomb"],
         )
 
     @staticmethod
@@ -183,7 +238,27 @@ class UncertaintyBox:
 
     def distribution(self) -> UncertaintyDistribution:
         """The declared distribution at this alpha (what a campaign would draw)."""
-        return scaled_distribution(self.declared, self.alpha)
+        d = self.declared
+        if self.viscous_abs is None and self.coulomb_abs is None:
+            return scaled_distribution(d, self.alpha)
+        absolute = {}
+        for name, lowest in (
+            ("viscous", self.viscous_abs),
+            ("coulomb", self.coulomb_abs),
+        ):
+            if lowest is not None:
+                highest = lowest.copy()
+                for j in range(self.nv):
+                    column = f"{name}_abs_{j + 1}"
+                    if column in self.names:
+                        highest[j] = self.upper[self.names.index(column)]
+                absolute[name] = (tuple(lowest.tolist()), tuple(highest.tolist()))
+        return dataclasses.replace(
+            scaled_distribution(
+                dataclasses.replace(d, viscous=None, coulomb=None), self.alpha
+            ),
+            **absolute,
+        )
 
     def values(self, unit: FloatArray) -> FloatArray:
         """Parameters of unit coordinates ``unit`` (d,) in [0, 1]."""
@@ -221,6 +296,18 @@ class UncertaintyBox:
             disturbance=disturbance,
             initial_error=joints("initial_error", nv, 0.0),
             sensor_seed=self.sensor_seed,
+            viscous_abs=self._absolute("viscous", self.viscous_abs, chosen),
+            coulomb_abs=self._absolute("coulomb", self.coulomb_abs, chosen),
+        )
+
+    def _absolute(
+        self, prefix: str, lowest: FloatArray | None, chosen: dict[str, float]
+    ) -> FloatArray | None:
+        """Absolute coefficients of a member: searched ones chosen, others fixed."""
+        if lowest is None:
+            return None
+        return np.array(
+            [chosen.get(f"{prefix}_abs_{j + 1}", lowest[j]) for j in range(self.nv)]
         )
 
     def parameters(self, unit: FloatArray) -> dict[str, object]:
@@ -288,6 +375,14 @@ class UncertaintyBox:
             parts.append(f"mass x (1 +- {self.alpha * d.mass:.3g})")
         if d.friction > 0.0:
             parts.append(f"friction x (1 +- {self.alpha * d.friction:.3g})")
+        for name, unit, lowest in (
+            ("viscous", "N m s/rad", self.viscous_abs),
+            ("coulomb", "N m", self.coulomb_abs),
+        ):
+            if lowest is not None:
+                lo, hi = getattr(self.distribution(), name)
+                low, high = np.round(lo, 4).tolist(), np.round(hi, 4).tolist()
+                parts.append(f"{name} {low}-{high} {unit}")
         if d.payload_frame is not None and d.payload_mass > 0.0:
             parts.append(
                 f"payload 0-{self.alpha * d.payload_mass:.3g} kg on {d.payload_frame!r}"

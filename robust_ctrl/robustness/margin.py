@@ -125,7 +125,9 @@ def sufficient_margin(
     names = basis.nominal.dof_names
 
     def margin_left(alpha: float) -> FloatArray:
-        scaled = basis.rebuilt(problem.reference, scaled_distribution(declared, alpha))
+        scaled = basis.rebuilt(
+            problem.reference, scaled_distribution(declared, alpha, basis.nominal)
+        )
         return np.asarray(k - getattr(scaled, bound))
 
     largest = _largest(declared)

@@ -188,16 +188,14 @@ def verify(
                 break
             alpha = min(alpha * widen, largest)
             wider = basis.rebuilt(
-                problem.reference, scaled_distribution(declared, alpha)
+                problem.reference, scaled_distribution(declared, alpha, basis.nominal)
             )
             with warnings.catch_warnings():
                 # the wider set's own design warnings are not the user's:
                 # the next round's verdict says whether it holds
                 warnings.simplefilter("ignore", DesignWarning)
                 redesigned = DesignReport.design(wider, [law]).laws[law]
-            design = dataclasses.replace(
-                design, laws={**design.laws, law: redesigned}
-            )
+            design = dataclasses.replace(design, laws={**design.laws, law: redesigned})
     return Verification(
         dataclasses.replace(problem, design=design), spec, tuple(done), met
     )
