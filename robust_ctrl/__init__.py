@@ -48,6 +48,7 @@ from robust_ctrl.reference import (
     ReferencePoint,
     SampledTrajectory,
     Sinusoid,
+    TaskSpaceReference,
     default_reference,
 )
 from robust_ctrl.robots.scara import ScaraParameters, load_scara
@@ -99,6 +100,7 @@ __all__ = [
     "SlidingModeController",
     "StallError",
     "StallWarning",
+    "TaskSpaceReference",
     "TrackingMetrics",
     "TrackingProblem",
     "TrackingSpec",

@@ -27,6 +27,8 @@ from robust_ctrl._validation import (
 )
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.limits import JointLimits
+from robust_ctrl.log import SimulationLog
+from robust_ctrl.metrics import settle_time_of, settled
 from robust_ctrl.model import RobotModel
 from robust_ctrl.task_space import (
     IK_TOLERANCE,
@@ -740,6 +742,19 @@ class TaskSpaceReference(Reference):
             np.mod(times, self.path.duration) if self.path.periodic else times
         )[0]
         return np.linalg.norm(self.frame_positions(q) - desired, axis=1)
+
+    def settled_task_error(self, log: SimulationLog) -> float:
+        """Largest distance of the frame from its path once settled, in m.
+
+        The task-space twin of ``log.metrics().settled_max_error`` (rad per
+        joint): the same settle time (the log's, or half the run).
+
+        Args:
+            log: A recorded run of this reference (``record="full"``).
+        """
+        check_type("log", log, SimulationLog, "robust_ctrl.SimulationLog")
+        after = settled(log.t, settle_time_of(log.t_end, log.settle_time))
+        return float(np.max(self.task_error(log.t[after], log.q[after])))
 
 
 def _frame(robot: RobotModel, frame: object) -> str:

@@ -31,7 +31,7 @@ from robust_ctrl.disturbance import SinusoidalDisturbance
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
 from robust_ctrl.montecarlo import DISTURBANCE_FREQUENCIES, Draw, draw_parameters
-from robust_ctrl.uncertainty import UncertaintyDistribution
+from robust_ctrl.uncertainty import Bounds, UncertaintyDistribution
 
 #: Largest alpha is this fraction of 1 / (the largest relative half-width):
 #: at 1 / half-width a factor reaches zero (a massless link).
@@ -68,7 +68,10 @@ def scaled_distribution(
         ConfigurationError: If absolute friction bounds are declared and
             ``robot`` is None.
     """
-    absolute = {}
+    absolute: dict[str, Bounds | None] = {
+        "viscous": declared.viscous,
+        "coulomb": declared.coulomb,
+    }
     if declared.viscous is not None or declared.coulomb is not None:
         if robot is None:
             raise ConfigurationError(
@@ -89,7 +92,8 @@ def scaled_distribution(
         payload_mass=alpha * declared.payload_mass,
         disturbance=alpha * declared.disturbance,
         initial_error=alpha * declared.initial_error,
-        **absolute,
+        viscous=absolute["viscous"],
+        coulomb=absolute["coulomb"],
     )
 
 
@@ -173,7 +177,8 @@ class UncertaintyBox:
                 lo, hi = scaled_bounds(bounds[k], nominal, a)
                 lowest[prefix] = lo
                 for j in range(robot.nv):
-                    add(f"{prefix}_abs_{j + 1}", hi[j] > lo[j], lo[j], hi[j])
+                    searched = bounds[k][1][j] > bounds[k][0][j]
+                    add(f"{prefix}_abs_{j + 1}", searched, lo[j], hi[j])
                 continue
             for j in range(robot.nv):
                 add(
@@ -241,7 +246,7 @@ class UncertaintyBox:
         d = self.declared
         if self.viscous_abs is None and self.coulomb_abs is None:
             return scaled_distribution(d, self.alpha)
-        absolute = {}
+        absolute: dict[str, Bounds | None] = {"viscous": None, "coulomb": None}
         for name, lowest in (
             ("viscous", self.viscous_abs),
             ("coulomb", self.coulomb_abs),
@@ -257,7 +262,8 @@ class UncertaintyBox:
             scaled_distribution(
                 dataclasses.replace(d, viscous=None, coulomb=None), self.alpha
             ),
-            **absolute,
+            viscous=absolute["viscous"],
+            coulomb=absolute["coulomb"],
         )
 
     def values(self, unit: FloatArray) -> FloatArray:
