@@ -8,6 +8,7 @@ for Pinocchio's one-dimensional joints (their exponential map is additive).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Sequence
@@ -33,12 +34,12 @@ from robust_ctrl.model import RobotModel
 from robust_ctrl.task_space import (
     IK_TOLERANCE,
     SINGULAR_RATIO,
+    CirclePath,
     FrameTask,
+    LinePath,
     TaskPath,
-    circle_path,
+    WaypointPath,
     frame_positions,
-    line_path,
-    waypoint_path,
 )
 
 
@@ -496,8 +497,11 @@ class TaskSpaceReference(Reference):
     ) -> None:
         check_type("robot", robot, RobotModel, "robust_ctrl.RobotModel")
         check_type("path", path, TaskPath, "robust_ctrl.task_space.TaskPath")
-        model = robot.model
         pose = _pose(robot, pose)
+        # kinematics only: meshes would make every pickle to a campaign
+        # worker heavy (a UR5's are 187 MB)
+        robot = dataclasses.replace(robot, visual_model=None, collision_model=None)
+        model = robot.model
         spacing = as_positive("knot_spacing", knot_spacing)
         self.task = FrameTask.at_pose(robot, frame, pose, bool(orientation))
         self.path = path
@@ -509,7 +513,7 @@ class TaskSpaceReference(Reference):
             gap = float(np.max(np.abs(pin.difference(model, q[0], q[-1]))))
             if gap > 1e-9:
                 raise ConfigurationError(
-                    f"the joint path of {path.description} does not close after one "
+                    f"the joint path of {path.describe()} does not close after one "
                     f"period (joints {gap:.3g} rad apart): the posture held at pose "
                     "does not fix the arm's branch; pass another pose="
                 )
@@ -543,7 +547,7 @@ class TaskSpaceReference(Reference):
                 raise ConfigurationError(
                     f"inverse kinematics of frame {task.frame!r} did not converge at "
                     f"t = {t:.4g} s (residual {residual:.3g} m) on the "
-                    f"{self.path.description}: the path leaves the arm's reach "
+                    f"{self.path.describe()}: the path leaves the arm's reach "
                     "from this pose; pass another pose= or a smaller path"
                 )
             dq[k], ddq[k], ratio = task.rates(q[k], velocities[k], accelerations[k])
@@ -551,7 +555,7 @@ class TaskSpaceReference(Reference):
                 raise ConfigurationError(
                     f"frame {task.frame!r} nears a singularity at t = {t:.4g} s "
                     f"(singular value ratio {ratio:.3g}) on the "
-                    f"{self.path.description}: pass another pose= or a smaller path"
+                    f"{self.path.describe()}: pass another pose= or a smaller path"
                 )
             if k + 1 < len(knots):
                 # a second-order prediction: Newton then needs one or two steps
@@ -596,9 +600,7 @@ class TaskSpaceReference(Reference):
         pose = _pose(robot, pose)
         if center is None:
             center = frame_positions(robot, _frame(robot, frame), pose[None])[0]
-        path = circle_path(
-            as_vector("center", center, 3), radius, frequency, normal, float(phase)
-        )
+        path = CirclePath(center, radius, frequency, normal, phase)
         return cls(
             robot,
             frame,
@@ -656,7 +658,7 @@ class TaskSpaceReference(Reference):
         return cls(
             robot,
             frame,
-            line_path(first, last, duration),
+            LinePath(first, last, duration),
             pose=pose,
             orientation=orientation,
             knot_spacing=knot_spacing,
@@ -688,7 +690,7 @@ class TaskSpaceReference(Reference):
         return cls(
             robot,
             frame,
-            waypoint_path(points, times),
+            WaypointPath(points, times),
             pose=pose,
             orientation=orientation,
             knot_spacing=knot_spacing,

@@ -27,14 +27,20 @@ derivative is dq.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from robust_ctrl._validation import FloatArray, as_positive, as_vector, floats
+from robust_ctrl._validation import (
+    FloatArray,
+    as_finite,
+    as_positive,
+    as_vector,
+    floats,
+)
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.log import SimulationLog
 from robust_ctrl.model import RobotModel
@@ -54,23 +60,25 @@ SINGULAR_RATIO = 1e-6
 PathSample = tuple[FloatArray, FloatArray, FloatArray]
 
 
-@dataclass(frozen=True)
-class TaskPath:
-    """A desired frame position over time.
+class TaskPath(ABC):
+    """A desired frame position over time (plain data: it pickles to workers).
 
     Attributes:
-        evaluate: Maps times (T,) in s to p_d (T, 3) in m, dp_d (T, 3) in
-            m / s and ddp_d (T, 3) in m / s^2.
         duration: Time the path takes, in s: its period when ``periodic``,
             else the time after which it rests at its end.
         periodic: Whether it repeats with period ``duration``.
-        description: One line saying what it is (for reports).
     """
 
-    evaluate: Callable[[FloatArray], PathSample]
     duration: float
     periodic: bool
-    description: str
+
+    @abstractmethod
+    def evaluate(self, times: FloatArray) -> PathSample:
+        """The path at times (T,): p_d, dp_d, ddp_d, each (T, 3), in m, m/s, m/s^2."""
+
+    @abstractmethod
+    def describe(self) -> str:
+        """What the path is, in one line (for messages and reports)."""
 
 
 def _unit(name: str, value: ArrayLike) -> FloatArray:
@@ -81,9 +89,7 @@ def _unit(name: str, value: ArrayLike) -> FloatArray:
     return vector / norm
 
 
-def circle_path(
-    center: FloatArray, radius: float, frequency: float, normal: ArrayLike, phase: float
-) -> TaskPath:
+class CirclePath(TaskPath):
     """``p_d = c + r (cos(w t + phi) u + sin(w t + phi) v)``, one turn per 2 pi / w.
 
     u is the world x axis projected on the plane of ``normal`` (the y axis
@@ -97,63 +103,85 @@ def circle_path(
         normal: n, shape (3,), the plane's normal (normalised here).
         phase: phi, in rad.
     """
-    radius = as_positive("radius", radius)
-    frequency = as_positive("frequency", frequency)
-    n = _unit("normal", normal)
-    axis = np.eye(3)[0] if abs(n[0]) < 0.9 else np.eye(3)[1]
-    u = axis - n * (axis @ n)
-    u /= np.linalg.norm(u)
-    v = np.cross(n, u)
 
-    def evaluate(times: FloatArray) -> PathSample:
-        angle = frequency * np.asarray(times, dtype=float)[:, None] + phase
+    periodic = True
+
+    def __init__(
+        self,
+        center: ArrayLike,
+        radius: float,
+        frequency: float,
+        normal: ArrayLike = (0.0, 0.0, 1.0),
+        phase: float = 0.0,
+    ) -> None:
+        self.center = as_vector("center", center, 3)
+        self.radius = as_positive("radius", radius)
+        self.frequency = as_positive("frequency", frequency)
+        self.normal = _unit("normal", normal)
+        self.phase = as_finite("phase", phase)
+        n = self.normal
+        axis = np.eye(3)[0] if abs(n[0]) < 0.9 else np.eye(3)[1]
+        u = axis - n * (axis @ n)
+        self.u = u / np.linalg.norm(u)
+        self.v = np.cross(n, self.u)
+        self.duration = 2.0 * math.pi / self.frequency
+
+    def evaluate(self, times: FloatArray) -> PathSample:
+        """The circle and its two derivatives at times (T,), each (T, 3)."""
+        w, r = self.frequency, self.radius
+        angle = w * np.asarray(times, dtype=float)[:, None] + self.phase
         c, s = np.cos(angle), np.sin(angle)
-        w = frequency
         return (
-            center + radius * (c * u + s * v),
-            radius * w * (-s * u + c * v),
-            -radius * w * w * (c * u + s * v),
+            self.center + r * (c * self.u + s * self.v),
+            r * w * (-s * self.u + c * self.v),
+            -r * w * w * (c * self.u + s * self.v),
         )
 
-    return TaskPath(
-        evaluate,
-        2.0 * math.pi / frequency,
-        True,
-        f"circle of radius {radius:g} m at {frequency:g} rad/s about "
-        f"{np.round(center, 4).tolist()} m, normal {np.round(n, 4).tolist()}",
-    )
+    def describe(self) -> str:
+        """Radius, frequency, centre and normal."""
+        return (
+            f"circle of radius {self.radius:g} m at {self.frequency:g} rad/s about "
+            f"{np.round(self.center, 4).tolist()} m, normal "
+            f"{np.round(self.normal, 4).tolist()}"
+        )
 
 
-def line_path(start: FloatArray, end: FloatArray, duration: float) -> TaskPath:
+class LinePath(TaskPath):
     """A straight move with a quintic time law: rest at both ends.
 
     Args:
         start: First position, shape (3,), in m.
-        end: Last position, shape (3,), in m.
+        end: Last position, shape (3,), in m; != start.
         duration: Move time, in s; > 0. The path rests at ``end`` afterwards.
     """
-    duration = as_positive("duration", duration)
-    displacement = end - start
-    if not np.linalg.norm(displacement) > 0.0:
-        raise ConfigurationError("a line needs end != start (a displacement != 0)")
 
-    def evaluate(times: FloatArray) -> PathSample:
-        u = np.clip(np.asarray(times, dtype=float) / duration, 0.0, 1.0)[:, None]
+    periodic = False
+
+    def __init__(self, start: ArrayLike, end: ArrayLike, duration: float) -> None:
+        self.start = as_vector("start", start, 3)
+        self.end = as_vector("end", end, 3)
+        self.duration = as_positive("duration", duration)
+        if not np.linalg.norm(self.end - self.start) > 0.0:
+            raise ConfigurationError("a line needs end != start (a displacement != 0)")
+
+    def evaluate(self, times: FloatArray) -> PathSample:
+        """s(t) (end - start) from start, s = 10 u^3 - 15 u^4 + 6 u^5, u = t / T."""
+        T, displacement = self.duration, self.end - self.start
+        u = np.clip(np.asarray(times, dtype=float) / T, 0.0, 1.0)[:, None]
         s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
-        ds = 30.0 * u * u * (1.0 - u) ** 2 / duration
-        dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / duration**2
-        return start + s * displacement, ds * displacement, dds * displacement
+        ds = 30.0 * u * u * (1.0 - u) ** 2 / T
+        dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / T**2
+        return self.start + s * displacement, ds * displacement, dds * displacement
 
-    return TaskPath(
-        evaluate,
-        duration,
-        False,
-        f"line from {np.round(start, 4).tolist()} to {np.round(end, 4).tolist()} m "
-        f"in {duration:g} s",
-    )
+    def describe(self) -> str:
+        """Both ends and the time."""
+        return (
+            f"line from {np.round(self.start, 4).tolist()} to "
+            f"{np.round(self.end, 4).tolist()} m in {self.duration:g} s"
+        )
 
 
-def waypoint_path(points: ArrayLike, times: ArrayLike) -> TaskPath:
+class WaypointPath(TaskPath):
     """A C2 cubic spline through ``points`` at ``times``, at rest at both ends.
 
     Before the first time the path holds the first point, after the last
@@ -163,40 +191,43 @@ def waypoint_path(points: ArrayLike, times: ArrayLike) -> TaskPath:
         points: Positions, shape (N, 3), N >= 2, in m.
         times: Strictly increasing times, shape (N,), >= 0, in s.
     """
-    # scipy costs a quarter second to import: only a spline path needs it
-    from scipy.interpolate import CubicSpline
 
-    points = floats("points", points, "shape (N, 3)")
-    times = floats("times", times, "shape (N,)")
-    if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] < 2:
-        raise ConfigurationError(
-            f"points must have shape (N, 3), N >= 2, got {points.shape}"
-        )
-    if times.shape != (points.shape[0],):
-        raise ConfigurationError(
-            f"times must have shape ({points.shape[0]},), got {times.shape}"
-        )
-    if not (np.all(np.isfinite(points)) and np.all(np.isfinite(times))):
-        raise ConfigurationError("points and times must be finite")
-    if times[0] < 0.0 or np.any(np.diff(times) <= 0.0):
-        raise ConfigurationError("times must be >= 0 and strictly increasing")
-    spline = CubicSpline(times, points, axis=0, bc_type="clamped")
-    velocity, acceleration = spline.derivative(1), spline.derivative(2)
+    periodic = False
 
-    def evaluate(t: FloatArray) -> PathSample:
-        raw = np.asarray(t, dtype=float)
-        clipped = np.clip(raw, times[0], times[-1])
-        ddp = acceleration(clipped)
+    def __init__(self, points: ArrayLike, times: ArrayLike) -> None:
+        # scipy costs a quarter second to import: only a spline path needs it
+        from scipy.interpolate import CubicSpline
+
+        points = floats("points", points, "shape (N, 3)")
+        times = floats("times", times, "shape (N,)")
+        if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] < 2:
+            raise ConfigurationError(
+                f"points must have shape (N, 3), N >= 2, got {points.shape}"
+            )
+        if times.shape != (points.shape[0],):
+            raise ConfigurationError(
+                f"times must have shape ({points.shape[0]},), got {times.shape}"
+            )
+        if not (np.all(np.isfinite(points)) and np.all(np.isfinite(times))):
+            raise ConfigurationError("points and times must be finite")
+        if times[0] < 0.0 or np.any(np.diff(times) <= 0.0):
+            raise ConfigurationError("times must be >= 0 and strictly increasing")
+        self.points, self.times = points, times
+        self.duration = float(times[-1])
+        self._spline = CubicSpline(times, points, axis=0, bc_type="clamped")
+
+    def evaluate(self, times: FloatArray) -> PathSample:
+        """The spline and its two derivatives at times (T,), each (T, 3)."""
+        raw = np.asarray(times, dtype=float)
+        clipped = np.clip(raw, self.times[0], self.times[-1])
+        ddp = self._spline(clipped, 2)
         # at rest outside the span (the spline's end accelerations are not 0)
-        ddp[(raw < times[0]) | (raw > times[-1])] = 0.0
-        return spline(clipped), velocity(clipped), ddp
+        ddp[(raw < self.times[0]) | (raw > self.times[-1])] = 0.0
+        return self._spline(clipped), self._spline(clipped, 1), ddp
 
-    return TaskPath(
-        evaluate,
-        float(times[-1]),
-        False,
-        f"spline through {points.shape[0]} waypoints in {times[-1]:g} s",
-    )
+    def describe(self) -> str:
+        """How many waypoints, in how long."""
+        return f"spline through {len(self.points)} waypoints in {self.duration:g} s"
 
 
 @dataclass(frozen=True)

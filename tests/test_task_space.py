@@ -1,6 +1,7 @@
 """Task-space references: inverse kinematics with consistent q, dq, ddq."""
 
 import math
+import pickle
 import warnings
 
 import numpy as np
@@ -158,6 +159,13 @@ def test_waypoints_are_passed_at_their_times(panda):
     np.testing.assert_allclose(positions(panda, "panda_hand_tcp", q), points, atol=1e-9)
     np.testing.assert_allclose(dq[[0, -1]], 0.0, atol=1e-12)
     assert_consistent(reference, np.linspace(0.01, 1.49, 61))
+
+
+def test_a_reference_ships_to_a_worker_without_meshes(ur5_circle):
+    shipped = pickle.loads(pickle.dumps(ur5_circle))
+    assert len(pickle.dumps(ur5_circle)) < 2_000_000
+    for a, b in zip(shipped.sample_many(TIMES), ur5_circle.sample_many(TIMES)):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_task_error_is_the_distance_from_the_path(ur5, ur5_circle):
