@@ -470,6 +470,7 @@ class TaskSpaceReference(Reference):
         knot_spacing: Time between knots, in s; > 0.
 
     Attributes:
+        robot: The robot, kinematics and dynamics only (no meshes).
         task: The frame's inverse kinematics (:class:`FrameTask`).
         path: The path.
         knots: Knot times, shape (K,), in s.
