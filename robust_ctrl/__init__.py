@@ -8,6 +8,7 @@ from robust_ctrl.controllers.pd import PDController, PIDController
 from robust_ctrl.controllers.pd_smc import PDSlidingModeController
 from robust_ctrl.controllers.registry import make_controller, register
 from robust_ctrl.controllers.smc import SlidingModeController
+from robust_ctrl.controllers.super_twisting import PDSuperTwisting, SuperTwistingSMC
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.report import DesignReport
 from robust_ctrl.errors import (
@@ -80,6 +81,7 @@ __all__ = [
     "OnlineController",
     "PDController",
     "PDSlidingModeController",
+    "PDSuperTwisting",
     "PIDController",
     "PaperScenario",
     "Plant",
@@ -99,6 +101,7 @@ __all__ = [
     "SlidingModeController",
     "StallError",
     "StallWarning",
+    "SuperTwistingSMC",
     "TrackingMetrics",
     "TrackingProblem",
     "TrackingSpec",

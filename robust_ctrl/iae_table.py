@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections.abc import Iterable
 from dataclasses import dataclass
 from dataclasses import field as dataclass_field
 from pathlib import Path
@@ -17,7 +18,7 @@ from robust_ctrl._validation import FloatArray
 from robust_ctrl.bounds import mismatch_along_reference, rho_along_reference
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import TrackingState
-from robust_ctrl.controllers.registry import label
+from robust_ctrl.controllers.registry import label, registration
 from robust_ctrl.errors import ConfigurationError, RunFailed
 from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.outputs import atomic_write
@@ -486,6 +487,7 @@ def format_report(result: BenchmarkResult) -> str:
         if field == "iae":
             lines.append(_row("paper: proposed", TABLE_3["proposed"]))
             lines.append(_row("paper: SMC", TABLE_3["smc"]))
+            lines += _paper_notes(results)
     lines += [
         "",
         "Proposed / SMC IAE ratio per link",
@@ -521,6 +523,16 @@ def format_report(result: BenchmarkResult) -> str:
         f"wall time = {t.aba_ratio:.1f} x the ABA calls alone"
     )
     return "\n".join(lines)
+
+
+def _paper_notes(names: Iterable[str]) -> list[str]:
+    """One line per note of the laws' gains (``Registration.paper_note``)."""
+    notes: dict[str, list[str]] = {}
+    for name in names:
+        note = registration(name).paper_note
+        if note:
+            notes.setdefault(note, []).append(label(name))
+    return [f"  note ({', '.join(labels)}): {note}" for note, labels in notes.items()]
 
 
 def _layer_section(result: BenchmarkResult) -> list[str]:

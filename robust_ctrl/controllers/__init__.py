@@ -10,6 +10,7 @@ from robust_ctrl.controllers import pd_smc  # noqa: F401
 from robust_ctrl.controllers import adaptive_pd_smc  # noqa: F401
 from robust_ctrl.controllers import pd  # noqa: F401
 from robust_ctrl.controllers import computed_torque  # noqa: F401
+from robust_ctrl.controllers import super_twisting  # noqa: F401
 
 # isort: on
 from robust_ctrl.controllers.registry import controller_names

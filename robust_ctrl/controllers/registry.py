@@ -63,6 +63,9 @@ class Registration:
             reference with ``parameters``, in N m, shape (nv,): what must fit
             under the effort limits (e.g. SMC: the torque the reference needs
             plus its switching gain). None: the torque the reference needs.
+        paper_note: What the paper's benchmark says of ``paper``'s gains when
+            the paper gives none for this law (e.g. that they are designed);
+            "" for Section 6's own gains.
     """
 
     name: str
@@ -74,6 +77,7 @@ class Registration:
     options: Mapping[str, Any] = field(default_factory=dict)
     bound: str | None = None
     envelope: Callable[[DesignBasis, Parameters], FloatArray] | None = None
+    paper_note: str = ""
 
     def torque_envelope(self, basis: DesignBasis, parameters: Parameters) -> FloatArray:
         """The law's torque envelope (see ``envelope``), shape (nv,), N m."""
@@ -108,6 +112,7 @@ def register(
     options: Mapping[str, Any] | None = None,
     bound: str | None = None,
     envelope: Callable[[DesignBasis, Parameters], FloatArray] | None = None,
+    paper_note: str = "",
 ) -> None:
     """Add a controller key (see :class:`Registration` for the arguments).
 
@@ -126,6 +131,7 @@ def register(
         dict(options or {}),
         bound,
         envelope,
+        paper_note,
     )
 
 
