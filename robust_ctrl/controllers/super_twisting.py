@@ -15,6 +15,7 @@ through the integral v and through the root, which vanishes at S = 0.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Hashable, Sequence
 from typing import Protocol, cast, get_args
@@ -470,7 +471,13 @@ def design(basis: DesignBasis) -> DesignedLaw:
 def design_pd(basis: DesignBasis) -> DesignedLaw:
     """PD super-twisting: PD-SMC's PD part, k1, k2 from |rho| and its rate."""
     pd = pd_part(basis, LINEAR_SHARE)
-    return _pd_design(basis, pd.kp, pd.kd, pd.gamma, pd.reached)
+    designed = _pd_design(basis, pd.kp, pd.kd, pd.gamma, pd.reached)
+    # a PD part capped by the rate binds before the twisting gains do
+    binding = tuple(
+        "zoh" if p == "zoh" else b
+        for p, b in zip(pd.binding, designed.binding, strict=True)
+    )
+    return dataclasses.replace(designed, binding=binding)
 
 
 def _pd_design(
