@@ -1,4 +1,8 @@
-"""Compiled fixed-step physics and closed loop (robust_ctrl/_stepper.cpp)."""
+"""Compiled fixed-step physics and closed loop (robust_ctrl/native/*).
+
+The laws' twins are robust_ctrl/controllers/*.hpp; used through
+robust_ctrl.native only.
+"""
 
 from collections.abc import Mapping, Sequence
 
@@ -6,6 +10,10 @@ from robust_ctrl._validation import FloatArray
 
 #: JointModel.shortname() of every joint type the engine rebuilds.
 JOINT_TYPES: list[str]
+#: The key of every law with a compiled twin (law.hpp's registry).
+LAWS: list[str]
+
+def law_rows() -> dict[str, int]: ...
 
 class Body:
     def __init__(
@@ -27,6 +35,9 @@ class Body:
     @property
     def nv(self) -> int: ...
     def aba(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray: ...
+    def time_aba(
+        self, q: FloatArray, v: FloatArray, tau: FloatArray, repeats: int
+    ) -> float: ...
     def rnea(self, Q: FloatArray, V: FloatArray, A: FloatArray) -> FloatArray: ...
 
 class Stepper:
@@ -57,7 +68,9 @@ class Stepper:
     def plants(self) -> int: ...
     def advance(self, k: int, t: float) -> float: ...
 
-class Law:
+class Group: ...
+
+class LawGroup(Group):
     def __init__(
         self,
         kind: str,
@@ -68,15 +81,14 @@ class Law:
         state: FloatArray | None,
         state_log: FloatArray | None,
         nominal: Body | None,
-        additive: bool,
-        compensate: bool,
+        flags: Mapping[str, bool],
     ) -> None: ...
 
 class ControlLoop:
     def __init__(
         self,
         stepper: Stepper,
-        laws: Sequence[Law],
+        groups: Sequence[Group],
         limits: FloatArray | None,
         speed: float,
         period: float,

@@ -10,6 +10,7 @@ import pinocchio as pin
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.model import RobotModel
+from robust_ctrl.native import model_unsupported, native_body
 
 #: Batch rows per thread of ``pin.abaInParallel`` (measured: below 16 rows a
 #: second thread costs more than it saves on the SCARA).
@@ -99,11 +100,9 @@ class RigidBodyDynamics:
     def native_body(self) -> Any:
         """This model rebuilt in the compiled engine, or None where it cannot be.
 
-        Built once, on first use (see :func:`robust_ctrl.physics.native_body`).
+        Built once, on first use (see :func:`robust_ctrl.native.native_body`).
         """
         if self._body is None:
-            from robust_ctrl.physics import model_unsupported, native_body
-
             native = model_unsupported(self.model) is None
             self._body = native_body(self.model) if native else False
         return self._body or None

@@ -8,15 +8,15 @@ plant (a campaign's draws differ in masses, friction and payload), all on
 the same joints.
 Two engines compute the same arithmetic. :class:`PythonPhysics` is numpy around
 ``pin.aba``; it handles every plant. :class:`NativePhysics` is the compiled
-extension ``robust_ctrl._stepper`` (built at install when a C++ compiler is
-there): the same arithmetic in the same order on a Pinocchio model rebuilt in
+extension (:mod:`robust_ctrl.native`, built at install when a C++ compiler
+is there): the same arithmetic in the same order on a Pinocchio model rebuilt in
 C++ from the plant's, one Python call per control period instead of about
 thirty numpy operations and four ``pin.aba`` calls per step. It covers plants without a
 :class:`~robust_ctrl.disturbance` callback whose joints are revolute or
 prismatic (any axis, bounded or continuous); :func:`native_unsupported` says
 why not otherwise. The extension also holds the compiled twins of the
-built-in laws (:func:`compiled_loop`), which let a batch on the native
-engine run its whole closed loop there.
+built-in laws (:func:`robust_ctrl.native.compiled_loop`), which let a batch
+on the native engine run its whole closed loop there.
 """
 
 from __future__ import annotations
@@ -25,22 +25,22 @@ import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal, Protocol, cast
+from typing import Literal, Protocol, cast
 
 import numpy as np
 import pinocchio as pin
 
 from robust_ctrl._validation import FloatArray, IntArray
-from robust_ctrl.controllers.base import NativeLaw
 from robust_ctrl.dynamics import RigidBodyDynamics
 from robust_ctrl.errors import ConfigurationError, NativeEngineWarning
+from robust_ctrl.native import (
+    model_unsupported,
+    native_available,
+    native_body,
+    native_stepper,
+)
 from robust_ctrl.options import CoulombSign, Engine, Integrator
 from robust_ctrl.plant import Plant
-
-try:
-    from robust_ctrl import _stepper
-except ImportError:  # built without a compiler: the Python engine runs
-    _stepper = None  # type: ignore[assignment]
 
 #: Runs per thread of a native batch step: a second thread starts at 32
 #: runs. Measured on the 2-core machine here, OpenMP's hand-over between
@@ -91,60 +91,6 @@ class Physics(Protocol):
         ...
 
 
-def native_available() -> bool:
-    """Whether the compiled engine was built at install."""
-    return _stepper is not None
-
-
-def native_body(model: pin.Model) -> Any:
-    """``model`` rebuilt in the compiled engine (``_stepper.Body``).
-
-    Its ``rnea(Q, V, A)`` evaluates RNEA on a batch of rows, (B, n) each,
-    in one call; its ``aba(q, v, tau)`` is frictionless ABA.
-
-    Raises:
-        ValueError: If the engine was not built or cannot rebuild a joint
-            (see :func:`model_unsupported`).
-    """
-    reason = model_unsupported(model)
-    if reason is not None:
-        raise ConfigurationError(
-            f"the native engine cannot rebuild this model: {reason}"
-        )
-    joints = range(1, model.njoints)
-    models = [model.joints[j] for j in joints]
-    return _stepper.Body(
-        kinds=[m.shortname() for m in models],
-        parents=[int(model.parents[j]) for j in joints],
-        axes=[_axis(m) for m in models],
-        rotations=[model.jointPlacements[j].rotation for j in joints],
-        translations=[model.jointPlacements[j].translation for j in joints],
-        masses=[model.inertias[j].mass for j in joints],
-        levers=[model.inertias[j].lever for j in joints],
-        inertias=[model.inertias[j].inertia for j in joints],
-        gravity_linear=model.gravity.linear,
-        gravity_angular=model.gravity.angular,
-        armature=np.asarray(model.armature, dtype=float),
-    )
-
-
-def model_unsupported(model: pin.Model) -> str | None:
-    """Why the compiled engine cannot rebuild ``model``, or None when it can."""
-    if _stepper is None:
-        return (
-            "the extension robust_ctrl._stepper was not built (no C++17 compiler "
-            "at install time?); reinstall with one to enable it"
-        )
-    for j in range(1, model.njoints):
-        kind = model.joints[j].shortname()
-        if kind not in _stepper.JOINT_TYPES:
-            return (
-                f"joint {model.names[j]!r} is a {kind}; the native engine "
-                f"rebuilds {', '.join(_stepper.JOINT_TYPES)}"
-            )
-    return None
-
-
 def plant_index(
     plants: Plant | Sequence[Plant], runs: int | None = None
 ) -> tuple[list[Plant], list[int]]:
@@ -177,7 +123,7 @@ def plant_index(
 
 def native_unsupported(plant: Plant) -> str | None:
     """Why the native engine cannot run ``plant``, or None when it can."""
-    if _stepper is None:
+    if not native_available():
         return model_unsupported(pin.Model())
     if not isinstance(plant.dynamics, RigidBodyDynamics):
         kind = type(plant.dynamics).__name__
@@ -335,7 +281,7 @@ def rows_of(indices: IntArray | Sequence[int]) -> slice | IntArray:
 
 
 class NativePhysics:
-    """The same step compiled (``robust_ctrl._stepper``), one call per period.
+    """The same step compiled (:mod:`robust_ctrl.native`), one call per period.
 
     Each distinct plant's model is rebuilt in C++ (:func:`native_body`:
     joint types and axes, parent tree, placements, link inertias, armature
@@ -383,7 +329,7 @@ class NativePhysics:
                     f"engine='native' cannot run this plant: {reason}"
                 )
         frictions = [plant.friction for plant in unique]
-        self.stepper = _stepper.Stepper(
+        self.stepper = native_stepper(
             bodies=[
                 native_body(cast(RigidBodyDynamics, plant.dynamics).model)
                 for plant in unique
@@ -409,61 +355,6 @@ class NativePhysics:
         )
         # the compiled method itself, not a Python wrapper: called every period
         self.advance = self.stepper.advance
-
-
-def compiled_loop(
-    physics: Physics,
-    laws: Sequence[tuple[NativeLaw, Sequence[int], Sequence[int], FloatArray | None]],
-    limits: FloatArray | None,
-    speed: float,
-    period: float,
-    instants: int,
-) -> Any:
-    """The compiled closed loop (``_stepper.ControlLoop``) of a native batch.
-
-    Its ``run(j0, j1, base, q_ref, dq_ref, ddq_ref)`` walks chunk rows j0 to
-    j1 - 1: every law's torques (operation for operation its
-    :class:`~robust_ctrl.controllers.base.LawBatch`'s), the effort limits,
-    one physics step; it returns ``(row, event, peak)`` at the first event,
-    event 0 when row j1 is reached, 1 for a non-finite torque at ``row``
-    (not yet clipped), 2 for ``row`` stepped past ``speed`` (or to NaN), 3
-    when the last instant's torques are in.
-
-    Args:
-        physics: The batch's engine; a :class:`NativePhysics`.
-        laws: Per law batch: its :class:`NativeLaw`, its runs (indices in
-            the batch), their columns in its state log, and that log
-            (C + 1, B0, k), or None for a stateless law.
-        limits: Effort limits per run, (B, nv), in N m, or None.
-        speed: The divergence speed, in rad / s (m / s).
-        period: The control period, in s.
-        instants: Control periods in the run.
-    """
-    assert isinstance(physics, NativePhysics)
-    native = [
-        _stepper.Law(
-            kind=law.kind,
-            switching=law.switching,
-            runs=list(runs),
-            slots=list(slots),
-            gains=law.gains,
-            state=law.state,
-            state_log=log,
-            nominal=law.nominal,
-            additive=law.additive,
-            compensate=law.compensate,
-        )
-        for law, runs, slots, log in laws
-    ]
-    return _stepper.ControlLoop(
-        physics.stepper, native, limits, speed, period, instants
-    )
-
-
-def _axis(joint) -> FloatArray:
-    """A joint's axis where it has a free one, else a placeholder."""
-    axis = getattr(joint.extract(), "axis", None)
-    return np.zeros(3) if axis is None else np.asarray(axis, dtype=float)
 
 
 def resolve_engine(
@@ -528,7 +419,7 @@ def make_physics(
         return NativePhysics(
             plants, log, step, substeps, integrator, coulomb_sign, threads
         )
-    if engine == "auto" and _stepper is None:
+    if engine == "auto" and not native_available():
         warnings.warn(
             f"{model_unsupported(pin.Model())}; simulating on the Python engine, "
             "about 10x slower",

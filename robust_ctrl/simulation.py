@@ -39,6 +39,7 @@ from robust_ctrl.errors import (
     SimulationDiverged,
 )
 from robust_ctrl.log import LogRecorder, RunSummary, SimulationLog, SummaryRecorder
+from robust_ctrl.native import compiled_loop
 from robust_ctrl.options import (
     DEFAULT_COULOMB_SIGN,
     DEFAULT_DIVERGENCE_SPEED,
@@ -49,7 +50,6 @@ from robust_ctrl.options import (
 from robust_ctrl.physics import (
     BatchLog,
     NativePhysics,
-    compiled_loop,
     make_physics,
     rows_of,
 )
@@ -82,7 +82,7 @@ MAX_INSTANTS = 2**53
 #: Reference samples the encoder-resolution check reads over a run.
 ENCODER_CHECK_SAMPLES = 4097
 
-#: Events of the compiled loop's ``run`` (see physics.compiled_loop).
+#: Events of the compiled loop's ``run`` (see native.compiled_loop).
 _CHUNK_WALKED, _NON_FINITE_TORQUE, _DIVERGED, _LAST_INSTANT = range(4)
 
 #: What a run of a batch ends with: its log (``record="full"``), its summary
@@ -276,7 +276,7 @@ def simulate_many(
     their own, compute run by run). On the native engine, when every law
     has a compiled twin (the built-in laws with sgn or sat switching and sgn
     Coulomb friction) and no run is sensed or delayed, the whole loop runs
-    compiled between events (:func:`robust_ctrl.physics.compiled_loop`).
+    compiled between events (:func:`robust_ctrl.native.compiled_loop`).
     Each run is bit for bit what :func:`simulate` gives for it alone, on
     either path. A run that diverges, or whose
     controller raises, stops there and does not disturb the others.
@@ -1108,7 +1108,7 @@ class _Batch:
             slots = [group.slot[b] for b in group.runs]
             laws.append((native, group.runs, slots, group.states))
         return compiled_loop(
-            self.physics,
+            self.physics.stepper,
             laws,
             self.limits,
             self.options.divergence_speed,

@@ -30,8 +30,8 @@ from robust_ctrl.errors import (
     SimulationDiverged,
 )
 from robust_ctrl.model import RobotModel
+from robust_ctrl.native import native_available
 from robust_ctrl.paper import PaperScenario
-from robust_ctrl.physics import native_available
 from robust_ctrl.plant import Plant
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.reference import ReferencePoint

@@ -9,7 +9,8 @@ import pytest
 from example_robot_data.robots_loader import load_full
 
 from robust_ctrl.model import InconsistentModelError, RobotModel, UnsupportedModelError
-from robust_ctrl.physics import BatchLog, make_physics, native_available, native_body
+from robust_ctrl.native import native_available, native_body
+from robust_ctrl.physics import BatchLog, make_physics
 from robust_ctrl.plant import Plant
 from robust_ctrl.robots.scara import load_scara, scara_urdf_string
 

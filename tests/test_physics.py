@@ -5,13 +5,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robust_ctrl import physics
+from robust_ctrl import native
 from robust_ctrl.controllers.base import Controller, TrackingState
 from robust_ctrl.controllers.pd import PDController
 from robust_ctrl.disturbance import SinusoidalDisturbance
 from robust_ctrl.errors import ControllerFailed
 from robust_ctrl.friction import JointFriction
 from robust_ctrl.model import RobotModel
+from robust_ctrl.native import native_available, native_body
 from robust_ctrl.paper import PaperScenario
 from robust_ctrl.physics import (
     BatchLog,
@@ -19,8 +20,6 @@ from robust_ctrl.physics import (
     NativePhysics,
     PythonPhysics,
     make_physics,
-    native_available,
-    native_body,
     native_unsupported,
     resolve_engine,
 )
@@ -229,7 +228,7 @@ def test_an_unsupported_joint_is_named_and_runs_in_python():
 
 def test_a_missing_extension_is_said_not_silent(scara, monkeypatch):
     # as after an install without a C++ compiler
-    monkeypatch.setattr(physics, "_stepper", None)
+    monkeypatch.setattr(native, "_stepper", None)
     plant = Plant.from_model(scara)
     assert not native_available()
     assert resolve_engine(plant, "auto") == "python"

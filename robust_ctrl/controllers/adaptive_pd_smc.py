@@ -13,7 +13,6 @@ from robust_ctrl.controllers.base import (
     BatchState,
     Controller,
     LawBatch,
-    NativeLaw,
     TrackingState,
     check_ratio_condition,
     shared_state,
@@ -30,6 +29,7 @@ from robust_ctrl.controllers.switching import PAPER_BOUNDARY_LAYER, saturation
 from robust_ctrl.design.basis import LINEAR_SHARE, DesignBasis
 from robust_ctrl.design.rules import adaptation_rate, layer_width, pd_part, robust_gain
 from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.native import NativeLaw
 
 Adaptation = Literal["additive", "switching_gain"]
 #: Initial estimate of Section 6, rho_hat(0) = [0.01, 0.01, 0.06, 0.02].
@@ -205,7 +205,9 @@ class AdaptivePDSMCBatch(LawBatch):
         gains["gamma"] = self.gamma
         if self.rho_max is not None:
             gains["rho_max"] = self.rho_max
-        return NativeLaw("adaptive", gains, state=self.rho_hat, additive=self.additive)
+        return NativeLaw(
+            "adaptive", gains, state=self.rho_hat, flags={"additive": self.additive}
+        )
 
 
 class _Estimating(Protocol):
@@ -345,6 +347,7 @@ register(
     paper=paper,
     options={"adaptation": "additive"},
     envelope=envelope,
+    compiled="adaptive",
 )
 register(
     "adaptive_switching",
@@ -355,4 +358,5 @@ register(
     paper=paper,
     options={"adaptation": "switching_gain"},
     envelope=envelope,
+    compiled="adaptive",
 )

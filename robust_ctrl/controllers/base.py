@@ -13,7 +13,7 @@ from __future__ import annotations
 import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Hashable, Sequence
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from robust_ctrl.errors import ConfigurationError, GainConditionWarning
 from robust_ctrl.reference import ReferencePoint
 
 if TYPE_CHECKING:
+    from robust_ctrl.native import NativeLaw
     from robust_ctrl.nominal import NominalModel
 
 
@@ -100,35 +101,11 @@ class LawBatch(ABC):
     def native(self) -> NativeLaw | None:
         """This batch for the compiled loop, or None where it has no such law.
 
-        The compiled loop (``robust_ctrl._stepper.Law``) repeats
-        :meth:`compute` and :meth:`advance` operation for operation; it takes
-        sgn and sat switching and sgn Coulomb friction (a tanh would be
-        libm's there and numpy's here, which differ in the last bit).
+        The compiled twin (``robust_ctrl/controllers/<law>.hpp``, built
+        through :func:`robust_ctrl.native.compiled_loop`) repeats
+        :meth:`compute` and :meth:`advance` operation for operation.
         """
         return None
-
-
-class NativeLaw(NamedTuple):
-    """What the compiled loop needs of a :class:`LawBatch`.
-
-    Attributes:
-        kind: ``"pd"``, ``"pid"``, ``"pd_smc"``, ``"adaptive"``, ``"smc"`` or
-            ``"computed_torque"``.
-        gains: Per-run gains by name, each (B, nv).
-        switching: ``"sign"``, ``"sat"``, or ``""`` for none.
-        state: The batch's own state array (B, k), updated in place, or None.
-        nominal: The nominal model rebuilt natively, for model-based laws.
-        additive: The adaptive law's additive reading.
-        compensate: SMC's u_eq includes the nominal friction.
-    """
-
-    kind: str
-    gains: dict[str, FloatArray]
-    switching: str = ""
-    state: FloatArray | None = None
-    nominal: Any = None
-    additive: bool = False
-    compensate: bool = False
 
 
 class Controller(ABC):

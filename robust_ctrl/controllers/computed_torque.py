@@ -13,7 +13,6 @@ from robust_ctrl.controllers.base import (
     BatchState,
     Controller,
     LawBatch,
-    NativeLaw,
     NominalFriction,
     TrackingState,
     nominal_key,
@@ -21,6 +20,7 @@ from robust_ctrl.controllers.base import (
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.design.basis import ZOH_TARGET, DesignBasis
+from robust_ctrl.native import NativeLaw
 from robust_ctrl.nominal import NominalModel, as_nominal
 
 #: Outer-loop gains putting a double pole at -5 / s (the paper's gamma).
@@ -133,4 +133,5 @@ register(
     model_based=True,
     design=design,
     paper=paper,
+    compiled="computed_torque",
 )

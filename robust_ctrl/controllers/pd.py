@@ -12,7 +12,6 @@ from robust_ctrl.controllers.base import (
     BatchState,
     Controller,
     LawBatch,
-    NativeLaw,
     TrackingState,
     shared_state,
     stacked,
@@ -26,6 +25,7 @@ from robust_ctrl.controllers.section6 import (
 )
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.rules import adaptation_rate, pd_part
+from robust_ctrl.native import NativeLaw
 
 #: PID integral gain of the benchmark, gamma L = 5 x 100, in N m / (rad s):
 #: the integral action of the additive adaptive law with Section 6's gains.
@@ -190,7 +190,13 @@ def paper_pid(nv: int) -> Parameters:
 
 
 register(
-    "pd", PDController, label="PD", model_based=False, design=design_pd, paper=paper_pd
+    "pd",
+    PDController,
+    label="PD",
+    model_based=False,
+    design=design_pd,
+    paper=paper_pd,
+    compiled="pd",
 )
 register(
     "pid",
@@ -199,4 +205,5 @@ register(
     model_based=False,
     design=design_pid,
     paper=paper_pid,
+    compiled="pid",
 )

@@ -13,7 +13,6 @@ from robust_ctrl.controllers.base import (
     BatchState,
     Controller,
     LawBatch,
-    NativeLaw,
     TrackingState,
     check_ratio_condition,
     stacked,
@@ -29,6 +28,7 @@ from robust_ctrl.controllers.switching import (
 )
 from robust_ctrl.design.basis import LINEAR_SHARE, DesignBasis
 from robust_ctrl.design.rules import layer_width, pd_part, robust_gain
+from robust_ctrl.native import NativeLaw
 
 #: PD-SMC robust gain, in N m. The paper gives none (Theorem 1 asks k > |rho|,
 #: rho = M ddq_r + C dq_r + G + F). 100 exceeds the Section 6 bound of |rho|
@@ -191,4 +191,5 @@ register(
     paper=paper,
     bound="required_torque",
     envelope=envelope,
+    compiled="pd_smc",
 )

@@ -2,8 +2,10 @@
 
 Adding a law is one module and one :func:`register` call at its end (and its
 import in ``robust_ctrl/controllers/__init__.py``, which fixes the table
-order); everything that lists controllers — the benchmark, campaigns, the
-CLI, :class:`~robust_ctrl.problem.TrackingProblem` — reads this registry.
+order), plus, for a law that runs in the compiled loop, its twin beside it
+(``<law>.hpp``) and ``compiled=<key>`` in the call; everything that lists
+controllers — the benchmark, campaigns, the CLI,
+:class:`~robust_ctrl.problem.TrackingProblem` — reads this registry.
 """
 
 from __future__ import annotations
@@ -63,6 +65,10 @@ class Registration:
             reference with ``parameters``, in N m, shape (nv,): what must fit
             under the effort limits (e.g. SMC: the torque the reference needs
             plus its switching gain). None: the torque the reference needs.
+        compiled: The key of the law's compiled twin (its
+            ``robust_ctrl/controllers/<law>.hpp``, registered there with
+            ``REGISTER_LAW``; what its batch's ``native()`` names), or None
+            for a law that runs in Python only.
     """
 
     name: str
@@ -74,6 +80,7 @@ class Registration:
     options: Mapping[str, Any] = field(default_factory=dict)
     bound: str | None = None
     envelope: Callable[[DesignBasis, Parameters], FloatArray] | None = None
+    compiled: str | None = None
 
     def torque_envelope(self, basis: DesignBasis, parameters: Parameters) -> FloatArray:
         """The law's torque envelope (see ``envelope``), shape (nv,), N m."""
@@ -108,6 +115,7 @@ def register(
     options: Mapping[str, Any] | None = None,
     bound: str | None = None,
     envelope: Callable[[DesignBasis, Parameters], FloatArray] | None = None,
+    compiled: str | None = None,
 ) -> None:
     """Add a controller key (see :class:`Registration` for the arguments).
 
@@ -126,6 +134,7 @@ def register(
         dict(options or {}),
         bound,
         envelope,
+        compiled,
     )
 
 

@@ -13,7 +13,6 @@ from robust_ctrl.controllers.base import (
     BatchState,
     Controller,
     LawBatch,
-    NativeLaw,
     NominalFriction,
     TrackingState,
     nominal_key,
@@ -31,6 +30,7 @@ from robust_ctrl.controllers.switching import (
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.rules import layer_width, robust_gain
 from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.native import NativeLaw
 from robust_ctrl.nominal import NominalModel, as_nominal
 
 FrictionCompensation = Literal["nominal", "none"]
@@ -166,7 +166,11 @@ class SlidingModeBatch(LawBatch):
         if friction is not None:
             gains.update(viscous=friction.viscous, coulomb=friction.coulomb)
         return NativeLaw(
-            "smc", gains, self.switching, nominal=body, compensate=friction is not None
+            "smc",
+            gains,
+            self.switching,
+            nominal=body,
+            flags={"compensate": friction is not None},
         )
 
 
@@ -217,6 +221,7 @@ register(
     bound="mismatch",
     envelope=envelope,
     options={"switching": "sign"},
+    compiled="smc",
 )
 register(
     "smc_sat",
@@ -228,4 +233,5 @@ register(
     bound="mismatch",
     envelope=envelope,
     options={"switching": "sat"},
+    compiled="smc",
 )
