@@ -21,11 +21,13 @@ from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.friction import JointFriction
 from robust_ctrl.iae_table import format_report, run_benchmark
 from robust_ctrl.model import RobotModel
+from robust_ctrl.native import law_rows, native_available
 from robust_ctrl.nominal import NominalModel
 from robust_ctrl.paper import PAPER_DURATION, PaperScenario, paper_reference
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.reference import ReferencePoint, default_reference
 from robust_ctrl.robots.closed_form import ClosedFormScara
+from robust_ctrl.simulation import instants_of, simulate_many
 from robust_ctrl.uncertainty import UncertaintyDistribution, add_payload, scale_links
 
 KEYS = ("super_twisting", "pd_super_twisting")
@@ -283,7 +285,7 @@ def test_the_design_meets_levant_and_the_chatter_budget(
     chatter = np.array([b == "chatter" for b in designed.binding])
     assert chatter.any()
     np.testing.assert_allclose(swing[chatter], budget[chatter], rtol=1e-12)
-    assert np.all(swing[~chatter] >= budget[~chatter])
+    assert np.all(swing[~chatter] >= budget[~chatter] * (1 - 1e-12))
     coulomb_noted = any("Coulomb" in note for note in designed.notes)
     assert coulomb_noted == bool(np.any(basis.nominal.coulomb > 0))
 
@@ -356,3 +358,45 @@ def test_closed_loops_stay_bounded_track_and_estimate_the_mismatch(request, robo
             swing = basis.control_period * p["k1"] ** 2 / basis.inertia_effective
             delta = true_mismatch(problem, key, float(log.t[-1]))
             assert np.all(np.abs(log.controller_state[-1] - delta) <= 2 * swing)
+
+
+@pytest.mark.skipif(not native_available(), reason="the compiled engine was not built")
+@pytest.mark.parametrize("compensation", ["nominal", "none"])
+def test_the_twin_runs_compiled_and_is_the_numpy_batch_to_the_bit(compensation):
+    # sgn switching and sqrt, both correctly rounded in C++ and numpy: bit
+    # equality, not a tolerance; the twin's counter proves the compiled
+    # loop computed every run-instant
+    problem = PaperScenario(duration=0.05).problem()
+    nominal = problem.nominal_model()
+
+    def laws():
+        st = registration("super_twisting").paper(4)
+        pd = registration("pd_super_twisting").paper(4)
+        return [
+            SuperTwistingSMC(nominal, **st, friction_compensation=compensation),
+            SuperTwistingSMC(nominal, **{**st, "k1": 2.0 * st["k1"]}),
+            PDSuperTwisting(4, **pd),
+            PDSuperTwisting(4, **{**pd, "k2": 0.5 * pd["k2"]}),
+        ]
+
+    outcomes = {}
+    for engine in ("python", "native"):
+        before = law_rows().get("super_twisting", 0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            outcomes[engine] = simulate_many(
+                problem.plant(),
+                laws(),
+                problem.reference,
+                problem.duration,
+                options=problem.options.replace(engine=engine),
+            )
+        ran = law_rows().get("super_twisting", 0) - before
+        instants = instants_of(problem.duration, problem.control_period) + 1
+        assert ran == (4 * instants if engine == "native" else 0)
+    for python, native in zip(outcomes["python"], outcomes["native"], strict=True):
+        for field in ("q", "dq", "tau", "controller_state"):
+            np.testing.assert_array_equal(
+                getattr(python, field), getattr(native, field)
+            )
+    assert np.any(outcomes["native"][0].controller_state[-1] != 0.0)

@@ -46,6 +46,7 @@ from robust_ctrl.design.rules import pd_part, robust_gain
 from robust_ctrl.dynamics import RigidBodyDynamics
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.friction import JointFriction
+from robust_ctrl.native import NativeLaw
 from robust_ctrl.nominal import NominalModel, as_nominal
 from robust_ctrl.uncertainty import (
     UncertaintyDistribution,
@@ -184,6 +185,23 @@ class SuperTwistingBatch(LawBatch):
         """v, shape (B, nv), in N m (the batch's own array)."""
         return self.v
 
+    def native(self) -> NativeLaw | None:
+        """The compiled twin on this batch's v (sgn Coulomb friction only)."""
+        body = self.nominal.native_body()
+        friction = self.friction
+        if body is None or not (friction is None or friction.sign):
+            return None
+        gains = {"gamma": self.gamma, "k1": self.k1, "k2": self.k2}
+        if friction is not None:
+            gains.update(viscous=friction.viscous, coulomb=friction.coulomb)
+        return NativeLaw(
+            "super_twisting",
+            gains,
+            state=self.v,
+            nominal=body,
+            flags={"compensate": friction is not None},
+        )
+
 
 class PDSuperTwisting(Controller):
     """Model-free super-twisting: PD-SMC's linear part in place of u_eq.
@@ -282,6 +300,12 @@ class PDSuperTwistingBatch(LawBatch):
     def state(self) -> FloatArray:
         """v, shape (B, nv), in N m (the batch's own array)."""
         return self.v
+
+    def native(self) -> NativeLaw:
+        """The compiled twin (its model-free reading) on this batch's v."""
+        gains = {"kp": self.kp, "kd": self.kd, "gamma": self.gamma}
+        gains.update(k1=self.k1, k2=self.k2)
+        return NativeLaw("super_twisting", gains, state=self.v, flags={"pd": True})
 
 
 class _Twisting(Protocol):
@@ -589,6 +613,7 @@ register(
     paper=paper,
     envelope=envelope,
     paper_note=PAPER_NOTE,
+    compiled="super_twisting",
 )
 register(
     "pd_super_twisting",
@@ -599,4 +624,5 @@ register(
     paper=paper_pd,
     envelope=envelope,
     paper_note=PAPER_NOTE,
+    compiled="super_twisting",
 )
