@@ -15,7 +15,6 @@ from robust_ctrl.controllers.base import (
     Friction,
     InverseDynamics,
     LawBatch,
-    NativeLaw,
     NominalFriction,
     TrackingState,
     nominal_key,
@@ -23,6 +22,7 @@ from robust_ctrl.controllers.base import (
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.design.basis import ZOH_TARGET, DesignBasis
+from robust_ctrl.native import NativeLaw
 from robust_ctrl.nominal import NominalModel, as_nominal
 
 #: Outer-loop gains putting a double pole at -5 / s (the paper's gamma).
@@ -155,4 +155,5 @@ register(
     model_based=True,
     design=design,
     paper=paper,
+    compiled="computed_torque",
 )

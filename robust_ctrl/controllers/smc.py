@@ -15,7 +15,6 @@ from robust_ctrl.controllers.base import (
     Friction,
     InverseDynamics,
     LawBatch,
-    NativeLaw,
     NominalFriction,
     TrackingState,
     nominal_key,
@@ -33,6 +32,7 @@ from robust_ctrl.controllers.switching import (
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.rules import layer_width, robust_gain
 from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.native import NativeLaw
 from robust_ctrl.nominal import NominalModel, as_nominal
 
 FrictionCompensation = Literal["nominal", "none"]
@@ -166,7 +166,11 @@ class SlidingModeBatch(LawBatch):
         if friction is not None:
             gains.update(viscous=friction.viscous, coulomb=friction.coulomb)
         return NativeLaw(
-            "smc", gains, self.switching, nominal=body, compensate=friction is not None
+            "smc",
+            gains,
+            self.switching,
+            nominal=body,
+            flags={"compensate": friction is not None},
         )
 
 
@@ -251,6 +255,7 @@ register(
     bound="mismatch",
     envelope=envelope,
     options={"switching": "sign"},
+    compiled="smc",
 )
 register(
     "smc_sat",
@@ -262,4 +267,5 @@ register(
     bound="mismatch",
     envelope=envelope,
     options={"switching": "sat"},
+    compiled="smc",
 )
