@@ -1,4 +1,11 @@
-"""Command line: ``robust-ctrl benchmark | readings | montecarlo | robustness | urdf``.
+"""Command line: ``robust-ctrl design | track | benchmark | readings | ...``.
+
+The commands: design, track, benchmark, readings, montecarlo, robustness,
+urdf. ``design``, ``track``, ``montecarlo`` and ``robustness`` take one set of
+robot options (``--robot NAME|PATH.urdf`` and what loads it, the declared
+reference): with ``--robot`` the laws are designed for that arm as
+:meth:`TrackingProblem.for_robot` does; without it, ``montecarlo`` and
+``robustness`` stay the paper's scenario (Section 6's gains).
 
 Every expected error (an option out of range, an output that cannot be
 written, a missing extra, an unreachable scheduler) is found before the
@@ -33,6 +40,7 @@ import numpy as np
 from robust_ctrl.campaign_table import TableFile, campaign_columns, one_line
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.registry import label
+from robust_ctrl.design.feasibility import with_proposal
 from robust_ctrl.errors import (
     CampaignIncomplete,
     ConfigurationError,
@@ -46,6 +54,7 @@ from robust_ctrl.iae_table import (
     save_figures,
     to_json,
 )
+from robust_ctrl.model import RobotModel
 from robust_ctrl.montecarlo import (
     connect_scheduler,
     parse_scheduler_address,
@@ -59,16 +68,25 @@ from robust_ctrl.outputs import (
     require,
 )
 from robust_ctrl.paper import PaperScenario
+from robust_ctrl.problem import DEFAULT_CONTROL_PERIOD, TrackingProblem
 from robust_ctrl.readings import (
     ALL_READINGS,
     format_readings,
     readings_to_json,
     run_readings,
 )
+from robust_ctrl.reference import Reference, default_reference
 from robust_ctrl.robots.scara import load_scara, write_scara_urdf
 from robust_ctrl.robustness.study import format_study, run_study, study_to_json
 from robust_ctrl.simulation import instants_of
-from robust_ctrl.spec import TrackingSpec
+from robust_ctrl.spec import TrackingSpec, key_values, numbers
+from robust_ctrl.track import (
+    TRUE_ARMS,
+    declared_member,
+    format_track,
+    run_track,
+    track_to_json,
+)
 from robust_ctrl.uncertainty import UncertaintyDistribution
 from robust_ctrl.units import dof_units
 
@@ -130,6 +148,17 @@ MAX_SCHEDULER_TIMEOUT = 3600.0
 NEGATIVE_NUMBER = re.compile(
     r"^-(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?$|^-(?:inf|infinity|nan)$", re.IGNORECASE
 )
+#: Largest --armature, in kg m^2: a sanity bound (geared rotors reflect
+#: 1e-3 to 10 kg m^2).
+MAX_ARMATURE = 1e4
+#: Largest --reference frequency, in rad / s.
+MAX_FREQUENCY = 1e4
+#: The commands that take the robot options.
+ROBOT_COMMANDS = ("design", "track", "montecarlo", "robustness")
+#: The keys of --reference.
+REFERENCE_KEYS = ("center", "amplitude", "frequency")
+#: --robot for the toolkit's own arm (the paper's SCARA, urdf/scara.urdf).
+SCARA = "scara"
 #: A library hint "name=value (--option ...)": the command line shows the
 #: option only.
 _LIBRARY_HINT = re.compile(r"\b[a-z_]+=\S+ \((--[^()]+)\)")
@@ -201,6 +230,32 @@ same box at the same budget. The default spec is the design's: settled
 error (after half the duration) at most 5 % of each joint's motion, at most
 5 % of the time at an effort limit, joint limits held. With the defaults (5
 laws, --budget 32, 2 s runs) it takes a few minutes on one core."""
+
+DESIGN_DESCRIPTION = """\
+Design every law (or --controllers) for one arm, as
+TrackingProblem.for_robot does, and print the design report: per joint the
+inertia over the declared set, the torque the reference needs against the
+effort limit and the model mismatch; per law its gains, the zero-order-hold
+check at --control-period (1e-3 s unless told) and what bound each gain.
+The arm is --robot (an example-robot-data name, a .urdf file, or scara,
+the toolkit's own, the default); the declared set --mass, --friction and
+--payload on --payload-frame; the reference --reference. A reference the
+arm cannot follow (torque or joint limits) is reported with a centre pose
+where the same reference fits, found and checked by the toolkit. Runs
+nothing: about a second."""
+
+TRACK_DESCRIPTION = """\
+The tracking benchmark of one arm: design every law (or --controllers) as
+the design command does, run them together for --duration s on the true
+arm, by default the heaviest member of the declared set (as the paper's
+benchmark runs its SCARA at +15 %; --true-arm), and print
+per law and joint the settled error (max |e| over the second half), the
+fraction of the time at an effort limit, the torque's total variation
+(chattering) and its energy, with the design's predicted settled error
+beside the measured one where the design predicts it (SMC with a boundary
+layer). --json and --plot (IAE bars) also write files; they are checked
+before anything runs. A reference the arm cannot follow is refused before
+any run, with a centre pose where it fits."""
 
 URDF_DESCRIPTION = """\
 Write the SCARA of the paper's Table 2 as a URDF file to PATH (the same
@@ -357,9 +412,7 @@ def spec_argument(text: str) -> TrackingSpec:
     try:
         return TrackingSpec.parse(text)
     except ConfigurationError as error:
-        raise argparse.ArgumentTypeError(
-            str(error).removeprefix("--spec: ")
-        ) from None
+        raise argparse.ArgumentTypeError(str(error).removeprefix("--spec: ")) from None
 
 
 def _add_spec(
@@ -386,6 +439,231 @@ def _add_progress(parser: argparse._ActionsContainer) -> None:
         "--no-progress",
         action="store_true",
         help="no progress bar (it is shown on stderr only when stderr is a terminal)",
+    )
+
+
+def reference_argument(text: str) -> dict[str, object]:
+    """``--reference``: ``key=value,...`` as ``--spec`` (center, amplitude, frequency).
+
+    ``center`` is a pose the model carries, by name, or a bracketed
+    configuration; ``amplitude`` a number or a bracketed list; ``frequency``
+    a number, in rad / s.
+    """
+    try:
+        raw = key_values(text, "--reference", REFERENCE_KEYS)
+        values: dict[str, object] = {}
+        for key, value in raw.items():
+            named = key == "center" and not value.startswith("[")
+            values[key] = value if named else numbers("--reference", key, value)
+    except ConfigurationError as error:
+        raise argparse.ArgumentTypeError(
+            str(error).removeprefix("--reference: ")
+        ) from None
+    frequency = values.get("frequency")
+    if frequency is not None and not (
+        isinstance(frequency, float) and 0.0 < frequency <= MAX_FREQUENCY
+    ):
+        raise argparse.ArgumentTypeError(
+            f"frequency must be one number > 0 and <= {MAX_FREQUENCY:g} (rad/s), "
+            f"got {raw['frequency']!r}"
+        )
+    return values
+
+
+def armature_argument(text: str) -> float | list[float]:
+    """``--armature``: one value for every joint, or a bracketed list, kg m^2."""
+    try:
+        value = numbers("--armature", "armature", text)
+    except ConfigurationError as error:
+        raise argparse.ArgumentTypeError(
+            str(error).removeprefix("--armature: armature ")
+        ) from None
+    for item in np.atleast_1d(value):
+        if not 0.0 <= item <= MAX_ARMATURE:
+            raise argparse.ArgumentTypeError(
+                f"expected values >= 0 and <= {MAX_ARMATURE:g} kg m^2, got {text!r}"
+            )
+    return value
+
+
+def _robot_options() -> argparse.ArgumentParser:
+    """The robot options every robot command shares (an argparse parent).
+
+    Options of the arm and its reference go here; the declared or drawn
+    uncertainty (``--mass``, ``--friction``, ``--payload``) is each command's,
+    read by :func:`_uncertainty`.
+    """
+    parent = argparse.ArgumentParser(add_help=False)
+    group = parent.add_argument_group("robot")
+    group.add_argument(
+        "--robot",
+        metavar="NAME|PATH.urdf",
+        help="the arm: an example-robot-data name (ur5, panda, z1, ...), a "
+        f"URDF file, or {SCARA} (the toolkit's SCARA of Table 2); the laws are "
+        "designed for it (default: the command's own, see its description)",
+    )
+    group.add_argument(
+        "--package-dir",
+        type=path,
+        action="append",
+        metavar="DIR",
+        help="with a URDF --robot, a folder searched for its package:// meshes "
+        "(DIR/<package>/...); repeat for several (default: the URDF's folder)",
+    )
+    group.add_argument(
+        "--locked-joints",
+        nargs="+",
+        metavar="JOINT",
+        help="joints to remove, frozen at 0 (e.g. a gripper's fingers) (default: none)",
+    )
+    group.add_argument(
+        "--fixed-base",
+        action="store_true",
+        help="lock a floating root joint (legged and mobile robots' arms)",
+    )
+    group.add_argument(
+        "--armature",
+        type=armature_argument,
+        metavar="KG_M2",
+        help="reflected rotor inertia of every joint, or per joint as "
+        "'[a1 a2 ...]', in kg m^2 (kg for prismatic), >= 0 (default: the "
+        "model's, usually none)",
+    )
+    group.add_argument(
+        "--payload-frame",
+        metavar="FRAME",
+        help="the frame carrying --payload (default: tool0 on the SCARA; "
+        "needed with --payload on another arm)",
+    )
+    group.add_argument(
+        "--reference",
+        type=reference_argument,
+        default={},
+        metavar="KEY=VALUE,...",
+        help="the reference, joint 1 a sin(w t), the others a cos(w t), "
+        "around a centre: center (a pose the model names, e.g. home, or "
+        "'[q1 q2 ...]', nq values; default the middle of each joint's range), "
+        "amplitude a (rad or m, a number or '[a1 a2 ...]'; default 0.1, at "
+        "most a quarter of a joint's range), frequency w (rad/s; default 1), "
+        "e.g. --reference 'center=home,amplitude=0.2,frequency=3.14'",
+    )
+    return parent
+
+
+def _add_declared(parser: argparse.ArgumentParser) -> None:
+    """The declared uncertainty set the design must hold (design, track)."""
+    group = parser.add_argument_group("declared uncertainty (what the gains hold)")
+    group.add_argument(
+        "--mass",
+        type=fraction,
+        metavar="FRACTION",
+        default=0.15,
+        help="half-width of every link's mass factor, in [0, 1) (default %(default)s)",
+    )
+    group.add_argument(
+        "--friction",
+        type=fraction,
+        metavar="FRACTION",
+        default=0.15,
+        help="half-width of the viscous and Coulomb friction factors, in [0, 1) "
+        "(default %(default)s)",
+    )
+    group.add_argument(
+        "--payload",
+        type=non_negative(MAX_PAYLOAD),
+        default=0.0,
+        metavar="KG",
+        help=f"largest payload on --payload-frame in kg, in [0, {MAX_PAYLOAD:g}] "
+        "(default %(default)s)",
+    )
+
+
+def _add_robot_run(parser: argparse.ArgumentParser, duration: float) -> None:
+    """--duration, --coulomb-model and the run options of a robot command."""
+    group = parser.add_argument_group("run")
+    group.add_argument(
+        "--duration",
+        type=positive(MAX_DURATION),
+        default=duration,
+        metavar="SECONDS",
+        help="simulated time in s, a whole number of control periods, at most "
+        f"{MAX_DURATION:g}; the design samples the reference over it (default "
+        "%(default)s)",
+    )
+    group.add_argument(
+        "--coulomb-model",
+        default="sign",
+        choices=("sign", "smooth"),
+        help="Coulomb friction as sgn(dq) or a smooth approximation, in plant "
+        "and nominal model (default %(default)s)",
+    )
+    RunOptions.add_arguments(
+        parser, RunOptions(control_period=DEFAULT_CONTROL_PERIOD), recording=False
+    )
+    _physics_step_of_design(parser)
+
+
+def _physics_step_of_design(parser: argparse.ArgumentParser) -> None:
+    """Say that with a robot the design chooses the physics step by default."""
+    for action in parser._actions:  # argparse offers no public list
+        if action.dest == "physics_step":
+            action.help = (
+                "integration step in s; the control period must be a whole "
+                "multiple of it (default: the design's, a whole divisor of the "
+                "period that resolves the plant, at most 1e-4 s)"
+            )
+
+
+def _robot_control_period(parser: argparse.ArgumentParser) -> None:
+    """--control-period's default: the paper's, 1e-3 s with --robot."""
+    paper = PaperScenario().control_period
+    parser.set_defaults(control_period=None)
+    for action in parser._actions:  # argparse offers no public list
+        if action.dest == "control_period":
+            action.help = (
+                f"zero-order-hold control period in s (default {paper:g}, the "
+                f"paper's; {DEFAULT_CONTROL_PERIOD:g} with --robot)"
+            )
+
+
+def _design_parser(parser: argparse.ArgumentParser) -> None:
+    _add_controllers(parser, CONTROLLER_NAMES)
+    _add_declared(parser)
+    _add_robot_run(parser, 5.0)
+
+
+def _track_parser(parser: argparse.ArgumentParser) -> None:
+    _add_controllers(parser, CONTROLLER_NAMES)
+    _add_declared(parser)
+    parser.add_argument(
+        "--true-arm",
+        choices=TRUE_ARMS,
+        default="heavy",
+        help="the arm simulated: the heaviest member of the declared set (every "
+        "link's mass +mass, friction +friction, the full payload, as the "
+        "paper's +15 %%), the lightest, or the nominal arm (default %(default)s)",
+    )
+    _add_robot_run(parser, 2.0)
+    outputs = parser.add_argument_group("outputs")
+    outputs.add_argument(
+        "--json",
+        type=path,
+        metavar="PATH",
+        help="also write the results as JSON to this file (its folder must "
+        "exist; '-': to stdout, the report then goes to stderr; default: none)",
+    )
+    outputs.add_argument(
+        "--plot",
+        type=path,
+        metavar="PNG",
+        help="also save the IAE per joint and law to this .png file, not "
+        "replaced if it exists unless --overwrite; needs matplotlib "
+        "(default: none)",
+    )
+    outputs.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace --plot if it exists",
     )
 
 
@@ -560,8 +838,8 @@ def _montecarlo_parser(parser: argparse.ArgumentParser) -> None:
         type=non_negative(MAX_PAYLOAD),
         default=0.0,
         metavar="KG",
-        help=f"largest payload at tool0 in kg, in [0, {MAX_PAYLOAD:g}] "
-        "(default %(default)s)",
+        help=f"largest payload in kg, in [0, {MAX_PAYLOAD:g}], on --payload-frame "
+        "(tool0 on the SCARA) (default %(default)s)",
     )
     drawn.add_argument(
         "--disturbance",
@@ -688,6 +966,14 @@ def _robustness_parser(parser: argparse.ArgumentParser) -> None:
         help="half-width of the viscous and Coulomb factors, in [0, 1) "
         "(default %(default)s)",
     )
+    box.add_argument(
+        "--payload",
+        type=non_negative(MAX_PAYLOAD),
+        default=0.0,
+        metavar="KG",
+        help=f"largest payload in kg, in [0, {MAX_PAYLOAD:g}], on --payload-frame "
+        "(tool0 on the SCARA) (default %(default)s)",
+    )
     defaults = PaperScenario(duration=ROBUSTNESS_DURATION)
     _add_scenario(parser, defaults, recording=False)
     outputs = parser.add_argument_group("outputs")
@@ -722,7 +1008,20 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
         dest="command", required=True, metavar="COMMAND", parser_class=_Parser
     )
     built: dict[str, argparse.ArgumentParser] = {}
+    robot = _robot_options()
     for name, summary, description, build in (
+        (
+            "design",
+            "design every law for an arm and print the report",
+            DESIGN_DESCRIPTION,
+            _design_parser,
+        ),
+        (
+            "track",
+            "every designed law tracking on an arm: errors beside the design's",
+            TRACK_DESCRIPTION,
+            _track_parser,
+        ),
         (
             "benchmark",
             "the paper's IAE table (Section 6) beside ours",
@@ -749,9 +1048,17 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
         ),
         ("urdf", "write the SCARA URDF (Table 2)", URDF_DESCRIPTION, None),
     ):
-        sub = commands.add_parser(name, help=summary, description=description)
+        takes_robot = name in ROBOT_COMMANDS
+        sub = commands.add_parser(
+            name,
+            help=summary,
+            description=description,
+            parents=[robot] if takes_robot else [],
+        )
         if build is not None:
             build(sub)
+        if name in ("montecarlo", "robustness"):
+            _robot_control_period(sub)
         built[name] = sub
     built["urdf"].add_argument(
         "path", type=path, metavar="PATH", help="URDF file to write"
@@ -822,7 +1129,9 @@ def _scenario(args: argparse.Namespace, **fields: Any) -> PaperScenario:
     )
 
 
-def _check_run(scenario: PaperScenario, options: str = "--duration") -> None:
+def _check_run(
+    scenario: PaperScenario | TrackingProblem, options: str = "--duration"
+) -> None:
     """Refuse a duration or delay the runs would refuse, before any starts.
 
     A campaign's draws would each fail on it, and be rows saying so.
@@ -1047,18 +1356,23 @@ def _montecarlo(args: argparse.Namespace) -> int:
         parse_scheduler_address(args.scheduler)
         require("distributed", "dask", "--scheduler")
     progress = _progress(args)
-    distribution = UncertaintyDistribution(
-        mass=args.mass,
-        friction=args.friction,
-        payload_frame="tool0" if args.payload > 0 else None,
-        payload_mass=args.payload,
-        disturbance=args.disturbance,
-        position_noise=args.noise,
-        initial_error=args.initial_error,
-    )
-    scenario = _scenario(args)
-    _check_run(scenario, "--duration, --control-period")
-    base = scenario.problem()
+    drawn = {
+        "disturbance": args.disturbance,
+        "position_noise": args.noise,
+        "initial_error": args.initial_error,
+    }
+    if args.robot is None:
+        distribution = _uncertainty(args, load_scara(), **drawn)
+        scenario = _scenario(args)
+        _check_run(scenario, "--duration, --control-period")
+        base = scenario.problem()
+    else:
+        robot = _load_robot(args)
+        distribution = _uncertainty(args, robot, **drawn)
+        # the gains hold the set the draws come from
+        base = _robot_problem(args, robot, distribution, names)
+        _check_run(base, "--duration, --control-period")
+        _check_feasible(base)
     _check_spec(args.spec, args.duration, base.nominal.nv)
     if args.resume:
         _check_resume(out, base.nominal.nv, len(base.nominal.joint_names))
@@ -1151,14 +1465,19 @@ def _robustness(args: argparse.Namespace) -> int:
     if args.json is not None:
         check_output_file(args.json, "--json")
     progress = _progress(args)
-    scenario = _scenario(args)
-    _check_run(scenario, "--duration, --control-period")
-    problem = scenario.problem()
+    if args.robot is None:
+        declared = _uncertainty(args, load_scara(), inertia_scaling="none")
+        scenario = _scenario(args)
+        _check_run(scenario, "--duration, --control-period")
+        problem = scenario.problem()
+    else:
+        robot = _load_robot(args)
+        declared = _uncertainty(args, robot, inertia_scaling="none")
+        problem = _robot_problem(args, robot, declared, names)
+        _check_run(problem, "--duration, --control-period")
+        _check_feasible(problem)
     _check_spec(args.spec, args.duration, problem.nominal.nv)
     spec = args.spec or problem.design.default_spec()
-    declared = UncertaintyDistribution(
-        mass=args.mass, friction=args.friction, inertia_scaling="none"
-    )
     executor = None
     if args.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
@@ -1184,6 +1503,192 @@ def _robustness(args: argparse.Namespace) -> int:
     if args.json is not None:
         with _writing("--json", args.json), atomic_write(args.json) as handle:
             json.dump(study_to_json(study), handle, indent=2)
+    return 0
+
+
+def _load_robot(args: argparse.Namespace) -> RobotModel:
+    """The arm ``--robot`` names, loaded as its options say (warnings shown)."""
+    name = args.robot or SCARA
+    locked = args.locked_joints
+    is_file = name.lower().endswith(".urdf") or Path(name).exists()
+    if args.package_dir and not is_file:
+        raise ConfigurationError(
+            f"--package-dir: only a URDF --robot has package:// meshes to look "
+            f"up; {name!r} is not a .urdf file"
+        )
+    try:
+        if name == SCARA:
+            robot = load_scara()
+            if locked:
+                robot = robot.locked(locked)
+        elif is_file:
+            dirs = [str(d) for d in args.package_dir or []]
+            robot = RobotModel.from_urdf(
+                Path(name), dirs or None, locked, args.fixed_base
+            )
+        else:
+            robot = RobotModel.from_example_robot_data(name, locked, args.fixed_base)
+    except RobustCtrlError as error:
+        message = str(error)
+        if message.startswith(("locked_joints", "joint_names")):
+            raise ConfigurationError(
+                "--locked-joints:" + message.partition(":")[2]
+            ) from error
+        raise ConfigurationError(f"--robot: {message}") from error
+    if args.armature is not None:
+        robot = robot.with_armature(args.armature)
+    return robot
+
+
+def _reference(args: argparse.Namespace, robot: RobotModel) -> Reference:
+    """The reference ``--reference`` asks for on ``robot``."""
+    values: dict[str, Any] = args.reference
+    try:
+        return default_reference(
+            robot,
+            amplitude=values.get("amplitude", 0.1),
+            frequency=values.get("frequency", 1.0),
+            center=values.get("center"),
+        )
+    except ConfigurationError as error:
+        raise ConfigurationError(f"--reference: {error}") from error
+
+
+def _uncertainty(
+    args: argparse.Namespace, robot: RobotModel, **fields: Any
+) -> UncertaintyDistribution:
+    """The uncertainty a command declares or draws, from its options.
+
+    The one place the uncertainty options are read: ``--mass``,
+    ``--friction``, ``--payload`` on ``--payload-frame`` (tool0 on the
+    SCARA), and the command's own ``fields`` (a campaign's disturbance,
+    noise, initial error; a box's inertia reading).
+    """
+    frame = None
+    if args.payload > 0.0:
+        frame = args.payload_frame or ("tool0" if args.robot in (None, SCARA) else None)
+        if frame is None:
+            raise ConfigurationError(
+                "--payload-frame: give the frame that carries --payload on "
+                f"{robot.name!r} (e.g. its tool or last link)"
+            )
+        if not robot.model.existFrame(frame):
+            raise ConfigurationError(
+                f"--payload-frame: {robot.name!r} has no frame {frame!r}"
+            )
+    return UncertaintyDistribution(
+        mass=args.mass,
+        friction=args.friction,
+        payload_frame=frame,
+        payload_mass=args.payload,
+        **fields,
+    )
+
+
+def _robot_problem(
+    args: argparse.Namespace,
+    robot: RobotModel,
+    uncertainty: UncertaintyDistribution,
+    controllers: Sequence[str],
+    true: RobotModel | None = None,
+) -> TrackingProblem:
+    """The study of ``robot`` the options ask for, designed as for_robot does."""
+    return TrackingProblem.for_robot(
+        robot,
+        true,
+        reference=_reference(args, robot),
+        uncertainty=uncertainty,
+        control_period=args.control_period,
+        duration=args.duration,
+        physics_step=args.physics_step,
+        controllers=controllers,
+        options=RunOptions.from_arguments(args, RunOptions()),
+        coulomb_model=args.coulomb_model,
+    )
+
+
+def _check_feasible(problem: TrackingProblem) -> None:
+    """Refuse a reference the runs would refuse, with a centre that fits."""
+    error = problem.design.infeasibility_error(torque=problem.effort_limits)
+    if error is not None:
+        raise with_proposal(
+            error, problem.design.basis, problem.reference, problem.effort_limits
+        )
+
+
+def _shows_warnings(args: argparse.Namespace) -> bool:
+    """Whether ``main`` shows the command's warnings itself (robot commands)."""
+    return args.command in ("design", "track") or (
+        args.command in ROBOT_COMMANDS and args.robot is not None
+    )
+
+
+@contextmanager
+def _warnings_after(active: bool) -> Iterator[None]:
+    """Show the warnings raised inside, once each, as lines on stderr, at the end.
+
+    Only when the command succeeds: a refusal is its one line, not the design
+    warnings that led to it (the refusal says the same).
+    """
+    if not active:
+        yield
+        return
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield
+    raised = dict.fromkeys(f"{type(w.message).__name__}: {w.message}" for w in caught)
+    for line in raised:
+        print(f"{PROG}: warning: {line}", file=sys.stderr)
+
+
+def _design(args: argparse.Namespace) -> int:
+    names = _distinct(args.controllers)
+    robot = _load_robot(args)
+    problem = _robot_problem(args, robot, _uncertainty(args, robot), names)
+    _check_run(problem, "--duration, --control-period")
+    print(problem.design)
+    error = problem.design.infeasibility_error(torque=problem.effort_limits)
+    if error is not None:
+        refusal = with_proposal(
+            error, problem.design.basis, problem.reference, problem.effort_limits
+        )
+        print(f"\nA run would be refused: {refusal}")
+    return 0
+
+
+def _track(args: argparse.Namespace) -> int:
+    names = _distinct(args.controllers)
+    _check_json(args.json)
+    plot = _campaign_plot(args)
+    _distinct_outputs([("--json", args.json), ("--plot", plot)])
+    robot = _load_robot(args)
+    declared = _uncertainty(args, robot)
+    true = declared_member(robot, declared, args.true_arm)
+    problem = _robot_problem(args, robot, declared, names, true)
+    _check_run(problem, "--duration, --control-period")
+    _check_feasible(problem)
+    result = run_track(problem, names)
+    report = _report_stream(args.json)
+    print(format_track(result), file=report)
+    print(
+        f"{len(names)} runs of {problem.duration:g} s simulated together in "
+        f"{result.seconds:.2f} s",
+        file=report,
+    )
+    if args.json is not None:
+        _write_json(args.json, track_to_json(result))
+    if plot is not None:
+        from robust_ctrl.visualization.plots import iae_bars
+
+        figure = iae_bars(
+            {run.name: run.metrics.iae for run in result.runs if run.metrics},
+            robot=problem.nominal,
+            conditions=f"{problem.nominal.name}, {problem.duration:g} s at "
+            f"{problem.control_period:g} s",
+        )
+        with _writing("--plot", plot), atomic_write(plot, "wb") as handle:
+            figure.savefig(handle, format="png", dpi=120)
+        print(f"wrote {plot}", file=report)
     return 0
 
 
@@ -1219,6 +1724,8 @@ def _urdf(args: argparse.Namespace) -> int:
 
 
 _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "design": _design,
+    "track": _track,
     "benchmark": _benchmark,
     "readings": _readings,
     "montecarlo": _montecarlo,
@@ -1244,8 +1751,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except _UsageError as error:
         return _fail(" ".join(str(error).split()))
+    if getattr(args, "control_period", 0.0) is None:
+        args.control_period = (
+            DEFAULT_CONTROL_PERIOD
+            if args.robot is not None
+            else PaperScenario().control_period
+        )
     try:
-        return _COMMANDS[args.command](args)
+        with _warnings_after(_shows_warnings(args)):
+            return _COMMANDS[args.command](args)
     except CampaignIncomplete as error:
         print(f"{PROG}: error: {_one_line(str(error), {})}", file=sys.stderr)
         return EXIT_INCOMPLETE

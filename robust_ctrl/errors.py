@@ -160,6 +160,14 @@ class DesignNotice(RobustCtrlWarning):
     """A design default was chosen for the user (e.g. the control period)."""
 
 
+class ModelNameWarning(RobustCtrlWarning):
+    """A loaded model names another robot than the one asked for.
+
+    example-robot-data's ``"ur3"`` key, for one, loads a model named
+    ``"ur5"`` (with the UR5's links and masses).
+    """
+
+
 class InfeasibleReferenceError(RobustCtrlError, ValueError):
     """The reference needs more than a joint allows: torque, position or speed.
 
@@ -172,6 +180,10 @@ class InfeasibleReferenceError(RobustCtrlError, ValueError):
         kinds: Per joint, ``"torque"``, ``"position"`` or ``"velocity"``.
         times: Per joint, when the reference first reaches the worst
             excess, in s (NaN for torque: the worst over the whole set).
+        proposed_center: A centre configuration, shape (nq,), at which the
+            same reference shape passes the check this one failed, when the
+            toolkit found one (:func:`robust_ctrl.design.feasibility.propose_center`);
+            None otherwise.
     """
 
     def __init__(
@@ -189,3 +201,4 @@ class InfeasibleReferenceError(RobustCtrlError, ValueError):
         self.limits = limits
         self.kinds = ["torque"] * len(joints) if kinds is None else kinds
         self.times = [float("nan")] * len(joints) if times is None else times
+        self.proposed_center: Any = None

@@ -43,6 +43,8 @@ by construction and is not checked again.
 from __future__ import annotations
 
 import os
+import re
+import warnings
 import xml.etree.ElementTree as ElementTree
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -58,6 +60,7 @@ from robust_ctrl.errors import (
     FolderGivenError,
     InconsistentModelError,
     MissingFileError,
+    ModelNameWarning,
     UnsupportedModelError,
 )
 
@@ -318,20 +321,72 @@ def _reduced(
             )
     ids = sorted(model.getJointId(name) for name in joint_names)
     geometry = [g for g in (visual_model, collision_model) if g is not None]
+    renamed = _unshared_frame_names(model)
     try:
         if not geometry:
-            return pin.buildReducedModel(model, ids, q), None, None
-        reduced, geoms = pin.buildReducedModel(model, geometry, ids, q)
+            reduced, geoms = pin.buildReducedModel(renamed, ids, q), []
+        else:
+            reduced, geoms = pin.buildReducedModel(renamed, geometry, ids, q)
     except (ValueError, RuntimeError) as error:
-        # e.g. Pinocchio 4.1 cannot reduce a model in which a link and a
-        # joint share a name ("Several frames match the filter")
         raise ConfigurationError(
-            f"{argument}: pin.buildReducedModel could not lock {joint_names}: {error}"
+            f"Pinocchio's reduced-model builder (pin.buildReducedModel) could "
+            f"not lock joints {joint_names} of this model: {error}"
         ) from error
+    _restore_frame_names(reduced)
     geoms = list(geoms)
     visual = geoms.pop(0) if visual_model is not None else None
     collision = geoms.pop(0) if collision_model is not None else None
     return reduced, visual, collision
+
+
+#: Appended to a non-joint frame's name while a model is reduced (see
+#: :func:`_unshared_frame_names`); no URDF name contains it.
+_SHARED_NAME_MARK = "#robust_ctrl:shared-name"
+
+
+def _unshared_frame_names(model: pin.Model) -> pin.Model:
+    """A copy in which no link or fixed frame has the name of a joint.
+
+    Pinocchio 4.1's ``buildReducedModel`` finds a locked joint's frame by
+    name alone and refuses a model in which a link shares it ("Several
+    frames match the filter"), as URDFs often do (a joint ``base`` moving
+    a link ``base``). The other frames get a mark for the reduction, which
+    :func:`_restore_frame_names` removes; geometry refers to frames by
+    index, so it is unaffected.
+    """
+    joints = {model.names[j] for j in range(1, model.njoints)}
+    copy = model.copy()
+    for index, frame in enumerate(copy.frames):
+        if frame.type != pin.FrameType.JOINT and frame.name in joints:
+            frame.name += _SHARED_NAME_MARK
+            copy.frames[index] = frame
+    return copy
+
+
+def _restore_frame_names(model: pin.Model) -> None:
+    """Remove the marks of :func:`_unshared_frame_names`, in place."""
+    for index, frame in enumerate(model.frames):
+        if frame.name.endswith(_SHARED_NAME_MARK):
+            frame.name = frame.name.removesuffix(_SHARED_NAME_MARK)
+            model.frames[index] = frame
+
+
+#: How Pinocchio names a ``package://`` mesh it could not find.
+_MISSING_PACKAGE_MESH = re.compile(r"package://([^/\s]+)\S*")
+
+
+def _mesh_hint(message: str, searched: list[str]) -> str:
+    """What to do about a ``package://`` mesh Pinocchio could not find ('' if none)."""
+    found = _MISSING_PACKAGE_MESH.search(message)
+    if found is None or "could not be found" not in message:
+        return ""
+    package = found.group(1)
+    return (
+        f": the mesh {found.group(0)!r} is looked up as <folder>/{package}/... in "
+        f"each folder of package_dirs (searched: {searched}); pass the folder "
+        f"that holds the package {package!r} as package_dirs=[DIR] "
+        "(--package-dir DIR)"
+    )
 
 
 def _with_armature(model: pin.Model, values: Armature) -> pin.Model:
@@ -366,6 +421,34 @@ def _with_armature(model: pin.Model, values: Armature) -> pin.Model:
     copy = model.copy()
     copy.armature = armature
     return copy
+
+
+def _key(name: str) -> str:
+    return re.sub(r"[^a-z0-9]", "", name.lower())
+
+
+def _check_model_name(asked: str, loaded: str) -> None:
+    """Warn when example-robot-data's ``asked`` key loads another of its robots.
+
+    Model names differ from keys in harmless ways (``"z1"`` loads
+    ``"z1_description"``, ``"ur5_gripper"`` ``"ur5"``); the loaded name
+    counts as another robot when it is itself a different key of the
+    loader that ``asked`` does not start with (``"ur3"`` loads ``"ur5"``).
+
+    Warns:
+        ModelNameWarning: Naming both.
+    """
+    from example_robot_data.robots_loader import ROBOTS
+
+    others = [k for k in ROBOTS if _key(k) == _key(loaded) and k != asked]
+    if others and not _key(asked).startswith(_key(loaded)):
+        warnings.warn(
+            f"example-robot-data's {asked!r} loaded a model named {loaded!r}, "
+            f"which is its {others[0]!r} robot: check its links and masses "
+            "before trusting results for the robot asked for",
+            ModelNameWarning,
+            stacklevel=3,
+        )
 
 
 def _floating_roots(model: pin.Model) -> list[str]:
@@ -535,7 +618,8 @@ class RobotModel:
                 exist.
             FolderGivenError: (an IsADirectoryError) If ``path`` is a folder.
             ConfigurationError: (a ValueError) If the file is not a valid
-                URDF, or on the errors of :meth:`from_pinocchio`.
+                URDF (a ``package://`` mesh not found: the message names
+                ``package_dirs``), or on the errors of :meth:`from_pinocchio`.
             UnsupportedModelError: If a moving joint has a ``<mimic>`` that
                 is not locked, or see :func:`check_model`.
             InconsistentModelError: If a moving joint has a negative effort
@@ -561,8 +645,11 @@ class RobotModel:
                 str(urdf), package_dirs or [str(urdf.parent)]
             )
         except (ValueError, RuntimeError) as error:
+            detail = str(error)
+            hint = _mesh_hint(detail, package_dirs or [str(urdf.parent)])
             raise ConfigurationError(
-                f"URDF path {str(urdf)!r} is not a valid URDF: {error}"
+                f"URDF path {str(urdf)!r} is not a valid URDF: "
+                + (detail.rstrip(".") + hint if hint else detail)
             ) from error
         return cls._assemble(
             model,
@@ -664,6 +751,10 @@ class RobotModel:
                 errors of :meth:`from_pinocchio`.
             UnsupportedModelError: As :meth:`from_urdf`.
             InconsistentModelError: As :meth:`from_urdf`.
+
+        Warns:
+            ModelNameWarning: If the loaded model is another robot of the
+                loader (its ``"ur3"`` loads the UR5).
         """
         from example_robot_data.robots_loader import load_full
 
@@ -674,6 +765,7 @@ class RobotModel:
             raise ConfigurationError(
                 f"example-robot-data has no robot {name!r}: {error}"
             ) from error
+        _check_model_name(name, wrapper.model.name)
         described = Path(description)
         mimics = (
             _scan_urdf(described.read_text()) if described.suffix == ".urdf" else {}

@@ -17,6 +17,7 @@ from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import Controller
 from robust_ctrl.controllers.registry import Parameters, registration
 from robust_ctrl.design.basis import DEFAULT_BANDWIDTH, DesignBasis
+from robust_ctrl.design.feasibility import with_proposal
 from robust_ctrl.design.report import DesignReport
 from robust_ctrl.errors import (
     ArgumentTypeError,
@@ -337,11 +338,16 @@ class TrackingProblem(CarriesRunOptions):
 
         Raises:
             InfeasibleReferenceError: If effort limits apply and the reference
-                needs more torque than one allows (unless ``allow_infeasible``).
+                needs more torque than one allows, or it leaves a position or
+                velocity limit (unless ``allow_infeasible``); for a sinusoid,
+                with a centre pose that fits in ``proposed_center`` (see
+                :mod:`robust_ctrl.design.feasibility`) when one is found.
         """
         error = self.design.infeasibility_error(torque=self.effort_limits)
         if error is not None and not self.allow_infeasible:
-            raise error
+            raise with_proposal(
+                error, self.design.basis, self.reference, self.effort_limits
+            )
         laws = [self.controller(c) if isinstance(c, str) else c for c in controllers]
         return self.plant(), laws
 
@@ -409,9 +415,7 @@ class TrackingProblem(CarriesRunOptions):
             options=self.options.replace(**overrides),
         )
 
-    def verdict(
-        self, outcome: Outcome, spec: TrackingSpec | None = None
-    ) -> Verdict:
+    def verdict(self, outcome: Outcome, spec: TrackingSpec | None = None) -> Verdict:
         """Judge a run of this problem against ``spec`` (this problem's when None).
 
         Args:

@@ -276,37 +276,61 @@ class TrackingSpec:
             ConfigurationError: Naming the bad key or value.
         """
         check_type("text", text, str, "str: key=value,...")
-        known = {f.name for f in fields(cls)}
+        known = [f.name for f in fields(cls)]
         values: dict[str, object] = {}
-        # commas separate clauses, except inside brackets
-        for item in re.split(r",(?![^\[]*\])", text.strip()):
-            if not item.strip():
-                continue
-            key, sep, raw = item.partition("=")
-            key, raw = key.strip(), raw.strip()
-            if not sep or not raw:
-                raise ConfigurationError(
-                    f"--spec: {item.strip()!r} is not key=value (keys: "
-                    f"{', '.join(sorted(known))})"
-                )
-            if key not in known:
-                raise ConfigurationError(
-                    f"--spec: unknown key {key!r}; the keys are "
-                    + ", ".join(sorted(known))
-                )
-            if key in values:
-                raise ConfigurationError(f"--spec: {key!r} given twice")
+        for key, raw in key_values(text, "--spec", known).items():
             values[key] = _value(key, raw)
         return cls(**values)  # type: ignore[arg-type]
 
 
-def _value(key: str, raw: str) -> object:
-    if key == "limits":
-        if raw.lower() not in ("true", "false"):
+def key_values(text: str, option: str, known: Sequence[str]) -> dict[str, str]:
+    """The clauses of ``key=value,...`` (an option's text), values unparsed.
+
+    Commas separate clauses, except inside brackets (``a=[1 2],b=3``).
+
+    Args:
+        text: What the option was given.
+        option: The option, for the messages (e.g. ``"--spec"``).
+        known: The keys it takes.
+
+    Returns:
+        Key -> its raw value, stripped.
+
+    Raises:
+        ConfigurationError: On a clause that is not key=value, an unknown
+            key or one given twice (the message names ``option``).
+    """
+    values: dict[str, str] = {}
+    for item in re.split(r",(?![^\[]*\])", text.strip()):
+        if not item.strip():
+            continue
+        key, sep, raw = item.partition("=")
+        key, raw = key.strip(), raw.strip()
+        if not sep or not raw:
             raise ConfigurationError(
-                f"--spec: limits must be true or false, got {raw!r}"
+                f"{option}: {item.strip()!r} is not key=value (keys: "
+                f"{', '.join(sorted(known))})"
             )
-        return raw.lower() == "true"
+        if key not in known:
+            raise ConfigurationError(
+                f"{option}: unknown key {key!r}; the keys are "
+                + ", ".join(sorted(known))
+            )
+        if key in values:
+            raise ConfigurationError(f"{option}: {key!r} given twice")
+        values[key] = raw
+    return values
+
+
+def numbers(option: str, key: str, raw: str) -> float | list[float]:
+    """A clause's value: a number, or a bracketed list of them.
+
+    Items of a list are separated by spaces or semicolons (``[0.1 0.2]``).
+
+    Raises:
+        ConfigurationError: If ``raw`` is neither (names ``option`` and
+            ``key``).
+    """
     try:
         if raw.startswith("["):
             if not raw.endswith("]"):
@@ -318,9 +342,19 @@ def _value(key: str, raw: str) -> object:
         return float(raw)
     except ValueError:
         raise ConfigurationError(
-            f"--spec: {key} must be a number or a bracketed list of numbers "
+            f"{option}: {key} must be a number or a bracketed list of numbers "
             f"separated by spaces or ';', got {raw!r}"
         ) from None
+
+
+def _value(key: str, raw: str) -> object:
+    if key == "limits":
+        if raw.lower() not in ("true", "false"):
+            raise ConfigurationError(
+                f"--spec: limits must be true or false, got {raw!r}"
+            )
+        return raw.lower() == "true"
+    return numbers("--spec", key, raw)
 
 
 def _show(value: ArrayLike) -> str:

@@ -184,13 +184,35 @@ def design(basis: DesignBasis) -> DesignedLaw:
     room = basis.gain_budget(full_mode=basis.bandwidth * basis.full_coupling)
     phi = layer_width(k, room)
     binding = tuple("zoh" if r <= 0.0 else "layer" for r in room)
-    predicted = phi * basis.mismatch / (k * gamma)
+    predicted = predicted_error(basis, {"gamma": gamma, "k": k, "phi": phi})
     return DesignedLaw(
         {"gamma": gamma, "k": k, "phi": phi},
         binding,
         np.where(room > 0.0, gamma, 0.0),
-        (f"predicted |e| inside the layer: {np.array2string(predicted, precision=2)}",),
+        (
+            "predicted |e| inside the layer: "
+            + " ".join(f"{v:.3g}" for v in predicted)
+            + " (rad or m)",
+        ),
     )
+
+
+def predicted_error(basis: DesignBasis, parameters: Parameters) -> FloatArray:
+    """Largest |e| per joint inside the boundary layer, (nv,), in rad (m).
+
+    Inside the layer the switching term is k S / phi, which holds the
+    mismatch (at most ``basis.mismatch``) at |S| <= phi mismatch / k; on the
+    surface S = de + gamma e that leaves |e| <= phi mismatch / (k gamma) once
+    settled (eq. 24-25 with sat in place of sgn).
+
+    Args:
+        basis: What the design saw.
+        parameters: The law's gamma, k, phi, each (nv,).
+    """
+    gamma, k, phi = (
+        np.asarray(parameters[key], dtype=float) for key in ("gamma", "k", "phi")
+    )
+    return phi * basis.mismatch / (k * gamma)
 
 
 def envelope(basis: DesignBasis, parameters: Parameters) -> FloatArray:

@@ -1,0 +1,245 @@
+"""The tracking benchmark of one arm: each law's measured error beside its design.
+
+What ``robust-ctrl track`` prints: every chosen law of a
+:class:`~robust_ctrl.problem.TrackingProblem` run on its true plant (all in
+one batch, metrics only), per joint its settled error, the fraction of the
+time at an effort limit, the torque's total variation (chattering) and its
+energy, and, for a law whose design predicts its settled error, that
+prediction beside the measured value.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import pinocchio as pin
+
+from robust_ctrl._validation import FloatArray
+from robust_ctrl.controllers.registry import Parameters, label
+from robust_ctrl.controllers.smc import predicted_error
+from robust_ctrl.design.basis import DesignBasis
+from robust_ctrl.errors import ConfigurationError, RunFailed
+from robust_ctrl.metrics import TrackingMetrics
+from robust_ctrl.model import RobotModel
+from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.uncertainty import UncertaintyDistribution, add_payload, scale_links
+from robust_ctrl.units import dof_units
+
+#: Which member of the declared set is the true arm: the heaviest (every
+#: link's mass at 1 + m, friction at 1 + f, the full payload: the paper's
+#: benchmark is the SCARA at +15 %), the lightest (1 - m, 1 - f, no
+#: payload), or the nominal arm itself.
+TrueArm = Literal["heavy", "light", "nominal"]
+TRUE_ARMS: tuple[TrueArm, ...] = ("heavy", "light", "nominal")
+
+#: Laws whose design predicts the settled error, with the prediction: SMC
+#: with a boundary layer (sgn chatters instead of settling in a layer).
+PREDICTIONS: dict[str, Callable[[DesignBasis, Parameters], FloatArray]] = {
+    "smc_sat": predicted_error,
+}
+
+
+@dataclass(frozen=True)
+class TrackRun:
+    """One law's run.
+
+    Attributes:
+        name: Controller key.
+        metrics: Its metrics, None if the run failed.
+        failure: Why it failed, or "".
+        predicted: The design's predicted settled |e| per joint, (nv,), in
+            rad (m), or None for a law whose design predicts none.
+    """
+
+    name: str
+    metrics: TrackingMetrics | None
+    failure: str
+    predicted: FloatArray | None
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """The runs of :func:`run_track`.
+
+    Attributes:
+        problem: What ran.
+        runs: One per law, in the order asked.
+        seconds: Wall time of the batch, in s.
+    """
+
+    problem: TrackingProblem
+    runs: tuple[TrackRun, ...]
+    seconds: float
+
+
+def declared_member(
+    nominal: RobotModel, uncertainty: UncertaintyDistribution, which: TrueArm
+) -> RobotModel:
+    """A vertex of the declared set (or its centre) as a true arm.
+
+    Args:
+        nominal: The nominal arm.
+        uncertainty: The declared set: mass and friction half-widths, its
+            inertia reading, the payload on its frame.
+        which: See :data:`TrueArm`.
+
+    Returns:
+        The arm (``nominal`` itself for ``"nominal"``).
+
+    Raises:
+        ConfigurationError: If ``which`` is not one of :data:`TRUE_ARMS`.
+    """
+    if which not in TRUE_ARMS:
+        raise ConfigurationError(
+            f"true arm must be one of {', '.join(TRUE_ARMS)}, got {which!r}"
+        )
+    if which == "nominal":
+        return nominal
+    sign = 1.0 if which == "heavy" else -1.0
+    u = uncertainty
+    friction = np.full(nominal.nv, 1.0 + sign * u.friction)
+    arm = scale_links(
+        nominal,
+        mass=np.full(len(nominal.joint_names), 1.0 + sign * u.mass),
+        viscous=friction,
+        coulomb=friction,
+        inertia_scaling=u.inertia_scaling,
+    )
+    if which == "heavy" and u.payload_frame is not None and u.payload_mass > 0.0:
+        arm = add_payload(arm, u.payload_frame, u.payload_mass)
+    return arm
+
+
+def run_track(problem: TrackingProblem, controllers: Sequence[str]) -> TrackResult:
+    """Run ``controllers`` on ``problem``'s true plant, in one batch.
+
+    Args:
+        problem: The study (gains as designed or given).
+        controllers: Controller keys.
+
+    Returns:
+        The runs, metrics only.
+
+    Raises:
+        InfeasibleReferenceError: If the problem refuses its reference.
+    """
+    start = time.perf_counter()
+    outcomes = problem.run_many(list(controllers), record="metrics")
+    seconds = time.perf_counter() - start
+    runs = []
+    for name, outcome in zip(controllers, outcomes, strict=True):
+        prediction = PREDICTIONS.get(name)
+        predicted = (
+            None
+            if prediction is None
+            else prediction(problem.design.basis, problem.design.parameters(name))
+        )
+        if isinstance(outcome, RunFailed):
+            runs.append(TrackRun(name, None, str(outcome), predicted))
+        else:
+            runs.append(TrackRun(name, outcome.metrics, "", predicted))
+    return TrackResult(problem, tuple(runs), seconds)
+
+
+#: Width of a row's title.
+TITLE = 26
+
+
+def _cells(values: FloatArray, width: int) -> str:
+    return "".join(f"{v:>{width}.4g}" for v in values)
+
+
+def format_track(result: TrackResult) -> str:
+    """The runs as text: a block per law, a column per joint (no timing).
+
+    Args:
+        result: What :func:`run_track` returned.
+    """
+    problem = result.problem
+    robot = problem.nominal
+    names = robot.dof_names
+    units = dof_units(robot.model)
+    width = max(11, *(len(n) + 2 for n in names))
+    settle = problem.options.settle_time_of(problem.duration)
+    lines = [
+        f"Tracking on {robot.name!r}: {problem.duration:g} s, control period "
+        f"{problem.control_period:g} s, physics step {problem.physics_step:g} s "
+        f"({problem.integrator})",
+        f"  true arm: {pin.computeTotalMass(problem.true.model):.4g} kg moving "
+        f"(nominal {pin.computeTotalMass(robot.model):.4g} kg); the laws are "
+        "designed for the nominal arm and the declared set",
+        f"  {'':<{TITLE}}" + "".join(f"{n:>{width}}" for n in names),
+    ]
+    rows: list[tuple[str, str, Callable[[TrackingMetrics], FloatArray]]] = [
+        (
+            f"settled |e| (t >= {settle:g} s)",
+            units[0].position,
+            lambda m: m.settled_max_error,
+        ),
+        ("saturation", "fraction", lambda m: m.saturation),
+        ("TV of tau", units[0].effort, lambda m: m.tv),
+        ("energy", "int tau^2 dt", lambda m: m.energy),
+    ]
+    for run in result.runs:
+        lines.append(f"{label(run.name)} [{run.name}]")
+        if run.metrics is None:
+            lines.append(f"  failed: {run.failure}")
+            continue
+        for title, unit, read in rows:
+            lines.append(
+                f"  {title:<{TITLE}}{_cells(read(run.metrics), width)}  {unit}"
+            )
+        if run.predicted is not None:
+            lines.append(
+                f"  {'predicted |e|':<{TITLE}}{_cells(run.predicted, width)}  "
+                "the design's bound inside the layer"
+            )
+    lines.append(
+        "  (units per joint: rad or m, N m or N; saturation: fraction of the "
+        "time at an effort limit)"
+    )
+    return "\n".join(lines)
+
+
+def _finite(values: Any) -> list[float | None]:
+    return [float(v) if np.isfinite(v) else None for v in np.atleast_1d(values)]
+
+
+def track_to_json(result: TrackResult) -> dict[str, Any]:
+    """The runs as plain data (NaN and inf as null).
+
+    Args:
+        result: What :func:`run_track` returned.
+    """
+    problem = result.problem
+    runs = {}
+    for run in result.runs:
+        entry: dict[str, Any] = {"label": label(run.name), "failure": run.failure}
+        if run.metrics is not None:
+            m = run.metrics
+            entry.update(
+                settled_max_error=_finite(m.settled_max_error),
+                saturation=_finite(m.saturation),
+                tv=_finite(m.tv),
+                energy=_finite(m.energy),
+                iae=_finite(m.iae),
+                max_error=_finite(m.max_error),
+            )
+        entry["predicted_error"] = (
+            None if run.predicted is None else _finite(run.predicted)
+        )
+        runs[run.name] = entry
+    return {
+        "robot": problem.nominal.name,
+        "dof_names": problem.nominal.dof_names,
+        "duration": problem.duration,
+        "control_period": problem.control_period,
+        "physics_step": problem.physics_step,
+        "settle_time": problem.options.settle_time_of(problem.duration),
+        "wall_time": result.seconds,
+        "runs": runs,
+    }
