@@ -199,7 +199,11 @@ friction factors are drawn for all four joints. A draw of the default 4
 controllers over 6 s costs about 2 s of CPU time; --workers processes share
 the draws, in tasks of --task-size draws simulated together. Runs keep only
 their metrics (--record metrics). An existing --out is never truncated:
-pass --overwrite to replace it or --resume to finish it."""
+pass --overwrite to replace it or --resume to finish it. With --robot the
+draws are around that arm instead, its laws designed for it and for the
+drawn set as TrackingProblem.for_robot does (1e-3 s control period unless
+told; a payload on --payload-frame); a reference the arm cannot follow is
+refused before any draw, with a centre pose where it fits."""
 
 READINGS_DESCRIPTION = """\
 Run the paper's documented readings side by side (docs/paper.md): each
@@ -229,7 +233,9 @@ declared box and why it fails or holds, and Monte Carlo's worst over the
 same box at the same budget. The default spec is the design's: settled
 error (after half the duration) at most 5 % of each joint's motion, at most
 5 % of the time at an effort limit, joint limits held. With the defaults (5
-laws, --budget 32, 2 s runs) it takes a few minutes on one core."""
+laws, --budget 32, 2 s runs) it takes a few minutes on one core. With
+--robot the study is of that arm, its laws designed for it and the box as
+TrackingProblem.for_robot does (1e-3 s control period unless told)."""
 
 DESIGN_DESCRIPTION = """\
 Design every law (or --controllers) for one arm, as
@@ -486,14 +492,14 @@ def armature_argument(text: str) -> float | list[float]:
     return value
 
 
-def _robot_options() -> argparse.ArgumentParser:
+def _robot_options() -> _Parser:
     """The robot options every robot command shares (an argparse parent).
 
     Options of the arm and its reference go here; the declared or drawn
     uncertainty (``--mass``, ``--friction``, ``--payload``) is each command's,
     read by :func:`_uncertainty`.
     """
-    parent = argparse.ArgumentParser(add_help=False)
+    parent = _Parser(add_help=False)
     group = parent.add_argument_group("robot")
     group.add_argument(
         "--robot",

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Sequence
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -255,12 +255,12 @@ def named_poses(model: pin.Model | RobotModel) -> dict[str, FloatArray]:
     if isinstance(model, RobotModel):
         model = model.model
     check_type("model", model, pin.Model, "RobotModel or a pinocchio.Model")
-    # the binding's map iterates over entries with .key and .data
-    return {
-        str(entry.key): np.array(entry.data, dtype=float)
+    # the binding's map iterates over entries with .key() and .data()
+    poses = {
+        str(entry.key()): np.array(entry.data(), dtype=float)
         for entry in model.referenceConfigurations
-        if np.shape(entry.data) == (model.nq,)
     }
+    return {name: q for name, q in poses.items() if q.shape == (model.nq,)}
 
 
 def _center(model: pin.Model, center: Center) -> FloatArray:
@@ -328,7 +328,7 @@ def default_reference(
                 f"amplitude must be > 0 on every joint, got {amplitudes}"
             )
     else:
-        amplitudes = np.full(model.nv, as_positive("amplitude", amplitude))
+        amplitudes = np.full(model.nv, as_positive("amplitude", cast(float, amplitude)))
     origin = pin.neutral(model) if center is None else _center(model, center)
     for j in range(1, model.njoints):
         joint = model.joints[j]

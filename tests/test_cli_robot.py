@@ -67,10 +67,8 @@ def test_design_prints_the_python_design_report(arm):
 def test_track_prints_the_python_benchmark_and_its_json(arm, tmp_path):
     names = ["smc_sat", "computed_torque"]
     out = tmp_path / "track.json"
-    result = run(
-        ["track", *ROBOT, "--duration", "0.4", "--controllers", *names]
-        + ["--json", str(out)]
-    )
+    argv = ["track", *ROBOT, "--duration", "0.4", "--controllers", *names]
+    result = run([*argv, "--json", str(out)])
     assert result.returncode == 0, result.stderr
     declared = UncertaintyDistribution(mass=0.15, friction=0.15)
     heavy = declared_member(arm, declared, "heavy")
@@ -128,9 +126,7 @@ def test_robustness_writes_the_python_study(arm, tmp_path):
     argv += ["--steps", "0", "--controllers", "smc_sat", "--json", str(out)]
     result = run(argv)
     assert result.returncode == 0, result.stderr
-    declared = UncertaintyDistribution(
-        mass=0.15, friction=0.15, inertia_scaling="none"
-    )
+    declared = UncertaintyDistribution(mass=0.15, friction=0.15, inertia_scaling="none")
     problem = problem_of(arm, ["smc_sat"], 0.2, uncertainty=declared)
     study = run_study(
         problem, ["smc_sat"], problem.design.default_spec(), declared, 2, 0, steps=0

@@ -334,3 +334,55 @@ def test_default_reference_takes_a_robot_model_or_its_pinocchio_model():
         TypeError, match=r"model must be a RobotModel or a pinocchio\.Model"
     ):
         default_reference("scara.urdf")
+
+
+def test_default_reference_centres_on_a_named_pose_of_the_model():
+    # z1's SRDF names "arm_up": joint2 = 0.26178, joint3 = -0.26178 rad
+    from robust_ctrl.model import RobotModel
+    from robust_ctrl.reference import named_poses
+
+    arm = RobotModel.from_example_robot_data("z1")
+    poses = named_poses(arm)
+    assert set(poses) >= {"home", "arm_up"}
+    expected = np.zeros(arm.nq)
+    expected[1], expected[2] = 0.26178, -0.26178
+    np.testing.assert_allclose(poses["arm_up"], expected)
+    ref = default_reference(arm, amplitude=0.05, frequency=2.0, center="arm_up")
+    np.testing.assert_allclose(ref.origin, expected)
+    # joint 1 a sin(w t), the others a cos(w t), around the pose
+    t = 0.3
+    offset = np.full(arm.nv, 0.05 * np.cos(2.0 * t))
+    offset[0] = 0.05 * np.sin(2.0 * t)
+    np.testing.assert_allclose(ref.sample(t).q, expected + offset, atol=1e-15)
+    check_derivatives(ref, [0.1, 0.7], tol=1e-5)
+
+
+def test_default_reference_takes_a_centre_and_per_joint_amplitudes():
+    model = example_robot_data.load("ur5").model
+    center = np.linspace(-0.5, 0.5, model.nq)
+    amplitude = np.linspace(0.01, 0.06, model.nv)
+    ref = default_reference(model, amplitude, 3.0, center=center)
+    np.testing.assert_array_equal(ref.origin, center)
+    np.testing.assert_array_equal(ref.amplitude, amplitude)
+    np.testing.assert_array_equal(ref.frequency, np.full(model.nv, 3.0))
+    # the old call is unchanged: mid-range centre, a scalar amplitude
+    old = default_reference(model, 0.1, 1.0)
+    middle = 0.5 * (model.lowerPositionLimit + model.upperPositionLimit)
+    np.testing.assert_allclose(old.origin, middle)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"center": "nowhere"}, "center: the model has no pose 'nowhere'"),
+        ({"center": [0.0, 1.0]}, "center"),
+        ({"amplitude": [0.1, 0.1]}, "amplitude"),
+        ({"amplitude": [0.1, 0.0, 0.1, 0.1, 0.1, 0.1]}, "amplitude must be > 0"),
+    ],
+)
+def test_default_reference_refuses_a_bad_centre_or_amplitude(kwargs, needle):
+    from robust_ctrl.errors import ConfigurationError
+
+    model = example_robot_data.load("ur5").model
+    with pytest.raises(ConfigurationError, match=needle.replace("(", r"\(")):
+        default_reference(model, **kwargs)
