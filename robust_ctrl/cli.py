@@ -1677,7 +1677,8 @@ def _track(args: argparse.Namespace) -> int:
     report = _report_stream(args.json)
     print(format_track(result), file=report)
     print(
-        f"{len(names)} runs of {problem.duration:g} s simulated together in "
+        f"{len(names)} run{'s' * (len(names) > 1)} of {problem.duration:g} s "
+        "simulated together in "
         f"{result.seconds:.2f} s",
         file=report,
     )

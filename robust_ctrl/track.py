@@ -174,15 +174,17 @@ def format_track(result: TrackResult) -> str:
         "designed for the nominal arm and the declared set",
         f"  {'':<{TITLE}}" + "".join(f"{n:>{width}}" for n in names),
     ]
+    position = " or ".join(dict.fromkeys(u.position for u in units))
+    effort = " or ".join(dict.fromkeys(u.effort for u in units))
     rows: list[tuple[str, str, Callable[[TrackingMetrics], FloatArray]]] = [
         (
             f"settled |e| (t >= {settle:g} s)",
-            units[0].position,
+            position,
             lambda m: m.settled_max_error,
         ),
         ("saturation", "fraction", lambda m: m.saturation),
-        ("TV of tau", units[0].effort, lambda m: m.tv),
-        ("energy", "int tau^2 dt", lambda m: m.energy),
+        ("TV of tau", effort, lambda m: m.tv),
+        ("energy", f"({effort})^2 s", lambda m: m.energy),
     ]
     for run in result.runs:
         lines.append(f"{label(run.name)} [{run.name}]")
@@ -196,11 +198,11 @@ def format_track(result: TrackResult) -> str:
         if run.predicted is not None:
             lines.append(
                 f"  {'predicted |e|':<{TITLE}}{_cells(run.predicted, width)}  "
-                "the design's bound inside the layer"
+                f"{position}, the design's bound inside the layer"
             )
     lines.append(
-        "  (units per joint: rad or m, N m or N; saturation: fraction of the "
-        "time at an effort limit)"
+        "  (energy: int tau^2 dt per joint; saturation: fraction of the time at "
+        "an effort limit)"
     )
     return "\n".join(lines)
 

@@ -68,15 +68,18 @@ def test_track_prints_the_python_benchmark_and_its_json(arm, tmp_path):
     names = ["smc_sat", "computed_torque"]
     out = tmp_path / "track.json"
     argv = ["track", *ROBOT, "--duration", "0.4", "--controllers", *names]
-    result = run([*argv, "--json", str(out)])
+    plot = tmp_path / "iae.png"
+    result = run([*argv, "--json", str(out), "--plot", str(plot)])
     assert result.returncode == 0, result.stderr
     declared = UncertaintyDistribution(mass=0.15, friction=0.15)
     heavy = declared_member(arm, declared, "heavy")
     problem = problem_of(arm, names, 0.4, true=heavy, uncertainty=declared)
     expected = format_track(run_track(problem, names))
-    table, timing = result.stdout.rstrip("\n").rsplit("\n", 1)
+    table, timing, wrote = result.stdout.rstrip("\n").rsplit("\n", 2)
     assert table == expected
-    assert timing.startswith("2 runs of 0.4 s simulated together in")
+    assert wrote == f"wrote {plot}"
+    assert plot.read_bytes().startswith(b"\x89PNG")
+    assert timing.startswith("2 runs of 0.4 s simulated together in ")
     data = json.loads(out.read_text())
     assert data["robot"] == arm.name
     assert list(data["runs"]) == names
