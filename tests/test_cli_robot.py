@@ -175,7 +175,7 @@ def test_bad_robot_options_are_one_line_naming_the_option(argv, option, capsys):
     assert captured.out == ""
 
 
-def test_a_refused_reference_is_refused_before_any_run_with_a_centre(tmp_path):
+def test_a_refused_reference_is_refused_before_any_run_with_a_centre(tmp_path, capsys):
     # Bravo 7's default pose needs more than joint2's 9 N m (see
     # test_feasibility); track refuses it before simulating and proposes a
     # centre, which design --reference center=... then accepts
@@ -186,6 +186,11 @@ def test_a_refused_reference_is_refused_before_any_run_with_a_centre(tmp_path):
     assert "joint2 needs" in line and "fits centred at center=[" in line
     assert not (tmp_path / "t.json").exists()
     center = line.split("center=[", 1)[1].split("]", 1)[0]
+    # design prints the report, then the same refusal and centre
+    assert main(["design", *argv, "--controllers", "smc_sat"]) == 0
+    report = capsys.readouterr().out
+    assert "INFEASIBLE" in report
+    assert f"A run would be refused: {line.split('error: ', 1)[1]}" in report
     accepted = run(["design", *argv, "--reference", f"center=[{center}]"])
     assert accepted.returncode == 0, accepted.stderr
     assert "A run would be refused" not in accepted.stdout
