@@ -1,7 +1,7 @@
 """Simulation speed, printed as ratios measured side by side in one run.
 
     python benchmarks/speed.py [--duration 2] [--skip-mujoco] [--skip-campaign]
-                               [--json PATH]
+                               [--only-compiled-loop] [--json PATH]
 
 Both physics engines run side by side: ``python`` (numpy around ``pin.aba``)
 and ``native`` (the compiled ``robust_ctrl._stepper``), after a check that
@@ -18,6 +18,12 @@ they give the same trajectory.
    and 2 worker processes and through Dask, and a worker's peak memory.
 5. The whole IAE benchmark against the bare ABA calls it needs: its
    simulations, and the ``robust-ctrl benchmark`` command end to end.
+6. The compiled loop against its physical limit: one run's cost per
+   run-step (set-up included) over four ABA calls timed inside the
+   extension (``Body.time_aba``, no Python in between), on the SCARA and
+   on UR5; and a mixed batch (7 built-in laws + 1 user law in Python)
+   against the all-built-in batch. ``--only-compiled-loop`` runs this
+   section alone (about a minute).
 
 Timings are the best of a few repeats; the machine is shared and noisy, so
 only ratios measured in the same run are meaningful. Each target of the speed
@@ -55,6 +61,11 @@ its core count are not to be trusted. ``<law>`` is ``pd``,
 - ``iae_benchmark.simulations.<engine>``: the benchmark's 8 runs of 6 s over
   their bare ABA calls; ``iae_benchmark.command``: ``robust-ctrl benchmark``
   end to end, timed as a subprocess, over the same ABA calls.
+- ``closed_loop.<robot>.<law>.vs_cpp_aba`` (``<robot>`` ``scara`` or
+  ``ur5``): one native run's wall time per run-step, set-up included, over
+  four C++ ABA calls timed in the extension; ``mixed_batch.vs_builtin``: the
+  wall time of 7 built-in laws + 1 Python law over that of the 8 built-in
+  laws, both batched on the native engine.
 
 The figures: ``campaign.draws_per_s.1_worker``, ``campaign.draws_per_s.2_workers``,
 ``campaign.draws_per_s.dask``, ``campaign.worker_peak_rss_mib`` (peak
@@ -68,7 +79,11 @@ Targets: ``closed_loop.<law>.<engine>`` <= 2.0, ``iae_benchmark.simulations.<eng
 <= 1.5, ``iae_benchmark.command`` <= 1.7, ``campaign.per_run_step.1_worker``
 <= 1.0, ``campaign.2_over_1_workers`` >= 1.9, ``campaign.dask_over_1_worker``
 >= 1.8, ``campaign.worker_peak_rss_mib`` <= 300 and
-``mujoco.ours_over_mujoco.<engine>`` <= 1.0. A target whose section was
+``mujoco.ours_over_mujoco.<engine>`` <= 1.0,
+``closed_loop.<robot>.pd.vs_cpp_aba`` and ``.adaptive_additive.`` <= 1.3,
+``.smc_sgn.`` <= 1.45 (SMC also pays a nominal RNEA per period) and
+``mixed_batch.vs_builtin`` <= 1.5. The Python engine's ratios are figures,
+not targets it is expected to meet. A target whose section was
 skipped (or whose optional dependency is missing) has ``value`` and ``met``
 null.
 """
@@ -83,19 +98,22 @@ import platform
 import subprocess
 import sys
 import time
+import warnings
 
 import numpy as np
 import pinocchio as pin
 
-from robust_ctrl import physics
+from robust_ctrl import native
 from robust_ctrl.controllers import CONTROLLER_NAMES
-from robust_ctrl.controllers.base import TrackingState
+from robust_ctrl.controllers.base import Controller, TrackingState
 from robust_ctrl.dynamics import RigidBodyDynamics
-from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.errors import CompiledLoopNotice, ConfigurationError
+from robust_ctrl.model import RobotModel
 from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
 from robust_ctrl.outputs import atomic_write, check_output_file
 from robust_ctrl.paper import PaperScenario
 from robust_ctrl.plant import Plant
+from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.reference import ReferencePoint
 from robust_ctrl.robots.scara import TABLE_2, scara_urdf_string
 from robust_ctrl.simulation import simulate_many
@@ -109,6 +127,10 @@ TASK_DRAWS = 16
 #: Duration of the runs whose worker memory is measured, in s (the paper's).
 MEMORY_DURATION = 6.0
 LAWS = ("pd", "adaptive_additive", "smc_sgn")
+#: Targets of the compiled loop over four C++ ABA calls, per law.
+VS_CPP_ABA = {"pd": 1.3, "adaptive_additive": 1.3, "smc_sgn": 1.45}
+#: Calls of one C++ ABA timing (inside the extension).
+CPP_ABA_CALLS = 200_000
 
 
 class Record:
@@ -349,11 +371,99 @@ def campaign_section(args, record: Record, model: pin.Model) -> None:
     )
 
 
+class UserPD(Controller):
+    """A user's own law (no batch, so no compiled twin): PD plus a tanh term."""
+
+    def __init__(self, nv: int) -> None:
+        self.nv = nv
+        self.gamma = np.full(nv, 5.0)
+
+    def compute(self, x: TrackingState) -> np.ndarray:
+        S = self.gamma * x.e + x.de
+        return 300.0 * x.e + 60.0 * x.de + 2.0 * np.tanh(S / 0.05)
+
+    def velocity_gain(self, x: TrackingState) -> np.ndarray:
+        return np.diag(np.full(self.nv, 60.0))
+
+
+def cpp_aba_call_time(problem: TrackingProblem) -> float:
+    """Seconds per frictionless ABA call of the true arm, timed in C++."""
+    body = native.native_body(problem.true.model)
+    r = problem.reference.sample(0.1)
+    tau = problem.nominal_model().inverse_dynamics(r.q, r.dq, r.ddq)
+    return min(body.time_aba(r.q, r.dq, tau, CPP_ABA_CALLS) for _ in range(REPEATS))
+
+
+def compiled_loop_section(args, record: Record) -> None:
+    """Section 6: the compiled loop against C++ ABA, and a mixed batch."""
+    print("\n6. The compiled loop against four C++ ABA calls (one run, set-up in)")
+    if not native.native_available():
+        for robot in ("scara", "ur5"):
+            for law, limit in VS_CPP_ABA.items():
+                record.target(
+                    f"closed_loop.{robot}.{law}.vs_cpp_aba", None, limit, "<="
+                )
+        record.target("mixed_batch.vs_builtin", None, 1.5, "<=")
+        print("  skipped: the native engine was not built")
+        return
+    ur5 = RobotModel.from_example_robot_data("ur5").with_armature(0.05)
+    problems = {
+        "scara": PaperScenario(duration=args.duration).problem(),
+        "ur5": TrackingProblem.for_robot(
+            ur5, duration=args.duration, control_period=1e-3
+        ),
+    }
+    for robot, problem in problems.items():
+        steps = round(problem.duration / problem.physics_step)
+        for law, limit in VS_CPP_ABA.items():
+            aba = cpp_aba_call_time(problem)
+            wall = run_with(problem, [law], "native", 1)
+            aba = 0.5 * (aba + cpp_aba_call_time(problem))
+            key = f"closed_loop.{robot}.{law}.vs_cpp_aba"
+            ratio = record.ratio(key, wall / steps / (4 * aba), aba)
+            print(
+                f"  {robot:<6}{law:<18}{wall / steps * 1e6:6.2f} µs/step, C++ ABA "
+                f"{aba * 1e6:.3f} µs: {ratio:.2f}x "
+                f"({record.target(key, ratio, limit, '<=')})"
+            )
+    problem = problems["scara"]
+    built_in = list(CONTROLLER_NAMES)
+    mixed = [n for n in built_in if n != "pid"]
+
+    def batch(user: bool) -> None:
+        laws = [problem.controller(n) for n in (mixed if user else built_in)]
+        if user:
+            laws.append(UserPD(problem.nominal.nv))
+        simulate_many(
+            problem.plant(),
+            laws,
+            problem.reference,
+            problem.duration,
+            options=problem.options.replace(engine="native", threads=1),
+        )
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CompiledLoopNotice)
+        alone = best_of(lambda: batch(False))
+        together = best_of(lambda: batch(True))
+    ratio = record.ratio("mixed_batch.vs_builtin", together / alone, None)
+    print(
+        f"  mixed batch (7 built-in + 1 Python law) {together:.2f} s against 8 "
+        f"built-in {alone:.2f} s: {ratio:.2f}x "
+        f"({record.target('mixed_batch.vs_builtin', ratio, 1.5, '<=')})"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=2.0)
     parser.add_argument("--skip-mujoco", action="store_true")
     parser.add_argument("--skip-campaign", action="store_true")
+    parser.add_argument(
+        "--only-compiled-loop",
+        action="store_true",
+        help="run section 6 alone (the compiled loop's limits)",
+    )
     parser.add_argument(
         "--json", metavar="PATH", help="also write every ratio and target here"
     )
@@ -364,13 +474,45 @@ def main() -> None:
         )
     except ConfigurationError as error:
         parser.error(str(error))
-    if not physics.native_available():
+    if not native.native_available():
         print("native engine not built: only the Python engine is timed")
-    engines = ("python", "native") if physics.native_available() else ("python",)
+    engines = ("python", "native") if native.native_available() else ("python",)
     record = Record()
     checks: dict[str, float] = {}
     # a shared machine's other work makes every ratio noisy: say how busy
     load_before = os.getloadavg()[0]
+    aba_first = None
+    if args.only_compiled_loop:
+        compiled_loop_section(args, record)
+    else:
+        aba_first = all_sections(args, record, checks, engines)
+    if json_path is not None:
+        document = {
+            "conditions": {
+                "duration_s": args.duration,
+                "engines": list(engines),
+                "campaign_draws": DRAWS,
+                "repeats": REPEATS,
+                "python": platform.python_version(),
+                "pinocchio": pin.__version__,
+                "cpus": os.cpu_count(),
+                "load_average_1_min": [load_before, os.getloadavg()[0]],
+                "only_compiled_loop": args.only_compiled_loop,
+            },
+            "aba_call_s": aba_first,
+            "checks": checks,
+            "ratios": record.ratios,
+            "figures": record.figures,
+            "targets": record.targets,
+        }
+        with atomic_write(json_path) as handle:
+            json.dump(document, handle, indent=2)
+            handle.write("\n")
+        print(f"\nwrote {json_path}")
+
+
+def all_sections(args, record: Record, checks: dict, engines) -> float:
+    """Sections 1 to 6; returns the first bare pin.aba call time, in s."""
     scenario = PaperScenario(duration=args.duration)
     problem = scenario.problem()
     steps = round(args.duration / problem.physics_step)
@@ -532,28 +674,8 @@ def main() -> None:
         f"({record.target('iae_benchmark.command', ratio, 1.7, '<=')})"
     )
 
-    if json_path is not None:
-        document = {
-            "conditions": {
-                "duration_s": args.duration,
-                "engines": list(engines),
-                "campaign_draws": DRAWS,
-                "repeats": REPEATS,
-                "python": platform.python_version(),
-                "pinocchio": pin.__version__,
-                "cpus": os.cpu_count(),
-                "load_average_1_min": [load_before, os.getloadavg()[0]],
-            },
-            "aba_call_s": aba_first,
-            "checks": checks,
-            "ratios": record.ratios,
-            "figures": record.figures,
-            "targets": record.targets,
-        }
-        with atomic_write(json_path) as handle:
-            json.dump(document, handle, indent=2)
-            handle.write("\n")
-        print(f"\nwrote {json_path}")
+    compiled_loop_section(args, record)
+    return aba_first
 
 
 if __name__ == "__main__":

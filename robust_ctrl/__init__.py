@@ -12,6 +12,7 @@ from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.report import DesignReport
 from robust_ctrl.errors import (
     ArgumentTypeError,
+    CompiledLoopNotice,
     ConfigurationError,
     ControllerFailed,
     ControlPeriodWarning,
@@ -58,6 +59,7 @@ __all__ = [
     "CONTROLLER_NAMES",
     "AdaptivePDSMC",
     "ArgumentTypeError",
+    "CompiledLoopNotice",
     "ComputedTorqueController",
     "ConfigurationError",
     "ControlPeriodWarning",

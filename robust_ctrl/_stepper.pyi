@@ -4,7 +4,7 @@ The laws' twins are robust_ctrl/controllers/*.hpp; used through
 robust_ctrl.native only.
 """
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 from robust_ctrl._validation import FloatArray
 
@@ -84,6 +84,9 @@ class LawGroup(Group):
         flags: Mapping[str, bool],
     ) -> None: ...
 
+class CallbackGroup(Group):
+    def __init__(self, compute: Callable[[int], bool]) -> None: ...
+
 class ControlLoop:
     def __init__(
         self,
@@ -93,6 +96,10 @@ class ControlLoop:
         speed: float,
         period: float,
         instants: int,
+        measure: Callable[[int], float] | None = None,
+        seen_q: FloatArray | None = None,
+        seen_dq: FloatArray | None = None,
+        seen_reference: FloatArray | None = None,
     ) -> None: ...
     def run(
         self,

@@ -40,7 +40,7 @@ ROW_METRICS = (
 )
 #: Layout of the table this version writes; a table of another layout
 #: (older: without the column) is not continued.
-TABLE_FORMAT = 2
+TABLE_FORMAT = 3
 #: Output formats, by suffix.
 FORMATS = (".csv", ".parquet")
 #: Conditions of the base study, the same in every row of one campaign but
@@ -64,7 +64,7 @@ CONDITION_COLUMNS = (
 )
 #: Columns holding whole numbers and text; every other column is a float.
 INT_COLUMNS = frozenset(
-    {"draw", "diverged_joint", "sensor_seed", "delay", "table_format"}
+    {"draw", "diverged_joint", "sensor_seed", "delay", "table_format", "compiled"}
 )
 STR_COLUMNS = frozenset(
     {
@@ -79,6 +79,7 @@ STR_COLUMNS = frozenset(
         "integrator",
         "coulomb_sign",
         "gains",
+        "engine",
     }
 )
 
@@ -93,9 +94,12 @@ def campaign_columns(nv: int, n_links: int) -> list[str]:
     Returns:
         Status columns, the verdict against the spec (``verdict``: ``pass``,
         ``fail`` or "" without a spec; ``spec_value``: the violation, <= 1
-        passes; ``spec_reason``), then :data:`CONDITION_COLUMNS`, then the
-        drawn parameters' (:func:`~robust_ctrl.montecarlo.draw_parameters`),
-        then ``{metric}_{j}`` for each of :data:`ROW_METRICS`.
+        passes; ``spec_reason``), what ran (``engine``: ``native`` or
+        ``python``; ``compiled``: 1 when the law ran in the compiled loop,
+        else 0; both empty for a run that never started), then
+        :data:`CONDITION_COLUMNS`, then the drawn parameters'
+        (:func:`~robust_ctrl.montecarlo.draw_parameters`), then
+        ``{metric}_{j}`` for each of :data:`ROW_METRICS`.
     """
     columns = [
         "draw",
@@ -107,6 +111,8 @@ def campaign_columns(nv: int, n_links: int) -> list[str]:
         "verdict",
         "spec_value",
         "spec_reason",
+        "engine",
+        "compiled",
         *CONDITION_COLUMNS,
     ]
     columns += [f"mass_{i + 1}" for i in range(n_links)]

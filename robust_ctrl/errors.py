@@ -148,6 +148,17 @@ class NativeEngineWarning(RobustCtrlWarning):
     """The compiled engine is missing, so ``"auto"`` runs the Python one."""
 
 
+class CompiledLoopNotice(RobustCtrlWarning):
+    """Part of a batch on the native engine computes in Python, and why.
+
+    Said once per reason: a law without a compiled twin (its runs' torques
+    computed in Python, the physics and the other laws compiled), joints the
+    compiled loop does not take, or a plant the native engine cannot step (a
+    disturbance callback: the whole batch on the Python engine). The
+    outcome records what ran (``SimulationLog.engine`` and ``.compiled``).
+    """
+
+
 class DesignWarning(RobustCtrlWarning):
     """A designed controller cannot meet what was asked (bandwidth, rate).
 

@@ -19,10 +19,10 @@ from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.controllers.registry import label
 from robust_ctrl.errors import ConfigurationError, RunFailed
+from robust_ctrl.log import engines_of
 from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.outputs import atomic_write
 from robust_ctrl.paper import TABLE_3, PaperScenario
-from robust_ctrl.physics import resolve_engine
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.progress import progress_bar
 from robust_ctrl.simulation import (
@@ -268,7 +268,7 @@ def run_benchmark(
             max(logs, key=lambda log: log.t.shape[0]) if logs else None, problem
         ),
         batched=batched,
-        engine=resolve_engine(problem.plant(), scenario.engine),
+        engine=engines_of(records),
         groups=len(groups),
     )
     limits = {

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import zipfile
 import zlib
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -54,7 +55,11 @@ SERIES = (
 )
 #: Marks a ``.npz`` written by :meth:`SimulationLog.save`, with its layout.
 _FORMAT_KEY = "robust_ctrl_simulation_log"
-_FORMAT_VERSION = 2
+_FORMAT_VERSION = 3
+#: Formats :meth:`SimulationLog.load` reads: 2 lacks ``engine`` and ``compiled``.
+_READABLE_FORMATS = (2, 3)
+#: The engines a run may have stepped on (``SimulationLog.engine``).
+ENGINES = ("native", "python")
 #: Most bytes the arrays of a loaded log may hold together: 1 GiB, a 6-DOF
 #: run of 40 min at 1 kHz; :meth:`SimulationLog.load` refuses more before
 #: allocating any of it.
@@ -71,13 +76,15 @@ _MEMBERS = {
     "limits_velocity": ("f", 1),
     "limits_effort": ("f", 1),
     "settle_time": ("f", 0),
+    "engine": ("U", 0),
+    "compiled": ("b", 0),
     _FORMAT_KEY: ("iu", 0),
 }
 #: The arrays a log may lack: names, and the limits and settle time (a log
 #: run without them); the limits come all together or not at all.
 _LIMITS = tuple(n for n in _MEMBERS if n.startswith("limits_"))
-_OPTIONAL = frozenset({"dof_names", "settle_time", *_LIMITS})
-_KIND_NAMES = {"f": "floats", "U": "text", "iu": "a whole number"}
+_OPTIONAL = frozenset({"dof_names", "settle_time", "engine", "compiled", *_LIMITS})
+_KIND_NAMES = {"f": "floats", "U": "text", "iu": "a whole number", "b": "a bool"}
 #: What reading a damaged or forged archive raises.
 _UNREADABLE = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)
 _HEADER_READERS = {
@@ -114,6 +121,11 @@ class SimulationLog:
             saturation and limit metrics; none when None.
         settle_time: From when the settled error is measured, in s; half
             of the last time when None.
+        engine: The physics engine the run stepped on, ``"native"`` or
+            ``"python"``; None when not known (a log of format 2, or built
+            by hand).
+        compiled: Whether the run's law computed in the compiled loop at
+            every instant; None when not known.
     """
 
     t: FloatArray
@@ -131,6 +143,8 @@ class SimulationLog:
     dof_names: tuple[str, ...] | None = None
     limits: JointLimits | None = None
     settle_time: float | None = None
+    engine: str | None = None
+    compiled: bool | None = None
 
     def truncated(self, rows: int) -> SimulationLog:
         """The first ``rows`` rows of every time series."""
@@ -141,6 +155,8 @@ class SimulationLog:
             dof_names=self.dof_names,
             limits=self.limits,
             settle_time=self.settle_time,
+            engine=self.engine,
+            compiled=self.compiled,
         )
 
     @property
@@ -220,6 +236,10 @@ class SimulationLog:
             arrays.update(self.limits.arrays())
         if self.settle_time is not None:
             arrays["settle_time"] = np.array(float(self.settle_time))
+        if self.engine is not None:
+            arrays["engine"] = np.array(self.engine, dtype=str)
+        if self.compiled is not None:
+            arrays["compiled"] = np.array(bool(self.compiled))
         arrays[_FORMAT_KEY] = np.array(_FORMAT_VERSION)
         with atomic_write(target, "wb") as handle:
             np.savez(handle, **arrays)
@@ -275,22 +295,28 @@ class SimulationLog:
                 source, f"an .npz archive it cannot read: {error}"
             ) from error
         version = int(stored.pop(_FORMAT_KEY))
-        if version != _FORMAT_VERSION:
+        if version not in _READABLE_FORMATS:
             raise ConfigurationError(
                 f"{str(source)!r} is a log of format {version}; this version "
-                f"reads format {_FORMAT_VERSION}"
+                f"reads formats {', '.join(map(str, _READABLE_FORMATS))}"
             )
         names = stored.pop("dof_names", None)
         settle = stored.pop("settle_time", None)
+        engine = stored.pop("engine", None)
+        compiled = stored.pop("compiled", None)
+        if engine is not None and str(engine) not in ENGINES:
+            raise _not_a_log(
+                source, f"its engine is {str(engine)!r}, not one of {ENGINES}"
+            )
         return cls(
             **{name: stored[name] for name in (*SERIES, "gamma")},
             dof_names=None if names is None else tuple(str(n) for n in names),
             limits=(
-                JointLimits.from_arrays(stored)
-                if "limits_effort" in stored
-                else None
+                JointLimits.from_arrays(stored) if "limits_effort" in stored else None
             ),
             settle_time=None if settle is None else float(settle),
+            engine=None if engine is None else str(engine),
+            compiled=None if compiled is None else bool(compiled),
         )
 
 
@@ -383,6 +409,8 @@ def _check_layout(source: Path, shapes: dict[str, tuple[int, ...]]) -> None:
     expected["dof_names"] = (nv,)
     expected.update({name: (nv,) for name in _LIMITS})
     expected["settle_time"] = ()
+    expected["engine"] = ()
+    expected["compiled"] = ()
     expected[_FORMAT_KEY] = ()
     for name, want in expected.items():
         shape = shapes.get(name)
@@ -397,6 +425,15 @@ def _check_layout(source: Path, shapes: dict[str, tuple[int, ...]]) -> None:
                 f"its {name} array has shape {shape}; with {rows} rows of t, "
                 f"nq = {nq} and nv = {nv} a log's has {shown}",
             )
+
+
+def engines_of(records: Iterable[SimulationLog | RunSummary]) -> str:
+    """The engines ``records`` say they ran on: ``"native"``, ``"python"``, or both.
+
+    Both are written ``"native/python"``; records that do not know (None)
+    are left out, and "" is returned when none knows.
+    """
+    return "/".join(sorted({r.engine for r in records if r.engine is not None}))
 
 
 @dataclass(frozen=True)
@@ -415,6 +452,10 @@ class RunSummary:
         gamma: The controller's gamma, shape (nv,).
         instants: Control instants recorded.
         dof_names: The plant's degree-of-freedom names, or None.
+        engine: The physics engine, ``"native"`` or ``"python"`` (None: not
+            known); as :attr:`SimulationLog.engine`.
+        compiled: Whether the law computed in the compiled loop throughout
+            (None: not known); as :attr:`SimulationLog.compiled`.
     """
 
     t_end: float
@@ -425,6 +466,8 @@ class RunSummary:
     gamma: FloatArray
     instants: int
     dof_names: tuple[str, ...] | None = None
+    engine: str | None = None
+    compiled: bool | None = None
 
 
 class RunningMetrics:
@@ -627,8 +670,13 @@ class LogRecorder:
                 out[slot] = values[-1]
             self.S[slot] = self.gamma * e[-1] + de[-1]
 
-    def result(self, instants: int) -> SimulationLog:
-        """The log of the first ``instants`` instants (all taken)."""
+    def result(
+        self,
+        instants: int,
+        engine: str | None = None,
+        compiled: bool | None = None,
+    ) -> SimulationLog:
+        """The log of the first ``instants`` instants (all taken), and what ran."""
         rows = recorded_rows(instants, self.every)
         q, dq, q_ref, dq_ref, ddq_ref, e, de, tau, state = (
             values[:rows] for values in self.series
@@ -649,6 +697,8 @@ class LogRecorder:
             dof_names=self.dof_names,
             limits=self.limits,
             settle_time=self.settle_time,
+            engine=engine,
+            compiled=compiled,
         )
 
 
@@ -690,8 +740,13 @@ class SummaryRecorder:
         self.final = (q[-1].copy(), dq[-1].copy(), state[-1].copy())
         self.t_end = float(t[-1])
 
-    def result(self, instants: int) -> RunSummary:
-        """The summary of the instants taken (``instants`` of them)."""
+    def result(
+        self,
+        instants: int,
+        engine: str | None = None,
+        compiled: bool | None = None,
+    ) -> RunSummary:
+        """The summary of the instants taken (``instants`` of them), and what ran."""
         q, dq, state = self.final
         return RunSummary(
             t_end=self.t_end,
@@ -702,4 +757,6 @@ class SummaryRecorder:
             gamma=self.gamma,
             instants=instants,
             dof_names=self.dof_names,
+            engine=engine,
+            compiled=compiled,
         )

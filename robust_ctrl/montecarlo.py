@@ -78,6 +78,7 @@ from robust_ctrl.controllers.registry import registration
 from robust_ctrl.disturbance import SinusoidalDisturbance
 from robust_ctrl.errors import (
     CampaignIncomplete,
+    CompiledLoopNotice,
     ConfigurationError,
     RunFailed,
     SimulationDiverged,
@@ -417,6 +418,7 @@ def _rows(
             "verdict": "",
             "spec_value": None,
             "spec_reason": "",
+            **_what_ran(outcome),
             **conditions[name],
             **parameters,
         }
@@ -444,6 +446,21 @@ def _rows(
         row["message"] = one_line("; ".join(filter(None, [str(row["message"]), *mine])))
         rows.append(row)
     return rows
+
+
+def _what_ran(outcome: object) -> Row:
+    """The ``engine`` and ``compiled`` columns of a run's outcome.
+
+    A failed run reads them from the log it carries; a run that never
+    started (a message) has neither.
+    """
+    ran = outcome.log if isinstance(outcome, RunFailed) else outcome
+    engine = getattr(ran, "engine", None)
+    compiled = getattr(ran, "compiled", None)
+    return {
+        "engine": "" if engine is None else engine,
+        "compiled": None if compiled is None else int(compiled),
+    }
 
 
 def rows_of_failure(
@@ -651,13 +668,22 @@ def _build_draw(
 
 @contextmanager
 def _recorded(into: list[str]) -> Iterator[None]:
-    """Append the message of every warning raised inside to ``into``."""
+    """Append the message of every warning raised inside to ``into``.
+
+    But a :class:`CompiledLoopNotice` (a drawn disturbance puts a draw on
+    the Python engine): the row's ``engine`` and ``compiled`` columns say
+    what ran, so its message stays the run's own.
+    """
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             yield
         finally:
-            into.extend(str(w.message) for w in caught)
+            into.extend(
+                str(w.message)
+                for w in caught
+                if not issubclass(w.category, CompiledLoopNotice)
+            )
 
 
 def _simulate_draws(

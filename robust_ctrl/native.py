@@ -15,7 +15,7 @@ This module sits below the engines and the controllers: it imports neither.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -140,6 +140,9 @@ def compiled_loop(
     speed: float,
     period: float,
     instants: int,
+    python: Callable[[int], bool] | None = None,
+    measure: Callable[[int], float] | None = None,
+    seen: tuple[FloatArray, FloatArray, FloatArray] | None = None,
 ) -> Any:
     """The compiled closed loop (``_stepper.ControlLoop``) of a native batch.
 
@@ -147,7 +150,8 @@ def compiled_loop(
     j1 - 1: every law's torques (operation for operation its law batch's),
     the effort limits, one physics step; it returns ``(row, event, peak)``
     at the first event, event 0 when row j1 is reached, 1 for a non-finite
-    torque at ``row`` (not yet clipped), 2 for ``row`` stepped past
+    torque at ``row`` (not yet clipped) or a run stopped by a Python law
+    (the row's torques in, the rest of the row the caller's), 2 for ``row`` stepped past
     ``speed`` (or to NaN), 3 when the last instant's torques are in.
 
     Args:
@@ -159,8 +163,18 @@ def compiled_loop(
         speed: The divergence speed, in rad / s (m / s).
         period: The control period, in s.
         instants: Control periods in the run.
+        python: Computes, at chunk row j, the torques of the runs whose laws
+            have no twin (writing them into the logs, advancing their
+            states); returns True when it stopped a run. None: every law has
+            a twin.
+        measure: For sensed or delayed runs: writes what the laws see at
+            chunk row j into ``seen`` and returns its time, in s. None: the
+            laws see the true state.
+        seen: With ``measure``: the seen configurations (B, nq), velocities
+            (B, nv) and reference (3, nv: q_d, dq_d, ddq_d), C-contiguous
+            float64, read by the compiled laws.
     """
-    groups = [
+    groups: list[Any] = [
         _stepper.LawGroup(
             kind=law.kind,
             switching=law.switching,
@@ -174,7 +188,21 @@ def compiled_loop(
         )
         for law, runs, slots, log in laws
     ]
-    return _stepper.ControlLoop(stepper, groups, limits, speed, period, instants)
+    if python is not None:
+        groups.append(_stepper.CallbackGroup(python))
+    seen_q, seen_dq, seen_reference = (None, None, None) if seen is None else seen
+    return _stepper.ControlLoop(
+        stepper,
+        groups,
+        limits,
+        speed,
+        period,
+        instants,
+        measure=measure,
+        seen_q=seen_q,
+        seen_dq=seen_dq,
+        seen_reference=seen_reference,
+    )
 
 
 def _axis(joint) -> FloatArray:

@@ -33,10 +33,11 @@ from robust_ctrl.controllers.base import Controller
 from robust_ctrl.controllers.registry import registration
 from robust_ctrl.controllers.section6 import PAPER_ADAPTATION_RATE
 from robust_ctrl.controllers.smc import SlidingModeController
-from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.errors import ConfigurationError, RunFailed
 from robust_ctrl.iae_table import RunResult
+from robust_ctrl.log import engines_of
+from robust_ctrl.options import Engine
 from robust_ctrl.paper import PAPER_DURATION, TABLE_3, PaperScenario
-from robust_ctrl.physics import Engine, resolve_engine
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.progress import progress_bar
 
@@ -400,12 +401,9 @@ def run_reading(
     logs = problem.run_many(list(laws.values()))
     wall = time.perf_counter() - start
     runs = {law: RunResult.of(log) for law, log in zip(laws, logs, strict=True)}
+    records = [o.log if isinstance(o, RunFailed) else o for o in logs]
     return ReadingOutcome(
-        reading,
-        runs,
-        verdicts(runs, reading.proposed),
-        wall,
-        resolve_engine(problem.plant(), engine),
+        reading, runs, verdicts(runs, reading.proposed), wall, engines_of(records)
     )
 
 

@@ -17,7 +17,7 @@ import os
 import warnings
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -32,6 +32,7 @@ from robust_ctrl.controllers.base import (
 )
 from robust_ctrl.errors import (
     ArgumentTypeError,
+    CompiledLoopNotice,
     ConfigurationError,
     ControllerFailed,
     ControlPeriodWarning,
@@ -39,7 +40,7 @@ from robust_ctrl.errors import (
     SimulationDiverged,
 )
 from robust_ctrl.log import LogRecorder, RunSummary, SimulationLog, SummaryRecorder
-from robust_ctrl.native import compiled_loop
+from robust_ctrl.native import compiled_loop, native_available
 from robust_ctrl.options import (
     DEFAULT_COULOMB_SIGN,
     DEFAULT_DIVERGENCE_SPEED,
@@ -51,6 +52,7 @@ from robust_ctrl.physics import (
     BatchLog,
     NativePhysics,
     make_physics,
+    native_unsupported,
     rows_of,
 )
 from robust_ctrl.plant import Plant
@@ -273,12 +275,19 @@ def simulate_many(
     plant, spread over threads from 32 runs on), and the runs of each law
     compute in one call (:class:`~robust_ctrl.controllers.base.LawBatch`,
     arrays (B, nv); laws without a batch, and subclasses that do not define
-    their own, compute run by run). On the native engine, when every law
-    has a compiled twin (the built-in laws with sgn or sat switching and sgn
-    Coulomb friction) and no run is sensed or delayed, the whole loop runs
-    compiled between events (:func:`robust_ctrl.native.compiled_loop`).
-    Each run is bit for bit what :func:`simulate` gives for it alone, on
-    either path. A run that diverges, or whose
+    their own, compute run by run). On the native engine (Euclidean
+    joints) the loop runs compiled between events
+    (:func:`robust_ctrl.native.compiled_loop`): every law with a compiled
+    twin (the built-in laws, any switching) computes there, a law without
+    one (a user's) is called back in Python for its runs only, and sensed
+    or delayed runs are measured in Python row by row (numpy's noise, the
+    same bits). Each outcome says which engine stepped it and whether its
+    law ran compiled (``engine``, ``compiled``); a part that runs in Python
+    is said once (:class:`~robust_ctrl.errors.CompiledLoopNotice`), as is
+    a batch that ``engine="auto"`` puts on the Python engine (a plant with
+    a disturbance callback). Each run is bit for bit what :func:`simulate`
+    gives for it alone, on either path (tanh switching: to libm's rounding
+    of tanh, within 1e-12). A run that diverges, or whose
     controller raises, stops there and does not disturb the others.
 
     A ``duration`` that is not a whole number of control periods (relative
@@ -702,6 +711,17 @@ class _Batch:
             options.threads,
         )
         self.advance_physics: Callable[[int, float], float] = self.physics.advance
+        native = isinstance(self.physics, NativePhysics)
+        self.engine = "native" if native else "python"
+        if not native and options.engine == "auto" and native_available():
+            reason = next(filter(None, map(native_unsupported, plants)), None)
+            warnings.warn(
+                f"this batch runs on the Python engine, about 10x slower: {reason}",
+                CompiledLoopNotice,
+                stacklevel=4,
+            )
+        # per run: whether its law ever computed in Python (SimulationLog.compiled)
+        self.in_python = [not native] * runs
         limits = [p.effort_limit for p in plants]
         self.limits = (
             None
@@ -713,6 +733,10 @@ class _Batch:
             [sensor.start(p.dynamics, period) for p in plants] if sensor else None
         )
         self.queued = self.sensors is not None or options.delay > 0
+        # what the laws see of each run at a row of the compiled loop when
+        # sensed or delayed (written by _measure_row): q, dq, the reference
+        self.seen = (np.empty((runs, nq)), np.empty((runs, nv)), np.empty((3, nv)))
+        self.seen_states: list[TrackingState | None] = [None] * runs
         self.pending: list[deque[TrackingState]] = [
             deque(maxlen=options.delay + 1) for _ in controllers
         ]
@@ -727,9 +751,12 @@ class _Batch:
         self.active = list(range(runs))
         self.rows = [n + 1] * runs
         self.failures: list[RunFailed | None] = [None] * runs
-        # the compiled loop, made again whenever a run stops (its laws change)
+        # the compiled loop, made again whenever a run stops (its laws change),
+        # and the laws it calls back to Python
         self.loop: Any = None
         self.stale = True
+        self.python_groups: list[_Group] = []
+        self.python_lanes: list[_Lane] = []
 
     def _groups(self, sizes: list[int]) -> list[_Group]:
         """Batch the runs whose laws share a class and a batch key."""
@@ -825,10 +852,16 @@ class _Batch:
         for b, failure in enumerate(self.failures):
             if failure is None:
                 self._record(b, self.rows[b])
-                outcomes.append(self.recorders[b].result(self.rows[b]))
+                outcomes.append(self._result(b, self.rows[b]))
             else:
                 outcomes.append(failure)
         return outcomes
+
+    def _result(self, b: int, count: int) -> SimulationLog | RunSummary:
+        """Run b's log or summary of its first ``count`` instants, saying what ran."""
+        return self.recorders[b].result(
+            count, engine=self.engine, compiled=not self.in_python[b]
+        )
 
     def _record(self, b: int, end: int) -> None:
         """Give run b's recorder its instants from the chunk's start to ``end``."""
@@ -879,7 +912,7 @@ class _Batch:
         # nothing writes a stopped run's torques again: zero them, so its
         # parked row is not driven by what is left in the buffer
         self.buffer.tau[:, b] = 0.0
-        outcome = failure(message, t, joint, self.recorders[b].result(count))
+        outcome = failure(message, t, joint, self._result(b, count))
         self.failures[b] = outcome
         return outcome
 
@@ -938,13 +971,31 @@ class _Batch:
         return pending[0]
 
     def _grouped_state(
-        self, group: _Group, t: float, r: ReferencePoint, Q, V, E, DE, q_d, dq_d
+        self,
+        group: _Group,
+        t: float,
+        r: ReferencePoint,
+        Q,
+        V,
+        E,
+        DE,
+        q_d,
+        dq_d,
+        measured: bool = False,
     ) -> BatchState:
-        """A group's states at this instant, as its laws see them."""
+        """A group's states at this instant, as its laws see them.
+
+        With ``measured``, the compiled loop measured the row already
+        (:meth:`_measure_row`): each run is measured once per instant.
+        """
         if not self.queued:
             return group.state(Q, V, t, r, E, DE)
         seen = [
-            self._measure(b, TrackingState(t, Q[b], V[b], r, E[b], DE[b]), q_d, dq_d)
+            cast(TrackingState, self.seen_states[b])
+            if measured
+            else self._measure(
+                b, TrackingState(t, Q[b], V[b], r, E[b], DE[b]), q_d, dq_d
+            )
             for b in group.runs
         ]
         # every run of a batch is delayed alike: one time, one reference
@@ -974,6 +1025,8 @@ class _Batch:
         torques); the lanes start with the next instant.
         """
         self.groups.remove(group)
+        # the compiled loop's groups change: it is built again
+        self.stale = True
         lanes: list[_Lane] = []
         for b in group.runs:
             c = self.controllers[b]
@@ -991,12 +1044,28 @@ class _Batch:
                 self._controller_failed(lane[0], k, t, "advance", error)
 
     def _compute_groups(
-        self, j: int, k: int, t: float, r: ReferencePoint, Q, V, E, DE, q_d, dq_d, tau
+        self,
+        j: int,
+        k: int,
+        t: float,
+        r: ReferencePoint,
+        Q,
+        V,
+        E,
+        DE,
+        q_d,
+        dq_d,
+        tau,
+        groups: Sequence[_Group] | None = None,
+        measured: bool = False,
     ) -> None:
-        """Every group's torques at instant k (chunk row j), and its advance."""
+        """The groups' torques at instant k (chunk row j), and their advance.
+
+        Every group, or ``groups``; ``measured`` as for :meth:`_grouped_state`.
+        """
         last = k >= self.n
-        for group in tuple(self.groups):
-            x = self._grouped_state(group, t, r, Q, V, E, DE, q_d, dq_d)
+        for group in tuple(self.groups if groups is None else groups):
+            x = self._grouped_state(group, t, r, Q, V, E, DE, q_d, dq_d, measured)
             law = group.law
             try:
                 torques = law.compute(x)
@@ -1055,10 +1124,9 @@ class _Batch:
     def _chunk(self) -> bool:
         """Walk the chunk at ``self.base``; True when every run has ended.
 
-        Row by row in Python, or, where every law of the batch has a
-        compiled twin and the engine is native, in the compiled loop until
-        an event (a non-finite torque, a divergence), which the Python rows'
-        own code then takes.
+        Row by row in Python, or, on the native engine, in the compiled
+        loop until an event (a non-finite torque, a run stopped by a Python
+        law, a divergence), which the Python rows' own code then takes.
         """
         count = len(self.times)
         j = 0
@@ -1087,26 +1155,44 @@ class _Batch:
         return False
 
     def _compiled_loop(self) -> Any:
-        """The compiled loop of this batch's laws, or None where there is none.
+        """The compiled loop of this batch, or None where the Python rows run.
 
-        None unless the engine is native, on Euclidean joints, no run is
-        sensed or delayed, and every law batch has a compiled twin
-        (:meth:`LawBatch.native`).
+        On the native engine with Euclidean joints: every law batch with a
+        compiled twin (:meth:`LawBatch.native`) computes there; the other
+        laws (a batch without a twin, the runs that compute one by one) are
+        called back for their runs only (:meth:`_python_row`), and a sensed
+        or delayed batch is measured row by row in Python
+        (:meth:`_measure_row`). A run whose law computes in Python is
+        recorded so (``SimulationLog.compiled``), and said once.
         """
-        if (
-            not isinstance(self.physics, NativePhysics)
-            or self.lanes
-            or self.queued
-            or not self.dynamics.euclidean
-        ):
+        if not isinstance(self.physics, NativePhysics):
             return None
-        laws = []
+        if not self.dynamics.euclidean:
+            self._in_python(
+                self.active,
+                "the compiled loop takes Euclidean joints only (a continuous "
+                "joint's configuration is a circle)",
+            )
+            return None
+        laws, python = [], []
         for group in self.groups:
             native = group.law.native()
             if native is None:
-                return None
+                python.append(group)
+                continue
             slots = [group.slot[b] for b in group.runs]
             laws.append((native, group.runs, slots, group.states))
+        self.python_groups = python
+        self.python_lanes = list(self.lanes)
+        for group in python:
+            names = type(group.law).__name__
+            self._in_python(group.runs, f"{names} has no compiled twin")
+        for lane in self.python_lanes:
+            self._in_python(
+                [lane[0]],
+                f"{type(lane[4]).__name__} computes run by run (no batch, so no "
+                "compiled twin)",
+            )
         return compiled_loop(
             self.physics.stepper,
             laws,
@@ -1114,7 +1200,80 @@ class _Batch:
             self.options.divergence_speed,
             self.period,
             self.n,
+            python=self._python_row if python or self.python_lanes else None,
+            measure=self._measure_row if self.queued else None,
+            seen=self.seen,
         )
+
+    def _in_python(self, runs: Sequence[int], why: str) -> None:
+        """Record that ``runs``' laws compute in Python, and say why (once)."""
+        fresh = [b for b in runs if not self.in_python[b]]
+        if not fresh:
+            return
+        for b in fresh:
+            self.in_python[b] = True
+        warnings.warn(
+            f"{why}: its runs' torques are computed in Python; the physics and "
+            "the other laws stay compiled",
+            CompiledLoopNotice,
+            stacklevel=2,
+        )
+
+    def _measure_row(self, j: int) -> float:
+        """What every active run's law sees at chunk row j, for the compiled loop.
+
+        Each run is measured once (its sensor's noise drawn from its own
+        stream by numpy, its delay queue advanced); the seen states go into
+        :attr:`seen` for the compiled laws and :attr:`seen_states` for the
+        Python ones. Returns the time of what the laws see (earlier under a
+        delay), in s.
+        """
+        t = self.t_list[j]
+        q_d, dq_d = self.q_ref[j], self.dq_ref[j]
+        r = ReferencePoint(q_d, dq_d, self.ddq_ref[j])
+        Q, V = self.buffer.q[j], self.buffer.dq[j]
+        # Euclidean joints (the compiled loop's): q_d ⊖ q is q_d - q
+        E, DE = q_d - Q, dq_d - V
+        seen_q, seen_dq, reference = self.seen
+        x = None
+        for b in self.active:
+            x = self._measure(
+                b, TrackingState(t, Q[b], V[b], r, E[b], DE[b]), q_d, dq_d
+            )
+            seen_q[b], seen_dq[b] = x.q, x.dq
+            self.seen_states[b] = x
+        if x is None:
+            return t
+        # every run is delayed alike: one time, one reference
+        reference[0], reference[1], reference[2] = x.reference
+        return x.t
+
+    def _python_row(self, j: int) -> bool:
+        """The torques at chunk row j of the laws without a compiled twin.
+
+        Called back by the compiled loop for those runs only (the others
+        compute there). Returns True when a run stopped or a batch gave up:
+        the loop then hands the row back and is built again.
+        """
+        k, t = self.base + j, self.t_list[j]
+        q_d, dq_d = self.q_ref[j], self.dq_ref[j]
+        r = ReferencePoint(q_d, dq_d, self.ddq_ref[j])
+        log = self.buffer
+        Q, V, tau = log.q[j], log.dq[j], log.tau[j]
+        E, DE = q_d - Q, dq_d - V  # Euclidean joints, as in _measure_row
+        queued = self.queued
+        self._compute_groups(
+            j, k, t, r, Q, V, E, DE, q_d, dq_d, tau, self.python_groups, queued
+        )
+        for lane in self.python_lanes:
+            b = lane[0]
+            measured = (
+                cast(TrackingState, self.seen_states[b])
+                if queued
+                else TrackingState(t, Q[b], V[b], r, E[b], DE[b])
+            )
+            self._lane_step(lane, measured, j, k, t, tau)
+        return self.stale
 
     def _control_row(self, j: int) -> None:
         """Every active run's torque at chunk row j (and its law advanced)."""

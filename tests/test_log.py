@@ -54,7 +54,7 @@ def test_save_and_load_round_trip_exactly(log, tmp_path):
     loaded = SimulationLog.load(path)
     for field in dataclasses.fields(SimulationLog):
         ours, theirs = getattr(log, field.name), getattr(loaded, field.name)
-        if field.name in ("dof_names", "settle_time"):
+        if field.name in ("dof_names", "settle_time", "engine", "compiled"):
             assert ours == theirs
         elif field.name == "limits":
             assert ours is not None
@@ -65,6 +65,17 @@ def test_save_and_load_round_trip_exactly(log, tmp_path):
         else:
             assert np.array_equal(ours, theirs), field.name
             assert ours.dtype == theirs.dtype and ours.shape == theirs.shape
+
+
+def test_the_engine_and_path_that_ran_round_trip(log, tmp_path):
+    # the fixture's run says what ran; so does its saved log, and a log
+    # that does not know (built by hand) stays unknown
+    assert log.engine in ("native", "python") and isinstance(log.compiled, bool)
+    for engine, compiled in (("python", False), ("native", True), (None, None)):
+        marked = dataclasses.replace(log, engine=engine, compiled=compiled)
+        marked.save(tmp_path / "marked.npz")
+        loaded = SimulationLog.load(tmp_path / "marked.npz")
+        assert (loaded.engine, loaded.compiled) == (engine, compiled)
 
 
 def test_a_log_without_names_round_trips(log, tmp_path):

@@ -1,4 +1,4 @@
-"""The laws' compiled twins: one registry in C++, one flag in Python, and proof they ran.
+"""The laws' compiled twins: one registry in C++, one flag in Python, proof they ran.
 
 A law declares its twin in its registration (``compiled=<key>``); the
 extension registers the twin under that key (``REGISTER_LAW`` in the law's

@@ -256,6 +256,9 @@ class NominalFriction:
         self.coulomb = np.array([f.coulomb for f in frictions])
         self.direction = frictions[0].coulomb_direction
         self.sign = frictions[0].coulomb_model == "sign"
+        # the compiled twins' reading of the model: 0 for sgn, else eps
+        eps = 0.0 if self.sign else frictions[0].smoothing_velocity
+        self.smoothing = np.full(self.viscous.shape, eps)
 
     def torque(self, V: FloatArray) -> FloatArray:
         """``v dq + h sgn(dq)`` (or tanh) per run, as JointFriction.torque; (B, nv)."""

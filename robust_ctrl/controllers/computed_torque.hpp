@@ -5,7 +5,8 @@
 
 namespace robust_ctrl_native {
 
-// tau = RNEA_o(q, dq, ddq_d + kd de + kp e) + F_o(dq), sgn Coulomb friction.
+// tau = RNEA_o(q, dq, ddq_d + kd de + kp e) + F_o(dq), its Coulomb term sgn or
+// tanh(dq / smoothing) where smoothing > 0.
 class ComputedTorqueLaw : public Law {
  public:
   explicit ComputedTorqueLaw(const LawSpec &spec)
@@ -13,6 +14,7 @@ class ComputedTorqueLaw : public Law {
         kd_(spec.gain("kd")),
         viscous_(spec.gain("viscous")),
         coulomb_(spec.gain("coulomb")),
+        smoothing_(spec.gain("smoothing")),
         nominal_(spec) {
     ddq_.resize(spec.nv);
   }
@@ -20,17 +22,18 @@ class ComputedTorqueLaw : public Law {
   void torque(Eigen::Index r, const Point &x, const double *, double *out) override {
     const double *kp = kp_.row(r).data(), *kd = kd_.row(r).data();
     const double *viscous = viscous_.row(r).data(), *coulomb = coulomb_.row(r).data();
+    const double *smoothing = smoothing_.row(r).data();
     for (Eigen::Index n = 0; n < x.nv; ++n)
       ddq_[n] = x.ddq_d[n] + kd[n] * x.de[n] + kp[n] * x.e[n];
     const Vector &u = nominal_.inverse(x, ddq_);
     for (Eigen::Index n = 0; n < x.nv; ++n)
-      out[n] = u[n] + friction_torque(viscous[n], coulomb[n], 0.0, x.dq[n]);
+      out[n] = u[n] + friction_torque(viscous[n], coulomb[n], smoothing[n], x.dq[n]);
   }
 
   bool needs_nominal() const override { return true; }
 
  private:
-  Rows kp_, kd_, viscous_, coulomb_;
+  Rows kp_, kd_, viscous_, coulomb_, smoothing_;
   NominalDynamics nominal_;
   Vector ddq_;
 };

@@ -93,12 +93,13 @@ class ComputedTorqueBatch(LawBatch):
         ) + self.friction.torque(x.dq)
 
     def native(self) -> NativeLaw | None:
-        """The compiled computed torque (sgn Coulomb friction)."""
+        """The compiled computed torque (either nominal friction model)."""
         body = self.nominal.native_body()
-        if body is None or not self.friction.sign:
+        if body is None:
             return None
-        gains = {"kp": self.kp, "kd": self.kd}
-        gains.update(viscous=self.friction.viscous, coulomb=self.friction.coulomb)
+        friction = self.friction
+        gains = {"kp": self.kp, "kd": self.kd, "viscous": friction.viscous}
+        gains.update(coulomb=friction.coulomb, smoothing=friction.smoothing)
         return NativeLaw("computed_torque", gains, nominal=body)
 
 

@@ -113,10 +113,8 @@ class PDSlidingModeBatch(LawBatch):
         """PD-SMC torques, shape (B, nv)."""
         return _torque(self, x)
 
-    def native(self) -> NativeLaw | None:
-        """The compiled PD-SMC (sgn or sat)."""
-        if self.switching == "tanh":
-            return None
+    def native(self) -> NativeLaw:
+        """The compiled PD-SMC (sgn, sat or tanh)."""
         gains = {"kp": self.kp, "kd": self.kd, "k": self.k, "phi": self.phi}
         return NativeLaw("pd_smc", {**gains, "gamma": self.gamma}, self.switching)
 

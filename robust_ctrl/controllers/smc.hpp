@@ -6,7 +6,8 @@
 namespace robust_ctrl_native {
 
 // tau = u_eq + k switch(S, phi), u_eq = RNEA_o(q, dq, ddq_d + gamma de)
-// (+ the nominal friction F_o when compensated), eq. (23).
+// (+ the nominal friction F_o when compensated: sgn, or tanh(dq / smoothing)
+// where smoothing > 0), eq. (23).
 class SMCLaw : public Law {
  public:
   explicit SMCLaw(const LawSpec &spec)
@@ -19,6 +20,7 @@ class SMCLaw : public Law {
     if (compensate_) {
       viscous_ = spec.gain("viscous");
       coulomb_ = spec.gain("coulomb");
+      smoothing_ = spec.gain("smoothing");
     }
     ddq_.resize(spec.nv);
   }
@@ -30,9 +32,11 @@ class SMCLaw : public Law {
     const Vector &u = nominal_.inverse(x, ddq_);
     const double *viscous = compensate_ ? viscous_.row(r).data() : nullptr;
     const double *coulomb = compensate_ ? coulomb_.row(r).data() : nullptr;
+    const double *smoothing = compensate_ ? smoothing_.row(r).data() : nullptr;
     for (Eigen::Index n = 0; n < x.nv; ++n) {
       double value = u[n];
-      if (compensate_) value = value + friction_torque(viscous[n], coulomb[n], 0.0, x.dq[n]);
+      if (compensate_)
+        value = value + friction_torque(viscous[n], coulomb[n], smoothing[n], x.dq[n]);
       const double S = gamma[n] * x.e[n] + x.de[n];  // eq. (13)
       out[n] = value + k[n] * switching_(S, phi[n]);
     }
@@ -41,7 +45,7 @@ class SMCLaw : public Law {
   bool needs_nominal() const override { return true; }
 
  private:
-  Rows gamma_, k_, phi_, viscous_, coulomb_;
+  Rows gamma_, k_, phi_, viscous_, coulomb_, smoothing_;
   bool compensate_;
   Switching switching_;
   NominalDynamics nominal_;

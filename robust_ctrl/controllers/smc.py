@@ -153,18 +153,18 @@ class SlidingModeBatch(LawBatch):
         return u_eq + self.k * switch(self.switching, S, self.phi)
 
     def native(self) -> NativeLaw | None:
-        """The compiled SMC (sgn or sat, sgn Coulomb friction)."""
+        """The compiled SMC (any switching and nominal friction model)."""
         body = self.nominal.native_body()
-        friction = self.friction
-        if (
-            self.switching == "tanh"
-            or body is None
-            or not (friction is None or friction.sign)
-        ):
+        if body is None:
             return None
+        friction = self.friction
         gains = {"gamma": self.gamma, "k": self.k, "phi": self.phi}
         if friction is not None:
-            gains.update(viscous=friction.viscous, coulomb=friction.coulomb)
+            gains.update(
+                viscous=friction.viscous,
+                coulomb=friction.coulomb,
+                smoothing=friction.smoothing,
+            )
         return NativeLaw(
             "smc",
             gains,

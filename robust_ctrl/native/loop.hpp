@@ -1,10 +1,13 @@
 // The closed loop compiled: robust_ctrl.simulation's per-period work for a
 // batch on the native engine. Every law group computes its runs' torques
-// (a compiled twin, law.hpp), the effort limits clip them, the Stepper
-// advances every run one period. The Python loop still owns every
-// exception: run() returns at the first event (a non-finite torque, a state
-// past the divergence limit, the last instant) and the Python loop takes
-// that row from there.
+// (a compiled twin, law.hpp; or, for a law without one, a Python callback
+// for its runs only), the effort limits clip them, the Stepper advances
+// every run one period. Sensed or delayed runs see what a Python callback
+// measured for the row (the sensors' noise stays numpy's, from each run's
+// own stream). The Python loop still owns every exception: run() returns at
+// the first event (a non-finite torque, a run stopped by a Python law, a
+// state past the divergence limit, the last instant) and the Python loop
+// takes that row from there.
 #pragma once
 
 #include <algorithm>
@@ -40,8 +43,24 @@ class Group {
   // Checked against the batch it is to run in (sizes, rows of its logs).
   virtual void check(const Stepper &stepper, Eigen::Index runs, Eigen::Index instants) const = 0;
   // Torques of this group's runs at `row`, their states logged and (unless
-  // last) advanced by dt.
-  virtual void control(const Row &row) = 0;
+  // last) advanced by dt. True when the Python loop must take the rest of
+  // the row (a Python law stopped a run: the batch's groups change).
+  virtual bool control(const Row &row) = 0;
+};
+
+// The runs whose laws have no compiled twin: a Python callable computes
+// their torques (and advances their states) at chunk row j, writing them
+// into the logs itself; it returns True when it stopped a run.
+class CallbackGroup : public Group {
+ public:
+  explicit CallbackGroup(py::function compute) : compute_(std::move(compute)) {}
+
+  void check(const Stepper &, Eigen::Index, Eigen::Index) const override {}
+
+  bool control(const Row &row) override { return compute_(row.j).cast<bool>(); }
+
+ private:
+  py::function compute_;
 };
 
 // A group whose law has a compiled twin: per-run gains (B, nv), state (B, nv)
@@ -107,7 +126,7 @@ class LawGroup : public Group {
     if (state_.size()) check_size("state_log rows", log_.shape(0), instants);
   }
 
-  void control(const Row &row) override {
+  bool control(const Row &row) override {
     const Eigen::Index nv = row.tau.cols(), nq = row.Q.cols();
     e_.resize(nv);
     de_.resize(nv);
@@ -129,6 +148,7 @@ class LawGroup : public Group {
       }
     }
     entry_.rows += static_cast<long long>(runs_.size());
+    return false;
   }
 
  private:
@@ -143,10 +163,22 @@ class LawGroup : public Group {
 
 class ControlLoop {
  public:
+  // measure: None (the laws see the true state), or a Python callable
+  // measure(j) -> t_seen that writes what the laws see at chunk row j into
+  // seen_q (B, nq), seen_dq (B, nv) and seen_reference (3, nv: q_d, dq_d,
+  // ddq_d), and returns the time of that measurement (earlier under a delay).
   ControlLoop(Stepper &stepper, std::vector<std::shared_ptr<Group>> groups, py::object limits,
-              double speed, double period, Eigen::Index instants)
+              double speed, double period, Eigen::Index instants, py::object measure,
+              py::object seen_q, py::object seen_dq, py::object seen_reference)
       : stepper_(stepper), groups_(std::move(groups)), speed_(speed), period_(period),
         n_(instants) {
+    if (!measure.is_none()) {
+      measure_ = measure.cast<py::function>();
+      const Eigen::Index runs = stepper.logs().runs;
+      seen_q_ = seen_buffer(seen_q, "seen_q", runs, stepper.nq());
+      seen_dq_ = seen_buffer(seen_dq, "seen_dq", runs, stepper.nv());
+      seen_reference_ = seen_buffer(seen_reference, "seen_reference", 3, stepper.nv());
+    }
     for (const auto &group : groups_) {
       if (!group) throw std::invalid_argument("laws must not hold None");
       group->check(stepper, stepper.logs().runs, stepper.logs().instants);
@@ -161,7 +193,8 @@ class ControlLoop {
 
   // Walks chunk rows j0 .. j1 - 1 (control instants base + j) until an
   // event; returns (row, event, peak): CHUNK (row j1 reached), TORQUE (row
-  // j's torques computed, a non-finite one among them, not yet clipped),
+  // j's torques computed, not yet clipped: a non-finite one among them, or
+  // a Python law stopped a run),
   // DIVERGED (row j stepped, peak > speed or NaN) or DONE (the last
   // instant's torques computed and clipped).
   std::tuple<Eigen::Index, int, double> run(Eigen::Index j0, Eigen::Index j1, Eigen::Index base,
@@ -184,9 +217,20 @@ class ControlLoop {
       const RowsIn Q(logs.q.data() + j * runs * nq, runs, nq);
       const RowsIn V(logs.dq.data() + j * runs * nv, runs, nv);
       Eigen::Map<Rows> tau(logs.tau.mutable_data() + j * runs * nv, runs, nv);
-      const Row row{j,   t, q_ref.row(j).data(), dq_ref.row(j).data(), ddq_ref.row(j).data(),
-                    Q,   V, tau,                 period_,              last};
-      for (auto &group : groups_) group->control(row);
+      bool handed = false;
+      if (measure_) {
+        const double seen_t = measure_(j).cast<double>();
+        const RowsIn seen_Q(seen_q_.data(), runs, nq), seen_V(seen_dq_.data(), runs, nv);
+        const double *reference = seen_reference_.data();
+        const Row row{j,      seen_t, reference, reference + nv, reference + 2 * nv,
+                      seen_Q, seen_V, tau,       period_,        last};
+        for (auto &group : groups_) handed = group->control(row) || handed;
+      } else {
+        const Row row{j, t, q_ref.row(j).data(), dq_ref.row(j).data(), ddq_ref.row(j).data(),
+                      Q, V, tau,                 period_,              last};
+        for (auto &group : groups_) handed = group->control(row) || handed;
+      }
+      if (handed) return {j, static_cast<int>(Event::TORQUE), 0.0};
       if (limited_ || last) {
         if (!tau.allFinite()) return {j, static_cast<int>(Event::TORQUE), 0.0};
         if (limited_)
@@ -205,8 +249,21 @@ class ControlLoop {
   }
 
  private:
+  static LogArray seen_buffer(py::object array, const char *name, Eigen::Index rows,
+                              Eigen::Index cols) {
+    if (!py::isinstance<LogArray>(array))
+      throw std::invalid_argument(std::string(name) + " must be a C-contiguous float64 array");
+    LogArray out = array.cast<LogArray>();
+    if (out.ndim() != 2 || out.shape(0) != rows || out.shape(1) != cols)
+      throw std::invalid_argument(std::string(name) + " must be (" + std::to_string(rows) +
+                                  ", " + std::to_string(cols) + ")");
+    return out;
+  }
+
   Stepper &stepper_;
   std::vector<std::shared_ptr<Group>> groups_;
+  py::function measure_;
+  LogArray seen_q_, seen_dq_, seen_reference_;  // written by measure_, read here
   Rows limits_;
   bool limited_ = false;
   double speed_, period_;

@@ -74,11 +74,15 @@ PYBIND11_MODULE(_stepper, m) {
            py::arg("kind"), py::arg("switching"), py::arg("runs"), py::arg("slots"),
            py::arg("gains"), py::arg("state"), py::arg("state_log"), py::arg("nominal"),
            py::arg("flags"));
+  py::class_<CallbackGroup, Group, std::shared_ptr<CallbackGroup>>(m, "CallbackGroup")
+      .def(py::init<py::function>(), py::arg("compute"));
   py::class_<ControlLoop>(m, "ControlLoop")
       .def(py::init<Stepper &, std::vector<std::shared_ptr<Group>>, py::object, double, double,
-                    Eigen::Index>(),
+                    Eigen::Index, py::object, py::object, py::object, py::object>(),
            py::arg("stepper"), py::arg("groups"), py::arg("limits"), py::arg("speed"),
-           py::arg("period"), py::arg("instants"), py::keep_alive<1, 2>())
+           py::arg("period"), py::arg("instants"), py::arg("measure") = py::none(),
+           py::arg("seen_q") = py::none(), py::arg("seen_dq") = py::none(),
+           py::arg("seen_reference") = py::none(), py::keep_alive<1, 2>())
       .def("run", &ControlLoop::run, py::arg("j0"), py::arg("j1"), py::arg("base"),
            py::arg("q_ref"), py::arg("dq_ref"), py::arg("ddq_ref"));
 }
