@@ -107,7 +107,7 @@ from robust_ctrl import native
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import Controller, TrackingState
 from robust_ctrl.dynamics import RigidBodyDynamics
-from robust_ctrl.errors import CompiledLoopNotice, ConfigurationError
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model import RobotModel
 from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
 from robust_ctrl.outputs import atomic_write, check_output_file
@@ -442,8 +442,10 @@ def compiled_loop_section(args, record: Record) -> None:
             options=problem.options.replace(engine="native", threads=1),
         )
 
+    # the user's law is said to run in Python, and the paper's gains' period
+    # warnings are the benchmark's to print: neither is timed here
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", CompiledLoopNotice)
+        warnings.simplefilter("ignore")
         alone = best_of(lambda: batch(False))
         together = best_of(lambda: batch(True))
     ratio = record.ratio("mixed_batch.vs_builtin", together / alone, None)

@@ -16,6 +16,7 @@ from robust_ctrl.controllers.pd_smc import PDSlidingModeController
 from robust_ctrl.controllers.smc import SlidingModeController
 from robust_ctrl.errors import CompiledLoopNotice, ControllerFailed
 from robust_ctrl.log import SimulationLog
+from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
 from robust_ctrl.native import law_rows, native_available
 from robust_ctrl.paper import PaperScenario
 from robust_ctrl.plant import Plant
@@ -205,3 +206,20 @@ def test_a_saved_log_keeps_what_ran_and_an_old_one_still_loads(paper, tmp_path):
 def test_campaign_tables_have_the_engine_and_compiled_columns():
     columns = campaign_columns(4, 4)
     assert columns.index("engine") + 1 == columns.index("compiled")
+
+
+@pytest.mark.parametrize(
+    ("distribution", "engine", "compiled"),
+    [
+        (UncertaintyDistribution(position_noise=1e-5), "native", 1),
+        # a drawn disturbance is a Python callable: the Python engine
+        (UncertaintyDistribution(disturbance=2.0), "python", 0),
+    ],
+    ids=["noisy", "disturbed"],
+)
+def test_a_campaign_row_says_what_ran(distribution, engine, compiled):
+    base = PaperScenario(duration=0.02).problem()
+    result = run_campaign(base, distribution, ("pd", "smc_sat"), 2, workers=1)
+    assert {(r["engine"], r["compiled"]) for r in result.rows} == {(engine, compiled)}
+    # the columns say it; the messages stay the runs' own
+    assert not any("Python engine" in str(r["message"]) for r in result.rows)
