@@ -13,6 +13,7 @@ from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.report import DesignReport
 from robust_ctrl.errors import (
     ArgumentTypeError,
+    CompiledLoopNotice,
     ConfigurationError,
     ControllerFailed,
     ControlPeriodWarning,
@@ -61,6 +62,7 @@ __all__ = [
     "CONTROLLER_NAMES",
     "AdaptivePDSMC",
     "ArgumentTypeError",
+    "CompiledLoopNotice",
     "ComputedTorqueController",
     "ConfigurationError",
     "ControlPeriodWarning",

@@ -13,7 +13,7 @@ def sgn(x: FloatArray) -> FloatArray:
     The one sign of the package's Python arithmetic (switching eq. 25,
     Coulomb friction eq. 61): on the surface (S = 0) or at rest (dq = 0) the
     term it multiplies vanishes; NaN stays NaN. The compiled twin is
-    ``sign_of`` in ``_stepper.cpp``, with the same values.
+    ``sign_of`` in ``native/common.hpp``, with the same values.
 
     Args:
         x: Values, any shape.
