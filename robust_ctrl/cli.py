@@ -75,7 +75,12 @@ from robust_ctrl.readings import (
     readings_to_json,
     run_readings,
 )
-from robust_ctrl.reference import Reference, default_reference
+from robust_ctrl.reference import (
+    Reference,
+    TaskSpaceReference,
+    default_reference,
+    named_poses,
+)
 from robust_ctrl.robots.scara import load_scara, write_scara_urdf
 from robust_ctrl.robustness.study import format_study, run_study, study_to_json
 from robust_ctrl.simulation import instants_of
@@ -87,7 +92,7 @@ from robust_ctrl.track import (
     run_track,
     track_to_json,
 )
-from robust_ctrl.uncertainty import UncertaintyDistribution
+from robust_ctrl.uncertainty import DEFAULT_FRICTION, UncertaintyDistribution
 from robust_ctrl.units import dof_units
 
 PROG = "robust-ctrl"
@@ -144,9 +149,11 @@ MAX_SCHEDULER_TIMEOUT = 3600.0
 #: What argparse takes for a negative number rather than an option. Its own
 #: pattern knows plain decimals only, so "--control-period -1e-4" or
 #: "--duration -inf" were refused as "expected one argument" instead of
-#: reaching the option's validator, which states the range it expects.
+#: reaching the option's validator, which states the range it expects. A
+#: pair such as "--viscous -1,1" is a value too.
 NEGATIVE_NUMBER = re.compile(
-    r"^-(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?$|^-(?:inf|infinity|nan)$", re.IGNORECASE
+    r"^-(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?(?:,.*)?$|^-(?:inf|infinity|nan)$",
+    re.IGNORECASE,
 )
 #: Largest --armature, in kg m^2: a sanity bound (geared rotors reflect
 #: 1e-3 to 10 kg m^2).
@@ -157,6 +164,31 @@ MAX_FREQUENCY = 1e4
 ROBOT_COMMANDS = ("design", "track", "montecarlo", "robustness")
 #: The keys of --reference.
 REFERENCE_KEYS = ("center", "amplitude", "frequency")
+#: --path's kinds and the keys each takes (see TaskSpaceReference.circle,
+#: .line, .waypoints; move_time is line's duration, renamed so as not to be
+#: read as --duration).
+PATH_KEYS = {
+    "circle": (
+        "frame",
+        "radius",
+        "frequency",
+        "center",
+        "normal",
+        "phase",
+        "pose",
+        "orientation",
+    ),
+    "line": (
+        "frame",
+        "displacement",
+        "end",
+        "start",
+        "move_time",
+        "pose",
+        "orientation",
+    ),
+    "waypoints": ("frame", "points", "times", "pose", "orientation"),
+}
 #: --robot for the toolkit's own arm (the paper's SCARA, urdf/scara.urdf).
 SCARA = "scara"
 #: A library hint "name=value (--option ...)": the command line shows the
@@ -492,6 +524,86 @@ def armature_argument(text: str) -> float | list[float]:
     return value
 
 
+def path_argument(text: str) -> dict[str, object]:
+    """``--path``: ``KIND,key=value,...``, a task-space reference of a frame.
+
+    KIND is circle, line or waypoints (:data:`PATH_KEYS` lists each one's
+    keys); ``frame`` names the frame, ``pose`` is a pose the model carries,
+    by name, or a bracketed configuration, ``orientation`` true or false,
+    the other values numbers or bracketed lists (``points`` the waypoints'
+    3 N coordinates in a row).
+    """
+    kind, _, rest = text.strip().partition(",")
+    kind = kind.strip()
+    if kind not in PATH_KEYS:
+        raise argparse.ArgumentTypeError(
+            f"expected KIND,key=value,... with KIND one of {', '.join(PATH_KEYS)}, "
+            f"got {text!r}"
+        )
+    try:
+        raw = key_values(rest, f"--path {kind}", PATH_KEYS[kind])
+        values: dict[str, object] = {"kind": kind}
+        for key, value in raw.items():
+            if key == "frame" or (key == "pose" and not value.startswith("[")):
+                values[key] = value
+            elif key == "orientation":
+                if value.lower() not in ("true", "false"):
+                    raise ConfigurationError(
+                        f"--path {kind}: orientation must be true or false, "
+                        f"got {value!r}"
+                    )
+                values[key] = value.lower() == "true"
+            else:
+                values[key] = numbers(f"--path {kind}", key, value)
+    except ConfigurationError as error:
+        raise argparse.ArgumentTypeError(str(error).removeprefix("--path ")) from None
+    if "frame" not in values:
+        raise argparse.ArgumentTypeError(
+            f"{kind}: give the frame that follows the path, e.g. "
+            f"'{kind},frame=tool0,...'"
+        )
+    return values
+
+
+def friction_bounds_argument(text: str) -> tuple[Any, Any]:
+    """``--viscous`` / ``--coulomb``: ``LO,HI``, each a number or a bracketed list.
+
+    Only the syntax and signs are checked here; the lengths against the
+    arm's joints where the arm is known.
+    """
+    parts = re.split(r",(?![^\[]*\])", text.strip())
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(
+            "expected LO,HI (each a number or '[v1 v2 ...]' per joint, >= 0, "
+            f"LO <= HI), got {text!r}"
+        )
+    bounds = []
+    for end, part in zip(("LO", "HI"), parts, strict=True):
+        try:
+            value = numbers("", end, part.strip())
+        except ConfigurationError:
+            raise argparse.ArgumentTypeError(
+                f"{end} must be a number or '[v1 v2 ...]', got {part.strip()!r} "
+                f"in {text!r}"
+            ) from None
+        array = np.asarray(value)
+        if not (np.all(np.isfinite(array)) and np.all(array >= 0.0)):
+            raise argparse.ArgumentTypeError(
+                f"expected bounds finite and >= 0, got {text!r}"
+            )
+        bounds.append(value if isinstance(value, float) else tuple(value))
+    lo, hi = (np.asarray(b) for b in bounds)
+    if lo.shape != hi.shape and lo.ndim == hi.ndim == 1:
+        raise argparse.ArgumentTypeError(
+            f"LO and HI must have as many values, got {lo.size} and {hi.size}"
+        )
+    if np.any(lo > hi):
+        raise argparse.ArgumentTypeError(
+            f"expected LO <= HI in every entry, got {text!r}"
+        )
+    return bounds[0], bounds[1]
+
+
 def _robot_options() -> _Parser:
     """The robot options every robot command shares (an argparse parent).
 
@@ -553,7 +665,56 @@ def _robot_options() -> _Parser:
         "most a quarter of a joint's range), frequency w (rad/s; default 1), "
         "e.g. --reference 'center=home,amplitude=0.2,frequency=3.14'",
     )
+    group.add_argument(
+        "--path",
+        dest="task_path",
+        type=path_argument,
+        metavar="KIND,KEY=VALUE,...",
+        help="instead of --reference, a path of a frame, followed by inverse "
+        "kinematics (TaskSpaceReference); every kind takes frame (required), "
+        "pose (the arm's posture: a pose the model names or '[q1 q2 ...]'; "
+        "default --reference's centre) and orientation (true: hold the "
+        "frame's orientation at pose's; default false); circle: radius (m, "
+        "default 0.1), frequency (rad/s, default 1), center '[x y z]' (m, "
+        "default where the frame is at pose), normal '[x y z]' (default "
+        "[0 0 1]), phase (rad); line: displacement '[x y z]' or end "
+        "'[x y z]' (m), start (default where the frame is at pose), "
+        "move_time (s, default 1); waypoints: points '[x1 y1 z1 x2 y2 z2 "
+        "...]' (m) and times '[t1 t2 ...]' (s); e.g. --path "
+        "'circle,frame=tool0,radius=0.1,frequency=3.14' (default: none); "
+        "track then reports the frame's error from its path, in mm",
+    )
     return parent
+
+
+def _add_friction(group: argparse._ArgumentGroup, relative: str) -> None:
+    """``--friction`` (relative, as ``relative`` says), ``--viscous``, ``--coulomb``.
+
+    Read by :func:`_uncertainty` alone, which refuses a relative factor
+    beside absolute bounds.
+    """
+    group.add_argument(
+        "--friction",
+        type=fraction,
+        metavar="FRACTION",
+        help=f"{relative} (default {DEFAULT_FRICTION:g}; 0 with --viscous or "
+        "--coulomb, which it cannot be given with)",
+    )
+    for option, quantity, unit in (
+        ("--viscous", "viscous coefficients", "N m s/rad (N s/m)"),
+        ("--coulomb", "Coulomb levels", "N m (N)"),
+    ):
+        group.add_argument(
+            option,
+            type=friction_bounds_argument,
+            metavar="LO,HI",
+            help=f"absolute bounds of the true {quantity} in {unit}, each one "
+            "number or '[v1 v2 ...]' per joint, instead of --friction (most "
+            "URDFs ship zero friction, which no factor changes); the nominal "
+            "keeps the model's, the true plant's lies in [LO, HI] (a campaign "
+            "draws it uniformly) "
+            "(default: relative to the model's)",
+        )
 
 
 def _add_declared(parser: argparse.ArgumentParser) -> None:
@@ -566,13 +727,9 @@ def _add_declared(parser: argparse.ArgumentParser) -> None:
         default=0.15,
         help="half-width of every link's mass factor, in [0, 1) (default %(default)s)",
     )
-    group.add_argument(
-        "--friction",
-        type=fraction,
-        metavar="FRACTION",
-        default=0.15,
-        help="half-width of the viscous and Coulomb friction factors, in [0, 1) "
-        "(default %(default)s)",
+    _add_friction(
+        group,
+        "half-width of the viscous and Coulomb friction factors, in [0, 1)",
     )
     group.add_argument(
         "--payload",
@@ -831,13 +988,10 @@ def _montecarlo_parser(parser: argparse.ArgumentParser) -> None:
         "too; rotational inertia scales with mass), in [0, 1) "
         "(default %(default)s)",
     )
-    drawn.add_argument(
-        "--friction",
-        type=fraction,
-        metavar="FRACTION",
-        default=0.15,
-        help="half-width of the viscous and Coulomb friction factors of every "
-        "joint, in [0, 1) (default %(default)s)",
+    _add_friction(
+        drawn,
+        "half-width of the viscous and Coulomb friction factors of every "
+        "joint, in [0, 1)",
     )
     drawn.add_argument(
         "--payload",
@@ -964,13 +1118,9 @@ def _robustness_parser(parser: argparse.ArgumentParser) -> None:
         help="half-width of the mass factors per link, in [0, 1) (default "
         "%(default)s; inertias keep their value, as the paper's)",
     )
-    box.add_argument(
-        "--friction",
-        type=fraction,
-        metavar="FRACTION",
-        default=0.15,
-        help="half-width of the viscous and Coulomb factors, in [0, 1) "
-        "(default %(default)s)",
+    _add_friction(
+        box,
+        "half-width of the viscous and Coulomb factors, in [0, 1)",
     )
     box.add_argument(
         "--payload",
@@ -1431,7 +1581,7 @@ def _montecarlo(args: argparse.Namespace) -> int:
             robot=base.nominal,
             conditions=(
                 f"{args.runs} draws (seed {args.seed}), mass ±{args.mass:.0%}, "
-                f"friction ±{args.friction:.0%}, {args.duration:g} s"
+                f"{_friction_words(distribution)}, {args.duration:g} s"
             ),
         )
         with _writing("--plot", plot), atomic_write(plot, "wb") as handle:
@@ -1446,6 +1596,21 @@ def _montecarlo(args: argparse.Namespace) -> int:
         )
         return EXIT_FAILED
     return 0
+
+
+def _friction_words(distribution: UncertaintyDistribution) -> str:
+    """The drawn friction in a few words, for a figure's conditions."""
+    words = [
+        f"{name} in [{np.min(bounds[0]):g}, {np.max(bounds[1]):g}] {unit}"
+        for name, unit, bounds in (
+            ("viscous", "N m s/rad", distribution.viscous),
+            ("Coulomb", "N m", distribution.coulomb),
+        )
+        if bounds is not None
+    ]
+    if distribution.friction > 0.0 or not words:
+        words.insert(0, f"friction ±{distribution.friction:.0%}")
+    return ", ".join(words)
 
 
 def _check_spec(spec: TrackingSpec | None, duration: float, nv: int) -> None:
@@ -1547,8 +1712,16 @@ def _load_robot(args: argparse.Namespace) -> RobotModel:
 
 
 def _reference(args: argparse.Namespace, robot: RobotModel) -> Reference:
-    """The reference ``--reference`` asks for on ``robot``."""
+    """The reference ``--path`` or ``--reference`` asks for on ``robot``."""
     values: dict[str, Any] = args.reference
+    if args.task_path is not None:
+        if values:
+            raise ConfigurationError(
+                "--path: the task-space path is the reference; --reference (a "
+                "joint sinusoid) cannot be given with it (pose=... in --path "
+                "sets the arm's posture)"
+            )
+        return _task_reference(args.task_path, robot)
     try:
         return default_reference(
             robot,
@@ -1560,16 +1733,65 @@ def _reference(args: argparse.Namespace, robot: RobotModel) -> Reference:
         raise ConfigurationError(f"--reference: {error}") from error
 
 
+def _task_reference(values: dict[str, Any], robot: RobotModel) -> TaskSpaceReference:
+    """The task-space reference of ``--path`` (what :func:`path_argument` read)."""
+    values = dict(values)
+    kind, frame = values.pop("kind"), values.pop("frame")
+    pose = values.pop("pose", None)
+    if isinstance(pose, str):
+        poses = named_poses(robot)
+        if pose not in poses:
+            raise ConfigurationError(
+                f"--path: {robot.name!r} has no pose {pose!r} (its named poses: "
+                f"{', '.join(sorted(poses)) or 'none'}); give '[q1 q2 ...]'"
+            )
+        pose = poses[pose]
+    common = {"pose": pose, "orientation": values.pop("orientation", False)}
+    try:
+        if kind == "circle":
+            return TaskSpaceReference.circle(robot, frame, **values, **common)
+        if kind == "line":
+            duration = values.pop("move_time", 1.0)
+            return TaskSpaceReference.line(
+                robot, frame, **values, duration=duration, **common
+            )
+        points = np.asarray(values.get("points", []), dtype=float)
+        if points.size % 3 or "times" not in values:
+            raise ConfigurationError(
+                "waypoints need points '[x1 y1 z1 x2 y2 z2 ...]' (3 N numbers, "
+                "in m) and times '[t1 t2 ...]' (N, in s)"
+            )
+        return TaskSpaceReference.waypoints(
+            robot, frame, points.reshape(-1, 3), values["times"], **common
+        )
+    except ConfigurationError as error:
+        raise ConfigurationError(f"--path: {error}") from error
+
+
 def _uncertainty(
     args: argparse.Namespace, robot: RobotModel, **fields: Any
 ) -> UncertaintyDistribution:
     """The uncertainty a command declares or draws, from its options.
 
     The one place the uncertainty options are read: ``--mass``,
-    ``--friction``, ``--payload`` on ``--payload-frame`` (tool0 on the
-    SCARA), and the command's own ``fields`` (a campaign's disturbance,
+    ``--friction`` or the absolute ``--viscous`` and ``--coulomb`` (a
+    relative factor beside absolute bounds is refused: both would declare
+    the same coefficients), ``--payload`` on ``--payload-frame`` (tool0 on
+    the SCARA), and the command's own ``fields`` (a campaign's disturbance,
     noise, initial error; a box's inertia reading).
     """
+    absolute = [
+        option
+        for option, bounds in (("--viscous", args.viscous), ("--coulomb", args.coulomb))
+        if bounds is not None
+    ]
+    if absolute and args.friction is not None and args.friction > 0.0:
+        raise ConfigurationError(
+            f"--friction: a relative factor ({args.friction:g}) and "
+            f"{' and '.join(absolute)} (absolute bounds) both declare the friction "
+            "coefficients: give one (--friction 0, or leave it out, with "
+            "absolute bounds)"
+        )
     frame = None
     if args.payload > 0.0:
         frame = args.payload_frame or ("tool0" if args.robot in (None, SCARA) else None)
@@ -1587,6 +1809,8 @@ def _uncertainty(
         friction=args.friction,
         payload_frame=frame,
         payload_mass=args.payload,
+        viscous=args.viscous,
+        coulomb=args.coulomb,
         **fields,
     )
 

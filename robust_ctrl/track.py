@@ -5,7 +5,10 @@ What ``robust-ctrl track`` prints: every chosen law of a
 one batch, metrics only), per joint its settled error, the fraction of the
 time at an effort limit, the torque's total variation (chattering) and its
 energy, and, for a law whose design predicts its settled error, that
-prediction beside the measured value.
+prediction beside the measured value. When the reference is a
+:class:`~robust_ctrl.reference.TaskSpaceReference`, the runs are recorded in
+full and each law's settled task-space error (the frame's distance from its
+path, in mm) is printed beside the joint errors.
 """
 
 from __future__ import annotations
@@ -26,13 +29,20 @@ from robust_ctrl.errors import ConfigurationError, RunFailed
 from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.model import RobotModel
 from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.uncertainty import UncertaintyDistribution, add_payload, scale_links
+from robust_ctrl.reference import TaskSpaceReference
+from robust_ctrl.uncertainty import (
+    UncertaintyDistribution,
+    add_payload,
+    scale_links,
+    with_friction,
+)
 from robust_ctrl.units import dof_units
 
 #: Which member of the declared set is the true arm: the heaviest (every
-#: link's mass at 1 + m, friction at 1 + f, the full payload: the paper's
-#: benchmark is the SCARA at +15 %), the lightest (1 - m, 1 - f, no
-#: payload), or the nominal arm itself.
+#: link's mass at 1 + m, friction at its upper bound, 1 + f or the absolute
+#: HI, the full payload: the paper's benchmark is the SCARA at +15 %), the
+#: lightest (1 - m, friction at its lower bound, no payload), or the
+#: nominal arm itself.
 TrueArm = Literal["heavy", "light", "nominal"]
 TRUE_ARMS: tuple[TrueArm, ...] = ("heavy", "light", "nominal")
 
@@ -53,12 +63,16 @@ class TrackRun:
         failure: Why it failed, or "".
         predicted: The design's predicted settled |e| per joint, (nv,), in
             rad (m), or None for a law whose design predicts none.
+        task_error: The frame's largest distance from its path once
+            settled (:meth:`TaskSpaceReference.settled_task_error`), in m;
+            None for a joint-space reference or a failed run.
     """
 
     name: str
     metrics: TrackingMetrics | None
     failure: str
     predicted: FloatArray | None
+    task_error: float | None = None
 
 
 @dataclass(frozen=True)
@@ -83,8 +97,9 @@ def declared_member(
 
     Args:
         nominal: The nominal arm.
-        uncertainty: The declared set: mass and friction half-widths, its
-            inertia reading, the payload on its frame.
+        uncertainty: The declared set: mass half-width, friction (relative
+            or absolute bounds), its inertia reading, the payload on its
+            frame.
         which: See :data:`TrueArm`.
 
     Returns:
@@ -101,14 +116,14 @@ def declared_member(
         return nominal
     sign = 1.0 if which == "heavy" else -1.0
     u = uncertainty
-    friction = np.full(nominal.nv, 1.0 + sign * u.friction)
+    end = 1 if which == "heavy" else 0
+    viscous, coulomb = u.friction_bounds(nominal)
     arm = scale_links(
         nominal,
         mass=np.full(len(nominal.joint_names), 1.0 + sign * u.mass),
-        viscous=friction,
-        coulomb=friction,
         inertia_scaling=u.inertia_scaling,
     )
+    arm = with_friction(arm, viscous[end], coulomb[end])
     if which == "heavy" and u.payload_frame is not None and u.payload_mass > 0.0:
         arm = add_payload(arm, u.payload_frame, u.payload_mass)
     return arm
@@ -122,13 +137,19 @@ def run_track(problem: TrackingProblem, controllers: Sequence[str]) -> TrackResu
         controllers: Controller keys.
 
     Returns:
-        The runs, metrics only.
+        The runs: metrics only, and the task-space error when the reference
+        is a :class:`TaskSpaceReference` (whose runs are recorded in full:
+        the error needs q(t)).
 
     Raises:
         InfeasibleReferenceError: If the problem refuses its reference.
     """
+    task = problem.reference
+    task = task if isinstance(task, TaskSpaceReference) else None
     start = time.perf_counter()
-    outcomes = problem.run_many(list(controllers), record="metrics")
+    outcomes = problem.run_many(
+        list(controllers), record="metrics" if task is None else "full"
+    )
     seconds = time.perf_counter() - start
     runs = []
     for name, outcome in zip(controllers, outcomes, strict=True):
@@ -141,7 +162,8 @@ def run_track(problem: TrackingProblem, controllers: Sequence[str]) -> TrackResu
         if isinstance(outcome, RunFailed):
             runs.append(TrackRun(name, None, str(outcome), predicted))
         else:
-            runs.append(TrackRun(name, outcome.metrics, "", predicted))
+            error = None if task is None else task.settled_task_error(outcome)
+            runs.append(TrackRun(name, outcome.metrics, "", predicted, error))
     return TrackResult(problem, tuple(runs), seconds)
 
 
@@ -172,8 +194,14 @@ def format_track(result: TrackResult) -> str:
         f"  true arm: {pin.computeTotalMass(problem.true.model):.4g} kg moving "
         f"(nominal {pin.computeTotalMass(robot.model):.4g} kg); the laws are "
         "designed for the nominal arm and the declared set",
-        f"  {'':<{TITLE}}" + "".join(f"{n:>{width}}" for n in names),
     ]
+    task = problem.reference
+    if isinstance(task, TaskSpaceReference):
+        lines.append(
+            f"  reference: frame {task.task.frame!r} on a {task.path.describe()}, "
+            "by inverse kinematics"
+        )
+    lines.append(f"  {'':<{TITLE}}" + "".join(f"{n:>{width}}" for n in names))
     position = " or ".join(dict.fromkeys(u.position for u in units))
     effort = " or ".join(dict.fromkeys(u.effort for u in units))
     rows: list[tuple[str, str, Callable[[TrackingMetrics], FloatArray]]] = [
@@ -195,6 +223,13 @@ def format_track(result: TrackResult) -> str:
             lines.append(
                 f"  {title:<{TITLE}}{_cells(read(run.metrics), width)}  {unit}"
             )
+            if run.task_error is not None and read is rows[0][2]:
+                # one distance of the frame, beside the joints' errors
+                lines.append(
+                    f"  {'settled task |e|':<{TITLE}}"
+                    f"{_cells(np.array([1e3 * run.task_error]), width)}  mm, "
+                    "the frame from its path"
+                )
         if run.predicted is not None:
             lines.append(
                 f"  {'predicted |e|':<{TITLE}}{_cells(run.predicted, width)}  "
@@ -214,10 +249,16 @@ def _finite(values: Any) -> list[float | None]:
 def track_to_json(result: TrackResult) -> dict[str, Any]:
     """The runs as plain data (NaN and inf as null).
 
+    Errors in SI units, as printed but for the task-space error: each run's
+    ``settled_task_error`` in m (null for a joint-space reference), beside
+    the reference's ``task_frame`` and ``task_path``.
+
     Args:
         result: What :func:`run_track` returned.
     """
     problem = result.problem
+    task = problem.reference
+    task = task if isinstance(task, TaskSpaceReference) else None
     runs = {}
     for run in result.runs:
         entry: dict[str, Any] = {"label": label(run.name), "failure": run.failure}
@@ -234,6 +275,9 @@ def track_to_json(result: TrackResult) -> dict[str, Any]:
         entry["predicted_error"] = (
             None if run.predicted is None else _finite(run.predicted)
         )
+        entry["settled_task_error"] = (
+            None if run.task_error is None else _finite(run.task_error)[0]
+        )
         runs[run.name] = entry
     return {
         "robot": problem.nominal.name,
@@ -242,6 +286,8 @@ def track_to_json(result: TrackResult) -> dict[str, Any]:
         "control_period": problem.control_period,
         "physics_step": problem.physics_step,
         "settle_time": problem.options.settle_time_of(problem.duration),
+        "task_frame": None if task is None else task.task.frame,
+        "task_path": None if task is None else task.path.describe(),
         "wall_time": result.seconds,
         "runs": runs,
     }
