@@ -3,8 +3,10 @@
 The commands: design, track, benchmark, readings, montecarlo, robustness,
 urdf. ``design``, ``track``, ``montecarlo`` and ``robustness`` take one set of
 robot options (``--robot NAME|PATH.urdf`` and what loads it, the declared
-reference): with ``--robot`` the laws are designed for that arm as
-:meth:`TrackingProblem.for_robot` does; without it, ``montecarlo`` and
+reference: a joint sinusoid ``--reference`` or a frame's path ``--path``)
+and the friction either relative (``--friction``) or absolute
+(``--viscous``, ``--coulomb``): with ``--robot`` the laws are designed for
+that arm as :meth:`TrackingProblem.for_robot` does; without it, ``montecarlo`` and
 ``robustness`` stay the paper's scenario (Section 6's gains).
 
 Every expected error (an option out of range, an output that cannot be
@@ -234,8 +236,12 @@ their metrics (--record metrics). An existing --out is never truncated:
 pass --overwrite to replace it or --resume to finish it. With --robot the
 draws are around that arm instead, its laws designed for it and for the
 drawn set as TrackingProblem.for_robot does (1e-3 s control period unless
-told; a payload on --payload-frame); a reference the arm cannot follow is
-refused before any draw, with a centre pose where it fits."""
+told; a payload on --payload-frame; --path for a task-space reference);
+a reference the arm cannot follow is refused before any draw, with a
+centre pose where it fits. Friction is drawn as factors on the model's
+(--friction) or, for a URDF that ships none, within absolute bounds
+(--viscous, --coulomb), whose draws get their own columns (viscous_abs_j,
+coulomb_abs_j)."""
 
 READINGS_DESCRIPTION = """\
 Run the paper's documented readings side by side (docs/paper.md): each
@@ -276,8 +282,10 @@ inertia over the declared set, the torque the reference needs against the
 effort limit and the model mismatch; per law its gains, the zero-order-hold
 check at --control-period (1e-3 s unless told) and what bound each gain.
 The arm is --robot (an example-robot-data name, a .urdf file, or scara,
-the toolkit's own, the default); the declared set --mass, --friction and
---payload on --payload-frame; the reference --reference. A reference the
+the toolkit's own, the default); the declared set --mass, --friction (or
+the absolute --viscous and --coulomb) and --payload on --payload-frame;
+the reference --reference, or --path for a frame's path in task space
+(a circle, a line, waypoints, by inverse kinematics). A reference the
 arm cannot follow (torque or joint limits) is reported with a centre pose
 where the same reference fits, found and checked by the toolkit. Runs
 nothing: about a second."""
@@ -291,9 +299,12 @@ per law and joint the settled error (max |e| over the second half), the
 fraction of the time at an effort limit, the torque's total variation
 (chattering) and its energy, with the design's predicted settled error
 beside the measured one where the design predicts it (SMC with a boundary
-layer). --json and --plot (IAE bars) also write files; they are checked
-before anything runs. A reference the arm cannot follow is refused before
-any run, with a centre pose where it fits."""
+layer). With --path, each law's settled task-space error (the frame's
+largest distance from its path over the second half, in mm) is printed
+beside the joint errors (and in --json, in m). --json and --plot (IAE
+bars) also write files; they are checked before anything runs. A
+reference the arm cannot follow is refused before any run, with a centre
+pose where it fits."""
 
 URDF_DESCRIPTION = """\
 Write the SCARA of the paper's Table 2 as a URDF file to PATH (the same
@@ -803,8 +814,9 @@ def _track_parser(parser: argparse.ArgumentParser) -> None:
         choices=TRUE_ARMS,
         default="heavy",
         help="the arm simulated: the heaviest member of the declared set (every "
-        "link's mass +mass, friction +friction, the full payload, as the "
-        "paper's +15 %%), the lightest, or the nominal arm (default %(default)s)",
+        "link's mass +mass, friction at its upper bound, +friction or the HI "
+        "of --viscous and --coulomb, the full payload, as the paper's +15 %%), "
+        "the lightest, or the nominal arm (default %(default)s)",
     )
     _add_robot_run(parser, 2.0)
     outputs = parser.add_argument_group("outputs")
