@@ -219,12 +219,12 @@ def format_track(result: TrackResult) -> str:
         if run.metrics is None:
             lines.append(f"  failed: {run.failure}")
             continue
-        for title, unit, read in rows:
+        for k, (title, unit, read) in enumerate(rows):
             lines.append(
                 f"  {title:<{TITLE}}{_cells(read(run.metrics), width)}  {unit}"
             )
-            if run.task_error is not None and read is rows[0][2]:
-                # one distance of the frame, beside the joints' errors
+            if k == 0 and run.task_error is not None:
+                # one distance of the frame, under the joints' settled errors
                 lines.append(
                     f"  {'settled task |e|':<{TITLE}}"
                     f"{_cells(np.array([1e3 * run.task_error]), width)}  mm, "
