@@ -126,6 +126,9 @@ EXIT_BUG = 1
 EXIT_INCOMPLETE = 3
 #: Exit status after Ctrl-C (128 + SIGINT).
 EXIT_INTERRUPTED = 130
+#: Exit status when stdout's reader has gone (``| head``): 128 + SIGPIPE, as a
+#: program the signal stopped.
+EXIT_BROKEN_PIPE = 141
 #: Largest --duration, in s (11.6 days): a sanity bound, far beyond any
 #: study of the paper's 6 s, that keeps every derived count finite.
 MAX_DURATION = 1e6
@@ -1987,7 +1990,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         The exit status: 0 on success, 2 on a refused command line or
         configuration (one line on stderr), 1 on a bug (its traceback and a
         line saying it is one), 3 when a campaign's executor lost draws (one
-        line; ``--resume`` runs them), 130 after Ctrl-C.
+        line; ``--resume`` runs them), 130 after Ctrl-C, 141 when stdout is
+        closed early (``| head``).
     """
     parser, commands = _parser()
     try:
@@ -2014,6 +2018,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     except RobustCtrlError as error:
         return _fail(_one_line(str(error), _option_names(commands[args.command])))
+    except BrokenPipeError:
+        # the reader left (``| head``): not a bug; stdout is pointed at
+        # /dev/null so that the interpreter's own flush at exit stays quiet
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except OSError as error:
         if not _on_user_path(error, args):
             return _bug(error)

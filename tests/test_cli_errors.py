@@ -77,3 +77,18 @@ def test_an_os_error_on_the_users_own_path_is_one_line(tmp_path):
     lines = result.stderr.splitlines()
     assert len(lines) == 1, result.stderr
     assert lines[0].startswith("robust-ctrl: error: ") and str(given) in lines[0]
+
+
+def test_a_reader_that_leaves_early_is_not_a_bug():
+    # stdout's read end is closed before the command prints (as `| head`
+    # does once it has its lines): the write fails with EPIPE
+    process = subprocess.Popen(
+        [*SCRIPT, "design", "--robot", "scara", "--duration", "0.5"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    process.stdout.close()
+    stderr = process.stderr.read()
+    assert process.wait(timeout=60) == 141, stderr
+    assert stderr == ""
