@@ -15,7 +15,11 @@ from robust_ctrl._validation import FloatArray
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.pd_smc import DEFAULT_PD_SMC_GAIN
 from robust_ctrl.controllers.registry import registration
-from robust_ctrl.controllers.section6 import PAPER_GAMMA
+from robust_ctrl.controllers.section6 import (
+    PAPER_DURATION,
+    PAPER_GAMMA,
+    paper_reference,
+)
 from robust_ctrl.controllers.smc import DEFAULT_SMC_GAIN
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.report import DesignReport
@@ -23,7 +27,6 @@ from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.friction import CoulombModel
 from robust_ctrl.options import CarriesRunOptions, RunOptions
 from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.reference import Sinusoid
 from robust_ctrl.robots.scara import load_scara
 from robust_ctrl.uncertainty import (
     PAPER_UNCERTAINTY_LEVEL,
@@ -32,6 +35,10 @@ from robust_ctrl.uncertainty import (
     paper_uncertainty,
 )
 
+# PAPER_DURATION and paper_reference live in controllers/section6.py beside the
+# gains (re-exported here), so that a law designed on the paper's scenario
+# (super-twisting) does not import this module: no import cycle
+
 InitialState = Literal["on_reference", "at_rest_on_reference", "at_rest_at_zero"]
 
 #: Table 3 of the paper: IAE per link.
@@ -39,28 +46,11 @@ TABLE_3 = {
     "proposed": (0.0122, 0.0176, 0.0031, 0.0017),
     "smc": (0.0142, 0.0197, 0.0052, 0.0030),
 }
-#: Simulated time of Figures 3-6, in s.
-PAPER_DURATION = 6.0
 #: The paper does not state the initial state ([open]). Starting on the
 #: reference keeps the reaching transient out of the IAE: an initial error of
 #: 0.1 rad decaying at gamma = 5 alone costs 0.1 / 5 = 0.02 rad s, more than
 #: any entry of Table 3.
 DEFAULT_INITIAL_STATE: InitialState = "on_reference"
-
-
-def paper_reference() -> Sinusoid:
-    """q_d of eq. (67)-(70): offsets (-0.2, 0.3, -0.3, 0.1), amplitude 0.1, 1 rad/s.
-
-    q_d1 = -0.2 + 0.1 sin t, q_d2..4 = offset + 0.1 cos t, the cosine exact
-    (``waveform="cos"``), so dq_d(0) = (0.1, 0, 0, 0) with true zeros.
-    """
-    return Sinusoid(
-        offset=[-0.2, 0.3, -0.3, 0.1],
-        amplitude=[0.1, 0.1, 0.1, 0.1],
-        frequency=1.0,
-        phase=0.0,
-        waveform=("sin", "cos", "cos", "cos"),
-    )
 
 
 @dataclass(frozen=True, init=False)

@@ -36,7 +36,13 @@ from robust_ctrl.controllers.base import (
     stacked,
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
-from robust_ctrl.controllers.section6 import PAPER_GAMMA, PAPER_KD, PAPER_KP
+from robust_ctrl.controllers.section6 import (
+    PAPER_DURATION,
+    PAPER_GAMMA,
+    PAPER_KD,
+    PAPER_KP,
+    paper_reference,
+)
 from robust_ctrl.controllers.smc import (
     DEFAULT_FRICTION_COMPENSATION,
     FrictionCompensation,
@@ -48,6 +54,7 @@ from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.friction import JointFriction
 from robust_ctrl.native import NativeLaw
 from robust_ctrl.nominal import NominalModel, as_nominal
+from robust_ctrl.robots.scara import load_scara
 from robust_ctrl.uncertainty import (
     UncertaintyDistribution,
     add_payload,
@@ -548,10 +555,6 @@ def _swing(basis: DesignBasis, k1: FloatArray) -> FloatArray:
 @functools.cache
 def _paper_basis() -> DesignBasis:
     """The SCARA's basis at the paper's rate and declared +-15 %, built once."""
-    # imported here: the paper's scenario imports every law (registry)
-    from robust_ctrl.paper import PAPER_DURATION, paper_reference
-    from robust_ctrl.robots.scara import load_scara
-
     return DesignBasis.build(
         load_scara(),
         paper_reference(),
