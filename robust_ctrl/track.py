@@ -26,13 +26,19 @@ from robust_ctrl.errors import ConfigurationError, RunFailed
 from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.model import RobotModel
 from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.uncertainty import UncertaintyDistribution, add_payload, scale_links
+from robust_ctrl.uncertainty import (
+    UncertaintyDistribution,
+    add_payload,
+    scale_links,
+    with_friction,
+)
 from robust_ctrl.units import dof_units
 
 #: Which member of the declared set is the true arm: the heaviest (every
-#: link's mass at 1 + m, friction at 1 + f, the full payload: the paper's
-#: benchmark is the SCARA at +15 %), the lightest (1 - m, 1 - f, no
-#: payload), or the nominal arm itself.
+#: link's mass at 1 + m, friction at 1 + f or the upper ends of its absolute
+#: bounds, the full payload: the paper's benchmark is the SCARA at +15 %),
+#: the lightest (1 - m, 1 - f or the lower ends, no payload), or the
+#: nominal arm itself.
 TrueArm = Literal["heavy", "light", "nominal"]
 TRUE_ARMS: tuple[TrueArm, ...] = ("heavy", "light", "nominal")
 
@@ -83,15 +89,17 @@ def declared_member(
 
     Args:
         nominal: The nominal arm.
-        uncertainty: The declared set: mass and friction half-widths, its
-            inertia reading, the payload on its frame.
+        uncertainty: The declared set: mass and friction half-widths (or
+            absolute friction bounds), its inertia reading, the payload on
+            its frame.
         which: See :data:`TrueArm`.
 
     Returns:
         The arm (``nominal`` itself for ``"nominal"``).
 
     Raises:
-        ConfigurationError: If ``which`` is not one of :data:`TRUE_ARMS`.
+        ConfigurationError: If ``which`` is not one of :data:`TRUE_ARMS`, or
+            an absolute bound is a vector of another length than nv.
     """
     if which not in TRUE_ARMS:
         raise ConfigurationError(
@@ -109,6 +117,16 @@ def declared_member(
         coulomb=friction,
         inertia_scaling=u.inertia_scaling,
     )
+    # absolute bounds replace the model's coefficients (friction is then 0):
+    # the heavy arm takes their upper ends, the light one their lower ends
+    if u.viscous is not None or u.coulomb is not None:
+        end = 1 if which == "heavy" else 0
+        viscous, coulomb = u.friction_bounds(nominal)
+        arm = with_friction(
+            arm,
+            None if u.viscous is None else viscous[end],
+            None if u.coulomb is None else coulomb[end],
+        )
     if which == "heavy" and u.payload_frame is not None and u.payload_mass > 0.0:
         arm = add_payload(arm, u.payload_frame, u.payload_mass)
     return arm

@@ -104,6 +104,21 @@ def test_the_heavy_true_arm_is_the_declared_sets_heaviest_member(arm):
     assert declared_member(arm, declared, "nominal") is arm
 
 
+def test_the_true_arm_takes_the_ends_of_absolute_friction_bounds(arm):
+    # absolute bounds replace the model's friction: heavy at hi, light at lo
+    viscous = (0.5, tuple(1.0 + 0.1 * j for j in range(arm.nv)))
+    declared = UncertaintyDistribution(mass=0.1, viscous=viscous, coulomb=(2.0, 3.0))
+    heavy = declared_member(arm, declared, "heavy")
+    light = declared_member(arm, declared, "light")
+    np.testing.assert_array_equal(heavy.viscous, 1.0 + 0.1 * np.arange(arm.nv))
+    np.testing.assert_array_equal(light.viscous, np.full(arm.nv, 0.5))
+    np.testing.assert_array_equal(heavy.coulomb, np.full(arm.nv, 3.0))
+    np.testing.assert_array_equal(light.coulomb, np.full(arm.nv, 2.0))
+    assert heavy.model.inertias[1].mass == pytest.approx(
+        1.1 * arm.model.inertias[1].mass
+    )
+
+
 def test_montecarlo_prints_the_python_campaigns_summary(arm, tmp_path):
     names = ["smc_sat", "pd_smc"]
     out = tmp_path / "cli.csv"
