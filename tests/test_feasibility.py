@@ -14,11 +14,17 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robust_ctrl.design.feasibility import moved, propose_center, with_proposal
+from robust_ctrl.design.feasibility import (
+    _gravity_ratio,
+    moved,
+    propose_center,
+    with_proposal,
+)
 from robust_ctrl.errors import DesignWarning, InfeasibleReferenceError
 from robust_ctrl.model import RobotModel
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.reference import Quintic, default_reference
+from robust_ctrl.uncertainty import UncertaintyDistribution
 
 
 def design(robot, reference):
@@ -92,3 +98,28 @@ def test_no_proposal_for_a_reference_that_is_not_a_sinusoid(bravo):
     assert propose_center(problem.design.basis, move) is None
     error = problem.design.infeasibility_error()
     assert with_proposal(error, problem.design.basis, move) is error
+
+
+def test_the_screen_counts_absolute_friction_bounds(bravo):
+    # gravity is linear in the masses: the heaviest member's is 1.15 g(q);
+    # absolute Coulomb bounds (0, 5) N m replace the model's level in the screen
+    declared = UncertaintyDistribution(mass=0.15, coulomb=(0.0, 5.0))
+    reference = default_reference(bravo)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DesignWarning)
+        problem = TrackingProblem.for_robot(
+            bravo,
+            reference=reference,
+            uncertainty=declared,
+            control_period=1e-3,
+            duration=1.0,
+            controllers=["smc_sat"],
+        )
+    q = reference.origin
+    gravity = pin.computeGeneralizedGravity(bravo.model, bravo.model.createData(), q)
+    speed = np.abs(reference.amplitude * reference.frequency)
+    expected = np.max(
+        (1.15 * np.abs(gravity) + bravo.viscous * speed + 5.0) / bravo.effort_limit
+    )
+    ratio = _gravity_ratio(problem.design.basis, reference, [q])
+    assert ratio[0] == pytest.approx(expected, rel=1e-12)

@@ -96,7 +96,10 @@ def _gravity_ratio(
         heavy = add_payload(heavy, u.payload_frame, u.payload_mass)
     data = heavy.model.createData()
     speed = np.abs(reference.amplitude * reference.frequency)
-    friction = (1.0 + u.friction) * (nominal.viscous * speed + nominal.coulomb)
+    # the upper ends of the true coefficients: (1 + friction) times the
+    # model's, or the absolute bounds' upper ends (the model's may be 0)
+    (_, viscous), (_, coulomb) = u.friction_bounds(nominal)
+    friction = viscous * speed + coulomb
     limit = np.asarray(nominal.effort_limit, dtype=float)
     limit = np.where(limit > 0.0, limit, np.inf)
     return np.array(
