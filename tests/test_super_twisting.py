@@ -261,6 +261,20 @@ def test_the_rate_bound_covers_members_of_the_set(ur5, ur5_basis):
     assert np.all(worst_mismatch >= 0.2 * mismatch_rate)  # not a loose bound
 
 
+def test_absolute_viscous_bounds_enter_the_rate_bound(ur5):
+    # only viscous friction uncertain, in absolute bounds (0.5, 3) N m s/rad
+    # about the model's: the mismatch's rate is (farthest end - v) |ddq_d|,
+    # and |ddq_d| of a sinusoid peaks at a w^2
+    declared = UncertaintyDistribution(mass=0.0, viscous=(0.5, 3.0))
+    reference = default_reference(ur5.model)
+    basis = DesignBasis.build(ur5, reference, declared, PERIOD)
+    spread = np.maximum(np.abs(0.5 - ur5.viscous), np.abs(3.0 - ur5.viscous))
+    peak = spread * reference.amplitude * reference.frequency**2
+    mismatch_rate, _ = rate_bounds(basis)
+    assert np.all(mismatch_rate <= peak * (1 + 1e-12))
+    assert np.all(mismatch_rate >= 0.99 * peak)
+
+
 @pytest.mark.parametrize("key", KEYS)
 @pytest.mark.parametrize("which", ["paper", "ur5"])
 def test_the_design_meets_levant_and_the_chatter_budget(

@@ -378,7 +378,9 @@ def rate_bounds(basis: DesignBasis) -> tuple[FloatArray, FloatArray]:
     |theta_p| <= the declared half-width, and its rate is at most
     sum_p |theta_p| |ds_p / dt|. A reference has no jerk, so ds_p / dt comes
     from central finite differences (one-sided at the ends) of s_p over the
-    basis's reference samples; viscous friction's rate v ddq_d is exact.
+    basis's reference samples; viscous friction's rate v ddq_d is exact
+    (v's spread: ``friction`` times the model's, or the farthest end of its
+    absolute bounds from the model's).
     Coulomb friction's jumps (where dq changes sign) and a declared
     disturbance (the set bounds its amplitude, not its rate) have no bounded
     rate and are not counted.
@@ -417,7 +419,13 @@ def rate_bounds(basis: DesignBasis) -> tuple[FloatArray, FloatArray]:
     if frame is not None and u.payload_mass > 0.0:
         loaded = along(RigidBodyDynamics(add_payload(nominal, frame, 1.0)))
         mismatch += u.payload_mass * rate(loaded - base)
-    mismatch += u.friction * np.abs(nominal.viscous * ddq_d)
+    if u.viscous is None:
+        mismatch += u.friction * np.abs(nominal.viscous * ddq_d)
+    else:
+        # absolute bounds: the true coefficient's farthest end from the model's
+        (lo, hi), _ = u.friction_bounds(nominal)
+        spread = np.maximum(np.abs(lo - nominal.viscous), np.abs(hi - nominal.viscous))
+        mismatch += spread * np.abs(ddq_d)
     required = rate(base) + nominal.viscous * np.abs(ddq_d) + mismatch
     return mismatch.max(axis=0), required.max(axis=0)
 
