@@ -672,7 +672,7 @@ class TaskSpaceReference(Reference):
         """
         pose = _pose(robot, pose)
         if center is None:
-            center = frame_positions(robot, _frame(robot, frame), pose[None])[0]
+            center = frame_positions(robot, frame, pose[None])[0]
         path = CirclePath(center, radius, frequency, normal, phase)
         return cls(
             robot,
@@ -719,7 +719,7 @@ class TaskSpaceReference(Reference):
             raise ConfigurationError("give exactly one of end and displacement")
         pose = _pose(robot, pose)
         first = (
-            frame_positions(robot, _frame(robot, frame), pose[None])[0]
+            frame_positions(robot, frame, pose[None])[0]
             if start is None
             else as_vector("start", start, 3)
         )
@@ -830,15 +830,6 @@ class TaskSpaceReference(Reference):
         check_type("log", log, SimulationLog, "robust_ctrl.SimulationLog")
         after = settled(log.t, settle_time_of(log.t_end, log.settle_time))
         return float(np.max(self.task_error(log.t[after], log.q[after])))
-
-
-def _frame(robot: RobotModel, frame: object) -> str:
-    if not isinstance(frame, str) or not robot.model.existFrame(frame):
-        raise ConfigurationError(
-            f"frame {frame!r} does not exist; frames are "
-            f"{[f.name for f in robot.model.frames]}"
-        )
-    return frame
 
 
 def _pose(robot: RobotModel, pose: ArrayLike | None) -> FloatArray:

@@ -267,11 +267,6 @@ class FrameTask:
                 joints, or the frame's Jacobian is singular at ``pose``.
         """
         model = robot.model
-        if not isinstance(frame, str) or not model.existFrame(frame):
-            raise ConfigurationError(
-                f"frame {frame!r} does not exist; frames are "
-                f"{[f.name for f in model.frames]}"
-            )
         for j in range(1, model.njoints):
             if model.joints[j].nv > 1:
                 raise ConfigurationError(
@@ -286,7 +281,7 @@ class FrameTask:
                 f"task has {rows} rows; {robot.name!r} has {model.nv} joints "
                 "(use orientation=False)"
             )
-        frame_id = model.getFrameId(frame)
+        frame_id = _frame_id(model, frame)
         data = model.createData()
         pin.framesForwardKinematics(model, data, pose)
         rotation = data.oMf[frame_id].rotation.copy()
@@ -402,6 +397,21 @@ class FrameTask:
         return dq, ddq, float(singular[-1] / singular[0])
 
 
+def _frame_id(model: pin.Model, frame: object) -> int:
+    """The index of the frame named ``frame``.
+
+    Raises:
+        ConfigurationError: If ``frame`` is not the name of one of the
+            model's frames (the message lists them).
+    """
+    if not isinstance(frame, str) or not model.existFrame(frame):
+        raise ConfigurationError(
+            f"frame {frame!r} does not exist; frames are "
+            f"{[f.name for f in model.frames]}"
+        )
+    return model.getFrameId(frame)
+
+
 def _task_jacobian(
     model: pin.Model, data: pin.Data, frame_id: int, q: FloatArray, orientation: bool
 ) -> FloatArray:
@@ -419,15 +429,10 @@ def frame_positions(robot: RobotModel, frame: str, q: ArrayLike) -> FloatArray:
         ConfigurationError: If the frame does not exist or ``q`` is not (T, nq).
     """
     model = robot.model
-    if not isinstance(frame, str) or not model.existFrame(frame):
-        raise ConfigurationError(
-            f"frame {frame!r} does not exist; frames are "
-            f"{[f.name for f in model.frames]}"
-        )
+    frame_id = _frame_id(model, frame)
     q = floats("q", q, "shape (T, nq)")
     if q.ndim != 2 or q.shape[1] != model.nq:
         raise ConfigurationError(f"q must have shape (T, {model.nq}), got {q.shape}")
-    frame_id = model.getFrameId(frame)
     data = model.createData()
     out = np.empty((q.shape[0], 3))
     for k, row in enumerate(q):
