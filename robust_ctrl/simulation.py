@@ -1022,6 +1022,7 @@ class _Batch:
                 self.active,
                 "the compiled loop takes Euclidean joints only (a continuous "
                 "joint's configuration is a circle)",
+                "the physics stays compiled, every law runs in Python",
             )
             return None
         laws, python = [], []
@@ -1035,8 +1036,8 @@ class _Batch:
         self.python_groups = python
         self.python_lanes = list(self.lanes)
         for group in python:
-            names = type(group.law).__name__
-            self._in_python(group.runs, f"{names} has no compiled twin")
+            name = type(group.law).__name__
+            self._in_python(group.runs, f"{name} has no compiled twin")
         for lane in self.python_lanes:
             self._in_python(
                 [lane[0]],
@@ -1055,16 +1056,26 @@ class _Batch:
             seen=self.seen,
         )
 
-    def _in_python(self, runs: Sequence[int], why: str) -> None:
-        """Record that ``runs``' laws compute in Python, and say why (once)."""
+    def _in_python(
+        self,
+        runs: Sequence[int],
+        why: str,
+        rest: str = "the physics and the other laws stay compiled",
+    ) -> None:
+        """Record that ``runs``' laws compute in Python, and say why (once).
+
+        Args:
+            runs: The runs, indices in the batch.
+            why: What keeps their laws out of the compiled loop.
+            rest: What still runs compiled.
+        """
         fresh = [b for b in runs if not self.in_python[b]]
         if not fresh:
             return
         for b in fresh:
             self.in_python[b] = True
         warnings.warn(
-            f"{why}: its runs' torques are computed in Python; the physics and "
-            "the other laws stay compiled",
+            f"{why}: its runs' torques are computed in Python; {rest}",
             CompiledLoopNotice,
             stacklevel=2,
         )
