@@ -41,6 +41,7 @@ from robust_ctrl.task_space import (
     WaypointPath,
     frame_positions,
 )
+from robust_ctrl.units import dof_units
 
 
 class ReferencePoint(NamedTuple):
@@ -876,7 +877,8 @@ def _check_limits(
             continue
         k, j = np.unravel_index(int(np.argmax(excess > 0.0)), excess.shape)
         value = q[k, limits.position_index[j]] if values is None else values[k, j]
-        unit = "rad" if kind == "position" else "rad/s"
+        joint = dof_units(robot.model)[j]  # m and m/s on a prismatic joint
+        unit = joint.position if kind == "position" else joint.velocity
         raise ConfigurationError(
             f"the task-space reference leaves joint {robot.dof_names[j]!r}'s "
             f"{kind} limits [{low[j]:.4g}, {high[j]:.4g}] {unit} at t = "

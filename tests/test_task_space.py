@@ -241,3 +241,27 @@ def test_a_tool_circle_is_tracked_within_two_millimetres(robot, frame, pose, req
     np.testing.assert_allclose(task_space_error(log, arm, frame), error, atol=1e-9)
     # settled: the second half of the 2 s run
     assert reference.settled_task_error(log) == pytest.approx(error[after].max())
+
+
+def test_a_prismatic_joint_past_its_limit_is_reported_in_metres():
+    # a Cartesian gantry (x, y, z slides, +-0.05 m): a 0.2 m line along x
+    # leaves the x slide's range, a length, not an angle
+    model = pin.Model()
+    parent = 0
+    for axis in "XYZ":
+        joint = getattr(pin, f"JointModelP{axis}")()
+        parent = model.addJoint(parent, joint, pin.SE3.Identity(), f"slide_{axis}")
+        body = pin.Inertia.FromSphere(1.0, 0.05)
+        model.appendBodyToJoint(parent, body, pin.SE3.Identity())
+    model.addFrame(
+        pin.Frame("tip", parent, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME)
+    )
+    model.lowerPositionLimit[:] = -0.05
+    model.upperPositionLimit[:] = 0.05
+    model.velocityLimit[:] = 10.0
+    model.effortLimit[:] = 100.0
+    gantry = RobotModel.from_pinocchio(model, name="gantry")
+    with pytest.raises(ConfigurationError, match=r"slide_X.*position limits.* m at t"):
+        TaskSpaceReference.line(
+            gantry, "tip", displacement=(0.2, 0.0, 0.0), pose=np.zeros(3)
+        )
