@@ -55,6 +55,7 @@ from robust_ctrl.friction import JointFriction
 from robust_ctrl.native import NativeLaw
 from robust_ctrl.nominal import NominalModel, as_nominal
 from robust_ctrl.robots.scara import load_scara
+from robust_ctrl.sign import sgn
 from robust_ctrl.uncertainty import (
     UncertaintyDistribution,
     add_payload,
@@ -343,13 +344,13 @@ def _torque(
 ) -> FloatArray:
     """u_0 + k1 |S|^(1/2) sgn(S) + v, one run (nv,) or a batch (B, nv)."""
     S = law.gamma * x.e + x.de  # eq. (13)
-    return u0 + law.k1 * np.sqrt(np.abs(S)) * np.sign(S) + law.v
+    return u0 + law.k1 * np.sqrt(np.abs(S)) * sgn(S) + law.v
 
 
 def _twist(law: _Twisting, x: TrackingState | BatchState, dt: float) -> None:
     """One forward-Euler step of dv/dt = k2 sgn(S) in place: v += T k2 sgn(S)."""
     S = law.gamma * x.e + x.de  # eq. (13)
-    law.v += dt * law.k2 * np.sign(S)
+    law.v += dt * law.k2 * sgn(S)
 
 
 def _equivalent_control(law: _Equivalent, x: TrackingState | BatchState) -> FloatArray:
