@@ -41,6 +41,7 @@ from robust_ctrl.task_space import (
     WaypointPath,
     frame_positions,
 )
+from robust_ctrl.units import dof_units
 
 
 class ReferencePoint(NamedTuple):
@@ -672,7 +673,7 @@ class TaskSpaceReference(Reference):
         """
         pose = _pose(robot, pose)
         if center is None:
-            center = frame_positions(robot, _frame(robot, frame), pose[None])[0]
+            center = frame_positions(robot, frame, pose[None])[0]
         path = CirclePath(center, radius, frequency, normal, phase)
         return cls(
             robot,
@@ -719,7 +720,7 @@ class TaskSpaceReference(Reference):
             raise ConfigurationError("give exactly one of end and displacement")
         pose = _pose(robot, pose)
         first = (
-            frame_positions(robot, _frame(robot, frame), pose[None])[0]
+            frame_positions(robot, frame, pose[None])[0]
             if start is None
             else as_vector("start", start, 3)
         )
@@ -832,15 +833,6 @@ class TaskSpaceReference(Reference):
         return float(np.max(self.task_error(log.t[after], log.q[after])))
 
 
-def _frame(robot: RobotModel, frame: object) -> str:
-    if not isinstance(frame, str) or not robot.model.existFrame(frame):
-        raise ConfigurationError(
-            f"frame {frame!r} does not exist; frames are "
-            f"{[f.name for f in robot.model.frames]}"
-        )
-    return frame
-
-
 def _pose(robot: RobotModel, pose: ArrayLike | None) -> FloatArray:
     """The reference pose, shape (nq,): default_reference's centre when None."""
     check_type("robot", robot, RobotModel, "robust_ctrl.RobotModel")
@@ -885,7 +877,8 @@ def _check_limits(
             continue
         k, j = np.unravel_index(int(np.argmax(excess > 0.0)), excess.shape)
         value = q[k, limits.position_index[j]] if values is None else values[k, j]
-        unit = "rad" if kind == "position" else "rad/s"
+        joint = dof_units(robot.model)[j]  # m and m/s on a prismatic joint
+        unit = joint.position if kind == "position" else joint.velocity
         raise ConfigurationError(
             f"the task-space reference leaves joint {robot.dof_names[j]!r}'s "
             f"{kind} limits [{low[j]:.4g}, {high[j]:.4g}] {unit} at t = "

@@ -36,7 +36,13 @@ from robust_ctrl.controllers.base import (
     stacked,
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
-from robust_ctrl.controllers.section6 import PAPER_GAMMA, PAPER_KD, PAPER_KP
+from robust_ctrl.controllers.section6 import (
+    PAPER_DURATION,
+    PAPER_GAMMA,
+    PAPER_KD,
+    PAPER_KP,
+    paper_reference,
+)
 from robust_ctrl.controllers.smc import (
     DEFAULT_FRICTION_COMPENSATION,
     FrictionCompensation,
@@ -48,6 +54,8 @@ from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.friction import JointFriction
 from robust_ctrl.native import NativeLaw
 from robust_ctrl.nominal import NominalModel, as_nominal
+from robust_ctrl.robots.scara import load_scara
+from robust_ctrl.sign import sgn
 from robust_ctrl.uncertainty import (
     UncertaintyDistribution,
     add_payload,
@@ -336,13 +344,13 @@ def _torque(
 ) -> FloatArray:
     """u_0 + k1 |S|^(1/2) sgn(S) + v, one run (nv,) or a batch (B, nv)."""
     S = law.gamma * x.e + x.de  # eq. (13)
-    return u0 + law.k1 * np.sqrt(np.abs(S)) * np.sign(S) + law.v
+    return u0 + law.k1 * np.sqrt(np.abs(S)) * sgn(S) + law.v
 
 
 def _twist(law: _Twisting, x: TrackingState | BatchState, dt: float) -> None:
     """One forward-Euler step of dv/dt = k2 sgn(S) in place: v += T k2 sgn(S)."""
     S = law.gamma * x.e + x.de  # eq. (13)
-    law.v += dt * law.k2 * np.sign(S)
+    law.v += dt * law.k2 * sgn(S)
 
 
 def _equivalent_control(law: _Equivalent, x: TrackingState | BatchState) -> FloatArray:
@@ -371,7 +379,9 @@ def rate_bounds(basis: DesignBasis) -> tuple[FloatArray, FloatArray]:
     |theta_p| <= the declared half-width, and its rate is at most
     sum_p |theta_p| |ds_p / dt|. A reference has no jerk, so ds_p / dt comes
     from central finite differences (one-sided at the ends) of s_p over the
-    basis's reference samples; viscous friction's rate v ddq_d is exact.
+    basis's reference samples; viscous friction's rate v ddq_d is exact
+    (v's spread: ``friction`` times the model's, or the farthest end of its
+    absolute bounds from the model's).
     Coulomb friction's jumps (where dq changes sign) and a declared
     disturbance (the set bounds its amplitude, not its rate) have no bounded
     rate and are not counted.
@@ -410,7 +420,13 @@ def rate_bounds(basis: DesignBasis) -> tuple[FloatArray, FloatArray]:
     if frame is not None and u.payload_mass > 0.0:
         loaded = along(RigidBodyDynamics(add_payload(nominal, frame, 1.0)))
         mismatch += u.payload_mass * rate(loaded - base)
-    mismatch += u.friction * np.abs(nominal.viscous * ddq_d)
+    if u.viscous is None:
+        mismatch += u.friction * np.abs(nominal.viscous * ddq_d)
+    else:
+        # absolute bounds: the true coefficient's farthest end from the model's
+        (lo, hi), _ = u.friction_bounds(nominal)
+        spread = np.maximum(np.abs(lo - nominal.viscous), np.abs(hi - nominal.viscous))
+        mismatch += spread * np.abs(ddq_d)
     required = rate(base) + nominal.viscous * np.abs(ddq_d) + mismatch
     return mismatch.max(axis=0), required.max(axis=0)
 
@@ -548,10 +564,6 @@ def _swing(basis: DesignBasis, k1: FloatArray) -> FloatArray:
 @functools.cache
 def _paper_basis() -> DesignBasis:
     """The SCARA's basis at the paper's rate and declared +-15 %, built once."""
-    # imported here: the paper's scenario imports every law (registry)
-    from robust_ctrl.paper import PAPER_DURATION, paper_reference
-    from robust_ctrl.robots.scara import load_scara
-
     return DesignBasis.build(
         load_scara(),
         paper_reference(),
