@@ -770,12 +770,14 @@ class TaskSpaceReference(Reference):
             knot_spacing=knot_spacing,
         )
 
-    def tangent(self, t: float):
+    def tangent(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Offset from q(0) and its two derivatives at ``t``, each (nv,)."""
         x, dx, ddx = self.tangent_many(np.array([float(t)]))
         return x[0], dx[0], ddx[0]
 
-    def tangent_many(self, times: FloatArray):
+    def tangent_many(
+        self, times: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Offsets, velocities and accelerations at times (T,), each (T, nv)."""
         times = np.asarray(times, dtype=float)
         duration = self.path.duration

@@ -257,6 +257,8 @@ Bounds = tuple[float | tuple[float, ...], float | tuple[float, ...]]
 
 def _bounds_of(name: str, value: object) -> Bounds:
     """``value`` as (lo, hi) with 0 <= lo <= hi, finite; scalars or vectors."""
+    if isinstance(value, np.ndarray) and value.ndim in (1, 2):
+        value = list(value)  # shape (2,) or (2, nv): the two ends
     if not isinstance(value, (tuple, list)) or len(value) != 2:
         raise ConfigurationError(
             f"{name} must be a pair (lo, hi) of bounds in SI units (a scalar or "
