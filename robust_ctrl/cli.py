@@ -1571,6 +1571,12 @@ def _uncertainty(
     noise, initial error; a box's inertia reading).
     """
     frame = None
+    if args.payload_frame is not None and not args.payload > 0.0:
+        # a frame alone declares nothing: the user meant a payload
+        raise ConfigurationError(
+            f"--payload-frame: {args.payload_frame!r} carries no payload; give "
+            "--payload KG > 0 with it"
+        )
     if args.payload > 0.0:
         frame = args.payload_frame or ("tool0" if args.robot in (None, SCARA) else None)
         if frame is None:
@@ -1617,9 +1623,10 @@ def _check_feasible(problem: TrackingProblem) -> None:
     """Refuse a reference the runs would refuse, with a centre that fits."""
     error = problem.design.infeasibility_error(torque=problem.effort_limits)
     if error is not None:
-        raise with_proposal(
+        refusal = with_proposal(
             error, problem.design.basis, problem.reference, problem.effort_limits
         )
+        raise ConfigurationError(f"--reference: {refusal}") from refusal
 
 
 def _shows_warnings(args: argparse.Namespace) -> bool:

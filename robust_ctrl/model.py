@@ -225,25 +225,38 @@ def check_model(model: pin.Model) -> None:
     _check_moves_inertia(model)
 
 
-def _scan_urdf(xml: str) -> dict[str, str]:
+def _scan_urdf(xml: str, source: str = "xml") -> dict[str, str]:
     """What Pinocchio's URDF parser does not say: mimic joints, effort signs.
+
+    Also refuses a document that is not XML or not a ``<robot>`` before
+    Pinocchio's parser sees it: urdfdom prints its own lines to stderr for
+    those, beside the error it raises.
 
     Args:
         xml: The URDF document.
+        source: What ``xml`` is, for the message (e.g. "URDF path 'a.urdf'").
 
     Returns:
         The moving joints that mimic another, as ``{joint: mimicked joint}``
-        (Pinocchio loads them as independent joints); empty if ``xml`` does
-        not parse (Pinocchio then says why).
+        (Pinocchio loads them as independent joints).
 
     Raises:
+        ConfigurationError: If ``xml`` does not parse as XML or its root
+            element is not ``<robot>``.
         InconsistentModelError: If a moving joint has a negative effort
             limit (Pinocchio refuses it without naming the joint).
     """
     try:
         root = ElementTree.fromstring(xml)
-    except ElementTree.ParseError:
-        return {}
+    except ElementTree.ParseError as error:
+        raise ConfigurationError(
+            f"{source} is not a valid URDF: not XML ({error})"
+        ) from error
+    if root.tag != "robot":
+        raise ConfigurationError(
+            f"{source} is not a valid URDF: its root element is <{root.tag}>, "
+            "not <robot>"
+        )
     mimics = {}
     for joint in root.iter("joint"):
         name = joint.get("name", "")
@@ -639,7 +652,7 @@ class RobotModel:
             raise ConfigurationError(
                 f"URDF path {str(urdf)!r} is not a valid URDF: not text ({error})"
             ) from error
-        mimics = _scan_urdf(text)
+        mimics = _scan_urdf(text, f"URDF path {str(urdf)!r}")
         try:
             model, collision, visual = pin.buildModelsFromUrdf(
                 str(urdf), package_dirs or [str(urdf.parent)]

@@ -37,6 +37,7 @@ from robust_ctrl.simulation import (
     Outcome,
     RunSummary,
     SimulationLog,
+    instants_of,
     simulate_many,
 )
 from robust_ctrl.spec import TrackingSpec, Verdict
@@ -210,7 +211,9 @@ class TrackingProblem(CarriesRunOptions):
             TypeError: If ``nominal``, ``true``, ``reference``,
                 ``uncertainty`` or ``options`` is not of its type.
             ValueError: If ``true`` does not have the nominal model's joints,
-                the reference does not fit, or an argument is out of range.
+                the reference does not fit, ``controllers`` is empty, the
+                duration is shorter than one control period, or an argument
+                is out of range.
 
         Warns:
             DesignNotice: When the control period was chosen for you.
@@ -243,6 +246,11 @@ class TrackingProblem(CarriesRunOptions):
             raise ArgumentTypeError(
                 f"controllers must be a sequence of controller keys, got "
                 f"{controllers!r}"
+            )
+        if not controllers:
+            raise ConfigurationError(
+                "controllers must hold at least one controller key, among "
+                f"{CONTROLLER_NAMES}"
             )
         check_type("parameters", parameters, Mapping, "mapping", optional=True)
         for name, replaced in (parameters or {}).items():
@@ -283,6 +291,9 @@ class TrackingProblem(CarriesRunOptions):
                 ControlPeriodWarning,
                 stacklevel=2,
             )
+        # before the design (a second or more): a run shorter than one period
+        # would be refused by every simulation of the problem
+        instants_of(duration, control_period)
         basis = DesignBasis.build(
             nominal,
             reference,

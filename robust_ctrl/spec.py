@@ -297,9 +297,15 @@ def key_values(text: str, option: str, known: Sequence[str]) -> dict[str, str]:
         Key -> its raw value, stripped.
 
     Raises:
-        ConfigurationError: On a clause that is not key=value, an unknown
-            key or one given twice (the message names ``option``).
+        ConfigurationError: On an empty text, a clause that is not
+            key=value, an unknown key or one given twice (the message names
+            ``option``).
     """
+    if not text.strip(" ,"):
+        # an empty option is a slip (an unset shell variable), not "defaults"
+        raise ConfigurationError(
+            f"{option}: empty; give key=value,... (keys: {', '.join(sorted(known))})"
+        )
     values: dict[str, str] = {}
     for item in re.split(r",(?![^\[]*\])", text.strip()):
         if not item.strip():

@@ -28,7 +28,9 @@ from robust_ctrl import (
     simulate_many,
 )
 from robust_ctrl.paper import paper_reference
+from robust_ctrl.reference import TaskSpaceReference, default_reference
 from robust_ctrl.sensor import Sensor
+from robust_ctrl.uncertainty import UncertaintyDistribution
 
 #: 100 control periods of the default 1e-4 s.
 DURATION = 0.01
@@ -340,3 +342,79 @@ def test_a_delay_as_long_as_the_run_is_refused(plant, reference):
     # with delay d the first torque acts on the state at t = 0 for d + 1
     # instants: the PD torque stays that of instant 0 until instant d
     np.testing.assert_array_equal(log.tau[99], log.tau[0])
+
+
+# --- hostile inputs to the robot API: a ConfigurationError naming the parameter
+
+
+NAN = float("nan")
+
+
+@pytest.mark.parametrize(
+    ("build", "match"),
+    [
+        (lambda arm: default_reference(arm, center=[0.0, 0.0]), r"center .*\(4,\)"),
+        (lambda arm: default_reference(arm, center=[0, 0, 0, NAN]), "center .*finite"),
+        (lambda arm: default_reference(arm, center="nosuch"), "center: .* 'nosuch'"),
+        (lambda arm: default_reference(arm, amplitude=0.0), "amplitude .* > 0"),
+        (lambda arm: default_reference(arm, amplitude=-0.1), "amplitude .* > 0"),
+        (lambda arm: default_reference(arm, frequency=NAN), "frequency .* > 0"),
+        (lambda arm: TaskSpaceReference.circle(arm, "tool0", radius=0), "radius"),
+        (lambda arm: TaskSpaceReference.circle(arm, "tool0", radius=NAN), "radius"),
+        (lambda arm: TaskSpaceReference.circle(arm, "nosuch"), "frame 'nosuch'"),
+        (
+            lambda arm: TaskSpaceReference.circle(arm, "tool0", normal=(0, 0, 0)),
+            "normal must be a non-zero",
+        ),
+        (
+            lambda arm: TaskSpaceReference.circle(arm, "tool0", normal=(0, 0, NAN)),
+            "normal must be finite",
+        ),
+        (
+            lambda arm: TaskSpaceReference.circle(arm, "tool0", frequency=NAN),
+            "frequency",
+        ),
+        (lambda arm: UncertaintyDistribution(viscous=(2, 1)), "viscous needs lo <= hi"),
+        (lambda arm: UncertaintyDistribution(coulomb=(-1, 1)), "coulomb lo .* >= 0"),
+        (lambda arm: UncertaintyDistribution(viscous=(0, NAN)), "viscous hi .* finite"),
+        (
+            lambda arm: TrackingProblem.for_robot(arm, control_period=0.0),
+            "control_period .* > 0",
+        ),
+        # before: accepted, a problem with no law to run
+        (
+            lambda arm: TrackingProblem.for_robot(
+                arm, controllers=[], control_period=1e-3
+            ),
+            "controllers must hold at least one",
+        ),
+        # before: designed (a second or more), then every run refused it
+        (
+            lambda arm: TrackingProblem.for_robot(
+                arm, duration=5e-4, control_period=1e-3
+            ),
+            r"duration \(0.0005 s\) is shorter than one control period",
+        ),
+        # before: Pinocchio's parser refused these after urdfdom printed its
+        # own lines to stderr
+        (lambda arm: RobotModel.from_urdf_string("<<<"), "xml .* not XML"),
+        (
+            lambda arm: RobotModel.from_urdf_string("<notrobot/>"),
+            "root element is <notrobot>, not <robot>",
+        ),
+    ],
+)
+def test_hostile_robot_api_input_names_the_parameter(scara, build, match):
+    # on the SCARA as a robot: joint3 prismatic, a frame tool0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the design's notices are not refusals
+        with pytest.raises(ConfigurationError, match=match):
+            build(scara)
+
+
+def test_a_urdf_file_that_is_no_xml_is_refused_before_urdfdom_prints(tmp_path, capfd):
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text("<robot name='x'><link name='a'></robot>")  # unclosed <link>
+    with pytest.raises(ConfigurationError, match=r"URDF path .*arm\.urdf.* not XML"):
+        RobotModel.from_urdf(urdf)
+    assert capfd.readouterr().err == ""

@@ -10,6 +10,10 @@ bug to trigger); ``main``'s handling is what runs.
 import subprocess
 import sys
 
+import pytest
+
+from robust_ctrl.cli import main
+
 SCRIPT = [sys.executable, "-m", "robust_ctrl.cli"]
 
 
@@ -77,3 +81,98 @@ def test_an_os_error_on_the_users_own_path_is_one_line(tmp_path):
     lines = result.stderr.splitlines()
     assert len(lines) == 1, result.stderr
     assert lines[0].startswith("robust-ctrl: error: ") and str(given) in lines[0]
+
+
+# --- hostile inputs to the robot commands: one line, exit 2, nothing written --
+
+NOT_XML = "not xml at all <<<"
+NOT_A_ROBOT = '<?xml version="1.0"?><notrobot/>'
+
+
+@pytest.mark.parametrize(
+    ("text", "reason"),
+    [(NOT_XML, "not XML"), (NOT_A_ROBOT, "root element is <notrobot>")],
+)
+def test_a_urdf_that_is_no_robot_is_one_line_and_urdfdom_says_nothing(
+    tmp_path, capfd, text, reason
+):
+    # before: urdfdom's parser printed two lines of its own (Error=XML_ERROR_
+    # PARSING ... model.cpp) on the process's stderr above the toolkit's line;
+    # capfd sees what C++ writes to file descriptor 2
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(text)
+    assert main(["design", "--robot", str(urdf)]) == 2
+    captured = capfd.readouterr()
+    (line,) = captured.err.splitlines()
+    assert line.startswith("robust-ctrl: error: --robot: ")
+    assert reason in line and str(urdf) in line
+    assert captured.out == ""
+
+
+@pytest.mark.parametrize(
+    ("argv", "option"),
+    [
+        # a frame alone declared nothing (payload 0 kg), even a missing frame
+        (["design", "--robot", "scara", "--payload-frame", "tool0"], "--payload-frame"),
+        (
+            ["track", "--robot", "scara", "--payload", "0", "--payload-frame", "tool0"],
+            "--payload-frame",
+        ),
+        (
+            ["robustness", "--robot", "scara", "--payload-frame", "nosuch"],
+            "--payload-frame",
+        ),
+        (["montecarlo", "--payload-frame", "tool0"], "--payload-frame"),
+        # an empty key=value option is a slip, not "the defaults"
+        (["design", "--robot", "scara", "--reference", ""], "--reference"),
+        (["design", "--robot", "scara", "--reference", " , "], "--reference"),
+        (["montecarlo", "--robot", "scara", "--spec", ""], "--spec"),
+        # a centre past joint3's travel: the refusal names the option to change
+        (
+            ["track", "--robot", "scara", "--reference", "center=[0 0 100 0]"],
+            "--reference",
+        ),
+        (
+            ["montecarlo", "--robot", "scara", "--reference", "center=[0 0 100 0]"],
+            "--reference",
+        ),
+        (["track", "--robot", "scara", "--duration", "0.0005"], "--duration"),
+        (["montecarlo", "--robot", "scara", "--duration", "0.0005"], "--duration"),
+        (["robustness", "--robot", "scara", "--duration", "0.0005"], "--duration"),
+    ],
+)
+def test_hostile_robot_options_are_one_line_naming_the_option(
+    tmp_path, capfd, argv, option
+):
+    outputs = {
+        "track": [
+            "--json",
+            str(tmp_path / "t.json"),
+            "--plot",
+            str(tmp_path / "t.png"),
+        ],
+        "montecarlo": ["--runs", "1", "--out", str(tmp_path / "c.csv")],
+        "robustness": ["--json", str(tmp_path / "r.json")],
+        "design": [],
+    }[argv[0]]
+    short = [] if "--duration" in argv else ["--duration", "0.01"]
+    assert main([*argv, *outputs, *short]) == 2
+    captured = capfd.readouterr()
+    lines = captured.err.splitlines()
+    assert len(lines) == 1, captured.err
+    text = lines[0].removeprefix("robust-ctrl: error: ").removeprefix("argument ")
+    assert text.startswith(f"{option}: "), lines[0]
+    assert "Traceback" not in captured.err
+    # checked before any work: no output was started
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_refused_centre_is_proposed_quoted_for_the_shell(capfd):
+    # the proposal is pasted back as one argument: unquoted, the shell splits
+    # center=[a b c d] at its spaces
+    argv = ["track", "--robot", "scara", "--reference", "center=[0 0 100 0]"]
+    assert main([*argv, "--duration", "0.01"]) == 2
+    (line,) = capfd.readouterr().err.splitlines()
+    assert "--reference 'center=[...]'" in line
+    center = line.split("fits centred at center=[", 1)[1].split("]", 1)[0]
+    assert len(center.split()) == 4

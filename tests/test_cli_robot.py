@@ -190,7 +190,9 @@ def test_a_refused_reference_is_refused_before_any_run_with_a_centre(tmp_path, c
     assert main(["design", *argv, "--controllers", "smc_sat"]) == 0
     report = capsys.readouterr().out
     assert "INFEASIBLE" in report
-    assert f"A run would be refused: {line.split('error: ', 1)[1]}" in report
+    assert (
+        f"A run would be refused: {line.split('error: --reference: ', 1)[1]}" in report
+    )
     accepted = run(["design", *argv, "--reference", f"center=[{center}]"])
     assert accepted.returncode == 0, accepted.stderr
     assert "A run would be refused" not in accepted.stdout

@@ -182,8 +182,8 @@ def with_proposal(
         shown = " ".join(f"{v:.12g}" for v in center)
         tail = (
             f"; this reference's shape fits centred at center=[{shown}] "
-            "(--reference center=[...]), found by a search over poses and "
-            "checked by the same feasibility check"
+            "(on the command line --reference 'center=[...]', quoted), found "
+            "by a search over poses and checked by the same feasibility check"
         )
     proposed = InfeasibleReferenceError(
         str(error) + tail,
