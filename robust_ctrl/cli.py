@@ -1368,6 +1368,7 @@ def _montecarlo(args: argparse.Namespace) -> int:
         "initial_error": args.initial_error,
     }
     if args.robot is None:
+        _refuse_arm_options(args)
         distribution = _uncertainty(args, load_scara(), **drawn)
         scenario = _scenario(args)
         _check_run(scenario, "--duration, --control-period")
@@ -1472,6 +1473,7 @@ def _robustness(args: argparse.Namespace) -> int:
         check_output_file(args.json, "--json")
     progress = _progress(args)
     if args.robot is None:
+        _refuse_arm_options(args)
         declared = _uncertainty(args, load_scara(), inertia_scaling="none")
         scenario = _scenario(args)
         _check_run(scenario, "--duration, --control-period")
@@ -1510,6 +1512,29 @@ def _robustness(args: argparse.Namespace) -> int:
         with _writing("--json", args.json), atomic_write(args.json) as handle:
             json.dump(study_to_json(study), handle, indent=2)
     return 0
+
+
+def _refuse_arm_options(args: argparse.Namespace) -> None:
+    """Refuse the arm options a command without ``--robot`` would ignore.
+
+    Without ``--robot``, montecarlo and robustness run the paper's scenario
+    (its SCARA, reference and Section 6 gains), which none of them changes.
+    """
+    given = {
+        "--package-dir": bool(args.package_dir),
+        "--locked-joints": bool(args.locked_joints),
+        "--fixed-base": args.fixed_base,
+        "--armature": args.armature is not None,
+        "--reference": bool(args.reference),
+    }
+    for option, present in given.items():
+        if present:
+            raise ConfigurationError(
+                f"{option}: needs --robot; without it {args.command} runs the "
+                "paper's Section 6 scenario (its SCARA, reference and gains), "
+                f"which {option} would not change (--robot {SCARA}: the SCARA "
+                "with its laws designed for it)"
+            )
 
 
 def _load_robot(args: argparse.Namespace) -> RobotModel:

@@ -252,7 +252,7 @@ def _scan_urdf(xml: str, source: str = "xml") -> dict[str, str]:
         raise ConfigurationError(
             f"{source} is not a valid URDF: not XML ({error})"
         ) from error
-    if root.tag != "robot":
+    if root.tag.rpartition("}")[2] != "robot":  # a default xmlns prefixes tags
         raise ConfigurationError(
             f"{source} is not a valid URDF: its root element is <{root.tag}>, "
             "not <robot>"

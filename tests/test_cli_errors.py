@@ -139,6 +139,13 @@ def test_a_urdf_that_is_no_robot_is_one_line_and_urdfdom_says_nothing(
         (["track", "--robot", "scara", "--duration", "0.0005"], "--duration"),
         (["montecarlo", "--robot", "scara", "--duration", "0.0005"], "--duration"),
         (["robustness", "--robot", "scara", "--duration", "0.0005"], "--duration"),
+        # before: without --robot the paper's scenario ran, these ignored
+        (["montecarlo", "--reference", "amplitude=0.2"], "--reference"),
+        (["montecarlo", "--armature", "0"], "--armature"),
+        (["montecarlo", "--locked-joints", "joint4"], "--locked-joints"),
+        (["montecarlo", "--fixed-base"], "--fixed-base"),
+        (["robustness", "--package-dir", "."], "--package-dir"),
+        (["robustness", "--reference", "frequency=2"], "--reference"),
     ],
 )
 def test_hostile_robot_options_are_one_line_naming_the_option(
