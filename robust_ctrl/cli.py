@@ -1004,9 +1004,10 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     """The command line, and each subcommand's parser by name."""
     parser = _Parser(
         prog=PROG,
-        description="Robust trajectory tracking on Pinocchio: the paper's "
-        "benchmark, Monte Carlo campaigns, robustness margins and worst cases, "
-        "the SCARA URDF.",
+        description="Robust trajectory tracking on Pinocchio: laws designed "
+        "for any arm (--robot: an example-robot-data name or a URDF) and "
+        "tracked, the paper's benchmark, Monte Carlo campaigns, robustness "
+        "margins and worst cases, the SCARA URDF.",
         epilog=f"'{PROG} COMMAND --help' describes each command.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -1042,7 +1043,8 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
         ),
         (
             "montecarlo",
-            "robustness campaign over random plants around Section 6's SCARA",
+            "robustness campaign over random plants around Section 6's SCARA "
+            "or --robot",
             MONTECARLO_DESCRIPTION,
             _montecarlo_parser,
         ),
@@ -1539,6 +1541,10 @@ def _refuse_arm_options(args: argparse.Namespace) -> None:
 
 def _load_robot(args: argparse.Namespace) -> RobotModel:
     """The arm ``--robot`` names, loaded as its options say (warnings shown)."""
+    if args.robot is not None and not args.robot.strip():
+        raise ConfigurationError(
+            f"--robot: empty; give an example-robot-data name, a .urdf file or {SCARA}"
+        )
     name = args.robot or SCARA
     locked = args.locked_joints
     is_file = name.lower().endswith(".urdf") or Path(name).exists()
@@ -1565,7 +1571,20 @@ def _load_robot(args: argparse.Namespace) -> RobotModel:
             raise ConfigurationError(
                 "--locked-joints:" + message.partition(":")[2]
             ) from error
+        if "floating-base models are not supported" in message:
+            # the library's remedy names its keywords; say the options instead
+            raise ConfigurationError(
+                f"--robot: {message.partition('. To control')[0]}: pass "
+                "--fixed-base to lock a floating root joint, or --locked-joints "
+                "to freeze it at 0"
+            ) from error
         raise ConfigurationError(f"--robot: {message}") from error
+    if robot.nv == 0:
+        option = "--locked-joints" if locked else "--robot"
+        raise ConfigurationError(
+            f"{option}: {robot.name!r} has no moving joint left (nv = 0): "
+            "nothing to control"
+        )
     if args.armature is not None:
         robot = robot.with_armature(args.armature)
     return robot

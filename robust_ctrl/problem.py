@@ -211,7 +211,8 @@ class TrackingProblem(CarriesRunOptions):
             TypeError: If ``nominal``, ``true``, ``reference``,
                 ``uncertainty`` or ``options`` is not of its type.
             ValueError: If ``true`` does not have the nominal model's joints,
-                the reference does not fit, ``controllers`` is empty, the
+                the reference does not fit, ``nominal`` has no moving
+                joint, ``controllers`` is empty, the
                 duration is shorter than one control period, or an argument
                 is out of range.
 
@@ -246,6 +247,11 @@ class TrackingProblem(CarriesRunOptions):
             raise ArgumentTypeError(
                 f"controllers must be a sequence of controller keys, got "
                 f"{controllers!r}"
+            )
+        if nominal.nv == 0:
+            raise ConfigurationError(
+                f"nominal {nominal.name!r} has no moving joint (nv = 0): "
+                "nothing to control"
             )
         if not controllers:
             raise ConfigurationError(

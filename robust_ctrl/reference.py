@@ -328,12 +328,18 @@ def default_reference(
 
     Raises:
         TypeError: If ``model`` is neither.
-        ConfigurationError: On an amplitude that is not > 0 of shape (nv,),
-            an unknown pose name, or a centre of the wrong shape.
+        ConfigurationError: On a model without a moving joint, an
+            amplitude that is not > 0 of shape (nv,), an unknown pose name,
+            or a centre of the wrong shape.
     """
     if isinstance(model, RobotModel):
         model = model.model
     check_type("model", model, pin.Model, "RobotModel or a pinocchio.Model")
+    if model.nv == 0:
+        raise ConfigurationError(
+            f"model {model.name!r} has no moving joint (nv = 0): a reference "
+            "needs at least one"
+        )
     frequency = as_positive("frequency", frequency)
     per_joint = np.ndim(amplitude) > 0
     if per_joint:

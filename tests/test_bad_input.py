@@ -418,3 +418,18 @@ def test_a_urdf_file_that_is_no_xml_is_refused_before_urdfdom_prints(tmp_path, c
     with pytest.raises(ConfigurationError, match=r"URDF path .*arm\.urdf.* not XML"):
         RobotModel.from_urdf(urdf)
     assert capfd.readouterr().err == ""
+
+
+def test_a_model_without_a_moving_joint_has_no_reference_and_no_problem():
+    # before: default_reference raised an IndexError on nv = 0
+    rigid = RobotModel.from_urdf_string(
+        "<robot name='rigid'><link name='base'/><link name='tool'><inertial>"
+        "<mass value='1'/><inertia ixx='1' iyy='1' izz='1' ixy='0' ixz='0' "
+        "iyz='0'/></inertial></link><joint name='f' type='fixed'>"
+        "<parent link='base'/><child link='tool'/></joint></robot>"
+    )
+    assert rigid.nv == 0
+    with pytest.raises(ConfigurationError, match=r"'rigid' has no moving joint"):
+        default_reference(rigid)
+    with pytest.raises(ConfigurationError, match=r"nominal 'rigid' has no moving"):
+        TrackingProblem.for_robot(rigid, control_period=1e-3)

@@ -183,3 +183,54 @@ def test_the_refused_centre_is_proposed_quoted_for_the_shell(capfd):
     assert "--reference 'center=[...]'" in line
     center = line.split("fits centred at center=[", 1)[1].split("]", 1)[0]
     assert len(center.split()) == 4
+
+
+RIGID = (
+    "<robot name='rigid'><link name='base'/><link name='tool'><inertial>"
+    "<mass value='1'/><inertia ixx='1' iyy='1' izz='1' ixy='0' ixz='0' iyz='0'/>"
+    "</inertial></link><joint name='f' type='fixed'><parent link='base'/>"
+    "<child link='tool'/></joint></robot>"
+)
+FLOATING = (
+    "<robot name='flo'><link name='world'/><link name='base'><inertial>"
+    "<mass value='1'/><inertia ixx='1' iyy='1' izz='1' ixy='0' ixz='0' iyz='0'/>"
+    "</inertial></link><joint name='root' type='floating'><parent link='world'/>"
+    "<child link='base'/></joint></robot>"
+)
+
+
+@pytest.mark.parametrize(
+    ("argv", "option", "says"),
+    [
+        # before: '' fell back to the default arm, the SCARA
+        (["--robot", ""], "--robot", "empty"),
+        # before: an IndexError traceback inside default_reference
+        (["--robot", "{rigid}"], "--robot", "no moving joint"),
+        (
+            [
+                "--robot",
+                "scara",
+                "--locked-joints",
+                "joint1",
+                "joint2",
+                "joint3",
+                "joint4",
+            ],
+            "--locked-joints",
+            "no moving joint",
+        ),
+        # before: the remedy named fixed_base=True and RobotModel.from_urdf
+        (["--robot", "{floating}"], "--robot", "pass --fixed-base"),
+    ],
+)
+def test_an_arm_with_nothing_to_control_is_one_line(
+    tmp_path, capfd, argv, option, says
+):
+    (tmp_path / "rigid.urdf").write_text(RIGID)
+    (tmp_path / "floating.urdf").write_text(FLOATING)
+    paths = {"rigid": tmp_path / "rigid.urdf", "floating": tmp_path / "floating.urdf"}
+    assert main(["design", *(a.format(**paths) for a in argv)]) == 2
+    captured = capfd.readouterr()
+    (line,) = captured.err.splitlines()
+    assert line.startswith(f"robust-ctrl: error: {option}: "), line
+    assert says in line and "fixed_base=True" not in line
