@@ -838,8 +838,9 @@ class TaskSpaceReference(Reference):
         return float(np.max(self.task_error(log.t[after], log.q[after])))
 
 
-def _frame(robot: RobotModel, frame: object) -> str:
-    if not isinstance(frame, str) or not robot.model.existFrame(frame):
+def _frame(robot: RobotModel, frame: str) -> str:
+    check_type("frame", frame, str, "frame name (str)")
+    if not robot.model.existFrame(frame):
         raise ConfigurationError(
             f"frame {frame!r} does not exist; frames are "
             f"{[f.name for f in robot.model.frames]}"

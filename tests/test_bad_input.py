@@ -433,3 +433,9 @@ def test_a_model_without_a_moving_joint_has_no_reference_and_no_problem():
         default_reference(rigid)
     with pytest.raises(ConfigurationError, match=r"nominal 'rigid' has no moving"):
         TrackingProblem.for_robot(rigid, control_period=1e-3)
+
+
+def test_a_frame_that_is_no_name_is_a_type_error(scara):
+    # before: "frame 3 does not exist", as if 3 were a name
+    with pytest.raises(TypeError, match=r"frame must be a frame name \(str\)"):
+        TaskSpaceReference.circle(scara, 3)
