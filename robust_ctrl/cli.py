@@ -1169,9 +1169,10 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     """The command line, and each subcommand's parser by name."""
     parser = _Parser(
         prog=PROG,
-        description="Robust trajectory tracking on Pinocchio: the paper's "
-        "benchmark, Monte Carlo campaigns, robustness margins and worst cases, "
-        "the SCARA URDF.",
+        description="Robust trajectory tracking on Pinocchio: laws designed "
+        "for any arm (--robot: an example-robot-data name or a URDF) and "
+        "tracked, the paper's benchmark, Monte Carlo campaigns, robustness "
+        "margins and worst cases, the SCARA URDF.",
         epilog=f"'{PROG} COMMAND --help' describes each command.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -1207,7 +1208,8 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
         ),
         (
             "montecarlo",
-            "robustness campaign over random plants around Section 6's SCARA",
+            "robustness campaign over random plants around Section 6's SCARA "
+            "or --robot",
             MONTECARLO_DESCRIPTION,
             _montecarlo_parser,
         ),
@@ -1533,6 +1535,7 @@ def _montecarlo(args: argparse.Namespace) -> int:
         "initial_error": args.initial_error,
     }
     if args.robot is None:
+        _refuse_arm_options(args)
         distribution = _uncertainty(args, load_scara(), **drawn)
         scenario = _scenario(args)
         _check_run(scenario, "--duration, --control-period")
@@ -1652,6 +1655,7 @@ def _robustness(args: argparse.Namespace) -> int:
         check_output_file(args.json, "--json")
     progress = _progress(args)
     if args.robot is None:
+        _refuse_arm_options(args)
         declared = _uncertainty(args, load_scara(), inertia_scaling="none")
         scenario = _scenario(args)
         _check_run(scenario, "--duration, --control-period")
@@ -1692,8 +1696,35 @@ def _robustness(args: argparse.Namespace) -> int:
     return 0
 
 
+def _refuse_arm_options(args: argparse.Namespace) -> None:
+    """Refuse the arm options a command without ``--robot`` would ignore.
+
+    Without ``--robot``, montecarlo and robustness run the paper's scenario
+    (its SCARA, reference and Section 6 gains), which none of them changes.
+    """
+    given = {
+        "--package-dir": bool(args.package_dir),
+        "--locked-joints": bool(args.locked_joints),
+        "--fixed-base": args.fixed_base,
+        "--armature": args.armature is not None,
+        "--reference": bool(args.reference),
+    }
+    for option, present in given.items():
+        if present:
+            raise ConfigurationError(
+                f"{option}: needs --robot; without it {args.command} runs the "
+                "paper's Section 6 scenario (its SCARA, reference and gains), "
+                f"which {option} would not change (--robot {SCARA}: the SCARA "
+                "with its laws designed for it)"
+            )
+
+
 def _load_robot(args: argparse.Namespace) -> RobotModel:
     """The arm ``--robot`` names, loaded as its options say (warnings shown)."""
+    if args.robot is not None and not args.robot.strip():
+        raise ConfigurationError(
+            f"--robot: empty; give an example-robot-data name, a .urdf file or {SCARA}"
+        )
     name = args.robot or SCARA
     locked = args.locked_joints
     is_file = name.lower().endswith(".urdf") or Path(name).exists()
@@ -1720,7 +1751,20 @@ def _load_robot(args: argparse.Namespace) -> RobotModel:
             raise ConfigurationError(
                 "--locked-joints:" + message.partition(":")[2]
             ) from error
+        if "floating-base models are not supported" in message:
+            # the library's remedy names its keywords; say the options instead
+            raise ConfigurationError(
+                f"--robot: {message.partition('. To control')[0]}: pass "
+                "--fixed-base to lock a floating root joint, or --locked-joints "
+                "to freeze it at 0"
+            ) from error
         raise ConfigurationError(f"--robot: {message}") from error
+    if robot.nv == 0:
+        option = "--locked-joints" if locked else "--robot"
+        raise ConfigurationError(
+            f"{option}: {robot.name!r} has no moving joint left (nv = 0): "
+            "nothing to control"
+        )
     if args.armature is not None:
         robot = robot.with_armature(args.armature)
     return robot
@@ -1808,6 +1852,12 @@ def _uncertainty(
             "absolute bounds)"
         )
     frame = None
+    if args.payload_frame is not None and not args.payload > 0.0:
+        # a frame alone declares nothing: the user meant a payload
+        raise ConfigurationError(
+            f"--payload-frame: {args.payload_frame!r} carries no payload; give "
+            "--payload KG > 0 with it"
+        )
     if args.payload > 0.0:
         frame = args.payload_frame or ("tool0" if args.robot in (None, SCARA) else None)
         if frame is None:
@@ -1856,9 +1906,10 @@ def _check_feasible(problem: TrackingProblem) -> None:
     """Refuse a reference the runs would refuse, with a centre that fits."""
     error = problem.design.infeasibility_error(torque=problem.effort_limits)
     if error is not None:
-        raise with_proposal(
+        refusal = with_proposal(
             error, problem.design.basis, problem.reference, problem.effort_limits
         )
+        raise ConfigurationError(f"--reference: {refusal}") from refusal
 
 
 def _shows_warnings(args: argparse.Namespace) -> bool:

@@ -39,6 +39,7 @@ from robust_ctrl._validation import (
     as_finite,
     as_positive,
     as_vector,
+    check_type,
     floats,
 )
 from robust_ctrl.errors import ConfigurationError
@@ -401,10 +402,12 @@ def _frame_id(model: pin.Model, frame: object) -> int:
     """The index of the frame named ``frame``.
 
     Raises:
+        ArgumentTypeError: If ``frame`` is not a str.
         ConfigurationError: If ``frame`` is not the name of one of the
             model's frames (the message lists them).
     """
-    if not isinstance(frame, str) or not model.existFrame(frame):
+    check_type("frame", frame, str, "frame name (str)")
+    if not model.existFrame(frame):
         raise ConfigurationError(
             f"frame {frame!r} does not exist; frames are "
             f"{[f.name for f in model.frames]}"
