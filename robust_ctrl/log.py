@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
+from robust_ctrl.auto_step import SubstepCounts
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.limits import JointLimits
 from robust_ctrl.metrics import (
@@ -114,6 +115,9 @@ class SimulationLog:
             saturation and limit metrics; none when None.
         settle_time: From when the settled error is measured, in s; half
             of the last time when None.
+        substeps: With ``physics_step="auto"``, the substeps the run took
+            per control period (min / mean / max, hits of ``max_substeps``);
+            None for fixed steps. Not saved by :meth:`save`.
     """
 
     t: FloatArray
@@ -131,6 +135,7 @@ class SimulationLog:
     dof_names: tuple[str, ...] | None = None
     limits: JointLimits | None = None
     settle_time: float | None = None
+    substeps: SubstepCounts | None = None
 
     def truncated(self, rows: int) -> SimulationLog:
         """The first ``rows`` rows of every time series."""
@@ -415,6 +420,8 @@ class RunSummary:
         gamma: The controller's gamma, shape (nv,).
         instants: Control instants recorded.
         dof_names: The plant's degree-of-freedom names, or None.
+        substeps: With ``physics_step="auto"``, the substeps taken per
+            control period; None for fixed steps.
     """
 
     t_end: float
@@ -425,6 +432,7 @@ class RunSummary:
     gamma: FloatArray
     instants: int
     dof_names: tuple[str, ...] | None = None
+    substeps: SubstepCounts | None = None
 
 
 class RunningMetrics:

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any, Literal, get_args
 
 from robust_ctrl._validation import as_count, as_positive
+from robust_ctrl.auto_step import DEFAULT_MAX_SUBSTEPS, DEFAULT_STEP_TOLERANCE
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.metrics import settle_time_of
 from robust_ctrl.sensor import Sensor
@@ -83,20 +84,36 @@ class RunOptions:
         control_period: Zero-order-hold period T, in s; finite, > 0.
         physics_step: Integration step h, in s; ``control_period`` when None.
             ``control_period`` must be a whole multiple of it, at most
-            :data:`MAX_SUBSTEPS` times.
+            :data:`MAX_SUBSTEPS` times. ``"auto"``: each run chooses its
+            substeps within every control period by Dormand-Prince 5(4) to
+            meet ``step_tolerance`` (:mod:`robust_ctrl.auto_step`), landing
+            on the control instants.
+        step_tolerance: With ``physics_step="auto"``, the absolute error
+            allowed per control period: one number for q and dq, or a pair
+            (q_tol in rad or m, dq_tol in rad / s or m / s), each finite and
+            > 0; stored as the pair. Default (1e-10, 1e-8).
+        max_substeps: With ``physics_step="auto"``, most substeps per
+            control period, in [1, :data:`MAX_SUBSTEPS`] (default 1000);
+            periods where it binds are counted
+            (:class:`~robust_ctrl.auto_step.SubstepCounts`).
         integrator: ``"rk4"`` (classic fixed-step Runge-Kutta) or
-            ``"semi_implicit_euler"``.
+            ``"semi_implicit_euler"``; with ``physics_step="auto"`` it must
+            be ``"rk4"`` (the automatic step is Runge-Kutta too, of orders
+            5 and 4).
         coulomb_sign: ``"per_stage"``: sgn(dq) at every RK4 stage;
             ``"per_step"``: held from the start of each physics step (see
-            :data:`DEFAULT_COULOMB_SIGN` for why that is the default).
+            :data:`DEFAULT_COULOMB_SIGN` for why that is the default); the
+            automatic step holds it per substep and needs ``"per_step"``.
         engine: Physics engine (:func:`robust_ctrl.physics.make_physics`):
             ``"auto"`` (compiled where it can run the plant, else Python),
             ``"native"`` or ``"python"``; the two compute the same arithmetic.
         threads: Threads the native engine spreads a batch's runs over, a
-            whole number in [1, :data:`MAX_THREADS`]; when None, one per
-            :data:`robust_ctrl.physics.NATIVE_RUNS_PER_THREAD` runs, up to
-            the CPU count. Runs are independent, so results do not depend on
-            it. Campaigns take 1: each worker process is already one core.
+            whole number in [1, :data:`MAX_THREADS`]. When None, a batch of
+            B runs takes min(B, the cores this process may run on
+            (``os.sched_getaffinity``, else ``os.cpu_count()``)): a batch
+            simulated in the user's own process uses its cores. Campaign
+            workers take 1: each worker process is already one core. Runs
+            are independent, so results do not depend on it.
         sensor: Measurement model (one noise stream per run, same seed);
             exact measurement when None.
         delay: Whole control periods between measurement and actuation; >= 0.
@@ -119,7 +136,9 @@ class RunOptions:
     """
 
     control_period: float = DEFAULT_PERIOD
-    physics_step: float | None = None
+    physics_step: float | Literal["auto"] | None = None
+    step_tolerance: float | tuple[float, float] = DEFAULT_STEP_TOLERANCE
+    max_substeps: int = DEFAULT_MAX_SUBSTEPS
     integrator: Integrator = "rk4"
     coulomb_sign: CoulombSign = DEFAULT_COULOMB_SIGN
     engine: Engine = "auto"
@@ -138,7 +157,8 @@ class RunOptions:
 
         period = as_positive("control_period", self.control_period)
         normalize("control_period", period)
-        if self.physics_step is not None:
+        self._check_auto_step()
+        if self.physics_step is not None and self.physics_step != "auto":
             step = as_positive("physics_step", self.physics_step)
             normalize("physics_step", step)
             ratio = period / step
@@ -197,18 +217,72 @@ class RunOptions:
                 f"only; with record={self.record!r} nothing is logged per instant"
             )
 
+    def _check_auto_step(self) -> None:
+        """Normalize the tolerance; check the automatic step's options."""
+        tolerance = self.step_tolerance
+        pair = (
+            tolerance
+            if isinstance(tolerance, tuple | list) and len(tolerance) == 2
+            else None
+        )
+        if pair is None and isinstance(tolerance, tuple | list):
+            raise ConfigurationError(
+                f"step_tolerance must be a number or a pair (q_tol, dq_tol), got "
+                f"{len(tolerance)} values"
+            )
+        values = (tolerance, tolerance) if pair is None else pair
+        q_tol, dq_tol = (
+            as_positive(name, value)
+            for name, value in zip(
+                ("step_tolerance (q)", "step_tolerance (dq)"), values, strict=True
+            )
+        )
+        object.__setattr__(self, "step_tolerance", (q_tol, dq_tol))
+        substeps = as_count("max_substeps", self.max_substeps, 1)
+        if substeps > MAX_SUBSTEPS:
+            raise ConfigurationError(
+                f"max_substeps must be a whole number in [1, {MAX_SUBSTEPS}], got "
+                f"{substeps}"
+            )
+        object.__setattr__(self, "max_substeps", substeps)
+        if isinstance(self.physics_step, str) and self.physics_step != "auto":
+            raise ConfigurationError(
+                f"physics_step must be a step in s > 0, 'auto' or None, got "
+                f"{self.physics_step!r}"
+            )
+        if self.physics_step != "auto":
+            return
+        if self.integrator != "rk4":
+            raise ConfigurationError(
+                f"integrator must be 'rk4' with physics_step='auto' (Dormand-Prince "
+                f"5(4) chooses the substeps), got {self.integrator!r}"
+            )
+        if self.coulomb_sign != "per_step":
+            raise ConfigurationError(
+                f"coulomb_sign must be 'per_step' with physics_step='auto' (the sign "
+                f"is held per substep), got {self.coulomb_sign!r}"
+            )
+
+    @property
+    def auto_step(self) -> bool:
+        """Whether the substeps are chosen per period (``physics_step="auto"``)."""
+        return self.physics_step == "auto"
+
     def settle_time_of(self, duration: float) -> float:
         """The settle time of a run of ``duration`` s (half of it by default)."""
         return settle_time_of(duration, self.settle_time)
 
     @property
     def step(self) -> float:
-        """The integration step actually taken, in s."""
-        return self.control_period if self.physics_step is None else self.physics_step
+        """The integration step taken, in s; the longest one (the control
+        period) with ``physics_step="auto"``."""
+        if self.physics_step is None or self.physics_step == "auto":
+            return self.control_period
+        return float(self.physics_step)
 
     @property
     def substeps(self) -> int:
-        """Physics steps per control period, >= 1."""
+        """Physics steps per control period, >= 1 (the fewest when automatic)."""
         return round(self.control_period / self.step)
 
     def replace(self, **changes: Any) -> RunOptions:

@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from robust_ctrl._validation import FloatArray, IntArray
+from robust_ctrl.auto_step import DEFAULT_MAX_SUBSTEPS, AutoStep, SubstepCounts
 from robust_ctrl.controllers.base import NativeLaw
 from robust_ctrl.dynamics import RigidBodyDynamics
 from robust_ctrl.errors import ConfigurationError, NativeEngineWarning
@@ -42,11 +43,14 @@ try:
 except ImportError:  # built without a compiler: the Python engine runs
     _stepper = None  # type: ignore[assignment]
 
-#: Runs per thread of a native batch step: a second thread starts at 32
-#: runs. Measured on the 2-core machine here, OpenMP's hand-over between
-#: control periods makes a second thread win or lose up to 20 % at 8 runs
-#: from one run to the next; at 32 runs the parallel part dominates.
-NATIVE_RUNS_PER_THREAD = 16
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # no affinity on macOS or Windows
+        return os.cpu_count() or 1
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,10 @@ class BatchLog:
 
 class Physics(Protocol):
     """Integration of a batch from one control instant to the next."""
+
+    def substep_counts(self, run: int) -> SubstepCounts | None:
+        """A run's automatic substeps so far; None for fixed steps."""
+        ...
 
     def advance(self, k: int, t: float) -> float:
         """Integrate every run from log row k to row k + 1.
@@ -192,16 +200,20 @@ class PythonPhysics:
 
     States are (B, nq) and (B, nv) arrays, one row per run; the runs of each
     plant are stepped together (:class:`PlantStep`), the Coulomb sign taken
-    per stage or held per step.
+    per stage or held per step. With a ``step_tolerance`` the substeps are
+    automatic (:class:`~robust_ctrl.auto_step.AutoStep`), run by run.
 
     Args:
         plants: The true robot of each run, shape (B,) (the same object for
             runs that share one), or one for every run.
         log: The logs to read row k from and write row k + 1 into.
-        step: Integration step h, in s.
-        substeps: Fixed steps per control period, >= 1.
+        step: Integration step h, in s (the control period when automatic).
+        substeps: Fixed steps per control period, >= 1 (1 when automatic).
         integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
         coulomb_sign: ``"per_stage"`` or ``"per_step"``.
+        step_tolerance: (q_tol, dq_tol) of the automatic step, or None for
+            fixed steps.
+        max_substeps: Most automatic substeps per period.
     """
 
     def __init__(
@@ -212,11 +224,21 @@ class PythonPhysics:
         substeps: int,
         integrator: Integrator,
         coulomb_sign: CoulombSign,
+        step_tolerance: tuple[float, float] | None = None,
+        max_substeps: int = DEFAULT_MAX_SUBSTEPS,
     ) -> None:
         self.log = log
         self.substeps = substeps
         self.h = step
         unique, index = plant_index(plants, log.q.shape[1])
+        self.autos = (
+            None
+            if step_tolerance is None
+            else [
+                AutoStep(unique[p], step * substeps, *step_tolerance, max_substeps)
+                for p in index
+            ]
+        )
         runs = np.asarray(index)
         self.groups = []
         for p, plant in enumerate(unique):
@@ -228,6 +250,12 @@ class PythonPhysics:
     def advance(self, k: int, t: float) -> float:
         """Integrate row k of the logs to row k + 1; see :class:`Physics`."""
         log = self.log
+        if self.autos is not None:
+            for b, auto in enumerate(self.autos):
+                log.q[k + 1, b], log.dq[k + 1, b] = auto.advance(
+                    t, log.q[k, b], log.dq[k, b], log.tau[k, b]
+                )
+            return float(np.abs(log.dq[k + 1]).max())
         for steps, rows in self.groups:
             tau = log.tau[k, rows]
             q, v = log.q[k, rows], log.dq[k, rows]
@@ -237,6 +265,10 @@ class PythonPhysics:
                 q, v = steps.step(t + i * self.h, q, v, tau)
             log.q[k + 1, rows], log.dq[k + 1, rows] = q, v
         return float(np.abs(log.dq[k + 1]).max())
+
+    def substep_counts(self, run: int) -> SubstepCounts | None:
+        """Run ``run``'s automatic substeps so far; None for fixed steps."""
+        return None if self.autos is None else self.autos[run].counts()
 
 
 class PlantStep:
@@ -360,6 +392,10 @@ class NativePhysics:
         coulomb_sign: ``"per_stage"`` or ``"per_step"``.
         threads: Threads a batch's runs are spread over (OpenMP); rows are
             independent, so the result does not depend on it. >= 1.
+        step_tolerance: (q_tol, dq_tol) of the automatic step
+            (:mod:`robust_ctrl.auto_step`, the same arithmetic compiled), or
+            None for fixed steps.
+        max_substeps: Most automatic substeps per period.
 
     Raises:
         ValueError: If the native engine cannot run a plant (says why).
@@ -374,6 +410,8 @@ class NativePhysics:
         integrator: Integrator,
         coulomb_sign: CoulombSign,
         threads: int = 1,
+        step_tolerance: tuple[float, float] | None = None,
+        max_substeps: int = DEFAULT_MAX_SUBSTEPS,
     ) -> None:
         unique, index = plant_index(plants, log.q.shape[1])
         for plant in unique:
@@ -406,9 +444,19 @@ class NativePhysics:
             log_q=log.q,
             log_dq=log.dq,
             log_tau=log.tau,
+            auto_step=step_tolerance is not None,
+            q_tolerance=1.0 if step_tolerance is None else step_tolerance[0],
+            dq_tolerance=1.0 if step_tolerance is None else step_tolerance[1],
+            max_substeps=max_substeps,
         )
         # the compiled method itself, not a Python wrapper: called every period
         self.advance = self.stepper.advance
+
+    def substep_counts(self, run: int) -> SubstepCounts | None:
+        """Run ``run``'s automatic substeps so far; None for fixed steps."""
+        if not self.stepper.auto_step:
+            return None
+        return SubstepCounts.from_totals(self.stepper.substep_totals(run))
 
 
 def compiled_loop(
@@ -498,6 +546,8 @@ def make_physics(
     coulomb_sign: CoulombSign,
     engine: Engine = "auto",
     threads: int | None = None,
+    step_tolerance: tuple[float, float] | None = None,
+    max_substeps: int = DEFAULT_MAX_SUBSTEPS,
 ) -> Physics:
     """The engine for the batch of runs that ``log`` holds.
 
@@ -510,8 +560,12 @@ def make_physics(
         coulomb_sign: ``"per_stage"`` or ``"per_step"``.
         engine: ``"native"`` (compiled; an error if it cannot run the plant),
             ``"python"``, or ``"auto"``: native where it can, else Python.
-        threads: Threads of the native engine; when None, one per
-            :data:`NATIVE_RUNS_PER_THREAD` runs, up to the CPU count.
+        threads: Threads of the native engine; when None, one per run up to
+            the cores this process may use (:func:`usable_cores`).
+        step_tolerance: (q_tol, dq_tol) per control period of the automatic
+            step (``step`` is then the control period, ``substeps`` 1), or
+            None for fixed steps.
+        max_substeps: Most automatic substeps per period.
 
     Raises:
         ValueError: On an unknown engine, or ``"native"`` where it cannot run.
@@ -523,10 +577,17 @@ def make_physics(
     """
     if resolve_engine(plants, engine) == "native":
         if threads is None:
-            runs = log.q.shape[1]
-            threads = min(os.cpu_count() or 1, max(1, runs // NATIVE_RUNS_PER_THREAD))
+            threads = min(log.q.shape[1], usable_cores())
         return NativePhysics(
-            plants, log, step, substeps, integrator, coulomb_sign, threads
+            plants,
+            log,
+            step,
+            substeps,
+            integrator,
+            coulomb_sign,
+            threads,
+            step_tolerance,
+            max_substeps,
         )
     if engine == "auto" and _stepper is None:
         warnings.warn(
@@ -535,4 +596,13 @@ def make_physics(
             NativeEngineWarning,
             stacklevel=3,
         )
-    return PythonPhysics(plants, log, step, substeps, integrator, coulomb_sign)
+    return PythonPhysics(
+        plants,
+        log,
+        step,
+        substeps,
+        integrator,
+        coulomb_sign,
+        step_tolerance,
+        max_substeps,
+    )

@@ -12,6 +12,7 @@ grow with the duration.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import warnings
@@ -210,7 +211,8 @@ def simulate(
     At every control instant the sensor measures the true state, the
     controller computes a torque from the measurement (``delay`` periods old),
     the plant's effort limits clip it, and the torque is held while the
-    physics takes ``control_period / physics_step`` fixed steps.
+    physics takes ``control_period / physics_step`` fixed steps (or, with
+    ``physics_step="auto"``, the substeps its tolerance needs).
 
     Args:
         plant: The true robot.
@@ -270,7 +272,7 @@ def simulate_many(
 
     The runs advance in lockstep: the physics of all of them is one batched
     step (:mod:`robust_ctrl.physics`; natively one call per period for every
-    plant, spread over threads from 32 runs on), and the runs of each law
+    plant, spread over the cores the process may use), and the runs of each law
     compute in one call (:class:`~robust_ctrl.controllers.base.LawBatch`,
     arrays (B, nv); laws without a batch, and subclasses that do not define
     their own, compute run by run). On the native engine, when every law
@@ -700,6 +702,8 @@ class _Batch:
             options.coulomb_sign,
             options.engine,
             options.threads,
+            options.step_tolerance if options.auto_step else None,
+            options.max_substeps,
         )
         self.advance_physics: Callable[[int, float], float] = self.physics.advance
         limits = [p.effort_limit for p in plants]
@@ -825,10 +829,16 @@ class _Batch:
         for b, failure in enumerate(self.failures):
             if failure is None:
                 self._record(b, self.rows[b])
-                outcomes.append(self.recorders[b].result(self.rows[b]))
+                outcomes.append(self._result(b, self.rows[b]))
             else:
                 outcomes.append(failure)
         return outcomes
+
+    def _result(self, b: int, instants: int) -> SimulationLog | RunSummary:
+        """Run b's log or summary of its first ``instants``, with its substeps."""
+        result = self.recorders[b].result(instants)
+        counts = self.physics.substep_counts(b)
+        return result if counts is None else dataclasses.replace(result, substeps=counts)
 
     def _record(self, b: int, end: int) -> None:
         """Give run b's recorder its instants from the chunk's start to ``end``."""
@@ -879,7 +889,7 @@ class _Batch:
         # nothing writes a stopped run's torques again: zero them, so its
         # parked row is not driven by what is left in the buffer
         self.buffer.tau[:, b] = 0.0
-        outcome = failure(message, t, joint, self.recorders[b].result(count))
+        outcome = failure(message, t, joint, self._result(b, count))
         self.failures[b] = outcome
         return outcome
 
