@@ -76,8 +76,10 @@ null.
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import json
+import math
 import os
 import platform
 import subprocess
@@ -93,6 +95,7 @@ from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.dynamics import RigidBodyDynamics
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
+from robust_ctrl.options import RunOptions
 from robust_ctrl.outputs import atomic_write, check_output_file
 from robust_ctrl.paper import PaperScenario
 from robust_ctrl.plant import Plant
@@ -249,6 +252,7 @@ RSS_PROBE = """
 import re, resource, sys
 from pathlib import Path
 from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
+from robust_ctrl.options import RunOptions
 from robust_ctrl.paper import PaperScenario
 base = PaperScenario(duration=float(sys.argv[1])).problem()
 run_campaign(base, UncertaintyDistribution(), sys.argv[3:], int(sys.argv[2]),
@@ -349,11 +353,226 @@ def campaign_section(args, record: Record, model: pin.Model) -> None:
     )
 
 
+# --- 6. Per simulated second on the UR5, against Drake -----------------------
+
+#: The Drake comparison's case (issue 22): UR5, computed torque, 1 kHz.
+UR5_KP, UR5_KD = 100.0, 20.0
+UR5_AMPLITUDE = 0.1
+UR5_PERIOD = 1e-3
+#: Trajectory tolerance of the automatic step against the 1e-5 s RK4 run, rad.
+UR5_ACCURACY = 1e-8
+#: Runs of the batch-against-calls timing.
+UR5_BATCH = 8
+
+
+def ur5_urdf() -> str:
+    """example-robot-data's UR5 URDF without its geometry (Drake needs no meshes)."""
+    import re
+
+    from example_robot_data.robots_loader import UR5Loader
+
+    with open(UR5Loader().df_path, encoding="utf-8") as handle:
+        text = handle.read()
+    return re.sub(r"<(visual|collision)\b.*?</\1>", "", text, flags=re.DOTALL)
+
+
+def drake_run(urdf: str, duration: float, time_step: float):
+    """Drake's InverseDynamicsController on the UR5; returns (q log, wall s).
+
+    ``time_step`` 0 is Drake's continuous plant under the default integrator
+    (the controller evaluated at every stage); > 0 its discrete plant, the
+    controller sampled once per step. q is logged every control period.
+    """
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.controllers import InverseDynamicsController
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput, Multiplexer, Sine
+
+    def arm(step: float) -> MultibodyPlant:
+        plant = MultibodyPlant(time_step=step)
+        Parser(plant).AddModelsFromString(urdf, "urdf")
+        plant.Finalize()
+        return plant
+
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(arm(time_step))
+    nv = plant.num_velocities()
+    control = builder.AddSystem(
+        InverseDynamicsController(
+            arm(0.0),
+            kp=np.full(nv, UR5_KP),
+            ki=np.zeros(nv),
+            kd=np.full(nv, UR5_KD),
+            has_reference_acceleration=True,
+        )
+    )
+    sine = builder.AddSystem(
+        Sine(np.full(nv, UR5_AMPLITUDE), np.ones(nv), np.zeros(nv))
+    )
+    desired = builder.AddSystem(Multiplexer([nv, nv]))
+    builder.Connect(sine.get_output_port(0), desired.get_input_port(0))
+    builder.Connect(sine.get_output_port(1), desired.get_input_port(1))
+    builder.Connect(desired.get_output_port(0), control.get_input_port_desired_state())
+    builder.Connect(
+        sine.get_output_port(2), control.get_input_port_desired_acceleration()
+    )
+    builder.Connect(
+        plant.get_state_output_port(), control.get_input_port_estimated_state()
+    )
+    builder.Connect(control.get_output_port_control(), plant.get_actuation_input_port())
+    logger = LogVectorOutput(plant.get_state_output_port(), builder, UR5_PERIOD)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant.SetPositionsAndVelocities(
+        plant.GetMyMutableContextFromRoot(context),
+        np.concatenate([np.zeros(nv), np.full(nv, UR5_AMPLITUDE)]),
+    )
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - start
+    data = logger.FindLog(context).data()
+    return data[:nv].T, wall
+
+
+def ur5_problem(duration: float):
+    """Ours on the same case: the UR5, computed torque, 0.1 sin t, no friction."""
+    from robust_ctrl.controllers.computed_torque import ComputedTorqueController
+    from robust_ctrl.model import RobotModel
+    from robust_ctrl.nominal import NominalModel
+    from robust_ctrl.reference import Sinusoid
+
+    robot = RobotModel.from_example_robot_data("ur5")
+    nv = robot.nv
+    plant = Plant(RigidBodyDynamics(robot))
+    law = ComputedTorqueController(
+        NominalModel(robot), np.full(nv, UR5_KP), np.full(nv, UR5_KD)
+    )
+    reference = Sinusoid(np.zeros(robot.nq), np.full(nv, UR5_AMPLITUDE))
+    return plant, law, reference
+
+
+def ours_ur5(duration: float, runs: int = 1, calls: int = 1, **options):
+    """Our UR5 run (``runs`` laws batched, ``calls`` times); (q log, wall s)."""
+    plant, law, reference = ur5_problem(duration)
+    laws = [copy.deepcopy(law) for _ in range(runs)]
+
+    def once():
+        return simulate_many(
+            plant,
+            laws,
+            reference,
+            duration,
+            options=RunOptions(
+                control_period=UR5_PERIOD, check_period=False, **options
+            ),
+        )
+
+    for _ in range(calls - 1):
+        once()
+    start = time.perf_counter()
+    outcome = once()
+    wall = time.perf_counter() - start
+    return outcome[0].q, wall
+
+
+def drake_section(args, record: Record) -> None:
+    """UR5 per simulated second: Drake, our automatic and fixed steps."""
+    names = (
+        "per_simulated_second.ur5.vs_drake_discrete",
+        "per_simulated_second.ur5.auto_vs_fixed",
+        "batch.ur5.8_runs_vs_8_calls",
+    )
+    limits = (0.4, 0.3, 0.6)
+    print(
+        "\n6. UR5, computed torque (kp 100, kd 20) on 0.1 sin t, 1 kHz, no "
+        f"friction, {args.duration:g} s: per simulated second"
+    )
+    if not physics.native_available():
+        print("  native engine not built: skipped")
+        for name, limit in zip(names, limits, strict=True):
+            record.target(name, None, limit, "<=")
+        return
+    duration = args.duration
+    reference, _ = ours_ur5(duration, physics_step=1e-5)
+    rows: dict[str, tuple[float, float]] = {}
+
+    def timed(label: str, run) -> None:
+        walls, log = [], None
+        for _ in range(REPEATS):
+            log, wall = run()
+            walls.append(wall)
+        gap = float(np.abs(log - reference).max())
+        rows[label] = (min(walls) / duration, gap)
+
+    try:
+        import pydrake  # noqa: F401
+
+        have_drake = True
+    except ImportError:
+        have_drake = False
+        print("  pydrake not importable (pip install 'robust_ctrl[bench]'): Drake skipped")
+    if have_drake:
+        urdf = ur5_urdf()
+        timed("Drake, continuous plant (default integrator)", lambda: drake_run(urdf, duration, 0.0))
+        timed("Drake, discrete plant 1 ms", lambda: drake_run(urdf, duration, UR5_PERIOD))
+    timed("ours, auto step", lambda: ours_ur5(duration, physics_step="auto"))
+    timed("ours, RK4 1e-4 s", lambda: ours_ur5(duration, physics_step=1e-4))
+    timed(
+        "ours, semi-implicit Euler 1e-3 s",
+        lambda: ours_ur5(duration, integrator="semi_implicit_euler"),
+    )
+    for label, (per_second, gap) in rows.items():
+        print(
+            f"  {label:<46}{per_second * 1e3:7.1f} ms per simulated s, "
+            f"max |q - q(RK4 1e-5 s)| = {gap:.1e} rad"
+        )
+        record.figures[f"per_simulated_second.ur5.ms.{label}"] = per_second * 1e3
+    auto, auto_gap = rows["ours, auto step"]
+    accurate = auto_gap <= UR5_ACCURACY
+    if not accurate:
+        print(f"  auto step off the reference by more than {UR5_ACCURACY:g} rad")
+    discrete = rows.get("Drake, discrete plant 1 ms")
+    value = None
+    if discrete is not None:
+        value = record.ratio(names[0], auto / discrete[0], None) if accurate else math.inf
+    print(
+        f"  auto / Drake discrete = {'n/a' if value is None else f'{value:.2f}'} "
+        f"({record.target(names[0], value, limits[0], '<=')})"
+    )
+    fixed = record.ratio(names[1], auto / rows["ours, RK4 1e-4 s"][0], None)
+    value = fixed if accurate else math.inf
+    print(
+        f"  auto / fixed 1e-4 s = {fixed:.2f} "
+        f"({record.target(names[1], value, limits[1], '<=')})"
+    )
+    _, batch = ours_ur5(duration, runs=UR5_BATCH, calls=REPEATS, physics_step="auto")
+    calls = min(
+        sum(
+            ours_ur5(duration, physics_step="auto")[1] for _ in range(UR5_BATCH)
+        )
+        for _ in range(REPEATS)
+    )
+    ratio = record.ratio(names[2], batch / calls, None)
+    print(
+        f"  {UR5_BATCH} runs as one batch ({physics.usable_cores()} cores) / "
+        f"{UR5_BATCH} single calls = {ratio:.2f} "
+        f"({record.target(names[2], ratio, limits[2], '<=')})"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=2.0)
     parser.add_argument("--skip-mujoco", action="store_true")
     parser.add_argument("--skip-campaign", action="store_true")
+    parser.add_argument("--skip-drake", action="store_true")
+    parser.add_argument(
+        "--only-drake", action="store_true", help="run section 6 alone"
+    )
     parser.add_argument(
         "--json", metavar="PATH", help="also write every ratio and target here"
     )
@@ -368,6 +587,9 @@ def main() -> None:
         print("native engine not built: only the Python engine is timed")
     engines = ("python", "native") if physics.native_available() else ("python",)
     record = Record()
+    if args.only_drake:
+        drake_section(args, record)
+        return
     checks: dict[str, float] = {}
     # a shared machine's other work makes every ratio noisy: say how busy
     load_before = os.getloadavg()[0]
@@ -504,6 +726,16 @@ def main() -> None:
         record.target("campaign.dask_over_1_worker", None, 1.8, ">=")
     else:
         campaign_section(args, record, model)
+
+    if args.skip_drake:
+        for name, limit in (
+            ("per_simulated_second.ur5.vs_drake_discrete", 0.4),
+            ("per_simulated_second.ur5.auto_vs_fixed", 0.3),
+            ("batch.ur5.8_runs_vs_8_calls", 0.6),
+        ):
+            record.target(name, None, limit, "<=")
+    else:
+        drake_section(args, record)
 
     print("\n5. The whole IAE benchmark (8 controllers x 6 s, batched)")
     full = PaperScenario().problem()

@@ -40,12 +40,15 @@ ROW_METRICS = (
 )
 #: Layout of the table this version writes; a table of another layout
 #: (older: without the column) is not continued.
-TABLE_FORMAT = 2
+TABLE_FORMAT = 3
 #: Output formats, by suffix.
 FORMATS = (".csv", ".parquet")
 #: Conditions of the base study, the same in every row of one campaign but
 #: ``gains`` (its row's controller's): simulated time (s), control period
-#: (s), physics step (s), integrator, Coulomb sign, delay (control
+#: (s), physics step (s; the control period, the longest substep, with the
+#: automatic step), the step rule (``fixed`` or ``auto``), the automatic
+#: step's tolerance on q and dq and its most substeps per period (0 for a
+#: fixed step), integrator, Coulomb sign, delay (control
 #: periods), divergence speed (rad / s), a fingerprint of the gains, the
 #: settle time of the settled error (s), the tracking spec the verdicts
 #: judge ("" for none) and the table's format.
@@ -53,6 +56,10 @@ CONDITION_COLUMNS = (
     "duration",
     "control_period",
     "physics_step",
+    "step_rule",
+    "step_tolerance_q",
+    "step_tolerance_dq",
+    "max_substeps",
     "integrator",
     "coulomb_sign",
     "delay",
@@ -64,7 +71,7 @@ CONDITION_COLUMNS = (
 )
 #: Columns holding whole numbers and text; every other column is a float.
 INT_COLUMNS = frozenset(
-    {"draw", "diverged_joint", "sensor_seed", "delay", "table_format"}
+    {"draw", "diverged_joint", "sensor_seed", "delay", "max_substeps", "table_format"}
 )
 STR_COLUMNS = frozenset(
     {
@@ -78,6 +85,7 @@ STR_COLUMNS = frozenset(
         "payload_frame",
         "integrator",
         "coulomb_sign",
+        "step_rule",
         "gains",
     }
 )

@@ -314,7 +314,10 @@ def study_conditions(
 
     Returns:
         Per key: ``duration``, ``control_period``, ``physics_step`` (s, the
-        step used: the period when none is set), ``integrator``,
+        step used: the period when none is set or the step is automatic),
+        ``step_rule`` (``fixed`` or ``auto``), ``step_tolerance_q``,
+        ``step_tolerance_dq`` and ``max_substeps`` (the automatic step's; 0
+        for a fixed step), ``integrator``,
         ``coulomb_sign``, ``delay``, ``divergence_speed``, ``gains``
         (:func:`gains_fingerprint`; "" for a controller the design lacks),
         ``settle_time`` (s), ``spec`` (:meth:`TrackingSpec.describe`, ""
@@ -325,6 +328,10 @@ def study_conditions(
         "duration": float(base.duration),
         "control_period": float(options.control_period),
         "physics_step": float(options.step),
+        "step_rule": "auto" if options.auto_step else "fixed",
+        "step_tolerance_q": options.step_tolerance[0] if options.auto_step else 0.0,
+        "step_tolerance_dq": options.step_tolerance[1] if options.auto_step else 0.0,
+        "max_substeps": options.max_substeps if options.auto_step else 0,
         "integrator": str(options.integrator),
         "coulomb_sign": str(options.coulomb_sign),
         "delay": int(options.delay),

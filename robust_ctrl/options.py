@@ -58,6 +58,8 @@ MAX_THREADS = 1024
 CLI_FIELDS = (
     "control_period",
     "physics_step",
+    "step_tolerance",
+    "max_substeps",
     "integrator",
     "coulomb_sign",
     "engine",
@@ -308,7 +310,8 @@ class RunOptions:
     ) -> None:
         """Add the run options to a command line, ``defaults`` as defaults.
 
-        Adds ``--control-period --physics-step --integrator --coulomb-sign
+        Adds ``--control-period --physics-step --step-tolerance
+        --max-substeps --integrator --coulomb-sign
         --engine --delay --no-check-period --divergence-speed`` and, with
         ``recording``, ``--record --record-every`` (a command that fixes what
         it records, as a campaign does, leaves them out); a value out of range
@@ -325,17 +328,36 @@ class RunOptions:
         )
         group.add_argument(
             "--physics-step",
-            type=_positive_argument,
+            type=_step_argument,
             default=defaults.physics_step,
-            metavar="SECONDS",
-            help="integration step in s; the control period must be a whole "
-            "multiple of it (default: "
+            metavar="SECONDS|auto",
+            help="integration step in s, the control period a whole multiple "
+            "of it, or 'auto': Dormand-Prince 5(4) substeps chosen per control "
+            "period to meet --step-tolerance (default: "
             + (
                 "the control period"
                 if defaults.physics_step is None
                 else f"{defaults.physics_step}"
             )
             + ")",
+        )
+        group.add_argument(
+            "--step-tolerance",
+            type=_positive_argument,
+            nargs=2,
+            default=defaults.step_tolerance,
+            metavar=("Q_TOL", "DQ_TOL"),
+            help="with --physics-step auto, the error allowed per control "
+            "period on q (rad or m) and dq (rad/s or m/s) (default "
+            f"{defaults.step_tolerance[0]:g} {defaults.step_tolerance[1]:g})",
+        )
+        group.add_argument(
+            "--max-substeps",
+            type=_count_argument(1),
+            default=defaults.max_substeps,
+            metavar="N",
+            help="with --physics-step auto, most substeps per control period "
+            "(default %(default)s)",
         )
         group.add_argument(
             "--integrator",
@@ -419,6 +441,8 @@ class RunOptions:
             for name in CLI_FIELDS
             if hasattr(namespace, name)
         }
+        if "step_tolerance" in given:
+            given["step_tolerance"] = tuple(given["step_tolerance"])
         return defaults.replace(**given)
 
 
@@ -437,6 +461,18 @@ def _positive_argument(text: str) -> float:
     if not math.isfinite(value) or value <= 0.0:
         raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
     return value
+
+
+def _step_argument(text: str) -> float | str:
+    """A physics step in s, or ``auto``."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return _positive_argument(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"expected a step in s > 0 or 'auto', got {text!r}"
+        ) from None
 
 
 def _count_argument(least: int):

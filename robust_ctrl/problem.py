@@ -10,7 +10,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from robust_ctrl._validation import FloatArray, as_positive, check_type
 from robust_ctrl.controllers import CONTROLLER_NAMES
@@ -168,7 +168,7 @@ class TrackingProblem(CarriesRunOptions):
         control_period: float | None = None,
         bandwidth: float = DEFAULT_BANDWIDTH,
         duration: float = 5.0,
-        physics_step: float | None = None,
+        physics_step: float | Literal["auto"] | None = "auto",
         parameters: Mapping[str, Parameters] | None = None,
         controllers: Sequence[str] = CONTROLLER_NAMES,
         options: RunOptions | None = None,
@@ -192,7 +192,10 @@ class TrackingProblem(CarriesRunOptions):
                 saying so. Below :data:`SHORTEST_REALISTIC_PERIOD` it warns.
             bandwidth: Closed-loop bandwidth of the design, in rad / s; > 0.
             duration: Simulated time, in s; > 0.
-            physics_step: In s; when None the design's: a whole divisor of
+            physics_step: ``"auto"`` (the default): each run chooses its
+                substeps per control period to meet the options'
+                ``step_tolerance`` (:mod:`robust_ctrl.auto_step`); a step in
+                s; or None for the design's fixed step, a whole divisor of
                 the period that resolves the plant (at most 1e-4 s).
             parameters: Per controller key, parameters that replace the
                 designed ones (e.g. ``{"smc_sat": {"k": 20.0}}``).
@@ -296,6 +299,9 @@ class TrackingProblem(CarriesRunOptions):
         run_options = (RunOptions() if options is None else options).replace(
             control_period=control_period,
             physics_step=design.physics_step if physics_step is None else physics_step,
+        )
+        design = design.with_step(
+            run_options.physics_step or run_options.step, run_options.step_tolerance
         )
         fields.setdefault("spec", design.default_spec())
         return cls(nominal, true, reference, design, duration, run_options, **fields)

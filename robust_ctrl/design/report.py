@@ -15,7 +15,7 @@ import dataclasses
 import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
 
@@ -141,7 +141,11 @@ class DesignReport:
         source: Where the gains come from (a sentence).
         basis: What the design and the checks were computed from.
         laws: Per controller key, its :class:`LawReport`.
-        physics_step: Integration step chosen under the control period, s.
+        physics_step: Integration step chosen under the control period, s, or
+            ``"auto"``: Dormand-Prince 5(4) substeps chosen per period by
+            each run (:mod:`robust_ctrl.auto_step`).
+        step_tolerance: With ``"auto"``, its error per control period
+            (q in rad or m, dq in rad / s or m / s); None otherwise.
         for_the_rate: Whether the gains were sized for ``basis.control_period``
             (:meth:`design`); given gains (:meth:`given`) hold at any rate,
             and their checks are redone by the simulator.
@@ -150,8 +154,9 @@ class DesignReport:
     source: str
     basis: DesignBasis
     laws: Mapping[str, LawReport]
-    physics_step: float
+    physics_step: float | Literal["auto"]
     for_the_rate: bool = False
+    step_tolerance: tuple[float, float] | None = None
 
     @classmethod
     def design(
@@ -206,6 +211,35 @@ class DesignReport:
             laws,
             basis.physics_step() if physics_step is None else physics_step,
         )
+
+    def with_step(
+        self,
+        physics_step: float | Literal["auto"],
+        step_tolerance: tuple[float, float] | None = None,
+    ) -> DesignReport:
+        """This report with the physics step the problem takes.
+
+        Args:
+            physics_step: A step in s, or ``"auto"``.
+            step_tolerance: The automatic step's (q_tol, dq_tol); ignored for
+                a fixed step.
+        """
+        auto = physics_step == "auto"
+        return dataclasses.replace(
+            self,
+            physics_step=physics_step,
+            step_tolerance=step_tolerance if auto else None,
+        )
+
+    def _step_text(self) -> str:
+        """The physics step as the report states it."""
+        if self.physics_step != "auto":
+            return f"{self.physics_step:g} s"
+        text = "auto (Dormand-Prince 5(4) substeps per control period"
+        if self.step_tolerance is not None:
+            q_tol, dq_tol = self.step_tolerance
+            text += f", error <= {q_tol:g} rad and {dq_tol:g} rad/s per period"
+        return text + ")"
 
     def parameters(self, name: str) -> Parameters:
         """Constructor keyword arguments of ``name``.
@@ -429,7 +463,7 @@ class DesignReport:
         lines = [
             f"Design of {b.nominal.name!r}: {self.source}",
             f"  control period {b.control_period:g} s, physics step "
-            f"{self.physics_step:g} s, bandwidth {b.bandwidth:g} rad/s",
+            f"{self._step_text()}, bandwidth {b.bandwidth:g} rad/s",
             f"  declared uncertainty: mass and inertia +-{100 * u.mass:g} %, "
             f"friction +-{100 * u.friction:g} %{payload}",
             f"  coupling of M^-1: mu = {b.diagonal_coupling:.3g} (diagonal gains),"
