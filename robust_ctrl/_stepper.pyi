@@ -1,11 +1,19 @@
-"""Compiled fixed-step physics and closed loop (robust_ctrl/_stepper.cpp)."""
+"""Compiled fixed-step physics and closed loop (robust_ctrl/native/*).
 
-from collections.abc import Mapping, Sequence
+The laws' twins are robust_ctrl/controllers/*.hpp; used through
+robust_ctrl.native only.
+"""
+
+from collections.abc import Callable, Mapping, Sequence
 
 from robust_ctrl._validation import FloatArray
 
 #: JointModel.shortname() of every joint type the engine rebuilds.
 JOINT_TYPES: list[str]
+#: The key of every law with a compiled twin (law.hpp's registry).
+LAWS: list[str]
+
+def law_rows() -> dict[str, int]: ...
 
 class Body:
     def __init__(
@@ -27,6 +35,9 @@ class Body:
     @property
     def nv(self) -> int: ...
     def aba(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray: ...
+    def time_aba(
+        self, q: FloatArray, v: FloatArray, tau: FloatArray, repeats: int
+    ) -> float: ...
     def rnea(self, Q: FloatArray, V: FloatArray, A: FloatArray) -> FloatArray: ...
 
 class Stepper:
@@ -46,7 +57,14 @@ class Stepper:
         log_q: FloatArray,
         log_dq: FloatArray,
         log_tau: FloatArray,
+        auto_step: bool = False,
+        q_tolerance: float = 1.0,
+        dq_tolerance: float = 1.0,
+        max_substeps: int = 1,
     ) -> None: ...
+    @property
+    def auto_step(self) -> bool: ...
+    def substep_totals(self, run: int) -> list[int]: ...
     @property
     def nq(self) -> int: ...
     @property
@@ -57,7 +75,9 @@ class Stepper:
     def plants(self) -> int: ...
     def advance(self, k: int, t: float) -> float: ...
 
-class Law:
+class Group: ...
+
+class LawGroup(Group):
     def __init__(
         self,
         kind: str,
@@ -68,19 +88,25 @@ class Law:
         state: FloatArray | None,
         state_log: FloatArray | None,
         nominal: Body | None,
-        additive: bool,
-        compensate: bool,
+        flags: Mapping[str, bool],
     ) -> None: ...
+
+class CallbackGroup(Group):
+    def __init__(self, compute: Callable[[int], bool]) -> None: ...
 
 class ControlLoop:
     def __init__(
         self,
         stepper: Stepper,
-        laws: Sequence[Law],
+        groups: Sequence[Group],
         limits: FloatArray | None,
         speed: float,
         period: float,
         instants: int,
+        measure: Callable[[int], float] | None = None,
+        seen_q: FloatArray | None = None,
+        seen_dq: FloatArray | None = None,
+        seen_reference: FloatArray | None = None,
     ) -> None: ...
     def run(
         self,

@@ -71,7 +71,15 @@ CONDITION_COLUMNS = (
 )
 #: Columns holding whole numbers and text; every other column is a float.
 INT_COLUMNS = frozenset(
-    {"draw", "diverged_joint", "sensor_seed", "delay", "max_substeps", "table_format"}
+    {
+        "draw",
+        "diverged_joint",
+        "sensor_seed",
+        "delay",
+        "max_substeps",
+        "table_format",
+        "compiled",
+    }
 )
 STR_COLUMNS = frozenset(
     {
@@ -87,6 +95,7 @@ STR_COLUMNS = frozenset(
         "coulomb_sign",
         "step_rule",
         "gains",
+        "engine",
     }
 )
 
@@ -101,9 +110,12 @@ def campaign_columns(nv: int, n_links: int) -> list[str]:
     Returns:
         Status columns, the verdict against the spec (``verdict``: ``pass``,
         ``fail`` or "" without a spec; ``spec_value``: the violation, <= 1
-        passes; ``spec_reason``), then :data:`CONDITION_COLUMNS`, then the
-        drawn parameters' (:func:`~robust_ctrl.montecarlo.draw_parameters`),
-        then ``{metric}_{j}`` for each of :data:`ROW_METRICS`.
+        passes; ``spec_reason``), what ran (``engine``: ``native`` or
+        ``python``; ``compiled``: 1 when the law ran in the compiled loop,
+        else 0; both empty for a run that never started), then
+        :data:`CONDITION_COLUMNS`, then the drawn parameters'
+        (:func:`~robust_ctrl.montecarlo.draw_parameters`), then
+        ``{metric}_{j}`` for each of :data:`ROW_METRICS`.
     """
     columns = [
         "draw",
@@ -115,6 +127,8 @@ def campaign_columns(nv: int, n_links: int) -> list[str]:
         "verdict",
         "spec_value",
         "spec_reason",
+        "engine",
+        "compiled",
         *CONDITION_COLUMNS,
     ]
     columns += [f"mass_{i + 1}" for i in range(n_links)]

@@ -276,8 +276,10 @@ class RunOptions:
 
     @property
     def step(self) -> float:
-        """The integration step taken, in s; the longest one (the control
-        period) with ``physics_step="auto"``."""
+        """The integration step taken, in s.
+
+        The longest one, the control period, with ``physics_step="auto"``.
+        """
         if self.physics_step is None or self.physics_step == "auto":
             return self.control_period
         return float(self.physics_step)

@@ -415,9 +415,7 @@ class TrackingProblem(CarriesRunOptions):
             options=self.options.replace(**overrides),
         )
 
-    def verdict(
-        self, outcome: Outcome, spec: TrackingSpec | None = None
-    ) -> Verdict:
+    def verdict(self, outcome: Outcome, spec: TrackingSpec | None = None) -> Verdict:
         """Judge a run of this problem against ``spec`` (this problem's when None).
 
         Args:

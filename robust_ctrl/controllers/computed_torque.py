@@ -13,7 +13,6 @@ from robust_ctrl.controllers.base import (
     BatchState,
     Controller,
     LawBatch,
-    NativeLaw,
     NominalFriction,
     TrackingState,
     nominal_key,
@@ -21,6 +20,7 @@ from robust_ctrl.controllers.base import (
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.design.basis import ZOH_TARGET, DesignBasis
+from robust_ctrl.native import NativeLaw
 from robust_ctrl.nominal import NominalModel, as_nominal
 
 #: Outer-loop gains putting a double pole at -5 / s (the paper's gamma).
@@ -93,12 +93,13 @@ class ComputedTorqueBatch(LawBatch):
         ) + self.friction.torque(x.dq)
 
     def native(self) -> NativeLaw | None:
-        """The compiled computed torque (sgn Coulomb friction)."""
+        """The compiled computed torque (either nominal friction model)."""
         body = self.nominal.native_body()
-        if body is None or not self.friction.sign:
+        if body is None:
             return None
-        gains = {"kp": self.kp, "kd": self.kd}
-        gains.update(viscous=self.friction.viscous, coulomb=self.friction.coulomb)
+        friction = self.friction
+        gains = {"kp": self.kp, "kd": self.kd, "viscous": friction.viscous}
+        gains.update(coulomb=friction.coulomb, smoothing=friction.smoothing)
         return NativeLaw("computed_torque", gains, nominal=body)
 
 
@@ -133,4 +134,5 @@ register(
     model_based=True,
     design=design,
     paper=paper,
+    compiled="computed_torque",
 )

@@ -13,7 +13,6 @@ from robust_ctrl.controllers.base import (
     BatchState,
     Controller,
     LawBatch,
-    NativeLaw,
     TrackingState,
     check_ratio_condition,
     stacked,
@@ -29,6 +28,7 @@ from robust_ctrl.controllers.switching import (
 )
 from robust_ctrl.design.basis import LINEAR_SHARE, DesignBasis
 from robust_ctrl.design.rules import layer_width, pd_part, robust_gain
+from robust_ctrl.native import NativeLaw
 
 #: PD-SMC robust gain, in N m. The paper gives none (Theorem 1 asks k > |rho|,
 #: rho = M ddq_r + C dq_r + G + F). 100 exceeds the Section 6 bound of |rho|
@@ -113,10 +113,8 @@ class PDSlidingModeBatch(LawBatch):
         """PD-SMC torques, shape (B, nv)."""
         return _torque(self, x)
 
-    def native(self) -> NativeLaw | None:
-        """The compiled PD-SMC (sgn or sat)."""
-        if self.switching == "tanh":
-            return None
+    def native(self) -> NativeLaw:
+        """The compiled PD-SMC (sgn, sat or tanh)."""
         gains = {"kp": self.kp, "kd": self.kd, "k": self.k, "phi": self.phi}
         return NativeLaw("pd_smc", {**gains, "gamma": self.gamma}, self.switching)
 
@@ -191,4 +189,5 @@ register(
     paper=paper,
     bound="required_torque",
     envelope=envelope,
+    compiled="pd_smc",
 )

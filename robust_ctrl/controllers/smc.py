@@ -13,7 +13,6 @@ from robust_ctrl.controllers.base import (
     BatchState,
     Controller,
     LawBatch,
-    NativeLaw,
     NominalFriction,
     TrackingState,
     nominal_key,
@@ -31,6 +30,7 @@ from robust_ctrl.controllers.switching import (
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.rules import layer_width, robust_gain
 from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.native import NativeLaw
 from robust_ctrl.nominal import NominalModel, as_nominal
 
 FrictionCompensation = Literal["nominal", "none"]
@@ -153,20 +153,24 @@ class SlidingModeBatch(LawBatch):
         return u_eq + self.k * switch(self.switching, S, self.phi)
 
     def native(self) -> NativeLaw | None:
-        """The compiled SMC (sgn or sat, sgn Coulomb friction)."""
+        """The compiled SMC (any switching and nominal friction model)."""
         body = self.nominal.native_body()
-        friction = self.friction
-        if (
-            self.switching == "tanh"
-            or body is None
-            or not (friction is None or friction.sign)
-        ):
+        if body is None:
             return None
+        friction = self.friction
         gains = {"gamma": self.gamma, "k": self.k, "phi": self.phi}
         if friction is not None:
-            gains.update(viscous=friction.viscous, coulomb=friction.coulomb)
+            gains.update(
+                viscous=friction.viscous,
+                coulomb=friction.coulomb,
+                smoothing=friction.smoothing,
+            )
         return NativeLaw(
-            "smc", gains, self.switching, nominal=body, compensate=friction is not None
+            "smc",
+            gains,
+            self.switching,
+            nominal=body,
+            flags={"compensate": friction is not None},
         )
 
 
@@ -217,6 +221,7 @@ register(
     bound="mismatch",
     envelope=envelope,
     options={"switching": "sign"},
+    compiled="smc",
 )
 register(
     "smc_sat",
@@ -228,4 +233,5 @@ register(
     bound="mismatch",
     envelope=envelope,
     options={"switching": "sat"},
+    compiled="smc",
 )
