@@ -409,12 +409,14 @@ def ur5_urdf() -> str:
     return re.sub(r"<(visual|collision)\b.*?</\1>", "", text, flags=re.DOTALL)
 
 
-def drake_run(urdf: str, duration: float, time_step: float):
+def drake_run(urdf: str, duration: float, time_step: float, logged: bool = True):
     """Drake's InverseDynamicsController on the UR5; returns (q log, wall s).
 
     ``time_step`` 0 is Drake's continuous plant under the default integrator
     (the controller evaluated at every stage); > 0 its discrete plant, the
-    controller sampled once per step. q is logged every control period.
+    controller sampled once per step. With ``logged`` q is logged every
+    control period (which makes the continuous integrator stop there, so
+    it is timed unlogged, the q log then None).
     """
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import MultibodyPlant
@@ -455,7 +457,11 @@ def drake_run(urdf: str, duration: float, time_step: float):
         plant.get_state_output_port(), control.get_input_port_estimated_state()
     )
     builder.Connect(control.get_output_port_control(), plant.get_actuation_input_port())
-    logger = LogVectorOutput(plant.get_state_output_port(), builder, UR5_PERIOD)
+    logger = (
+        LogVectorOutput(plant.get_state_output_port(), builder, UR5_PERIOD)
+        if logged
+        else None
+    )
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
@@ -467,8 +473,9 @@ def drake_run(urdf: str, duration: float, time_step: float):
     start = time.perf_counter()
     simulator.AdvanceTo(duration)
     wall = time.perf_counter() - start
-    data = logger.FindLog(context).data()
-    return data[:nv].T, wall
+    if logger is None:
+        return None, wall
+    return logger.FindLog(context).data()[:nv].T, wall
 
 
 def ur5_problem(duration: float):
@@ -532,11 +539,12 @@ def drake_section(args, record: Record) -> None:
     reference, _ = ours_ur5(duration, physics_step=1e-5)
     rows: dict[str, tuple[float, float]] = {}
 
-    def timed(label: str, run) -> None:
-        walls, log = [], None
-        for _ in range(REPEATS):
-            log, wall = run()
-            walls.append(wall)
+    def timed(label: str, run, unlogged=None) -> None:
+        """Best of REPEATS of ``unlogged`` (else ``run``); the gap from ``run``."""
+        log, wall = run()
+        walls = [wall] if unlogged is None else []
+        for _ in range(REPEATS - len(walls)):
+            walls.append((unlogged or run)()[1])
         gap = float(np.abs(log - reference).max())
         rows[label] = (min(walls) / duration, gap)
 
