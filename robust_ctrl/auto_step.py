@@ -29,17 +29,17 @@ Coulomb friction is held over each substep (sgn(dq) of its start; the
 smooth tanh model likewise), so the right-hand side is smooth inside a
 substep and the error estimate sees the held model. A joint whose velocity
 changes sign inside a substep (sgn model; or a joint held at rest, sgn(0) = 0,
-that moves off) makes the held sign wrong for the rest of that substep: the
-substep is refused and retried ending just before the estimated crossing
-(the velocity's straight line between the substep's ends, times
-:data:`APPROACH`), so that the next substep starts close to it with the old
-sign; once a substep that crosses is no longer than :attr:`AutoStep.floor`
-(T / :data:`CROSSING_DIVISIONS`, 1e-5 s at 1 kHz) it is taken, and the new
-sign is held from there. The crossing is so located to within the floor,
-and never refined below it: a joint held at rest by friction, whose held
-sign flips every substep, chatters as under a fixed step of the floor's
-length, at most T / floor substeps per period, not ``max_substeps`` (the
-substep after a crossing is tried at the floor, so chatter costs no retries).
+that moves off) has its held sign wrong from the crossing on. The substep is
+taken only if the crossing lies in its last T / :data:`CROSSING_DIVISIONS`
+(the floor, 1e-5 s at 1 kHz); else it is retried ending half a floor past
+the crossing estimated on the velocity's straight line between the
+substep's ends (but never shorter than the floor), which the shorter
+substep estimates again. The crossing is so located to within the floor,
+and the new sign is held from the next substep on. The substep after a
+crossing is tried at the floor: a joint held at rest by friction, whose held
+sign flips every substep, then chatters as under a fixed step of the floor's
+length, at most T / floor substeps per period and no retries, never refined
+without end nor up to ``max_substeps``.
 
 :class:`AutoStep` is the reference arithmetic, numpy around ``pin.aba``; the
 compiled ``Stepper`` repeats it operation for operation.
@@ -95,8 +95,6 @@ E1, E3, E4, E5, E6, E7 = (
 SAFETY = 0.9
 #: Least and most a step may change from one substep to the next.
 SHRINK, GROW = 0.2, 5.0
-#: A retried substep ends at this fraction of the estimated crossing time.
-APPROACH = 0.9
 #: A velocity sign change is located to within T / this (1e-5 s at 1 kHz:
 #: the resolution of a fixed step of that length), or T / max_substeps if
 #: that is longer.
@@ -243,9 +241,10 @@ class AutoStep:
                 continue
             if self.locates and not forced and h > self.floor:
                 crossing = crossing_time(v, v_new, held, self.coulomb, h)
-                if crossing < h:
+                if crossing < h - self.floor:
                     rejected += 1
-                    h = max(self.floor, min(h * min(1.0, factor), APPROACH * crossing))
+                    aim = crossing + 0.5 * self.floor
+                    h = max(self.floor, min(h * min(1.0, factor), aim))
                     continue
             taken += 1
             hit = hit or forced

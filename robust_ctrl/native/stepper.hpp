@@ -105,7 +105,7 @@ constexpr double B1 = 35.0 / 384.0, B3 = 500.0 / 1113.0, B4 = 125.0 / 192.0,
                  B5 = -2187.0 / 6784.0, B6 = 11.0 / 84.0;
 constexpr double E1 = 71.0 / 57600.0, E3 = -71.0 / 16695.0, E4 = 71.0 / 1920.0,
                  E5 = -17253.0 / 339200.0, E6 = 22.0 / 525.0, E7 = -1.0 / 40.0;
-constexpr double SAFETY = 0.9, SHRINK = 0.2, GROW = 5.0, APPROACH = 0.9;
+constexpr double SAFETY = 0.9, SHRINK = 0.2, GROW = 5.0;
 constexpr double LAND = 1.0 - 1e-6;
 constexpr int CROSSING_DIVISIONS = 100;
 }  // namespace dp
@@ -409,9 +409,10 @@ class Stepper {
       }
       if (locates && !forced && h > floor_) {
         const double crossing = crossing_time(w, plant, h);
-        if (crossing < h) {
+        if (crossing < h - floor_) {
           ++rejected;
-          h = std::max(floor_, std::min(h * std::min(1.0, factor), APPROACH * crossing));
+          const double aim = crossing + 0.5 * floor_;
+          h = std::max(floor_, std::min(h * std::min(1.0, factor), aim));
           continue;
         }
       }
