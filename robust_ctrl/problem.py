@@ -196,7 +196,10 @@ class TrackingProblem(CarriesRunOptions):
                 substeps per control period to meet the options'
                 ``step_tolerance`` (:mod:`robust_ctrl.auto_step`); a step in
                 s; or None for the design's fixed step, a whole divisor of
-                the period that resolves the plant (at most 1e-4 s).
+                the period that resolves the plant (at most 1e-4 s), which
+                ``"auto"`` also stands for when the integrator asked for is
+                ``"semi_implicit_euler"`` or the Coulomb sign ``"per_stage"``
+                (fixed-step choices).
             parameters: Per controller key, parameters that replace the
                 designed ones (e.g. ``{"smc_sat": {"k": 20.0}}``).
             controllers: Keys to design (all registered ones by default).
@@ -296,9 +299,17 @@ class TrackingProblem(CarriesRunOptions):
         design = DesignReport.design(basis, controllers)
         for name, replaced in (parameters or {}).items():
             design = design.replace(name, **replaced)
-        run_options = (RunOptions() if options is None else options).replace(
-            control_period=control_period,
-            physics_step=design.physics_step if physics_step is None else physics_step,
+        base = RunOptions() if options is None else options
+        fixed_only = (
+            fields.get("integrator", base.integrator) != "rk4"
+            or fields.get("coulomb_sign", base.coulomb_sign) != "per_step"
+        )
+        if physics_step is None or (physics_step == "auto" and fixed_only):
+            # a fixed-step integrator (or sign per stage) asked for by name
+            # takes the design's fixed step
+            physics_step = design.physics_step
+        run_options = base.replace(
+            control_period=control_period, physics_step=physics_step
         )
         design = design.with_step(
             run_options.physics_step or run_options.step, run_options.step_tolerance

@@ -54,7 +54,7 @@ def test_save_and_load_round_trip_exactly(log, tmp_path):
     loaded = SimulationLog.load(path)
     for field in dataclasses.fields(SimulationLog):
         ours, theirs = getattr(log, field.name), getattr(loaded, field.name)
-        if field.name in ("dof_names", "settle_time", "engine", "compiled"):
+        if field.name in ("dof_names", "settle_time", "engine", "compiled", "substeps"):
             assert ours == theirs
         elif field.name == "limits":
             assert ours is not None

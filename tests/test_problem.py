@@ -96,6 +96,7 @@ def test_scara_generic_path_is_bit_identical_to_scara_path():
         parameters=scenario.parameters(),
         duration=0.2,
         control_period=1e-4,
+        physics_step=None,  # the design's fixed step, as the paper's path
         effort_limits=False,
     ).run("adaptive_additive")
     np.testing.assert_array_equal(specific.q, generic.q)
