@@ -559,13 +559,15 @@ def drake_section(args, record: Record) -> None:
         )
     if have_drake:
         urdf = ur5_urdf()
-        timed(
-            "Drake, continuous plant (default integrator)",
-            lambda: drake_run(urdf, duration, 0.0),
-        )
-        timed(
-            "Drake, discrete plant 1 ms", lambda: drake_run(urdf, duration, UR5_PERIOD)
-        )
+        for label, step in (
+            ("Drake, continuous plant (default integrator)", 0.0),
+            ("Drake, discrete plant 1 ms", UR5_PERIOD),
+        ):
+            timed(
+                label,
+                lambda s=step: drake_run(urdf, duration, s),
+                lambda s=step: drake_run(urdf, duration, s, logged=False),
+            )
     timed("ours, auto step", lambda: ours_ur5(duration, physics_step="auto"))
     timed("ours, RK4 1e-4 s", lambda: ours_ur5(duration, physics_step=1e-4))
     timed(
