@@ -57,7 +57,14 @@ class Stepper:
         log_q: FloatArray,
         log_dq: FloatArray,
         log_tau: FloatArray,
+        auto_step: bool = False,
+        q_tolerance: float = 1.0,
+        dq_tolerance: float = 1.0,
+        max_substeps: int = 1,
     ) -> None: ...
+    @property
+    def auto_step(self) -> bool: ...
+    def substep_totals(self, run: int) -> list[int]: ...
     @property
     def nq(self) -> int: ...
     @property

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
+from robust_ctrl.auto_step import SubstepCounts
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.limits import JointLimits
 from robust_ctrl.metrics import (
@@ -126,6 +127,9 @@ class SimulationLog:
             by hand).
         compiled: Whether the run's law computed in the compiled loop at
             every instant; None when not known.
+        substeps: With ``physics_step="auto"``, the substeps the run took
+            per control period (min / mean / max, hits of ``max_substeps``);
+            None for fixed steps. Not saved by :meth:`save`.
     """
 
     t: FloatArray
@@ -145,6 +149,7 @@ class SimulationLog:
     settle_time: float | None = None
     engine: str | None = None
     compiled: bool | None = None
+    substeps: SubstepCounts | None = None
 
     def truncated(self, rows: int) -> SimulationLog:
         """The first ``rows`` rows of every time series."""
@@ -456,6 +461,8 @@ class RunSummary:
             known); as :attr:`SimulationLog.engine`.
         compiled: Whether the law computed in the compiled loop throughout
             (None: not known); as :attr:`SimulationLog.compiled`.
+        substeps: With ``physics_step="auto"``, the substeps taken per
+            control period; None for fixed steps.
     """
 
     t_end: float
@@ -468,6 +475,7 @@ class RunSummary:
     dof_names: tuple[str, ...] | None = None
     engine: str | None = None
     compiled: bool | None = None
+    substeps: SubstepCounts | None = None
 
 
 class RunningMetrics:

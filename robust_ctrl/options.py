@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, Protocol, get_args, runtime_checkable
 
 from robust_ctrl._validation import as_count, as_positive
+from robust_ctrl.auto_step import DEFAULT_MAX_SUBSTEPS, DEFAULT_STEP_TOLERANCE
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.metrics import settle_time_of
 
@@ -74,6 +75,8 @@ class SensorModel(Protocol):
 CLI_FIELDS = (
     "control_period",
     "physics_step",
+    "step_tolerance",
+    "max_substeps",
     "integrator",
     "coulomb_sign",
     "engine",
@@ -100,20 +103,36 @@ class RunOptions:
         control_period: Zero-order-hold period T, in s; finite, > 0.
         physics_step: Integration step h, in s; ``control_period`` when None.
             ``control_period`` must be a whole multiple of it, at most
-            :data:`MAX_SUBSTEPS` times.
+            :data:`MAX_SUBSTEPS` times. ``"auto"``: each run chooses its
+            substeps within every control period by Dormand-Prince 5(4) to
+            meet ``step_tolerance`` (:mod:`robust_ctrl.auto_step`), landing
+            on the control instants.
+        step_tolerance: With ``physics_step="auto"``, the absolute error
+            allowed per control period: one number for q and dq, or a pair
+            (q_tol in rad or m, dq_tol in rad / s or m / s), each finite and
+            > 0; stored as the pair. Default (1e-10, 1e-8).
+        max_substeps: With ``physics_step="auto"``, most substeps per
+            control period, in [1, :data:`MAX_SUBSTEPS`] (default 1000);
+            periods where it binds are counted
+            (:class:`~robust_ctrl.auto_step.SubstepCounts`).
         integrator: ``"rk4"`` (classic fixed-step Runge-Kutta) or
-            ``"semi_implicit_euler"``.
+            ``"semi_implicit_euler"``; with ``physics_step="auto"`` it must
+            be ``"rk4"`` (the automatic step is Runge-Kutta too, of orders
+            5 and 4).
         coulomb_sign: ``"per_stage"``: sgn(dq) at every RK4 stage;
             ``"per_step"``: held from the start of each physics step (see
-            :data:`DEFAULT_COULOMB_SIGN` for why that is the default).
+            :data:`DEFAULT_COULOMB_SIGN` for why that is the default); the
+            automatic step holds it per substep and needs ``"per_step"``.
         engine: Physics engine (:func:`robust_ctrl.physics.make_physics`):
             ``"auto"`` (compiled where it can run the plant, else Python),
             ``"native"`` or ``"python"``; the two compute the same arithmetic.
         threads: Threads the native engine spreads a batch's runs over, a
-            whole number in [1, :data:`MAX_THREADS`]; when None, one per
-            :data:`robust_ctrl.physics.NATIVE_RUNS_PER_THREAD` runs, up to
-            the CPU count. Runs are independent, so results do not depend on
-            it. Campaigns take 1: each worker process is already one core.
+            whole number in [1, :data:`MAX_THREADS`]. When None, a batch of
+            B runs takes min(B, the cores this process may run on
+            (``os.sched_getaffinity``, else ``os.cpu_count()``)): a batch
+            simulated in the user's own process uses its cores. Campaign
+            workers take 1: each worker process is already one core. Runs
+            are independent, so results do not depend on it.
         sensor: Measurement model (one noise stream per run, same seed);
             exact measurement when None.
         delay: Whole control periods between measurement and actuation; >= 0.
@@ -136,7 +155,9 @@ class RunOptions:
     """
 
     control_period: float = DEFAULT_PERIOD
-    physics_step: float | None = None
+    physics_step: float | Literal["auto"] | None = None
+    step_tolerance: float | tuple[float, float] = DEFAULT_STEP_TOLERANCE
+    max_substeps: int = DEFAULT_MAX_SUBSTEPS
     integrator: Integrator = "rk4"
     coulomb_sign: CoulombSign = DEFAULT_COULOMB_SIGN
     engine: Engine = "auto"
@@ -155,7 +176,8 @@ class RunOptions:
 
         period = as_positive("control_period", self.control_period)
         normalize("control_period", period)
-        if self.physics_step is not None:
+        self._check_auto_step()
+        if self.physics_step is not None and self.physics_step != "auto":
             step = as_positive("physics_step", self.physics_step)
             normalize("physics_step", step)
             ratio = period / step
@@ -214,18 +236,74 @@ class RunOptions:
                 f"only; with record={self.record!r} nothing is logged per instant"
             )
 
+    def _check_auto_step(self) -> None:
+        """Normalize the tolerance; check the automatic step's options."""
+        tolerance = self.step_tolerance
+        pair = (
+            tolerance
+            if isinstance(tolerance, tuple | list) and len(tolerance) == 2
+            else None
+        )
+        if pair is None and isinstance(tolerance, tuple | list):
+            raise ConfigurationError(
+                f"step_tolerance must be a number or a pair (q_tol, dq_tol), got "
+                f"{len(tolerance)} values"
+            )
+        values = (tolerance, tolerance) if pair is None else pair
+        q_tol, dq_tol = (
+            as_positive(name, value)
+            for name, value in zip(
+                ("step_tolerance (q)", "step_tolerance (dq)"), values, strict=True
+            )
+        )
+        object.__setattr__(self, "step_tolerance", (q_tol, dq_tol))
+        substeps = as_count("max_substeps", self.max_substeps, 1)
+        if substeps > MAX_SUBSTEPS:
+            raise ConfigurationError(
+                f"max_substeps must be a whole number in [1, {MAX_SUBSTEPS}], got "
+                f"{substeps}"
+            )
+        object.__setattr__(self, "max_substeps", substeps)
+        if isinstance(self.physics_step, str) and self.physics_step != "auto":
+            raise ConfigurationError(
+                f"physics_step must be a step in s > 0, 'auto' or None, got "
+                f"{self.physics_step!r}"
+            )
+        if self.physics_step != "auto":
+            return
+        if self.integrator != "rk4":
+            raise ConfigurationError(
+                f"integrator must be 'rk4' with physics_step='auto' (Dormand-Prince "
+                f"5(4) chooses the substeps), got {self.integrator!r}"
+            )
+        if self.coulomb_sign != "per_step":
+            raise ConfigurationError(
+                f"coulomb_sign must be 'per_step' with physics_step='auto' (the sign "
+                f"is held per substep), got {self.coulomb_sign!r}"
+            )
+
+    @property
+    def auto_step(self) -> bool:
+        """Whether the substeps are chosen per period (``physics_step="auto"``)."""
+        return self.physics_step == "auto"
+
     def settle_time_of(self, duration: float) -> float:
         """The settle time of a run of ``duration`` s (half of it by default)."""
         return settle_time_of(duration, self.settle_time)
 
     @property
     def step(self) -> float:
-        """The integration step actually taken, in s."""
-        return self.control_period if self.physics_step is None else self.physics_step
+        """The integration step taken, in s.
+
+        The longest one, the control period, with ``physics_step="auto"``.
+        """
+        if self.physics_step is None or self.physics_step == "auto":
+            return self.control_period
+        return float(self.physics_step)
 
     @property
     def substeps(self) -> int:
-        """Physics steps per control period, >= 1."""
+        """Physics steps per control period, >= 1 (the fewest when automatic)."""
         return round(self.control_period / self.step)
 
     def replace(self, **changes: Any) -> RunOptions:
@@ -251,7 +329,8 @@ class RunOptions:
     ) -> None:
         """Add the run options to a command line, ``defaults`` as defaults.
 
-        Adds ``--control-period --physics-step --integrator --coulomb-sign
+        Adds ``--control-period --physics-step --step-tolerance
+        --max-substeps --integrator --coulomb-sign
         --engine --delay --no-check-period --divergence-speed`` and, with
         ``recording``, ``--record --record-every`` (a command that fixes what
         it records, as a campaign does, leaves them out); a value out of range
@@ -268,17 +347,36 @@ class RunOptions:
         )
         group.add_argument(
             "--physics-step",
-            type=_positive_argument,
+            type=_step_argument,
             default=defaults.physics_step,
-            metavar="SECONDS",
-            help="integration step in s; the control period must be a whole "
-            "multiple of it (default: "
+            metavar="SECONDS|auto",
+            help="integration step in s, the control period a whole multiple "
+            "of it, or 'auto': Dormand-Prince 5(4) substeps chosen per control "
+            "period to meet --step-tolerance (default: "
             + (
                 "the control period"
                 if defaults.physics_step is None
                 else f"{defaults.physics_step}"
             )
             + ")",
+        )
+        group.add_argument(
+            "--step-tolerance",
+            type=_positive_argument,
+            nargs=2,
+            default=defaults.step_tolerance,
+            metavar=("Q_TOL", "DQ_TOL"),
+            help="with --physics-step auto, the error allowed per control "
+            "period on q (rad or m) and dq (rad/s or m/s) (default "
+            f"{defaults.step_tolerance[0]:g} {defaults.step_tolerance[1]:g})",
+        )
+        group.add_argument(
+            "--max-substeps",
+            type=_count_argument(1),
+            default=defaults.max_substeps,
+            metavar="N",
+            help="with --physics-step auto, most substeps per control period "
+            "(default %(default)s)",
         )
         group.add_argument(
             "--integrator",
@@ -362,6 +460,8 @@ class RunOptions:
             for name in CLI_FIELDS
             if hasattr(namespace, name)
         }
+        if "step_tolerance" in given:
+            given["step_tolerance"] = tuple(given["step_tolerance"])
         return defaults.replace(**given)
 
 
@@ -380,6 +480,18 @@ def _positive_argument(text: str) -> float:
     if not math.isfinite(value) or value <= 0.0:
         raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
     return value
+
+
+def _step_argument(text: str) -> float | str:
+    """A physics step in s, or ``auto``."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return _positive_argument(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"expected a step in s > 0 or 'auto', got {text!r}"
+        ) from None
 
 
 def _count_argument(least: int):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from robust_ctrl._validation import FloatArray, as_positive, check_type
 from robust_ctrl.controllers import CONTROLLER_NAMES
@@ -170,7 +170,7 @@ class TrackingProblem(CarriesRunOptions):
         control_period: float | None = None,
         bandwidth: float = DEFAULT_BANDWIDTH,
         duration: float = 5.0,
-        physics_step: float | None = None,
+        physics_step: float | Literal["auto"] | None = "auto",
         parameters: Mapping[str, Parameters] | None = None,
         controllers: Sequence[str] = CONTROLLER_NAMES,
         options: RunOptions | None = None,
@@ -194,8 +194,14 @@ class TrackingProblem(CarriesRunOptions):
                 saying so. Below :data:`SHORTEST_REALISTIC_PERIOD` it warns.
             bandwidth: Closed-loop bandwidth of the design, in rad / s; > 0.
             duration: Simulated time, in s; > 0.
-            physics_step: In s; when None the design's: a whole divisor of
-                the period that resolves the plant (at most 1e-4 s).
+            physics_step: ``"auto"`` (the default): each run chooses its
+                substeps per control period to meet the options'
+                ``step_tolerance`` (:mod:`robust_ctrl.auto_step`); a step in
+                s; or None for the design's fixed step, a whole divisor of
+                the period that resolves the plant (at most 1e-4 s), which
+                ``"auto"`` also stands for when the integrator asked for is
+                ``"semi_implicit_euler"`` or the Coulomb sign ``"per_stage"``
+                (fixed-step choices).
             parameters: Per controller key, parameters that replace the
                 designed ones (e.g. ``{"smc_sat": {"k": 20.0}}``).
             controllers: Keys to design (all registered ones by default).
@@ -311,9 +317,20 @@ class TrackingProblem(CarriesRunOptions):
         design = DesignReport.design(basis, controllers)
         for name, replaced in (parameters or {}).items():
             design = design.replace(name, **replaced)
-        run_options = (RunOptions() if options is None else options).replace(
-            control_period=control_period,
-            physics_step=design.physics_step if physics_step is None else physics_step,
+        base = RunOptions() if options is None else options
+        fixed_only = (
+            fields.get("integrator", base.integrator) != "rk4"
+            or fields.get("coulomb_sign", base.coulomb_sign) != "per_step"
+        )
+        if physics_step is None or (physics_step == "auto" and fixed_only):
+            # a fixed-step integrator (or sign per stage) asked for by name
+            # takes the design's fixed step
+            physics_step = design.physics_step
+        run_options = base.replace(
+            control_period=control_period, physics_step=physics_step
+        )
+        design = design.with_step(
+            run_options.physics_step or run_options.step, run_options.step_tolerance
         )
         fields.setdefault("spec", design.default_spec())
         return cls(nominal, true, reference, design, duration, run_options, **fields)

@@ -12,6 +12,7 @@ grow with the duration.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import warnings
@@ -116,7 +117,8 @@ def simulate(
     At every control instant the sensor measures the true state, the
     controller computes a torque from the measurement (``delay`` periods old),
     the plant's effort limits clip it, and the torque is held while the
-    physics takes ``control_period / physics_step`` fixed steps.
+    physics takes ``control_period / physics_step`` fixed steps (or, with
+    ``physics_step="auto"``, the substeps its tolerance needs).
 
     Args:
         plant: The true robot.
@@ -176,7 +178,7 @@ def simulate_many(
 
     The runs advance in lockstep: the physics of all of them is one batched
     step (:mod:`robust_ctrl.physics`; natively one call per period for every
-    plant, spread over threads from 32 runs on), and the runs of each law
+    plant, spread over the cores the process may use), and the runs of each law
     compute in one call (:class:`~robust_ctrl.controllers.base.LawBatch`,
     arrays (B, nv); laws without a batch, and subclasses that do not define
     their own, compute run by run). On the native engine (Euclidean
@@ -559,6 +561,8 @@ class _Batch:
             options.coulomb_sign,
             options.engine,
             options.threads,
+            options.step_tolerance if options.auto_step else None,
+            options.max_substeps,
         )
         self.advance_physics: Callable[[int, float], float] = self.physics.advance
         native = isinstance(self.physics, NativePhysics)
@@ -708,9 +712,16 @@ class _Batch:
         return outcomes
 
     def _result(self, b: int, count: int) -> SimulationLog | RunSummary:
-        """Run b's log or summary of its first ``count`` instants, saying what ran."""
-        return self.recorders[b].result(
+        """Run b's log or summary of its first ``count`` instants.
+
+        It says what ran and, with the automatic step, the substeps taken.
+        """
+        result = self.recorders[b].result(
             count, engine=self.engine, compiled=not self.in_python[b]
+        )
+        counts = self.physics.substep_counts(b)
+        return (
+            result if counts is None else dataclasses.replace(result, substeps=counts)
         )
 
     def _record(self, b: int, end: int) -> None:
