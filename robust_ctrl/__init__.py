@@ -1,5 +1,7 @@
 """robust_ctrl: robust trajectory tracking of manipulators on Pinocchio."""
 
+# first: OpenMP settings must be in place before Pinocchio loads libgomp
+from robust_ctrl import _openmp  # noqa: F401
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.adaptive_pd_smc import AdaptivePDSMC
 from robust_ctrl.controllers.base import Controller, TrackingState

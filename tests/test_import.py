@@ -67,3 +67,31 @@ def test_table_2_under_another_gravity_reads_the_file_and_sets_the_gravity():
         "load_scara\nload_scara(dataclasses.replace(TABLE_2, gravity=1.62))"
     )
     assert loaded_after(code) == set()
+
+
+def _spin_count_seen(env_extra):
+    """GOMP_SPINCOUNT in a fresh interpreter after ``import robust_ctrl``."""
+    import os
+
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")
+    }
+    env.update(env_extra)
+    program = "import os, robust_ctrl; print(os.environ.get('GOMP_SPINCOUNT'))"
+    out = subprocess.run(
+        [sys.executable, "-c", program],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return out.stdout.strip()
+
+
+def test_the_package_shortens_openmps_spin_unless_the_user_set_it():
+    # libgomp reads it when Pinocchio loads it: the package sets it first
+    assert _spin_count_seen({}) == "20000"
+    assert _spin_count_seen({"GOMP_SPINCOUNT": "7"}) == "7"
+    assert _spin_count_seen({"OMP_WAIT_POLICY": "active"}) == "None"
