@@ -785,14 +785,14 @@ def _physics_step_of_design(parser: argparse.ArgumentParser) -> None:
     for action in parser._actions:  # argparse offers no public list
         if action.dest == "physics_step":
             action.help = (
-                "integration step in s; the control period must be a whole "
-                "multiple of it (default: the design's, a whole divisor of the "
-                "period that resolves the plant, at most 1e-4 s)"
+                "integration step in s (the control period must be a whole "
+                "multiple of it), or 'auto' (the default): Dormand-Prince 5(4) "
+                "substeps chosen per run and period to --step-tolerance"
             )
 
 
 def _robot_control_period(parser: argparse.ArgumentParser) -> None:
-    """--control-period's default: the paper's, 1e-3 s with --robot."""
+    """--control-period's and --physics-step's defaults, with and without --robot."""
     paper = PaperScenario().control_period
     parser.set_defaults(control_period=None)
     for action in parser._actions:  # argparse offers no public list
@@ -800,6 +800,13 @@ def _robot_control_period(parser: argparse.ArgumentParser) -> None:
             action.help = (
                 f"zero-order-hold control period in s (default {paper:g}, the "
                 f"paper's; {DEFAULT_CONTROL_PERIOD:g} with --robot)"
+            )
+        if action.dest == "physics_step":
+            action.help = (
+                "integration step in s (the control period a whole multiple "
+                "of it), or 'auto': Dormand-Prince 5(4) substeps chosen per "
+                "run and period to --step-tolerance (default: the control "
+                "period, the paper's 1e-4 s; auto with --robot)"
             )
 
 
@@ -1895,7 +1902,8 @@ def _robot_problem(
         uncertainty=uncertainty,
         control_period=args.control_period,
         duration=args.duration,
-        physics_step=args.physics_step,
+        # a robot's study integrates as finely as its plant needs, unless told
+        physics_step="auto" if args.physics_step is None else args.physics_step,
         controllers=controllers,
         options=RunOptions.from_arguments(args, RunOptions()),
         coulomb_model=args.coulomb_model,
