@@ -401,7 +401,8 @@ def run_in_mujoco(
         duration: Simulated time, in s; a whole number of control periods;
             the problem's when None.
         timestep: MuJoCo's step, in s; dividing the control period; the
-            problem's ``physics_step`` when None.
+            problem's ``physics_step`` when None (refused for a problem whose
+            step is ``"auto"``: MuJoCo's fixed step cannot repeat it).
         integrator: One of :data:`INTEGRATORS`; the problem's own
             (:data:`TOOLKIT_INTEGRATOR`) when None.
         coulomb: ``"applied"`` (the toolkit's friction) or
@@ -437,6 +438,14 @@ def run_in_mujoco(
         problem.duration if duration is None else as_positive("duration", duration)
     )
     periods = _whole("duration", duration, "control_period", period)
+    if timestep is None and problem.options.auto_step:
+        raise ConfigurationError(
+            "problem integrates with physics_step='auto' (substeps chosen per "
+            "run and period), which MuJoCo's fixed step cannot repeat: build the "
+            "problem with a fixed physics_step (e.g. 1e-4) to compare the two to "
+            "rounding, or pass timestep= to compare them to the auto step's "
+            "tolerance"
+        )
     timestep = (
         problem.physics_step if timestep is None else as_positive("timestep", timestep)
     )

@@ -342,3 +342,11 @@ def test_a_run_past_the_divergence_speed_stops_with_its_log(kinova_smc):
     assert failure.log.t[-1] == pytest.approx(failure.time - PERIOD)
     assert np.abs(failure.log.dq).max() <= 50.0
     assert failure.log.e.shape == (failure.log.t.size, 6)
+
+
+def test_an_auto_step_problem_is_refused_without_a_timestep():
+    # MuJoCo's fixed step cannot repeat substeps chosen per run and period
+    robot = RobotModel.from_example_robot_data("ur5").with_armature(0.05)
+    problem = TrackingProblem.for_robot(robot, control_period=1e-3, duration=0.01)
+    with pytest.raises(ConfigurationError, match="physics_step='auto'"):
+        run_in_mujoco(problem, "pd")
