@@ -187,10 +187,18 @@ def format_track(result: TrackResult) -> str:
     units = dof_units(robot.model)
     width = max(11, *(len(n) + 2 for n in names))
     settle = problem.options.settle_time_of(problem.duration)
+    options = problem.options
+    if options.auto_step:
+        q_tol, dq_tol = options.step_tolerance
+        step = (
+            f"physics step auto (Dormand-Prince 5(4), error <= {q_tol:g} rad and "
+            f"{dq_tol:g} rad/s per period)"
+        )
+    else:
+        step = f"physics step {problem.physics_step:g} s ({problem.integrator})"
     lines = [
         f"Tracking on {robot.name!r}: {problem.duration:g} s, control period "
-        f"{problem.control_period:g} s, physics step {problem.physics_step:g} s "
-        f"({problem.integrator})",
+        f"{problem.control_period:g} s, {step}",
         f"  true arm: {pin.computeTotalMass(problem.true.model):.4g} kg moving "
         f"(nominal {pin.computeTotalMass(robot.model):.4g} kg); the laws are "
         "designed for the nominal arm and the declared set",
@@ -284,7 +292,10 @@ def track_to_json(result: TrackResult) -> dict[str, Any]:
         "dof_names": problem.nominal.dof_names,
         "duration": problem.duration,
         "control_period": problem.control_period,
-        "physics_step": problem.physics_step,
+        "physics_step": "auto" if problem.options.auto_step else problem.physics_step,
+        "step_tolerance": (
+            list(problem.options.step_tolerance) if problem.options.auto_step else None
+        ),
         "settle_time": problem.options.settle_time_of(problem.duration),
         "task_frame": None if task is None else task.task.frame,
         "task_path": None if task is None else task.path.describe(),
