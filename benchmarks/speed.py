@@ -615,8 +615,10 @@ def compiled_loop_section(args, record: Record) -> None:
     ur5 = RobotModel.from_example_robot_data("ur5").with_armature(0.05)
     problems = {
         "scara": PaperScenario(duration=args.duration).problem(),
+        # the fixed RK4 step: four ABA calls per step is what the loop is held to
+        # (the automatic step's cost per simulated second is section 7's)
         "ur5": TrackingProblem.for_robot(
-            ur5, duration=args.duration, control_period=1e-3
+            ur5, duration=args.duration, control_period=1e-3, physics_step=1e-4
         ),
     }
     for robot, problem in problems.items():
