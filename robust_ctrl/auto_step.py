@@ -48,12 +48,13 @@ compiled ``Stepper`` repeats it operation for operation.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
+from robust_ctrl.log import SubstepCounts
 from robust_ctrl.plant import Plant
+from robust_ctrl.plant_step import PlantStep
 
 # Dormand-Prince 5(4) (Hairer, Norsett, Wanner, Table 5.2): nodes c, stage
 # weights a_ij, fifth-order weights b (= a_7j, FSAL) and error weights
@@ -102,43 +103,6 @@ CROSSING_DIVISIONS = 100
 #: A substep this close to the remaining time (relative) ends on the instant.
 LAND = 1.0 - 1e-6
 
-#: Default absolute error per control period: (q in rad or m, dq in rad / s
-#: or m / s).
-DEFAULT_STEP_TOLERANCE = (1e-10, 1e-8)
-#: Default most substeps per control period.
-DEFAULT_MAX_SUBSTEPS = 1000
-
-
-@dataclass(frozen=True)
-class SubstepCounts:
-    """Substeps an automatic-step run took per control period.
-
-    Attributes:
-        periods: Control periods integrated.
-        min: Fewest substeps in one period.
-        mean: Substeps per period on average.
-        max: Most substeps in one period.
-        limit_hits: Periods in which ``max_substeps`` bound the step (its
-            error tolerance was not met there).
-        rejected: Substeps tried and refused (error or a velocity sign
-            change), over the run.
-    """
-
-    periods: int
-    min: int
-    mean: float
-    max: int
-    limit_hits: int
-    rejected: int
-
-    @classmethod
-    def from_totals(cls, row: FloatArray | list[float]) -> SubstepCounts | None:
-        """From (periods, min, max, total, hits, rejected); None for no period."""
-        periods, low, high, total, hits, rejected = (int(x) for x in row)
-        if periods == 0:
-            return None
-        return cls(periods, low, total / periods, high, hits, rejected)
-
 
 class AutoStep:
     """One run's automatic step on its plant (numpy around ``pin.aba``).
@@ -159,9 +123,6 @@ class AutoStep:
         dq_tol: float,
         max_substeps: int,
     ) -> None:
-        # deferred: physics imports this module
-        from robust_ctrl.physics import PlantStep
-
         self.stage = PlantStep(plant, period, "rk4", "per_step", single=True)
         self.period = period
         self.q_tol, self.dq_tol = q_tol, dq_tol

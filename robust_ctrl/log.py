@@ -22,7 +22,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
-from robust_ctrl.auto_step import SubstepCounts
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.limits import JointLimits
 from robust_ctrl.metrics import (
@@ -92,6 +91,37 @@ _HEADER_READERS = {
     (1, 0): np.lib.format.read_array_header_1_0,
     (2, 0): np.lib.format.read_array_header_2_0,
 }
+
+
+@dataclass(frozen=True)
+class SubstepCounts:
+    """Substeps an automatic-step run took per control period.
+
+    Attributes:
+        periods: Control periods integrated.
+        min: Fewest substeps in one period.
+        mean: Substeps per period on average.
+        max: Most substeps in one period.
+        limit_hits: Periods in which ``max_substeps`` bound the step (its
+            error tolerance was not met there).
+        rejected: Substeps tried and refused (error or a velocity sign
+            change), over the run.
+    """
+
+    periods: int
+    min: int
+    mean: float
+    max: int
+    limit_hits: int
+    rejected: int
+
+    @classmethod
+    def from_totals(cls, row: FloatArray | list[float]) -> SubstepCounts | None:
+        """From (periods, min, max, total, hits, rejected); None for no period."""
+        periods, low, high, total, hits, rejected = (int(x) for x in row)
+        if periods == 0:
+            return None
+        return cls(periods, low, total / periods, high, hits, rejected)
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from robust_ctrl._validation import FloatArray
 from robust_ctrl.errors import ConfigurationError
 
 try:
-    from robust_ctrl import _stepper
+    import robust_ctrl._stepper as _stepper
 except ImportError:  # built without a compiler: the Python engine runs
     _stepper = None  # type: ignore[assignment]
 

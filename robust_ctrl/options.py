@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, Protocol, get_args, runtime_checkable
 
 from robust_ctrl._validation import as_count, as_positive
-from robust_ctrl.auto_step import DEFAULT_MAX_SUBSTEPS, DEFAULT_STEP_TOLERANCE
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.metrics import settle_time_of
 
@@ -40,6 +39,12 @@ DEFAULT_PERIOD = 1e-4
 #: and PD-SMC's joint-4 IAE grows 17x in the paper's scenario. Held per step is also
 #: what MuJoCo's RK4 does with qfrc_applied, which the speed benchmark uses.
 DEFAULT_COULOMB_SIGN: CoulombSign = "per_step"
+
+#: Default absolute error per control period of ``physics_step="auto"``:
+#: (q in rad or m, dq in rad / s or m / s).
+DEFAULT_STEP_TOLERANCE = (1e-10, 1e-8)
+#: Default most substeps per control period of ``physics_step="auto"``.
+DEFAULT_MAX_SUBSTEPS = 1000
 #: |dq| beyond which a run is declared diverged, in rad / s (m / s).
 DEFAULT_DIVERGENCE_SPEED = 1e3
 #: Relative tolerance of "a whole multiple" between periods and durations.
@@ -114,7 +119,7 @@ class RunOptions:
         max_substeps: With ``physics_step="auto"``, most substeps per
             control period, in [1, :data:`MAX_SUBSTEPS`] (default 1000);
             periods where it binds are counted
-            (:class:`~robust_ctrl.auto_step.SubstepCounts`).
+            (:class:`~robust_ctrl.log.SubstepCounts`).
         integrator: ``"rk4"`` (classic fixed-step Runge-Kutta) or
             ``"semi_implicit_euler"``; with ``physics_step="auto"`` it must
             be ``"rk4"`` (the automatic step is Runge-Kutta too, of orders

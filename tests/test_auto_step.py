@@ -24,12 +24,12 @@ from robust_ctrl.montecarlo import study_conditions
 from robust_ctrl.options import RunOptions
 from robust_ctrl.physics import (
     BatchLog,
-    PlantStep,
     make_physics,
     native_available,
     usable_cores,
 )
 from robust_ctrl.plant import Plant
+from robust_ctrl.plant_step import PlantStep
 from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.robots.scara import load_scara
 

@@ -87,7 +87,7 @@ inline double coulomb_direction(double smoothing, double dq) {
 
 // A law's nominal friction torque on one joint, viscous dq + coulomb
 // direction(dq), as JointFriction.torque (the plant's step subtracts the two
-// terms one by one instead, as PlantStep does).
+// terms one by one instead, as robust_ctrl.plant_step.PlantStep does).
 inline double friction_torque(double viscous, double coulomb, double smoothing, double dq) {
   return viscous * dq + coulomb * coulomb_direction(smoothing, dq);
 }
