@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import zipfile
 import zlib
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -116,7 +116,7 @@ class SubstepCounts:
     rejected: int
 
     @classmethod
-    def from_totals(cls, row: FloatArray | list[float]) -> SubstepCounts | None:
+    def from_totals(cls, row: Sequence[float] | FloatArray) -> SubstepCounts | None:
         """From (periods, min, max, total, hits, rejected); None for no period."""
         periods, low, high, total, hits, rejected = (int(x) for x in row)
         if periods == 0:

@@ -161,7 +161,8 @@ class RunOptions:
 
     control_period: float = DEFAULT_PERIOD
     physics_step: float | Literal["auto"] | None = None
-    step_tolerance: float | tuple[float, float] = DEFAULT_STEP_TOLERANCE
+    # one number is also taken, for both (normalized to the pair when built)
+    step_tolerance: tuple[float, float] = DEFAULT_STEP_TOLERANCE
     max_substeps: int = DEFAULT_MAX_SUBSTEPS
     integrator: Integrator = "rk4"
     coulomb_sign: CoulombSign = DEFAULT_COULOMB_SIGN
@@ -243,7 +244,7 @@ class RunOptions:
 
     def _check_auto_step(self) -> None:
         """Normalize the tolerance; check the automatic step's options."""
-        tolerance = self.step_tolerance
+        tolerance: object = self.step_tolerance
         pair = (
             tolerance
             if isinstance(tolerance, tuple | list) and len(tolerance) == 2
@@ -254,7 +255,7 @@ class RunOptions:
                 f"step_tolerance must be a number or a pair (q_tol, dq_tol), got "
                 f"{len(tolerance)} values"
             )
-        values = (tolerance, tolerance) if pair is None else pair
+        values = (tolerance, tolerance) if pair is None else tuple(pair)
         q_tol, dq_tol = (
             as_positive(name, value)
             for name, value in zip(

@@ -16,7 +16,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import pinocchio as pin
@@ -26,6 +26,7 @@ from robust_ctrl.controllers.registry import Parameters, label
 from robust_ctrl.controllers.smc import predicted_error
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.errors import ConfigurationError, RunFailed
+from robust_ctrl.log import SimulationLog
 from robust_ctrl.metrics import TrackingMetrics
 from robust_ctrl.model import RobotModel
 from robust_ctrl.problem import TrackingProblem
@@ -144,8 +145,8 @@ def run_track(problem: TrackingProblem, controllers: Sequence[str]) -> TrackResu
     Raises:
         InfeasibleReferenceError: If the problem refuses its reference.
     """
-    task = problem.reference
-    task = task if isinstance(task, TaskSpaceReference) else None
+    reference = problem.reference
+    task = reference if isinstance(reference, TaskSpaceReference) else None
     start = time.perf_counter()
     outcomes = problem.run_many(
         list(controllers), record="metrics" if task is None else "full"
@@ -162,7 +163,9 @@ def run_track(problem: TrackingProblem, controllers: Sequence[str]) -> TrackResu
         if isinstance(outcome, RunFailed):
             runs.append(TrackRun(name, None, str(outcome), predicted))
         else:
-            error = None if task is None else task.settled_task_error(outcome)
+            # a task-space reference's runs are recorded in full (above)
+            log = cast(SimulationLog, outcome)
+            error = None if task is None else task.settled_task_error(log)
             runs.append(TrackRun(name, outcome.metrics, "", predicted, error))
     return TrackResult(problem, tuple(runs), seconds)
 
@@ -265,8 +268,8 @@ def track_to_json(result: TrackResult) -> dict[str, Any]:
         result: What :func:`run_track` returned.
     """
     problem = result.problem
-    task = problem.reference
-    task = task if isinstance(task, TaskSpaceReference) else None
+    reference = problem.reference
+    task = reference if isinstance(reference, TaskSpaceReference) else None
     runs = {}
     for run in result.runs:
         entry: dict[str, Any] = {"label": label(run.name), "failure": run.failure}

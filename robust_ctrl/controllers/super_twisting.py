@@ -77,7 +77,53 @@ PAPER_DECLARED = UncertaintyDistribution(
 )
 
 
-class SuperTwistingSMC(Controller):
+class _TwistingLaw(Controller):
+    """The state both readings share: v, shape (nv,), in N m, from v = 0.
+
+    Written in place only (``reset``, ``restore``, ``advance``): a batch
+    holds each run's v as a row of its own array.
+    """
+
+    k1: FloatArray
+    k2: FloatArray
+    v: FloatArray
+
+    def reset(self) -> None:
+        """Set v = 0 in the law's own array (a batch's row stays shared)."""
+        self.v[...] = 0.0
+
+    def advance(self, x: TrackingState, dt: float) -> None:
+        """One forward-Euler step of v, in place."""
+        _twist(self, x, dt)
+
+    @property
+    def state(self) -> FloatArray:
+        """v, shape (nv,), in N m."""
+        return self.v.copy()
+
+    def _restore(self, state: FloatArray) -> None:
+        self.v[...] = state
+
+
+class _TwistingBatch(LawBatch):
+    """B runs' v in one (B, nv) array, shared with their controllers."""
+
+    gamma: FloatArray
+    k1: FloatArray
+    k2: FloatArray
+    v: FloatArray
+
+    def advance(self, x: BatchState, dt: float) -> None:
+        """One forward-Euler step of every run's v, in place."""
+        _twist(self, x, dt)
+
+    @property
+    def state(self) -> FloatArray:
+        """v, shape (B, nv), in N m (the batch's own array)."""
+        return self.v
+
+
+class SuperTwistingSMC(_TwistingLaw):
     """Super-twisting SMC on the nominal model's equivalent control.
 
     S = gamma e + de                                          (eq. 13)
@@ -131,25 +177,9 @@ class SuperTwistingSMC(Controller):
         )
         self.v = np.zeros(nv)
 
-    def reset(self) -> None:
-        """Set v = 0 in the law's own array (a batch's row stays shared)."""
-        self.v[...] = 0.0
-
     def compute(self, x: TrackingState) -> FloatArray:
         """Super-twisting SMC torque, shape (nv,), in N m."""
         return _torque(self, x, _equivalent_control(self, x))
-
-    def advance(self, x: TrackingState, dt: float) -> None:
-        """One forward-Euler step of v, in place."""
-        _twist(self, x, dt)
-
-    @property
-    def state(self) -> FloatArray:
-        """v, shape (nv,), in N m."""
-        return self.v.copy()
-
-    def _restore(self, state: FloatArray) -> None:
-        self.v[...] = state
 
     def velocity_gain(self, x: TrackingState) -> FloatArray:
         """M_o(q) diag(gamma): u_eq's feedback on de (the root term has no slope)."""
@@ -165,7 +195,7 @@ class SuperTwistingSMC(Controller):
         return SuperTwistingBatch(controllers)
 
 
-class SuperTwistingBatch(LawBatch):
+class SuperTwistingBatch(_TwistingBatch):
     """B super-twisting SMCs on one nominal model; v in one (B, nv) array."""
 
     def __init__(self, controllers: Sequence[Controller]) -> None:
@@ -183,15 +213,6 @@ class SuperTwistingBatch(LawBatch):
     def compute(self, x: BatchState) -> FloatArray:
         """Super-twisting SMC torques, shape (B, nv), in N m."""
         return _torque(self, x, _equivalent_control(self, x))
-
-    def advance(self, x: BatchState, dt: float) -> None:
-        """One forward-Euler step of every run's v, in place."""
-        _twist(self, x, dt)
-
-    @property
-    def state(self) -> FloatArray:
-        """v, shape (B, nv), in N m (the batch's own array)."""
-        return self.v
 
     def native(self) -> NativeLaw | None:
         """The compiled twin on this batch's v (sgn Coulomb friction only)."""
@@ -211,7 +232,7 @@ class SuperTwistingBatch(LawBatch):
         )
 
 
-class PDSuperTwisting(Controller):
+class PDSuperTwisting(_TwistingLaw):
     """Model-free super-twisting: PD-SMC's linear part in place of u_eq.
 
     S = gamma e + de                                          (eq. 13)
@@ -256,25 +277,9 @@ class PDSuperTwisting(Controller):
         check_ratio_condition(self.kp, self.kd, self.gamma)
         self.v = np.zeros(nv)
 
-    def reset(self) -> None:
-        """Set v = 0 in the law's own array (a batch's row stays shared)."""
-        self.v[...] = 0.0
-
     def compute(self, x: TrackingState) -> FloatArray:
         """PD super-twisting torque, shape (nv,), in N m."""
         return _torque(self, x, _pd(self, x))
-
-    def advance(self, x: TrackingState, dt: float) -> None:
-        """One forward-Euler step of v, in place."""
-        _twist(self, x, dt)
-
-    @property
-    def state(self) -> FloatArray:
-        """v, shape (nv,), in N m."""
-        return self.v.copy()
-
-    def _restore(self, state: FloatArray) -> None:
-        self.v[...] = state
 
     def velocity_gain(self, x: TrackingState) -> FloatArray:
         """diag(kd) (the root term has no slope to add)."""
@@ -286,7 +291,7 @@ class PDSuperTwisting(Controller):
         return PDSuperTwistingBatch(controllers)
 
 
-class PDSuperTwistingBatch(LawBatch):
+class PDSuperTwistingBatch(_TwistingBatch):
     """B PD super-twisting laws; gains (B, nv), v in one (B, nv) array."""
 
     def __init__(self, controllers: Sequence[Controller]) -> None:
@@ -299,15 +304,6 @@ class PDSuperTwistingBatch(LawBatch):
     def compute(self, x: BatchState) -> FloatArray:
         """PD super-twisting torques, shape (B, nv), in N m."""
         return _torque(self, x, _pd(self, x))
-
-    def advance(self, x: BatchState, dt: float) -> None:
-        """One forward-Euler step of every run's v, in place."""
-        _twist(self, x, dt)
-
-    @property
-    def state(self) -> FloatArray:
-        """v, shape (B, nv), in N m (the batch's own array)."""
-        return self.v
 
     def native(self) -> NativeLaw:
         """The compiled twin (its model-free reading) on this batch's v."""
@@ -329,7 +325,10 @@ class _Equivalent(_Twisting, Protocol):
     """What u_eq reads: the nominal model and its friction, or None."""
 
     nominal: NominalModel
-    friction: JointFriction | NominalFriction | None
+
+    @property
+    def friction(self) -> JointFriction | NominalFriction | None:
+        """F_o (one run's or B runs'), or None when u_eq leaves it out."""
 
 
 class _Linear(_Twisting, Protocol):
