@@ -1,10 +1,10 @@
-"""Build of the optional compiled physics engine ``robust_ctrl._stepper``.
+"""Build of the optional compiled physics engine ``robust_ctrl.native._stepper``.
 
 Everything else about the package is in pyproject.toml. The extension uses
 Pinocchio header-only (headers from the ``libpinocchio`` and ``cmeel-eigen``
 build requirements), so it needs a C++17 compiler and nothing else; where it
 cannot be built the install still succeeds, with a warning, and the pure
-Python engine runs everything (``robust_ctrl.physics.native_available``).
+Python engine runs everything (``robust_ctrl.native.native_available``).
 """
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ def native_extensions() -> list[Extension]:
         return []
     return [
         Extension(
-            "robust_ctrl._stepper",
+            "robust_ctrl.native._stepper",
             sources=[f"{NATIVE}/module.cpp"],
             depends=sorted(
                 str(p.relative_to(HERE)) for p in (HERE / NATIVE).glob("*.hpp")

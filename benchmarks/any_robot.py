@@ -19,13 +19,20 @@ import warnings
 
 import numpy as np
 
+from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.registry import label
-from robust_ctrl.errors import DesignWarning, InfeasibleReferenceError
-from robust_ctrl.model import RobotModel
-from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.simulation import SimulationDiverged
-from robust_ctrl.uncertainty import UncertaintyDistribution, add_payload, scale_links
+from robust_ctrl.errors import (
+    DesignWarning,
+    InfeasibleReferenceError,
+    SimulationDiverged,
+)
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import (
+    UncertaintyDistribution,
+    add_payload,
+    scale_links,
+)
 
 PERIOD = 1e-3
 DURATION = 2.0

@@ -5,7 +5,7 @@ Same as the console command ``robust-ctrl benchmark``.
 
 import sys
 
-from robust_ctrl.cli import main
+from robust_ctrl.cli.main import main
 
 if __name__ == "__main__":
     sys.exit(main(["benchmark", *sys.argv[1:]]))

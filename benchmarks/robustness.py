@@ -26,14 +26,14 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.errors import DesignWarning
-from robust_ctrl.model import RobotModel
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.outputs import atomic_write
-from robust_ctrl.paper import PaperScenario
-from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.robustness import TrackingSpec, robustness_margin, worst_case
 from robust_ctrl.robustness.search import monte_carlo
-from robust_ctrl.uncertainty import UncertaintyDistribution
 
 LAWS = (
     "smc_sat",

@@ -5,7 +5,7 @@
                                [--only-drake] [--json PATH]
 
 Both physics engines run side by side: ``python`` (numpy around ``pin.aba``)
-and ``native`` (the compiled ``robust_ctrl._stepper``), after a check that
+and ``native`` (the compiled ``robust_ctrl.native._stepper``), after a check that
 they give the same trajectory.
 
 1. One closed-loop step against the bare ``pin.aba`` calls it makes, and
@@ -118,21 +118,22 @@ import warnings
 import numpy as np
 import pinocchio as pin
 
-from robust_ctrl import native
+from robust_ctrl.campaign.montecarlo import run_campaign
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.closed_loop.simulation import simulate_many
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import Controller, TrackingState
-from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.engine.options import RunOptions
+from robust_ctrl.engine.physics import usable_cores
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.model import RobotModel
-from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
+from robust_ctrl.model.dynamics import RigidBodyDynamics
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.mujoco import run_in_mujoco
-from robust_ctrl.options import RunOptions
+from robust_ctrl.native import extension as native
 from robust_ctrl.outputs import atomic_write, check_output_file
-from robust_ctrl.paper import PaperScenario
-from robust_ctrl.physics import usable_cores
-from robust_ctrl.plant import Plant
-from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.simulation import simulate_many
+from robust_ctrl.paper.scenario import PaperScenario
 
 REPEATS = 3
 #: Draws of the throughput campaign: two tasks of TASK_DRAWS per worker, so
@@ -248,8 +249,9 @@ def run_with(problem, names, engine: str, threads: int | None = None):
 RSS_PROBE = """
 import re, resource, sys
 from pathlib import Path
-from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
-from robust_ctrl.options import RunOptions
+from robust_ctrl.campaign.montecarlo import run_campaign
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
+from robust_ctrl.engine.options import RunOptions
 from robust_ctrl.paper import PaperScenario
 base = PaperScenario(duration=float(sys.argv[1])).problem()
 run_campaign(base, UncertaintyDistribution(), sys.argv[3:], int(sys.argv[2]),
@@ -445,8 +447,8 @@ def drake_run(urdf: str, duration: float, time_step: float, logged: bool = True)
 def ur5_problem(duration: float):
     """Ours on the same case: the UR5, computed torque, 0.1 sin t, no friction."""
     from robust_ctrl.controllers.computed_torque import ComputedTorqueController
-    from robust_ctrl.nominal import NominalModel
-    from robust_ctrl.reference import Sinusoid
+    from robust_ctrl.model.nominal import NominalModel
+    from robust_ctrl.reference.joint_space import Sinusoid
 
     robot = RobotModel.from_example_robot_data("ur5")
     nv = robot.nv

@@ -2,6 +2,10 @@
 
 # first: OpenMP settings must be in place before Pinocchio loads libgomp
 from robust_ctrl import _openmp  # noqa: F401
+from robust_ctrl.analysis.report import DesignReport
+from robust_ctrl.closed_loop.online import OnlineController
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.closed_loop.simulation import simulate, simulate_many
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.adaptive_pd_smc import AdaptivePDSMC
 from robust_ctrl.controllers.base import Controller, TrackingState
@@ -12,7 +16,10 @@ from robust_ctrl.controllers.registry import make_controller, register
 from robust_ctrl.controllers.smc import SlidingModeController
 from robust_ctrl.controllers.super_twisting import PDSuperTwisting, SuperTwistingSMC
 from robust_ctrl.design.basis import DesignBasis
-from robust_ctrl.design.report import DesignReport
+from robust_ctrl.engine.log import RunSummary, SimulationLog
+from robust_ctrl.engine.metrics import TrackingMetrics, integral_absolute_error
+from robust_ctrl.engine.options import RunOptions
+from robust_ctrl.engine.spec import TrackingSpec, Verdict
 from robust_ctrl.errors import (
     ArgumentTypeError,
     CompiledLoopNotice,
@@ -37,28 +44,17 @@ from robust_ctrl.errors import (
     StallWarning,
     UnsupportedModelError,
 )
-from robust_ctrl.friction import JointFriction
-from robust_ctrl.limits import JointLimits
-from robust_ctrl.log import RunSummary, SimulationLog
-from robust_ctrl.metrics import TrackingMetrics, integral_absolute_error
-from robust_ctrl.model import RobotModel
-from robust_ctrl.nominal import NominalModel
-from robust_ctrl.online import OnlineController
-from robust_ctrl.options import RunOptions
+from robust_ctrl.model.friction import JointFriction
+from robust_ctrl.model.limits import JointLimits
+from robust_ctrl.model.nominal import NominalModel
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.paper import PaperScenario, paper_reference
-from robust_ctrl.plant import Plant
-from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.reference import (
-    Quintic,
-    ReferencePoint,
-    SampledTrajectory,
-    Sinusoid,
-    TaskSpaceReference,
-    default_reference,
-)
+from robust_ctrl.reference.base import ReferencePoint
+from robust_ctrl.reference.joint_space import Quintic, SampledTrajectory, Sinusoid
+from robust_ctrl.reference.poses import default_reference
+from robust_ctrl.reference.task_space import TaskSpaceReference
 from robust_ctrl.robots.scara import ScaraParameters, load_scara
-from robust_ctrl.simulation import simulate, simulate_many
-from robust_ctrl.spec import TrackingSpec, Verdict
 
 __all__ = [
     "CONTROLLER_NAMES",

@@ -49,8 +49,8 @@ class InconsistentModelError(RobustCtrlError, ValueError):
 class RunFailed(RobustCtrlError):
     """A closed-loop run ended before its duration.
 
-    In a batch (:func:`robust_ctrl.simulation.simulate_many`) it is that
-    run's result, and the other runs go on; :func:`robust_ctrl.simulation.simulate`
+    In a batch (:func:`robust_ctrl.closed_loop.simulate_many`) it is that run's
+    result, and the other runs go on; :func:`robust_ctrl.closed_loop.simulate`
     raises it.
 
     Attributes:
@@ -77,8 +77,8 @@ class ControllerFailed(RunFailed):
 class StallError(RobustCtrlError, RuntimeError):
     """An online controller was called after more time than it may integrate.
 
-    Raised by :class:`robust_ctrl.online.OnlineController` when the time since
-    the previous call exceeds its ``max_step`` (a stalled loop, a clock jump);
+    Raised by :class:`robust_ctrl.closed_loop.OnlineController` when the time
+    since the previous call exceeds its ``max_step`` (a stalled loop, a clock jump);
     the controller is unchanged.
 
     Attributes:
@@ -193,7 +193,7 @@ class InfeasibleReferenceError(RobustCtrlError, ValueError):
             excess, in s (NaN for torque: the worst over the whole set).
         proposed_center: A centre configuration, shape (nq,), at which the
             same reference shape passes the check this one failed, when the
-            toolkit found one (:func:`robust_ctrl.design.feasibility.propose_center`);
+            toolkit found one (:func:`robust_ctrl.analysis.feasibility.propose_center`);
             None otherwise.
     """
 

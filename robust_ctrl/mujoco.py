@@ -46,15 +46,15 @@ from robust_ctrl.errors import (
     SimulationDiverged,
     UnsupportedModelError,
 )
-from robust_ctrl.friction import JointFriction
-from robust_ctrl.model import RobotModel
+from robust_ctrl.model.friction import JointFriction
+from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.outputs import require
 
 if TYPE_CHECKING:
     import mujoco
 
+    from robust_ctrl.closed_loop.problem import TrackingProblem
     from robust_ctrl.controllers.base import Controller
-    from robust_ctrl.problem import TrackingProblem
 
 #: How the twin carries Coulomb friction: ``"applied"`` as the toolkit does
 #: (``h sgn(dq)`` held per step, added by :func:`run_in_mujoco`; the model's

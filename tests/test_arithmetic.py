@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from robust_ctrl.controllers.base import NominalFriction
-from robust_ctrl.friction import JointFriction, friction_torque
-from robust_ctrl.nominal import NominalModel
-from robust_ctrl.sign import sgn
+from robust_ctrl.model.friction import JointFriction, friction_torque
+from robust_ctrl.model.nominal import NominalModel
+from robust_ctrl.model.sign import sgn
 
 
 def test_sgn_is_zero_at_zero_and_keeps_nan():

@@ -15,22 +15,19 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robust_ctrl.auto_step import AutoStep
-from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.campaign.draw import study_conditions
+from robust_ctrl.cli.run_options import add_run_options, run_options_from
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.engine.auto_step import AutoStep
+from robust_ctrl.engine.fixed_step import PlantStep
+from robust_ctrl.engine.options import RunOptions
+from robust_ctrl.engine.physics import BatchLog, make_physics, usable_cores
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.friction import JointFriction
-from robust_ctrl.model import RobotModel
-from robust_ctrl.montecarlo import study_conditions
-from robust_ctrl.options import RunOptions
-from robust_ctrl.physics import (
-    BatchLog,
-    make_physics,
-    native_available,
-    usable_cores,
-)
-from robust_ctrl.plant import Plant
-from robust_ctrl.plant_step import PlantStep
-from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.model.dynamics import RigidBodyDynamics
+from robust_ctrl.model.friction import JointFriction
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.native import native_available
 from robust_ctrl.robots.scara import load_scara
 
 PERIOD = 1e-3
@@ -271,11 +268,8 @@ def test_a_native_batch_spreads_over_the_usable_cores(arms):
 
 
 def test_campaign_tasks_keep_one_thread(scara_problem):
-    from robust_ctrl.montecarlo import (
-        UncertaintyDistribution,
-        draw_conditions,
-        problem_for,
-    )
+    from robust_ctrl.campaign.draw import draw_conditions, problem_for
+    from robust_ctrl.model.uncertainty import UncertaintyDistribution
 
     distribution = UncertaintyDistribution()
     (draw,) = draw_conditions(distribution, scara_problem.nominal, 1, seed=0)
@@ -307,13 +301,13 @@ def test_bad_automatic_step_options_are_refused_by_name(changes, named):
 def test_the_command_line_reads_auto_and_the_tolerance():
     parser = argparse.ArgumentParser()
     defaults = RunOptions(control_period=PERIOD)
-    RunOptions.add_arguments(parser, defaults)
+    add_run_options(parser, defaults)
     args = parser.parse_args(
         ["--physics-step", "auto", "--step-tolerance", "1e-9", "1e-7"]
     )
-    options = RunOptions.from_arguments(args, defaults)
+    options = run_options_from(args, defaults)
     assert options.physics_step == "auto"
     assert options.step_tolerance == (1e-9, 1e-7)
     assert (
-        RunOptions.from_arguments(parser.parse_args([]), defaults).physics_step is None
+        run_options_from(parser.parse_args([]), defaults).physics_step is None
     )

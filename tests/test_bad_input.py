@@ -27,10 +27,11 @@ from robust_ctrl import (
     simulate,
     simulate_many,
 )
+from robust_ctrl.engine.sensor import Sensor
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.paper import paper_reference
-from robust_ctrl.reference import TaskSpaceReference, default_reference
-from robust_ctrl.sensor import Sensor
-from robust_ctrl.uncertainty import UncertaintyDistribution
+from robust_ctrl.reference.poses import default_reference
+from robust_ctrl.reference.task_space import TaskSpaceReference
 
 #: 100 control periods of the default 1e-4 s.
 DURATION = 0.01

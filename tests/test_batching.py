@@ -11,6 +11,8 @@ import warnings
 import numpy as np
 import pytest
 
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.closed_loop.simulation import simulate, simulate_many
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.adaptive_pd_smc import AdaptivePDSMC
 from robust_ctrl.controllers.base import (
@@ -23,21 +25,19 @@ from robust_ctrl.controllers.pd import PDController, PIDController
 from robust_ctrl.controllers.pd_smc import PDSlidingModeController
 from robust_ctrl.controllers.registry import registration
 from robust_ctrl.controllers.smc import SlidingModeController
+from robust_ctrl.engine.sensor import Sensor
 from robust_ctrl.errors import (
     ConfigurationError,
     ControllerFailed,
     ControlPeriodWarning,
     SimulationDiverged,
 )
-from robust_ctrl.model import RobotModel
-from robust_ctrl.native import native_available
-from robust_ctrl.paper import PaperScenario
-from robust_ctrl.plant import Plant
-from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.reference import ReferencePoint
-from robust_ctrl.sensor import Sensor
-from robust_ctrl.simulation import simulate, simulate_many
-from robust_ctrl.uncertainty import scale_links
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import scale_links
+from robust_ctrl.native.extension import native_available
+from robust_ctrl.paper.scenario import PaperScenario
+from robust_ctrl.reference.base import ReferencePoint
 
 ENGINES = ["python", "native"] if native_available() else ["python"]
 
@@ -100,8 +100,12 @@ def test_a_batch_is_its_laws_run_by_run_to_the_bit(request, robot, name):
         batch.advance(x, 1e-3)
         for law, s in zip(alone, singles):
             law.advance(s, 1e-3)
-        for mine, theirs in zip(batched, alone):
-            np.testing.assert_array_equal(mine.state, theirs.state)
+        if batch.state is not None:
+            np.testing.assert_array_equal(batch.state, [law.state for law in alone])
+    # the batch's own state, given back, is what each law alone reached
+    batch.write_back()
+    for mine, theirs in zip(batched, alone):
+        np.testing.assert_array_equal(mine.state, theirs.state)
 
 
 @pytest.mark.parametrize(
@@ -143,6 +147,7 @@ def test_every_option_of_a_law_batches_to_the_bit(paper, make):
         batch.advance(x, 1e-3)
         for c, s in zip(alone, singles):
             c.advance(s, 1e-3)
+    batch.write_back()
     for mine, theirs in zip(batched, alone):
         np.testing.assert_array_equal(mine.state, theirs.state)
 
@@ -443,7 +448,7 @@ def test_a_delay_longer_than_a_chunk_reads_the_states_it_measured(paper, monkeyp
     # the delayed states must not be the chunk buffer's rows, which a delay
     # of more than a chunk would read after they were rewritten: SMC's RNEA
     # reads q and dq themselves
-    from robust_ctrl import simulation
+    from robust_ctrl.closed_loop import batch
 
     options = paper.options.replace(delay=100, check_period=False)
     names = ["smc_sat", "computed_torque"]
@@ -458,7 +463,7 @@ def test_a_delay_longer_than_a_chunk_reads_the_states_it_measured(paper, monkeyp
         )
 
     long_chunks = run()
-    monkeypatch.setattr(simulation, "CHUNK", 64)
+    monkeypatch.setattr(batch, "CHUNK", 64)
     short_chunks = run()
     for a, b in zip(long_chunks, short_chunks):
         np.testing.assert_array_equal(a.tau, b.tau)
@@ -468,7 +473,7 @@ FORKED = """
 import multiprocessing, sys
 import numpy as np
 from robust_ctrl.paper import PaperScenario
-from robust_ctrl.simulation import simulate_many
+from robust_ctrl.closed_loop.simulation import simulate_many
 
 problem = PaperScenario(duration=0.02).problem()
 

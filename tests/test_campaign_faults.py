@@ -22,17 +22,13 @@ from pathlib import Path
 
 import pytest
 
+from robust_ctrl.campaign.montecarlo import read_campaign, run_campaign
+from robust_ctrl.campaign.scheduler import connect_scheduler, parse_scheduler_address
+from robust_ctrl.campaign.table import CONDITION_COLUMNS
+from robust_ctrl.engine.options import DEFAULT_PERIOD
 from robust_ctrl.errors import CampaignIncomplete, ConfigurationError
-from robust_ctrl.montecarlo import (
-    CONDITION_COLUMNS,
-    UncertaintyDistribution,
-    connect_scheduler,
-    parse_scheduler_address,
-    read_campaign,
-    run_campaign,
-)
-from robust_ctrl.options import DEFAULT_PERIOD
-from robust_ctrl.paper import PaperScenario
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
+from robust_ctrl.paper.scenario import PaperScenario
 
 CONTROLLERS = ("smc_sat", "pd")
 DISTRIBUTION = UncertaintyDistribution(disturbance=1.0, initial_error=0.01)
@@ -299,7 +295,7 @@ def test_a_draw_that_kills_its_worker_more_than_its_retries_is_failed_rows(
 CAMPAIGN_SCRIPT = textwrap.dedent(
     """
     import sys
-    from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
+    from robust_ctrl.campaign.montecarlo import UncertaintyDistribution, run_campaign
     from robust_ctrl.paper import PaperScenario
 
     run_campaign(
@@ -653,7 +649,7 @@ def test_table_records_its_conditions_typed_and_stable_across_processes(
     assert len(set(gains.values())) == len(CONTROLLERS)
     # another process (another hash() salt) gives the same fingerprints
     script = (
-        "from robust_ctrl.montecarlo import study_conditions\n"
+        "from robust_ctrl.campaign.montecarlo import study_conditions\n"
         "from robust_ctrl.paper import PaperScenario\n"
         "c = study_conditions(PaperScenario(duration=0.05).problem(), "
         f"{CONTROLLERS!r})\n"
@@ -816,7 +812,7 @@ def _free_port():
 
 def test_a_killed_dask_scheduler_leaves_missing_draws_that_resume_runs(tmp_path):
     pytest.importorskip("distributed")
-    from robust_ctrl.cli import main
+    from robust_ctrl.cli.main import main
 
     common = [
         "montecarlo",

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from robust_ctrl.cli import _parser
+from robust_ctrl.cli.main import build_parser
 
 SCRIPT = [sys.executable, "-m", "robust_ctrl.cli"]
 #: A refused command must answer within this, in s (no simulation runs).
@@ -381,7 +381,7 @@ def test_version_is_the_installed_one():
 
 
 def test_every_option_states_its_default_or_is_a_switch():
-    _, commands = _parser()
+    _, commands = build_parser()
     for name, parser in commands.items():
         assert parser.description and len(parser.description) > 60, name
         for action in parser._actions:
@@ -407,7 +407,8 @@ def cpu_seconds(pid):
 
 def test_ctrl_c_exits_130_with_one_line():
     process = subprocess.Popen(
-        [*SCRIPT, "benchmark", "--duration", "30", "--controllers", "pd"],
+        # a run far longer than the 2.5 s of CPU the signal waits for
+        [*SCRIPT, "benchmark", "--duration", "3000", "--controllers", "pd"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from robust_ctrl.cli import main
+from robust_ctrl.cli.main import main
 
 SCRIPT = [sys.executable, "-m", "robust_ctrl.cli"]
 
@@ -26,10 +26,11 @@ def run(argv, timeout=60):
 def run_with_command(body, argv):
     """``main(argv)`` with the ``urdf`` command replaced by ``body(args)``."""
     program = (
-        "import sys\n"
-        "import robust_ctrl.cli as cli\n"
+        "import importlib, sys\n"
+        # the module: the package's attribute ``main`` is the function
+        "cli = importlib.import_module('robust_ctrl.cli.main')\n"
         f"def command(args):\n    {body}\n"
-        "cli._COMMANDS['urdf'] = command\n"
+        "cli.COMMANDS['urdf'] = command\n"
         f"sys.exit(cli.main({argv!r}))\n"
     )
     return subprocess.run(

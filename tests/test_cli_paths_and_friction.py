@@ -18,14 +18,15 @@ import sys
 import numpy as np
 import pytest
 
-from robust_ctrl.campaign_table import read_table
-from robust_ctrl.cli import main
-from robust_ctrl.model import RobotModel
-from robust_ctrl.montecarlo import run_campaign
-from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.reference import TaskSpaceReference, default_reference
-from robust_ctrl.track import declared_member
-from robust_ctrl.uncertainty import UncertaintyDistribution
+from robust_ctrl.campaign.montecarlo import run_campaign
+from robust_ctrl.campaign.table import read_table
+from robust_ctrl.cli.main import main
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.closed_loop.track import declared_member, settled_task_error
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
+from robust_ctrl.reference.poses import default_reference
+from robust_ctrl.reference.task_space import TaskSpaceReference
 
 SCRIPT = [sys.executable, "-m", "robust_ctrl.cli"]
 ARMATURE = 0.05
@@ -64,7 +65,7 @@ def test_track_prints_the_circles_task_error_the_python_api_measures(ur5, tmp_pa
         duration=2.0,
         controllers=["smc_sat"],
     )
-    expected = reference.settled_task_error(problem.run("smc_sat"))
+    expected = settled_task_error(reference, problem.run("smc_sat"))
     # the target: within 2 mm after 1 s
     assert 0.0 < expected < 2e-3
     (row,) = [line for line in result.stdout.splitlines() if "settled task |e|" in line]

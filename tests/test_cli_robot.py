@@ -14,15 +14,15 @@ import sys
 import numpy as np
 import pytest
 
-from robust_ctrl.cli import main
-from robust_ctrl.model import RobotModel
-from robust_ctrl.montecarlo import run_campaign
-from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.reference import default_reference
+from robust_ctrl.campaign.montecarlo import run_campaign
+from robust_ctrl.cli.main import main
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.closed_loop.track import declared_member, format_track, run_track
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
+from robust_ctrl.model.units import dof_units
+from robust_ctrl.reference.poses import default_reference
 from robust_ctrl.robustness.study import run_study, study_to_json
-from robust_ctrl.track import declared_member, format_track, run_track
-from robust_ctrl.uncertainty import UncertaintyDistribution
-from robust_ctrl.units import dof_units
 
 SCRIPT = [sys.executable, "-m", "robust_ctrl.cli"]
 ARM = "xarm7"

@@ -10,21 +10,23 @@ import warnings
 import numpy as np
 import pytest
 
-from robust_ctrl.campaign_table import campaign_columns
+from robust_ctrl.campaign.montecarlo import run_campaign
+from robust_ctrl.campaign.table import campaign_columns
+from robust_ctrl.closed_loop.inputs import instants_of
+from robust_ctrl.closed_loop.simulation import simulate_many
 from robust_ctrl.controllers.base import Controller
 from robust_ctrl.controllers.pd import PDController
 from robust_ctrl.controllers.pd_smc import PDSlidingModeController
 from robust_ctrl.controllers.smc import SlidingModeController
+from robust_ctrl.engine.log import SimulationLog
+from robust_ctrl.engine.sensor import Sensor
 from robust_ctrl.errors import CompiledLoopNotice, ControllerFailed
-from robust_ctrl.log import SimulationLog
-from robust_ctrl.model import RobotModel
-from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
-from robust_ctrl.native import law_rows, native_available
-from robust_ctrl.paper import PaperScenario
-from robust_ctrl.plant import Plant
-from robust_ctrl.reference import default_reference
-from robust_ctrl.sensor import Sensor
-from robust_ctrl.simulation import instants_of, simulate_many
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
+from robust_ctrl.native.extension import law_rows, native_available
+from robust_ctrl.paper.scenario import PaperScenario
+from robust_ctrl.reference.poses import default_reference
 
 pytestmark = pytest.mark.skipif(
     not native_available(), reason="the compiled engine was not built"

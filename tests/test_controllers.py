@@ -4,14 +4,15 @@ import numpy as np
 import pytest
 
 from robust_ctrl.controllers.adaptive_pd_smc import PAPER_RHO0, AdaptivePDSMC
-from robust_ctrl.controllers.base import GainConditionWarning, TrackingState
+from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.controllers.computed_torque import ComputedTorqueController
 from robust_ctrl.controllers.pd import PDController, PIDController
 from robust_ctrl.controllers.pd_smc import PDSlidingModeController
 from robust_ctrl.controllers.smc import SlidingModeController
 from robust_ctrl.controllers.switching import saturation, switch
-from robust_ctrl.nominal import NominalModel
-from robust_ctrl.reference import ReferencePoint
+from robust_ctrl.errors import GainConditionWarning
+from robust_ctrl.model.nominal import NominalModel
+from robust_ctrl.reference.base import ReferencePoint
 from robust_ctrl.robots.closed_form import ClosedFormScara
 
 
@@ -171,9 +172,9 @@ def test_restore_puts_a_law_where_a_log_row_says():
 
 
 def test_a_grown_adaptive_estimate_lowers_the_zoh_limit(scara):
-    from robust_ctrl.design.zoh import zoh_limit
+    from robust_ctrl.analysis.zoh import zoh_limit
+    from robust_ctrl.model.plant import Plant
     from robust_ctrl.paper import paper_reference
-    from robust_ctrl.plant import Plant
 
     plant, reference = Plant.from_model(scara), paper_reference()
     times = np.linspace(0.0, 6.0, 7)

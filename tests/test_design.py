@@ -8,22 +8,31 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from robust_ctrl.analysis.report import DesignReport
+from robust_ctrl.analysis.zoh import zoh_limit
+from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.controllers.pd_smc import PDSlidingModeController
 from robust_ctrl.controllers.registry import make_controller, register, registration
 from robust_ctrl.design.basis import ZOH_TARGET, DesignBasis
-from robust_ctrl.design.report import DesignReport
-from robust_ctrl.design.zoh import zoh_limit
-from robust_ctrl.errors import DesignNotice, DesignWarning, InfeasibleReferenceError
-from robust_ctrl.model import RobotModel
-from robust_ctrl.nominal import NominalModel
-from robust_ctrl.paper import PaperScenario, paper_reference
-from robust_ctrl.plant import Plant
-from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.reference import default_reference
-from robust_ctrl.simulation import ControlPeriodWarning
-from robust_ctrl.uncertainty import UncertaintyDistribution, add_payload, scale_links
+from robust_ctrl.errors import (
+    ControlPeriodWarning,
+    DesignNotice,
+    DesignWarning,
+    InfeasibleReferenceError,
+)
+from robust_ctrl.model.nominal import NominalModel
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import (
+    UncertaintyDistribution,
+    add_payload,
+    scale_links,
+)
+from robust_ctrl.paper import paper_reference
+from robust_ctrl.paper.scenario import PaperScenario
+from robust_ctrl.reference.poses import default_reference
 
 PERIOD = 1e-3
 DECLARED = UncertaintyDistribution(

@@ -34,14 +34,14 @@ from robust_ctrl import (
     paper_reference,
     simulate,
 )
-from robust_ctrl.montecarlo import run_campaign
-from robust_ctrl.paper import PaperScenario
-from robust_ctrl.uncertainty import (
+from robust_ctrl.campaign.montecarlo import run_campaign
+from robust_ctrl.model.uncertainty import (
     UncertaintyDistribution,
     add_payload,
     paper_uncertainty,
     scale_links,
 )
+from robust_ctrl.paper.scenario import PaperScenario
 
 SCARA = load_scara()
 NOMINAL = NominalModel(SCARA)

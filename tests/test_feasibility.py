@@ -14,17 +14,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robust_ctrl.design.feasibility import (
+from robust_ctrl.analysis.feasibility import (
     _gravity_ratio,
     moved,
     propose_center,
     with_proposal,
 )
+from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.errors import DesignWarning, InfeasibleReferenceError
-from robust_ctrl.model import RobotModel
-from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.reference import Quintic, default_reference
-from robust_ctrl.uncertainty import UncertaintyDistribution
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
+from robust_ctrl.reference.joint_space import Quintic
+from robust_ctrl.reference.poses import default_reference
 
 
 def design(robot, reference):

@@ -6,15 +6,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robust_ctrl.campaign_table import TABLE_FORMAT, campaign_columns
+from robust_ctrl.analysis.report import DesignReport
+from robust_ctrl.campaign.draw import draw_conditions, draw_parameters, problem_for
+from robust_ctrl.campaign.table import TABLE_FORMAT, campaign_columns
 from robust_ctrl.design.basis import DesignBasis
-from robust_ctrl.design.report import DesignReport
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.montecarlo import draw_conditions, draw_parameters, problem_for
-from robust_ctrl.paper import PaperScenario
-from robust_ctrl.reference import default_reference
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
+from robust_ctrl.paper.scenario import PaperScenario
+from robust_ctrl.reference.poses import default_reference
 from robust_ctrl.robustness.box import UncertaintyBox
-from robust_ctrl.uncertainty import UncertaintyDistribution
 
 # the SCARA's URDF has v = 5 N m s/rad and h = 10 N m on every joint: joint 1's
 # bounds lie above it, joint 2's below, joint 3's straddle it, joint 4's hold it

@@ -6,12 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robust_ctrl.cli import main
+from robust_ctrl.analysis.zoh import zoh_limit
+from robust_ctrl.cli.main import main
 from robust_ctrl.controllers import CONTROLLER_NAMES
-from robust_ctrl.design.zoh import zoh_limit
-from robust_ctrl.iae_table import format_report, run_benchmark
-from robust_ctrl.metrics import integral_absolute_error
-from robust_ctrl.paper import TABLE_3, PaperScenario
+from robust_ctrl.engine.metrics import integral_absolute_error
+from robust_ctrl.paper.iae_table import format_report, run_benchmark
+from robust_ctrl.paper.scenario import TABLE_3, PaperScenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

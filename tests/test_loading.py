@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 
 from robust_ctrl.errors import ConfigurationError, ModelNameWarning
-from robust_ctrl.model import RobotModel
+from robust_ctrl.model.robot_model import RobotModel
 
 INERTIAL = (
     '<inertial><origin xyz="0.1 0 0"/><mass value="{mass}"/>'

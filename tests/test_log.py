@@ -6,13 +6,13 @@ import importlib.util
 import numpy as np
 import pytest
 
+from robust_ctrl.closed_loop.simulation import simulate
 from robust_ctrl.controllers.adaptive_pd_smc import PAPER_RHO0, AdaptivePDSMC
+from robust_ctrl.engine.log import SERIES, SimulationLog
+from robust_ctrl.engine.metrics import integral_absolute_error
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.log import SERIES, SimulationLog
-from robust_ctrl.metrics import integral_absolute_error
+from robust_ctrl.model.plant import Plant
 from robust_ctrl.paper import paper_reference
-from robust_ctrl.plant import Plant
-from robust_ctrl.simulation import simulate
 
 DURATION = 0.05
 

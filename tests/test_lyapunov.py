@@ -1,15 +1,19 @@
 import numpy as np
 import pytest
 
-from robust_ctrl.bounds import rho_along_reference
+from robust_ctrl.analysis.bounds import rho_along_reference
+from robust_ctrl.analysis.lyapunov import (
+    adaptive_lyapunov,
+    rho_along_log,
+    sliding_lyapunov,
+)
+from robust_ctrl.closed_loop.simulation import simulate
 from robust_ctrl.controllers.adaptive_pd_smc import AdaptivePDSMC
 from robust_ctrl.controllers.pd_smc import PDSlidingModeController
-from robust_ctrl.dynamics import RigidBodyDynamics
-from robust_ctrl.friction import JointFriction
-from robust_ctrl.lyapunov import adaptive_lyapunov, rho_along_log, sliding_lyapunov
+from robust_ctrl.model.dynamics import RigidBodyDynamics
+from robust_ctrl.model.friction import JointFriction
+from robust_ctrl.model.plant import Plant
 from robust_ctrl.paper import paper_reference
-from robust_ctrl.plant import Plant
-from robust_ctrl.simulation import simulate
 
 PERIOD = 2e-5
 OFFSET = np.array([0.1, -0.1, 0.05, 0.1])

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from robust_ctrl.metrics import (
+from robust_ctrl.engine.metrics import (
     TrackingMetrics,
     control_energy,
     integral_absolute_error,

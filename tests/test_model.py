@@ -8,10 +8,11 @@ import pinocchio as pin
 import pytest
 from example_robot_data.robots_loader import load_full
 
-from robust_ctrl.model import InconsistentModelError, RobotModel, UnsupportedModelError
-from robust_ctrl.native import native_available, native_body
-from robust_ctrl.physics import BatchLog, make_physics
-from robust_ctrl.plant import Plant
+from robust_ctrl.engine.physics import BatchLog, make_physics
+from robust_ctrl.errors import InconsistentModelError, UnsupportedModelError
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.native.extension import native_available, native_body
 from robust_ctrl.robots.scara import load_scara, scara_urdf_string
 
 PANDA_FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]
@@ -202,7 +203,7 @@ def one_step(robot, q, v, tau, engine):
 
 @pytest.mark.skipif(
     not native_available(),
-    reason="robust_ctrl._stepper was not built (no C++17 compiler at install)",
+    reason="robust_ctrl.native._stepper was not built (no C++17 compiler at install)",
 )
 def test_native_engine_honours_the_armature(arm, rng):
     armature = rng.uniform(0.05, 0.5, arm.nv)

@@ -7,22 +7,21 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from robust_ctrl.cli import main
-from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.metrics import TrackingMetrics
-from robust_ctrl.model import RobotModel
-from robust_ctrl.montecarlo import (
-    ROW_METRICS,
-    UncertaintyDistribution,
+from robust_ctrl.campaign.draw import (
     draw_conditions,
     draw_parameters,
     lean_problem,
     problem_for,
-    read_campaign,
-    run_campaign,
 )
-from robust_ctrl.paper import PaperScenario
-from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.campaign.montecarlo import read_campaign, run_campaign
+from robust_ctrl.campaign.table import ROW_METRICS
+from robust_ctrl.cli.main import main
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.engine.metrics import TrackingMetrics
+from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
+from robust_ctrl.paper.scenario import PaperScenario
 
 CONTROLLERS = ("smc_sat", "adaptive_additive")
 DISTRIBUTION = UncertaintyDistribution(
@@ -96,7 +95,7 @@ def test_summary_has_column_headers_with_units_and_registry_names(
     base, reference_table
 ):
     from robust_ctrl.controllers.registry import label
-    from robust_ctrl.units import dof_units
+    from robust_ctrl.model.units import dof_units
 
     text = reference_table.format_summary(
         dof_names=base.nominal.dof_names, units=dof_units(base.nominal.model)

@@ -9,6 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers.base import Controller
 from robust_ctrl.errors import (
     ConfigurationError,
@@ -16,9 +17,8 @@ from robust_ctrl.errors import (
     SimulationDiverged,
     UnsupportedModelError,
 )
-from robust_ctrl.model import RobotModel
+from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.mujoco import TwinCoordinates, mujoco_model, run_in_mujoco
-from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.robots.scara import load_scara
 
 #: Largest |M_mujoco - M_pinocchio| and |bias_mujoco - nle| allowed, in

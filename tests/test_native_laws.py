@@ -1,10 +1,11 @@
-"""The laws' compiled twins: one registry in C++, one flag in Python, proof they ran.
+"""The laws' compiled twins: a registry in C++, a key in Python, proof they ran.
 
-A law declares its twin in its registration (``compiled=<key>``); the
-extension registers the twin under that key (``REGISTER_LAW`` in the law's
-``.hpp``). The counter the extension keeps per twin (run-instants computed,
-:func:`robust_ctrl.native.law_rows`) tells whether a run's law ran compiled,
-with no timing involved.
+A law's batch names its twin (``LawBatch.TWIN``) and its class declares its
+gains once (``Controller.GAINS``); the extension registers the twin under that
+key (``REGISTER_LAW`` in the law's ``.hpp``), takes the declared gains by name
+and refuses one it does not read. The counter the extension keeps per twin
+(run-instants computed, :func:`robust_ctrl.native.law_rows`) tells whether a
+run's law ran compiled, with no timing involved.
 """
 
 import warnings
@@ -12,42 +13,58 @@ import warnings
 import numpy as np
 import pytest
 
+from robust_ctrl.closed_loop.inputs import instants_of
+from robust_ctrl.closed_loop.simulation import simulate_many
 from robust_ctrl.controllers import CONTROLLER_NAMES
-from robust_ctrl.controllers.base import law_batch
+from robust_ctrl.controllers.base import Gain, law_batch
+from robust_ctrl.controllers.pd import PDBatch, PDController
 from robust_ctrl.controllers.registry import registration
-from robust_ctrl.native import compiled_laws, law_rows, native_available
-from robust_ctrl.paper import PaperScenario
-from robust_ctrl.simulation import instants_of, simulate_many
+from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.native.extension import (
+    compiled_laws,
+    compiled_loop,
+    law_rows,
+    native_available,
+)
+from robust_ctrl.paper.scenario import PaperScenario
 
 pytestmark = pytest.mark.skipif(
     not native_available(), reason="the compiled engine was not built"
 )
-
-COMPILED = [n for n in CONTROLLER_NAMES if registration(n).compiled is not None]
-
 
 @pytest.fixture(scope="module")
 def paper():
     return PaperScenario(duration=0.05).problem()
 
 
-def test_every_twin_has_a_registration_and_every_declared_twin_exists():
-    declared = {registration(n).compiled for n in COMPILED}
+def twin_of(name):
+    """The twin key the batch of ``name``'s laws names ("" for none)."""
+    scenario = PaperScenario(duration=0.05)
+    nominal = scenario.problem().nominal_model()
+    law = registration(name).build(nominal, scenario.parameters()[name])
+    return type(law_batch([law])).TWIN
+
+
+COMPILED = [n for n in CONTROLLER_NAMES if twin_of(n)]
+
+
+def test_every_twin_is_named_by_a_batch_and_every_named_twin_exists():
+    declared = {twin_of(n) for n in COMPILED}
     assert declared == set(compiled_laws())
     # the built-in laws all have one
     assert set(COMPILED) == set(CONTROLLER_NAMES)
 
 
 @pytest.mark.parametrize("name", COMPILED)
-def test_the_batch_names_its_registered_twin(paper, name):
+def test_the_batch_hands_its_twin_to_the_compiled_loop(paper, name):
     law = law_batch([paper.controller(name), paper.controller(name)])
     native = law.native()
-    assert native is not None and native.kind == registration(name).compiled
+    assert native is not None and native.kind == twin_of(name)
 
 
 @pytest.mark.parametrize("name", COMPILED)
 def test_each_declared_twin_runs_in_the_compiled_loop(paper, name):
-    key = registration(name).compiled
+    key = twin_of(name)
     runs = 3
     before = law_rows()[key]
     with warnings.catch_warnings():
@@ -77,3 +94,60 @@ def test_the_python_engine_leaves_the_counters_alone(paper):
             options=paper.options.replace(engine="python"),
         )
     assert law_rows() == before
+
+
+@pytest.mark.parametrize("name", COMPILED)
+def test_the_twin_gets_every_declared_gain_and_nothing_undeclared(paper, name):
+    controllers = [paper.controller(name), paper.controller(name)]
+    law = type(controllers[0])
+    declared = {
+        g.name for g in law.GAINS if getattr(controllers[0], g.name) is not None
+    }
+    batch = law_batch(controllers)
+    native = batch.native()
+    inputs = batch.twin_inputs()
+    assert native is not None and inputs is not None
+    assert set(native.gains) == declared | set(inputs.arrays)
+    for gain in declared:
+        # stacked from the controllers' own (nv,) gains, row by row
+        np.testing.assert_array_equal(
+            native.gains[gain], [getattr(c, gain) for c in controllers]
+        )
+
+
+class TaggedPD(PDController):
+    """A PD whose declaration holds a gain the PD twin does not read."""
+
+    GAINS = (*PDController.GAINS, Gain("tag"))
+
+    def __init__(self, nv: int) -> None:
+        super().__init__(nv)
+        self.tag = np.ones(nv)
+
+    @classmethod
+    def batch(cls, controllers):
+        return PDBatch(controllers)
+
+
+def test_a_gain_the_twin_does_not_read_is_refused_by_name(paper):
+    with (
+        warnings.catch_warnings(),
+        pytest.raises(ConfigurationError, match=r"'pd'.*does not read the gain 'tag'"),
+    ):
+        warnings.simplefilter("ignore")
+        simulate_many(
+            paper.plant(),
+            [TaggedPD(4), TaggedPD(4)],
+            paper.reference,
+            paper.duration,
+            options=paper.options.replace(engine="native"),
+        )
+
+
+def test_a_flag_the_twin_does_not_read_is_refused_by_name(paper):
+    law = law_batch([paper.controller("pd"), paper.controller("pd")])
+    native = law.native()
+    assert native is not None
+    unread = native._replace(flags={"additive": True})
+    with pytest.raises(ConfigurationError, match="does not read the flag 'additive'"):
+        compiled_loop(None, [(unread, [0, 1], [0, 1], None)], None, 1e3, 1e-4, 10)

@@ -3,22 +3,23 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from robust_ctrl.analysis.report import DesignReport
+from robust_ctrl.closed_loop.online import OnlineController
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.closed_loop.simulation import simulate
 from robust_ctrl.controllers.base import Controller
 from robust_ctrl.controllers.registry import make_controller
 from robust_ctrl.design.basis import DesignBasis
-from robust_ctrl.design.report import DesignReport
+from robust_ctrl.engine.metrics import integral_absolute_error
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.metrics import integral_absolute_error
-from robust_ctrl.model import RobotModel
+from robust_ctrl.model.nominal import NominalModel
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import UncertaintyDistribution, paper_uncertainty
 from robust_ctrl.mujoco import run_in_mujoco
-from robust_ctrl.nominal import NominalModel
-from robust_ctrl.online import OnlineController
 from robust_ctrl.paper import paper_reference
-from robust_ctrl.plant import Plant
-from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.reference import Sinusoid, default_reference
-from robust_ctrl.simulation import simulate
-from robust_ctrl.uncertainty import UncertaintyDistribution, paper_uncertainty
+from robust_ctrl.reference.joint_space import Sinusoid
+from robust_ctrl.reference.poses import default_reference
 
 URDF = Path(__file__).resolve().parents[1] / "urdf" / "scara.urdf"
 PERIOD = 1e-3

@@ -6,6 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from robust_ctrl.closed_loop.online import OnlineController
+from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.errors import (
     ConfigurationError,
@@ -13,9 +15,7 @@ from robust_ctrl.errors import (
     StallError,
     StallWarning,
 )
-from robust_ctrl.online import OnlineController
 from robust_ctrl.paper import paper_reference
-from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.robots.scara import ScaraParameters, load_scara
 
 PERIOD = 1e-3

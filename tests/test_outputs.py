@@ -23,17 +23,18 @@ import time
 import numpy as np
 import pytest
 
-from robust_ctrl.cli import main
+from robust_ctrl.campaign.montecarlo import run_campaign
+from robust_ctrl.cli.main import main
+from robust_ctrl.engine.log import SimulationLog
 from robust_ctrl.errors import ConfigurationError, OutputFull
-from robust_ctrl.log import SimulationLog
-from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.outputs import (
     atomic_write,
     check_output_file,
     check_output_folder,
     require,
 )
-from robust_ctrl.paper import PaperScenario
+from robust_ctrl.paper.scenario import PaperScenario
 
 
 def test_checking_a_file_leaves_an_existing_one_untouched(tmp_path):
@@ -437,7 +438,7 @@ def test_a_full_disk_during_a_campaign_names_the_kept_rows_and_resume(tiny_disk)
 CAMPAIGN = textwrap.dedent(
     """
     import sys
-    from robust_ctrl.montecarlo import UncertaintyDistribution, run_campaign
+    from robust_ctrl.campaign.montecarlo import UncertaintyDistribution, run_campaign
     from robust_ctrl.paper import PaperScenario
 
     run_campaign(

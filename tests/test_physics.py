@@ -5,30 +5,29 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robust_ctrl import native
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.closed_loop.simulation import simulate, simulate_many
 from robust_ctrl.controllers.base import Controller, TrackingState
 from robust_ctrl.controllers.pd import PDController
-from robust_ctrl.disturbance import SinusoidalDisturbance
-from robust_ctrl.errors import ControllerFailed
-from robust_ctrl.friction import JointFriction
-from robust_ctrl.model import RobotModel
-from robust_ctrl.native import native_available, native_body
-from robust_ctrl.paper import PaperScenario
-from robust_ctrl.physics import (
+from robust_ctrl.engine.physics import (
     BatchLog,
-    NativeEngineWarning,
     NativePhysics,
     PythonPhysics,
     make_physics,
     native_unsupported,
     resolve_engine,
 )
-from robust_ctrl.plant import Plant
-from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.errors import ControllerFailed, NativeEngineWarning, SimulationDiverged
+from robust_ctrl.model.disturbance import SinusoidalDisturbance
+from robust_ctrl.model.friction import JointFriction
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import paper_uncertainty
+from robust_ctrl.native import extension as native
+from robust_ctrl.native.extension import native_available, native_body
+from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.robots.closed_form import ClosedFormScara
 from robust_ctrl.robots.scara import TABLE_2
-from robust_ctrl.simulation import SimulationDiverged, simulate, simulate_many
-from robust_ctrl.uncertainty import paper_uncertainty
 
 #: Laws whose torque is Lipschitz in the state, so that rounding differences
 #: between engines (none on this machine) cannot be amplified by a switch.
@@ -37,7 +36,7 @@ SMOOTH = ("pd", "pid", "computed_torque", "adaptive_additive", "smc_sat")
 
 def test_native_engine_was_built():
     assert native_available(), (
-        "robust_ctrl._stepper is missing: pip could not compile it (a C++17 "
+        "robust_ctrl.native._stepper is missing: pip could not compile it (a C++17 "
         "compiler is needed at install); the pip output says why"
     )
 

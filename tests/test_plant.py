@@ -2,12 +2,12 @@ import numpy as np
 import pytest
 from conftest import random_states
 
-from robust_ctrl.friction import JointFriction
-from robust_ctrl.nominal import NominalModel
-from robust_ctrl.plant import Plant
+from robust_ctrl.model.friction import JointFriction
+from robust_ctrl.model.nominal import NominalModel
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.model.uncertainty import paper_uncertainty
 from robust_ctrl.robots.closed_form import ClosedFormScara
 from robust_ctrl.robots.scara import TABLE_2
-from robust_ctrl.uncertainty import paper_uncertainty
 
 
 def test_plant_acceleration_matches_closed_form_with_friction(scara, rng):

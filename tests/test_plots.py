@@ -3,12 +3,12 @@ import pinocchio as pin
 import pytest
 
 from robust_ctrl.controllers.registry import label
+from robust_ctrl.engine.log import SimulationLog
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.iae_table import run_benchmark, save_figures
-from robust_ctrl.paper import PaperScenario
+from robust_ctrl.model.units import dof_units
+from robust_ctrl.paper.iae_table import run_benchmark, save_figures
+from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.robots.scara import load_scara
-from robust_ctrl.simulation import SimulationLog
-from robust_ctrl.units import dof_units
 from robust_ctrl.visualization.plots import (
     adaptive_state_figure,
     campaign_figure,

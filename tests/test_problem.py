@@ -6,13 +6,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.registry import make_controller
-from robust_ctrl.model import RobotModel, UnsupportedModelError
-from robust_ctrl.paper import PaperScenario, paper_reference
-from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.reference import Sinusoid
-from robust_ctrl.uncertainty import add_payload, paper_uncertainty, scale_links
+from robust_ctrl.errors import UnsupportedModelError
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import add_payload, paper_uncertainty, scale_links
+from robust_ctrl.paper import paper_reference
+from robust_ctrl.paper.scenario import PaperScenario
+from robust_ctrl.reference.joint_space import Sinusoid
 
 ROBOTS = ("ur5", "panda", "double_pendulum_continuous")
 #: Panda's second finger mimics the first: the arm is loaded with both locked.
@@ -137,7 +139,7 @@ def test_named_mass_factor_changes_only_that_link(scara):
 
 
 def test_make_controller_refuses_mismatched_gains(scara):
-    from robust_ctrl.nominal import NominalModel
+    from robust_ctrl.model.nominal import NominalModel
 
     with pytest.raises(ValueError, match=r"kp must have shape \(4,\), got \(6,\)"):
         make_controller("pd", NominalModel(scara), {"kp": np.ones(6), "kd": 1.0})
@@ -146,9 +148,9 @@ def test_make_controller_refuses_mismatched_gains(scara):
 
 
 def test_run_options_live_in_one_place_and_read_as_attributes(scara):
+    from robust_ctrl.engine.options import RunOptions
+    from robust_ctrl.engine.sensor import Sensor
     from robust_ctrl.errors import ConfigurationError
-    from robust_ctrl.options import RunOptions
-    from robust_ctrl.sensor import Sensor
 
     problem = TrackingProblem.for_robot(
         scara, duration=0.1, control_period=1e-3, integrator="semi_implicit_euler"
@@ -179,8 +181,8 @@ def test_run_options_live_in_one_place_and_read_as_attributes(scara):
 
 
 def test_paper_scenario_folds_its_run_keywords_into_its_options():
+    from robust_ctrl.engine.options import RunOptions
     from robust_ctrl.errors import ConfigurationError
-    from robust_ctrl.options import RunOptions
 
     scenario = PaperScenario(
         duration=0.2, control_period=2e-4, physics_step=1e-4, engine="python"

@@ -10,9 +10,8 @@ import pytest
 from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.controllers.smc import SlidingModeController
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.nominal import NominalModel
-from robust_ctrl.paper import PaperScenario
-from robust_ctrl.readings import (
+from robust_ctrl.model.nominal import NominalModel
+from robust_ctrl.paper.readings import (
     ALL_READINGS,
     DEFAULT_READING,
     LAWS,
@@ -21,7 +20,8 @@ from robust_ctrl.readings import (
     readings_to_json,
     run_readings,
 )
-from robust_ctrl.reference import ReferencePoint
+from robust_ctrl.paper.scenario import PaperScenario
+from robust_ctrl.reference.base import ReferencePoint
 
 # Table 3 of the paper, IAE per link, as printed (docs/paper.md)
 PAPER_PROPOSED = np.array([0.0122, 0.0176, 0.0031, 0.0017])

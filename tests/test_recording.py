@@ -6,14 +6,16 @@ import warnings
 import numpy as np
 import pytest
 
-from robust_ctrl import simulation
+from robust_ctrl.closed_loop import batch
+from robust_ctrl.closed_loop.batch import CHUNK
+from robust_ctrl.closed_loop.simulation import simulate, simulate_many
 from robust_ctrl.controllers.pd import PDController
+from robust_ctrl.engine.log import RunSummary, SimulationLog
+from robust_ctrl.engine.metrics import TrackingMetrics
 from robust_ctrl.errors import ConfigurationError, ControllerFailed, SimulationDiverged
-from robust_ctrl.log import RunSummary, SimulationLog
-from robust_ctrl.metrics import TrackingMetrics
-from robust_ctrl.paper import PaperScenario, paper_reference
-from robust_ctrl.plant import Plant
-from robust_ctrl.simulation import CHUNK, simulate, simulate_many
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.paper import paper_reference
+from robust_ctrl.paper.scenario import PaperScenario
 
 #: 1 s at 1e-4 s: 10001 instants, so the runs cross two chunk boundaries.
 DURATION = 1.0
@@ -74,7 +76,7 @@ def test_a_diverged_metrics_run_carries_the_summary_up_to_the_failure(
 ):
     # from rest, the PD loop speeds the arm past 0.15 rad/s as it catches up,
     # about 200 instants in: three chunks of 64
-    monkeypatch.setattr(simulation, "CHUNK", 64)
+    monkeypatch.setattr(batch, "CHUNK", 64)
     plant = Plant.from_model(scara)
     args = (plant, [PDController(4)], paper_reference(), 0.1)
     options = {"dq0": np.zeros(4), "divergence_speed": 0.15, "check_period": False}
@@ -113,7 +115,7 @@ def peak_traced_bytes(scara, duration, record):
 def test_metrics_only_memory_does_not_grow_with_the_duration(scara, monkeypatch):
     # small chunks, so that both runs rotate their buffers many times and
     # tracing (slow) stays short
-    monkeypatch.setattr(simulation, "CHUNK", 64)
+    monkeypatch.setattr(batch, "CHUNK", 64)
     short = peak_traced_bytes(scara, 0.05, "metrics")
     long = peak_traced_bytes(scara, 0.2, "metrics")
     # the 1500 more instants of a full log take 1500 * 37 * 8 = 444 kB
@@ -146,7 +148,7 @@ def test_a_log_larger_than_memory_is_refused_before_any_work():
 def test_a_thinned_log_of_a_failed_run_ends_at_its_last_instant(scara, monkeypatch):
     # the controller fails at instant 128, the first of the third chunk of
     # 64: its last instant, 127, lies in a chunk already handed over
-    monkeypatch.setattr(simulation, "CHUNK", 64)
+    monkeypatch.setattr(batch, "CHUNK", 64)
     plant, reference = Plant.from_model(scara), paper_reference()
     (healthy,) = simulate_many(plant, [PDController(4)], reference, 0.02)
     (failed,) = simulate_many(

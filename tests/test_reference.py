@@ -4,12 +4,8 @@ import pinocchio as pin
 import pytest
 
 from robust_ctrl.paper import paper_reference
-from robust_ctrl.reference import (
-    Quintic,
-    SampledTrajectory,
-    Sinusoid,
-    default_reference,
-)
+from robust_ctrl.reference.joint_space import Quintic, SampledTrajectory, Sinusoid
+from robust_ctrl.reference.poses import default_reference
 
 H = 1e-5
 
@@ -323,7 +319,7 @@ def test_sampled_spline_of_5000_samples_passes_through_them():
 
 
 def test_default_reference_takes_a_robot_model_or_its_pinocchio_model():
-    from robust_ctrl.reference import default_reference
+    from robust_ctrl.reference.poses import default_reference
     from robust_ctrl.robots.scara import load_scara
 
     robot = load_scara()
@@ -338,8 +334,8 @@ def test_default_reference_takes_a_robot_model_or_its_pinocchio_model():
 
 def test_default_reference_centres_on_a_named_pose_of_the_model():
     # z1's SRDF names "arm_up": joint2 = 0.26178, joint3 = -0.26178 rad
-    from robust_ctrl.model import RobotModel
-    from robust_ctrl.reference import named_poses
+    from robust_ctrl.model.robot_model import RobotModel
+    from robust_ctrl.reference.poses import named_poses
 
     arm = RobotModel.from_example_robot_data("z1")
     poses = named_poses(arm)

@@ -13,18 +13,15 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from robust_ctrl.bounds import mismatch_along_reference
-from robust_ctrl.campaign_table import ROW_METRICS, TABLE_FORMAT
+from robust_ctrl.analysis.bounds import mismatch_along_reference
+from robust_ctrl.campaign.draw import draw_conditions, problem_for, run_draw
+from robust_ctrl.campaign.montecarlo import read_campaign, run_campaign
+from robust_ctrl.campaign.table import ROW_METRICS, TABLE_FORMAT
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.closed_loop.simulation import simulate_many
 from robust_ctrl.errors import ConfigurationError, DesignWarning
-from robust_ctrl.model import RobotModel
-from robust_ctrl.montecarlo import (
-    draw_conditions,
-    problem_for,
-    read_campaign,
-    run_campaign,
-    run_draw,
-)
-from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import UncertaintyDistribution, scale_links
 from robust_ctrl.robustness import (
     TrackingSpec,
     UncertaintyBox,
@@ -34,8 +31,6 @@ from robust_ctrl.robustness import (
     worst_case,
 )
 from robust_ctrl.robustness.search import monte_carlo
-from robust_ctrl.simulation import simulate_many
-from robust_ctrl.uncertainty import UncertaintyDistribution, scale_links
 
 LINK = (
     '<inertial><origin xyz="0.15 0 0"/><mass value="{m}"/>'

@@ -6,9 +6,10 @@ import math
 import numpy as np
 import pytest
 
+from robust_ctrl.cli.run_options import add_run_options, run_options_from
+from robust_ctrl.engine.options import RunOptions, field_names
+from robust_ctrl.engine.sensor import Sensor
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.options import RunOptions, field_names
-from robust_ctrl.sensor import Sensor
 
 
 def test_defaults_resolve_the_physics_step_to_the_control_period():
@@ -92,14 +93,14 @@ def test_sensor_is_an_option():
 
 def parser_with(defaults: RunOptions) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="robust-ctrl")
-    RunOptions.add_arguments(parser, defaults)
+    add_run_options(parser, defaults)
     return parser
 
 
 def test_command_line_round_trip():
     defaults = RunOptions(control_period=2e-4, record="metrics")
     parser = parser_with(defaults)
-    assert RunOptions.from_arguments(parser.parse_args([]), defaults) == defaults
+    assert run_options_from(parser.parse_args([]), defaults) == defaults
     namespace = parser.parse_args(
         [
             "--control-period",
@@ -123,7 +124,7 @@ def test_command_line_round_trip():
             "7",
         ]
     )
-    assert RunOptions.from_arguments(namespace, defaults) == RunOptions(
+    assert run_options_from(namespace, defaults) == RunOptions(
         control_period=1e-3,
         physics_step=2.5e-4,
         integrator="semi_implicit_euler",
@@ -137,20 +138,20 @@ def test_command_line_round_trip():
     )
 
 
-def test_from_arguments_keeps_defaults_for_options_the_line_lacks():
+def test_run_options_from_keeps_defaults_for_options_the_line_lacks():
     sensor = Sensor(velocity_noise=0.1)
     defaults = RunOptions(sensor=sensor, delay=1)
-    options = RunOptions.from_arguments(argparse.Namespace(engine="python"), defaults)
+    options = run_options_from(argparse.Namespace(engine="python"), defaults)
     assert options == defaults.replace(engine="python")
 
 
-def test_from_arguments_checks_the_combination():
+def test_run_options_from_checks_the_combination():
     parser = parser_with(RunOptions())
     namespace = parser.parse_args(
         ["--control-period", "1e-3", "--physics-step", "3e-4"]
     )
     with pytest.raises(ConfigurationError, match="whole multiple"):
-        RunOptions.from_arguments(namespace, RunOptions())
+        run_options_from(namespace, RunOptions())
 
 
 @pytest.mark.parametrize(

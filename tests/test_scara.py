@@ -6,7 +6,8 @@ import pytest
 import yourdfpy
 from conftest import random_states
 
-from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.model.dynamics import RigidBodyDynamics
+from robust_ctrl.model.uncertainty import paper_uncertainty
 from robust_ctrl.robots.closed_form import ClosedFormScara, inertia_coefficients
 from robust_ctrl.robots.scara import (
     TABLE_2,
@@ -14,7 +15,6 @@ from robust_ctrl.robots.scara import (
     load_scara,
     scara_urdf_string,
 )
-from robust_ctrl.uncertainty import paper_uncertainty
 
 URDF = Path(__file__).resolve().parents[1] / "urdf" / "scara.urdf"
 N_STATES = 1000

@@ -1,37 +1,37 @@
 import numpy as np
 import pytest
 
+from robust_ctrl.analysis.zoh import largest_stable_period
+from robust_ctrl.closed_loop.simulation import simulate, simulate_many
 from robust_ctrl.controllers.adaptive_pd_smc import PAPER_RHO0, AdaptivePDSMC
 from robust_ctrl.controllers.computed_torque import ComputedTorqueController
 from robust_ctrl.controllers.pd import PDController
 from robust_ctrl.controllers.pd_smc import PDSlidingModeController
 from robust_ctrl.controllers.smc import SlidingModeController
-from robust_ctrl.design.zoh import largest_stable_period
-from robust_ctrl.errors import ConfigurationError, ControllerFailed
-from robust_ctrl.friction import JointFriction
-from robust_ctrl.metrics import integral_absolute_error
-from robust_ctrl.nominal import NominalModel
-from robust_ctrl.options import RunOptions
-from robust_ctrl.paper import paper_reference
-from robust_ctrl.plant import Plant
-from robust_ctrl.reference import Sinusoid
-from robust_ctrl.robots.closed_form import ClosedFormScara
-from robust_ctrl.robots.scara import TABLE_2
-from robust_ctrl.sensor import Sensor
-from robust_ctrl.simulation import (
+from robust_ctrl.engine.metrics import integral_absolute_error
+from robust_ctrl.engine.options import RunOptions
+from robust_ctrl.engine.sensor import Sensor
+from robust_ctrl.errors import (
+    ConfigurationError,
+    ControllerFailed,
     ControlPeriodWarning,
     SimulationDiverged,
-    simulate,
-    simulate_many,
 )
-from robust_ctrl.uncertainty import paper_uncertainty
+from robust_ctrl.model.friction import JointFriction
+from robust_ctrl.model.nominal import NominalModel
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.model.uncertainty import paper_uncertainty
+from robust_ctrl.paper import paper_reference
+from robust_ctrl.reference.joint_space import Sinusoid
+from robust_ctrl.robots.closed_form import ClosedFormScara
+from robust_ctrl.robots.scara import TABLE_2
 
 E0 = np.array([0.05, -0.04, 0.03, 0.02])
 
 
 @pytest.fixture(scope="module")
 def scenario_problem():
-    from robust_ctrl.paper import PaperScenario
+    from robust_ctrl.paper.scenario import PaperScenario
 
     return PaperScenario().problem()
 
@@ -196,7 +196,7 @@ def test_delay_shifts_the_torque_by_whole_periods(scara):
 
 
 def test_filtered_velocity_tracks_true_velocity(scara):
-    from robust_ctrl.dynamics import RigidBodyDynamics
+    from robust_ctrl.model.dynamics import RigidBodyDynamics
 
     dynamics = RigidBodyDynamics(scara)
     sensor = Sensor(velocity="filtered_difference", cutoff_hz=50.0).start(

@@ -8,20 +8,20 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.closed_loop.simulation import simulate
 from robust_ctrl.controllers.base import Controller
+from robust_ctrl.engine.metrics import TrackingMetrics
+from robust_ctrl.engine.spec import TrackingSpec
 from robust_ctrl.errors import (
     ConfigurationError,
     DesignWarning,
     InfeasibleReferenceError,
 )
-from robust_ctrl.metrics import TrackingMetrics
-from robust_ctrl.model import RobotModel
-from robust_ctrl.plant import Plant
-from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.reference import Sinusoid
+from robust_ctrl.model.plant import Plant
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.reference.joint_space import Sinusoid
 from robust_ctrl.robots.scara import load_scara
-from robust_ctrl.simulation import simulate
-from robust_ctrl.spec import TrackingSpec
 
 SCARA_URDF = "urdf/scara.urdf"
 

@@ -7,6 +7,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from robust_ctrl.closed_loop.inputs import instants_of
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.closed_loop.simulation import simulate_many
 from robust_ctrl.controllers.base import BatchState, TrackingState, law_batch
 from robust_ctrl.controllers.registry import registration
 from robust_ctrl.controllers.super_twisting import (
@@ -18,17 +21,21 @@ from robust_ctrl.controllers.super_twisting import (
 )
 from robust_ctrl.design.basis import BOUND_MARGIN, DesignBasis
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.friction import JointFriction
-from robust_ctrl.iae_table import format_report, run_benchmark
-from robust_ctrl.model import RobotModel
-from robust_ctrl.native import law_rows, native_available
-from robust_ctrl.nominal import NominalModel
-from robust_ctrl.paper import PAPER_DURATION, PaperScenario, paper_reference
-from robust_ctrl.problem import TrackingProblem
-from robust_ctrl.reference import ReferencePoint, default_reference
+from robust_ctrl.model.friction import JointFriction
+from robust_ctrl.model.nominal import NominalModel
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import (
+    UncertaintyDistribution,
+    add_payload,
+    scale_links,
+)
+from robust_ctrl.native.extension import law_rows, native_available
+from robust_ctrl.paper import PAPER_DURATION, paper_reference
+from robust_ctrl.paper.iae_table import format_report, run_benchmark
+from robust_ctrl.paper.scenario import PaperScenario
+from robust_ctrl.reference.base import ReferencePoint
+from robust_ctrl.reference.poses import default_reference
 from robust_ctrl.robots.closed_form import ClosedFormScara
-from robust_ctrl.simulation import instants_of, simulate_many
-from robust_ctrl.uncertainty import UncertaintyDistribution, add_payload, scale_links
 
 KEYS = ("super_twisting", "pd_super_twisting")
 PERIOD = 1e-3
@@ -177,8 +184,9 @@ def test_a_batch_is_its_laws_one_by_one_to_the_bit(scara_model, rng, compensatio
             )
 
 
-def test_reset_and_restore_write_into_the_state_the_batch_shares(rng):
+def test_the_batch_advances_its_own_v_and_writes_it_back(rng):
     laws = [PDSuperTwisting(4, k1=2.0, k2=50.0) for _ in range(3)]
+    laws[2].restore(np.array([1.0, -2.0, 3.0, -4.0]))
     batch = law_batch(laws)
     x = random_state(rng)
     X = BatchState(
@@ -190,15 +198,15 @@ def test_reset_and_restore_write_into_the_state_the_batch_shares(rng):
     for _ in range(3):
         batch.advance(X, PERIOD)
     moved = 3 * PERIOD * 50.0 * np.sign(5.0 * x.e + x.de)
-    np.testing.assert_allclose(batch.state, np.tile(moved, (3, 1)), rtol=1e-15)
-    laws[1].reset()  # mid-batch
-    np.testing.assert_array_equal(batch.state[1], np.zeros(4))
-    np.testing.assert_allclose(batch.state[0], moved, rtol=1e-15)
-    laws[2].restore(np.array([1.0, -2.0, 3.0, -4.0]))
-    np.testing.assert_array_equal(batch.state[2], [1.0, -2.0, 3.0, -4.0])
-    batch.advance(X, PERIOD)  # the batch's step is every law's step
-    np.testing.assert_array_equal(laws[1].state, batch.state[1])
-    np.testing.assert_allclose(laws[1].state, moved / 3, rtol=1e-15)
+    np.testing.assert_allclose(batch.state[:2], np.tile(moved, (2, 1)), rtol=1e-15)
+    np.testing.assert_allclose(
+        batch.state[2], np.array([1.0, -2.0, 3.0, -4.0]) + moved, rtol=1e-15
+    )
+    # the laws keep their own v until the batch gives it back
+    np.testing.assert_array_equal(laws[0].state, np.zeros(4))
+    batch.write_back()
+    for i, law in enumerate(laws):
+        np.testing.assert_array_equal(law.state, batch.state[i])
     with pytest.raises(ConfigurationError, match="state must be finite"):
         laws[0].restore(np.array([np.nan, 0.0, 0.0, 0.0]))
 

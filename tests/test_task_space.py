@@ -9,10 +9,11 @@ import pinocchio as pin
 import pytest
 
 from robust_ctrl import RobotModel, TrackingProblem
+from robust_ctrl.closed_loop.track import settled_task_error, task_space_error
 from robust_ctrl.errors import ConfigurationError, DesignWarning
-from robust_ctrl.reference import TaskSpaceReference, default_reference
-from robust_ctrl.task_space import task_space_error
-from robust_ctrl.uncertainty import scale_links
+from robust_ctrl.model.uncertainty import scale_links
+from robust_ctrl.reference.poses import default_reference
+from robust_ctrl.reference.task_space import TaskSpaceReference
 
 #: A UR5 pose with the elbow bent (its neutral pose is stretched: singular).
 UR5_POSE = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
@@ -240,7 +241,7 @@ def test_a_tool_circle_is_tracked_within_two_millimetres(robot, frame, pose, req
     np.testing.assert_allclose(reference.task_error(log.t, log.q), error, atol=1e-9)
     np.testing.assert_allclose(task_space_error(log, arm, frame), error, atol=1e-9)
     # settled: the second half of the 2 s run
-    assert reference.settled_task_error(log) == pytest.approx(error[after].max())
+    assert settled_task_error(reference, log) == pytest.approx(error[after].max())
 
 
 def test_a_prismatic_joint_past_its_limit_is_reported_in_metres():

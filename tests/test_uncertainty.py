@@ -1,15 +1,15 @@
 import numpy as np
 import pytest
 
-from robust_ctrl.dynamics import RigidBodyDynamics
-from robust_ctrl.robots.closed_form import ClosedFormScara
-from robust_ctrl.robots.scara import TABLE_2
-from robust_ctrl.uncertainty import (
+from robust_ctrl.model.dynamics import RigidBodyDynamics
+from robust_ctrl.model.uncertainty import (
     add_payload,
     paper_uncertainty,
     random_link_scaling,
     scale_links,
 )
+from robust_ctrl.robots.closed_form import ClosedFormScara
+from robust_ctrl.robots.scara import TABLE_2
 
 
 def test_paper_uncertainty_leaves_nominal_untouched(scara):

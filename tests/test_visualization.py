@@ -18,10 +18,10 @@ import umsgpack
 from matplotlib.image import imread
 from meshcat.animation import Animation
 
+from robust_ctrl.engine.log import SimulationLog
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.model import RobotModel
-from robust_ctrl.paper import PaperScenario
-from robust_ctrl.simulation import SimulationLog
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.visualization.meshcat import (
     GHOST_COLOR,
     RobotScene,

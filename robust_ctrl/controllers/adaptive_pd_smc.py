@@ -12,11 +12,12 @@ from robust_ctrl._validation import FloatArray, as_count, as_gain, as_vector
 from robust_ctrl.controllers.base import (
     BatchState,
     Controller,
+    Gain,
     LawBatch,
     TrackingState,
+    TwinInputs,
     check_ratio_condition,
-    shared_state,
-    stacked,
+    gains,
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.controllers.section6 import (
@@ -29,7 +30,6 @@ from robust_ctrl.controllers.switching import PAPER_BOUNDARY_LAYER, saturation
 from robust_ctrl.design.basis import LINEAR_SHARE, DesignBasis
 from robust_ctrl.design.rules import adaptation_rate, layer_width, pd_part, robust_gain
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.native import NativeLaw
 
 Adaptation = Literal["additive", "switching_gain"]
 #: Initial estimate of Section 6, rho_hat(0) = [0.01, 0.01, 0.06, 0.02].
@@ -91,6 +91,9 @@ class AdaptivePDSMC(Controller):
         GainConditionWarning: If ``kp / kd != gamma``.
     """
 
+    GAINS = (*gains("kp", "kd", "L", "phi", "gamma"), Gain("rho_max", optional=True))
+    STATE = "rho_hat"
+
     def __init__(
         self,
         nv: int,
@@ -121,7 +124,7 @@ class AdaptivePDSMC(Controller):
         self.rho_hat: FloatArray = self.rho0.copy()
 
     def reset(self) -> None:
-        """Return rho_hat to rho0, in place (a batch holds it as its row)."""
+        """Return rho_hat to rho0."""
         self.rho_hat[...] = self.rho0
 
     def compute(self, x: TrackingState) -> FloatArray:
@@ -171,45 +174,6 @@ class AdaptivePDSMC(Controller):
         return AdaptivePDSMCBatch(controllers)
 
 
-class AdaptivePDSMCBatch(LawBatch):
-    """B adaptive PD-SMC controllers of one reading; rho_hat in one (B, nv) array."""
-
-    def __init__(self, controllers: Sequence[Controller]) -> None:
-        super().__init__(controllers)
-        first = cast(AdaptivePDSMC, controllers[0])
-        self.additive = first.adaptation == "additive"
-        self.kp, self.kd = stacked(controllers, "kp"), stacked(controllers, "kd")
-        self.L, self.phi = stacked(controllers, "L"), stacked(controllers, "phi")
-        self.gamma = stacked(controllers, "gamma")
-        self.rho_max = (
-            None if first.rho_max is None else stacked(controllers, "rho_max")
-        )
-        self.rho_hat = shared_state(controllers, "rho_hat")
-
-    def compute(self, x: BatchState) -> FloatArray:
-        """Adaptive PD-SMC torques, shape (B, nv)."""
-        return _torque(self, x, self.additive)
-
-    def advance(self, x: BatchState, dt: float) -> None:
-        """One forward-Euler step of every run's adaptation law (eq. 44-45)."""
-        _adapt(self, x, dt, self.additive)
-
-    @property
-    def state(self) -> FloatArray:
-        """rho_hat, shape (B, nv), in N m (the batch's own array)."""
-        return self.rho_hat
-
-    def native(self) -> NativeLaw:
-        """The compiled law, on this batch's rho_hat."""
-        gains = {"kp": self.kp, "kd": self.kd, "L": self.L, "phi": self.phi}
-        gains["gamma"] = self.gamma
-        if self.rho_max is not None:
-            gains["rho_max"] = self.rho_max
-        return NativeLaw(
-            "adaptive", gains, state=self.rho_hat, flags={"additive": self.additive}
-        )
-
-
 class _Estimating(Protocol):
     """What the law's arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
 
@@ -220,6 +184,36 @@ class _Estimating(Protocol):
     gamma: FloatArray
     rho_hat: FloatArray
     rho_max: FloatArray | None
+
+
+class AdaptivePDSMCBatch(LawBatch):
+    """B adaptive PD-SMC controllers of one reading; rho_hat in one (B, nv) array."""
+
+    TWIN = "adaptive"
+    kp: FloatArray
+    kd: FloatArray
+    L: FloatArray
+    phi: FloatArray
+    gamma: FloatArray
+    rho_max: FloatArray | None
+    rho_hat: FloatArray
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        super().__init__(controllers)
+        first = cast(AdaptivePDSMC, controllers[0])
+        self.additive = first.adaptation == "additive"
+
+    def compute(self, x: BatchState) -> FloatArray:
+        """Adaptive PD-SMC torques, shape (B, nv)."""
+        return _torque(self, x, self.additive)
+
+    def advance(self, x: BatchState, dt: float) -> None:
+        """One forward-Euler step of every run's adaptation law (eq. 44-45)."""
+        _adapt(self, x, dt, self.additive)
+
+    def twin_inputs(self) -> TwinInputs:
+        """The reading: additive or switching gain."""
+        return TwinInputs(flags={"additive": self.additive})
 
 
 def _torque(
@@ -347,7 +341,6 @@ register(
     paper=paper,
     options={"adaptation": "additive"},
     envelope=envelope,
-    compiled="adaptive",
 )
 register(
     "adaptive_switching",
@@ -358,5 +351,4 @@ register(
     paper=paper,
     options={"adaptation": "switching_gain"},
     envelope=envelope,
-    compiled="adaptive",
 )

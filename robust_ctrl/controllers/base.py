@@ -6,25 +6,72 @@ A law computes for one run (:meth:`Controller.compute` on a
 :class:`BatchState`, arrays (B, nv)): the simulator then makes one call per
 law per control period instead of one per run. A batch gives each run what
 its controller alone gives, to the last bit (tests hold them together).
+
+A law declares its gains once (:attr:`Controller.GAINS`, each a
+:class:`Gain`): its batch stacks them (B, nv) and hands them by name to the
+law's compiled twin (:attr:`LawBatch.TWIN`), which refuses a gain it does
+not read. A batch keeps its model (the stacked gains, the nominal model)
+apart from its data (the runs' states, its own (B, k) array), as
+crocoddyl's Model/Data: the controllers are read when the batch is built and
+given their final states back (:meth:`LawBatch.write_back`).
 """
 
 from __future__ import annotations
 
 import warnings
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Hashable, Sequence
-from typing import TYPE_CHECKING, NamedTuple, Protocol
+from collections.abc import Callable, Hashable, Mapping, Sequence
+from typing import TYPE_CHECKING, ClassVar, NamedTuple, Protocol
 
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.errors import ConfigurationError, GainConditionWarning
-from robust_ctrl.friction import friction_torque
-from robust_ctrl.reference import ReferencePoint
+from robust_ctrl.model.friction import friction_torque
+from robust_ctrl.native.extension import NativeLaw
+from robust_ctrl.reference.base import ReferencePoint
 
 if TYPE_CHECKING:
-    from robust_ctrl.native import NativeLaw
-    from robust_ctrl.nominal import NominalModel
+    from robust_ctrl.model.nominal import NominalModel
+
+
+class Gain(NamedTuple):
+    """One gain of a law, declared once on its class (:attr:`Controller.GAINS`).
+
+    Attributes:
+        name: The controller's attribute, the batch's stacked array and the
+            compiled twin's key, e.g. ``"kp"``.
+        optional: The law may hold None (e.g. an unbounded estimate's
+            ``rho_max``): then the batch and its twin go without it.
+        shape: Per run: ``"nv"`` for the degrees of freedom, or a whole
+            number; ``("nv",)``, one value per degree of freedom, is the only
+            shape a compiled twin reads (as ``Rows`` (B, nv)).
+    """
+
+    name: str
+    optional: bool = False
+    shape: tuple[str | int, ...] = ("nv",)
+
+
+def gains(*names: str) -> tuple[Gain, ...]:
+    """Required (nv,) gains by name, e.g. ``gains("kp", "kd")``."""
+    return tuple(Gain(name) for name in names)
+
+
+class TwinInputs(NamedTuple):
+    """What a batch's compiled twin needs beyond the declared gains.
+
+    Attributes:
+        arrays: More per-run arrays by name, each (B, nv), e.g. the nominal
+            friction coefficients a model-based law adds.
+        nominal: The nominal model rebuilt natively
+            (:func:`~robust_ctrl.native.extension.native_body`), or None.
+        flags: The law's readings by name, e.g. ``{"additive": True}``.
+    """
+
+    arrays: Mapping[str, FloatArray] = {}
+    nominal: object = None
+    flags: Mapping[str, bool] = {}
 
 
 class TrackingState(NamedTuple):
@@ -74,18 +121,75 @@ class LawBatch(ABC):
     """B controllers of one law computing together on (B, nv) arrays.
 
     Built by :meth:`Controller.batch` from controllers that share a
-    :meth:`Controller.batch_key`; their per-run gains are stacked into
-    (B, nv) arrays. A stateful law's batch holds the runs' states in one
-    (B, k) array and rebinds each controller's state to its row (a view), so
-    that :attr:`Controller.state` and a single :meth:`Controller.compute`
-    read what the batch advances.
+    :meth:`Controller.batch_key`. Its model is read from them once: every
+    gain the law declares (:attr:`Controller.GAINS`) stacked into a (B, nv)
+    array, kept in :attr:`stacked_gains` and as the attribute of its name
+    (what the law's arithmetic reads, as it reads one controller's). Its data
+    is its own: the runs' states in one (B, k) array, the batch's attribute
+    named by :attr:`Controller.STATE` (stacked from the controllers' own,
+    and :attr:`state`). The controllers are not touched while the batch
+    runs: :meth:`write_back` gives each its final state.
 
     Args:
         controllers: The runs' controllers, in batch order.
+
+    Raises:
+        ConfigurationError: If a declared gain is not of its shape on every
+            controller, or is None on some and not on others; if a law's
+            ``STATE`` attribute is not of the shape of its ``state``; or if a
+            stateful law declares no ``STATE`` and its batch no ``state``.
     """
+
+    #: The key of the compiled twin that repeats this batch's arithmetic
+    #: (``REGISTER_LAW`` in the law's ``<law>.hpp``), or "" for none. Read
+    #: from the batch's own class, never inherited: a subclass that changes
+    #: the arithmetic runs in Python until it names its twin.
+    TWIN: ClassVar[str] = ""
+    #: The law's switching function for its twin (``"sign"``, ``"sat"``,
+    #: ``"tanh"``), or "" for none.
+    switching: str = ""
 
     def __init__(self, controllers: Sequence[Controller]) -> None:
         self.controllers = list(controllers)
+        law = type(self.controllers[0])
+        nv = self.controllers[0].nv
+        self.stacked_gains: dict[str, FloatArray] = {}
+        for gain in law.GAINS:
+            values = [getattr(c, gain.name) for c in self.controllers]
+            absent = [v is None for v in values]
+            if gain.optional and all(absent):
+                setattr(self, gain.name, None)
+                continue
+            if gain.optional and any(absent):
+                raise ConfigurationError(
+                    f"{law.__name__}.{gain.name} is None on some controllers of "
+                    "a batch and not on others; its batch_key must tell them apart"
+                )
+            shape = tuple(nv if size == "nv" else int(size) for size in gain.shape)
+            if any(np.shape(v) != shape for v in values):
+                raise ConfigurationError(
+                    f"{law.__name__}.{gain.name} must have shape {shape} on every "
+                    f"controller, got {[np.shape(v) for v in values]}"
+                )
+            rows = np.array(values, dtype=float)
+            self.stacked_gains[gain.name] = rows
+            setattr(self, gain.name, rows)
+        size = self.controllers[0].state.shape
+        if law.STATE:
+            states = np.array(
+                [getattr(c, law.STATE) for c in self.controllers], dtype=float
+            )
+            if states.shape[1:] != size:
+                raise ConfigurationError(
+                    f"{law.__name__}.{law.STATE} must be its state, shape {size}, "
+                    f"got {states.shape[1:]}"
+                )
+            setattr(self, law.STATE, states)
+        elif size != (0,) and type(self).state is LawBatch.state:
+            raise ConfigurationError(
+                f"{law.__name__} has a state but declares no STATE: name the "
+                "attribute that holds it, so that its batch can take it"
+            )
 
     @abstractmethod
     def compute(self, x: BatchState) -> FloatArray:
@@ -96,17 +200,52 @@ class LawBatch(ABC):
 
     @property
     def state(self) -> FloatArray | None:
-        """The runs' logged states, shape (B, k), or None for a stateless law."""
-        return None
+        """The runs' states, shape (B, k): the batch's own array, or None."""
+        name = type(self.controllers[0]).STATE
+        return getattr(self, name) if name else None
+
+    def write_back(self) -> None:
+        """Give each controller its row of the batch's state, in place.
+
+        What a run alone would have left in its controller: called when a
+        batch ends, hands its runs over to their controllers, or drops one.
+        A batch that keeps its state without a ``STATE`` gives nothing back.
+        """
+        name = type(self.controllers[0]).STATE
+        if not name:
+            return
+        for controller, row in zip(self.controllers, getattr(self, name), strict=True):
+            getattr(controller, name)[...] = row
+
+    def twin_inputs(self) -> TwinInputs | None:
+        """What this batch's twin needs beyond its gains, or None where it cannot run.
+
+        The default: nothing more. A model-based law adds its nominal model
+        and friction, a law with readings its flags; None keeps the batch in
+        Python (e.g. a nominal model the native engine cannot rebuild).
+        """
+        return TwinInputs()
 
     def native(self) -> NativeLaw | None:
         """This batch for the compiled loop, or None where it has no such law.
 
-        The compiled twin (``robust_ctrl/controllers/<law>.hpp``, built
-        through :func:`robust_ctrl.native.compiled_loop`) repeats
-        :meth:`compute` and :meth:`advance` operation for operation.
+        The compiled twin (``robust_ctrl/controllers/<law>.hpp``, registered
+        under :attr:`TWIN`) repeats :meth:`compute` and
+        :meth:`advance` operation for operation, on the declared gains (and
+        :meth:`twin_inputs`) and on this batch's own state array.
         """
-        return None
+        kind = vars(type(self)).get("TWIN", "")
+        inputs = self.twin_inputs() if kind else None
+        if inputs is None:
+            return None
+        return NativeLaw(
+            kind,
+            {**self.stacked_gains, **inputs.arrays},
+            self.switching,
+            self.state,
+            inputs.nominal,
+            inputs.flags,
+        )
 
 
 class Controller(ABC):
@@ -126,13 +265,17 @@ class Controller(ABC):
     nv: int
     gamma: FloatArray
 
-    def reset(self) -> None:  # noqa: B027 - stateless laws have nothing to reset
-        """Return to the initial internal state.
+    #: The law's gains, declared once: each the attribute of its name, shape
+    #: (nv,), stacked (B, nv) by the law's batch and handed by name to its
+    #: compiled twin.
+    GAINS: ClassVar[tuple[Gain, ...]] = ()
+    #: The attribute that holds a stateful law's state, one (k,) array that
+    #: :meth:`reset` and :meth:`restore` write in place (e.g. ``"rho_hat"``);
+    #: "" for a stateless law.
+    STATE: ClassVar[str] = ""
 
-        A stateful law writes into its state arrays in place and never
-        rebinds them: a :class:`LawBatch` holds them as rows of its own array
-        (:func:`shared_state`), and a new array would leave the batch behind.
-        """
+    def reset(self) -> None:  # noqa: B027 - stateless laws have nothing to reset
+        """Return to the initial internal state."""
 
     @abstractmethod
     def compute(self, x: TrackingState) -> FloatArray:
@@ -248,11 +391,6 @@ def law_batch(controllers: Sequence[Controller]) -> LawBatch | None:
     return type(controllers[0]).batch(controllers)
 
 
-def stacked(controllers: Sequence[Controller], name: str) -> FloatArray:
-    """Attribute ``name`` (a gain, (nv,)) of every controller, shape (B, nv)."""
-    return np.array([getattr(c, name) for c in controllers], dtype=float)
-
-
 #: Inverse dynamics ``(q, dq, ddq) -> tau`` on a nominal model, in N m: one
 #: run's (nv,) arrays or B runs' (B, nv).
 InverseDynamics = Callable[[FloatArray, FloatArray, FloatArray], FloatArray]
@@ -261,9 +399,9 @@ InverseDynamics = Callable[[FloatArray, FloatArray, FloatArray], FloatArray]
 class Friction(Protocol):
     """Nominal friction F_o as a law adds it: one run's or B runs'.
 
-    :class:`~robust_ctrl.friction.JointFriction` for one run,
+    :class:`~robust_ctrl.model.friction.JointFriction` for one run,
     :class:`NominalFriction` for a batch: both by
-    :func:`~robust_ctrl.friction.friction_torque`.
+    :func:`~robust_ctrl.model.friction.friction_torque`.
     """
 
     def torque(self, dq: FloatArray) -> FloatArray:
@@ -291,6 +429,13 @@ class NominalFriction:
         """``v dq + h sgn(dq)`` (or tanh) per run, as JointFriction.torque; (B, nv)."""
         return friction_torque(self.viscous, self.coulomb, V, self.direction(V))
 
+    def arrays(self, smoothing: bool = True) -> dict[str, FloatArray]:
+        """The coefficients for a compiled twin: viscous, coulomb (and smoothing)."""
+        arrays = {"viscous": self.viscous, "coulomb": self.coulomb}
+        if smoothing:
+            arrays["smoothing"] = self.smoothing
+        return arrays
+
 
 def nominal_key(nominal: NominalModel) -> Hashable:
     """What laws on ``nominal`` must share to batch: its model and Coulomb model."""
@@ -300,20 +445,6 @@ def nominal_key(nominal: NominalModel) -> Hashable:
         friction.coulomb_model,
         friction.smoothing_velocity,
     )
-
-
-def shared_state(controllers: Sequence[Controller], name: str) -> FloatArray:
-    """Stack the (nv,) state ``name`` of every controller into one (B, nv) array.
-
-    Each controller's attribute is rebound to its row (a view), so an
-    in-place update of the array is each controller's update, and the
-    controller's own in-place :meth:`Controller.reset` and
-    :meth:`Controller.restore` are the batch's.
-    """
-    rows = stacked(controllers, name)
-    for i, controller in enumerate(controllers):
-        setattr(controller, name, rows[i])
-    return rows
 
 
 def check_ratio_condition(kp: FloatArray, kd: FloatArray, gamma: FloatArray) -> None:

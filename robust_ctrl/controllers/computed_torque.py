@@ -17,13 +17,13 @@ from robust_ctrl.controllers.base import (
     LawBatch,
     NominalFriction,
     TrackingState,
+    TwinInputs,
+    gains,
     nominal_key,
-    stacked,
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.design.basis import ZOH_TARGET, DesignBasis
-from robust_ctrl.native import NativeLaw
-from robust_ctrl.nominal import NominalModel, as_nominal
+from robust_ctrl.model.nominal import NominalModel, as_nominal
 
 #: Outer-loop gains putting a double pole at -5 / s (the paper's gamma).
 DEFAULT_CT_KP = 25.0
@@ -44,6 +44,8 @@ class ComputedTorqueController(Controller):
         TypeError: If ``nominal`` is not a :class:`NominalModel`.
         ConfigurationError: On a gain of the wrong shape or sign.
     """
+
+    GAINS = gains("kp", "kd")
 
     def __init__(
         self,
@@ -83,10 +85,13 @@ class ComputedTorqueController(Controller):
 class ComputedTorqueBatch(LawBatch):
     """B computed-torque controllers on one nominal model; one batched RNEA."""
 
+    TWIN = "computed_torque"
+    kp: FloatArray
+    kd: FloatArray
+
     def __init__(self, controllers: Sequence[Controller]) -> None:
         super().__init__(controllers)
         self.nominal = cast(ComputedTorqueController, controllers[0]).nominal
-        self.kp, self.kd = stacked(controllers, "kp"), stacked(controllers, "kd")
         self.friction = NominalFriction(
             [cast(ComputedTorqueController, c).nominal for c in controllers]
         )
@@ -95,15 +100,12 @@ class ComputedTorqueBatch(LawBatch):
         """Computed torques, shape (B, nv)."""
         return _torque(self, x, self.nominal.inverse_dynamics_batch)
 
-    def native(self) -> NativeLaw | None:
-        """The compiled computed torque (either nominal friction model)."""
+    def twin_inputs(self) -> TwinInputs | None:
+        """The nominal model and its friction (either Coulomb model)."""
         body = self.nominal.native_body()
         if body is None:
             return None
-        friction = self.friction
-        gains = {"kp": self.kp, "kd": self.kd, "viscous": friction.viscous}
-        gains.update(coulomb=friction.coulomb, smoothing=friction.smoothing)
-        return NativeLaw("computed_torque", gains, nominal=body)
+        return TwinInputs(self.friction.arrays(), body)
 
 
 class _OuterLoop(Protocol):
@@ -156,5 +158,4 @@ register(
     model_based=True,
     design=design,
     paper=paper,
-    compiled="computed_torque",
 )

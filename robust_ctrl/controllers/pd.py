@@ -14,8 +14,7 @@ from robust_ctrl.controllers.base import (
     Controller,
     LawBatch,
     TrackingState,
-    shared_state,
-    stacked,
+    gains,
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.controllers.section6 import (
@@ -26,11 +25,24 @@ from robust_ctrl.controllers.section6 import (
 )
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.rules import adaptation_rate, pd_part
-from robust_ctrl.native import NativeLaw
 
 #: PID integral gain of the benchmark, gamma L = 5 x 100, in N m / (rad s):
 #: the integral action of the additive adaptive law with Section 6's gains.
 PAPER_KI = PAPER_GAMMA * PAPER_ADAPTATION_RATE
+
+
+class _Gains(Protocol):
+    """What the laws' arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
+
+    kp: FloatArray
+    kd: FloatArray
+
+
+class _Integrating(_Gains, Protocol):
+    """PID's gains and error integral, one run's (nv,) or B runs' (B, nv)."""
+
+    ki: FloatArray
+    integral: FloatArray
 
 
 class PDController(Controller):
@@ -41,6 +53,8 @@ class PDController(Controller):
         kp: Proportional gain, shape (nv,) or scalar, in N m / rad; > 0.
         kd: Derivative gain, shape (nv,) or scalar, in N m s / rad; > 0.
     """
+
+    GAINS = gains("kp", "kd")
 
     def __init__(
         self,
@@ -70,17 +84,13 @@ class PDController(Controller):
 class PDBatch(LawBatch):
     """B PD controllers; gains stacked, shape (B, nv)."""
 
-    def __init__(self, controllers: Sequence[Controller]) -> None:
-        super().__init__(controllers)
-        self.kp, self.kd = stacked(controllers, "kp"), stacked(controllers, "kd")
+    TWIN = "pd"
+    kp: FloatArray
+    kd: FloatArray
 
     def compute(self, x: BatchState) -> FloatArray:
         """PD torques, shape (B, nv)."""
         return _pd_torque(self, x)
-
-    def native(self) -> NativeLaw:
-        """The compiled PD."""
-        return NativeLaw("pd", {"kp": self.kp, "kd": self.kd})
 
 
 class PIDController(PDController):
@@ -95,6 +105,9 @@ class PIDController(PDController):
         kd: Derivative gain, in N m s / rad; > 0.
     """
 
+    GAINS = (*PDController.GAINS, *gains("ki"))
+    STATE = "integral"
+
     def __init__(
         self,
         nv: int,
@@ -107,7 +120,7 @@ class PIDController(PDController):
         self.integral: FloatArray = np.zeros(nv)
 
     def reset(self) -> None:
-        """Zero the error integral, in place (a batch holds it as its row)."""
+        """Zero the error integral."""
         self.integral[...] = 0.0
 
     def compute(self, x: TrackingState) -> FloatArray:
@@ -133,12 +146,11 @@ class PIDController(PDController):
 
 
 class PIDBatch(PDBatch):
-    """B PID controllers; the integrals in one (B, nv) array, in rad s."""
+    """B PID controllers; the integrals in the batch's own (B, nv) array, in rad s."""
 
-    def __init__(self, controllers: Sequence[Controller]) -> None:
-        super().__init__(controllers)
-        self.ki = stacked(controllers, "ki")
-        self.integral = shared_state(controllers, "integral")
+    TWIN = "pid"
+    ki: FloatArray
+    integral: FloatArray
 
     def compute(self, x: BatchState) -> FloatArray:
         """PID torques, shape (B, nv)."""
@@ -147,30 +159,6 @@ class PIDBatch(PDBatch):
     def advance(self, x: BatchState, dt: float) -> None:
         """Accumulate ``e dt`` for every run."""
         _integrate(self, x, dt)
-
-    @property
-    def state(self) -> FloatArray:
-        """The integrals, shape (B, nv) (the batch's own array)."""
-        return self.integral
-
-    def native(self) -> NativeLaw:
-        """The compiled PID, on this batch's integrals."""
-        gains = {"kp": self.kp, "kd": self.kd, "ki": self.ki}
-        return NativeLaw("pid", gains, state=self.integral)
-
-
-class _Gains(Protocol):
-    """What the laws' arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
-
-    kp: FloatArray
-    kd: FloatArray
-
-
-class _Integrating(_Gains, Protocol):
-    """PID's gains and error integral, one run's (nv,) or B runs' (B, nv)."""
-
-    ki: FloatArray
-    integral: FloatArray
 
 
 def _pd_torque(law: _Gains, x: TrackingState | BatchState) -> FloatArray:
@@ -226,7 +214,6 @@ register(
     model_based=False,
     design=design_pd,
     paper=paper_pd,
-    compiled="pd",
 )
 register(
     "pid",
@@ -235,5 +222,4 @@ register(
     model_based=False,
     design=design_pid,
     paper=paper_pid,
-    compiled="pid",
 )

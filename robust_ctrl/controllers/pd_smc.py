@@ -15,7 +15,7 @@ from robust_ctrl.controllers.base import (
     LawBatch,
     TrackingState,
     check_ratio_condition,
-    stacked,
+    gains,
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.controllers.section6 import PAPER_GAMMA, PAPER_KD, PAPER_KP
@@ -28,12 +28,22 @@ from robust_ctrl.controllers.switching import (
 )
 from robust_ctrl.design.basis import LINEAR_SHARE, DesignBasis
 from robust_ctrl.design.rules import layer_width, pd_part, robust_gain
-from robust_ctrl.native import NativeLaw
 
 #: PD-SMC robust gain, in N m. The paper gives none (Theorem 1 asks k > |rho|,
 #: rho = M ddq_r + C dq_r + G + F). 100 exceeds the Section 6 bound of |rho|
 #: on every joint (joint 3 carries P4 g = 59 N of gravity).
 DEFAULT_PD_SMC_GAIN = 100.0
+
+
+class _Switching(Protocol):
+    """What the law's arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
+
+    kp: FloatArray
+    kd: FloatArray
+    k: FloatArray
+    phi: FloatArray
+    gamma: FloatArray
+    switching: Switching
 
 
 class PDSlidingModeController(Controller):
@@ -56,6 +66,8 @@ class PDSlidingModeController(Controller):
     Warns:
         GainConditionWarning: If ``kp / kd != gamma``.
     """
+
+    GAINS = gains("kp", "kd", "k", "phi", "gamma")
 
     def __init__(
         self,
@@ -102,32 +114,21 @@ class PDSlidingModeController(Controller):
 class PDSlidingModeBatch(LawBatch):
     """B PD-SMC controllers of one switching function; gains (B, nv)."""
 
-    def __init__(self, controllers: Sequence[Controller]) -> None:
-        super().__init__(controllers)
-        self.kp, self.kd = stacked(controllers, "kp"), stacked(controllers, "kd")
-        self.k, self.phi = stacked(controllers, "k"), stacked(controllers, "phi")
-        self.gamma = stacked(controllers, "gamma")
-        self.switching = cast(PDSlidingModeController, controllers[0]).switching
-
-    def compute(self, x: BatchState) -> FloatArray:
-        """PD-SMC torques, shape (B, nv)."""
-        return _torque(self, x)
-
-    def native(self) -> NativeLaw:
-        """The compiled PD-SMC (sgn, sat or tanh)."""
-        gains = {"kp": self.kp, "kd": self.kd, "k": self.k, "phi": self.phi}
-        return NativeLaw("pd_smc", {**gains, "gamma": self.gamma}, self.switching)
-
-
-class _Switching(Protocol):
-    """What the law's arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
-
+    TWIN = "pd_smc"
     kp: FloatArray
     kd: FloatArray
     k: FloatArray
     phi: FloatArray
     gamma: FloatArray
     switching: Switching
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        super().__init__(controllers)
+        self.switching = cast(PDSlidingModeController, controllers[0]).switching
+
+    def compute(self, x: BatchState) -> FloatArray:
+        """PD-SMC torques, shape (B, nv)."""
+        return _torque(self, x)
 
 
 def _torque(law: _Switching, x: TrackingState | BatchState) -> FloatArray:
@@ -189,5 +190,4 @@ register(
     paper=paper,
     bound="required_torque",
     envelope=envelope,
-    compiled="pd_smc",
 )

@@ -3,9 +3,9 @@
 Adding a law is one module and one :func:`register` call at its end (and its
 import in ``robust_ctrl/controllers/__init__.py``, which fixes the table
 order), plus, for a law that runs in the compiled loop, its twin beside it
-(``<law>.hpp``) and ``compiled=<key>`` in the call; everything that lists
-controllers — the benchmark, campaigns, the CLI,
-:class:`~robust_ctrl.problem.TrackingProblem` — reads this registry.
+(``<law>.hpp``) under the key its batch names (``LawBatch.TWIN``); everything
+that lists controllers — the benchmark, campaigns, the CLI,
+:class:`~robust_ctrl.closed_loop.problem.TrackingProblem` — reads this registry.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 from robust_ctrl._validation import FloatArray, check_type
 from robust_ctrl.controllers.base import Controller
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.nominal import NominalModel
+from robust_ctrl.model.nominal import NominalModel
 
 if TYPE_CHECKING:
     from robust_ctrl.design.basis import DesignBasis
@@ -65,10 +65,6 @@ class Registration:
             reference with ``parameters``, in N m, shape (nv,): what must fit
             under the effort limits (e.g. SMC: the torque the reference needs
             plus its switching gain). None: the torque the reference needs.
-        compiled: The key of the law's compiled twin (its
-            ``robust_ctrl/controllers/<law>.hpp``, registered there with
-            ``REGISTER_LAW``; what its batch's ``native()`` names), or None
-            for a law that runs in Python only.
         paper_note: What the paper's benchmark says of ``paper``'s gains when
             the paper gives none for this law (e.g. that they are designed);
             "" for Section 6's own gains.
@@ -83,7 +79,6 @@ class Registration:
     options: Mapping[str, Any] = field(default_factory=dict)
     bound: str | None = None
     envelope: Callable[[DesignBasis, Parameters], FloatArray] | None = None
-    compiled: str | None = None
     paper_note: str = ""
 
     def torque_envelope(self, basis: DesignBasis, parameters: Parameters) -> FloatArray:
@@ -119,7 +114,6 @@ def register(
     options: Mapping[str, Any] | None = None,
     bound: str | None = None,
     envelope: Callable[[DesignBasis, Parameters], FloatArray] | None = None,
-    compiled: str | None = None,
     paper_note: str = "",
 ) -> None:
     """Add a controller key (see :class:`Registration` for the arguments).
@@ -139,7 +133,6 @@ def register(
         dict(options or {}),
         bound,
         envelope,
-        compiled,
         paper_note,
     )
 

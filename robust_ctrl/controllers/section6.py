@@ -1,6 +1,6 @@
 """The paper's Section 6: its PD gains (shared by every PD-type law) and reference."""
 
-from robust_ctrl.reference import Sinusoid
+from robust_ctrl.reference.joint_space import Sinusoid
 
 #: Section 6 gains: kp = 300 I, kd = 60 I, gamma = kd^-1 kp = 5 I (eq. 36).
 PAPER_KP = 300.0

@@ -17,8 +17,9 @@ from robust_ctrl.controllers.base import (
     LawBatch,
     NominalFriction,
     TrackingState,
+    TwinInputs,
+    gains,
     nominal_key,
-    stacked,
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.controllers.section6 import PAPER_GAMMA
@@ -32,8 +33,7 @@ from robust_ctrl.controllers.switching import (
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.design.rules import layer_width, robust_gain
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.native import NativeLaw
-from robust_ctrl.nominal import NominalModel, as_nominal
+from robust_ctrl.model.nominal import NominalModel, as_nominal
 
 FrictionCompensation = Literal["nominal", "none"]
 
@@ -45,6 +45,17 @@ DEFAULT_SMC_GAIN = 10.0
 #: What u_eq compensates of friction: eq. (23) as printed includes the
 #: nominal F_o(dq).
 DEFAULT_FRICTION_COMPENSATION: FrictionCompensation = "nominal"
+
+
+class _Sliding(Protocol):
+    """What the law's arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
+
+    gamma: FloatArray
+    k: FloatArray
+    phi: FloatArray
+    switching: Switching
+    #: F_o (one run's or B runs'), or None when u_eq leaves it out.
+    friction: Friction | None
 
 
 class SlidingModeController(Controller):
@@ -77,6 +88,8 @@ class SlidingModeController(Controller):
             not one of its choices, or a gain is out of range.
     """
 
+    GAINS = gains("gamma", "k", "phi")
+
     def __init__(
         self,
         nominal: NominalModel,
@@ -100,13 +113,10 @@ class SlidingModeController(Controller):
         self.phi = as_gain("phi", phi, self.nv)
         self.switching: Switching = switching
         self.friction_compensation: FrictionCompensation = friction_compensation
-
-    @property
-    def friction(self) -> Friction | None:
-        """The nominal friction F_o that u_eq compensates, or None."""
-        if self.friction_compensation == "none":
-            return None
-        return self.nominal.friction
+        #: The nominal friction F_o that u_eq compensates, or None.
+        self.friction: Friction | None = (
+            None if friction_compensation == "none" else self.nominal.friction
+        )
 
     def equivalent_control(self, x: TrackingState) -> FloatArray:
         """u_eq of eq. (23), shape (nv,), in N m (without F_o if so chosen)."""
@@ -137,13 +147,18 @@ class SlidingModeController(Controller):
 class SlidingModeBatch(LawBatch):
     """B SMC controllers on one nominal model: one batched RNEA per period."""
 
+    TWIN = "smc"
+    gamma: FloatArray
+    k: FloatArray
+    phi: FloatArray
+    switching: Switching
+    friction: Friction | None
+
     def __init__(self, controllers: Sequence[Controller]) -> None:
         super().__init__(controllers)
         first = cast(SlidingModeController, controllers[0])
         self.nominal = first.nominal
-        self.gamma, self.k = stacked(controllers, "gamma"), stacked(controllers, "k")
-        self.phi = stacked(controllers, "phi")
-        self.switching: Switching = first.switching
+        self.switching = first.switching
         compensated = first.friction_compensation == "nominal"
         nominals = [cast(SlidingModeController, c).nominal for c in controllers]
         self.friction = NominalFriction(nominals) if compensated else None
@@ -152,39 +167,17 @@ class SlidingModeBatch(LawBatch):
         """SMC torques, shape (B, nv)."""
         return _torque(self, x, self.nominal.inverse_dynamics_batch)
 
-    def native(self) -> NativeLaw | None:
-        """The compiled SMC (any switching and nominal friction model)."""
+    def twin_inputs(self) -> TwinInputs | None:
+        """The nominal model and, compensated, its friction (any Coulomb model)."""
         body = self.nominal.native_body()
         if body is None:
             return None
-        friction = self.friction
-        gains = {"gamma": self.gamma, "k": self.k, "phi": self.phi}
-        if friction is not None:
-            gains.update(
-                viscous=friction.viscous,
-                coulomb=friction.coulomb,
-                smoothing=friction.smoothing,
-            )
-        return NativeLaw(
-            "smc",
-            gains,
-            self.switching,
-            nominal=body,
-            flags={"compensate": friction is not None},
+        friction = cast(NominalFriction | None, self.friction)
+        return TwinInputs(
+            {} if friction is None else friction.arrays(),
+            body,
+            {"compensate": friction is not None},
         )
-
-
-class _Sliding(Protocol):
-    """What the law's arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
-
-    gamma: FloatArray
-    k: FloatArray
-    phi: FloatArray
-    switching: Switching
-
-    @property
-    def friction(self) -> Friction | None:
-        """F_o (one run's or B runs'), or None when u_eq leaves it out."""
 
 
 def _equivalent_control(
@@ -277,7 +270,6 @@ register(
     bound="mismatch",
     envelope=envelope,
     options={"switching": "sign"},
-    compiled="smc",
 )
 register(
     "smc_sat",
@@ -289,5 +281,4 @@ register(
     bound="mismatch",
     envelope=envelope,
     options={"switching": "sat"},
-    compiled="smc",
 )

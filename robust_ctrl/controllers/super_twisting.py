@@ -30,10 +30,10 @@ from robust_ctrl.controllers.base import (
     LawBatch,
     NominalFriction,
     TrackingState,
+    TwinInputs,
     check_ratio_condition,
+    gains,
     nominal_key,
-    shared_state,
-    stacked,
 )
 from robust_ctrl.controllers.registry import DesignedLaw, Parameters, register
 from robust_ctrl.controllers.section6 import (
@@ -49,18 +49,17 @@ from robust_ctrl.controllers.smc import (
 )
 from robust_ctrl.design.basis import BOUND_MARGIN, LINEAR_SHARE, DesignBasis
 from robust_ctrl.design.rules import pd_part, robust_gain
-from robust_ctrl.dynamics import RigidBodyDynamics
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.friction import JointFriction
-from robust_ctrl.native import NativeLaw
-from robust_ctrl.nominal import NominalModel, as_nominal
-from robust_ctrl.robots.scara import load_scara
-from robust_ctrl.sign import sgn
-from robust_ctrl.uncertainty import (
+from robust_ctrl.model.dynamics import RigidBodyDynamics
+from robust_ctrl.model.friction import JointFriction
+from robust_ctrl.model.nominal import NominalModel, as_nominal
+from robust_ctrl.model.sign import sgn
+from robust_ctrl.model.uncertainty import (
     UncertaintyDistribution,
     add_payload,
     scale_links,
 )
+from robust_ctrl.robots.scara import load_scara
 
 #: Share of the robust gain k_r (margin times the torque bound) that the
 #: sampled loop's torque may swing by from one control period to the next:
@@ -78,18 +77,16 @@ PAPER_DECLARED = UncertaintyDistribution(
 
 
 class _TwistingLaw(Controller):
-    """The state both readings share: v, shape (nv,), in N m, from v = 0.
+    """The state both readings share: v, shape (nv,), in N m, from v = 0."""
 
-    Written in place only (``reset``, ``restore``, ``advance``): a batch
-    holds each run's v as a row of its own array.
-    """
+    STATE = "v"
 
     k1: FloatArray
     k2: FloatArray
     v: FloatArray
 
     def reset(self) -> None:
-        """Set v = 0 in the law's own array (a batch's row stays shared)."""
+        """Set v = 0."""
         self.v[...] = 0.0
 
     def advance(self, x: TrackingState, dt: float) -> None:
@@ -106,8 +103,7 @@ class _TwistingLaw(Controller):
 
 
 class _TwistingBatch(LawBatch):
-    """B runs' v in one (B, nv) array, shared with their controllers."""
-
+    """B runs' v in the batch's own (B, nv) array."""
     gamma: FloatArray
     k1: FloatArray
     k2: FloatArray
@@ -116,11 +112,6 @@ class _TwistingBatch(LawBatch):
     def advance(self, x: BatchState, dt: float) -> None:
         """One forward-Euler step of every run's v, in place."""
         _twist(self, x, dt)
-
-    @property
-    def state(self) -> FloatArray:
-        """v, shape (B, nv), in N m (the batch's own array)."""
-        return self.v
 
 
 class SuperTwistingSMC(_TwistingLaw):
@@ -151,6 +142,8 @@ class SuperTwistingSMC(_TwistingLaw):
         ConfigurationError: If ``friction_compensation`` is not one of its
             choices, or a gain is out of range.
     """
+
+    GAINS = gains("gamma", "k1", "k2")
 
     def __init__(
         self,
@@ -198,37 +191,31 @@ class SuperTwistingSMC(_TwistingLaw):
 class SuperTwistingBatch(_TwistingBatch):
     """B super-twisting SMCs on one nominal model; v in one (B, nv) array."""
 
+    TWIN = "super_twisting"
+
     def __init__(self, controllers: Sequence[Controller]) -> None:
         super().__init__(controllers)
         first = cast(SuperTwistingSMC, controllers[0])
         self.nominal = first.nominal
-        self.gamma = stacked(controllers, "gamma")
-        self.k1, self.k2 = stacked(controllers, "k1"), stacked(controllers, "k2")
         nominals = [cast(SuperTwistingSMC, c).nominal for c in controllers]
         self.friction = (
             NominalFriction(nominals) if first.friction is not None else None
         )
-        self.v = shared_state(controllers, "v")
 
     def compute(self, x: BatchState) -> FloatArray:
         """Super-twisting SMC torques, shape (B, nv), in N m."""
         return _torque(self, x, _equivalent_control(self, x))
 
-    def native(self) -> NativeLaw | None:
-        """The compiled twin on this batch's v (sgn Coulomb friction only)."""
+    def twin_inputs(self) -> TwinInputs | None:
+        """The nominal model and, compensated, its friction (sgn Coulomb only)."""
         body = self.nominal.native_body()
         friction = self.friction
         if body is None or not (friction is None or friction.sign):
             return None
-        gains = {"gamma": self.gamma, "k1": self.k1, "k2": self.k2}
-        if friction is not None:
-            gains.update(viscous=friction.viscous, coulomb=friction.coulomb)
-        return NativeLaw(
-            "super_twisting",
-            gains,
-            state=self.v,
-            nominal=body,
-            flags={"compensate": friction is not None},
+        return TwinInputs(
+            {} if friction is None else friction.arrays(smoothing=False),
+            body,
+            {"compensate": friction is not None},
         )
 
 
@@ -258,6 +245,8 @@ class PDSuperTwisting(_TwistingLaw):
     Warns:
         GainConditionWarning: If ``kp / kd != gamma``.
     """
+
+    GAINS = gains("kp", "kd", "gamma", "k1", "k2")
 
     def __init__(
         self,
@@ -294,22 +283,18 @@ class PDSuperTwisting(_TwistingLaw):
 class PDSuperTwistingBatch(_TwistingBatch):
     """B PD super-twisting laws; gains (B, nv), v in one (B, nv) array."""
 
-    def __init__(self, controllers: Sequence[Controller]) -> None:
-        super().__init__(controllers)
-        self.kp, self.kd = stacked(controllers, "kp"), stacked(controllers, "kd")
-        self.k1, self.k2 = stacked(controllers, "k1"), stacked(controllers, "k2")
-        self.gamma = stacked(controllers, "gamma")
-        self.v = shared_state(controllers, "v")
+    TWIN = "super_twisting"
+
+    kp: FloatArray
+    kd: FloatArray
 
     def compute(self, x: BatchState) -> FloatArray:
         """PD super-twisting torques, shape (B, nv), in N m."""
         return _torque(self, x, _pd(self, x))
 
-    def native(self) -> NativeLaw:
-        """The compiled twin (its model-free reading) on this batch's v."""
-        gains = {"kp": self.kp, "kd": self.kd, "gamma": self.gamma}
-        gains.update(k1=self.k1, k2=self.k2)
-        return NativeLaw("super_twisting", gains, state=self.v, flags={"pd": True})
+    def twin_inputs(self) -> TwinInputs:
+        """The twin's model-free reading."""
+        return TwinInputs(flags={"pd": True})
 
 
 class _Twisting(Protocol):
@@ -624,7 +609,6 @@ register(
     paper=paper,
     envelope=envelope,
     paper_note=PAPER_NOTE,
-    compiled="super_twisting",
 )
 register(
     "pd_super_twisting",
@@ -635,5 +619,4 @@ register(
     paper=paper_pd,
     envelope=envelope,
     paper_note=PAPER_NOTE,
-    compiled="super_twisting",
 )

@@ -8,7 +8,7 @@ import numpy as np
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.sign import sgn
+from robust_ctrl.model.sign import sgn
 
 Switching = Literal["sign", "sat", "tanh"]
 SWITCHINGS = ("sign", "sat", "tanh")

@@ -29,13 +29,17 @@ import numpy as np
 import pinocchio as pin
 
 from robust_ctrl._validation import FloatArray, as_positive, check_type
-from robust_ctrl.dynamics import RigidBodyDynamics
+from robust_ctrl.engine.metrics import worst_excess
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.limits import JointLimits
-from robust_ctrl.metrics import worst_excess
-from robust_ctrl.model import RobotModel
-from robust_ctrl.reference import Reference
-from robust_ctrl.uncertainty import UncertaintyDistribution, add_payload, scale_links
+from robust_ctrl.model.dynamics import RigidBodyDynamics
+from robust_ctrl.model.limits import JointLimits
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import (
+    UncertaintyDistribution,
+    add_payload,
+    scale_links,
+)
+from robust_ctrl.reference.base import Reference
 
 #: T lambda_max of a designed loop, T the control period and lambda the
 #: fastest mode of M^-1 K (K every velocity gain, boundary layers included).
@@ -200,7 +204,7 @@ class DesignBasis:
             "uncertainty",
             uncertainty,
             UncertaintyDistribution,
-            "robust_ctrl.uncertainty.UncertaintyDistribution",
+            "robust_ctrl.model.UncertaintyDistribution",
         )
         period = as_positive("control_period", control_period)
         bandwidth = as_positive("bandwidth", bandwidth)

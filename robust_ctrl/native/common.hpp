@@ -80,14 +80,14 @@ class Switching {
 
 // The direction of Coulomb friction at velocity dq: sgn(dq), or
 // tanh(dq / smoothing) for the smooth model (smoothing > 0), as
-// robust_ctrl.friction.JointFriction.coulomb_direction.
+// robust_ctrl.model.friction.JointFriction.coulomb_direction.
 inline double coulomb_direction(double smoothing, double dq) {
   return smoothing <= 0.0 ? sign_of(dq) : std::tanh(dq / smoothing);
 }
 
 // A law's nominal friction torque on one joint, viscous dq + coulomb
 // direction(dq), as JointFriction.torque (the plant's step subtracts the two
-// terms one by one instead, as robust_ctrl.plant_step.PlantStep does).
+// terms one by one instead, as robust_ctrl.engine.fixed_step.PlantStep does).
 inline double friction_torque(double viscous, double coulomb, double smoothing, double dq) {
   return viscous * dq + coulomb * coulomb_direction(smoothing, dq);
 }

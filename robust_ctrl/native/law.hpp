@@ -12,7 +12,9 @@
 //   class MyLaw : public Law {
 //    public:
 //     explicit MyLaw(const LawSpec &spec);   // read typed gains ONCE here:
-//                                            // spec.gain("kp") -> Rows (B, nv)
+//                                            // spec.gain("kp") -> Rows (B, nv);
+//                                            // a gain or flag it does not read
+//                                            // is refused, named (refuse_unread)
 //     void torque(Eigen::Index r, const Point &x, const double *state,
 //                 double *out) override;     // out: (nv,) torques of run r
 //     void advance(Eigen::Index r, const Point &x, double *state,
@@ -34,6 +36,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <set>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -64,25 +67,48 @@ struct LawSpec {
 
   // Gain `name`, (runs, nv); throws naming the law and the gain if absent.
   const Rows &gain(const std::string &name) const {
+    read_.insert(name);
     const auto found = gains.find(name);
     if (found == gains.end()) throw std::invalid_argument(kind + " needs the gain " + name);
     return found->second;
   }
   // Gain `name`, or null where it is optional and absent.
   const Rows *optional_gain(const std::string &name) const {
+    read_.insert(name);
     const auto found = gains.find(name);
     return found == gains.end() ? nullptr : &found->second;
   }
   // Flag `name`, false when absent.
   bool flag(const std::string &name) const {
+    read_flags_.insert(name);
     const auto found = flags.find(name);
     return found != flags.end() && found->second;
+  }
+  // Throws naming the first gain or flag given that the law did not read:
+  // a gain the twin ignores would be silently lost (called once the law is built).
+  void refuse_unread() const {
+    for (const auto &item : gains)
+      if (!read_.count(item.first))
+        throw std::invalid_argument(kind + " does not read the gain '" + item.first +
+                                    "' (it reads " + joined(read_) + ")");
+    for (const auto &item : flags)
+      if (!read_flags_.count(item.first))
+        throw std::invalid_argument(kind + " does not read the flag '" + item.first +
+                                    "' (it reads " + joined(read_flags_) + ")");
   }
   // The nominal model; throws unless given.
   const Body &nominal_body() const {
     if (!nominal) throw std::invalid_argument(kind + " needs its nominal Body");
     return *nominal;
   }
+
+ private:
+  static std::string joined(const std::set<std::string> &names) {
+    std::string out;
+    for (const auto &name : names) out += (out.empty() ? "" : ", ") + name;
+    return out.empty() ? "none" : out;
+  }
+  mutable std::set<std::string> read_, read_flags_;  // what the law asked for
 };
 
 class Law {
@@ -159,6 +185,8 @@ inline LawEntry &law_entry(const std::string &key) {
   namespace robust_ctrl_native {                                             \
   inline const bool registered_##Class = register_law(                       \
       key, [](const LawSpec &spec) -> std::unique_ptr<Law> {                 \
-        return std::make_unique<Class>(spec);                                \
+        auto law = std::make_unique<Class>(spec);                            \
+        spec.refuse_unread();                                                \
+        return law;                                                          \
       });                                                                    \
   }

@@ -1,5 +1,5 @@
-// The closed loop compiled: robust_ctrl.simulation's per-period work for a
-// batch on the native engine. Every law group computes its runs' torques
+// The closed loop compiled: robust_ctrl.closed_loop.batch's per-period work for
+// a batch on the native engine. Every law group computes its runs' torques
 // (a compiled twin, law.hpp; or, for a law without one, a Python callback
 // for its runs only), the effort limits clip them, the Stepper advances
 // every run one period. Sensed or delayed runs see what a Python callback

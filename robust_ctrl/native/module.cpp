@@ -1,4 +1,4 @@
-// The Python module robust_ctrl._stepper: bindings only. The physics is in
+// The Python module robust_ctrl.native._stepper: bindings only. The physics is in
 // body.hpp and stepper.hpp, the closed loop in loop.hpp, the law interface
 // in law.hpp; the laws' twins beside their Python modules
 // (robust_ctrl/controllers/*.hpp), included through the list setup.py

@@ -1,5 +1,5 @@
-// Compiled physics: robust_ctrl.physics.PythonPhysics's fixed step and
-// robust_ctrl.auto_step's automatic one in C++, the same arithmetic in the same order, so that a run stays what the
+// Compiled physics: robust_ctrl.engine.physics.PythonPhysics's fixed step and
+// robust_ctrl.engine.auto_step's automatic one in C++, the same arithmetic in the same order, so that a run stays what the
 // Python engine gives to the last bits where both compile ABA alike (a test
 // holds them together). One call per control period, substeps included, for
 // a batch of runs whose plants may differ (a campaign's draws).
@@ -86,11 +86,11 @@ struct Workspace {
   }
   std::vector<pinocchio::Data> datas;
   Vector q, stage_q, v, torque, applied, a1, a2, a3, a4, v2, v3, v4;
-  // the automatic step's further stages (robust_ctrl.auto_step)
+  // the automatic step's further stages (robust_ctrl.engine.auto_step)
   Vector q_new, a5, a6, a7, v5, v6, v_new, held, e_q, e_v;
 };
 
-// Dormand-Prince 5(4), robust_ctrl.auto_step's coefficients and constants:
+// Dormand-Prince 5(4), robust_ctrl.engine.auto_step's coefficients and constants:
 // the same doubles (each quotient rounded once, here as there).
 namespace dp {
 constexpr double C2 = 1.0 / 5.0, C3 = 3.0 / 10.0, C4 = 4.0 / 5.0, C5 = 8.0 / 9.0;

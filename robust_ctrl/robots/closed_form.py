@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from robust_ctrl._validation import FloatArray, as_vector
-from robust_ctrl.friction import friction_torque
+from robust_ctrl.model.friction import friction_torque
+from robust_ctrl.model.sign import sgn
 from robust_ctrl.robots.scara import N_JOINTS, TABLE_2, ScaraParameters
-from robust_ctrl.sign import sgn
 
 
 @dataclass(frozen=True)
@@ -126,8 +126,9 @@ class ClosedFormScara:
     ) -> FloatArray:
         """Frictionless forward dynamics ``M^-1 (tau - C dq - G)``, shape (4,).
 
-        Same contract as :meth:`robust_ctrl.plant.RigidBodyDynamics.acceleration`,
-        so a :class:`~robust_ctrl.plant.Plant` can run on this oracle.
+        Same contract as
+        :meth:`robust_ctrl.model.dynamics.RigidBodyDynamics.acceleration`, so a
+        :class:`~robust_ctrl.model.plant.Plant` can run on this oracle.
         """
         tau = as_vector("tau", tau, N_JOINTS)
         rhs = tau - self.coriolis_matrix(q, dq) @ dq - self.gravity(q)

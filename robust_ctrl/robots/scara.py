@@ -25,7 +25,7 @@ import numpy as np
 
 from robust_ctrl._validation import as_real, check_type, floats
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.model import RobotModel
+from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.outputs import atomic_write
 
 if TYPE_CHECKING:

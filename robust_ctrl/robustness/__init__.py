@@ -1,6 +1,6 @@
 """How robust is a design: verdicts, worst cases and margins.
 
-* :class:`TrackingSpec` / :class:`Verdict` (:mod:`robust_ctrl.spec`): what a
+* :class:`TrackingSpec` / :class:`Verdict` (:mod:`robust_ctrl.engine.spec`): what a
   run must achieve, and the judgement of a run against it;
 * :class:`UncertaintyBox` (:mod:`.box`): the declared uncertainty as a box
   of named parameters, scaled by alpha;
@@ -14,11 +14,11 @@
   the spec fails.
 """
 
+from robust_ctrl.engine.spec import TrackingSpec, Verdict, default_spec
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.margin import Margin, robustness_margin, sufficient_margin
 from robust_ctrl.robustness.search import Evaluation, WorstCase, worst_case
 from robust_ctrl.robustness.verify import Verification, verify
-from robust_ctrl.spec import TrackingSpec, Verdict, default_spec
 
 __all__ = [
     "Evaluation",

@@ -1,6 +1,6 @@
 """The declared uncertainty as a box of parameters, scaled by alpha.
 
-An :class:`~robust_ctrl.uncertainty.UncertaintyDistribution` declares
+An :class:`~robust_ctrl.model.uncertainty.UncertaintyDistribution` declares
 independent ranges: per-link mass factors 1 +- m, per-joint viscous and
 Coulomb factors 1 +- f, a payload in [0, P], a sinusoidal disturbance of
 amplitude in [0, D] per joint (frequency and phase free), an initial error
@@ -27,11 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
-from robust_ctrl.disturbance import SinusoidalDisturbance
+from robust_ctrl.campaign.draw import DISTURBANCE_FREQUENCIES, Draw, draw_parameters
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.model import RobotModel
-from robust_ctrl.montecarlo import DISTURBANCE_FREQUENCIES, Draw, draw_parameters
-from robust_ctrl.uncertainty import Bounds, UncertaintyDistribution
+from robust_ctrl.model.disturbance import SinusoidalDisturbance
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import Bounds, UncertaintyDistribution
 
 #: Largest alpha is this fraction of 1 / (the largest relative half-width):
 #: at 1 / half-width a factor reaches zero (a massless link).

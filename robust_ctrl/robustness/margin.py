@@ -23,14 +23,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from robust_ctrl._validation import FloatArray, as_count, as_positive, check_type
+from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers.registry import registration
 from robust_ctrl.design.basis import ZOH_LIMIT
+from robust_ctrl.engine.spec import TrackingSpec
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.robustness.box import UncertaintyBox, scaled_distribution
 from robust_ctrl.robustness.search import WorstCase, worst_case
-from robust_ctrl.spec import TrackingSpec
-from robust_ctrl.uncertainty import UncertaintyDistribution
 
 #: Largest alpha tried when the box has no relative half-width (only a
 #: payload, a disturbance or an initial error), which could grow forever.

@@ -6,14 +6,14 @@ rarely drawn once the box has a dozen dimensions. :func:`worst_case`
 vertices that matter (all heavy, all light, payload at either end) and a
 Latin hypercube, then refines with CMA-ES (the ``cma`` package, ask/tell) in
 the box's unit coordinates. Each generation is one batch of runs
-(:func:`~robust_ctrl.montecarlo.run_task`: one
-:func:`~robust_ctrl.simulation.simulate_many`, each member on its own plant,
+(:func:`~robust_ctrl.campaign.draw.run_task`: one
+:func:`~robust_ctrl.closed_loop.simulation.simulate_many`, each member on its own plant,
 all plants stepped in one native call), so a search costs what its
 simulations cost; with ``executor=`` a generation is split into tasks over
 the workers, as a campaign is. A member that diverges scores +inf and ends
 the search: nothing is worse.
 
-The members are the campaign's draws (:class:`~robust_ctrl.montecarlo.Draw`)
+The members are the campaign's draws (:class:`~robust_ctrl.campaign.draw.Draw`)
 and their rows the campaign table's, so a worst member is re-run by the
 same code as any campaign row, and :attr:`WorstCase.problem` gives its
 value again to the last bit.
@@ -38,12 +38,7 @@ from robust_ctrl._validation import (
     as_vector,
     check_type,
 )
-from robust_ctrl.campaign_pool import run_draws
-from robust_ctrl.campaign_table import Row
-from robust_ctrl.controllers import CONTROLLER_NAMES
-from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.model import RobotModel
-from robust_ctrl.montecarlo import (
+from robust_ctrl.campaign.draw import (
     TASK_SIZE,
     Draw,
     Task,
@@ -55,10 +50,15 @@ from robust_ctrl.montecarlo import (
     run_task,
     tasks_of,
 )
-from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.campaign.pool import run_draws
+from robust_ctrl.campaign.table import Row
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.controllers.registry import controller_names
+from robust_ctrl.engine.spec import TrackingSpec
+from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.robustness.box import UncertaintyBox
-from robust_ctrl.spec import TrackingSpec
-from robust_ctrl.uncertainty import UncertaintyDistribution
 
 Metric = Literal["settled_max_error", "iae", "violation"]
 METRICS: tuple[str, ...] = ("settled_max_error", "iae", "violation")
@@ -168,12 +168,14 @@ def _check(
         "uncertainty",
         uncertainty,
         UncertaintyDistribution,
-        "robust_ctrl.uncertainty.UncertaintyDistribution or None",
+        "robust_ctrl.model.UncertaintyDistribution or None",
         optional=True,
     )
     as_count("seed", seed, 0)
-    if law not in CONTROLLER_NAMES:
-        raise ConfigurationError(f"law must be one of {CONTROLLER_NAMES}, got {law!r}")
+    if law not in controller_names():
+        raise ConfigurationError(
+            f"law must be one of {controller_names()}, got {law!r}"
+        )
     if law not in problem.design.laws:
         raise ConfigurationError(
             f"law {law!r} is not in the problem's design ({tuple(problem.design.laws)})"
@@ -457,7 +459,7 @@ def monte_carlo(
 ) -> tuple[Evaluation, ...]:
     """``runs`` campaign draws of the box, scored: the baseline a search beats.
 
-    The draws are a campaign's (:func:`~robust_ctrl.montecarlo.draw_conditions`:
+    The draws are a campaign's (:func:`~robust_ctrl.campaign.draw.draw_conditions`:
     the same seed gives the same draws, and the first n of a larger sample
     are the sample of n), run by the same batches as :func:`worst_case`, and
     scored by the same metric. The worst of the first n is the worst of a

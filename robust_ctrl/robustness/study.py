@@ -14,15 +14,15 @@ from collections.abc import Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 
-from robust_ctrl.campaign_table import Row
+from robust_ctrl.campaign.table import Row
+from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers.registry import label
-from robust_ctrl.problem import TrackingProblem
+from robust_ctrl.engine.spec import TrackingSpec
+from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.progress import progress_bar
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.margin import Margin, robustness_margin
 from robust_ctrl.robustness.search import WorstCase, monte_carlo, worst_case
-from robust_ctrl.spec import TrackingSpec
-from robust_ctrl.uncertainty import UncertaintyDistribution
 
 
 @dataclass(frozen=True)

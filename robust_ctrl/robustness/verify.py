@@ -24,12 +24,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from robust_ctrl._validation import as_positive, check_type
-from robust_ctrl.design.report import DesignReport
+from robust_ctrl.analysis.report import DesignReport
+from robust_ctrl.closed_loop.problem import TrackingProblem
+from robust_ctrl.engine.spec import TrackingSpec
 from robust_ctrl.errors import ConfigurationError, DesignWarning
-from robust_ctrl.problem import TrackingProblem
 from robust_ctrl.robustness.box import UncertaintyBox, scaled_distribution
 from robust_ctrl.robustness.search import WorstCase, worst_case
-from robust_ctrl.spec import TrackingSpec
 
 #: Factor on the design set's half-widths per redesign round.
 WIDEN = 1.5

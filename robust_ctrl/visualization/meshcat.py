@@ -42,10 +42,10 @@ from pinocchio.visualize import MeshcatVisualizer
 from pinocchio.visualize.meshcat_visualizer import loadMesh
 
 from robust_ctrl._validation import FloatArray, as_positive, as_vector
+from robust_ctrl.engine.log import SimulationLog
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.model import RobotModel
+from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.outputs import atomic_write, check_output_file, require
-from robust_ctrl.simulation import SimulationLog
 
 #: Frame rate of recorded animations, in frames per second.
 DEFAULT_FPS = 30.0

@@ -4,7 +4,7 @@ Every function returns the ``matplotlib.figure.Figure`` it drew, so a caller
 (or a test) can inspect the lines, labels and data, or save it. Pass the
 robot (``robot=``, a :class:`~robust_ctrl.model.RobotModel` or
 ``pin.Model``) and each axis carries the joint's name and its unit
-(:mod:`robust_ctrl.units`: rad or m, rad/s or m/s, N m or N); without it the
+(:mod:`robust_ctrl.model.units`: rad or m, rad/s or m/s, N m or N); without it the
 joints are numbered and, where a unit cannot be known, none is claimed.
 Run labels that are controller keys (``"smc_sgn"``) are shown by their
 registry names ("SMC (sgn)").
@@ -32,10 +32,10 @@ from matplotlib.figure import Figure
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.controllers.registry import controller_names, label
+from robust_ctrl.engine.log import SimulationLog
 from robust_ctrl.errors import ConfigurationError
-from robust_ctrl.model import RobotModel
-from robust_ctrl.simulation import SimulationLog
-from robust_ctrl.units import PRISMATIC, REVOLUTE, DofUnits, dof_units
+from robust_ctrl.model.robot_model import RobotModel
+from robust_ctrl.model.units import PRISMATIC, REVOLUTE, DofUnits, dof_units
 
 #: Samples of a trace per moving-average window: about this many windows
 #: span the time axis, as many as a figure 7 inches wide shows.

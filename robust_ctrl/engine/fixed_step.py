@@ -1,0 +1,98 @@
+"""One fixed physics step of the runs of one plant, in numpy around ``pin.aba``.
+
+The Python engine's step (:class:`~robust_ctrl.engine.physics.PythonPhysics`), and
+the stages of the automatic step (:mod:`robust_ctrl.engine.auto_step`): the one
+place where the plant's friction and disturbance enter an acceleration.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robust_ctrl._validation import FloatArray
+from robust_ctrl.engine.options import CoulombSign, Integrator
+from robust_ctrl.model.plant import Plant
+
+
+class PlantStep:
+    """One fixed step of the runs of one plant, in numpy around ``pin.aba``.
+
+    A batch of one is integrated on its row as plain vectors (``pin.aba``
+    directly), which spares the per-stage bookkeeping of a batch. The
+    accelerations are :meth:`Plant.acceleration`'s, without its per-call
+    checks (the loop checks states once per period); a test holds the two
+    together.
+
+    Args:
+        plant: The true robot of these runs.
+        step: Integration step h, in s.
+        integrator: ``"rk4"`` or ``"semi_implicit_euler"``.
+        coulomb_sign: ``"per_stage"`` or ``"per_step"``.
+        single: One run, stepped as vectors of shape (n,) rather than (1, n).
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        step: float,
+        integrator: Integrator,
+        coulomb_sign: CoulombSign,
+        single: bool,
+    ) -> None:
+        self.dynamics = plant.dynamics
+        self.h = step
+        self.rk4 = integrator == "rk4"
+        self.hold_sign = coulomb_sign == "per_step"
+        self.viscous = plant.friction.viscous
+        self.coulomb = plant.friction.coulomb
+        self.direction = plant.friction.coulomb_direction
+        self.disturbance = plant.disturbance
+        self.single = single
+        self.forward = (
+            plant.dynamics.acceleration if single else plant.dynamics.acceleration_batch
+        )
+        self.euclidean = plant.dynamics.euclidean
+
+    def integrate(self, Q: FloatArray, V: FloatArray) -> FloatArray:
+        """Configurations reached from Q along V (row by row on Lie groups)."""
+        if self.euclidean:
+            return Q + V
+        if self.single:
+            return self.dynamics.integrate(Q, V)
+        return np.array(
+            [self.dynamics.integrate(q, v) for q, v in zip(Q, V, strict=True)]
+        )
+
+    def acceleration(self, t: float, Q: FloatArray, V: FloatArray, torque: FloatArray):
+        """Accelerations; ``torque`` is tau minus any held Coulomb term."""
+        applied = torque - self.viscous * V
+        if not self.hold_sign:
+            applied -= self.coulomb * self.direction(V)
+        if self.disturbance is not None:
+            if self.single:
+                applied -= self.disturbance(t, Q, V)
+            else:
+                applied -= np.array(
+                    [self.disturbance(t, q, v) for q, v in zip(Q, V, strict=True)]
+                )
+        return self.forward(Q, V, applied)
+
+    def step(self, t: float, Q: FloatArray, V: FloatArray, tau: FloatArray):
+        """(Q, V) one step h later under the held torques ``tau``."""
+        h = self.h
+        torque = tau
+        if self.hold_sign:
+            torque = tau - self.coulomb * self.direction(V)
+        if not self.rk4:  # semi-implicit Euler
+            V_next = V + h * self.acceleration(t, Q, V, torque)
+            return self.integrate(Q, h * V_next), V_next
+        half, sixth = 0.5 * h, h / 6.0
+        a1 = self.acceleration(t, Q, V, torque)
+        V2 = V + half * a1
+        a2 = self.acceleration(t + half, self.integrate(Q, half * V), V2, torque)
+        V3 = V + half * a2
+        a3 = self.acceleration(t + half, self.integrate(Q, half * V2), V3, torque)
+        V4 = V + h * a3
+        a4 = self.acceleration(t + h, self.integrate(Q, h * V3), V4, torque)
+        Q_next = self.integrate(Q, sixth * (V + 2.0 * (V2 + V3) + V4))
+        return Q_next, V + sixth * (a1 + 2.0 * (a2 + a3) + a4)

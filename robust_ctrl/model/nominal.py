@@ -1,0 +1,59 @@
+"""The nominal model: what a model-based controller is allowed to know."""
+
+from __future__ import annotations
+
+from typing import cast
+
+from robust_ctrl._validation import FloatArray, check_type
+from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.model.dynamics import RigidBodyDynamics
+from robust_ctrl.model.friction import JointFriction
+from robust_ctrl.model.robot_model import RobotModel
+
+
+class NominalModel(RigidBodyDynamics):
+    """Nominal dynamics M_o, C_o, G_o plus nominal friction F_o (eq. 2-4).
+
+    Controllers get this object, never the plant's.
+
+    Args:
+        robot: The nominal robot (e.g. Table 2, unperturbed).
+        friction: Nominal friction F_o; the model's own when None. Pass
+            ``JointFriction.none(nv)`` for a controller that ignores friction.
+    """
+
+    def __init__(self, robot: RobotModel, friction: JointFriction | None = None):
+        check_type("robot", robot, RobotModel, "robust_ctrl.RobotModel")
+        check_type(
+            "friction", friction, JointFriction, "JointFriction or None", optional=True
+        )
+        super().__init__(robot)
+        self.friction = (
+            friction if friction is not None else JointFriction.from_model(robot)
+        )
+        if self.friction.nv != self.nv:
+            raise ConfigurationError(
+                f"friction must have nv = {self.nv} entries, got {self.friction.nv}"
+            )
+
+    def inverse_dynamics_with_friction(
+        self, q: FloatArray, dq: FloatArray, ddq: FloatArray
+    ) -> FloatArray:
+        """``M_o ddq + C_o dq + G_o + F_o(dq)`` by RNEA, shape (nv,), in N m."""
+        return self.inverse_dynamics(q, dq, ddq) + self.friction.torque(dq)
+
+
+def as_nominal(nominal: object) -> NominalModel:
+    """``nominal``, checked to be what a model-based law may know.
+
+    Raises:
+        TypeError: If it is not a :class:`NominalModel` (e.g. the plant, or
+            a bare :class:`~robust_ctrl.model.RobotModel`).
+    """
+    check_type(
+        "nominal",
+        nominal,
+        NominalModel,
+        "robust_ctrl.NominalModel (e.g. NominalModel(robot))",
+    )
+    return cast(NominalModel, nominal)

@@ -1,0 +1,28 @@
+"""The compiled engine: its Python door (:mod:`.extension`) and its C++.
+
+:mod:`.extension` is the one module that imports the extension
+``robust_ctrl.native._stepper``, built by ``setup.py`` from the C++ beside it
+(``module.cpp``: the bindings; ``common.hpp``, ``body.hpp``, ``stepper.hpp``,
+``loop.hpp``; ``law.hpp``: the interface every law's compiled twin
+``robust_ctrl/controllers/<law>.hpp`` implements).
+"""
+
+from robust_ctrl.native.extension import (
+    NativeLaw,
+    compiled_laws,
+    compiled_loop,
+    law_rows,
+    model_unsupported,
+    native_available,
+    native_body,
+)
+
+__all__ = [
+    "NativeLaw",
+    "compiled_laws",
+    "compiled_loop",
+    "law_rows",
+    "model_unsupported",
+    "native_available",
+    "native_body",
+]
