@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Hashable, Sequence
-from typing import Literal, Protocol, cast
+from typing import Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -39,7 +39,22 @@ PAPER_RHO0 = (0.01, 0.01, 0.06, 0.02)
 DEFAULT_ADAPTATION: Adaptation = "additive"
 
 
-class AdaptivePDSMC(Controller):
+class _Estimating:
+    """What the adaptive law's arithmetic reads: one run's (nv,) or B runs' (B, nv).
+
+    Declared once for the law and its batch, which both derive from it.
+    """
+
+    kp: FloatArray
+    kd: FloatArray
+    L: FloatArray
+    phi: FloatArray
+    gamma: FloatArray
+    rho_hat: FloatArray
+    rho_max: FloatArray | None
+
+
+class AdaptivePDSMC(Controller, _Estimating):
     """Adaptive PD sliding-mode control, model free and bound free.
 
     ``adaptation="additive"`` (default, eq. 42-44 with the sign the proof needs):
@@ -174,29 +189,10 @@ class AdaptivePDSMC(Controller):
         return AdaptivePDSMCBatch(controllers)
 
 
-class _Estimating(Protocol):
-    """What the law's arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
-
-    kp: FloatArray
-    kd: FloatArray
-    L: FloatArray
-    phi: FloatArray
-    gamma: FloatArray
-    rho_hat: FloatArray
-    rho_max: FloatArray | None
-
-
-class AdaptivePDSMCBatch(LawBatch):
+class AdaptivePDSMCBatch(LawBatch, _Estimating):
     """B adaptive PD-SMC controllers of one reading; rho_hat in one (B, nv) array."""
 
     TWIN = "adaptive"
-    kp: FloatArray
-    kd: FloatArray
-    L: FloatArray
-    phi: FloatArray
-    gamma: FloatArray
-    rho_max: FloatArray | None
-    rho_hat: FloatArray
 
     def __init__(self, controllers: Sequence[Controller]) -> None:
         super().__init__(controllers)

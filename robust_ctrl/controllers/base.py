@@ -67,11 +67,14 @@ class TwinInputs(NamedTuple):
         nominal: The nominal model rebuilt natively
             (:func:`~robust_ctrl.native.extension.native_body`), or None.
         flags: The law's readings by name, e.g. ``{"additive": True}``.
+        switching: The law's switching function (``"sign"``, ``"sat"``,
+            ``"tanh"``), or "" for none.
     """
 
     arrays: Mapping[str, FloatArray] = {}
     nominal: object = None
     flags: Mapping[str, bool] = {}
+    switching: str = ""
 
 
 class TrackingState(NamedTuple):
@@ -145,9 +148,6 @@ class LawBatch(ABC):
     #: from the batch's own class, never inherited: a subclass that changes
     #: the arithmetic runs in Python until it names its twin.
     TWIN: ClassVar[str] = ""
-    #: The law's switching function for its twin (``"sign"``, ``"sat"``,
-    #: ``"tanh"``), or "" for none.
-    switching: str = ""
 
     def __init__(self, controllers: Sequence[Controller]) -> None:
         self.controllers = list(controllers)
@@ -241,7 +241,7 @@ class LawBatch(ABC):
         return NativeLaw(
             kind,
             {**self.stacked_gains, **inputs.arrays},
-            self.switching,
+            inputs.switching,
             self.state,
             inputs.nominal,
             inputs.flags,

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -31,21 +30,24 @@ from robust_ctrl.design.rules import adaptation_rate, pd_part
 PAPER_KI = PAPER_GAMMA * PAPER_ADAPTATION_RATE
 
 
-class _Gains(Protocol):
-    """What the laws' arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
+class _Gains:
+    """What PD's arithmetic reads: one run's gains (nv,), or B runs' (B, nv).
+
+    Declared once for the law and its batch, which both derive from it.
+    """
 
     kp: FloatArray
     kd: FloatArray
 
 
-class _Integrating(_Gains, Protocol):
+class _Integrating(_Gains):
     """PID's gains and error integral, one run's (nv,) or B runs' (B, nv)."""
 
     ki: FloatArray
     integral: FloatArray
 
 
-class PDController(Controller):
+class PDController(Controller, _Gains):
     """``tau = kp e + kd de``.
 
     Args:
@@ -81,19 +83,17 @@ class PDController(Controller):
         return PDBatch(controllers)
 
 
-class PDBatch(LawBatch):
+class PDBatch(LawBatch, _Gains):
     """B PD controllers; gains stacked, shape (B, nv)."""
 
     TWIN = "pd"
-    kp: FloatArray
-    kd: FloatArray
 
     def compute(self, x: BatchState) -> FloatArray:
         """PD torques, shape (B, nv)."""
         return _pd_torque(self, x)
 
 
-class PIDController(PDController):
+class PIDController(PDController, _Integrating):
     """``tau = kp e + ki ∫e dt + kd de``, the integral advanced by forward Euler.
 
     Args:
@@ -145,12 +145,10 @@ class PIDController(PDController):
         return PIDBatch(controllers)
 
 
-class PIDBatch(PDBatch):
+class PIDBatch(PDBatch, _Integrating):
     """B PID controllers; the integrals in the batch's own (B, nv) array, in rad s."""
 
     TWIN = "pid"
-    ki: FloatArray
-    integral: FloatArray
 
     def compute(self, x: BatchState) -> FloatArray:
         """PID torques, shape (B, nv)."""

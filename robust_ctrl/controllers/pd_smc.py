@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Hashable, Sequence
-from typing import Protocol, cast
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -14,6 +14,7 @@ from robust_ctrl.controllers.base import (
     Controller,
     LawBatch,
     TrackingState,
+    TwinInputs,
     check_ratio_condition,
     gains,
 )
@@ -35,8 +36,11 @@ from robust_ctrl.design.rules import layer_width, pd_part, robust_gain
 DEFAULT_PD_SMC_GAIN = 100.0
 
 
-class _Switching(Protocol):
-    """What the law's arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
+class _Switching:
+    """What PD-SMC's arithmetic reads: one run's gains (nv,), or B runs' (B, nv).
+
+    Declared once for the law and its batch, which both derive from it.
+    """
 
     kp: FloatArray
     kd: FloatArray
@@ -46,7 +50,7 @@ class _Switching(Protocol):
     switching: Switching
 
 
-class PDSlidingModeController(Controller):
+class PDSlidingModeController(Controller, _Switching):
     """Model-free PD sliding-mode control (paper eq. 26-27).
 
     tau = kp e + kd de + k sat(S, phi),   S = gamma e + de   (eq. 13, 26)
@@ -111,16 +115,10 @@ class PDSlidingModeController(Controller):
         return PDSlidingModeBatch(controllers)
 
 
-class PDSlidingModeBatch(LawBatch):
+class PDSlidingModeBatch(_Switching, LawBatch):
     """B PD-SMC controllers of one switching function; gains (B, nv)."""
 
     TWIN = "pd_smc"
-    kp: FloatArray
-    kd: FloatArray
-    k: FloatArray
-    phi: FloatArray
-    gamma: FloatArray
-    switching: Switching
 
     def __init__(self, controllers: Sequence[Controller]) -> None:
         super().__init__(controllers)
@@ -129,6 +127,10 @@ class PDSlidingModeBatch(LawBatch):
     def compute(self, x: BatchState) -> FloatArray:
         """PD-SMC torques, shape (B, nv)."""
         return _torque(self, x)
+
+    def twin_inputs(self) -> TwinInputs:
+        """The switching function (sgn, sat or tanh)."""
+        return TwinInputs(switching=self.switching)
 
 
 def _torque(law: _Switching, x: TrackingState | BatchState) -> FloatArray:

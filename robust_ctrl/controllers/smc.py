@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Hashable, Sequence
-from typing import Literal, Protocol, cast, get_args
+from typing import Literal, cast, get_args
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -47,8 +47,11 @@ DEFAULT_SMC_GAIN = 10.0
 DEFAULT_FRICTION_COMPENSATION: FrictionCompensation = "nominal"
 
 
-class _Sliding(Protocol):
-    """What the law's arithmetic reads: one run's gains (nv,), or B runs' (B, nv)."""
+class _Sliding:
+    """What SMC's arithmetic reads: one run's gains (nv,), or B runs' (B, nv).
+
+    Declared once for the law and its batch, which both derive from it.
+    """
 
     gamma: FloatArray
     k: FloatArray
@@ -58,7 +61,7 @@ class _Sliding(Protocol):
     friction: Friction | None
 
 
-class SlidingModeController(Controller):
+class SlidingModeController(Controller, _Sliding):
     """``u = u_eq + k switch(S)`` with ``u_eq`` from the nominal model.
 
     S = gamma e + de                                            (eq. 13)
@@ -144,15 +147,10 @@ class SlidingModeController(Controller):
         return SlidingModeBatch(controllers)
 
 
-class SlidingModeBatch(LawBatch):
+class SlidingModeBatch(_Sliding, LawBatch):
     """B SMC controllers on one nominal model: one batched RNEA per period."""
 
     TWIN = "smc"
-    gamma: FloatArray
-    k: FloatArray
-    phi: FloatArray
-    switching: Switching
-    friction: Friction | None
 
     def __init__(self, controllers: Sequence[Controller]) -> None:
         super().__init__(controllers)
@@ -168,7 +166,7 @@ class SlidingModeBatch(LawBatch):
         return _torque(self, x, self.nominal.inverse_dynamics_batch)
 
     def twin_inputs(self) -> TwinInputs | None:
-        """The nominal model and, compensated, its friction (any Coulomb model)."""
+        """The nominal model, its friction when compensated, the switching function."""
         body = self.nominal.native_body()
         if body is None:
             return None
@@ -177,6 +175,7 @@ class SlidingModeBatch(LawBatch):
             {} if friction is None else friction.arrays(),
             body,
             {"compensate": friction is not None},
+            self.switching,
         )
 
 
