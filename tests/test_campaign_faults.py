@@ -110,8 +110,10 @@ def _cpu_ticks(pid):
 
 
 #: CPU a worker must spend after a result before it counts as inside its
-#: next draw, in clock ticks: 0.1 s at 100 Hz, a fifth of a draw (0.55 s).
-IN_A_DRAW = 10
+#: next draw, in clock ticks: 0.04 s at 100 Hz, under a third of a draw (about
+#: 0.13 s of CPU on the compiled engine: 8 draws on one worker took 1.05 s).
+#: Two workers started together must both pass it before either draw ends.
+IN_A_DRAW = 4
 
 
 class Killer(threading.Thread):
