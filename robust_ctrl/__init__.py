@@ -1,5 +1,8 @@
 """robust_ctrl: robust trajectory tracking of manipulators on Pinocchio."""
 
+from importlib import metadata as _metadata
+from pathlib import Path as _Path
+
 # first: OpenMP settings must be in place before Pinocchio loads libgomp
 from robust_ctrl import _openmp  # noqa: F401
 from robust_ctrl.analysis.report import DesignReport
@@ -55,6 +58,33 @@ from robust_ctrl.reference.joint_space import Quintic, SampledTrajectory, Sinuso
 from robust_ctrl.reference.poses import default_reference
 from robust_ctrl.reference.task_space import TaskSpaceReference
 from robust_ctrl.robots.scara import ScaraParameters, load_scara
+
+
+def _version() -> str:
+    """The installed distribution's version, else the source tree's pyproject's.
+
+    An editable install reports its metadata; a checkout on ``sys.path``
+    with no install reads ``pyproject.toml`` beside the package; anything
+    else is ``0+unknown`` (a PEP 440 local version, sorting below every
+    release).
+    """
+    try:
+        return _metadata.version("robust_ctrl")
+    except _metadata.PackageNotFoundError:
+        pass
+    try:
+        import tomllib  # Python >= 3.11; a 3.10 checkout reports 0+unknown
+
+        project = tomllib.loads(
+            (_Path(__file__).resolve().parent.parent / "pyproject.toml").read_text()
+        )
+        return str(project["project"]["version"])
+    except (ImportError, OSError, KeyError, ValueError):
+        return "0+unknown"
+
+
+#: The toolkit's version (PEP 440), as ``pip show robust_ctrl`` reports it.
+__version__ = _version()
 
 __all__ = [
     "CONTROLLER_NAMES",
@@ -112,6 +142,7 @@ __all__ = [
     "TrackingState",
     "UnsupportedModelError",
     "Verdict",
+    "__version__",
     "default_reference",
     "integral_absolute_error",
     "load_scara",

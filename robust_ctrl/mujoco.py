@@ -40,7 +40,13 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 import pinocchio as pin
 
-from robust_ctrl._validation import FloatArray, IntArray, as_positive, as_vector
+from robust_ctrl._validation import (
+    FloatArray,
+    IntArray,
+    as_positive,
+    as_vector,
+    check_type,
+)
 from robust_ctrl.errors import (
     ConfigurationError,
     SimulationDiverged,
@@ -76,6 +82,17 @@ TOOLKIT_INTEGRATOR: dict[str, MujocoIntegrator] = {
 DEFAULT_TIMESTEP = 1e-4
 #: Smallest mass of a moving body MuJoCo compiles, in kg (its mjMINVAL).
 MINIMUM_MASS = 1e-15
+#: Smallest principal moment of a ``fullinertia`` MuJoCo compiles, in kg m^2
+#: (measured on MuJoCo 3.x and 4.2: 1e-14 compiles, 9.99e-15 is refused as
+#: "inertia must have positive eigenvalues"). :func:`mujoco_model` raises
+#: smaller moments to it: a change of at most 1e-14 kg m^2 per moment, below
+#: the rounding of any real link's inertia in M(q).
+MINIMUM_INERTIA = 1e-14
+#: How far below the sum of the two others :func:`mujoco_model` puts a
+#: principal moment that reaches it, as a fraction of that sum: MuJoCo's
+#: own eigenvalues of the matrix are a rounding (~1e-15) away from ours, so
+#: a moment set to the sum exactly is refused about one time in three.
+TRIANGLE_MARGIN = 1e-12
 #: Relative tolerance of "a whole number of physics steps per control period".
 MULTIPLE_TOLERANCE = 1e-9
 
@@ -138,8 +155,21 @@ def mujoco_model(
     the toolkit evaluates it); gravity is ``model.gravity``. There is no
     geometry, no contact and no joint limit (the toolkit's plant has none).
 
+    MuJoCo cannot take every inertia :class:`RobotModel` accepts; the twin
+    changes those by amounts below any physical meaning, with the principal
+    axes kept: a principal moment below :data:`MINIMUM_INERTIA` is raised to
+    it, and principal moments that break the triangle inequality by less
+    than RobotModel's slack (``TRIANGLE_TOLERANCE``, 1e-5 of their sum: a
+    thin disk written with six digits), or meet it within
+    :data:`TRIANGLE_MARGIN`, have the largest lowered to that much below
+    the sum of the other two (MuJoCo requires the inequality on its own
+    eigenvalues). Any other model
+    MuJoCo's compiler refuses is an :class:`UnsupportedModelError` naming
+    the body.
+
     Args:
-        robot: The robot (e.g. a problem's ``true``).
+        robot: The robot (e.g. a problem's ``true``), a :class:`RobotModel`
+            (wrap a bare ``pinocchio.Model`` as ``RobotModel(model)``).
         coulomb: ``"applied"``: ``dof_frictionloss`` is 0 and the loop adds
             ``h sgn(dq)`` to ``qfrc_applied``, held per step (as
             :func:`run_in_mujoco` does); ``"frictionloss"``: ``h`` is MuJoCo's
@@ -154,12 +184,22 @@ def mujoco_model(
         to the robot's.
 
     Raises:
+        ArgumentTypeError: (a TypeError) If ``robot`` is not a
+            :class:`RobotModel`.
         ConfigurationError: If MuJoCo is not installed, ``coulomb`` or
             ``integrator`` is not one of its names or ``timestep`` is not a
             finite number > 0.
         UnsupportedModelError: If a joint is not revolute, continuous or
-            prismatic, or moves a body without mass (MuJoCo refuses one).
+            prismatic, moves a body without mass (MuJoCo refuses one), or
+            MuJoCo's compiler refuses the twin otherwise.
     """
+    check_type(
+        "robot",
+        robot,
+        RobotModel,
+        "robust_ctrl.RobotModel",
+        hint=" (wrap a pinocchio.Model as RobotModel(model))",
+    )
     mj = _mujoco()
     if coulomb not in COULOMB_MODES:
         raise ConfigurationError(
@@ -191,7 +231,7 @@ def mujoco_model(
             pos=np.array(placement.translation),
             quat=_quaternion(placement.rotation),
         )
-        about = np.array(inertia.inertia)
+        about = _twin_inertia(np.array(inertia.inertia))
         if inertia.mass < MINIMUM_MASS:
             # Pinocchio folds fixed children into the joint's inertia, so
             # this body has no fixed child that could carry it in MuJoCo (a
@@ -228,7 +268,33 @@ def mujoco_model(
             frictionloss=float(model.friction[v]) if coulomb == "frictionloss" else 0.0,
         )
         bodies[j] = body
-    return spec.compile()
+    try:
+        return spec.compile()
+    except ValueError as error:
+        # MuJoCo's own words name its element; say what it means for the twin
+        raise UnsupportedModelError(
+            f"MuJoCo cannot compile the twin of {robot.name!r}: "
+            f"{' '.join(str(error).split())}"
+        ) from error
+
+
+def _twin_inertia(about: FloatArray) -> FloatArray:
+    """A rotational inertia (3, 3) MuJoCo compiles, the same where it can.
+
+    Unchanged (the same array) unless a principal moment is below
+    :data:`MINIMUM_INERTIA` or the moments break the triangle inequality;
+    then rebuilt from the principal axes with those moments mended (see
+    :func:`mujoco_model`). A body without mass is left to the caller.
+    """
+    if not about.any():
+        return about
+    moments, axes = np.linalg.eigh(about)  # ascending
+    mended = np.maximum(moments, MINIMUM_INERTIA)
+    # MuJoCo checks A + B >= C on its own eigenvalues, a rounding away
+    mended[2] = min(mended[2], (mended[0] + mended[1]) * (1.0 - TRIANGLE_MARGIN))
+    if np.array_equal(mended, moments):
+        return about
+    return (axes * mended) @ axes.T
 
 
 @dataclass(frozen=True)
@@ -263,10 +329,20 @@ class TwinCoordinates:
         """The maps between ``robot`` and its twin ``model``, found by joint name.
 
         Raises:
+            ArgumentTypeError: (a TypeError) If ``robot`` is not a
+                :class:`RobotModel` or ``model`` not a ``mujoco.MjModel``.
             ConfigurationError: If ``model`` is not :func:`mujoco_model` of
                 ``robot`` (a joint missing or the sizes differ).
         """
         mj = _mujoco()
+        check_type("robot", robot, RobotModel, "robust_ctrl.RobotModel")
+        check_type(
+            "model",
+            model,
+            mj.MjModel,
+            "mujoco.MjModel",
+            hint=" (build it with mujoco_model(robot))",
+        )
         if model.nv != robot.nv:
             raise ConfigurationError(
                 f"model must be mujoco_model(robot) of this robot: nv = "
@@ -386,11 +462,12 @@ def run_in_mujoco(
 ) -> MujocoLog:
     """Run a law of ``problem`` in the MuJoCo twin of its true robot.
 
-    The law is ``problem.online(law)`` (the problem's gains, control period
-    and clipping), called at the instants ``k T`` with MuJoCo's state; its
-    torque is held over the ``T / timestep`` MuJoCo steps of the period,
-    with Coulomb friction ``h sgn(dq)`` (or the problem's smooth model)
-    taken at the start of each step (``coulomb="applied"``). Started from
+    The law is ``problem.online(law, clip=problem.effort_limits)`` (the
+    problem's gains, control period, and the clipping of its runs), called
+    at the instants ``k T`` with MuJoCo's state; its torque is held over
+    the ``T / timestep`` MuJoCo steps of the period, with Coulomb friction
+    ``h sgn(dq)`` (or the problem's smooth model) taken at the start of each
+    step (``coulomb="applied"``). Started from
     the problem's initial state. With the problem's RK4 and physics step it
     follows :meth:`TrackingProblem.run` to rounding; noise and delay of the
     problem's sensor are not applied (as by :meth:`TrackingProblem.online`).
@@ -412,6 +489,8 @@ def run_in_mujoco(
         The run's log.
 
     Raises:
+        ArgumentTypeError: (a TypeError) If ``problem`` is not a
+            :class:`~robust_ctrl.closed_loop.problem.TrackingProblem`.
         ConfigurationError: If MuJoCo is not installed, the problem has a
             disturbance or holds the Coulomb sign per RK4 stage (MuJoCo
             holds ``qfrc_applied`` over a step), ``duration`` or ``timestep``
@@ -422,6 +501,15 @@ def run_in_mujoco(
             ``log`` holds the instants before.
         InfeasibleReferenceError: As :meth:`TrackingProblem.online`.
     """
+    from robust_ctrl.closed_loop.problem import TrackingProblem
+
+    check_type(
+        "problem",
+        problem,
+        TrackingProblem,
+        "robust_ctrl.TrackingProblem",
+        hint=" (build it with TrackingProblem.for_robot(robot))",
+    )
     mj = _mujoco()
     if problem.disturbance is not None:
         raise ConfigurationError(
@@ -453,7 +541,8 @@ def run_in_mujoco(
     if integrator is None:
         integrator = TOOLKIT_INTEGRATOR[problem.integrator]
     robot = problem.true
-    online = problem.online(law)
+    # the clipping of problem.run, so that the two can be compared
+    online = problem.online(law, clip=problem.effort_limits)
     model = mujoco_model(
         robot, coulomb=coulomb, timestep=timestep, integrator=integrator
     )

@@ -6,6 +6,25 @@ import pytest
 
 from robust_ctrl.robots.scara import load_scara
 
+#: The one line the session ends with when the browser test was skipped:
+#: tests/test_visualization.py looks for Debian's ``chromium`` on PATH.
+BROWSER_HINT = (
+    "the browser test was skipped: Debian's chromium is not on PATH; install "
+    "it with `apt-get install chromium` (as root) and run the tests again"
+)
+
+
+def _skipped_for_the_browser(report) -> bool:
+    """Whether a skip is for want of the browser (its reason names chromium)."""
+    reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else ""
+    return "chromium" in str(reason).lower()
+
+
+def pytest_terminal_summary(terminalreporter):
+    skipped = terminalreporter.stats.get("skipped", [])
+    if any(_skipped_for_the_browser(report) for report in skipped):
+        terminalreporter.write_line(BROWSER_HINT, yellow=True)
+
 
 @pytest.fixture(scope="session")
 def scara():

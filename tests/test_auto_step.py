@@ -308,6 +308,4 @@ def test_the_command_line_reads_auto_and_the_tolerance():
     options = run_options_from(args, defaults)
     assert options.physics_step == "auto"
     assert options.step_tolerance == (1e-9, 1e-7)
-    assert (
-        run_options_from(parser.parse_args([]), defaults).physics_step is None
-    )
+    assert run_options_from(parser.parse_args([]), defaults).physics_step is None

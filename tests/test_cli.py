@@ -50,7 +50,9 @@ def workspace(tmp_path_factory):
 
 def bad_inputs(root):
     """(case id, argv, the option the message must name)."""
-    missing = str(root / "missing" / "x")
+    # a folder that cannot be made: its parent is a file (a missing folder
+    # that can be made is made, once the command has run)
+    missing = str(root / "existing.csv" / "missing" / "x")
     folder = str(root / "folder")
     existing = str(root / "existing.csv")
     out = ["--out", str(root / "mc.csv")]
@@ -87,7 +89,7 @@ def bad_inputs(root):
         ("record-every-zero", ["benchmark", "--record-every", "0"], "--record-every"),
         ("divergence-zero", ["benchmark", "--divergence-speed", "0"], "--divergence"),
         ("json-folder", ["benchmark", "--json", folder], "--json"),
-        ("json-missing-folder", ["benchmark", "--json", missing], "--json"),
+        ("json-unmakeable-folder", ["benchmark", "--json", missing], "--json"),
         ("unknown-flag", ["benchmark", "--frobnicate"], "--frobnicate"),
         (
             "duration-not-multiple",
@@ -113,7 +115,7 @@ def bad_inputs(root):
             "--out",
         ),
         (
-            "out-missing-folder",
+            "out-unmakeable-folder",
             ["montecarlo", "--runs", "2", "--out", missing + ".csv"],
             "--out",
         ),
@@ -128,7 +130,7 @@ def bad_inputs(root):
         ("mc-record-full", [*mc, "--record", "full"], "--record"),
         ("mc-record-every", [*mc, "--record-every", "3"], "--record-every"),
         ("scheduler-timeout", [*mc, "--scheduler-timeout", "0"], "--scheduler-timeout"),
-        ("mc-plot-missing-folder", [*mc, "--plot", missing + ".png"], "--plot"),
+        ("mc-plot-unmakeable-folder", [*mc, "--plot", missing + ".png"], "--plot"),
         ("urdf-folder", ["urdf", folder], "PATH"),
         ("urdf-no-path", ["urdf"], "PATH"),
         ("no-command", [], "COMMAND"),
@@ -407,8 +409,18 @@ def cpu_seconds(pid):
 
 def test_ctrl_c_exits_130_with_one_line():
     process = subprocess.Popen(
-        # a run far longer than the 2.5 s of CPU the signal waits for
-        [*SCRIPT, "benchmark", "--duration", "3000", "--controllers", "pd"],
+        # a run far longer than the 2.5 s of CPU the signal waits for (its
+        # metrics only: a full log of 3000 s is past MAX_LOG_BYTES)
+        [
+            *SCRIPT,
+            "benchmark",
+            "--duration",
+            "3000",
+            "--record",
+            "metrics",
+            "--controllers",
+            "pd",
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

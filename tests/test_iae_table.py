@@ -93,8 +93,11 @@ def test_benchmark_iae_is_the_metric_of_the_scenario_run(tmp_path):
 
 
 def test_benchmark_refuses_unwritable_json_before_running(tmp_path, capsys):
-    assert main(["benchmark", "--json", str(tmp_path / "missing" / "x.json")]) == 2
-    assert "does not exist" in capsys.readouterr().err
+    # a missing folder is made, so the unwritable case is a folder that
+    # cannot be: its parent is a file
+    (tmp_path / "afile").write_text("")
+    assert main(["benchmark", "--json", str(tmp_path / "afile" / "x.json")]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
 
 
 def test_benchmark_refuses_unknown_controller(capsys):

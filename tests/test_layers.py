@@ -204,9 +204,11 @@ def test_the_check_finds_an_upward_import_and_reads_its_comment(toy):
     low = package / "low" / "one.py"
     low.write_text("def f():\n    from toy.high.two import z\n")
     problems = check(package, layers)
-    assert problems["upward"] == problems["uncommented"] == [
-        "toy/low/one.py:2 imports toy.high.two"
-    ]
+    assert (
+        problems["upward"]
+        == problems["uncommented"]
+        == ["toy/low/one.py:2 imports toy.high.two"]
+    )
     low.write_text(
         "def f():\n    # layering: f needs two's z, a law of the floor above\n"
         "    from toy.high.two import z\n"

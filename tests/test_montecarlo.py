@@ -315,9 +315,12 @@ def test_bad_campaign_input_is_refused_before_any_run(base, tmp_path):
         )
         == 2
     )
+    # the command makes a missing folder; one that cannot be made (its parent
+    # is a file) is refused before any run
+    (tmp_path / "afile").write_text("")
     assert (
         _exit_code(
-            ["montecarlo", "--runs", "2", "--out", str(tmp_path / "no" / "a.csv")]
+            ["montecarlo", "--runs", "2", "--out", str(tmp_path / "afile" / "a.csv")]
         )
         == 2
     )

@@ -32,6 +32,7 @@ pytestmark = pytest.mark.skipif(
     not native_available(), reason="the compiled engine was not built"
 )
 
+
 @pytest.fixture(scope="module")
 def paper():
     return PaperScenario(duration=0.05).problem()

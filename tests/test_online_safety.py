@@ -51,13 +51,15 @@ def online(problem, name, **options):
     )
 
 
-def test_limits_come_from_the_model_and_a_problem_follows_its_setting(problem):
+def test_limits_come_from_the_model_and_a_problem_clips_unless_told(problem):
     assert np.array_equal(problem.true.effort_limit, LIMITS)
     assert np.array_equal(online(problem, "pid").effort_limit, LIMITS)
     assert online(problem, "pid", clip=False).effort_limit is None
     assert np.array_equal(problem.online("pid").effort_limit, LIMITS)
+    # a problem run without limits still hands an arm clipped torques
     unlimited = dataclasses.replace(problem, effort_limits=False)
-    assert unlimited.online("pid").effort_limit is None
+    assert np.array_equal(unlimited.online("pid").effort_limit, LIMITS)
+    assert unlimited.online("pid", clip=False).effort_limit is None
     # the problem's period, and 10 of them as the longest step
     assert problem.online("pid").control_period == PERIOD
     assert problem.online("pid").max_step == pytest.approx(10 * PERIOD)

@@ -34,6 +34,7 @@ from robust_ctrl.campaign.table import (
     Row,
     one_line,
 )
+from robust_ctrl.caps import MAX_DRAWS
 from robust_ctrl.closed_loop.inputs import instants_of
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.closed_loop.simulation import simulate_many
@@ -136,10 +137,16 @@ def draw_conditions(
     """Sample ``runs`` draws from one seed (the same list for the same seed).
 
     Raises:
-        ConfigurationError: If ``runs`` < 1 or ``seed`` is not a whole number
-            >= 0.
+        ConfigurationError: If ``runs`` < 1 or above
+            :data:`~robust_ctrl.caps.MAX_DRAWS`, or ``seed`` is not a whole
+            number >= 0 (before any draw is made).
     """
     require_whole("runs", runs, 1)
+    if runs > MAX_DRAWS:
+        raise ConfigurationError(
+            f"runs must be at most MAX_DRAWS = {MAX_DRAWS} (robust_ctrl.caps), "
+            f"got {runs}"
+        )
     require_whole("seed", seed, 0)
     rng = np.random.default_rng(seed)
     n_links = len(robot.joint_names)
@@ -259,6 +266,93 @@ def gains_fingerprint(parameters: Mapping[str, object]) -> str:
     return digest.hexdigest()[:16]
 
 
+#: Most reference samples a study's fingerprint takes: every control
+#: instant of a run up to this many, else this many evenly spread.
+REFERENCE_SAMPLES = 4097
+
+
+def _digest(*parts: object) -> str:
+    """16 hexadecimal digits of SHA-256 over ``parts`` (arrays by their bytes)."""
+    return gains_fingerprint({f"{i:04d}": part for i, part in enumerate(parts)})
+
+
+def model_fingerprint(robot: RobotModel) -> str:
+    """A digest of what a simulation reads of a robot model.
+
+    Its joints' kinds and placements, its links' inertias, its limits,
+    armature and friction: two models with the same digest simulate alike.
+    Geometry is not simulated and does not enter.
+    """
+    model = robot.model
+    inertias = [
+        np.concatenate([[i.mass], i.lever, np.asarray(i.inertia).ravel()])
+        for i in model.inertias
+    ]
+    placements = [np.asarray(p.homogeneous) for p in model.jointPlacements]
+    return _digest(
+        "|".join(j.shortname() for j in model.joints),
+        np.array(inertias),
+        np.array(placements),
+        model.effortLimit,
+        model.velocityLimit,
+        model.lowerPositionLimit,
+        model.upperPositionLimit,
+        model.armature,
+        robot.viscous,
+        robot.coulomb,
+        np.asarray(model.gravity.linear),
+    )
+
+
+def reference_fingerprint(base: TrackingProblem) -> str:
+    """A digest of the reference as the runs see it: q, dq, ddq at its instants.
+
+    The control instants of the run, or :data:`REFERENCE_SAMPLES` of them
+    evenly spread over a longer one.
+    """
+    n = instants_of(base.duration, base.options.control_period)
+    count = min(n + 1, REFERENCE_SAMPLES)
+    times = np.linspace(0.0, n * base.options.control_period, count)
+    return _digest(*base.reference.sample_many(times))
+
+
+def _feasibility(base: TrackingProblem) -> str:
+    """Whether the design lets the runs start: what ``closed_loops`` decides."""
+    if base.design.infeasibility_error(torque=base.effort_limits) is None:
+        return "feasible"
+    return "allowed" if base.allow_infeasible else "refused"
+
+
+def _sensor_fingerprint(sensor: object) -> str:
+    """A digest of a sensor model's settings ("" for exact measurement)."""
+    if sensor is None:
+        return ""
+    fields: dict[str, object] = {"kind": type(sensor).__qualname__}
+    if dataclasses.is_dataclass(sensor):
+        fields |= {f.name: getattr(sensor, f.name) for f in dataclasses.fields(sensor)}
+    return gains_fingerprint(fields)
+
+
+#: Fields of a study and of its run options that are no condition of a
+#: campaign row, each with why it cannot change a row's numbers. Every other
+#: field is a column of :data:`~robust_ctrl.campaign.table.CONDITION_COLUMNS`
+#: (tests/test_resume_conditions.py holds the two lists to the fields).
+NOT_CONDITIONS = {
+    "true": "replaced by each draw's model (problem_for)",
+    "disturbance": "replaced by each draw's (problem_for)",
+    "options": "a record of the run options: each of its fields is listed",
+    "engine": "the native and Python engines compute the same arithmetic; the "
+    "row's own engine column says which ran",
+    "threads": "set to 1 for every draw (problem_for); runs are independent",
+    "record": "set to metrics for every draw (problem_for)",
+    "record_every": "set to 1 for every draw (problem_for)",
+    "check_period": "adds a warning to the message at most, never a number",
+    "design": "a run reads its gains (the gains column, per law) and its "
+    "verdict on the reference (the feasibility column); the rest is what "
+    "designed them",
+}
+
+
 def study_conditions(
     base: TrackingProblem, controllers: Sequence[str]
 ) -> dict[str, Row]:
@@ -277,7 +371,15 @@ def study_conditions(
         ``coulomb_sign``, ``delay``, ``divergence_speed``, ``gains``
         (:func:`gains_fingerprint`; "" for a controller the design lacks),
         ``settle_time`` (s), ``spec`` (:meth:`TrackingSpec.describe`, ""
-        for none) and ``table_format``.
+        for none), ``coulomb_model``, ``effort_limits`` (1 or 0),
+        ``feasibility`` (``feasible``; ``allowed``: infeasible, run
+        anyway; ``refused``: every run fails),
+        ``sensor`` (a digest of the base sensor's settings, "" for none),
+        ``reference`` (:func:`reference_fingerprint`), ``initial_state``
+        (a digest of q0 and dq0, "" for the reference's), ``model``
+        (:func:`model_fingerprint` of the nominal model) and
+        ``table_format``. The fields of the study that are none of these
+        cannot change a row (:data:`NOT_CONDITIONS`).
     """
     options = base.options
     shared: Row = {
@@ -294,6 +396,19 @@ def study_conditions(
         "divergence_speed": float(options.divergence_speed),
         "settle_time": float(options.settle_time_of(base.duration)),
         "spec": "" if base.spec is None else one_line(base.spec.describe()),
+        "coulomb_model": str(base.coulomb_model),
+        "effort_limits": int(base.effort_limits),
+        "feasibility": _feasibility(base),
+        "sensor": _sensor_fingerprint(options.sensor),
+        "reference": reference_fingerprint(base),
+        "initial_state": (
+            ""
+            if base.q0 is None and base.dq0 is None
+            else _digest(
+                "" if base.q0 is None else base.q0, "" if base.dq0 is None else base.dq0
+            )
+        ),
+        "model": model_fingerprint(base.nominal),
         "table_format": TABLE_FORMAT,
     }
     laws = base.design.laws

@@ -31,11 +31,16 @@ Nothing is lost to a fault:
   ``resume=True`` runs only the draws it lacks
   (:mod:`robust_ctrl.campaign.table`).
 
-The table holds the base study's conditions (duration, periods, integrator,
-Coulomb sign, delay, divergence speed, a fingerprint of the gains) and
-every drawn parameter beside the results, and no timings, so the same seed
-gives the same table whatever the executor and worker count, and a resumed
-campaign is refused under other conditions.
+The table holds every condition of the base study that changes a row's
+numbers (duration, periods and step, integrator, Coulomb sign and model,
+delay, divergence speed, effort limits and feasibility, spec, digests of
+the gains, sensor, reference, initial state and nominal model:
+:func:`~robust_ctrl.campaign.draw.study_conditions`; the other fields of the
+study cannot change a row, :data:`~robust_ctrl.campaign.draw.NOT_CONDITIONS`)
+and every drawn parameter beside the results, and no timings, so the same
+seed gives the same table whatever the executor and worker count, and a
+resumed campaign is refused under other conditions, or from rows that are
+no results, before anything is written.
 """
 
 from __future__ import annotations
@@ -50,7 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robust_ctrl._validation import FloatArray
+from robust_ctrl._validation import FloatArray, as_positive
 from robust_ctrl.campaign.draw import (
     TASK_SIZE,
     check_study,
@@ -64,6 +69,7 @@ from robust_ctrl.campaign.draw import (
     tasks_of,
 )
 from robust_ctrl.campaign.pool import run_draws
+from robust_ctrl.campaign.scheduler import SCHEDULER_TIMEOUT
 from robust_ctrl.campaign.table import (
     Row,
     campaign_columns,
@@ -229,6 +235,7 @@ def run_campaign(
     progress: bool = False,
     on_result: Callable[[list[Row]], None] | None = None,
     spec: TrackingSpec | None = None,
+    scheduler_timeout: float | None = SCHEDULER_TIMEOUT,
 ) -> CampaignResult:
     """Run a campaign and return (and optionally save) its table.
 
@@ -267,16 +274,19 @@ def run_campaign(
         resume: Keep the draws an existing ``out`` and its sidecar (left by
             a crash) hold for every controller and run only the others; the
             result is the table an uninterrupted campaign gives. The stored
-            rows' conditions (:func:`study_conditions`: duration, periods,
-            integrator, Coulomb sign, delay, divergence speed, gains) must
-            be ``base``'s, and their parameters the ones ``seed`` and
-            ``distribution`` give. The reference, initial state and models
-            are not recorded: resume with the same ones.
+            rows must be of this table format, valid
+            (:func:`~robust_ctrl.campaign.table.check_table`), run under
+            ``base``'s conditions (:func:`study_conditions`, the reference,
+            initial state, sensor and nominal model by digest) and drawn
+            with the parameters ``seed`` and ``distribution`` give.
         progress: Show a tqdm progress bar.
         on_result: Called with each draw's rows as they arrive.
         spec: Judge every row against it (``verdict``, ``spec_value``,
             ``spec_reason``); ``base.spec`` when None (``for_robot``
             problems carry their design's default spec).
+        scheduler_timeout: On a Dask client's executor, how long a lost
+            scheduler is waited for before the draws it had are missing, in
+            s (None: until the client gives up).
 
     Returns:
         The sorted table.
@@ -302,14 +312,15 @@ def run_campaign(
     unknown = [c for c in controllers if c not in known]
     if unknown or not controllers or len(set(controllers)) != len(controllers):
         raise ConfigurationError(
-            f"controllers must be among {known}, each once, "
-            f"got {list(controllers)}"
+            f"controllers must be among {known}, each once, got {list(controllers)}"
         )
     if workers is not None:
         require_whole("workers", workers, 1)
     if task_size is not None:
         require_whole("task_size", task_size, 1)
     require_whole("worker_retries", worker_retries, 0)
+    if scheduler_timeout is not None:
+        as_positive("scheduler_timeout", scheduler_timeout)
     if executor is not None and worker_retries:
         raise ConfigurationError(
             "worker_retries applies to run_campaign's own process pools, not to "
@@ -377,6 +388,7 @@ def run_campaign(
         executor=executor,
         workers=pool_size,
         worker_retries=worker_retries,
+        scheduler_timeout=scheduler_timeout,
     )
     lost = sum(len(task.draws) for task in missing)
     if lost:

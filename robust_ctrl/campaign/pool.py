@@ -11,7 +11,10 @@ pools of its own that it replaces when a worker dies:
   :data:`TERMINATE_GRACE`) and leave with ``SystemExit(143)`` /
   ``KeyboardInterrupt``, once the caller's clean-up has run;
 * a campaign process that dies by any signal (``kill -9`` included) takes
-  its workers with it (:func:`~robust_ctrl.lifetime.end_with_owner`).
+  its workers with it (:func:`~robust_ctrl.lifetime.end_with_owner`);
+* on a caller's Dask executor, a scheduler that stays lost for
+  ``scheduler_timeout`` leaves the draws it had as missing, rather than a
+  wait on a client that reconnects forever.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import (
@@ -107,6 +111,8 @@ def _stop_on_signals() -> Iterator[_SignalGuard]:
 
 #: In a pool worker: where it says which draw it starts (see _start_worker).
 _STARTED: Any = None
+#: The signals a campaign decides on: held across a worker's fork.
+_HELD = {signal.SIGINT, signal.SIGTERM}
 
 
 def _start_worker(started: Any, owner: int) -> None:
@@ -118,6 +124,9 @@ def _start_worker(started: Any, owner: int) -> None:
     # and the handlers a forked worker inherits would raise in it
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    # held since the fork (see _Pool.submit): a Ctrl-C that came meanwhile
+    # is now ignored, a SIGTERM ends the worker
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD)
 
 
 def _run_in_worker(task: Callable[[Indexed], list[Row]], draw: Indexed) -> list[Row]:
@@ -152,7 +161,15 @@ class _Pool:
         self.running: dict[int, int] = {}
 
     def submit(self, task: Callable[[Any], list[Row]], draw: Indexed) -> Future:
-        future = self.executor.submit(_run_in_worker, task, draw)
+        # the workers are forked inside submit: until their initializer
+        # replaces the campaign's handlers, a Ctrl-C would raise in them
+        # (a traceback per worker), so this thread holds the signals across
+        # the fork (a fork inherits its mask); they reach it once it is done
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+        try:
+            future = self.executor.submit(_run_in_worker, task, draw)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         self.keep_workers()
         return future
 
@@ -303,6 +320,17 @@ def _worker_died(error: BaseException) -> bool:
     return killed is not None and isinstance(error, killed)
 
 
+def _scheduler_lost(executor: Executor) -> bool:
+    """Whether ``executor`` is a Dask client's whose scheduler is gone.
+
+    A client that lost its scheduler says so by its status (``connecting``
+    while it tries again, then ``closed``); other executors have none.
+    """
+    client = getattr(executor, "_client", None)
+    status = getattr(client, "status", "running")
+    return status not in ("running", "newly-created")
+
+
 def _run_on_executor(
     executor: Executor,
     task: Callable[[T], list[Row]],
@@ -310,13 +338,16 @@ def _run_on_executor(
     failed_rows: Callable[[T, str], list[Row]],
     accept: Callable[[list[Row]], None],
     futures: list[Future],
+    scheduler_timeout: float | None,
 ) -> list[T]:
     """Run ``draws`` on a caller's executor; return those that are missing.
 
     The task never raises, so an error here is the executor's: a draw whose
     worker died while running it (Dask's ``KilledWorker``) is failed rows;
     one that was cancelled, lost with the scheduler or never submitted (the
-    executor shut down) is missing, not a result.
+    executor shut down) is missing, not a result. Once a Dask scheduler has
+    been lost for ``scheduler_timeout`` s (never given up on when None), the
+    draws not yet back are missing too.
     """
     owner = {}
     missing = []
@@ -330,6 +361,7 @@ def _run_on_executor(
         futures.append(future)
         owner[future] = draw
     pending = list(futures)
+    lost_since: float | None = None
     while pending:
         # a future cancelled by its executor's shutdown(cancel_futures=True)
         # is done but never reported to waiters (as_completed would hang):
@@ -339,6 +371,17 @@ def _run_on_executor(
         pending = [f for f in pending if f not in done]
         for future in done:
             _collect(future, owner[future], failed_rows, accept, missing)
+        if scheduler_timeout is None or not _scheduler_lost(executor):
+            lost_since = None
+            continue
+        now = time.monotonic()
+        lost_since = now if lost_since is None else lost_since
+        if now - lost_since >= scheduler_timeout:
+            # the client may wait on its loop forever: what is not back is lost
+            for future in pending:
+                future.cancel()
+            missing += [owner[f] for f in pending]
+            pending = []
     return sorted(missing, key=lambda d: d.index)
 
 
@@ -371,6 +414,7 @@ def run_draws(
     executor: Executor | None,
     workers: int,
     worker_retries: int,
+    scheduler_timeout: float | None = None,
 ) -> list[T]:
     """Run ``task(draw)`` for every draw, each draw's rows to ``accept``.
 
@@ -389,6 +433,9 @@ def run_draws(
         workers: Process-pool size when ``executor`` is None; >= 1.
         worker_retries: Reruns of a draw whose process-pool worker died
             before it is failed rows; >= 0.
+        scheduler_timeout: On a Dask client's executor, how long its
+            scheduler may stay lost before the draws not back are missing,
+            in s; None: wait for the client to give up.
 
     Returns:
         The missing draws, in index order (none on process pools, which
@@ -411,7 +458,13 @@ def run_draws(
                     )
                 else:
                     missing = _run_on_executor(
-                        executor, task, draws, failed_rows, accept, futures
+                        executor,
+                        task,
+                        draws,
+                        failed_rows,
+                        accept,
+                        futures,
+                        scheduler_timeout,
                     )
             except BaseException:
                 guard.hold()

@@ -19,6 +19,10 @@ from robust_ctrl.outputs import require
 if TYPE_CHECKING:
     from distributed import Client
 
+#: How long to wait for a Dask scheduler unless told, in s: to answer when
+#: connecting, and to come back once lost in the middle of a search.
+SCHEDULER_TIMEOUT = 5.0
+
 _ADDRESS = re.compile(
     r"(?:(?P<scheme>tcp|tls)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(?P<port>\d+)"
 )
@@ -109,7 +113,7 @@ def _check_listening(address: str, timeout: float) -> None:
         ) from None
 
 
-def connect_scheduler(address: str, timeout: float = 5.0) -> Client:
+def connect_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT) -> Client:
     """A Dask client of the scheduler at ``address``, or a clear error in time.
 
     The scheduler is asked who it is first, under a hard ``timeout``: a

@@ -39,8 +39,12 @@ ROW_METRICS = (
     "velocity_excess",
 )
 #: Layout of the table this version writes; a table of another layout
-#: (older: without the column) is not continued.
-TABLE_FORMAT = 3
+#: (older: without the column) is not continued. 4: the Coulomb model,
+#: effort limits, sensor, reference, initial state and model are recorded.
+TABLE_FORMAT = 4
+#: Most characters of one cell: a message is cut there when written, and a
+#: stored cell past it (no table this version writes) is refused on reading.
+MAX_FIELD = 16_384
 #: Output formats, by suffix.
 FORMATS = (".csv", ".parquet")
 #: Conditions of the base study, the same in every row of one campaign but
@@ -51,7 +55,12 @@ FORMATS = (".csv", ".parquet")
 #: fixed step), integrator, Coulomb sign, delay (control
 #: periods), divergence speed (rad / s), a fingerprint of the gains, the
 #: settle time of the settled error (s), the tracking spec the verdicts
-#: judge ("" for none) and the table's format.
+#: judge ("" for none), the Coulomb friction model, whether torques are
+#: clipped to the effort limits (1 or 0), whether the design lets the runs
+#: start (``feasible``, ``allowed`` or ``refused``), digests of the base sensor, the
+#: reference, the initial state and the nominal model ("" for no sensor or
+#: the reference's initial state; see
+#: :func:`~robust_ctrl.campaign.draw.study_conditions`) and the table's format.
 CONDITION_COLUMNS = (
     "duration",
     "control_period",
@@ -67,6 +76,13 @@ CONDITION_COLUMNS = (
     "gains",
     "settle_time",
     "spec",
+    "coulomb_model",
+    "effort_limits",
+    "feasibility",
+    "sensor",
+    "reference",
+    "initial_state",
+    "model",
     "table_format",
 )
 #: Columns holding whole numbers and text; every other column is a float.
@@ -79,6 +95,7 @@ INT_COLUMNS = frozenset(
         "max_substeps",
         "table_format",
         "compiled",
+        "effort_limits",
     }
 )
 STR_COLUMNS = frozenset(
@@ -96,6 +113,14 @@ STR_COLUMNS = frozenset(
         "step_rule",
         "gains",
         "engine",
+        "coulomb_model",
+        "feasibility",
+        "sensor",
+        "reference",
+        "initial_state",
+        "model",
+        "search",
+        "plan",
     }
 )
 
@@ -155,10 +180,15 @@ def campaign_columns(nv: int, n_links: int) -> list[str]:
 
 
 def one_line(text: str) -> str:
-    """``text`` with every run of whitespace (newlines too) made one space."""
+    """``text`` with every run of whitespace (newlines too) made one space.
+
+    At most :data:`MAX_FIELD` characters (a longer text is cut, ending in
+    ``...``): what a table cell holds.
+    """
     # one row is one line of the CSV: a torn last line is then the only
     # damage a crash can do (see _read_csv)
-    return " ".join(text.split())
+    line = " ".join(text.split())
+    return line if len(line) <= MAX_FIELD else line[: MAX_FIELD - 3] + "..."
 
 
 #: What each status is: a run's result (ok, diverged) or its failure.
@@ -189,9 +219,16 @@ def _read_csv(path: Path) -> tuple[list[str], list[Row]]:
         # is a write a crash cut short
         text = text[: text.rfind("\n") + 1]
     reader = csv.reader(text.splitlines(keepends=True))
-    columns = next(reader, [])
+    try:
+        columns = next(reader, [])
+        lines = list(reader)
+    except csv.Error as error:
+        raise ConfigurationError(
+            f"out: line {reader.line_num} of {str(path)!r} is no campaign row "
+            f"({error}; a cell holds at most MAX_FIELD = {MAX_FIELD} characters)"
+        ) from None
     rows = []
-    for number, values in enumerate(reader, start=2):
+    for number, values in enumerate(lines, start=2):
         if len(values) != len(columns):
             raise ConfigurationError(
                 f"out: line {number} of {str(path)!r} has {len(values)} fields, "
@@ -261,7 +298,12 @@ def table_shape(columns: Sequence[str]) -> tuple[int, int]:
 
 
 def check_table(
-    path: str | Path, columns: Sequence[str], rows: Sequence[Row], nv: int, n_links: int
+    path: str | Path,
+    columns: Sequence[str],
+    rows: Sequence[Row],
+    nv: int,
+    n_links: int,
+    option: str = "path",
 ) -> None:
     """Refuse a table a campaign result cannot be read from, naming what is wrong.
 
@@ -271,24 +313,34 @@ def check_table(
         rows: Its typed rows (:func:`read_table`).
         nv: Degrees of freedom.
         n_links: Links.
+        option: The argument the message blames (``out`` for a resume).
 
     Raises:
         ConfigurationError: If a column of :func:`campaign_columns` is
-            missing, or a row has no whole-number ``draw``, no ``controller``,
-            a ``status`` not in :data:`STATUSES`, or is ok with a metric
-            missing; the message names the file, the column and the row.
+            missing, or a row has no whole-number ``draw`` >= 0, no
+            ``controller``, a ``status`` not in :data:`STATUSES`, is ok with
+            a metric missing or not a number, or has a cell longer than
+            :data:`MAX_FIELD`; the message names the file, the column and
+            the row.
     """
     missing = [c for c in campaign_columns(nv, n_links) if c not in columns]
     if missing:
         raise ConfigurationError(
-            f"path: {str(path)!r} is not a campaign table of {nv} joints and "
+            f"{option}: {str(path)!r} is not a campaign table of {nv} joints and "
             f"{n_links} links: it lacks the column(s) {missing}"
         )
     metrics = [f"{m}_{j + 1}" for m in ROW_METRICS for j in range(nv)]
     for number, row in enumerate(rows, start=1):
-        where = f"path: {str(path)!r}, row {number}"
-        if not isinstance(row["draw"], int) or isinstance(row["draw"], bool):
-            raise ConfigurationError(f"{where}: column 'draw' holds {row['draw']!r}")
+        where = f"{option}: {str(path)!r}, row {number}"
+        long = [c for c, v in row.items() if isinstance(v, str) and len(v) > MAX_FIELD]
+        if long:
+            raise ConfigurationError(
+                f"{where}: column {long[0]!r} holds {len(str(row[long[0]]))} "
+                f"characters, more than a cell holds (MAX_FIELD = {MAX_FIELD})"
+            )
+        draw = row["draw"]
+        if not isinstance(draw, int) or isinstance(draw, bool) or draw < 0:
+            raise ConfigurationError(f"{where}: column 'draw' holds {draw!r}")
         if not row["controller"]:
             raise ConfigurationError(f"{where}: column 'controller' is empty")
         if row["status"] not in STATUSES:
@@ -296,11 +348,19 @@ def check_table(
                 f"{where}: column 'status' holds {row['status']!r}, not one of "
                 f"{STATUSES}"
             )
-        empty = [c for c in metrics if row["status"] == "ok" and row[c] is None]
-        if empty:
-            raise ConfigurationError(
-                f"{where}: an ok run with no value in column {empty[0]!r}"
-            )
+        if row["status"] != "ok":
+            continue
+        for column in metrics:
+            value = row[column]
+            if value is None:
+                raise ConfigurationError(
+                    f"{where}: an ok run with no value in column {column!r}"
+                )
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigurationError(
+                    f"{where}: an ok run with {value!r} in column {column!r}, "
+                    "not a number"
+                )
 
 
 def read_table(path: str | Path) -> tuple[list[str], list[Row]]:
@@ -413,9 +473,10 @@ class TableFile:
         """Rows already on disk (final table, then log), checked against columns.
 
         Raises:
-            ConfigurationError: If a file has other columns (another robot,
-                or a table written before tables recorded their conditions)
-                or a malformed row.
+            ConfigurationError: If a file is of another table format or has
+                other columns (another robot, or a table written before
+                tables recorded their conditions), or a row is malformed or
+                no result (:func:`check_table`).
         """
         found = []
         if self.path.exists():
@@ -424,9 +485,20 @@ class TableFile:
         if self.log.exists():
             found.append((self.log, _read_csv(self.log)))
         rows: list[Row] = []
+        nv, n_links = table_shape(self.columns)
         for source, (columns, stored) in found:
+            formats = {r.get("table_format") for r in stored} - {TABLE_FORMAT}
+            if "table_format" in columns and formats:
+                raise ConfigurationError(
+                    f"out: {str(source)!r} is a campaign table of format "
+                    f"{sorted(formats, key=str)[0]!r}, this version writes format "
+                    f"{TABLE_FORMAT} (it records more of the conditions) and does "
+                    "not continue another; pass overwrite=True (--overwrite) or "
+                    "write to a new file"
+                )
             if columns != self.columns:
                 raise ConfigurationError(_other_columns(source, columns, self.columns))
+            check_table(source, columns, stored, nv, n_links, "out")
             rows += stored
         return rows
 
@@ -593,6 +665,27 @@ def _same_file(path: Path, fd: int) -> bool:
         return False
 
 
+def stored_conditions_differ(
+    path: Path, row: Row, conditions: Mapping[str, object]
+) -> str | None:
+    """Why a stored row was run under other ``conditions``; None if it was not.
+
+    Args:
+        path: The table it was read from (for the message).
+        row: The stored row.
+        conditions: This study's :data:`CONDITION_COLUMNS` for its controller.
+    """
+    for column, value in conditions.items():
+        if row[column] != value:
+            return (
+                f"out: {str(path)!r} was run under other conditions: its "
+                f"{row['controller']} rows have {column} = {row[column]!r}, this "
+                f"study {value!r}; resume with the same study, or pass "
+                "overwrite=True (--overwrite)"
+            )
+    return None
+
+
 def finished_rows(
     table: TableFile,
     parameters: Sequence[Row],
@@ -635,14 +728,11 @@ def finished_rows(
                 f"out: {str(table.path)!r} holds controller {row['controller']!r}, "
                 f"not among this campaign's {list(controllers)}"
             )
-        for column, value in conditions[str(row["controller"])].items():
-            if row[column] != value:
-                raise ConfigurationError(
-                    f"out: {str(table.path)!r} was run under other conditions: "
-                    f"its {row['controller']} rows have {column} = "
-                    f"{row[column]!r}, this study {value!r}; resume with the "
-                    "same study, or pass overwrite=True (--overwrite)"
-                )
+        differ = stored_conditions_differ(
+            table.path, row, conditions[str(row["controller"])]
+        )
+        if differ is not None:
+            raise ConfigurationError(differ)
         for column, value in parameters[index].items():
             if row[column] != value:
                 raise ConfigurationError(

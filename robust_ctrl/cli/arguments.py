@@ -17,14 +17,10 @@ from typing import Any
 
 import numpy as np
 
+from robust_ctrl.caps import MAX_ARMATURE, MAX_FREQUENCY
 from robust_ctrl.engine.spec import TrackingSpec, key_values, numbers
 from robust_ctrl.errors import ConfigurationError
 
-#: Largest --armature, in kg m^2: a sanity bound (geared rotors reflect
-#: 1e-3 to 10 kg m^2).
-MAX_ARMATURE = 1e4
-#: Largest --reference frequency, in rad / s.
-MAX_FREQUENCY = 1e4
 #: The keys of --reference.
 REFERENCE_KEYS = ("center", "amplitude", "frequency")
 #: --path's kinds and the keys each takes (see TaskSpaceReference.circle,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from robust_ctrl.caps import MAX_GAIN
 from robust_ctrl.cli.arguments import fraction, path, positive
 from robust_ctrl.cli.output_files import (
     check_json,
@@ -14,10 +15,14 @@ from robust_ctrl.cli.output_files import (
     writing,
 )
 from robust_ctrl.cli.parsers import add_controllers, add_progress, add_scenario
+from robust_ctrl.cli.replay import add_replay, check_replay, write_replay
 from robust_ctrl.cli.runs import check_run, distinct, paper_scenario, wants_progress
+from robust_ctrl.controllers.registry import label
+from robust_ctrl.engine.log import SimulationLog
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.outputs import check_output_folder, require
 from robust_ctrl.paper.iae_table import (
+    BenchmarkResult,
     figure_files,
     format_report,
     run_benchmark,
@@ -37,12 +42,13 @@ against the control period, whether Table 3 is reproduced, and the speed.
 With the defaults (6 s, 1e-4 s period: 8 runs x 60 000 RK4 steps, batched,
 the closed loop compiled, on one core) it takes about 6 s (measured on a
 shared core; more on a loaded machine); the time grows as --duration /
---physics-step. --json
-and --plot also write files; they are checked before anything runs."""
+--physics-step. --json, --plot and --replay (the paper's two laws as a 3D
+replay, one page that plays offline) also write files; they are checked
+before anything runs."""
 
-#: Largest switching gain, in N m: a sanity bound (the defaults are 10 and
-#: 100 N m) below which the design checks' arithmetic stays finite.
-MAX_GAIN = 1e6
+#: The laws a --replay shows when both ran: the paper's SMC and its proposed
+#: adaptive PD-SMC (Figures 3-6).
+REPLAYED = ("smc_sgn", "adaptive_additive")
 
 
 def build(parser: argparse.ArgumentParser) -> None:
@@ -94,8 +100,8 @@ def build(parser: argparse.ArgumentParser) -> None:
         "--json",
         type=path,
         metavar="PATH",
-        help="also write the results as JSON to this file (its folder must "
-        "exist; not the --plot folder; '-': to stdout, the report then goes "
+        help="also write the results as JSON to this file (its folder made "
+        "if missing; not the --plot folder; '-': to stdout, the report then goes "
         "to stderr; default: none)",
     )
     outputs.add_argument(
@@ -111,6 +117,12 @@ def build(parser: argparse.ArgumentParser) -> None:
         "--overwrite",
         action="store_true",
         help="replace the figures --plot DIR already holds",
+    )
+    add_replay(
+        outputs,
+        "the paper's two laws on the SCARA, side by side (SMC sgn and the "
+        "additive adaptive PD-SMC; else the first two of --controllers); needs "
+        "--record full",
     )
     outputs.add_argument(
         "--one-by-one",
@@ -148,7 +160,12 @@ def run(args: argparse.Namespace) -> int:
     check_json(args.json)
     if args.plot is not None:
         _check_plot(args)
-    distinct_outputs([("--json", args.json), ("--plot", args.plot)])
+    replay = check_replay(args)
+    if replay is not None and args.record != "full":
+        raise ConfigurationError("--replay: the replay needs --record full")
+    distinct_outputs(
+        [("--json", args.json), ("--plot", args.plot), ("--replay", replay)]
+    )
     progress = wants_progress(args)
     paper = paper_scenario(
         args,
@@ -162,7 +179,7 @@ def run(args: argparse.Namespace) -> int:
     result = run_benchmark(
         paper,
         names,
-        keep_logs=args.plot is not None,
+        keep_logs=args.plot is not None or replay is not None,
         batched=not args.one_by_one,
         progress=progress,
     )
@@ -176,4 +193,21 @@ def run(args: argparse.Namespace) -> int:
         with writing("--plot", args.plot):
             for written in save_figures(result, args.plot):
                 print(f"wrote {written}", file=report)
+    if replay is not None:
+        shown = REPLAYED if set(REPLAYED) <= set(names) else names[:2]
+        write_replay(
+            args,
+            load_scara(),
+            {label(name): _log(result, name) for name in shown},
+            report,
+            title="Section 6 on the SCARA, true arm "
+            f"{100 * args.sign * args.level:+.0f} % mass and friction",
+        )
     return 0
+
+
+def _log(result: BenchmarkResult, name: str) -> SimulationLog:
+    """The kept log of law ``name`` (partial if its run ended early)."""
+    log = result.runs[name].log
+    assert log is not None  # kept: keep_logs with --record full
+    return log

@@ -17,6 +17,9 @@ naming the option, with exit status 2, as argparse does. Only the toolkit's
 own errors (:class:`~robust_ctrl.errors.RobustCtrlError`) and OS errors on
 the user's paths are read so; anything else is a bug, shown with its
 traceback and a line saying so, exit status 1. Ctrl-C exits with status 130.
+The library's advice in those lines is said as the command's options
+(``--armature``, not ``RobotModel.with_armature``: :mod:`robust_ctrl.cli.advice`);
+a mistyped option, command or choice is answered with the nearest one.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from robust_ctrl.cli import (
     track,
     urdf,
 )
+from robust_ctrl.cli.advice import Option, in_cli_terms, option_table
 from robust_ctrl.cli.parsers import PROG, Parser, UsageError, robot_options
 from robust_ctrl.closed_loop.problem import DEFAULT_CONTROL_PERIOD
 from robust_ctrl.errors import CampaignIncomplete, RobustCtrlError
@@ -74,18 +78,6 @@ _MODULES = {
 #: What runs each command: its parsed arguments -> its exit status.
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     name: module.run for name, module in _MODULES.items()
-}
-#: A library hint "name=value (--option ...)": the command line shows the
-#: option only.
-_LIBRARY_HINT = re.compile(r"\b[a-z_]+=\S+ \((--[^()]+)\)")
-#: Library parameter names whose option is not their dashed name.
-_PARAMETER_OPTIONS = {
-    "uncertainty_sign": "--sign",
-    "uncertainty_level": "--level",
-    "payload_mass": "--payload",
-    "position_noise": "--noise",
-    "controllers": "--controllers",
-    "timeout": "--scheduler-timeout",
 }
 #: Errors of the machine rather than of the toolkit, whatever the path:
 #: no space left, a quota, a file-size limit.
@@ -133,30 +125,31 @@ def build_parser() -> tuple[
     return parser, built
 
 
-def _option_names(parser: argparse.ArgumentParser) -> dict[str, str]:
-    """Library parameter name -> the option that sets it, for error messages."""
-    names = dict(_PARAMETER_OPTIONS)
-    for action in parser._actions:  # argparse offers no public list
-        if action.option_strings:
-            names[action.dest] = action.option_strings[-1]
-        elif action.dest != "help":
-            names[action.dest] = str(action.metavar or action.dest)
-    return names
+def top_level_parser() -> argparse.ArgumentParser:
+    """The ``robust-ctrl`` parser alone, its commands included.
+
+    The docs' CLI reference is generated from it (sphinx-argparse takes a
+    function that returns one parser).
+
+    Returns:
+        The top-level parser of :func:`build_parser`.
+    """
+    return build_parser()[0]
 
 
-def _one_line(message: str, options: dict[str, str]) -> str:
+def _one_line(message: str, options: dict[str, Option]) -> str:
     """``message`` on one line, led by the option its first word names.
 
     ``"scheduler: cannot reach ..."`` becomes ``"--scheduler: cannot reach
     ..."``, ``"duration (1e-06 s) is ..."`` ``"--duration: duration ..."``,
-    and a library hint ``"pass overwrite=True (--overwrite)"`` ``"pass
-    --overwrite"``.
+    and the library's advice is said as options (:func:`in_cli_terms`):
+    ``"pass overwrite=True (--overwrite)"`` becomes ``"pass --overwrite"``.
     """
-    text = _LIBRARY_HINT.sub(r"\1", " ".join(message.split()))
+    text = in_cli_terms(" ".join(message.split()), options)
     first = re.match(r"(\w+)(:?)", text)
     if first is None or first.group(1) not in options:
         return text
-    option = options[first.group(1)]
+    option = options[first.group(1)].flag
     if first.group(2):
         return option + text[first.end(1) :]
     return f"{option}: {text}"
@@ -175,11 +168,12 @@ def _shows_warnings(args: argparse.Namespace) -> bool:
 
 
 @contextmanager
-def _warnings_after(active: bool) -> Iterator[None]:
+def _warnings_after(active: bool, options: dict[str, Option]) -> Iterator[None]:
     """Show the warnings raised inside, once each, as lines on stderr, at the end.
 
     Only when the command succeeds: a refusal is its one line, not the design
-    warnings that led to it (the refusal says the same).
+    warnings that led to it (the refusal says the same). Their advice is
+    said as the command's ``options`` (:func:`in_cli_terms`).
     """
     if not active:
         yield
@@ -187,7 +181,10 @@ def _warnings_after(active: bool) -> Iterator[None]:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         yield
-    raised = dict.fromkeys(f"{type(w.message).__name__}: {w.message}" for w in caught)
+    raised = dict.fromkeys(
+        f"{type(w.message).__name__}: {in_cli_terms(str(w.message), options)}"
+        for w in caught
+    )
     for line in raised:
         print(f"{PROG}: warning: {line}", file=sys.stderr)
 
@@ -202,7 +199,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         The exit status: 0 on success, 2 on a refused command line or
         configuration (one line on stderr), 1 on a bug (its traceback and a
         line saying it is one), 3 when a campaign's executor lost draws (one
-        line; ``--resume`` runs them), 130 after Ctrl-C, 141 when stdout is
+        line; ``--resume`` runs them), 4 when ``track --fail-on-spec`` finds
+        a run that fails the spec, 130 after Ctrl-C, 141 when stdout is
         closed early (``| head``).
     """
     parser, commands = build_parser()
@@ -216,20 +214,22 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.robot is not None
             else PaperScenario().control_period
         )
+    options = option_table(commands[args.command])
     try:
-        with _warnings_after(_shows_warnings(args)):
+        with _warnings_after(_shows_warnings(args), options):
             return COMMANDS[args.command](args)
     except CampaignIncomplete as error:
         print(f"{PROG}: error: {_one_line(str(error), {})}", file=sys.stderr)
         return EXIT_INCOMPLETE
     except KeyboardInterrupt:
         saved = ""
-        if args.command == "montecarlo" and args.out.exists():
-            saved = f"; the finished draws are in {args.out} (--resume continues)"
+        out = getattr(args, "out", None)
+        if args.command in ("montecarlo", "robustness") and out and out.exists():
+            saved = f"; the finished draws are in {out} (--resume continues)"
         print(f"{PROG}: interrupted{saved}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except RobustCtrlError as error:
-        return _fail(_one_line(str(error), _option_names(commands[args.command])))
+        return _fail(_one_line(str(error), options))
     except BrokenPipeError:
         # the reader left (``| head``): not a bug; stdout is pointed at
         # /dev/null so that the interpreter's own flush at exit stays quiet
@@ -238,7 +238,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as error:
         if not _on_user_path(error, args):
             return _bug(error)
-        return _fail(_one_line(str(error), _option_names(commands[args.command])))
+        return _fail(_one_line(str(error), options))
     except Exception as error:  # anything else is a bug: shown whole
         return _bug(error)
 

@@ -4,16 +4,29 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from robust_ctrl.campaign.montecarlo import run_campaign
-from robust_ctrl.campaign.scheduler import connect_scheduler, parse_scheduler_address
+from robust_ctrl.campaign.scheduler import (
+    SCHEDULER_TIMEOUT,
+    connect_scheduler,
+    parse_scheduler_address,
+)
 from robust_ctrl.campaign.table import TableFile, campaign_columns, one_line
+from robust_ctrl.caps import (
+    MAX_ANGLE,
+    MAX_DISTURBANCE,
+    MAX_DRAWS,
+    MAX_PAYLOAD,
+    MAX_SCHEDULER_TIMEOUT,
+    MAX_TASK_SIZE,
+    MAX_WORKERS,
+)
 from robust_ctrl.cli.arguments import (
     address,
     count,
@@ -22,11 +35,14 @@ from robust_ctrl.cli.arguments import (
     path,
     positive,
 )
-from robust_ctrl.cli.output_files import distinct_outputs, png_output, writing
+from robust_ctrl.cli.output_files import (
+    check_output,
+    distinct_outputs,
+    make_folder_of,
+    png_output,
+    writing,
+)
 from robust_ctrl.cli.parsers import (
-    MAX_PAYLOAD,
-    MAX_RUNS,
-    MAX_WORKERS,
     PROG,
     add_controllers,
     add_friction,
@@ -53,9 +69,12 @@ from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.errors import ConfigurationError, RobustCtrlError
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.model.units import dof_units
-from robust_ctrl.outputs import atomic_write, check_output_file, require
+from robust_ctrl.outputs import atomic_write, require
 from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.robots.scara import load_scara
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 SUMMARY = "robustness campaign over random plants around Section 6's SCARA or --robot"
 DESCRIPTION = """\
@@ -85,18 +104,6 @@ coulomb_abs_j)."""
 
 #: Controllers of a campaign unless told: the paper's three and a baseline.
 CAMPAIGN_CONTROLLERS = ("smc_sgn", "pd_smc", "adaptive_additive", "computed_torque")
-#: Largest drawn disturbance amplitude, in N m.
-MAX_DISTURBANCE = 1e4
-#: Largest encoder noise deviation and initial error, in rad: beyond half a
-#: turn an angle's error means nothing more.
-MAX_ANGLE = math.pi
-#: Largest --task-size: a task of 128 draws x 8 laws is 1024 runs in
-#: lockstep, whose chunk buffers (4096 instants) take about 400 MB.
-MAX_TASK_SIZE = 128
-#: How long to wait for a Dask scheduler unless told, in s.
-SCHEDULER_TIMEOUT = 5.0
-#: Longest --scheduler-timeout, in s.
-MAX_SCHEDULER_TIMEOUT = 3600.0
 #: Exit status of a campaign whose every run failed with an error.
 EXIT_FAILED = 1
 
@@ -106,10 +113,10 @@ def build(parser: argparse.ArgumentParser) -> None:
     defaults = PaperScenario()
     parser.add_argument(
         "--runs",
-        type=count(1, MAX_RUNS),
+        type=count(1, MAX_DRAWS),
         metavar="N",
         required=True,
-        help=f"number of random plants drawn, >= 1 and <= {MAX_RUNS} (required)",
+        help=f"number of random plants drawn, >= 1 and <= {MAX_DRAWS} (required)",
     )
     parser.add_argument(
         "--out",
@@ -205,22 +212,7 @@ def build(parser: argparse.ArgumentParser) -> None:
         "and loses more to a killed worker (default: 16, or fewer so that "
         "every worker gets one)",
     )
-    where.add_argument(
-        "--scheduler",
-        type=address,
-        metavar="ADDRESS",
-        help="run on this Dask scheduler instead (tcp://host:port, "
-        "tls://host:port or host:port); needs robust_ctrl[dask] (default: a "
-        "local process pool)",
-    )
-    where.add_argument(
-        "--scheduler-timeout",
-        type=positive(MAX_SCHEDULER_TIMEOUT),
-        default=SCHEDULER_TIMEOUT,
-        metavar="SECONDS",
-        help="how long to wait for --scheduler, in s, at most "
-        f"{MAX_SCHEDULER_TIMEOUT:g} (default %(default)s)",
-    )
+    add_scheduler(where)
     outputs = parser.add_argument_group("outputs")
     outputs.add_argument(
         "--plot",
@@ -234,7 +226,46 @@ def build(parser: argparse.ArgumentParser) -> None:
     robot_control_period(parser)
 
 
-def _campaign_output(args: argparse.Namespace) -> Path:
+def add_scheduler(group: Any) -> None:
+    """Add ``--scheduler`` and ``--scheduler-timeout`` (montecarlo, robustness)."""
+    group.add_argument(
+        "--scheduler",
+        type=address,
+        metavar="ADDRESS",
+        help="run on this Dask scheduler instead (tcp://host:port, "
+        "tls://host:port or host:port); needs robust_ctrl[dask] (default: a "
+        "local process pool)",
+    )
+    group.add_argument(
+        "--scheduler-timeout",
+        type=positive(MAX_SCHEDULER_TIMEOUT),
+        default=SCHEDULER_TIMEOUT,
+        metavar="SECONDS",
+        help="how long to wait for --scheduler to answer, and to come back "
+        f"once lost, in s, at most {MAX_SCHEDULER_TIMEOUT:g} (default "
+        "%(default)s)",
+    )
+
+
+def check_scheduler(args: argparse.Namespace) -> None:
+    """Refuse a malformed ``--scheduler``, or one without distributed, now."""
+    if args.scheduler is not None:
+        parse_scheduler_address(args.scheduler)
+        require("distributed", "dask", "--scheduler")
+
+
+def scheduler_client(args: argparse.Namespace) -> Client | None:
+    """The Dask client of ``--scheduler`` (None without one); close it after."""
+    if args.scheduler is None:
+        return None
+    client = connect_scheduler(args.scheduler, args.scheduler_timeout)
+    # a lost scheduler is the one line of CampaignIncomplete, not the
+    # client's traceback of every reconnection it tried
+    logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
+    return client
+
+
+def table_output(args: argparse.Namespace) -> Path:
     """``--out``, checked: a known suffix, writable, never truncated silently."""
     out: Path = args.out
     if str(out) == "-":
@@ -250,7 +281,7 @@ def _campaign_output(args: argparse.Namespace) -> Path:
         )
     if suffix == ".parquet":
         require("pyarrow", "data", "--out *.parquet")
-    check_output_file(out, "--out")
+    check_output(out, "--out")
     if out.exists() and not (args.overwrite or args.resume):
         raise ConfigurationError(
             f"--out: {str(out)!r} exists; pass --overwrite to replace it or "
@@ -259,14 +290,14 @@ def _campaign_output(args: argparse.Namespace) -> Path:
     return out
 
 
-def _check_resume(out: Path, nv: int, n_links: int) -> None:
+def check_resume(out: Path, columns: list[str]) -> None:
     """Read the table ``--resume`` continues, so that a file that is none fails now.
 
     The library's own reading would let pyarrow's or the codec's message out
     as it is.
     """
     try:
-        TableFile(out, campaign_columns(nv, n_links)).read()
+        TableFile(out, columns).read()
     except RobustCtrlError:
         raise
     except (ValueError, OSError) as error:
@@ -313,23 +344,19 @@ def run(args: argparse.Namespace) -> int:
             them).
     """
     names = distinct(args.controllers)
-    out = _campaign_output(args)
+    out = table_output(args)
     plot = png_output(args)
     distinct_outputs([("--out", out), ("--plot", plot)])
-    if args.scheduler is not None:
-        parse_scheduler_address(args.scheduler)
-        require("distributed", "dask", "--scheduler")
+    check_scheduler(args)
     progress = wants_progress(args)
     base, distribution = _campaign_base(args, names)
     check_spec(args.spec, args.duration, base.nominal.nv)
     if args.resume:
-        _check_resume(out, base.nominal.nv, len(base.nominal.joint_names))
-    client = None
-    if args.scheduler is not None:
-        client = connect_scheduler(args.scheduler, args.scheduler_timeout)
-        # a lost scheduler is the one line of CampaignIncomplete, not the
-        # client's traceback of every reconnection it tried
-        logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
+        nominal = base.nominal
+        check_resume(out, campaign_columns(nominal.nv, len(nominal.joint_names)))
+    # the table is written as draws finish: its folder is made now
+    make_folder_of(out, "--out")
+    client = scheduler_client(args)
     try:
         result = run_campaign(
             base,
@@ -345,6 +372,7 @@ def run(args: argparse.Namespace) -> int:
             resume=args.resume,
             progress=progress,
             spec=args.spec,
+            scheduler_timeout=args.scheduler_timeout,
         )
     finally:
         if client is not None:

@@ -2,7 +2,8 @@
 
 An output that cannot be written is refused before anything runs, naming its
 option; ``--json -`` is standard output, the human report then going to
-standard error.
+standard error. An output's missing folders are made when it is written
+(``--json out/track.json`` makes ``out/``), once checked that they can be.
 """
 
 from __future__ import annotations
@@ -31,7 +32,27 @@ def check_json(json_path: Path | None) -> None:
         ConfigurationError: If the file cannot be written.
     """
     if json_path is not None and not _to_stdout(json_path):
-        check_output_file(json_path, "--json")
+        check_output(json_path, "--json")
+
+
+def check_output(path: Path, option: str) -> None:
+    """Check that ``path`` can be written, its missing folders made; make nothing.
+
+    :func:`writing` makes the folders when the output is written.
+
+    Args:
+        path: The file to be written later.
+        option: The option that gave it, for the message.
+
+    Raises:
+        ConfigurationError: Naming ``option``, if the file cannot be written
+            or its folder cannot be made.
+    """
+    folder = Path(os.path.realpath(path)).parent if path.is_symlink() else path.parent
+    if folder.is_dir():
+        check_output_file(path, option)
+    else:
+        check_new_folder(folder, option)
 
 
 def report_stream(json_path: Path | None) -> TextIO:
@@ -51,16 +72,17 @@ def write_json(json_path: Path, data: object) -> None:
 
 @contextmanager
 def writing(option: str, path: Path) -> Iterator[None]:
-    """Turn an error while writing an output into one naming its option.
+    """Make the output's missing folders; turn an error into one naming its option.
 
     Args:
         option: The option that gave the output.
-        path: The output.
+        path: The output (a file, or the folder a command fills).
 
     Raises:
         OutputFull: If the disk filled, naming ``option``.
         ConfigurationError: On any other failure to write, naming ``option``.
     """
+    make_folder_of(path, option)
     try:
         yield
     except OutputFull as error:
@@ -70,6 +92,25 @@ def writing(option: str, path: Path) -> Iterator[None]:
     except OSError as error:
         raise ConfigurationError(
             f"{option}: cannot write {str(path)!r}: {error.strerror or error}"
+        ) from error
+
+
+def make_folder_of(path: Path, option: str) -> None:
+    """Make the missing folders of an output, once it is about to be written.
+
+    Args:
+        path: The output (a file, or the folder a command fills).
+        option: The option that gave it, for the message.
+
+    Raises:
+        ConfigurationError: Naming ``option``, if a folder cannot be made.
+    """
+    folder = path.absolute().parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ConfigurationError(
+            f"{option}: cannot create {str(folder)!r}: {error.strerror or error}"
         ) from error
 
 
@@ -150,7 +191,7 @@ def png_output(args: argparse.Namespace) -> Path | None:
             f"{plot.suffix or 'no suffix'!r}"
         )
     require("matplotlib", "plots", "--plot")
-    check_output_file(plot, "--plot")
+    check_output(plot, "--plot")
     if plot.exists() and not args.overwrite:
         raise ConfigurationError(
             f"--plot: {str(plot)!r} exists; pass --overwrite to replace it"

@@ -9,11 +9,12 @@ uncertainty and a robot command's run.
 from __future__ import annotations
 
 import argparse
-import os
+import difflib
 import re
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any, NoReturn
 
+from robust_ctrl.caps import MAX_DURATION, MAX_PAYLOAD
 from robust_ctrl.cli.arguments import (
     armature_argument,
     fraction,
@@ -43,31 +44,77 @@ NEGATIVE_NUMBER = re.compile(
     r"^-(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?(?:,.*)?$|^-(?:inf|infinity|nan)$",
     re.IGNORECASE,
 )
-#: Largest --duration, in s (11.6 days): a sanity bound, far beyond any
-#: study of the paper's 6 s, that keeps every derived count finite.
-MAX_DURATION = 1e6
-#: Largest drawn payload, in kg (the SCARA's links weigh 3 to 15 kg).
-MAX_PAYLOAD = 1e3
-#: Largest --runs: every draw, and every row, is held in memory.
-MAX_RUNS = 100_000
-#: Largest process pool: more processes than this only contend for the cores.
-MAX_WORKERS = 4 * (os.cpu_count() or 1)
 
 
 class UsageError(Exception):
     """A command line argparse refused; the message names the option."""
 
 
+def nearest(word: str, candidates: Iterable[str]) -> str | None:
+    """The candidate closest to a mistyped ``word``, or None if none is close.
+
+    Closeness is difflib's ratio (matching characters over length), at
+    least 0.6: ``--contoller`` finds ``--controllers``, ``trak`` ``track``.
+    """
+    matches = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
+    return matches[0] if matches else None
+
+
 class Parser(argparse.ArgumentParser):
     """An argparse parser that raises its error instead of exiting.
 
     :func:`~robust_ctrl.cli.main.main` prints it as one line (argparse would
-    add the usage).
+    add the usage). A mistyped option, command or choice is answered with
+    the nearest one the parser knows (``did you mean --controllers?``).
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = NEGATIVE_NUMBER
+
+    def parse_known_args(  # type: ignore[override]
+        self,
+        args: Sequence[str] | None = None,
+        namespace: argparse.Namespace | None = None,
+    ) -> tuple[argparse.Namespace, list[str]]:
+        """Parse as argparse does, refusing an unknown option by its nearest.
+
+        A command's parser refuses it itself: the top-level parser, which
+        argparse leaves to report a command's leftovers, knows none of the
+        command's options.
+
+        Raises:
+            UsageError: On an option this parser does not know, naming the
+                nearest it does when one is close.
+        """
+        parsed, extras = super().parse_known_args(args, namespace)
+        for extra in extras:
+            if extra.startswith("-") and not self._negative_number_matcher.match(extra):
+                option = extra.partition("=")[0]
+                known = [o for o in self._option_string_actions if o.startswith("--")]
+                guess = nearest(option, known)
+                raise UsageError(
+                    f"unrecognized option {option}"
+                    + (f"; did you mean {guess}?" if guess else "")
+                )
+        return parsed, extras
+
+    def _check_value(self, action: argparse.Action, value: Any) -> None:
+        """Refuse a value not among ``action``'s choices, naming the nearest.
+
+        argparse's own check, which lists the choices, with the closest one
+        added; it sees the commands' names too (a sub-command is a choice).
+        """
+        try:
+            super()._check_value(action, value)
+        except argparse.ArgumentError as error:
+            choices = {str(c): c for c in action.choices or ()}
+            guess = nearest(str(value), choices)
+            if guess is None:
+                raise
+            raise argparse.ArgumentError(
+                action, f"{error.message}; did you mean {choices[guess]!r}?"
+            ) from None
 
     def error(self, message: str) -> NoReturn:
         """Raise the refusal for ``main`` to print.
@@ -141,8 +188,9 @@ def add_spec(
         "--spec",
         type=spec_argument,
         metavar="KEY=VALUE,...",
-        help="what a run must achieve, judged on every run (a campaign row's "
-        "verdict, spec_value, spec_reason): max_error (rad, m for a prismatic "
+        help="what a run must achieve, judged on every run (montecarlo: a "
+        "row's verdict, spec_value, spec_reason; track: a verdict per law): "
+        "max_error (rad, m for a prismatic "
         "joint), settle_time (s), max_saturation (fraction of the time at an "
         "effort limit), limits (true/false); a value is a number or a per-joint "
         "list in brackets, items separated by spaces or ';', quoted for the "

@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import warnings
 
+from robust_ctrl.caps import MAX_DURATION
 from robust_ctrl.cli.arguments import path, positive
 from robust_ctrl.cli.output_files import check_json, report_stream, write_json
-from robust_ctrl.cli.parsers import MAX_DURATION, add_progress
+from robust_ctrl.cli.parsers import add_progress
 from robust_ctrl.cli.runs import check_run, distinct, wants_progress
 from robust_ctrl.paper.readings import (
     ALL_READINGS,
@@ -66,7 +67,7 @@ def build(parser: argparse.ArgumentParser) -> None:
         type=path,
         metavar="PATH",
         help="also write the verdicts and every IAE as JSON to this file "
-        "(its folder must exist; '-': to stdout, the report then goes to "
+        "(its folder made if missing; '-': to stdout, the report then goes to "
         "stderr; default: none)",
     )
     add_progress(parser)

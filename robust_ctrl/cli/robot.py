@@ -128,7 +128,7 @@ def _reference(args: argparse.Namespace, robot: RobotModel) -> Reference:
                 "joint sinusoid) cannot be given with it (pose=... in --path "
                 "sets the arm's posture)"
             )
-        return _task_reference(args.task_path, robot)
+        return _task_reference(args.task_path, robot, args.duration)
     try:
         return default_reference(
             robot,
@@ -140,8 +140,14 @@ def _reference(args: argparse.Namespace, robot: RobotModel) -> Reference:
         raise ConfigurationError(f"--reference: {error}") from error
 
 
-def _task_reference(values: dict[str, Any], robot: RobotModel) -> TaskSpaceReference:
-    """The task-space reference of ``--path`` (what ``path_argument`` read)."""
+def _task_reference(
+    values: dict[str, Any], robot: RobotModel, duration: float
+) -> TaskSpaceReference:
+    """The task-space reference of ``--path`` (what ``path_argument`` read).
+
+    Solved over ``duration`` (--duration, in s) only: a path longer than the
+    run costs no more than the run.
+    """
     values = dict(values)
     kind, frame = values.pop("kind"), values.pop("frame")
     pose = values.pop("pose", None)
@@ -153,7 +159,11 @@ def _task_reference(values: dict[str, Any], robot: RobotModel) -> TaskSpaceRefer
                 f"{', '.join(sorted(poses)) or 'none'}); give '[q1 q2 ...]'"
             )
         pose = poses[pose]
-    common = {"pose": pose, "orientation": values.pop("orientation", False)}
+    common = {
+        "pose": pose,
+        "orientation": values.pop("orientation", False),
+        "horizon": duration,
+    }
     try:
         if kind == "circle":
             return TaskSpaceReference.circle(robot, frame, **values, **common)

@@ -4,19 +4,36 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
+from robust_ctrl.caps import MAX_BUDGET, MAX_DRAWS, MAX_PAYLOAD, MAX_WORKERS
 from robust_ctrl.cli.arguments import count, fraction, non_negative, path
-from robust_ctrl.cli.output_files import writing
+from robust_ctrl.cli.montecarlo import (
+    add_scheduler,
+    check_resume,
+    check_scheduler,
+    scheduler_client,
+    table_output,
+)
+from robust_ctrl.cli.output_files import (
+    check_output,
+    distinct_outputs,
+    make_folder_of,
+    writing,
+)
 from robust_ctrl.cli.parsers import (
-    MAX_PAYLOAD,
-    MAX_RUNS,
-    MAX_WORKERS,
     add_controllers,
     add_friction,
     add_progress,
     add_scenario,
     add_spec,
     robot_control_period,
+)
+from robust_ctrl.cli.replay import (
+    add_replay,
+    check_replay,
+    worst_member_runs,
+    write_replay,
 )
 from robust_ctrl.cli.robot import (
     check_feasible,
@@ -32,9 +49,12 @@ from robust_ctrl.cli.runs import (
     paper_scenario,
     wants_progress,
 )
-from robust_ctrl.outputs import atomic_write, check_output_file
+from robust_ctrl.controllers.registry import label
+from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.outputs import atomic_write
 from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.robots.scara import load_scara
+from robust_ctrl.robustness.record import search_columns
 from robust_ctrl.robustness.study import format_study, run_study, study_to_json
 
 SUMMARY = "margins and worst cases of each law over the declared box"
@@ -53,7 +73,14 @@ error (after half the duration) at most 5 % of each joint's motion, at most
 5 % of the time at an effort limit, joint limits held. With the defaults (5
 laws, --budget 32, 2 s runs) it takes a few minutes on one core. With
 --robot the study is of that arm, its laws designed for it and the box as
-TrackingProblem.for_robot does (1e-3 s control period unless told)."""
+TrackingProblem.for_robot does (1e-3 s control period unless told). The
+runs go through the campaign's machinery (--workers, --scheduler): a
+killed worker's runs run again, a run lost for good ends the study with
+exit status 3 and one line. With --out every run is a campaign row written
+as it finishes, and --resume continues a stopped study (Ctrl-C, kill -9, a
+lost worker or scheduler) to the result an uninterrupted one gives.
+--replay writes a 3D page of the first law on the nominal arm beside its
+worst member found."""
 
 #: Controllers of a robustness study unless told: SMC with a layer (sgn
 #: chatters at any margin), PD-SMC, both adaptive readings, a baseline.
@@ -67,8 +94,6 @@ ROBUSTNESS_CONTROLLERS = (
 #: Duration of a robustness study's runs unless told, in s: 2 s with the
 #: settle time at 1 s, enough to settle at Section 6's gains.
 ROBUSTNESS_DURATION = 2.0
-#: Largest --budget of a worst-case search.
-MAX_BUDGET = 100_000
 
 
 def build(parser: argparse.ArgumentParser) -> None:
@@ -93,7 +118,7 @@ def build(parser: argparse.ArgumentParser) -> None:
     )
     search.add_argument(
         "--monte-carlo",
-        type=count(1, MAX_RUNS),
+        type=count(1, MAX_DRAWS),
         nargs="*",
         default=[],
         metavar="N",
@@ -131,20 +156,49 @@ def build(parser: argparse.ArgumentParser) -> None:
     )
     defaults = PaperScenario(duration=ROBUSTNESS_DURATION)
     add_scenario(parser, defaults, recording=False)
-    outputs = parser.add_argument_group("outputs")
-    outputs.add_argument(
+    where = parser.add_argument_group("where it runs")
+    where.add_argument(
         "--workers",
         type=count(1, MAX_WORKERS),
         metavar="N",
         default=1,
-        help="process pool for the runs; 1: in this process, one batch per "
-        "generation (default %(default)s)",
+        help="process pool for the runs (the campaign's: a killed worker's "
+        "runs run again, Ctrl-C and the end of this process end every "
+        "worker); 1: in this process, one batch per generation (default "
+        "%(default)s)",
+    )
+    add_scheduler(where)
+    outputs = parser.add_argument_group("outputs")
+    outputs.add_argument(
+        "--out",
+        type=path,
+        metavar="PATH",
+        help="table of every run, .csv or .parquet, appended to as runs "
+        "finish (a campaign table keyed by law, search and member), so that "
+        "--resume continues a study that was stopped (default: none)",
+    )
+    existing = outputs.add_mutually_exclusive_group()
+    existing.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace --out if it exists",
+    )
+    existing.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the study in --out: its runs are not run again, and "
+        "the result (and --json) is an uninterrupted study's but the wall times",
     )
     outputs.add_argument(
         "--json",
         type=path,
         metavar="PATH",
         help="also write the study as JSON to this file (default: none)",
+    )
+    add_replay(
+        outputs,
+        "the first law of --controllers on the nominal arm beside its worst "
+        "member found (both run again)",
     )
     add_progress(outputs)
     robot_control_period(parser)
@@ -161,7 +215,20 @@ def run(args: argparse.Namespace) -> int:
     """
     names = distinct(args.controllers)
     if args.json is not None:
-        check_output_file(args.json, "--json")
+        check_output(args.json, "--json")
+    out = None
+    if args.out is not None:
+        out = table_output(args)
+        if args.json is not None:
+            distinct_outputs([("--out", out), ("--json", args.json)])
+    elif args.overwrite or args.resume:
+        raise ConfigurationError(
+            f"{'--resume' if args.resume else '--overwrite'} needs --out: the "
+            "table of the study's runs"
+        )
+    replay = check_replay(args)
+    distinct_outputs([("--out", out), ("--json", args.json), ("--replay", replay)])
+    check_scheduler(args)
     progress = wants_progress(args)
     if args.robot is None:
         refuse_arm_options(args)
@@ -177,11 +244,13 @@ def run(args: argparse.Namespace) -> int:
         check_feasible(problem)
     check_spec(args.spec, args.duration, problem.nominal.nv)
     spec = args.spec or problem.design.default_spec()
-    executor = None
-    if args.workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        executor = ProcessPoolExecutor(args.workers)
+    if out is not None and args.resume:
+        nominal = problem.nominal
+        check_resume(out, search_columns(nominal.nv, len(nominal.joint_names)))
+    if out is not None:
+        # the table is written as runs finish: its folder is made now
+        make_folder_of(out, "--out")
+    client = scheduler_client(args)
     try:
         study = run_study(
             problem,
@@ -192,14 +261,29 @@ def run(args: argparse.Namespace) -> int:
             args.seed,
             steps=args.steps,
             samples_of=args.monte_carlo,
-            executor=executor,
+            executor=client.get_executor() if client else None,
+            workers=args.workers,
+            scheduler_timeout=args.scheduler_timeout,
+            out=out,
+            overwrite=args.overwrite,
+            resume=args.resume,
             progress=progress,
         )
     finally:
-        if executor is not None:
-            executor.shutdown()
+        if client is not None:
+            client.close()
     print(format_study(study))
     if args.json is not None:
         with writing("--json", args.json), atomic_write(args.json) as handle:
             json.dump(study_to_json(study), handle, indent=2)
+    if replay is not None:
+        shown = study.laws[0]
+        write_replay(
+            args,
+            problem.nominal,
+            worst_member_runs(problem, shown.law, shown.worst.problem, sys.stdout),
+            sys.stdout,
+            title=f"{problem.nominal.name}: worst member found for "
+            f"{label(shown.law)} (violation {shown.worst.value:.3g}; <= 1 passes)",
+        )
     return 0

@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 
 from robust_ctrl.cli.arguments import path
-from robust_ctrl.cli.output_files import writing
-from robust_ctrl.outputs import check_output_file
+from robust_ctrl.cli.output_files import check_output, writing
 from robust_ctrl.robots.scara import write_scara_urdf
 
 SUMMARY = "write the SCARA URDF (Table 2)"
@@ -29,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     Raises:
         ConfigurationError: If the file cannot be written, naming PATH.
     """
-    check_output_file(args.path, "PATH")
+    check_output(args.path, "PATH")
     with writing("PATH", args.path):
         print(write_scara_urdf(args.path))
     return 0

@@ -28,13 +28,16 @@ the toolkit's plant applies)::
 on any arm.)
 
 Called at the times ``k T`` with the states of a :func:`simulate` run and
-``control_period=T``, it returns that run's torques bit for bit (clipped to
-the same effort limits: :meth:`TrackingProblem.online` builds one that
-follows its problem).
+``control_period=T``, it returns that run's torques bit for bit when it
+clips as the run's plant did (``clip=False`` for a run without effort
+limits; :meth:`TrackingProblem.online` clips by default, whatever the
+problem's ``effort_limits``).
 
 On hardware it never integrates more than ``max_step`` in one call (a stalled
-loop is refused, or clamped on request) and clips the torque to the model's
-effort limits, counting what it clipped.
+loop is refused, or clamped on request), clips the torque to the model's
+effort limits by default, counting what it clipped, and refuses a sample so
+absurd that its error or torque is not finite before the law's state
+integrates it, so that the next good sample goes on as if it never came.
 """
 
 from __future__ import annotations
@@ -70,7 +73,7 @@ class OnlineController:
     """A law, a reference and a model, called once per control instant.
 
     At call ``k`` (time ``t_k``, measured ``q_k``, ``v_k``) it does what
-    :func:`robust_ctrl.closed_loop.simulation.simulate` does at control instant ``k``:
+    :func:`robust_ctrl.closed_loop.simulation.simulate` does at control instant ``k``::
 
         x_k = (t_k, q_k, v_k, r(t_k), e = q_d ⊖ q_k, de = dq_d - v_k)
         law.advance(x_{k-1}, t_k - t_{k-1})     # not on the first call, nor
@@ -222,6 +225,31 @@ class OnlineController:
         self.clipped_calls = 0
         self.last_clipped = []
 
+    def _roll_back(self, saved: FloatArray) -> str:
+        """Put the law back in the state ``saved`` before a refused call.
+
+        Returns:
+            What the refusal left, to end its message: the law as the
+            previous call left it, or, when that state cannot be restored
+            (already non-finite, or a law whose :attr:`~Controller.state`
+            does not round-trip through :meth:`~Controller.restore`), that
+            :meth:`reset` is needed.
+        """
+        try:
+            self.law.restore(saved)
+        except ConfigurationError:
+            pass
+        else:
+            if np.array_equal(self.law.state, saved):
+                return (
+                    "refused: the law's state is as the previous call left it, "
+                    "so the next sample goes on from there"
+                )
+        return (
+            "the law's state is lost (it cannot be put back as the previous "
+            "call left it): call reset() before the next sample"
+        )
+
     def _step(self, t: float, previous: float) -> float:
         """The time the law integrates from ``previous`` to ``t``, in s.
 
@@ -293,11 +321,16 @@ class OnlineController:
             ConfigurationError: (a ValueError) If ``t`` is not finite or
                 earlier than the previous call's (or, with
                 ``control_period``, off the period), ``q`` or ``v`` has the
-                wrong shape or a non-finite entry, the reference is not
-                finite at ``t``, or the law returns a torque of the wrong
-                shape or a non-finite one. Nothing has changed when the
-                arguments are at fault; a faulty torque is raised after the
-                law has advanced to ``t``.
+                wrong shape or a non-finite entry, the tracking error ``e``
+                or ``de`` is not finite (a sample so absurd that it
+                overflows, e.g. q = -1.7e308), the reference is not finite at
+                ``t``, or the law returns a torque of the wrong shape or a
+                non-finite one. Nothing has changed when the arguments are
+                at fault. A faulty torque is refused with the law put back
+                as the previous call left it, so that the next good sample
+                gives what it would have given had the refused call never
+                come; where that state cannot be put back (it was already
+                lost) the message says to call :meth:`reset`.
             StallError: If ``t`` is more than ``max_step`` after the previous
                 call's and ``on_stall`` is ``"raise"``; nothing has changed.
 
@@ -318,21 +351,38 @@ class OnlineController:
         previous = self._previous
         dt = 0.0 if previous is None else self._step(t, previous.t)
         r = self.reference.sample(t)
-        x = TrackingState(t, q, v, r, pin.difference(self._pin_model, q, r.q), r.dq - v)
+        with np.errstate(over="ignore", invalid="ignore"):
+            e, de = pin.difference(self._pin_model, q, r.q), r.dq - v
+        # refused before the law sees it: advancing on it would carry the
+        # overflow into an integral or an adaptive gain for good
+        for name, error, measured, values in (("e", e, "q", q), ("de", de, "v", v)):
+            if not np.all(np.isfinite(error)):
+                bad = int(np.flatnonzero(~np.isfinite(error))[0])
+                raise ConfigurationError(
+                    f"the tracking error {name} is not finite at index {bad} at "
+                    f"t = {t!r} s ({measured}[{bad}] = {values[bad]!r} overflows "
+                    "it): an absurd sample, refused, nothing changed"
+                )
+        x = TrackingState(t, q, v, r, e, de)
+        saved = self.law.state.copy()
         if previous is not None and dt > 0.0:
             self.law.advance(previous, dt)
-        self._previous = x
-        tau = np.array(self.law.compute(x), dtype=float)
+        with np.errstate(over="ignore", invalid="ignore"):
+            tau = np.array(self.law.compute(x), dtype=float)
+        fault = None
         if tau.shape != (self.nv,):
-            raise ConfigurationError(
+            fault = (
                 f"law returned a torque of shape {tau.shape}, expected "
                 f"({self.nv},), at t = {t!r} s"
             )
-        if not np.all(np.isfinite(tau)):
+        elif not np.all(np.isfinite(tau)):
             bad = int(np.flatnonzero(~np.isfinite(tau))[0])
-            raise ConfigurationError(
+            fault = (
                 f"law returned a non-finite torque {tau} (index {bad}) at t = {t!r} s"
             )
+        if fault is not None:
+            raise ConfigurationError(f"{fault}; {self._roll_back(saved)}")
+        self._previous = x
         limit = self.effort_limit
         if limit is not None:
             beyond = np.abs(tau) > limit

@@ -7,6 +7,7 @@ log = problem.run("adaptive_additive")
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -43,6 +44,7 @@ from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.reference.base import Reference
 from robust_ctrl.reference.poses import default_reference
+from robust_ctrl.reference.task_space import HORIZON_SLACK
 
 #: Control period when none is given, in s: 1 kHz, the servo rate of most
 #: industrial and collaborative arms (0.5-1 kHz).
@@ -149,6 +151,7 @@ class TrackingProblem(CarriesRunOptions):
         }
         for name, value in fields.items():
             object.__setattr__(self, name, value)
+        _check_horizon(reference, duration)
         designed_for = design.basis.control_period
         period = self.options.control_period
         if design.for_the_rate and abs(period - designed_for) > 1e-9 * designed_for:
@@ -288,6 +291,8 @@ class TrackingProblem(CarriesRunOptions):
                 f"model has ({nominal.nq}, {nominal.nv})"
             )
         duration = as_positive("duration", duration)
+        # before the design, which samples the reference over the duration
+        _check_horizon(reference, duration)
         if control_period is None:
             control_period = DEFAULT_CONTROL_PERIOD
             warnings.warn(
@@ -389,17 +394,27 @@ class TrackingProblem(CarriesRunOptions):
         laws = [self.controller(c) if isinstance(c, str) else c for c in controllers]
         return self.plant(), laws
 
-    def online(self, controller: str | Controller, **options: Any) -> OnlineController:
+    def online(
+        self, controller: str | Controller, *, clip: bool = True, **options: Any
+    ) -> OnlineController:
         """A controller of this problem for a loop of one's own (a robot, MuJoCo).
 
-        It clips to the true robot's effort limits when ``effort_limits`` is
-        set (and not otherwise), at this problem's control period, so driven
-        at the instants of :meth:`run` with its states it returns that run's
-        torques bit for bit (the loop's own sensor replaces ``sensor`` and
-        ``delay``, which it does not apply).
+        At this problem's control period, it clips the torque to the true
+        robot's effort limits (its URDF's ``effortLimit``, on the joints
+        where it is > 0) by default, whatever ``effort_limits`` says: a
+        torque beyond an actuator's limit is never handed to an arm, the
+        paper's scenario (run without limits) included. Driven at the
+        instants of :meth:`run` with its states it returns that run's
+        torques bit for bit wherever they are within the limits (everywhere
+        when ``effort_limits`` is set, since the run clipped them the same
+        way); ``clip=False`` returns the law's torques unclipped, so that a
+        run without ``effort_limits`` is replayed bit for bit. The loop's own
+        sensor replaces ``sensor`` and ``delay``, which it does not apply.
 
         Args:
             controller: A key (a fresh law, designed gains) or an instance.
+            clip: Clip to the true robot's effort limits (default); False
+                for the law's own torque.
             **options: ``max_step`` or ``on_stall`` of
                 :class:`OnlineController`.
 
@@ -416,7 +431,7 @@ class TrackingProblem(CarriesRunOptions):
             self.reference,
             self.true,
             control_period=self.control_period,
-            clip=self.effort_limits,
+            clip=clip,
             **options,
         )
 
@@ -485,3 +500,18 @@ class TrackingProblem(CarriesRunOptions):
         if isinstance(outcome, RunFailed):
             raise outcome
         return outcome
+
+
+def _check_horizon(reference: Reference, duration: float) -> None:
+    """Refuse a run longer than what its reference was solved over.
+
+    Raises:
+        ConfigurationError: Naming both, and how to build the reference.
+    """
+    horizon = getattr(reference, "horizon", math.inf)
+    if horizon < math.inf and float(duration) > horizon * (1.0 + HORIZON_SLACK):
+        raise ConfigurationError(
+            f"duration ({duration:g} s) is longer than the reference's horizon "
+            f"({horizon:g} s), the span it was solved over: build it with "
+            f"horizon={duration:g} (or more)"
+        )

@@ -104,6 +104,7 @@ class _TwistingLaw(Controller):
 
 class _TwistingBatch(LawBatch):
     """B runs' v in the batch's own (B, nv) array."""
+
     gamma: FloatArray
     k1: FloatArray
     k2: FloatArray

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
+from robust_ctrl.caps import MAX_LOG_BYTES
 from robust_ctrl.engine.metrics import (
     TrackingMetrics,
     at_limit,
@@ -60,10 +61,6 @@ _FORMAT_VERSION = 3
 _READABLE_FORMATS = (2, 3)
 #: The engines a run may have stepped on (``SimulationLog.engine``).
 ENGINES = ("native", "python")
-#: Most bytes the arrays of a loaded log may hold together: 1 GiB, a 6-DOF
-#: run of 40 min at 1 kHz; :meth:`SimulationLog.load` refuses more before
-#: allocating any of it.
-MAX_LOG_BYTES = 2**30
 #: Each array of a saved log: the dtype kinds it may have (floats, text,
 #: whole numbers) and its number of dimensions.
 _MEMBERS = {
@@ -321,10 +318,16 @@ class SimulationLog:
             missing += [n for n in _LIMITS if n not in headers]
         if missing:
             raise _not_a_log(source, f"it lacks {', '.join(missing)}")
-        _check_layout(source, {name: shape for name, (shape, _) in headers.items()})
+        _check_layout(source, {name: shape for name, (shape, _, _) in headers.items()})
         try:
-            with np.load(source, allow_pickle=False) as archive:
-                stored = {name: archive[name] for name in headers}
+            # each array from the very member whose header was checked
+            with zipfile.ZipFile(source) as archive:
+                stored: dict[str, Any] = {}
+                for name, (_, _, info) in headers.items():
+                    with archive.open(info) as stream:
+                        stored[name] = np.lib.format.read_array(
+                            stream, allow_pickle=False
+                        )
         except _UNREADABLE as error:
             raise _not_a_log(
                 source, f"an .npz archive it cannot read: {error}"
@@ -361,14 +364,18 @@ def _not_a_log(source: Path, why: str) -> ConfigurationError:
     )
 
 
-def _read_headers(source: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
-    """The shape and dtype of each array of a log's archive, from headers only.
+def _read_headers(
+    source: Path,
+) -> dict[str, tuple[tuple[int, ...], np.dtype, zipfile.ZipInfo]]:
+    """The shape, dtype and member of each array of a log's archive, from headers.
 
-    Reads the ``.npy`` header of every member :meth:`SimulationLog.load`
-    reads (a few hundred bytes each), never their data, and refuses a dtype
-    the log does not write, a wrong number of dimensions, and a declared
-    size above what the archive records for the member or above
-    :data:`MAX_LOG_BYTES` in all.
+    First refuses an archive in which two members name the same array
+    (``q.npy`` twice, or ``q`` beside ``q.npy``: a reader would check one
+    and read the other). Then reads the ``.npy`` header of every member
+    :meth:`SimulationLog.load` reads (a few hundred bytes each), never their
+    data, and refuses a dtype the log does not write, a wrong number of
+    dimensions, and a declared size above what the archive records for the
+    member or above :data:`~robust_ctrl.caps.MAX_LOG_BYTES` in all.
 
     Raises:
         ConfigurationError: Naming the path and the array.
@@ -377,9 +384,20 @@ def _read_headers(source: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
     total = 0
     try:
         with zipfile.ZipFile(source) as archive:
-            for info in archive.infolist():
+            members = archive.infolist()
+            seen: dict[str, str] = {}
+            for info in members:
                 name = info.filename.removesuffix(".npy")
-                if name not in _MEMBERS or name in headers:
+                if name in seen:
+                    raise _not_a_log(
+                        source,
+                        f"two of its members name the array {name}: "
+                        f"{seen[name]!r} and {info.filename!r}",
+                    )
+                seen[name] = info.filename
+            for info in members:
+                name = info.filename.removesuffix(".npy")
+                if name not in _MEMBERS:
                     continue
                 with archive.open(info) as stream:
                     version = np.lib.format.read_magic(stream)
@@ -417,7 +435,7 @@ def _read_headers(source: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
                         f"its arrays, up to {name}, hold more than "
                         f"MAX_LOG_BYTES = {MAX_LOG_BYTES} bytes",
                     )
-                headers[name] = (shape, dtype)
+                headers[name] = (shape, dtype, info)
     except _UNREADABLE as error:
         if isinstance(error, ConfigurationError):
             raise
@@ -651,6 +669,11 @@ class LogRecorder:
         dof_names: The plant's degree-of-freedom names.
         limits: The plant's joint limits, kept with the log.
         settle_time: From when the settled error is measured, in s.
+
+    Raises:
+        ConfigurationError: If the log would take more than
+            :data:`~robust_ctrl.caps.MAX_LOG_BYTES` (before allocating it):
+            such a log could not be loaded again.
     """
 
     def __init__(
@@ -665,6 +688,14 @@ class LogRecorder:
         limits: JointLimits | None = None,
         settle_time: float | None = None,
     ) -> None:
+        needed = self.bytes_needed(instants, every, nq, nv, states)
+        if needed > MAX_LOG_BYTES:
+            raise ConfigurationError(
+                f"a full log of {recorded_rows(instants, every)} recorded instants "
+                f"takes {needed} bytes, more than MAX_LOG_BYTES = {MAX_LOG_BYTES} "
+                "bytes (robust_ctrl.caps); pass record='metrics' (--record "
+                "metrics) or record_every=k (--record-every K) with a larger k"
+            )
         rows = recorded_rows(instants, every)
         self.every = every
         self.gamma = gamma

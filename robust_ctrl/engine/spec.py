@@ -32,6 +32,10 @@ DEFAULT_ERROR_FLOOR = 1e-3
 DEFAULT_MAX_SATURATION = 0.05
 #: Relative slack on "the run's settle time is the spec's".
 _SAME_TIME = 1e-9
+#: Smallest threshold a clause takes: the smallest normal float
+#: (2.2e-308). Below it (a subnormal, e.g. 1e-310) a measured value divided
+#: by the threshold overflows, and a finished run would read as diverged.
+SMALLEST_THRESHOLD = float(np.finfo(float).tiny)
 
 
 def _per_joint(name: str, value: object, nv: int, upper: float) -> FloatArray:
@@ -43,12 +47,20 @@ def _per_joint(name: str, value: object, nv: int, upper: float) -> FloatArray:
             f"spec.{name} must be a scalar or shape ({nv},) (one per joint), got "
             f"shape {array.shape}"
         )
+    shown = array.tolist() if array.size > 1 else float(array.flat[0])
+    if not np.all(np.isfinite(array)):
+        raise ConfigurationError(f"spec.{name} must be finite, got {shown}")
     if np.any(~(array > 0.0)) or np.any(array > upper):
-        shown = array.tolist() if array.size > 1 else float(array.flat[0])
         raise ConfigurationError(
             f"spec.{name} must be > 0"
             + (f" and <= {upper:g}" if math.isfinite(upper) else "")
             + f", got {shown}"
+        )
+    if np.any(array < SMALLEST_THRESHOLD):
+        raise ConfigurationError(
+            f"spec.{name} must be at least {SMALLEST_THRESHOLD:.4g} (the "
+            f"smallest normal float: a run's value divided by a smaller one "
+            f"overflows and cannot be compared), got {shown}"
         )
     return array
 
@@ -80,18 +92,22 @@ class TrackingSpec:
 
     Attributes:
         max_error: Largest |e| at t >= ``settle_time``, rad (m for a
-            prismatic joint), scalar or (nv,); > 0; None: no such clause.
+            prismatic joint), scalar or (nv,); finite and at least
+            :data:`SMALLEST_THRESHOLD` (not subnormal); None: no such
+            clause.
         settle_time: From when the error clause applies, in s; half the
             duration when None.
         max_saturation: Largest fraction of the run's time a joint's torque
-            may sit at its effort limit, in (0, 1], scalar or (nv,); None:
-            no such clause.
+            may sit at its effort limit, in (0, 1] and at least
+            :data:`SMALLEST_THRESHOLD`, scalar or (nv,); None: no such
+            clause.
         limits: Position and velocity limits must hold (any excursion
             fails).
 
     Raises:
-        ConfigurationError: On a value out of range (checked against a
-            robot's joints when used).
+        ConfigurationError: On a value out of range, non-finite or
+            subnormal, naming the field (checked against a robot's joints
+            when used).
     """
 
     max_error: float | Sequence[float] | FloatArray | None = None

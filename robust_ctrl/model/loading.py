@@ -7,6 +7,7 @@ example-robot-data names.
 
 from __future__ import annotations
 
+import math
 import re
 import warnings
 import xml.etree.ElementTree as ElementTree
@@ -17,6 +18,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from robust_ctrl._validation import as_vector, check_type, floats
+from robust_ctrl.caps import MAX_JOINTS
 from robust_ctrl.errors import (
     ConfigurationError,
     InconsistentModelError,
@@ -29,14 +31,52 @@ from robust_ctrl.model.checks import (
 #: Armature per degree of freedom: a scalar (all), shape (nv,), or a mapping
 #: from degree-of-freedom name (``RobotModel.dof_names``) to value.
 Armature = ArrayLike | Mapping[str, float]
+#: The numbers of a URDF that Pinocchio's parser (urdfdom) reads: per element
+#: tag, its numeric attributes and how many numbers each holds. Where one is
+#: not a number, urdfdom prints its own lines to stderr; where one is NaN it
+#: drops the element (a NaN in an inertial origin loads the link massless)
+#: or reports something else (NaN inertia as "principal moments [0 0 0]").
+URDF_NUMBERS: dict[str, dict[str, int]] = {
+    "origin": {"xyz": 3, "rpy": 3},
+    "mass": {"value": 1},
+    "inertia": dict.fromkeys(("ixx", "ixy", "ixz", "iyy", "iyz", "izz"), 1),
+    "axis": {"xyz": 3},
+    "limit": dict.fromkeys(("lower", "upper", "effort", "velocity"), 1),
+    "dynamics": {"damping": 1, "friction": 1},
+    "calibration": {"rising": 1, "falling": 1},
+    "safety_controller": dict.fromkeys(
+        ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"), 1
+    ),
+    "mimic": {"multiplier": 1, "offset": 1},
+    "box": {"size": 3},
+    "cylinder": {"radius": 1, "length": 1},
+    "capsule": {"radius": 1, "length": 1},
+    "sphere": {"radius": 1},
+    "mesh": {"scale": 3},
+    "color": {"rgba": 4},
+}
+#: The elements of ``<robot>`` whose numbers urdfdom reads (a ``<gazebo>``
+#: or ``<transmission>`` block is another tool's, with its own vocabulary).
+URDF_OWNERS = ("link", "joint", "material")
+#: Joint types whose ``<limit>`` lower and upper bound the motion.
+LIMITED_JOINTS = ("revolute", "prismatic")
 
 
 def scan_urdf(xml: str, source: str = "xml") -> dict[str, str]:
-    """What Pinocchio's URDF parser does not say: mimic joints, effort signs.
+    """Check a URDF in Python before Pinocchio's parser sees it.
 
-    Also refuses a document that is not XML or not a ``<robot>`` before
-    Pinocchio's parser sees it: urdfdom prints its own lines to stderr for
-    those, beside the error it raises.
+    One pass of Python's own XML parser (expat, which refuses entity
+    expansion bombs) over the text, so that what urdfdom would print to
+    stderr, drop silently or crash on is refused first, in one message
+    naming the element: a document that is not XML or not a ``<robot>``;
+    more joints than :data:`~robust_ctrl.caps.MAX_JOINTS` (urdfdom recurses
+    once per link and overflows its stack on a long chain); a number urdfdom
+    reads (:data:`URDF_NUMBERS`: origins, mass, inertia, axis, limits,
+    dynamics, calibration, safety controller, mimic, geometry, colours)
+    that is not a number, has the wrong count, or is not finite (``link
+    'forearm' inertial/origin xyz: nan``); a revolute or prismatic joint
+    whose lower limit is above its upper one; a negative effort limit. It
+    also reads what Pinocchio's parser does not say: the mimic joints.
 
     Args:
         xml: The URDF document.
@@ -47,10 +87,13 @@ def scan_urdf(xml: str, source: str = "xml") -> dict[str, str]:
         (Pinocchio loads them as independent joints).
 
     Raises:
-        ConfigurationError: If ``xml`` does not parse as XML or its root
-            element is not ``<robot>``.
-        InconsistentModelError: If a moving joint has a negative effort
-            limit (Pinocchio refuses it without naming the joint).
+        ConfigurationError: If ``xml`` does not parse as XML, its root
+            element is not ``<robot>``, it has more than ``MAX_JOINTS``
+            joints, or a number urdfdom reads is not a number or not as
+            many as it takes.
+        InconsistentModelError: If a number is not finite, a joint's limits
+            are inverted, or a moving joint has a negative effort limit
+            (Pinocchio refuses it without naming the joint).
     """
     try:
         root = ElementTree.fromstring(xml)
@@ -63,6 +106,16 @@ def scan_urdf(xml: str, source: str = "xml") -> dict[str, str]:
             f"{source} is not a valid URDF: its root element is <{root.tag}>, "
             "not <robot>"
         )
+    joints = len(root.findall("joint"))
+    if joints > MAX_JOINTS:
+        raise ConfigurationError(
+            f"{source} has {joints} joints, more than MAX_JOINTS = {MAX_JOINTS} "
+            "(robust_ctrl.caps): refused before Pinocchio's parser, which "
+            "recurses once per link and overflows its stack on a long chain"
+        )
+    for owner in root:
+        if owner.tag in URDF_OWNERS:
+            _check_numbers(owner, source)
     mimics = {}
     for joint in root.iter("joint"):
         name = joint.get("name", "")
@@ -79,10 +132,65 @@ def scan_urdf(xml: str, source: str = "xml") -> dict[str, str]:
                 f"joint {name!r} has a negative effort limit {effort} in the "
                 "URDF; a limit is a magnitude >= 0 (0: unknown)"
             )
+        if joint.get("type") in LIMITED_JOINTS and limit is not None:
+            _check_limit_order(name, limit, source)
         mimic = joint.find("mimic")
         if mimic is not None:
             mimics[name] = mimic.get("joint", "")
     return mimics
+
+
+def _check_numbers(owner: ElementTree.Element, source: str) -> None:
+    """Refuse a number of ``owner`` (a link, joint, material) urdfdom cannot take.
+
+    Raises:
+        ConfigurationError: On text that is not a number or a count other
+            than :data:`URDF_NUMBERS` states.
+        InconsistentModelError: On a NaN or infinite number.
+    """
+    who = f"{owner.tag} {owner.get('name', '')!r}"
+
+    def walk(element: ElementTree.Element, path: str) -> None:
+        for attribute, count in URDF_NUMBERS.get(element.tag, {}).items():
+            text = element.get(attribute)
+            if text is None:
+                continue
+            where = f"{who} {path} {attribute}"
+            try:
+                values = [float(token) for token in text.split()]
+            except ValueError:
+                raise ConfigurationError(
+                    f"{source} is not a valid URDF: {where}: {text!r} is not "
+                    f"{'a number' if count == 1 else f'{count} numbers'}"
+                ) from None
+            if len(values) != count:
+                raise ConfigurationError(
+                    f"{source} is not a valid URDF: {where}: {text!r} holds "
+                    f"{len(values)} numbers, not {count}"
+                )
+            if not all(math.isfinite(value) for value in values):
+                raise InconsistentModelError(
+                    f"{source}: {where}: {text.strip()} (not finite: every "
+                    "number of a URDF must be)"
+                )
+        for child in element:
+            walk(child, f"{path}/{child.tag}" if path else child.tag)
+
+    for child in owner:
+        walk(child, child.tag)
+
+
+def _check_limit_order(name: str, limit: ElementTree.Element, source: str) -> None:
+    """Refuse a joint whose lower limit is above its upper one, naming both."""
+    lower, upper = limit.get("lower"), limit.get("upper")
+    if lower is None or upper is None:
+        return
+    # finite numbers: _check_numbers has read them
+    if float(lower) > float(upper):
+        raise InconsistentModelError(
+            f"{source}: joint {name!r} has inverted limits: lower {lower} > "
+            f"upper {upper} (a position limit's lower bound is at most its upper)"
+        )
 
 
 def names_list(argument: str, joint_names: Iterable[str]) -> list[str]:

@@ -56,9 +56,15 @@ class RobotModel:
 
     The order is Pinocchio's, ``(model, collision_model, visual_model)`` as
     returned by ``pin.buildModelsFromUrdf`` and taken by
-    ``pin.visualize.MeshcatVisualizer``.
+    ``pin.visualize.MeshcatVisualizer``. A ``pinocchio.RobotWrapper`` (what
+    ``example_robot_data.load`` returns) may stand for the three:
+    ``RobotModel(wrapper)`` takes its model, collision and visual models.
 
     Raises:
+        ArgumentTypeError: (a TypeError) If ``model`` is neither a
+            ``pinocchio.Model`` nor a ``pinocchio.RobotWrapper``.
+        ConfigurationError: (a ValueError) If a ``RobotWrapper`` is given
+            with a ``collision_model`` or ``visual_model`` of its own.
         UnsupportedModelError: If the model has a floating base or mimic joints.
         InconsistentModelError: If a body, armature or effort limit is not
             physical, or a joint moves no inertia (see :func:`check_model`).
@@ -70,12 +76,8 @@ class RobotModel:
     name: str = ""
 
     def __post_init__(self) -> None:
-        check_type(
-            "model",
-            self.model,
-            pin.Model,
-            "pinocchio.Model",
-            hint=" (load a URDF with RobotModel.from_urdf(path))",
+        self.model, self.collision_model, self.visual_model = _unwrapped(
+            self.model, self.collision_model, self.visual_model
         )
         check_model(self.model)
         if not self.name:
@@ -100,7 +102,9 @@ class RobotModel:
         from a floating ``pin.Model``, which the constructor refuses.
 
         Args:
-            model: Kinematics and dynamics; left unchanged.
+            model: Kinematics and dynamics, left unchanged; or a
+                ``pinocchio.RobotWrapper``, whose collision and visual
+                models come with it.
             collision_model: Collision geometry, or None.
             visual_model: Visual geometry, or None.
             name: Human-readable name; the model's own by default.
@@ -119,11 +123,17 @@ class RobotModel:
             The robot model.
 
         Raises:
+            ArgumentTypeError: (a TypeError) If ``model`` is neither a
+                ``pinocchio.Model`` nor a ``pinocchio.RobotWrapper``.
             ValueError: On an unknown joint name, a configuration of the wrong
-                shape or not normalized, or a bad armature.
+                shape or not normalized, a bad armature, or geometry given
+                beside a ``RobotWrapper``'s.
             UnsupportedModelError: See :func:`check_model`.
             InconsistentModelError: See :func:`check_model`.
         """
+        model, collision_model, visual_model = _unwrapped(
+            model, collision_model, visual_model
+        )
         return cls._assemble(
             model,
             visual_model,
@@ -351,9 +361,7 @@ class RobotModel:
             ) from error
         check_model_name(name, wrapper.model.name)
         described = Path(description)
-        mimics = (
-            scan_urdf(described.read_text()) if described.suffix == ".urdf" else {}
-        )
+        mimics = scan_urdf(described.read_text()) if described.suffix == ".urdf" else {}
         return cls._assemble(
             wrapper.model,
             wrapper.visual_model,
@@ -478,3 +486,41 @@ class RobotModel:
             "joint_names",
         )
         return RobotModel(model, collision, visual, self.name)
+
+
+def _unwrapped(
+    model: pin.Model | pin.RobotWrapper,
+    collision_model: pin.GeometryModel | None,
+    visual_model: pin.GeometryModel | None,
+) -> tuple[pin.Model, pin.GeometryModel | None, pin.GeometryModel | None]:
+    """The three models a ``pin.Model`` or a ``pin.RobotWrapper`` stands for.
+
+    Raises:
+        ArgumentTypeError: If ``model`` is neither.
+        ConfigurationError: If a wrapper comes with geometry of its own: which
+            of the two was meant is not for the toolkit to guess.
+    """
+    if isinstance(model, pin.RobotWrapper):
+        given = [
+            name
+            for name, value in (
+                ("collision_model", collision_model),
+                ("visual_model", visual_model),
+            )
+            if value is not None
+        ]
+        if given:
+            raise ConfigurationError(
+                f"{' and '.join(given)} cannot be given with a "
+                "pinocchio.RobotWrapper, which carries its own (pass "
+                "wrapper.model to use other geometry)"
+            )
+        return model.model, model.collision_model, model.visual_model
+    check_type(
+        "model",
+        model,
+        pin.Model,
+        "pinocchio.Model or pinocchio.RobotWrapper",
+        hint=" (load a URDF with RobotModel.from_urdf(path))",
+    )
+    return model, collision_model, visual_model

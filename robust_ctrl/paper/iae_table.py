@@ -226,9 +226,7 @@ def run_benchmark(
     names = known if names is None else names
     unknown = [n for n in names if n not in known]
     if unknown:
-        raise ConfigurationError(
-            f"unknown controllers {unknown}; choose from {known}"
-        )
+        raise ConfigurationError(f"unknown controllers {unknown}; choose from {known}")
     if scenario.options.record_every != 1:
         raise ConfigurationError(
             f"record_every must be 1 for the benchmark, got "

@@ -8,6 +8,7 @@ for Pinocchio's one-dimensional joints (their exponential map is additive).
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from typing import NamedTuple
 
@@ -44,7 +45,14 @@ class Reference(ABC):
         origin: Offset configuration q_o, shape (nq,).
         model: Pinocchio model, needed when ``nq != nv``; None for a
             Euclidean configuration space (``nq == nv``).
+
+    Attributes:
+        horizon: Last time the reference is defined at, in s: ``math.inf``
+            (every time) unless a subclass was built over a run's span only
+            (a task-space path solved up to a ``horizon=``).
     """
+
+    horizon: float = math.inf
 
     def __init__(self, origin: ArrayLike, nv: int, model: pin.Model | None = None):
         origin = floats("origin", origin, "shape (nq,)")

@@ -16,6 +16,7 @@ from robust_ctrl._validation import (
     check_type,
     floats,
 )
+from robust_ctrl.caps import MAX_KNOTS
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model.limits import JointLimits
 from robust_ctrl.model.robot_model import RobotModel
@@ -39,6 +40,10 @@ KNOT_SPACING = 5e-3
 #: Largest distance of the frame from its path between knots, in m; beyond
 #: it the knots are too far apart for the path.
 INTERPOLATION_TOLERANCE = 1e-9
+#: Relative slack past a horizon within which a time is still taken (at the
+#: last knot): a run's last instant, n times its period, may pass its
+#: duration by a rounding.
+HORIZON_SLACK = 1e-9
 
 
 class TaskSpaceReference(Reference):
@@ -56,6 +61,10 @@ class TaskSpaceReference(Reference):
 
     A periodic path (a circle) is solved over one period and repeats; any
     other rests at its end afterwards and at its start before t = 0.
+    Given a ``horizon`` (a run's duration) shorter than that, the path is
+    solved up to the horizon only, so that the work and memory are bounded by
+    the run rather than by the path (a circle at 1e-6 rad/s, a line of a
+    day); the reference then refuses a time past its horizon.
     Build one with :meth:`circle`, :meth:`line` or :meth:`waypoints`.
 
     Args:
@@ -68,20 +77,27 @@ class TaskSpaceReference(Reference):
         orientation: Hold the frame's orientation at the one it has at
             ``pose`` (needs nv >= 6); free when False.
         knot_spacing: Time between knots, in s; > 0.
+        horizon: Last time the reference will be asked for, in s (a run's
+            duration); > 0. None solves the whole path (a period, or the
+            move).
 
     Attributes:
         robot: The robot, kinematics and dynamics only (no meshes).
         task: The frame's inverse kinematics (:class:`FrameTask`).
         path: The path.
-        knots: Knot times, shape (K,), in s.
+        knots: Knot times, shape (K,), in s, K <= ``MAX_KNOTS`` + 1.
+        horizon: Last time the reference is defined at, in s: ``math.inf``
+            when the whole path was solved.
         interpolation_error: Largest distance of the frame from the path
             midway between knots, in m.
 
     Raises:
         ConfigurationError: If the frame or pose is unusable (singular,
-            wrong shape), the inverse kinematics does not converge or meets
-            a singularity along the path (when, and how far), the joint path
-            of a periodic path does not close, or the reference leaves a
+            wrong shape), the knots would be more than
+            :data:`~robust_ctrl.caps.MAX_KNOTS` (before any is solved), the
+            inverse kinematics does not converge or meets a singularity
+            along the path (when, and how far), the joint path of a
+            periodic path does not close, or the reference leaves a
             joint's position or velocity limit (which joint, when, by how
             much).
     """
@@ -95,22 +111,37 @@ class TaskSpaceReference(Reference):
         pose: ArrayLike | None = None,
         orientation: bool = False,
         knot_spacing: float = KNOT_SPACING,
+        horizon: float | None = None,
     ) -> None:
         check_type("robot", robot, RobotModel, "robust_ctrl.RobotModel")
         check_type("path", path, TaskPath, "robust_ctrl.reference.TaskPath")
+        spacing = as_positive("knot_spacing", knot_spacing)
+        span = path.duration
+        if horizon is not None and as_positive("horizon", horizon) < span:
+            span = float(horizon)
+        ratio = span / spacing
+        # not ``ratio > MAX_KNOTS``: that is False for NaN
+        if not ratio <= MAX_KNOTS:
+            raise ConfigurationError(
+                f"the {path.describe()} needs {ratio:.4g} knots over {span:g} s at "
+                f"knot_spacing = {spacing:g} s, more than MAX_KNOTS = {MAX_KNOTS} "
+                "(robust_ctrl.caps): pass horizon= (the run's duration), a "
+                "larger knot_spacing or a shorter path"
+            )
+        count = max(2, math.ceil(ratio))
         pose = _pose(robot, pose)
         # kinematics only: meshes would make every pickle to a campaign
         # worker heavy (a UR5's are 187 MB)
         robot = dataclasses.replace(robot, visual_model=None, collision_model=None)
         model = robot.model
-        spacing = as_positive("knot_spacing", knot_spacing)
         self.task = FrameTask.at_pose(robot, frame, pose, bool(orientation))
         self.path = path
         self.robot = robot
-        count = max(2, math.ceil(path.duration / spacing))
-        knots = np.linspace(0.0, path.duration, count + 1)
+        whole = span == path.duration
+        self.horizon = math.inf if whole else span
+        knots = np.linspace(0.0, span, count + 1)
         q, dq, ddq = self._solve(knots)
-        if path.periodic:
+        if path.periodic and whole:
             gap = float(np.max(np.abs(pin.difference(model, q[0], q[-1]))))
             if gap > 1e-9:
                 raise ConfigurationError(
@@ -178,6 +209,7 @@ class TaskSpaceReference(Reference):
         pose: ArrayLike | None = None,
         orientation: bool = False,
         knot_spacing: float = KNOT_SPACING,
+        horizon: float | None = None,
     ) -> TaskSpaceReference:
         """The frame on a circle, one turn every 2 pi / ``frequency`` s.
 
@@ -197,6 +229,7 @@ class TaskSpaceReference(Reference):
             pose: See the class; :func:`default_reference`'s centre when None.
             orientation: See the class.
             knot_spacing: See the class.
+            horizon: See the class.
         """
         pose = _pose(robot, pose)
         if center is None:
@@ -209,6 +242,7 @@ class TaskSpaceReference(Reference):
             pose=pose,
             orientation=orientation,
             knot_spacing=knot_spacing,
+            horizon=horizon,
         )
 
     @classmethod
@@ -224,6 +258,7 @@ class TaskSpaceReference(Reference):
         pose: ArrayLike | None = None,
         orientation: bool = False,
         knot_spacing: float = KNOT_SPACING,
+        horizon: float | None = None,
     ) -> TaskSpaceReference:
         """The frame on a straight line, at rest at both ends (quintic time law).
 
@@ -238,6 +273,7 @@ class TaskSpaceReference(Reference):
             pose: See the class.
             orientation: See the class.
             knot_spacing: See the class.
+            horizon: See the class.
 
         Raises:
             ConfigurationError: Unless exactly one of ``end`` and
@@ -263,6 +299,7 @@ class TaskSpaceReference(Reference):
             pose=pose,
             orientation=orientation,
             knot_spacing=knot_spacing,
+            horizon=horizon,
         )
 
     @classmethod
@@ -276,6 +313,7 @@ class TaskSpaceReference(Reference):
         pose: ArrayLike | None = None,
         orientation: bool = False,
         knot_spacing: float = KNOT_SPACING,
+        horizon: float | None = None,
     ) -> TaskSpaceReference:
         """The frame through ``points`` at ``times`` (a C2 spline, at rest at the ends).
 
@@ -287,6 +325,7 @@ class TaskSpaceReference(Reference):
             pose: See the class.
             orientation: See the class.
             knot_spacing: See the class.
+            horizon: See the class.
         """
         return cls(
             robot,
@@ -295,6 +334,7 @@ class TaskSpaceReference(Reference):
             pose=pose,
             orientation=orientation,
             knot_spacing=knot_spacing,
+            horizon=horizon,
         )
 
     def tangent(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -308,7 +348,10 @@ class TaskSpaceReference(Reference):
         """Offsets, velocities and accelerations at times (T,), each (T, nv)."""
         times = np.asarray(times, dtype=float)
         duration = self.path.duration
-        if self.path.periodic:
+        if self.horizon < math.inf:
+            self._check_horizon(times)
+            local = np.clip(times, 0.0, self.knots[-1])
+        elif self.path.periodic:
             local = np.mod(times, duration)
         else:
             local = np.clip(times, 0.0, duration)
@@ -327,6 +370,24 @@ class TaskSpaceReference(Reference):
             dx[resting] = 0.0
             ddx[resting] = 0.0
         return x, dx, ddx
+
+    def _check_horizon(self, times: FloatArray) -> None:
+        """Refuse a time outside what a reference solved up to its horizon holds.
+
+        Raises:
+            ConfigurationError: Naming the time and the horizon.
+        """
+        outside = times > self.horizon * (1.0 + HORIZON_SLACK)
+        if self.path.periodic:
+            # before 0 a circle is its previous turn, which was not solved
+            outside |= times < 0.0
+        if np.any(outside):
+            t = float(times[outside][0])
+            raise ConfigurationError(
+                f"t = {t:g} s is outside [0, {self.horizon:g}] s, the span this "
+                f"reference of the {self.path.describe()} was solved over "
+                "(its horizon=): build it with a horizon that covers the run"
+            )
 
     def frame_positions(self, q: ArrayLike) -> FloatArray:
         """Where the frame is at configurations (T, nq): shape (T, 3), in m."""

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from robust_ctrl._validation import FloatArray, as_count, as_positive, check_type
+from robust_ctrl.campaign.scheduler import SCHEDULER_TIMEOUT
+from robust_ctrl.caps import MAX_BUDGET
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers.registry import registration
 from robust_ctrl.design.basis import ZOH_LIMIT
@@ -30,6 +32,7 @@ from robust_ctrl.engine.spec import TrackingSpec
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.robustness.box import UncertaintyBox, scaled_distribution
+from robust_ctrl.robustness.record import SearchRecord
 from robust_ctrl.robustness.search import WorstCase, worst_case
 
 #: Largest alpha tried when the box has no relative half-width (only a
@@ -219,7 +222,10 @@ def robustness_margin(
     steps: int = 6,
     tolerance: float = 0.05,
     executor: Executor | None = None,
+    workers: int = 1,
     task_size: int | None = None,
+    scheduler_timeout: float = SCHEDULER_TIMEOUT,
+    record: SearchRecord | None = None,
 ) -> Margin:
     """The largest scale alpha of the box whose worst case found meets ``spec``.
 
@@ -240,15 +246,21 @@ def robustness_margin(
         steps: Most bisection searches after the bracket is found; >= 0.
         tolerance: Relative width of the final bracket; > 0.
         executor: As for :func:`worst_case`.
+        workers: As for :func:`worst_case`.
         task_size: As for :func:`worst_case`.
+        scheduler_timeout: As for :func:`worst_case`.
+        record: As for :func:`worst_case`: each search's members are
+            labelled by its alpha.
 
     Returns:
         The margin; ``passing`` meets the spec at ``alpha`` and ``breaking``
         fails it at the alpha above.
 
     Raises:
-        ConfigurationError: Without a spec, or on a bad law, budget, steps
-            or tolerance.
+        ConfigurationError: Without a spec, or on a bad law, budget (above
+            :data:`~robust_ctrl.caps.MAX_BUDGET` too), steps or tolerance.
+        CampaignIncomplete: If a search's member was lost (see
+            :func:`worst_case`).
     """
     check_type("problem", problem, TrackingProblem, "robust_ctrl.TrackingProblem")
     spec = problem.spec if spec is None else spec
@@ -259,6 +271,11 @@ def robustness_margin(
         )
     check_type("spec", spec, TrackingSpec, "robust_ctrl.TrackingSpec")
     budget = as_count("budget", budget, 1)
+    if budget > MAX_BUDGET:
+        raise ConfigurationError(
+            f"budget must be at most MAX_BUDGET = {MAX_BUDGET} (robust_ctrl.caps), "
+            f"got {budget}"
+        )
     as_count("seed", seed, 0)
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
         raise ConfigurationError(f"steps must be a whole number >= 0, got {steps!r}")
@@ -280,8 +297,11 @@ def robustness_margin(
             seed,
             alpha=alpha,
             executor=executor,
+            workers=workers,
             task_size=task_size,
+            scheduler_timeout=scheduler_timeout,
             start=_fresh(starts),
+            record=record,
         )
         found[alpha] = worst
         starts.append(worst.trace[int(np.argmax([e.value for e in worst.trace]))].unit)

@@ -9,9 +9,20 @@ the box's unit coordinates. Each generation is one batch of runs
 (:func:`~robust_ctrl.campaign.draw.run_task`: one
 :func:`~robust_ctrl.closed_loop.simulation.simulate_many`, each member on its own plant,
 all plants stepped in one native call), so a search costs what its
-simulations cost; with ``executor=`` a generation is split into tasks over
-the workers, as a campaign is. A member that diverges scores +inf and ends
-the search: nothing is worse.
+simulations cost; with ``workers=`` or ``executor=`` a generation is split
+into tasks run by the campaign's own machinery
+(:func:`~robust_ctrl.campaign.pool.run_draws`: pools whose workers ignore
+Ctrl-C and end with their owner, a killed worker's members run again, a
+lost Dask scheduler given up on after ``scheduler_timeout``). A member whose
+run was lost is never scored: the search stops with
+:class:`~robust_ctrl.errors.CampaignIncomplete`, its evaluated members kept
+when a :class:`~robust_ctrl.robustness.record.SearchRecord` holds them. A
+member that diverges scores +inf and ends the search: nothing is worse.
+
+Every phase is a deterministic function of the seed and the members
+evaluated so far (CMA-ES included: its state is the replay of its
+generations' values), so a search resumed from its record asks for the
+same members, finds their rows there, and goes on as if never stopped.
 
 The members are the campaign's draws (:class:`~robust_ctrl.campaign.draw.Draw`)
 and their rows the campaign table's, so a worst member is re-run by the
@@ -23,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import warnings
 from collections.abc import Sequence
 from concurrent.futures import Executor
@@ -35,6 +47,7 @@ from robust_ctrl._validation import (
     FloatArray,
     as_count,
     as_finite,
+    as_positive,
     as_vector,
     check_type,
 )
@@ -46,19 +59,21 @@ from robust_ctrl.campaign.draw import (
     draw_conditions,
     lean_problem,
     problem_for,
-    rows_of_failure,
     run_task,
     tasks_of,
 )
 from robust_ctrl.campaign.pool import run_draws
+from robust_ctrl.campaign.scheduler import SCHEDULER_TIMEOUT
 from robust_ctrl.campaign.table import Row
+from robust_ctrl.caps import MAX_BUDGET, MAX_DRAWS
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers.registry import controller_names
 from robust_ctrl.engine.spec import TrackingSpec
-from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.errors import CampaignIncomplete, ConfigurationError
 from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.robustness.box import UncertaintyBox
+from robust_ctrl.robustness.record import SearchRecord
 
 Metric = Literal["settled_max_error", "iae", "violation"]
 METRICS: tuple[str, ...] = ("settled_max_error", "iae", "violation")
@@ -74,6 +89,11 @@ SPACE_FILLING_SHARE = 0.25
 SNAP = 0.2
 #: What CMA-ES is told for a diverged member (it cannot take inf).
 _DIVERGED = 1e300
+#: Reruns of a member whose pool worker died (``kill -9``, the OOM killer)
+#: before it is lost: the death is rarely the member's.
+WORKER_RETRIES = 1
+#: Label of the Monte Carlo baseline's rows in a search record.
+MONTE_CARLO = "monte_carlo"
 
 
 @dataclass(frozen=True)
@@ -161,8 +181,15 @@ def _check(
     budget: int,
     seed: int,
     uncertainty: UncertaintyDistribution | None,
+    workers: int,
+    scheduler_timeout: float,
+    cap: tuple[str, str, int] = ("budget", "MAX_BUDGET", MAX_BUDGET),
 ) -> int:
-    """Refuse bad search input by name; the budget as an int."""
+    """Refuse bad search input by name; the budget (or ``cap``'s count) as an int.
+
+    ``cap`` names the count, its cap's name in :mod:`robust_ctrl.caps` and
+    its value: a count above it is refused before anything is allocated.
+    """
     check_type("problem", problem, TrackingProblem, "robust_ctrl.TrackingProblem")
     check_type(
         "uncertainty",
@@ -182,7 +209,16 @@ def _check(
         )
     if metric not in METRICS:
         raise ConfigurationError(f"metric must be one of {METRICS}, got {metric!r}")
-    return as_count("budget", budget, 1)
+    as_count("workers", workers, 1)
+    as_positive("scheduler_timeout", scheduler_timeout)
+    name, cap_name, most = cap
+    count = as_count(name, budget, 1)
+    if count > most:
+        raise ConfigurationError(
+            f"{name} must be at most {cap_name} = {most} (robust_ctrl.caps), "
+            f"got {count}"
+        )
+    return count
 
 
 class Evaluator:
@@ -194,9 +230,16 @@ class Evaluator:
         box: The box the members come from.
         metric: What to score.
         spec: Judges every row (``metric="violation"`` needs one).
-        executor: Where a batch's tasks run; in this process, as one batch,
-            when None.
-        task_size: Members per task with an executor (:data:`TASK_SIZE`).
+        executor: Where a batch's tasks run (a Dask client's executor);
+            process pools of ``workers`` when None.
+        task_size: Members per task with workers or an executor: at most
+            :data:`TASK_SIZE`, fewer so that every worker gets one, when None.
+        workers: Process-pool size when ``executor`` is None; 1: in this
+            process, as one batch.
+        scheduler_timeout: How long a lost Dask scheduler is waited for, in
+            s, before the members it had are lost.
+        record: Where evaluated members are kept and found again, or None.
+        search: This search's label in ``record`` (e.g. ``"alpha=1.0"``).
     """
 
     def __init__(
@@ -208,6 +251,10 @@ class Evaluator:
         spec: TrackingSpec | None,
         executor: Executor | None,
         task_size: int | None,
+        workers: int = 1,
+        scheduler_timeout: float = SCHEDULER_TIMEOUT,
+        record: SearchRecord | None = None,
+        search: str = "",
     ) -> None:
         self.base = lean_problem(
             problem if spec is None else dataclasses.replace(problem, spec=spec)
@@ -215,7 +262,10 @@ class Evaluator:
         check_study(self.base)
         self.law, self.box, self.metric = law, box, metric
         self.executor = executor
-        self.task_size = TASK_SIZE if task_size is None else task_size
+        self.task_size = task_size
+        self.workers = workers
+        self.scheduler_timeout = scheduler_timeout
+        self.record, self.search = record, search
         self.trace: list[Evaluation] = []
 
     def __call__(self, units: FloatArray) -> FloatArray:
@@ -226,8 +276,34 @@ class Evaluator:
         return self.run(draws, units)
 
     def run(self, draws: list[Draw], units: FloatArray | None = None) -> FloatArray:
-        """Run ``draws`` (indexed from the trace's length on); their values."""
-        by_draw = {int(str(r["draw"])): r for r in self._rows(draws)}
+        """Run ``draws`` (indexed from the trace's length on); their values.
+
+        A member the record holds is not run again: its stored row is its
+        result.
+
+        Raises:
+            CampaignIncomplete: If a member's run was lost (its worker died
+                again on its rerun, or the executor lost it), after the rows
+                that came back are recorded.
+        """
+        distribution = self.box.distribution()
+        by_draw: dict[int, Row] = {}
+        if self.record is not None:
+            for draw in draws:
+                row = self.record.lookup(self.law, self.search, draw, distribution)
+                if row is not None:
+                    by_draw[draw.index] = row
+        todo = [d for d in draws if d.index not in by_draw]
+        if todo:
+            by_draw.update({int(str(r["draw"])): r for r in self._rows(todo)})
+        lost = [d.index for d in draws if d.index not in by_draw]
+        if lost:
+            raise CampaignIncomplete(
+                self._lost(len(lost), len(draws)), len(lost), len(draws)
+            )
+        if self.record is not None:
+            # the stored copies (keyed): a resumed search's rows are a fresh one's
+            by_draw = self.record.keep(self.law, self.search, [d.index for d in draws])
         values = []
         for i, draw in enumerate(draws):
             row = by_draw[draw.index]
@@ -237,23 +313,47 @@ class Evaluator:
             values.append(value)
         return np.array(values)
 
+    def _lost(self, lost: int, total: int) -> str:
+        kept = (
+            "; pass out= (--out) to keep the evaluated members for a resume"
+            if self.record is None
+            else f"; the evaluated members are in {str(self.record.path)!r}, "
+            "resume=True (--resume) continues the search"
+        )
+        return (
+            f"{lost} of {total} members of the {self.law} search "
+            f"({self.search or 'alone'}) "
+            "are missing: their runs were lost (a worker died twice, or the "
+            f"executor lost them){kept}"
+        )
+
     def _rows(self, draws: list[Draw]) -> list[Row]:
+        """The rows of ``draws`` that came back, each recorded as it arrives."""
         distribution = self.box.distribution()
         controllers = (self.law,)
-        if self.executor is None:
-            return run_task(self.base, distribution, Task(tuple(draws)), controllers)
         rows: list[Row] = []
+
+        def accept(task_rows: list[Row]) -> None:
+            rows.extend(task_rows)
+            if self.record is not None and task_rows:
+                self.record.append(task_rows, self.search)
+
+        if self.executor is None and self.workers == 1:
+            accept(run_task(self.base, distribution, Task(tuple(draws)), controllers))
+            return rows
+        pool_size = self.workers if self.executor is None else os.cpu_count() or 1
+        size = self.task_size or max(1, min(TASK_SIZE, -(-len(draws) // pool_size)))
         run_draws(
             _TaskRunner(self.base, distribution, controllers),
-            tasks_of(draws, self.task_size),
-            lambda task, message: rows_of_failure(
-                self.base, distribution, controllers, task, message
-            ),
-            rows.extend,
+            tasks_of(draws, size),
+            # a member whose run was lost is no result: it is missing
+            lambda task, message: [],
+            accept,
             lambda: None,
             executor=self.executor,
-            workers=1,
-            worker_retries=0,
+            workers=self.workers,
+            worker_retries=WORKER_RETRIES if self.executor is None else 0,
+            scheduler_timeout=self.scheduler_timeout,
         )
         return rows
 
@@ -286,8 +386,11 @@ def worst_case(
     *,
     alpha: float = 1.0,
     executor: Executor | None = None,
+    workers: int = 1,
     task_size: int | None = None,
+    scheduler_timeout: float = SCHEDULER_TIMEOUT,
     start: Sequence[FloatArray] = (),
+    record: SearchRecord | None = None,
 ) -> WorstCase:
     """The member of the declared box that maximises ``metric`` for ``law``.
 
@@ -311,22 +414,37 @@ def worst_case(
         seed: Seed of the space-filling design and of CMA-ES (the same seed
             gives the same search, whatever the executor).
         alpha: Scale of the box (1: as declared).
-        executor: Where each generation's tasks run (a process pool, a Dask
-            client's executor); in this process, one batch per generation,
-            when None.
-        task_size: Members per task with an executor.
+        executor: Where each generation's tasks run (a Dask client's
+            executor, ``connect_scheduler(address).get_executor()``); the
+            campaign's process pools of ``workers`` when None.
+        workers: Process-pool size when ``executor`` is None; 1 (the
+            default): in this process, one batch per generation.
+        task_size: Members per task with workers or an executor.
+        scheduler_timeout: How long a lost Dask scheduler is waited for
+            before the members it had are lost, in s; > 0 (as
+            ``montecarlo``'s,
+            :data:`~robust_ctrl.campaign.scheduler.SCHEDULER_TIMEOUT`).
         start: Unit coordinates to evaluate first (e.g. the worst member
             of a smaller box), each shape (d,).
+        record: Where the evaluated members are kept as they finish and
+            found again (a resumed search), labelled by ``alpha``; see
+            :func:`~robust_ctrl.robustness.study.run_study`'s ``out``.
 
     Returns:
         The worst member found.
 
     Raises:
-        ConfigurationError: On an unknown law or metric, a budget < 1, an
-            alpha out of range, or ``metric="violation"`` without a spec.
+        ConfigurationError: On an unknown law or metric, a budget < 1 or
+            above :data:`~robust_ctrl.caps.MAX_BUDGET`, an alpha out of
+            range, ``metric="violation"`` without a spec, or a record that
+            holds another search of this label.
+        CampaignIncomplete: If a member's run was lost (see
+            :class:`Evaluator`); the members evaluated are in ``record``.
     """
     metric = metric or ("violation" if spec is not None else "settled_max_error")
-    budget = _check(problem, law, metric, budget, seed, uncertainty)
+    budget = _check(
+        problem, law, metric, budget, seed, uncertainty, workers, scheduler_timeout
+    )
     if metric == "violation" and spec is None:
         raise ConfigurationError('metric="violation" needs a spec')
     declared = problem.design.basis.uncertainty if uncertainty is None else uncertainty
@@ -336,7 +454,19 @@ def worst_case(
         as_finite("alpha", alpha),
         int(np.random.default_rng([seed, 1]).integers(2**31)),
     )
-    evaluate = Evaluator(problem, law, box, metric, spec, executor, task_size)
+    evaluate = Evaluator(
+        problem,
+        law,
+        box,
+        metric,
+        spec,
+        executor,
+        task_size,
+        workers,
+        scheduler_timeout,
+        record,
+        f"alpha={float(box.alpha)!r}",
+    )
     starts = [as_vector("start[i]", s, box.dimension) for s in start]
     _search(evaluate, box, budget, seed, starts)
     trace = evaluate.trace
@@ -455,7 +585,10 @@ def monte_carlo(
     seed: int = 0,
     *,
     executor: Executor | None = None,
+    workers: int = 1,
     task_size: int | None = None,
+    scheduler_timeout: float = SCHEDULER_TIMEOUT,
+    record: SearchRecord | None = None,
 ) -> tuple[Evaluation, ...]:
     """``runs`` campaign draws of the box, scored: the baseline a search beats.
 
@@ -463,16 +596,43 @@ def monte_carlo(
     the same seed gives the same draws, and the first n of a larger sample
     are the sample of n), run by the same batches as :func:`worst_case`, and
     scored by the same metric. The worst of the first n is the worst of a
-    campaign of n draws.
+    campaign of n draws. ``executor``, ``workers``, ``task_size``,
+    ``scheduler_timeout`` and ``record`` (label :data:`MONTE_CARLO`) are as
+    for :func:`worst_case`.
 
     Returns:
         Every draw's evaluation, in draw order (``unit`` is NaN: a draw is
         not placed in the box's coordinates).
+
+    Raises:
+        CampaignIncomplete: If a draw's run was lost, as for :func:`worst_case`.
     """
     metric = metric or ("violation" if spec is not None else "settled_max_error")
-    runs = _check(problem, law, metric, runs, seed, uncertainty)
+    runs = _check(
+        problem,
+        law,
+        metric,
+        runs,
+        seed,
+        uncertainty,
+        workers,
+        scheduler_timeout,
+        ("runs", "MAX_DRAWS", MAX_DRAWS),
+    )
     declared = problem.design.basis.uncertainty if uncertainty is None else uncertainty
     box = UncertaintyBox.of(declared, problem.nominal)
-    evaluate = Evaluator(problem, law, box, metric, spec, executor, task_size)
+    evaluate = Evaluator(
+        problem,
+        law,
+        box,
+        metric,
+        spec,
+        executor,
+        task_size,
+        workers,
+        scheduler_timeout,
+        record,
+        MONTE_CARLO,
+    )
     evaluate.run(draw_conditions(declared, problem.nominal, runs, seed))
     return tuple(evaluate.trace)

@@ -4,24 +4,35 @@ Per law: the robustness margin found (:func:`robustness_margin`) beside the
 sufficient one where the theory gives it, the worst member at alpha = 1 and
 its verdict, and Monte Carlo's worst over the same box at the same budget
 (and optionally at larger ones), with the runs and the wall time each took.
+
+With ``out`` every run is a campaign row written as it finishes
+(:mod:`robust_ctrl.robustness.record`), and ``resume=True`` continues a
+study that was stopped (Ctrl-C, ``kill -9``, a lost worker or scheduler):
+the study it returns is an uninterrupted one's in every field but the wall
+times.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
+from pathlib import Path
 
+from robust_ctrl.campaign.scheduler import SCHEDULER_TIMEOUT
 from robust_ctrl.campaign.table import Row
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers.registry import label
 from robust_ctrl.engine.spec import TrackingSpec
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.progress import progress_bar
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.margin import Margin, robustness_margin
+from robust_ctrl.robustness.record import SearchRecord
 from robust_ctrl.robustness.search import WorstCase, monte_carlo, worst_case
 
 
@@ -98,6 +109,11 @@ def run_study(
     steps: int = 4,
     samples_of: Sequence[int] = (),
     executor: Executor | None = None,
+    workers: int = 1,
+    scheduler_timeout: float = SCHEDULER_TIMEOUT,
+    out: str | Path | None = None,
+    overwrite: bool = False,
+    resume: bool = False,
     progress: bool = False,
 ) -> RobustnessStudy:
     """Margin, worst case and Monte Carlo baselines of every law.
@@ -113,12 +129,93 @@ def run_study(
         steps: Bisection searches of the margin.
         samples_of: Further Monte Carlo sample sizes (e.g. 1024).
         executor: Where the runs go (see :func:`worst_case`).
+        workers: Process-pool size without an executor (1: in this process).
+        scheduler_timeout: How long a lost Dask scheduler is waited for, in s.
+        out: Table of every run (``.csv`` or ``.parquet``), appended to as
+            runs finish (its ``.partial.csv`` log) and written whole at the
+            end or on an interruption, keyed by law, search (the margin
+            step's alpha, or the Monte Carlo baseline) and member.
+        overwrite: Replace an existing ``out``.
+        resume: Continue the study ``out`` holds: its runs are not run
+            again, the others are, and the study is an uninterrupted one's
+            (but the wall times). The stored rows must be of this study
+            (conditions, laws, seed, budget and box; each member's drawn
+            parameters).
         progress: A progress bar per law (tqdm, on stderr).
 
     Returns:
         The study.
+
+    Raises:
+        ConfigurationError: On bad input, or an ``out`` that cannot be
+            written, exists (without ``overwrite`` or ``resume``) or, with
+            ``resume``, holds another study — before any run.
+        CampaignIncomplete: If a run was lost (a worker died twice, the
+            executor lost it); the runs done are in ``out``.
+        KeyboardInterrupt: On SIGINT, after the workers are ended and the
+            runs done written to ``out``.
     """
     declared = problem.design.basis.uncertainty if uncertainty is None else uncertainty
+    if out is None and (overwrite or resume):
+        raise ConfigurationError("overwrite and resume need an out file")
+    record = None
+    if out is not None:
+        record = SearchRecord.open(
+            out,
+            dataclasses.replace(problem, spec=spec),
+            controllers,
+            f"seed={seed} budget={budget} box="
+            + UncertaintyBox.of(declared, problem.nominal).describe(),
+            overwrite=overwrite,
+            resume=resume,
+        )
+    complete = False
+    try:
+        laws = _study_laws(
+            problem,
+            controllers,
+            spec,
+            declared,
+            budget,
+            seed,
+            steps,
+            samples_of,
+            {
+                "executor": executor,
+                "workers": workers,
+                "scheduler_timeout": scheduler_timeout,
+                "record": record,
+            },
+            progress,
+        )
+        complete = True
+    finally:
+        if record is not None:
+            record.finish(complete)
+    return RobustnessStudy(
+        robot=problem.nominal.name,
+        box=UncertaintyBox.of(declared, problem.nominal).describe(),
+        spec=spec,
+        budget=budget,
+        seed=seed,
+        laws=tuple(laws),
+        duration=problem.duration,
+    )
+
+
+def _study_laws(
+    problem: TrackingProblem,
+    controllers: Sequence[str],
+    spec: TrackingSpec,
+    declared: UncertaintyDistribution,
+    budget: int,
+    seed: int,
+    steps: int,
+    samples_of: Sequence[int],
+    where: dict,
+    progress: bool,
+) -> list[LawRobustness]:
+    """Each law's robustness, in order; ``where``: the searches' keywords."""
     laws = []
     with progress_bar(len(controllers), "law", "robustness", progress) as advance:
         for law in controllers:
@@ -131,7 +228,7 @@ def run_study(
                 budget,
                 seed,
                 steps=steps,
-                executor=executor,
+                **where,
             )
             # when even the nominal arm fails, the margin stops at alpha = 0:
             # the declared box is still what a user asks about
@@ -143,7 +240,7 @@ def run_study(
                 "violation",
                 budget,
                 seed,
-                executor=executor,
+                **where,
             )
             seconds = time.perf_counter() - start
             sizes = sorted({budget, *samples_of})
@@ -158,7 +255,7 @@ def run_study(
                 "violation",
                 sizes[-1],
                 seed,
-                executor=executor,
+                **where,
             )
             each = (time.perf_counter() - start) / len(draws)
             samples = []
@@ -174,15 +271,7 @@ def run_study(
                 LawRobustness(law, margin, worst, tuple(samples), seconds, searched)
             )
             advance(1)
-    return RobustnessStudy(
-        robot=problem.nominal.name,
-        box=UncertaintyBox.of(declared, problem.nominal).describe(),
-        spec=spec,
-        budget=budget,
-        seed=seed,
-        laws=tuple(laws),
-        duration=problem.duration,
-    )
+    return laws
 
 
 def _value(value: float) -> str:

@@ -1,33 +1,57 @@
 """Meshcat playback of simulation logs on any Pinocchio model with geometry.
 
 Several runs share one scene side by side (e.g. SMC and the adaptive law as
-two arms, or a translucent ghost following the reference); a scene records a
-``meshcat.animation.Animation`` at the log's real timing, shows its first
-frame before Play, frames every robot in the camera, labels each arm with the
-name the caller gives it, and exports a standalone HTML replay that plays with
-no server (:meth:`RobotScene.save_html`, :meth:`RobotScene.embed`).
+two arms), each arm in its own colour with a translucent ghost following its
+reference, and the tool's desired and actual paths drawn as trails. A scene
+records a ``meshcat.animation.Animation`` at the log's real timing, shows its
+first frame before Play, frames every robot in the camera, labels each arm
+with the name the caller gives it, carries a legend, and exports a
+standalone HTML replay that plays with no server and fetches nothing
+(:meth:`RobotScene.save_html`, :meth:`RobotScene.embed`, or in one call
+:func:`save_replay` and :func:`replay_page`).
 
-The viewer's camera always looks at the scene's origin (meshcat 0.3.2's orbit
-controls target it whatever the camera node's transform), so
-:meth:`RobotScene.frame` moves the scene to put the robots' bounding box
-there, and lays a floor under the lowest point they reach (meshcat's own grid,
-20 m wide at the base height, is hidden: seen from above the robots it was
-drawn through whatever dipped below it).
+What makes a replay read (each a choice, said here once):
+
+* The camera has a 30 degree vertical field of view (meshcat's own is 75:
+  two arms in the same pose at the two sides of the view looked different),
+  and is placed from the bounding box of every robot, label and trail over
+  the whole replay. Its orbit controls target the scene's origin whatever
+  the camera node's transform (meshcat 0.3.2), so :meth:`RobotScene.frame`
+  moves the scene to put that box there, and lays a floor under the lowest
+  point reached (meshcat's grid, 20 m wide at the base height, is hidden:
+  seen from above the robots it was drawn through whatever dipped below it).
+* A ghost is translucent and its depth is biased behind the arm's (a
+  polygon offset) and never written: where ghost and arm coincide within
+  the bias, the arm wins every pixel, so they cannot z-fight (interleaved
+  patches of both colours); the ghost shows exactly where the arm leaves its
+  reference. Scaling the ghost up instead would move each link's far end off
+  its true place, by a different amount per link.
+* The legend is HTML added to the standalone page (Meshcat has none), a
+  strip under the view rather than over it (an overlay hid what it
+  covered): it survives :meth:`RobotScene.static_html` and the notebook
+  embed, and its text is in the page, not in a texture. The page is one
+  plain colour behind the scene (meshcat's gradient drew black here).
+* Trails are thin tubes of unlit colour (WebGL draws lines one pixel wide
+  whatever their width): the desired tool path, dashed and thicker, and the
+  actual one, solid, drawn at ``desired + m (actual - desired)`` for a
+  magnification ``m`` the legend states, so that a millimetre error can be
+  seen; where the two coincide the actual path shows between the dashes.
 
 Meshes are sent as binary triangles (the geometry Pinocchio loaded), not as
 the mesh files: a Collada file's own materials override any colour (a ghost
 stayed opaque, identical to its arm), and its text is several times the size
 of the triangles (a two-arm UR5 replay with ghosts was 38 MB as Collada).
-Each robot then has one colour per visual, its URDF's (Collada textures are
-not drawn). Each mesh is converted once per scene.
+Each mesh is converted once per scene.
 """
 
 from __future__ import annotations
 
+import contextlib
 import html
 import io
 import re
 import time
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -46,20 +70,57 @@ from robust_ctrl.engine.log import SimulationLog
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.outputs import atomic_write, check_output_file, require
+from robust_ctrl.reference.frame_task import frame_positions
+from robust_ctrl.visualization.meshcat_server import MeshcatServer
 
+#: Gap between neighbouring arms' reaches when the spacing is automatic, m.
+ROW_GAP = 0.3
 #: Frame rate of recorded animations, in frames per second.
 DEFAULT_FPS = 30.0
+#: RGBA of each run's arm, in turn (matplotlib's C0, C1, C4, C5, C8: none
+#: is the ghost's green or the actual trail's magenta).
+RUN_COLORS = (
+    (0.12, 0.47, 0.71, 1.0),
+    (1.0, 0.5, 0.05, 1.0),
+    (0.58, 0.4, 0.74, 1.0),
+    (0.55, 0.34, 0.29, 1.0),
+    (0.74, 0.74, 0.13, 1.0),
+)
 #: RGBA of a reference ghost.
-GHOST_COLOR = (0.2, 0.8, 0.3, 0.35)
-#: Vertical field of view of meshcat's default camera, in degrees.
-CAMERA_FOV = 75.0
+GHOST_COLOR = (0.17, 0.63, 0.17, 0.35)
+#: RGB of the desired tool path, and of the actual one.
+DESIRED_TRAIL_COLOR = 0x000000
+ACTUAL_TRAIL_COLOR = 0xFF00FF
+#: Radius of a trail, as a share of the diagonal of the robots' box.
+TRAIL_RADIUS = 0.003
+#: The desired path is dashed and this many times thicker than the actual
+#: one: where they coincide, the actual path shows between the dashes with
+#: their dark edges about it, neither hidden in the other.
+DESIRED_TRAIL_THICKNESS = 1.8
+#: Length of a dash, and of a gap, of a dashed trail, as a share of the
+#: diagonal of the robots' box.
+TRAIL_DASH = 0.015
+#: Most points kept of a trail (a longer path is subsampled evenly).
+TRAIL_POINTS = 1500
+#: The ghost's depth bias behind its arm, in OpenGL polygon-offset factor
+#: (times the surface's depth slope) and units (times the depth buffer's
+#: resolution).
+GHOST_DEPTH_BIAS = (2.0, 8.0)
+#: Vertical field of view of the camera, in degrees.
+CAMERA_FOV = 30.0
+#: Near and far clipping distances of the camera, m (meshcat's near, 0.01 m,
+#: wastes the depth buffer's resolution on the first centimetres).
+CAMERA_CLIP = (0.05, 100.0)
+#: CSS colour of the page behind the scene (one colour, so that what is drawn
+#: is told from it by comparison).
+BACKGROUND = "#f5f5f5"
 #: Narrowest width / height the framing keeps everything in view for.
 DEFAULT_ASPECT = 4.0 / 3.0
 #: Direction from the scene towards the camera: front (+x), a little to the
 #: left of the row of robots (-y), above (+z); normalised where used.
 VIEW_DIRECTION = (1.0, -0.35, 0.75)
 #: Distance factor over the tightest framing (room around the robots).
-FRAMING_MARGIN = 1.1
+FRAMING_MARGIN = 1.08
 #: Configurations sampled per trajectory for the bounding box.
 BOUNDS_SAMPLES = 200
 #: Label image, in px (powers of two, as WebGL textures like them): one
@@ -69,8 +130,9 @@ LABEL_IMAGE = (1024, 128)
 #: label would not fit its width).
 LABEL_FONT_PX = 80
 #: A label board is this share of the distance to the nearest other labelled
-#: robot wide (between 0.4 and 1.2 m), so neighbouring labels never touch;
-#: every board of a scene has the width of the narrowest.
+#: robot wide (of its robot's footprint when alone; between 0.2 and 1.2 m),
+#: so neighbouring labels never touch; every board of a scene has the width
+#: of the narrowest.
 LABEL_ROOM = 0.8
 #: Gap between the top of a robot's reach and the bottom of its label, m.
 LABEL_CLEARANCE = 0.05
@@ -79,6 +141,8 @@ FLOOR_COLOR = 0xD8D8D8
 FLOOR_MARGIN = 0.4
 #: Thickness of the floor board, m (its top is the floor).
 FLOOR_THICKNESS = 0.01
+#: id of the legend's element in the standalone page.
+LEGEND_ID = "robust-ctrl-legend"
 
 
 def trajectory_of(robot: RobotModel, log: SimulationLog, reference: bool = False):
@@ -157,17 +221,28 @@ def _label_image(text: str, font: _Font) -> bytes:
     return buffer.getvalue()
 
 
+def _rgb_int(rgba: Sequence[float]) -> int:
+    """0xRRGGBB of an RGB(A) in [0, 1]."""
+    r, g, b = (round(255 * float(c)) for c in rgba[:3])
+    return (r << 16) | (g << 8) | b
+
+
 class _SceneVisualizer(MeshcatVisualizer):
     """Pinocchio's visualizer, drawing meshes from their loaded triangles.
 
     Args:
         meshes: The scene's cache, mesh file -> triangles, filled on first use.
         *args: As :class:`MeshcatVisualizer`.
+        ghost: Draw every visual with its depth biased behind (and not
+            written over) what is at the same place: see the module's notes.
     """
 
-    def __init__(self, meshes: dict[tuple[str, bytes], Any], *args: Any) -> None:
+    def __init__(
+        self, meshes: dict[tuple[str, bytes], Any], *args: Any, ghost: bool = False
+    ) -> None:
         super().__init__(*args)
         self._meshes = meshes
+        self._ghost = ghost
 
     def loadMeshFromFile(  # noqa: N802 - Pinocchio's method
         self, geometry_object: pin.GeometryObject
@@ -189,6 +264,182 @@ class _SceneVisualizer(MeshcatVisualizer):
             self._meshes[key] = triangles
         return self._meshes[key]
 
+    def loadViewerGeometryObject(  # noqa: N802 - Pinocchio's method
+        self,
+        geometry_object: pin.GeometryObject,
+        geometry_type: pin.GeometryType,
+        color: Any = None,
+    ) -> None:
+        """Pinocchio's, but a ghost's material carries the depth bias."""
+        shape = geometry_object.geometry
+        drawn = None
+        if self._ghost:
+            if hasattr(shape, "tri_indices"):
+                drawn = self.loadMeshFromFile(geometry_object)
+            elif hasattr(shape, "getNodeType"):  # a primitive (coal shape)
+                drawn = self.loadPrimitive(geometry_object)
+        if drawn is None or isinstance(drawn, mg.Object):
+            super().loadViewerGeometryObject(geometry_object, geometry_type, color)
+            return
+        rgba = geometry_object.meshColor if color is None else color
+        factor, units = GHOST_DEPTH_BIAS
+        material = mg.MeshPhongMaterial(
+            color=_rgb_int(rgba),
+            opacity=float(rgba[3]),
+            transparent=True,
+            depthWrite=False,
+            polygonOffset=True,
+            polygonOffsetFactor=factor,
+            polygonOffsetUnits=units,
+        )
+        node = self.viewer[self.getViewerNodeName(geometry_object, geometry_type)]
+        node.set_object(drawn, material)
+
+
+def tool_frame(robot: RobotModel) -> str:
+    """The frame a replay's trails follow unless told: the arm's tip.
+
+    Of the frames on the model's last joint (the end of its last chain), the
+    one farthest from that joint, the last such in the model (``tool0`` on
+    the SCARA and the UR5, ``panda_hand_tcp`` on the Panda).
+
+    Args:
+        robot: The robot.
+
+    Returns:
+        The frame's name.
+    """
+    model = robot.model
+    last = model.njoints - 1
+    best, reach = model.frames[len(model.frames) - 1].name, -1.0
+    for frame in model.frames:
+        if frame.parentJoint != last:
+            continue
+        distance = float(np.linalg.norm(frame.placement.translation))
+        if distance >= reach - 1e-12:
+            best, reach = frame.name, distance
+    return best
+
+
+def magnified(desired: FloatArray, actual: FloatArray, factor: float) -> FloatArray:
+    """The actual path with its error magnified: desired + factor (actual - desired).
+
+    Args:
+        desired: Desired positions, shape (T, 3), m.
+        actual: Actual positions, shape (T, 3), m.
+        factor: Magnification of the error; >= 1 (1 draws it as it is).
+
+    Returns:
+        The positions to draw, shape (T, 3), m.
+
+    Raises:
+        ConfigurationError: If the shapes differ or factor < 1.
+    """
+    factor = _magnification(factor)
+    if desired.shape != actual.shape:
+        raise ConfigurationError(
+            f"desired and actual paths must have one shape, got {desired.shape} "
+            f"and {actual.shape}"
+        )
+    return desired + factor * (actual - desired)
+
+
+def _magnification(factor: Any) -> float:
+    if (
+        isinstance(factor, bool)
+        or not isinstance(factor, int | float | np.floating | np.integer)
+        or not np.isfinite(factor)
+        or factor < 1.0
+    ):
+        raise ConfigurationError(f"magnification must be a number >= 1, got {factor!r}")
+    return float(factor)
+
+
+def _tube(
+    points: FloatArray, radius: float, dash: float | None = None, sides: int = 6
+) -> Any:
+    """A tube of ``radius`` m along ``points`` (T, 3), as triangles.
+
+    Args:
+        points: The path, shape (T, 3), m; kept at most one a radius apart
+            along it (and its last).
+        radius: Tube radius, m.
+        dash: Length of each dash and of each gap, m, along the path; None
+            for a solid tube (also when the path is too coarse for dashes).
+        sides: Vertices per ring.
+
+    Returns:
+        The tube's geometry (a sphere where the path is one point).
+    """
+    keep = np.concatenate(
+        [[True], np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-6]
+    )
+    points = points[keep]
+    if points.shape[0] < 2:
+        return mg.Sphere(radius)
+    # one point per radius of path at most: finer wiggles do not show on a
+    # tube that thick, and each point costs a ring of triangles in the page
+    length = np.concatenate(
+        [[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+    )
+    step = np.floor(length / radius)
+    kept = np.concatenate([[True], step[1:] != step[:-1]])
+    kept[-1] = True
+    points = points[kept]
+    if points.shape[0] < 2:
+        return mg.Sphere(radius)
+    pieces = [points]
+    if dash is not None:
+        length = np.concatenate(
+            [[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+        )
+        # a few points per dash, so that every dash is drawn and as long
+        fine = np.union1d(length, np.arange(0.0, length[-1], dash / 3))
+        points = np.column_stack([np.interp(fine, length, x) for x in points.T])
+        length = fine
+        drawn = np.floor(length / dash) % 2 == 0
+        runs = np.split(np.arange(points.shape[0]), np.flatnonzero(np.diff(drawn)) + 1)
+        dashes = [points[run] for run in runs if drawn[run[0]] and run.size >= 2]
+        pieces = dashes or pieces
+    vertices, faces, count = [], [], 0
+    for piece in pieces:
+        rings = _rings(piece, radius, sides)
+        for i in range(piece.shape[0] - 1):
+            for k in range(sides):
+                a, b = count + i * sides + k, count + i * sides + (k + 1) % sides
+                faces += [(a, b, a + sides), (b, b + sides, a + sides)]
+        vertices.append(rings)
+        count += rings.shape[0]
+    return mg.TriangularMeshGeometry(
+        np.concatenate(vertices).astype(np.float32), np.array(faces)
+    )
+
+
+def _rings(points: FloatArray, radius: float, sides: int) -> FloatArray:
+    """Rings of ``sides`` vertices around each of ``points`` (T, 3): (T sides, 3).
+
+    Each ring is turned as little as possible from the previous one
+    (projected onto the new tangent), so the tube never twists flat.
+    """
+    tangents = np.gradient(points, axis=0)
+    tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
+    seed = np.eye(3)[int(np.argmin(np.abs(tangents[0])))]
+    normal = np.cross(tangents[0], seed)
+    normal /= np.linalg.norm(normal)
+    angles = 2 * np.pi * np.arange(sides) / sides
+    rings = []
+    for point, tangent in zip(points, tangents, strict=True):
+        projected = normal - (normal @ tangent) * tangent
+        if np.linalg.norm(projected) > 1e-9:
+            normal = projected / np.linalg.norm(projected)
+        binormal = np.cross(tangent, normal)
+        rings.append(
+            point
+            + radius
+            * (np.outer(np.cos(angles), normal) + np.outer(np.sin(angles), binormal))
+        )
+    return np.concatenate(rings)
+
 
 def _translation(offset: FloatArray) -> FloatArray:
     transform = np.eye(4)
@@ -209,6 +460,54 @@ def _box_corners(lo: FloatArray, hi: FloatArray) -> FloatArray:
     return np.array([[(lo, hi)[(i >> k) & 1][k] for k in range(3)] for i in range(8)])
 
 
+def visual_bounds(
+    model: pin.Model,
+    visual_model: pin.GeometryModel,
+    q: FloatArray,
+    name: str = "q",
+) -> FloatArray:
+    """Axis-aligned box of a robot's visuals over configurations ``q``.
+
+    From the geometry placements (``pin.forwardKinematics`` then
+    ``pin.updateGeometryPlacements``) of up to ``BOUNDS_SAMPLES``
+    configurations, each visual's local box moved to its placement.
+
+    Args:
+        model: The robot's kinematic model.
+        visual_model: Its visual geometry.
+        q: Configurations, shape (T, nq).
+        name: What ``q`` is called in errors.
+
+    Returns:
+        [lo, hi], shape (2, 3), m, in the robot's base frame.
+
+    Raises:
+        ConfigurationError: If ``q`` is not (T, nq) with T >= 1.
+    """
+    q = np.asarray(q, dtype=float)
+    if q.ndim != 2 or q.shape[1] != model.nq or q.shape[0] == 0:
+        raise ConfigurationError(
+            f"{name} must have shape (T, {model.nq}) with T >= 1, got {q.shape}"
+        )
+    rows = np.unique(np.linspace(0, q.shape[0] - 1, BOUNDS_SAMPLES).astype(int))
+    data = model.createData()
+    geometry_data = pin.GeometryData(visual_model)
+    local = []
+    for geometry in visual_model.geometryObjects:
+        geometry.geometry.computeLocalAABB()
+        # Pinocchio loads a mesh already scaled by meshScale
+        box = geometry.geometry.aabb_local
+        local.append(_box_corners(box.min_, box.max_))
+    points = []
+    for row in rows:
+        pin.forwardKinematics(model, data, q[row])
+        pin.updateGeometryPlacements(model, data, visual_model, geometry_data)
+        for corners, placement in zip(local, geometry_data.oMg, strict=True):
+            points.append(corners @ placement.rotation.T + placement.translation)
+    cloud = np.concatenate(points)
+    return np.array([cloud.min(axis=0), cloud.max(axis=0)])
+
+
 class RobotScene:
     """One Meshcat scene holding one or more robots.
 
@@ -223,6 +522,10 @@ class RobotScene:
         shift: Translation :meth:`frame` applied to the scene, shape (3,), m.
         floor_height: Height of the floor :meth:`frame` laid, m, in the
             viewer's frame; None before.
+        legend: The legend's entries, in order: (kind, CSS colour, text),
+            kind "arm", "ghost", "path", "dashed" (a dashed path) or "note"
+            (text only); drawn by :meth:`static_html`.
+        title: The legend's first line ("" for none).
     """
 
     def __init__(self, viewer: meshcat.Visualizer) -> None:
@@ -233,21 +536,36 @@ class RobotScene:
         self.shift: FloatArray = np.zeros(3)
         self.floor_height: float | None = None
         self._meshes: dict[tuple[str, bytes], Any] = {}
+        self._trails: dict[str, FloatArray] = {}
+        self._trail_style: dict[str, tuple[int, float, bool]] = {}
+        self.legend: list[tuple[str, str, str]] = []
+        self.title = ""
+        camera = self.viewer["/Cameras/default/rotated/<object>"]
+        camera.set_property("fov", CAMERA_FOV)
+        camera.set_property("near", CAMERA_CLIP[0])
+        camera.set_property("far", CAMERA_CLIP[1])
+        # meshcat's gradient is a texture format this three.js no longer
+        # draws (it came out black): hidden, the page's own colour shows
+        self.viewer["/Background"].set_property("visible", False)
 
     def add(
         self,
         name: str,
         robot: RobotModel,
-        color: tuple[float, float, float, float] | None = None,
+        color: Sequence[float] | None = None,
         offset: FloatArray | None = None,
+        ghost: bool = False,
     ) -> None:
         """Add a robot under node ``name``.
 
         Args:
             name: Scene node (one per robot), e.g. "smc"; no "/".
             robot: The robot; needs visual geometry.
-            color: RGBA override of every visual, e.g. a translucent ghost.
+            color: RGBA override of every visual, e.g. a translucent ghost;
+                None keeps the URDF's colours.
             offset: Translation of this robot's base in the scene, shape (3,), m.
+            ghost: Draw it as a ghost: its depth biased behind whatever it
+                coincides with (see the module's notes), never hiding it.
 
         Raises:
             ValueError: If the robot has no visual geometry, the name is used
@@ -262,7 +580,11 @@ class RobotScene:
                 f"name must be a non-empty node name without '/', got {name!r}"
             )
         viz = _SceneVisualizer(
-            self._meshes, robot.model, robot.collision_model, robot.visual_model
+            self._meshes,
+            robot.model,
+            robot.collision_model,
+            robot.visual_model,
+            ghost=ghost,
         )
         viz.initViewer(viewer=self.viewer)
         viz.loadViewerModel(
@@ -278,6 +600,63 @@ class RobotScene:
         for name, q in configurations.items():
             viz = self._robot(name)
             viz.display(as_vector(f"configurations[{name!r}]", q, viz.model.nq))
+
+    def trail(
+        self,
+        name: str,
+        points: FloatArray,
+        color: int,
+        offset: FloatArray | None = None,
+        thickness: float = 1.0,
+        dashed: bool = False,
+    ) -> None:
+        """Draw a path as a thin tube of unlit ``color`` under ``trails/name``.
+
+        Args:
+            name: Trail node, e.g. "smc_desired"; no "/".
+            points: The path, shape (T, 3), m, in its robot's base frame.
+            color: 0xRRGGBB.
+            offset: The robot's base offset, shape (3,), m (as in :meth:`add`).
+            thickness: Tube radius in :data:`TRAIL_RADIUS` times the
+                diagonal of the robots' box (known at :meth:`frame`); > 0.
+            dashed: Draw it in dashes of :data:`TRAIL_DASH` times that
+                diagonal (a desired path over which an actual one shows).
+
+        Raises:
+            ConfigurationError: If points is not (T, 3) with T >= 1, finite.
+        """
+        points = np.asarray(points, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
+            raise ConfigurationError(
+                f"points must have shape (T, 3) with T >= 1, got {points.shape}"
+            )
+        if not np.all(np.isfinite(points)):
+            raise ConfigurationError("points must be finite")
+        if not name or "/" in name:
+            raise ConfigurationError(
+                f"name must be a non-empty node name without '/', got {name!r}"
+            )
+        rows = np.unique(np.linspace(0, points.shape[0] - 1, TRAIL_POINTS).astype(int))
+        base = np.zeros(3) if offset is None else as_vector("offset", offset, 3)
+        self._trails[name] = points[rows] + base
+        self._trail_style[name] = (
+            color,
+            as_positive("thickness", thickness),
+            dashed,
+        )
+
+    def _draw_trails(self, diagonal: float) -> None:
+        for name, points in self._trails.items():
+            color, thickness, dashed = self._trail_style[name]
+            tube = _tube(
+                points,
+                thickness * TRAIL_RADIUS * diagonal,
+                TRAIL_DASH * diagonal if dashed else None,
+            )
+            node = self.viewer[f"trails/{name}"]
+            node.set_object(tube, mg.MeshBasicMaterial(color=color))
+            if isinstance(tube, mg.Sphere):
+                node.set_transform(_translation(points[0]))
 
     def _robot(self, name: str) -> MeshcatVisualizer:
         if name not in self.robots:
@@ -348,9 +727,7 @@ class RobotScene:
     def bounds(self, trajectories: Mapping[str, FloatArray]) -> dict[str, FloatArray]:
         """Axis-aligned box of each robot's visuals over its trajectory.
 
-        From the geometry placements (``pin.forwardKinematics`` then
-        ``pin.updateGeometryPlacements``) of up to ``BOUNDS_SAMPLES``
-        configurations, each visual's local box moved to its placement.
+        As :func:`visual_bounds`, each robot's offset added.
 
         Args:
             trajectories: Robot name -> configurations, shape (T, nq).
@@ -359,36 +736,13 @@ class RobotScene:
             Robot name -> [lo, hi], shape (2, 3), m, in the scene before
             :attr:`shift` (robot offsets included).
         """
-        boxes = {}
+        boxes: dict[str, FloatArray] = {}
         for name, q in trajectories.items():
             viz = self._robot(name)
-            q = np.asarray(q, dtype=float)
-            if q.ndim != 2 or q.shape[1] != viz.model.nq or q.shape[0] == 0:
-                raise ConfigurationError(
-                    f"trajectories[{name!r}] must have shape (T, {viz.model.nq}) "
-                    f"with T >= 1, got {q.shape}"
-                )
-            rows = np.unique(np.linspace(0, q.shape[0] - 1, BOUNDS_SAMPLES).astype(int))
-            data = viz.model.createData()
-            geometry_data = pin.GeometryData(viz.visual_model)
-            local = []
-            for geometry in viz.visual_model.geometryObjects:
-                geometry.geometry.computeLocalAABB()
-                # Pinocchio loads a mesh already scaled by meshScale
-                box = geometry.geometry.aabb_local
-                local.append(_box_corners(box.min_, box.max_))
-            points = []
-            for row in rows:
-                pin.forwardKinematics(viz.model, data, q[row])
-                pin.updateGeometryPlacements(
-                    viz.model, data, viz.visual_model, geometry_data
-                )
-                for corners, placement in zip(local, geometry_data.oMg, strict=True):
-                    points.append(
-                        corners @ placement.rotation.T + placement.translation
-                    )
-            cloud = np.concatenate(points) + self._offsets[name]
-            boxes[name] = np.array([cloud.min(axis=0), cloud.max(axis=0)])
+            box = visual_bounds(
+                viz.model, viz.visual_model, q, f"trajectories[{name!r}]"
+            )
+            boxes[name] = box + self._offsets[name]
         return boxes
 
     def frame(
@@ -397,16 +751,18 @@ class RobotScene:
         labels: Mapping[str, str] | None = None,
         aspect: float = DEFAULT_ASPECT,
     ) -> None:
-        """Label the robots, lay a floor and point the camera to see them.
+        """Label the robots, draw the trails, lay a floor, point the camera.
 
-        The scene is shifted to put the centre of the robots' joint bounding
-        box at the origin the camera looks at; a floor is laid just under the
-        lowest point any robot reaches (meshcat's grid is hidden); each label
-        floats above its robot's reach, every label of the scene at one size;
-        the camera looks from ``VIEW_DIRECTION`` (front-above), at the
-        smallest distance at which every corner of the box and every label
-        lies inside meshcat's default view (``CAMERA_FOV`` vertical, width /
-        height >= ``aspect``), times ``FRAMING_MARGIN``.
+        A floor is laid just under the lowest point any robot or trail
+        reaches (meshcat's grid is hidden); each label floats above its
+        robot's reach, every label of the scene at one size; the trails
+        (:meth:`trail`) are drawn. The scene is shifted to put at the origin
+        the camera looks at the point whose view centres the joint bounding
+        box of the robots, their labels and the trails (seen along
+        ``VIEW_DIRECTION``, front-above); the camera is at the smallest
+        distance at which every corner of that box and every label lies
+        inside its view (``CAMERA_FOV`` vertical, width / height >=
+        ``aspect``), times ``FRAMING_MARGIN``.
 
         Args:
             trajectories: Robot name -> configurations, shape (T, nq).
@@ -420,8 +776,12 @@ class RobotScene:
         labels = dict(labels or {})
         back, right, up = _camera_axes(np.asarray(VIEW_DIRECTION))
         boxes = self.bounds(trajectories)
-        lo = np.min([box[0] for box in boxes.values()], axis=0)
-        hi = np.max([box[1] for box in boxes.values()], axis=0)
+        reach = [
+            *boxes.values(),
+            *(np.array([p.min(0), p.max(0)]) for p in self._trails.values()),
+        ]
+        lo = np.min([box[0] for box in reach], axis=0)
+        hi = np.max([box[1] for box in reach], axis=0)
         for name in labels:
             if name not in boxes:
                 raise ConfigurationError(
@@ -435,10 +795,19 @@ class RobotScene:
                 corners.append(
                     self._label(name, text, boxes[name], font, width, back, right, up)
                 )
-        self.shift = as_vector("shift", -(lo + hi) / 2, 3)
+        self._draw_trails(float(np.linalg.norm(hi - lo)))
+        points = np.concatenate(corners)
+        centre = (lo + hi) / 2
+        # centred on screen: the middle of the points' extent across the view
+        across = [(points - centre) @ axis for axis in (right, up)]
+        centre = centre + sum(
+            axis * (extent.min() + extent.max()) / 2
+            for axis, extent in zip((right, up), across, strict=True)
+        )
+        self.shift = as_vector("shift", -centre, 3)
         self.viewer.set_transform(_translation(self.shift))
         self._lay_floor(lo, hi)
-        relative = np.concatenate(corners) + self.shift
+        relative = points + self.shift
         half_v = np.tan(np.radians(CAMERA_FOV) / 2)
         depth = relative @ back
         distance = FRAMING_MARGIN * max(
@@ -475,7 +844,9 @@ class RobotScene:
             for i, a in enumerate(centres)
             for b in centres[i + 1 :]
         ]
-        return float(np.clip(LABEL_ROOM * min(gaps, default=1.5), 0.4, 1.2))
+        # alone, a label is as wide as its robot's footprint, not wider
+        alone = max(float(np.ptp(boxes[n][:, :2], axis=0).max()) for n in labelled)
+        return float(np.clip(LABEL_ROOM * min(gaps, default=alone), 0.2, 1.2))
 
     def _label(
         self,
@@ -549,8 +920,16 @@ class RobotScene:
         self._place_camera(self.camera_position)
 
     def static_html(self) -> str:
-        """A standalone HTML page of the scene and its animation (no server)."""
-        return str(self.viewer.static_html())
+        """A standalone HTML page of the scene, its animation and its legend.
+
+        meshcat's page inlines its viewer's script and every drawing
+        command: it plays with no server and fetches nothing. The legend is
+        a strip under the view (never over the robots); the view is sized to
+        the room left (meshcat sizes it to the whole window).
+        """
+        page = str(self.viewer.static_html())
+        head, tail = page.rsplit("</body>", 1)
+        return f"{head}{_page_additions(self.title, self.legend)}</body>{tail}"
 
     def save_html(self, path: str | Path) -> Path:
         """Write :meth:`static_html` to ``path`` and return it.
@@ -567,31 +946,91 @@ class RobotScene:
     def embed(self, height: int = 400) -> Any:
         """The standalone replay as notebook output that outlives the server.
 
-        The page is inlined in an ``<iframe srcdoc=...>``, so it plays after
-        the server has ended and after a reload of the saved notebook.
-
-        Args:
-            height: Height of the frame, in px; > 0 (it is as wide as the cell).
-
-        Returns:
-            An ``IPython.display.HTML`` object.
-
-        Raises:
-            ConfigurationError: If height is not a positive int, or IPython is
-                not installed.
+        As :func:`embed_page` of :meth:`static_html`.
         """
-        if isinstance(height, bool) or not isinstance(height, int) or height <= 0:
-            raise ConfigurationError(f"height must be an int > 0 (px), got {height!r}")
-        require("IPython", "notebooks", "RobotScene.embed")
-        from IPython.display import HTML
+        return embed_page(self.static_html(), height)
 
-        page = html.escape(self.static_html(), quote=True)
-        # IPython warns on a bare <iframe> (it suggests its IFrame, which
-        # needs a URL): a wrapping <div> keeps the page inline
-        return HTML(
-            f'<div><iframe srcdoc="{page}" style="width: 100%; height: {height}px; '
-            'border: none"></iframe></div>'
-        )
+
+#: Swatch of a legend entry, by kind: a block (arm), a translucent block
+#: with an outline (ghost), a line (path).
+_SWATCH = {
+    "arm": "width:14px;height:14px;background:{color}",
+    "ghost": "width:14px;height:14px;background:{color};opacity:0.5;"
+    "outline:1px solid {color}",
+    "path": "width:18px;height:4px;background:{color}",
+    "dashed": "width:18px;height:4px;background:repeating-linear-gradient("
+    "90deg,{color} 0 4px,transparent 4px 7px)",
+    "note": "display:none",
+}
+
+
+def _page_additions(title: str, entries: Sequence[tuple[str, str, str]]) -> str:
+    """The page's background, the legend strip and the view sized above it."""
+    rows = "".join(
+        '<span style="display:inline-flex;align-items:center;gap:5px;'
+        'margin-right:14px">'
+        '<span style="display:inline-block;flex:none;'
+        f'{_SWATCH[kind].format(color=color)}"></span>'
+        f"<span>{html.escape(text)}</span></span>"
+        for kind, color, text in entries
+    )
+    heading = f'<b style="margin-right:14px">{html.escape(title)}</b>' if title else ""
+    return f"""<style>
+body {{background: {BACKGROUND}; display: flex; flex-direction: column;
+    height: 100vh; margin: 0; overflow: hidden}}
+#meshcat-pane {{flex: 1 1 auto; min-height: 0; height: auto !important}}
+#{LEGEND_ID} {{flex: none; padding: 4px 8px; border-top: 1px solid #bbb;
+    background: #fff; color: #000; font: 13px/1.5 sans-serif}}
+</style>
+<div id="{LEGEND_ID}">{heading}{rows}</div>
+<script>
+(() => {{
+    // meshcat sizes its view to the window's height: here, to its pane's
+    const size = viewer.set_3d_pane_size.bind(viewer);
+    viewer.set_3d_pane_size = (w, h) =>
+        size(w, h === undefined ? viewer.dom_element.offsetHeight : h);
+    viewer.set_3d_pane_size();
+}})();
+</script>
+"""
+
+
+def _css(color: Sequence[float] | int) -> str:
+    """CSS ``#rrggbb`` of an RGB(A) in [0, 1] or of a 0xRRGGBB."""
+    value = color if isinstance(color, int) else _rgb_int(color)
+    return f"#{value:06x}"
+
+
+def embed_page(page: str, height: int = 400) -> Any:
+    """A standalone replay page as notebook output that outlives its server.
+
+    The page is inlined in an ``<iframe srcdoc=...>``, so it plays after
+    the server has ended and after a reload of the saved notebook, and the
+    notebook holds no link to the server.
+
+    Args:
+        page: The page (:meth:`RobotScene.static_html`, :func:`replay_page`).
+        height: Height of the frame, in px; > 0 (it is as wide as the cell).
+
+    Returns:
+        An ``IPython.display.HTML`` object.
+
+    Raises:
+        ConfigurationError: If height is not a positive int, or IPython is
+            not installed.
+    """
+    if isinstance(height, bool) or not isinstance(height, int) or height <= 0:
+        raise ConfigurationError(f"height must be an int > 0 (px), got {height!r}")
+    require("IPython", "notebooks", "RobotScene.embed")
+    from IPython.display import HTML
+
+    escaped = html.escape(page, quote=True)
+    # IPython warns on a bare <iframe> (it suggests its IFrame, which
+    # needs a URL): a wrapping <div> keeps the page inline
+    return HTML(
+        f'<div><iframe srcdoc="{escaped}" style="width: 100%; height: {height}px; '
+        'border: none"></iframe></div>'
+    )
 
 
 def _node_names(labels: list[str]) -> list[str]:
@@ -609,38 +1048,86 @@ def _node_names(labels: list[str]) -> list[str]:
 def replay_runs(
     viewer: meshcat.Visualizer,
     robot: RobotModel,
-    logs: dict[str, SimulationLog],
-    spacing: float = 1.2,
+    logs: Mapping[str, SimulationLog],
+    spacing: float | None = None,
     ghost: bool = True,
     rate: float = 1.0,
     fps: float = DEFAULT_FPS,
+    trails: bool = True,
+    magnification: float = 1.0,
+    tool: str | None = None,
+    colors: Sequence[Sequence[float]] = RUN_COLORS,
+    title: str | None = None,
 ) -> RobotScene:
     """Side-by-side replay of several runs of one robot, with reference ghosts.
 
-    Each arm is labelled with its key in ``logs``; frame 0 shows before Play
-    and the camera frames every arm over the whole replay.
+    Each arm is drawn in its own colour and labelled with its key in
+    ``logs``; the legend names every run, the ghost and the trails; frame 0
+    shows before Play and the camera frames every arm over the whole replay.
 
     Args:
         viewer: Connected Meshcat visualizer.
         robot: The robot of every log.
         logs: Label shown above the arm (e.g. "SMC (sgn)") -> log; one arm per
             label, ``spacing`` m apart along y.
-        spacing: Distance between arms, in m; > 0.
+        spacing: Distance between arms, in m; > 0. None: the widest of the
+            arms' reaches across the row (their visuals' y extent over the
+            run and its reference) plus ``ROW_GAP``.
         ghost: Also show a translucent arm following each run's reference.
         rate: Playback speed; > 0.
         fps: Animation frame rate; > 0.
+        trails: Also draw each run's tool path, desired (from q_ref) and
+            actual (from q), over the whole run.
+        magnification: The actual path is drawn at desired + magnification
+            (actual - desired); >= 1 (1: as it is). The arms are never
+            magnified.
+        tool: Frame whose path the trails draw; None: :func:`tool_frame`.
+        colors: RGBA of each run's arm, in turn (cycled).
+        title: The legend's first line; None: the robot and the duration.
 
     Returns:
         The scene, with the animation recorded. Its robot nodes are the
-        labels made node-safe (e.g. "smc_sgn"), ghosts "<node>_reference".
+        labels made node-safe (e.g. "smc_sgn"), ghosts "<node>_reference",
+        trails "trails/<node>_desired" and "trails/<node>_actual".
 
     Raises:
         ValueError: If the logs are empty, of another model, or not sampled
             at the same times.
+        ConfigurationError: On a bad spacing, magnification, tool or colour.
     """
     if not logs:
         raise ValueError("logs must hold at least one run")
+    if robot.visual_model is None or robot.visual_model.ngeoms == 0:
+        raise ValueError(f"robot {robot.name!r} has no visual geometry to show")
+    if spacing is None:
+        widths = [
+            np.ptp(
+                visual_bounds(
+                    robot.model,
+                    robot.visual_model,
+                    np.concatenate(
+                        [
+                            trajectory_of(robot, log, reference)[1]
+                            for reference in (False, True)
+                        ]
+                    ),
+                    f"logs[{label!r}]",
+                )[:, 1]
+            )
+            for label, log in logs.items()
+        ]
+        spacing = float(max(widths)) + ROW_GAP
     spacing = as_positive("spacing", spacing)
+    magnification = _magnification(magnification)
+    if trails and tool is None:
+        tool = tool_frame(robot)
+    palette = [tuple(float(c) for c in color) for color in colors]
+    if not palette or any(
+        len(c) != 4 or not all(0 <= x <= 1 for x in c) for c in palette
+    ):
+        raise ConfigurationError(
+            f"colors must be RGBA tuples in [0, 1], got {list(colors)!r}"
+        )
     scene = RobotScene(viewer)
     trajectories: dict[str, FloatArray] = {}
     labels: dict[str, str] = {}
@@ -654,13 +1141,113 @@ def replay_runs(
         elif t.shape != times.shape or not np.allclose(t, times):
             raise ValueError(f"log {label!r} is not sampled at the same times")
         offset = np.array([0.0, spacing * i, 0.0])
-        scene.add(name, robot, offset=offset)
+        color = palette[i % len(palette)]
+        scene.add(name, robot, color=color, offset=offset)
+        scene.legend.append(("arm", _css(color), label))
         trajectories[name] = q
         labels[name] = label
+        q_ref = trajectory_of(robot, log, True)[1]
         if ghost:
-            scene.add(f"{name}_reference", robot, color=GHOST_COLOR, offset=offset)
-            trajectories[f"{name}_reference"] = trajectory_of(robot, log, True)[1]
+            scene.add(
+                f"{name}_reference", robot, GHOST_COLOR, offset=offset, ghost=True
+            )
+            trajectories[f"{name}_reference"] = q_ref
+        if trails:
+            assert tool is not None
+            desired = frame_positions(robot, tool, q_ref)
+            actual = frame_positions(robot, tool, q)
+            scene.trail(
+                f"{name}_desired",
+                desired,
+                DESIRED_TRAIL_COLOR,
+                offset,
+                DESIRED_TRAIL_THICKNESS,
+                dashed=True,
+            )
+            scene.trail(
+                f"{name}_actual",
+                magnified(desired, actual, magnification),
+                ACTUAL_TRAIL_COLOR,
+                offset,
+            )
     assert times is not None
+    if ghost:
+        scene.legend.append(
+            (
+                "ghost",
+                _css(GHOST_COLOR),
+                "reference q_d (ghost: seen where an arm leaves it)",
+            )
+        )
+    if trails:
+        scene.legend.append(
+            ("dashed", _css(DESIRED_TRAIL_COLOR), f"desired path of {tool}")
+        )
+        error = "" if magnification == 1.0 else f", error ×{magnification:g}"
+        scene.legend.append(
+            ("path", _css(ACTUAL_TRAIL_COLOR), f"actual path of {tool}{error}")
+        )
+    scene.legend.append(("note", "", "Play: Open Controls > Animations > play"))
+    duration = float(times[-1] - times[0])
+    scene.title = (
+        f"{robot.name}: {len(logs)} run{'s' * (len(logs) > 1)}, {duration:.3g} s"
+        if title is None
+        else title
+    )
     scene.frame(trajectories, labels)
     scene.animate(times, trajectories, rate, fps)
     return scene
+
+
+def replay_page(
+    robot: RobotModel, logs: Mapping[str, SimulationLog], **options: Any
+) -> str:
+    """The standalone page of :func:`replay_runs`, made on a private server.
+
+    A loopback :class:`~robust_ctrl.visualization.meshcat_server.MeshcatServer`
+    is started for the scene and closed before this returns; meshcat's
+    printed link to it (which a notebook would save) is not printed.
+
+    Args:
+        robot: The robot of every log.
+        logs: Label -> log, as :func:`replay_runs`.
+        **options: :func:`replay_runs`'s other options.
+
+    Returns:
+        The page (HTML text).
+    """
+    with MeshcatServer() as server, warnings.catch_warnings():
+        # meshcat's window drops its first ZeroMQ socket unclosed
+        warnings.simplefilter("ignore", ResourceWarning)
+        with contextlib.redirect_stdout(io.StringIO()):
+            viewer = meshcat.Visualizer(zmq_url=server.zmq_url)
+        try:
+            return replay_runs(viewer, robot, logs, **options).static_html()
+        finally:
+            viewer.window.zmq_socket.close(linger=0)
+
+
+def save_replay(
+    path: str | Path,
+    robot: RobotModel,
+    logs: Mapping[str, SimulationLog],
+    option: str = "path",
+    **options: Any,
+) -> Path:
+    """Write :func:`replay_page` to ``path`` (checked first) and return it.
+
+    Args:
+        path: The .html file to write (replaced atomically if it exists).
+        robot: The robot of every log.
+        logs: Label -> log, as :func:`replay_runs`.
+        option: Name of ``path`` in errors (e.g. ``"--replay"``).
+        **options: :func:`replay_runs`'s other options.
+
+    Raises:
+        ConfigurationError: If ``path`` cannot be written, naming ``option``.
+    """
+    destination = check_output_file(path, option)
+    page = replay_page(robot, logs, **options)
+    with atomic_write(destination) as handle:
+        handle.write(page)
+    return destination
