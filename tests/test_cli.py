@@ -436,6 +436,43 @@ def test_ctrl_c_exits_130_with_one_line():
     assert err.splitlines() == ["robust-ctrl: interrupted"]
 
 
+def test_ctrl_c_acts_within_two_seconds_inside_a_long_compiled_chunk(tmp_path):
+    # ten UR5 laws at a 1e-5 s physics step: one chunk of 4096 control
+    # instants takes about 10 s here, so a loop that handed back to Python
+    # only between chunks would take seconds to see the signal
+    process = subprocess.Popen(
+        [
+            *SCRIPT,
+            "track",
+            "--robot",
+            "ur5",
+            "--armature",
+            "0.05",
+            "--duration",
+            "60",
+            "--physics-step",
+            "1e-5",
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    # the design and set-up take about 1 s of CPU; at 3 s the loop runs
+    deadline = time.monotonic() + 120.0
+    while cpu_seconds(process.pid) < 3.0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert process.poll() is None, process.stderr.read()
+    sent = time.monotonic()
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=60)
+    waited = time.monotonic() - sent
+    assert process.returncode == 130, err
+    assert err.splitlines()[-1] == "robust-ctrl: interrupted"
+    # the loop hands back every 0.05 s of wall time; 2 s allows a busy machine
+    assert waited < 2.0, waited
+
+
 def on_a_terminal(argv):
     """Run with stderr on a pseudo-terminal; (exit status, what stderr showed)."""
     main, child = pty.openpty()

@@ -2,9 +2,11 @@
 
 :mod:`.extension` is the one module that imports the extension
 ``robust_ctrl.native._stepper``, built by ``setup.py`` from the C++ beside it
-(``module.cpp``: the bindings; ``common.hpp``, ``body.hpp``, ``stepper.hpp``,
-``loop.hpp``; ``law.hpp``: the interface every law's compiled twin
-``robust_ctrl/controllers/<law>.hpp`` implements).
+(``module.cpp``: the bindings; ``dynamics``: Pinocchio over the engine's joint
+types; ``body``, ``stepper``, ``loop``: the model, the physics, the closed
+loop; ``common.hpp``, ``pybind.hpp``; ``law.hpp``: the interface every law's
+compiled twin ``robust_ctrl/controllers/<law>.hpp`` implements), one
+translation unit per ``.cpp`` and one for the laws (docs/building.md).
 """
 
 from robust_ctrl.native.extension import (

@@ -12,20 +12,14 @@
 #include <string>
 
 #include <Eigen/Dense>
-#include <pybind11/numpy.h>
-#include <pybind11/pybind11.h>
 
 namespace robust_ctrl_native {
-
-namespace py = pybind11;
 
 using Vector = Eigen::VectorXd;
 using Vector3 = Eigen::Vector3d;
 using Matrix3 = Eigen::Matrix3d;
 using Rows = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using RowsIn = Eigen::Map<const Rows>;
-// written in place: must already be C-contiguous float64 and writeable
-using LogArray = py::array_t<double, py::array::c_style>;
 
 inline void check_size(const char *name, Eigen::Index got, Eigen::Index expected) {
   if (got != expected)

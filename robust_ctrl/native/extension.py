@@ -15,6 +15,7 @@ This module sits below the engines and the controllers: it imports neither.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
@@ -77,7 +78,8 @@ def model_unsupported(model: pin.Model) -> str | None:
     if _stepper is None:
         return (
             "the extension robust_ctrl.native._stepper was not built (no C++17 "
-            "compiler at install time?); reinstall with one to enable it"
+            "compiler at install time?); reinstall with one, or from the wheel "
+            "(docs/building.md), to enable it"
         )
     for j in range(1, model.njoints):
         kind = model.joints[j].shortname()
@@ -201,18 +203,69 @@ def compiled_loop(
     if python is not None:
         groups.append(_stepper.CallbackGroup(python))
     seen_q, seen_dq, seen_reference = (None, None, None) if seen is None else seen
-    return _stepper.ControlLoop(
-        stepper,
-        groups,
-        limits,
-        speed,
-        period,
-        instants,
-        measure=measure,
-        seen_q=seen_q,
-        seen_dq=seen_dq,
-        seen_reference=seen_reference,
+    return SlicedLoop(
+        _stepper.ControlLoop(
+            stepper,
+            groups,
+            limits,
+            speed,
+            period,
+            instants,
+            measure=measure,
+            seen_q=seen_q,
+            seen_dq=seen_dq,
+            seen_reference=seen_reference,
+        )
     )
+
+
+#: Wall time the compiled loop walks before it hands back to Python, in s.
+#: Python acts on a signal (Ctrl-C) only between calls into the extension,
+#: and a chunk of a heavy batch takes seconds; slices this long keep the
+#: promise of a Ctrl-C acted on within 0.2 s with room for a loaded machine.
+SLICE_SECONDS = 0.05
+
+
+class SlicedLoop:
+    """The compiled loop, walked in slices of about :data:`SLICE_SECONDS`.
+
+    The same ``run`` as ``_stepper.ControlLoop`` (see :func:`compiled_loop`):
+    a slice ends only between two rows, where the loop would go on with the
+    next row anyway, so the arithmetic is the unsliced loop's to the bit.
+    The rows per slice follow the measured time of the last slice.
+
+    Args:
+        loop: The extension's ``ControlLoop``.
+    """
+
+    def __init__(self, loop: Any) -> None:
+        self._loop = loop
+        self._rows = 16
+
+    def run(
+        self,
+        j0: int,
+        j1: int,
+        base: int,
+        q_ref: FloatArray,
+        dq_ref: FloatArray,
+        ddq_ref: FloatArray,
+    ) -> tuple[int, int, float]:
+        """Walk chunk rows ``j0`` to ``j1 - 1`` until an event, in slices.
+
+        Returns:
+            ``(row, event, peak)`` as ``ControlLoop.run`` returns them.
+        """
+        j = j0
+        while True:
+            stop = min(j1, j + self._rows)
+            started = time.perf_counter()
+            j, event, peak = self._loop.run(j, stop, base, q_ref, dq_ref, ddq_ref)
+            if event != 0 or j >= j1:
+                return j, event, peak
+            elapsed = time.perf_counter() - started
+            wanted = self._rows * SLICE_SECONDS / max(elapsed, 1e-9)
+            self._rows = max(1, min(2 * self._rows, int(wanted)))
 
 
 def _axis(joint) -> FloatArray:

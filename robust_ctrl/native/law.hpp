@@ -5,8 +5,9 @@
 // and repeats its numpy batch (LawBatch.compute / advance) operation for
 // operation, so that a run is the Python loop's to the last bit (a test holds
 // them together; tanh switching: to 1e-12, libm's tanh against numpy's).
-// setup.py includes every robust_ctrl/controllers/*.hpp: a new law is its
-// header and one REGISTER_LAW line, no other C++ edit.
+// setup.py compiles every robust_ctrl/controllers/*.hpp, in one translation
+// unit of their own: a new law is its header and one REGISTER_LAW line, no
+// other C++ edit.
 //
 // Interface (stable; additions only):
 //   class MyLaw : public Law {
@@ -30,7 +31,7 @@
 // the run's last instant) advance with the control period dt. A stateful
 // law's state row (nv,) is the Python batch's own array, written in place;
 // the loop logs it before advance. A law that needs the nominal model gets
-// it as spec.nominal (a Body, non-null) and keeps its own pinocchio::Data.
+// it as spec.nominal (a Body, non-null) and keeps its own BodyData.
 #pragma once
 
 #include <functional>
@@ -128,22 +129,22 @@ class Law {
 };
 
 // RNEA on the nominal model at one run's measured state, for model-based
-// laws (u_eq of SMC, computed torque): its own pinocchio::Data per law.
+// laws (u_eq of SMC, computed torque): its own BodyData per law.
 class NominalDynamics {
  public:
   explicit NominalDynamics(const LawSpec &spec)
-      : body_(spec.nominal), data_(spec.nominal_body().model()) {}
+      : body_(spec.nominal), data_(spec.nominal_body()) {}
 
   // tau = RNEA(q, dq, ddq) of the nominal model, (nv,); valid until the next call.
   const Vector &inverse(const Point &x, const Vector &ddq) {
     q_ = Eigen::Map<const Vector>(x.q, x.nq);
     v_ = Eigen::Map<const Vector>(x.dq, x.nv);
-    return pinocchio::rnea(body_->model(), data_, q_, v_, ddq);
+    return body_->inverse(data_, q_, v_, ddq);
   }
 
  private:
   std::shared_ptr<Body> body_;
-  pinocchio::Data data_;
+  BodyData data_;
   Vector q_, v_;
 };
 

@@ -1,8 +1,9 @@
 // Compiled physics: robust_ctrl.engine.physics.PythonPhysics's fixed step and
-// robust_ctrl.engine.auto_step's automatic one in C++, the same arithmetic in the same order, so that a run stays what the
-// Python engine gives to the last bits where both compile ABA alike (a test
-// holds them together). One call per control period, substeps included, for
-// a batch of runs whose plants may differ (a campaign's draws).
+// robust_ctrl.engine.auto_step's automatic one in C++, the same arithmetic in
+// the same order, so that a run stays what the Python engine gives to the
+// last bits where both compile ABA alike (a test holds them together). One
+// call per control period, substeps included, for a batch of runs whose
+// plants may differ (a campaign's draws). Defined in stepper.cpp.
 #pragma once
 
 #include <algorithm>
@@ -21,6 +22,7 @@
 
 #include "body.hpp"
 #include "common.hpp"
+#include "pybind.hpp"
 
 namespace robust_ctrl_native {
 
@@ -72,43 +74,14 @@ struct PlantModel {
   double smoothing = 0.0;  // 0: sgn; else the tanh velocity scale
 };
 
-// What one thread needs to step one run: a Data per plant and the stages.
+// What one thread needs to step one run: a BodyData per plant and the stages.
 struct Workspace {
-  explicit Workspace(const std::vector<PlantModel> &plants) {
-    const pinocchio::Model &model = plants.front().body->model();
-    for (const PlantModel &p : plants) datas.emplace_back(p.body->model());
-    q.resize(model.nq);
-    stage_q.resize(model.nq);
-    q_new.resize(model.nq);
-    for (Vector *work : {&v, &torque, &applied, &a1, &a2, &a3, &a4, &v2, &v3, &v4, &a5, &a6,
-                         &a7, &v5, &v6, &v_new, &held, &e_q, &e_v})
-      work->resize(model.nv);
-  }
-  std::vector<pinocchio::Data> datas;
+  explicit Workspace(const std::vector<PlantModel> &plants);
+  std::vector<BodyData> datas;
   Vector q, stage_q, v, torque, applied, a1, a2, a3, a4, v2, v3, v4;
   // the automatic step's further stages (robust_ctrl.engine.auto_step)
   Vector q_new, a5, a6, a7, v5, v6, v_new, held, e_q, e_v;
 };
-
-// Dormand-Prince 5(4), robust_ctrl.engine.auto_step's coefficients and constants:
-// the same doubles (each quotient rounded once, here as there).
-namespace dp {
-constexpr double C2 = 1.0 / 5.0, C3 = 3.0 / 10.0, C4 = 4.0 / 5.0, C5 = 8.0 / 9.0;
-constexpr double A21 = 1.0 / 5.0;
-constexpr double A31 = 3.0 / 40.0, A32 = 9.0 / 40.0;
-constexpr double A41 = 44.0 / 45.0, A42 = -56.0 / 15.0, A43 = 32.0 / 9.0;
-constexpr double A51 = 19372.0 / 6561.0, A52 = -25360.0 / 2187.0, A53 = 64448.0 / 6561.0,
-                 A54 = -212.0 / 729.0;
-constexpr double A61 = 9017.0 / 3168.0, A62 = -355.0 / 33.0, A63 = 46732.0 / 5247.0,
-                 A64 = 49.0 / 176.0, A65 = -5103.0 / 18656.0;
-constexpr double B1 = 35.0 / 384.0, B3 = 500.0 / 1113.0, B4 = 125.0 / 192.0,
-                 B5 = -2187.0 / 6784.0, B6 = 11.0 / 84.0;
-constexpr double E1 = 71.0 / 57600.0, E3 = -71.0 / 16695.0, E4 = 71.0 / 1920.0,
-                 E5 = -17253.0 / 339200.0, E6 = 22.0 / 525.0, E7 = -1.0 / 40.0;
-constexpr double SAFETY = 0.9, SHRINK = 0.2, GROW = 5.0;
-constexpr double LAND = 1.0 - 1e-6;
-constexpr int CROSSING_DIVISIONS = 100;
-}  // namespace dp
 
 // One run's automatic-step record: the next trial step and
 // (periods, min, max, total, limit hits, rejected) substeps.
@@ -124,62 +97,7 @@ class Stepper {
           const std::vector<int> &plant_of_run, bool rk4, bool hold_sign, bool euclidean,
           double h, int substeps, int threads, LogArray log_q, LogArray log_dq,
           LogArray log_tau, bool auto_step, double q_tolerance, double dq_tolerance,
-          int max_substeps)
-      : rk4_(rk4),
-        hold_sign_(hold_sign),
-        euclidean_(euclidean),
-        h_(h),
-        substeps_(substeps),
-        threads_(threads),
-        logs_(log_q, log_dq, log_tau),
-        plant_of_run_(plant_of_run),
-        auto_step_(auto_step),
-        q_tol_(q_tolerance),
-        dq_tol_(dq_tolerance),
-        max_substeps_(max_substeps) {
-    if (bodies.empty()) throw std::invalid_argument("bodies must hold at least one plant");
-    if (auto_step && (!rk4 || !hold_sign))
-      throw std::invalid_argument("the automatic step is Runge-Kutta with the sign held");
-    if (auto_step && !(q_tolerance > 0.0 && dq_tolerance > 0.0 && max_substeps >= 1))
-      throw std::invalid_argument("the automatic step needs tolerances > 0, max_substeps >= 1");
-
-    if (threads < 1) throw std::invalid_argument("threads must be >= 1");
-    if (substeps < 1) throw std::invalid_argument("substeps must be >= 1");
-    const auto count = static_cast<Eigen::Index>(bodies.size());
-    check_size("viscous rows", viscous.rows(), count);
-    check_size("coulomb rows", coulomb.rows(), count);
-    check_size("smoothing_velocity", smoothing_velocity.size(), count);
-    const Body &first = *bodies.front();
-    for (Eigen::Index p = 0; p < count; ++p) {
-      const auto &body = bodies[static_cast<std::size_t>(p)];
-      if (!body || !body->same_joints(first))
-        throw std::invalid_argument("every plant of a batch must have the same joints");
-      check_size("viscous columns", viscous.cols(), first.nv());
-      check_size("coulomb columns", coulomb.cols(), first.nv());
-      plants_.push_back(
-          {body, viscous.row(p).transpose(), coulomb.row(p).transpose(), smoothing_velocity[p]});
-    }
-    check_size("plant_of_run", static_cast<Eigen::Index>(plant_of_run.size()), logs_.runs);
-    for (int p : plant_of_run)
-      if (p < 0 || p >= count)
-        throw std::invalid_argument("plant_of_run entries must lie in [0, " +
-                                    std::to_string(count) + ")");
-    check_size("log_q columns", logs_.q.shape(2), first.nq());
-    check_size("log_dq columns", logs_.dq.shape(2), first.nv());
-    check_size("log_tau columns", logs_.tau.shape(2), first.nv());
-    spaces_.reserve(static_cast<std::size_t>(threads));
-    for (int i = 0; i < threads; ++i) spaces_.emplace_back(plants_);
-    period_ = h * substeps;
-    floor_ = period_ / std::min(max_substeps, dp::CROSSING_DIVISIONS);
-    records_.assign(static_cast<std::size_t>(logs_.runs), AutoRecord{});
-    for (AutoRecord &r : records_) r.h = period_;
-    for (const PlantModel &p : plants_) {
-      bool any = false;
-      for (Eigen::Index i = 0; i < p.coulomb.size(); ++i) any = any || p.coulomb[i] != 0.0;
-      locates_.push_back(p.smoothing <= 0.0 && any);
-    }
-  }
-
+          int max_substeps);
 
   int nq() const { return plants_.front().body->nq(); }
   int nv() const { return plants_.front().body->nv(); }
@@ -195,265 +113,40 @@ class Stepper {
     return std::vector<long long>(r.totals, r.totals + 6);
   }
 
-
   // Integrates every run from log row k to row k + 1 (substeps fixed steps
   // under the held torques of row k); returns max |dq| of row k + 1 (NaN if
   // any is NaN). Runs are independent, so any thread count gives the same bits.
-  double advance(Eigen::Index k, double t) {
-    static_cast<void>(t);  // time enters only through disturbances, kept in Python
-    if (k < 0 || k + 1 >= logs_.instants)
-      throw std::invalid_argument("advance: k = " + std::to_string(k) + " outside [0, " +
-                                  std::to_string(logs_.instants - 1) + ")");
-    const Eigen::Index runs = logs_.runs, nq = this->nq(), nv = this->nv();
-    const RowsIn Q(logs_.q.data() + k * runs * nq, runs, nq);
-    const RowsIn V(logs_.dq.data() + k * runs * nv, runs, nv);
-    const RowsIn tau(logs_.tau.data() + k * runs * nv, runs, nv);
-    Eigen::Map<Rows> Q_next(logs_.q.mutable_data() + (k + 1) * runs * nq, runs, nq);
-    Eigen::Map<Rows> V_next(logs_.dq.mutable_data() + (k + 1) * runs * nv, runs, nv);
-    double peak = 0.0;
-    bool not_a_number = false;
-    {
-      py::gil_scoped_release release;
-      const auto run = [&](Eigen::Index b, Workspace &w) {
-        const auto p = static_cast<std::size_t>(plant_of_run_[static_cast<std::size_t>(b)]);
-        w.q = Q.row(b).transpose();
-        w.v = V.row(b).transpose();
-        if (auto_step_) {
-          auto_period(w, p, tau.row(b).data(), records_[static_cast<std::size_t>(b)]);
-        } else {
-          for (int i = 0; i < substeps_; ++i) {
-            w.torque = tau.row(b).transpose();
-            step_one(w, plants_[p], w.datas[p]);
-          }
-        }
-        Q_next.row(b) = w.q.transpose();
-        V_next.row(b) = w.v.transpose();
-      };
-      const int threads = usable_threads(static_cast<int>(std::min<Eigen::Index>(threads_, runs)));
-      if (threads > 1) {
-#ifdef _OPENMP
-        if (auto_step_) {
-          // runs take their own substeps: hand them out one at a time
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
-          for (Eigen::Index b = 0; b < runs; ++b) run(b, spaces_[omp_get_thread_num()]);
-        } else {
-#pragma omp parallel for num_threads(threads) schedule(static)
-          for (Eigen::Index b = 0; b < runs; ++b) run(b, spaces_[omp_get_thread_num()]);
-        }
-#endif
-      } else {
-        // no OpenMP construct at all: see usable_threads
-        for (Eigen::Index b = 0; b < runs; ++b) run(b, spaces_[0]);
-      }
-      for (Eigen::Index i = 0; i < V_next.size(); ++i) {
-        const double speed = std::abs(V_next.data()[i]);
-        if (std::isnan(speed))
-          not_a_number = true;
-        else if (speed > peak)
-          peak = speed;
-      }
-    }
-    return not_a_number ? std::numeric_limits<double>::quiet_NaN() : peak;
-  }
+  double advance(Eigen::Index k, double t);
 
  private:
   // Friction-loaded ABA at one stage; w.torque already holds a held Coulomb term.
-  void acceleration(Workspace &w, const PlantModel &plant, pinocchio::Data &data,
-                    const Vector &q, const Vector &v, Vector &out) const {
-    w.applied = w.torque - plant.viscous.cwiseProduct(v);
-    if (!hold_sign_)
-      for (Eigen::Index i = 0; i < v.size(); ++i)
-        w.applied[i] -= plant.coulomb[i] * coulomb_direction(plant.smoothing, v[i]);
-    out = pinocchio::aba(plant.body->model(), data, q, v, w.applied);
-  }
+  void acceleration(Workspace &w, const PlantModel &plant, BodyData &data,
+                    const Vector &q, const Vector &v, Vector &out) const;
 
   void integrate(const PlantModel &plant, const Vector &q, const Vector &dv,
-                 Vector &out) const {
-    if (euclidean_)
-      out = q + dv;
-    else
-      out = pinocchio::integrate(plant.body->model(), q, dv);
-  }
+                 Vector &out) const;
 
   // One fixed step of (w.q, w.v) in place, under w.torque.
-  void step_one(Workspace &w, const PlantModel &plant, pinocchio::Data &data) const {
-    if (hold_sign_)
-      for (Eigen::Index i = 0; i < w.v.size(); ++i)
-        w.torque[i] = w.torque[i] - plant.coulomb[i] * coulomb_direction(plant.smoothing, w.v[i]);
-    const double h = h_;
-    if (!rk4_) {  // semi-implicit Euler
-      acceleration(w, plant, data, w.q, w.v, w.a1);
-      w.v2 = w.v + h * w.a1;
-      integrate(plant, w.q, h * w.v2, w.stage_q);
-      w.q.swap(w.stage_q);
-      w.v.swap(w.v2);
-      return;
-    }
-    const double half = 0.5 * h, sixth = h / 6.0;
-    acceleration(w, plant, data, w.q, w.v, w.a1);
-    w.v2 = w.v + half * w.a1;
-    integrate(plant, w.q, half * w.v, w.stage_q);
-    acceleration(w, plant, data, w.stage_q, w.v2, w.a2);
-    w.v3 = w.v + half * w.a2;
-    integrate(plant, w.q, half * w.v2, w.stage_q);
-    acceleration(w, plant, data, w.stage_q, w.v3, w.a3);
-    w.v4 = w.v + h * w.a3;
-    integrate(plant, w.q, h * w.v3, w.stage_q);
-    acceleration(w, plant, data, w.stage_q, w.v4, w.a4);
-    integrate(plant, w.q, sixth * (w.v + 2.0 * (w.v2 + w.v3) + w.v4), w.stage_q);
-    w.v = w.v + sixth * (w.a1 + 2.0 * (w.a2 + w.a3) + w.a4);
-    w.q.swap(w.stage_q);
-  }
+  void step_one(Workspace &w, const PlantModel &plant, BodyData &data) const;
 
   // max |x| over x, NaN if any is NaN (np.max(np.abs(x))).
-  static double peak_of(const Vector &x) {
-    double top = 0.0;
-    for (Eigen::Index i = 0; i < x.size(); ++i) {
-      const double a = std::abs(x[i]);
-      if (std::isnan(a)) return a;
-      if (a > top) top = a;
-    }
-    return top;
-  }
+  static double peak_of(const Vector &x);
 
   // auto_step.error_ratio
-  double error_ratio(const Workspace &w, double h) const {
-    const double worst_q = peak_of(w.e_q) / q_tol_;
-    const double worst_v = peak_of(w.e_v) / dq_tol_;
-    if (!(std::isfinite(worst_q) && std::isfinite(worst_v)))
-      return std::numeric_limits<double>::quiet_NaN();
-    const double worst = worst_q >= worst_v ? worst_q : worst_v;
-    return worst * period_ / h;
-  }
+  double error_ratio(const Workspace &w, double h) const;
 
   // auto_step.step_factor
-  static double step_factor(double ratio) {
-    if (std::isnan(ratio)) return 1.0;
-    if (ratio <= 0.0) return dp::GROW;
-    const double factor = dp::SAFETY * std::pow(ratio, -0.25);
-    return factor > dp::GROW ? dp::GROW : (factor < dp::SHRINK ? dp::SHRINK : factor);
-  }
+  static double step_factor(double ratio);
 
   // auto_step.changed_sign, joint i
-  static bool changed_sign(double v1, double held, double coulomb) {
-    return coulomb != 0.0 && (held * v1 < 0.0 || (held == 0.0 && v1 != 0.0));
-  }
+  static bool changed_sign(double v1, double held, double coulomb);
 
   // auto_step.crossing_time
-  static double crossing_time(const Workspace &w, const PlantModel &plant, double h) {
-    double first = std::numeric_limits<double>::infinity();
-    for (Eigen::Index i = 0; i < w.v.size(); ++i) {
-      if (!changed_sign(w.v_new[i], w.held[i], plant.coulomb[i])) continue;
-      const double start = w.held[i] * w.v[i], end = w.held[i] * w.v_new[i];
-      const double at = w.held[i] == 0.0 ? 0.0 : h * (start / (start - end));
-      first = at < first ? at : first;
-    }
-    return first;
-  }
+  static double crossing_time(const Workspace &w, const PlantModel &plant, double h);
 
   // One control period of (w.q, w.v) in automatic substeps: auto_step.AutoStep.advance,
   // operation for operation.
-  void auto_period(Workspace &w, std::size_t p, const double *tau, AutoRecord &record) const {
-    using namespace dp;
-    const PlantModel &plant = plants_[p];
-    pinocchio::Data &data = w.datas[p];
-    const bool locates = locates_[p];
-    const double T = period_;
-    const Eigen::Index nv = w.v.size();
-    double done = 0.0;
-    long long taken = 0, rejected = 0;
-    bool hit = false;
-    for (Eigen::Index i = 0; i < nv; ++i) {
-      w.held[i] = coulomb_direction(plant.smoothing, w.v[i]);
-      w.torque[i] = tau[i] - plant.coulomb[i] * w.held[i];
-    }
-    acceleration(w, plant, data, w.q, w.v, w.a1);
-    double h = record.h;
-    while (true) {
-      const double remaining = T - done;
-      const double least = remaining / static_cast<double>(max_substeps_ - taken);
-      const bool forced = h < least;
-      if (forced) h = least;
-      const double wanted = h;
-      const bool last = h >= LAND * remaining;
-      if (last) h = remaining;
-      w.v2 = w.v + h * (A21 * w.a1);
-      integrate(plant, w.q, h * (A21 * w.v), w.stage_q);
-      acceleration(w, plant, data, w.stage_q, w.v2, w.a2);
-      w.v3 = w.v + h * (A31 * w.a1 + A32 * w.a2);
-      integrate(plant, w.q, h * (A31 * w.v + A32 * w.v2), w.stage_q);
-      acceleration(w, plant, data, w.stage_q, w.v3, w.a3);
-      w.v4 = w.v + h * (A41 * w.a1 + A42 * w.a2 + A43 * w.a3);
-      integrate(plant, w.q, h * (A41 * w.v + A42 * w.v2 + A43 * w.v3), w.stage_q);
-      acceleration(w, plant, data, w.stage_q, w.v4, w.a4);
-      w.v5 = w.v + h * (A51 * w.a1 + A52 * w.a2 + A53 * w.a3 + A54 * w.a4);
-      integrate(plant, w.q, h * (A51 * w.v + A52 * w.v2 + A53 * w.v3 + A54 * w.v4), w.stage_q);
-      acceleration(w, plant, data, w.stage_q, w.v5, w.a5);
-      w.v6 = w.v + h * (A61 * w.a1 + A62 * w.a2 + A63 * w.a3 + A64 * w.a4 + A65 * w.a5);
-      integrate(plant, w.q,
-                h * (A61 * w.v + A62 * w.v2 + A63 * w.v3 + A64 * w.v4 + A65 * w.v5),
-                w.stage_q);
-      acceleration(w, plant, data, w.stage_q, w.v6, w.a6);
-      w.v_new = w.v + h * (B1 * w.a1 + B3 * w.a3 + B4 * w.a4 + B5 * w.a5 + B6 * w.a6);
-      integrate(plant, w.q, h * (B1 * w.v + B3 * w.v3 + B4 * w.v4 + B5 * w.v5 + B6 * w.v6),
-                w.q_new);
-      acceleration(w, plant, data, w.q_new, w.v_new, w.a7);
-      w.e_q = h * (E1 * w.v + E3 * w.v3 + E4 * w.v4 + E5 * w.v5 + E6 * w.v6 + E7 * w.v_new);
-      w.e_v = h * (E1 * w.a1 + E3 * w.a3 + E4 * w.a4 + E5 * w.a5 + E6 * w.a6 + E7 * w.a7);
-      const double ratio = error_ratio(w, h);
-      const double factor = step_factor(ratio);
-      if (!forced && ratio > 1.0) {
-        ++rejected;
-        h = h * std::min(1.0, factor);
-        continue;
-      }
-      if (locates && !forced && h > floor_) {
-        const double crossing = crossing_time(w, plant, h);
-        if (crossing < h - floor_) {
-          ++rejected;
-          const double aim = crossing + 0.5 * floor_;
-          h = std::max(floor_, std::min(h * std::min(1.0, factor), aim));
-          continue;
-        }
-      }
-      ++taken;
-      hit = hit || forced;
-      double proposal = std::min(T, h * factor);
-      if (locates) {
-        bool changed = false;
-        for (Eigen::Index i = 0; i < nv; ++i)
-          changed = changed || changed_sign(w.v_new[i], w.held[i], plant.coulomb[i]);
-        if (changed) proposal = std::min(proposal, floor_);
-      }
-      w.q.swap(w.q_new);
-      w.v.swap(w.v_new);
-      if (last) {
-        record.h = wanted > h ? std::max(wanted, proposal) : proposal;
-        break;
-      }
-      done = done + h;
-      h = proposal;
-      bool same = true;
-      for (Eigen::Index i = 0; i < nv; ++i) {
-        w.held[i] = coulomb_direction(plant.smoothing, w.v[i]);
-        w.e_q[i] = tau[i] - plant.coulomb[i] * w.held[i];  // scratch: the next torque
-        same = same && w.e_q[i] == w.torque[i];
-      }
-      if (same) {
-        w.a1.swap(w.a7);  // FSAL: the last stage is the next substep's first
-      } else {
-        w.torque = w.e_q;
-        acceleration(w, plant, data, w.q, w.v, w.a1);
-      }
-    }
-    long long *totals = record.totals;
-    totals[1] = totals[0] == 0 ? taken : std::min(totals[1], taken);
-    totals[2] = std::max(totals[2], taken);
-    totals[0] += 1;
-    totals[3] += taken;
-    totals[4] += hit ? 1 : 0;
-    totals[5] += rejected;
-  }
+  void auto_period(Workspace &w, std::size_t p, const double *tau, AutoRecord &record) const;
 
   bool rk4_, hold_sign_, euclidean_;
   double h_;
