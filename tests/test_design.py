@@ -251,3 +251,26 @@ def test_the_registry_refuses_a_second_law_under_a_taken_key():
             design=entry.design,
             paper=entry.paper,
         )
+
+
+def test_the_design_as_json_is_strict_json_holding_the_basis_numbers():
+    import json
+
+    from robust_ctrl.robots.scara import load_scara
+
+    problem = TrackingProblem.for_robot(load_scara(), control_period=1e-3)
+    data = json.loads(json.dumps(problem.design.to_json(), allow_nan=False))
+    basis = problem.design.basis
+    np.testing.assert_array_equal(data["joints"]["inertia_max"], basis.inertia)
+    np.testing.assert_array_equal(data["joints"]["mismatch"], basis.mismatch)
+    assert data["dof_names"] == problem.design.joint_names
+    from robust_ctrl.design.basis import ZOH_LIMIT
+
+    for name, law in problem.design.laws.items():
+        # a JSON bool, never the string numpy's bool would print
+        assert data["laws"][name]["zoh_stable"] is bool(law.zoh < ZOH_LIMIT)
+        np.testing.assert_array_equal(
+            [np.nan if v is None else v for v in data["laws"][name]["envelope"]],
+            law.envelope,
+        )
+

@@ -261,6 +261,17 @@ def test_an_output_whose_folder_cannot_be_made_is_refused_before_the_work(
     assert result.stdout == ""  # refused before the design printed anything
 
 
+def test_a_folder_that_permissions_allow_but_the_system_refuses_is_found_first(
+    tmp_path,
+):
+    # os.access says yes to root on /proc; only making a folder there says no,
+    # and that must happen before the ten laws run, not after
+    result = run(["track", "--replay", "/proc/robust-ctrl-probe/y.html"])
+    line = one_error_line(result)
+    assert line.startswith("--replay: cannot create '/proc/robust-ctrl-probe'")
+    assert result.stdout == ""
+
+
 # --- track --spec and --fail-on-spec ------------------------------------------
 
 TRACK = ["track", "--controllers", "pd_smc", "pd", "--duration", "1"]
@@ -388,6 +399,13 @@ def test_a_joint_that_moves_no_inertia_is_answered_with_armature(tmp_path):
     assert "moves no inertia" in line
     assert "the rotor its armature with --armature, or lock the joint" in line
     assert "with_armature" not in line and "armature=" not in line
+
+
+@pytest.mark.parametrize("name", ["with_armature.urdf", "duration=5.urdf"])
+def test_a_path_the_user_gave_is_never_rewritten_as_advice(name, tmp_path):
+    # the path names a method and a keyword the advice rewrites elsewhere
+    line = one_error_line(run(["design", "--robot", name], cwd=tmp_path))
+    assert f"URDF path {name!r} does not exist" in line
 
 
 def test_a_missing_package_mesh_is_answered_with_package_dir(tmp_path):

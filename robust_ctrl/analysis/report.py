@@ -15,7 +15,7 @@ import dataclasses
 import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Literal, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -457,6 +457,74 @@ class DesignReport:
             stacklevel=stacklevel,
         )
 
+    def to_json(self) -> dict[str, Any]:
+        """The numbers of the design report as plain data (NaN and inf as null).
+
+        Per joint (in ``dof_names`` order, SI units as printed: kg m^2 or kg,
+        N m or N): the inertia over the declared set, the armature, the torque
+        the reference needs, the effort limit (null where unknown) and the
+        model mismatch; per law its gains, the zero-order-hold check, the bound
+        its switching gain must exceed, its torque envelope, the bandwidth it
+        reaches and what bound each gain.
+        """
+        b = self.basis
+        names = self.joint_names
+        u = b.uncertainty
+        viscous, coulomb = u.friction_bounds(b.nominal)
+        overdriven = self.overdriven()
+        laws: dict[str, Any] = {}
+        for name, law in self.laws.items():
+            bound = registration(name).bound
+            laws[name] = {
+                "label": law.label,
+                "parameters": {k: _plain(v) for k, v in law.parameters.items()},
+                "zoh": _plain(law.zoh),
+                "zoh_limit": ZOH_LIMIT,
+                "zoh_stable": bool(law.zoh < ZOH_LIMIT),
+                "zoh_term": law.zoh_term,
+                "zoh_joint": names[law.zoh_joint],
+                "bound": bound,
+                "bound_values": None if bound is None else _plain(getattr(b, bound)),
+                "envelope": _plain(law.envelope),
+                "exceeds_effort_limit": [names[j] for j in overdriven.get(name, [])],
+                "bandwidth": _plain(law.reached),
+                "binding": list(law.binding),
+                "notes": list(law.notes),
+            }
+        return {
+            "robot": b.nominal.name,
+            "source": self.source,
+            "dof_names": names,
+            "control_period": b.control_period,
+            "physics_step": self.physics_step,
+            "step_tolerance": (
+                None if self.step_tolerance is None else list(self.step_tolerance)
+            ),
+            "bandwidth": b.bandwidth,
+            "uncertainty": {
+                "mass": u.mass,
+                "friction": u.friction,
+                "viscous": [_plain(viscous[0]), _plain(viscous[1])],
+                "coulomb": [_plain(coulomb[0]), _plain(coulomb[1])],
+                "payload_mass": u.payload_mass,
+                "payload_frame": u.payload_frame,
+            },
+            "diagonal_coupling": b.diagonal_coupling,
+            "full_coupling": b.full_coupling,
+            "joints": {
+                "inertia_min": _plain(b.inertia_low),
+                "inertia_max": _plain(b.inertia),
+                "inertia_effective": _plain(b.inertia_effective),
+                "armature": _plain(b.nominal.armature),
+                "required_torque": _plain(b.required_torque),
+                "effort_limit": _plain(self.effort_limit()),
+                "mismatch": _plain(b.mismatch),
+                "infeasible": [names[j] for j in self.infeasible()],
+            },
+            "default_spec": self.default_spec().describe(),
+            "laws": laws,
+        }
+
     def __str__(self) -> str:
         """The report as a table per joint and per law."""
         b = self.basis
@@ -555,3 +623,16 @@ def _entries(values: np.ndarray) -> str:
     if np.all(values == values[0]):
         return f"{values[0]:.4g}"
     return "(" + ", ".join(f"{v:.4g}" for v in values) + ")"
+
+
+def _plain(value: Any) -> Any:
+    """A gain or a bound as JSON: arrays as lists, NaN and inf as null."""
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, str | int):
+        return value
+    array = np.asarray(value)
+    if array.dtype.kind in "fiu":
+        plain = [float(v) if np.isfinite(v) else None for v in array.ravel()]
+        return plain[0] if array.ndim == 0 else plain
+    return str(value)

@@ -40,6 +40,10 @@ _NAMED_HINT = re.compile(r"\b[a-z_]\w*=\S* \((--[^()]+)\)")
 _KEYWORD = re.compile(r"(?<![\w.-])([a-z_]\w*)=(\[[^\]]*\]|[^\s,;)]*)")
 #: A method, bare or qualified by its class: ``RobotModel.with_armature``.
 _METHOD = re.compile(r"(?<![\w.])(?:[A-Z]\w*\.)?([a-z_]\w*)(?:\(\))?(?![\w=(])")
+#: A bracketed list (advice's own values: kept) or a quoted span outside
+#: one: a value the user gave, such as a path, which is never advice, so
+#: that './with_armature.urdf' keeps its name.
+_SPANS = re.compile(r"\[[^\]]*\]|'[^']*'|\"[^\"]*\"")
 #: The same option twice in a row once rewritten (``--armature or
 #: --armature``): said once.
 _TWICE = re.compile(r"(--[\w-]+)(?:,? or |, )\1(?![\w-])")
@@ -136,7 +140,16 @@ def in_cli_terms(message: str, table: dict[str, Option]) -> str:
         message: A library error's or warning's text.
         table: The command's :func:`option_table`.
     """
-    text = _NAMED_HINT.sub(r"\1", message)
+    quoted: list[str] = []
+
+    def hold(found: re.Match[str]) -> str:
+        if found.group(0).startswith("["):
+            return found.group(0)
+        quoted.append(found.group(0))
+        # NUL and a count: no pattern here matches it
+        return f"\0{len(quoted) - 1}\0"
+
+    text = _NAMED_HINT.sub(r"\1", _SPANS.sub(hold, message))
 
     def keyword(found: re.Match[str]) -> str:
         option = table.get(found.group(1))
@@ -153,5 +166,5 @@ def in_cli_terms(message: str, table: dict[str, Option]) -> str:
             return PARAMETERS[name]
         return found.group(0)
 
-    text = _METHOD.sub(method, _KEYWORD.sub(keyword, text))
-    return _TWICE.sub(r"\1", text)
+    text = _TWICE.sub(r"\1", _METHOD.sub(method, _KEYWORD.sub(keyword, text)))
+    return re.sub(r"\0(\d+)\0", lambda found: quoted[int(found.group(1))], text)

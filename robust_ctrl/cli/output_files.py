@@ -12,6 +12,7 @@ import argparse
 import json
 import os
 import sys
+import tempfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -154,8 +155,7 @@ def check_new_folder(folder: Path, option: str) -> None:
             raise ConfigurationError(
                 f"{option}: {str(folder)!r} is a file, not a folder"
             )
-        if not os.access(folder, os.W_OK | os.X_OK):
-            raise ConfigurationError(f"{option}: cannot write in {str(folder)!r}")
+        _probe(folder, option, f"cannot write in {str(folder)!r}")
         return
     ancestor = folder.absolute().parent
     while not ancestor.exists():
@@ -165,11 +165,19 @@ def check_new_folder(folder: Path, option: str) -> None:
             f"{option}: cannot create {str(folder)!r}: {str(ancestor)!r} is a "
             "file, not a folder"
         )
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise ConfigurationError(
-            f"{option}: cannot create {str(folder)!r}: {str(ancestor)!r} is "
-            "not writable"
-        )
+    _probe(ancestor, option, f"cannot create {str(folder)!r} in {str(ancestor)!r}")
+
+
+def _probe(folder: Path, option: str, refusal: str) -> None:
+    """Make and remove a folder in ``folder``, or refuse with ``refusal``.
+
+    A probe, not ``os.access``: root passes every permission check, and
+    /proc or a read-only mount refuses only the real thing.
+    """
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=folder, prefix=".robust_ctrl-check-"))
+    except OSError as error:
+        raise ConfigurationError(f"{option}: {refusal}: {error.strerror}") from error
 
 
 def png_output(args: argparse.Namespace) -> Path | None:

@@ -61,14 +61,18 @@ from robust_ctrl.errors import (
     SimulationDiverged,
 )
 from robust_ctrl.model.plant import Plant
-from robust_ctrl.native.extension import compiled_loop, native_available
+from robust_ctrl.native.extension import (
+    CHUNK_WALKED,
+    LAST_INSTANT,
+    NON_FINITE_TORQUE,
+    compiled_loop,
+    native_available,
+)
 from robust_ctrl.reference.base import Reference, ReferencePoint
 
 #: Control instants per chunk: physics, reference and law states held at a time.
 CHUNK = 4096
 
-#: Events of the compiled loop's ``run`` (see native.compiled_loop).
-_CHUNK_WALKED, _NON_FINITE_TORQUE, _DIVERGED, _LAST_INSTANT = range(4)
 
 #: What a run of a batch ends with: its log (``record="full"``), its summary
 #: (``record="metrics"``), or the failure that ended it (carrying either).
@@ -576,13 +580,13 @@ class Batch:
                 j, event, peak = self.loop.run(
                     j, count, self.base, self.q_ref, self.dq_ref, self.ddq_ref
                 )
-                if event == _CHUNK_WALKED:
+                if event == CHUNK_WALKED:
                     return False
-                if event == _LAST_INSTANT:
+                if event == LAST_INSTANT:
                     return True
                 ended = (
                     self._rest_of_row(j)
-                    if event == _NON_FINITE_TORQUE
+                    if event == NON_FINITE_TORQUE
                     else self._after_step(j, peak)
                 )
             else:

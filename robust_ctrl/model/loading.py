@@ -140,6 +140,21 @@ def scan_urdf(xml: str, source: str = "xml") -> dict[str, str]:
     return mimics
 
 
+#: A number as urdfdom reads one (a C++ stream in the classic locale): ASCII
+#: digits only, so Python's "1_5.0" or Arabic-Indic digits, which float()
+#: takes and urdfdom drops with the whole element, are refused here.
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
+#: NaN and infinity, matched apart so that the refusal says "not finite".
+_NOT_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+
+
+def _urdf_number(token: str) -> float:
+    """``token`` as urdfdom would read it; ValueError where it would not."""
+    if _NUMBER.fullmatch(token) is None and _NOT_FINITE.fullmatch(token) is None:
+        raise ValueError(token)
+    return float(token)
+
+
 def _check_numbers(owner: ElementTree.Element, source: str) -> None:
     """Refuse a number of ``owner`` (a link, joint, material) urdfdom cannot take.
 
@@ -157,7 +172,7 @@ def _check_numbers(owner: ElementTree.Element, source: str) -> None:
                 continue
             where = f"{who} {path} {attribute}"
             try:
-                values = [float(token) for token in text.split()]
+                values = [_urdf_number(token) for token in text.split()]
             except ValueError:
                 raise ConfigurationError(
                     f"{source} is not a valid URDF: {where}: {text!r} is not "

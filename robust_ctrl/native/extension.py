@@ -219,6 +219,11 @@ def compiled_loop(
     )
 
 
+#: Events of the compiled loop's ``run`` (loop.hpp's ``Event``): row j1
+#: reached, a non-finite torque (or a run a Python law stopped), a row
+#: stepped past the divergence speed, the last instant's torques in.
+CHUNK_WALKED, NON_FINITE_TORQUE, DIVERGED, LAST_INSTANT = range(4)
+
 #: Wall time the compiled loop walks before it hands back to Python, in s.
 #: Python acts on a signal (Ctrl-C) only between calls into the extension,
 #: and a chunk of a heavy batch takes seconds; slices this long keep the
@@ -261,7 +266,7 @@ class SlicedLoop:
             stop = min(j1, j + self._rows)
             started = time.perf_counter()
             j, event, peak = self._loop.run(j, stop, base, q_ref, dq_ref, ddq_ref)
-            if event != 0 or j >= j1:
+            if event != CHUNK_WALKED or j >= j1:
                 return j, event, peak
             elapsed = time.perf_counter() - started
             wanted = self._rows * SLICE_SECONDS / max(elapsed, 1e-9)
