@@ -112,6 +112,23 @@ class CampaignIncomplete(RobustCtrlError):
         self.total = total
 
 
+class SearchInterrupted(RobustCtrlError):
+    """A worst-case search was interrupted (Ctrl-C); it carries what it found.
+
+    Raised by :func:`~robust_ctrl.robustness.search.worst_case` in place of
+    the ``KeyboardInterrupt``, once its workers are ended. Not a
+    ``KeyboardInterrupt``: catch it by name to keep the partial result.
+
+    Attributes:
+        partial: The worst member among those evaluated before the
+            interruption (a ``WorstCase``), or None if none was.
+    """
+
+    def __init__(self, message: str, partial: Any) -> None:
+        super().__init__(message)
+        self.partial = partial
+
+
 class OutputFull(RobustCtrlError):
     """An output could not be written: the disk is full or a size limit hit.
 

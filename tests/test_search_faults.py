@@ -156,7 +156,10 @@ def test_ctrl_c_is_one_line_from_the_parent_and_exit_130(tmp_path):
     finally:
         _end(study)
     assert study.returncode == 130
-    assert stderr.strip().splitlines() == ["robust-ctrl: interrupted"]
+    # one line: the search's worst so far (test_search_anytime.py), or that
+    # it had none yet
+    (line,) = stderr.strip().splitlines()
+    assert line.startswith("robust-ctrl: interrupted")
     deadline = time.monotonic() + 5.0
     while [pid for pid in workers if _alive(pid)]:
         assert time.monotonic() < deadline, "a worker outlived the interrupted study"

@@ -41,6 +41,11 @@ and every drawn parameter beside the results, and no timings, so the same
 seed gives the same table whatever the executor and worker count, and a
 resumed campaign is refused under other conditions, or from rows that are
 no results, before anything is written.
+
+With a spec, each controller's failure rate is stated with its exact
+Clopper-Pearson interval (:meth:`CampaignResult.failure_rates`), and
+``target_failure`` stops the campaign once every rate is shown below a target
+(:mod:`robust_ctrl.campaign.failure`).
 """
 
 from __future__ import annotations
@@ -67,6 +72,13 @@ from robust_ctrl.campaign.draw import (
     run_task,
     study_conditions,
     tasks_of,
+)
+from robust_ctrl.campaign.failure import (
+    CONFIDENCE,
+    FailureRate,
+    FailureTarget,
+    TargetOutcome,
+    failure_rate,
 )
 from robust_ctrl.campaign.pool import run_draws
 from robust_ctrl.campaign.scheduler import SCHEDULER_TIMEOUT
@@ -100,11 +112,14 @@ class CampaignResult:
         rows: Rows sorted by (draw, controller order).
         controllers: Controller keys, in order.
         nv: Degrees of freedom.
+        target: How a campaign run with ``target_failure`` ended (None
+            without one).
     """
 
     rows: list[Row]
     controllers: tuple[str, ...]
     nv: int
+    target: TargetOutcome | None = None
 
     def values(self, controller: str, metric: str = "iae") -> FloatArray:
         """A metric over the runs that finished, shape (runs_ok, nv)."""
@@ -121,6 +136,29 @@ class CampaignResult:
     def failures(self) -> list[Row]:
         """Rows whose run diverged or failed."""
         return [r for r in self.rows if r["status"] != "ok"]
+
+    def failure_rates(self, confidence: float = CONFIDENCE) -> dict[str, FailureRate]:
+        """Per controller, the fraction of its draws that fail, with its interval.
+
+        A draw fails when its row's verdict is ``fail`` or its run diverged
+        or failed; a missing draw is no draw. Only a judged table has them:
+        empty when the rows carry no verdict (a campaign without a spec).
+
+        Args:
+            confidence: Of the two-sided Clopper-Pearson interval, in (0, 1).
+
+        Returns:
+            Per controller key with rows, its :class:`FailureRate`.
+        """
+        if not any(r["verdict"] for r in self.rows):
+            return {}
+        out = {}
+        for name in self.controllers:
+            mine = [r for r in self.rows if r["controller"] == name]
+            if mine:
+                failed = sum(1 for r in mine if _failed(r))
+                out[name] = failure_rate(failed, len(mine), confidence)
+        return out
 
     def summary(self, metric: str = "iae") -> dict[str, RunStatistics]:
         """Statistics of ``metric`` per controller over the runs that finished."""
@@ -147,7 +185,9 @@ class CampaignResult:
                 (none claimed by default).
 
         Returns:
-            The table, each controller under its registry name.
+            The table, each controller under its registry name, with its
+            failure rate when the rows are judged (:meth:`failure_rates`),
+            then how a ``target_failure`` ended.
 
         Raises:
             ConfigurationError: If a length is not nv, or ``metric`` has no
@@ -169,6 +209,7 @@ class CampaignResult:
             f"{metric.upper()} per joint over the finished runs of each controller",
             f"  {'statistic':<9}" + "".join(f"{h:>{w}}" for h, w in columns),
         ]
+        rates = self.failure_rates()
         for name, stats in self.summary(metric).items():
             lines.append(
                 f"{registration(name).label}: {stats.runs} runs finished, "
@@ -179,6 +220,10 @@ class CampaignResult:
                     cells = zip(getattr(stats, key), widths, strict=True)
                     values = "".join(f"{v:>{w}.4g}" for v, w in cells)
                     lines.append(f"  {key:<9}{values}")
+            if name in rates:
+                lines.append(f"  spec: {rates[name].describe()}")
+        if self.target is not None:
+            lines.append(self.target.describe())
         return "\n".join(lines)
 
 
@@ -236,6 +281,7 @@ def run_campaign(
     on_result: Callable[[list[Row]], None] | None = None,
     spec: TrackingSpec | None = None,
     scheduler_timeout: float | None = SCHEDULER_TIMEOUT,
+    target_failure: float | FailureTarget | None = None,
 ) -> CampaignResult:
     """Run a campaign and return (and optionally save) its table.
 
@@ -287,6 +333,19 @@ def run_campaign(
         scheduler_timeout: On a Dask client's executor, how long a lost
             scheduler is waited for before the draws it had are missing, in
             s (None: until the client gives up).
+        target_failure: Stop once every controller's failure rate is shown
+            below this, in (0, 1), at 95 % confidence
+            (:meth:`FailureTarget.planned`: a one-sided Clopper-Pearson bound
+            with Bonferroni's correction over looks planned up to ``runs``,
+            which stays the cap). Each look is at a draw count n fixed in
+            advance, checked as tasks finish on draws 0..n-1 once they have
+            all finished, so the table (those n draws) does not depend on the
+            workers, the executor or the task size. Needs a spec. A resume
+            recomputes the stop from the stored rows (they do not depend on
+            the target), so it gives the table a fresh campaign under this
+            target and cap gives; the result's ``target`` says how it ended.
+            A :class:`FailureTarget` sets the looks and confidence itself
+            (its last look must be ``runs``).
 
     Returns:
         The sorted table.
@@ -300,7 +359,8 @@ def run_campaign(
             or ``resume``), or (with ``resume``) holds another campaign, was
             run under other conditions (the condition named, with both
             values) or records none (written before tables held their
-            conditions) — all before any run starts.
+            conditions), or ``target_failure`` out of (0, 1) or without a
+            spec — all before any run starts.
         CampaignIncomplete: If draws are missing on an ``executor``
             (cancelled, lost with the scheduler, never submitted), after the
             finished rows are saved; ``resume=True`` runs exactly those.
@@ -334,6 +394,22 @@ def run_campaign(
     controllers = tuple(controllers)
     check_study(base)
     draws = draw_conditions(distribution, base.nominal, runs, seed)
+    rule = None
+    if target_failure is not None:
+        if base.spec is None:
+            raise ConfigurationError(
+                "target_failure needs a spec (spec=, --spec): a failure is a run "
+                "that fails it"
+            )
+        if isinstance(target_failure, FailureTarget):
+            rule = target_failure
+            if rule.looks[-1] != runs:
+                raise ConfigurationError(
+                    f"target_failure's last look must be the cap, runs = {runs}, "
+                    f"got {rule.looks[-1]}"
+                )
+        else:
+            rule = FailureTarget.planned(target_failure, runs)
     nv, n_links = base.nominal.nv, len(base.nominal.joint_names)
     columns = campaign_columns(nv, n_links)
     table = None if out is None else open_output(out, columns, overwrite, resume)
@@ -349,7 +425,12 @@ def run_campaign(
             table.release()
             raise
     done = {int(str(r["draw"])) for r in rows}
+    watch = None if rule is None else _TargetWatch(rule, controllers)
+    if watch is not None:
+        watch.add(rows)
     todo = [d for d in draws if d.index not in done]
+    if watch is not None and watch.outcome is not None:
+        todo = []
     lean = lean_problem(base)
     bar = None
     if progress:
@@ -360,6 +441,8 @@ def run_campaign(
     def accept(task_rows: list[Row]) -> None:
         for draw_rows in _by_draw(task_rows):
             rows.extend(draw_rows)
+            if watch is not None:
+                watch.add(draw_rows)
             if table is not None:
                 table.append(draw_rows)
             if bar is not None:
@@ -370,6 +453,10 @@ def run_campaign(
     def finish() -> None:
         if bar is not None:
             bar.close()
+        if watch is not None and watch.outcome is not None and watch.outcome.stopped:
+            # the draws past the stop ran on other workers meanwhile: they
+            # are no part of the table a single worker would have written
+            rows[:] = [r for r in rows if int(str(r["draw"])) < watch.outcome.draws]
         order = {name: i for i, name in enumerate(controllers)}
         rows.sort(key=lambda r: (int(str(r["draw"])), order[str(r["controller"])]))
         if table is not None:
@@ -389,7 +476,11 @@ def run_campaign(
         workers=pool_size,
         worker_retries=worker_retries,
         scheduler_timeout=scheduler_timeout,
+        stop=None if watch is None else watch.stopped,
     )
+    if watch is not None and watch.stopped():
+        # the stop needed every draw before it: those missing were past it
+        missing = []
     lost = sum(len(task.draws) for task in missing)
     if lost:
         kept = "" if out is None else f"; the finished draws are in {str(out)!r}"
@@ -399,7 +490,59 @@ def run_campaign(
             lost,
             runs,
         )
-    return CampaignResult(rows, controllers, nv)
+    return CampaignResult(
+        rows, controllers, nv, None if watch is None else watch.outcome
+    )
+
+
+def _failed(row: Row) -> bool:
+    """Whether a judged row is a failure: a fail verdict, a diverged or failed run."""
+    return row["verdict"] == "fail" or row["status"] != "ok"
+
+
+class _TargetWatch:
+    """Checks a :class:`FailureTarget` at its looks as draws finish.
+
+    A look at n is taken once draws 0..n-1 have all finished (whatever the
+    order they came in), so where it stops depends only on the rows.
+
+    Args:
+        rule: The rule.
+        controllers: The campaign's controller keys.
+    """
+
+    def __init__(self, rule: FailureTarget, controllers: Sequence[str]) -> None:
+        self.rule = rule
+        self.controllers = tuple(controllers)
+        self.failed: dict[int, dict[str, bool]] = {}
+        self.prefix = 0
+        self.look = 0
+        self.outcome: TargetOutcome | None = None
+
+    def stopped(self) -> bool:
+        """Whether the rule stopped the campaign."""
+        return self.outcome is not None and self.outcome.stopped
+
+    def add(self, rows: Sequence[Row]) -> None:
+        """Take finished rows; look at every planned count they complete."""
+        for row in rows:
+            draw = self.failed.setdefault(int(str(row["draw"])), {})
+            draw[str(row["controller"])] = _failed(row)
+        while len(self.failed.get(self.prefix, ())) == len(self.controllers):
+            self.prefix += 1
+        looks = self.rule.looks
+        while self.outcome is None and self.look < len(looks):
+            n = looks[self.look]
+            if n > self.prefix:
+                return
+            bounds = {
+                name: self.rule.bound(sum(self.failed[i][name] for i in range(n)), n)
+                for name in self.controllers
+            }
+            met = all(b < self.rule.target for b in bounds.values())
+            if met or self.look == len(looks) - 1:
+                self.outcome = TargetOutcome(self.rule, n, met, bounds)
+            self.look += 1
 
 
 def _by_draw(rows: Sequence[Row]) -> list[list[Row]]:

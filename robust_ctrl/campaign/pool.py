@@ -245,16 +245,18 @@ def _run_on_own_pools(
     failed_rows: Callable[[T, str], list[Row]],
     accept: Callable[[list[Row]], None],
     pools: list[_Pool],
+    stop: Callable[[], bool],
 ) -> None:
     """Run ``draws`` on process pools of ``workers``, a fresh one after a break.
 
     At most ``workers`` draws are in flight, so a break loses only those.
     A draw blamed for a worker's death is failed rows once it has been
     blamed ``worker_retries + 1`` times; the other lost draws run again.
+    Once ``stop()`` is true no draw starts; those in flight finish.
     """
     pending = deque(draws)
     deaths: dict[int, int] = {}
-    while pending:
+    while pending and not stop():
         pool = _Pool(workers)
         pools.append(pool)
         in_flight: dict[Future, T] = {}
@@ -283,6 +285,8 @@ def _run_on_own_pools(
                     if error is None
                     else failed_rows(draw, f"{type(error).__name__}: {error}")
                 )
+            if stop():
+                pending.clear()
         if not broken:
             pool.shutdown()
             continue
@@ -339,6 +343,7 @@ def _run_on_executor(
     accept: Callable[[list[Row]], None],
     futures: list[Future],
     scheduler_timeout: float | None,
+    stop: Callable[[], bool],
 ) -> list[T]:
     """Run ``draws`` on a caller's executor; return those that are missing.
 
@@ -347,7 +352,8 @@ def _run_on_executor(
     one that was cancelled, lost with the scheduler or never submitted (the
     executor shut down) is missing, not a result. Once a Dask scheduler has
     been lost for ``scheduler_timeout`` s (never given up on when None), the
-    draws not yet back are missing too.
+    draws not yet back are missing too. Once ``stop()`` is true the draws
+    not yet back are cancelled, and not missing: they were not wanted.
     """
     owner = {}
     missing = []
@@ -371,6 +377,10 @@ def _run_on_executor(
         pending = [f for f in pending if f not in done]
         for future in done:
             _collect(future, owner[future], failed_rows, accept, missing)
+        if stop():
+            for future in pending:
+                future.cancel()
+            pending = []
         if scheduler_timeout is None or not _scheduler_lost(executor):
             lost_since = None
             continue
@@ -415,6 +425,7 @@ def run_draws(
     workers: int,
     worker_retries: int,
     scheduler_timeout: float | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> list[T]:
     """Run ``task(draw)`` for every draw, each draw's rows to ``accept``.
 
@@ -436,6 +447,9 @@ def run_draws(
         scheduler_timeout: On a Dask client's executor, how long its
             scheduler may stay lost before the draws not back are missing,
             in s; None: wait for the client to give up.
+        stop: Asked after each draw's rows are accepted; once true, no
+            further draw starts (those in flight finish and are accepted, or
+            on an executor are cancelled) and the draws left are not missing.
 
     Returns:
         The missing draws, in index order (none on process pools, which
@@ -449,12 +463,20 @@ def run_draws(
     pools: list[_Pool] = []
     futures: list[Future] = []
     missing: list[T] = []
+    wanted = stop if stop is not None else lambda: False
     try:
         with _stop_on_signals() as guard:
             try:
                 if executor is None:
                     _run_on_own_pools(
-                        workers, worker_retries, task, draws, failed_rows, accept, pools
+                        workers,
+                        worker_retries,
+                        task,
+                        draws,
+                        failed_rows,
+                        accept,
+                        pools,
+                        wanted,
                     )
                 else:
                     missing = _run_on_executor(
@@ -465,6 +487,7 @@ def run_draws(
                         accept,
                         futures,
                         scheduler_timeout,
+                        wanted,
                     )
             except BaseException:
                 guard.hold()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
 import sys
 from pathlib import Path
@@ -11,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from robust_ctrl.campaign.montecarlo import run_campaign
+from robust_ctrl.campaign.montecarlo import CampaignResult, run_campaign
 from robust_ctrl.campaign.scheduler import (
     SCHEDULER_TIMEOUT,
     connect_scheduler,
@@ -36,10 +37,13 @@ from robust_ctrl.cli.arguments import (
     positive,
 )
 from robust_ctrl.cli.output_files import (
+    check_json,
     check_output,
     distinct_outputs,
     make_folder_of,
     png_output,
+    report_stream,
+    write_json,
     writing,
 )
 from robust_ctrl.cli.parsers import (
@@ -100,7 +104,9 @@ a reference the arm cannot follow is refused before any draw, with a
 centre pose where it fits. Friction is drawn as factors on the model's
 (--friction) or, for a URDF that ships none, within absolute bounds
 (--viscous, --coulomb), whose draws get their own columns (viscous_abs_j,
-coulomb_abs_j)."""
+coulomb_abs_j). With a spec, each controller's failure rate is printed
+with its exact 95 % Clopper-Pearson interval; --target-failure stops the
+campaign once every controller's rate is shown below a target."""
 
 #: Controllers of a campaign unless told: the paper's three and a baseline.
 CAMPAIGN_CONTROLLERS = ("smc_sgn", "pd_smc", "adaptive_additive", "computed_torque")
@@ -145,6 +151,17 @@ def build(parser: argparse.ArgumentParser) -> None:
     )
     add_controllers(parser, CAMPAIGN_CONTROLLERS)
     add_spec(parser, "no verdict")
+    parser.add_argument(
+        "--target-failure",
+        type=_target,
+        metavar="RATE",
+        help="stop once every controller's failure rate (a run failing --spec, "
+        "diverged or failed) is below RATE, in (0, 1), at 95 %% confidence "
+        "(one-sided Clopper-Pearson, Bonferroni over looks at 16, 20, 25, ... "
+        "draws up to --runs, which stays the cap); the table is the same for "
+        "any --workers; needs --spec (or --robot's default spec) "
+        "(default: run all --runs)",
+    )
     drawn = parser.add_argument_group("what is drawn (uniformly, per draw)")
     drawn.add_argument(
         "--mass",
@@ -222,8 +239,29 @@ def build(parser: argparse.ArgumentParser) -> None:
         "this .png file, not replaced if it exists unless --overwrite; needs "
         "matplotlib (default: none)",
     )
+    outputs.add_argument(
+        "--json",
+        type=path,
+        metavar="PATH",
+        help="also write the statistics, each controller's failure rate and "
+        "the --target-failure outcome as JSON to this file, - for standard "
+        "output (the report then goes to stderr) (default: none)",
+    )
     add_progress(outputs)
     robot_control_period(parser)
+
+
+def _target(text: str) -> float:
+    """A failure rate in (0, 1)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(
+            f"expected a failure rate in (0, 1) (0.01 is 1 %), got {text!r}"
+        )
+    return value
 
 
 def add_scheduler(group: Any) -> None:
@@ -346,11 +384,16 @@ def run(args: argparse.Namespace) -> int:
     names = distinct(args.controllers)
     out = table_output(args)
     plot = png_output(args)
-    distinct_outputs([("--out", out), ("--plot", plot)])
+    check_json(args.json)
+    distinct_outputs([("--out", out), ("--plot", plot), ("--json", args.json)])
     check_scheduler(args)
     progress = wants_progress(args)
     base, distribution = _campaign_base(args, names)
     check_spec(args.spec, args.duration, base.nominal.nv)
+    if args.target_failure is not None and args.spec is None and base.spec is None:
+        raise ConfigurationError(
+            "--target-failure needs --spec: a failure is a run that fails it"
+        )
     if args.resume:
         nominal = base.nominal
         check_resume(out, campaign_columns(nominal.nv, len(nominal.joint_names)))
@@ -373,25 +416,32 @@ def run(args: argparse.Namespace) -> int:
             progress=progress,
             spec=args.spec,
             scheduler_timeout=args.scheduler_timeout,
+            target_failure=args.target_failure,
         )
     finally:
         if client is not None:
             client.close()
+    report = report_stream(args.json)
     print(
         result.format_summary(
             dof_names=base.nominal.dof_names, units=dof_units(base.nominal.model)
-        )
+        ),
+        file=report,
     )
     if args.spec is not None:
         passed = sum(r["verdict"] == "pass" for r in result.rows)
         print(
             f"spec ({args.spec.describe()}): {passed} of {len(result.rows)} runs "
-            "pass (verdict and spec_reason columns)"
+            "pass (verdict and spec_reason columns)",
+            file=report,
         )
     print(
         f"wrote {out} ({len(result.rows)} rows, {len(result.failures())} "
-        "diverged or failed)"
+        "diverged or failed)",
+        file=report,
     )
+    if args.json is not None:
+        write_json(args.json, _to_json(result, args))
     if plot is not None:
         from robust_ctrl.visualization.plots import campaign_figure
 
@@ -406,7 +456,7 @@ def run(args: argparse.Namespace) -> int:
         )
         with writing("--plot", plot), atomic_write(plot, "wb") as handle:
             figure.savefig(handle, format="png", dpi=120)
-        print(f"wrote {plot}")
+        print(f"wrote {plot}", file=report)
     if result.rows and all(r["status"] == "failed" for r in result.rows):
         # a diverged run is a result; a campaign of errors only is not one
         print(
@@ -416,6 +466,35 @@ def run(args: argparse.Namespace) -> int:
         )
         return EXIT_FAILED
     return 0
+
+
+def _to_json(result: CampaignResult, args: argparse.Namespace) -> dict:
+    """The campaign's statistics, failure rates and stop as plain data."""
+
+    def listed(values: np.ndarray) -> list[float | None]:
+        return [float(v) if math.isfinite(v) else None for v in values]
+
+    rates = result.failure_rates()
+    laws = {}
+    for name, stats in result.summary().items():
+        laws[name] = {
+            "runs_finished": stats.runs,
+            "diverged_or_failed": stats.failed,
+            **{
+                f"iae_{key}": listed(getattr(stats, key))
+                for key in ("mean", "median", "p95", "worst")
+            },
+            "failure": rates[name].to_json() if name in rates else None,
+        }
+    return {
+        "runs": args.runs,
+        "seed": args.seed,
+        "draws": len({r["draw"] for r in result.rows}),
+        "spec": str(result.rows[0]["spec"]) if result.rows else None,
+        "out": str(args.out),
+        "laws": laws,
+        "target": None if result.target is None else result.target.to_json(),
+    }
 
 
 def _friction_words(distribution: UncertaintyDistribution) -> str:

@@ -22,6 +22,7 @@ from robust_ctrl.cli.output_files import (
     writing,
 )
 from robust_ctrl.cli.parsers import (
+    PROG,
     add_controllers,
     add_friction,
     add_progress,
@@ -50,7 +51,7 @@ from robust_ctrl.cli.runs import (
     wants_progress,
 )
 from robust_ctrl.controllers.registry import label
-from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.errors import ConfigurationError, SearchInterrupted
 from robust_ctrl.outputs import atomic_write
 from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.robots.scara import load_scara
@@ -58,6 +59,8 @@ from robust_ctrl.robustness.record import search_columns
 from robust_ctrl.robustness.study import format_study, run_study, study_to_json
 
 SUMMARY = "margins and worst cases of each law over the declared box"
+#: Exit status after Ctrl-C: the shell's for SIGINT, as every command's.
+EXIT_INTERRUPTED = 130
 DESCRIPTION = """\
 How robust is each law on the paper's SCARA (Section 6's gains)? For every
 chosen controller: the robustness margin alpha found (the largest scale of
@@ -208,7 +211,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the study ``args`` asks for; print it, write its JSON.
 
     Returns:
-        The exit status, 0.
+        The exit status: 0, or :data:`EXIT_INTERRUPTED` after Ctrl-C in a
+        search (one line on stderr: the worst found so far and the runs it
+        took).
 
     Raises:
         RobustCtrlError: On an option refused, naming it.
@@ -269,6 +274,9 @@ def run(args: argparse.Namespace) -> int:
             resume=args.resume,
             progress=progress,
         )
+    except SearchInterrupted as stopped:
+        print(f"{PROG}: {_interrupted(stopped, out)}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     finally:
         if client is not None:
             client.close()
@@ -287,3 +295,17 @@ def run(args: argparse.Namespace) -> int:
             f"{label(shown.law)} (violation {shown.worst.value:.3g}; <= 1 passes)",
         )
     return 0
+
+
+def _interrupted(stopped: SearchInterrupted, out: object) -> str:
+    """One line: the interrupted search's worst so far and its runs."""
+    saved = "" if out is None else f"; the runs done are in {out} (--resume continues)"
+    worst = stopped.partial
+    if worst is None:
+        return f"{stopped}{saved}"
+    verdict = "meets the spec" if worst.value <= 1.0 else "FAILS the spec"
+    return (
+        f"interrupted: worst found so far for {label(worst.law)} at alpha "
+        f"{worst.box.alpha:.3g}: violation {worst.value:.3g} ({verdict}) after "
+        f"{worst.evaluations} of {worst.budget} runs, at {worst.describe()}{saved}"
+    )

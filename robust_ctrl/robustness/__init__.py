@@ -6,7 +6,9 @@
   of named parameters, scaled by alpha;
 * :func:`worst_case` (:mod:`.search`): the member of the box that breaks a
   law the most, found by vertices, a Latin hypercube and CMA-ES, each
-  generation one batch of runs;
+  generation one batch of runs, with the runs it took and what the last
+  quarter of its budget added (a Ctrl-C raises
+  :class:`~robust_ctrl.errors.SearchInterrupted` with the worst so far);
 * :func:`robustness_margin` (:mod:`.margin`): the largest alpha for which the
   worst case found still meets the spec, beside the sufficient margin the
   continuous-time theory gives;

@@ -16,7 +16,7 @@ zero-order-hold limit).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 
@@ -226,6 +226,7 @@ def robustness_margin(
     task_size: int | None = None,
     scheduler_timeout: float = SCHEDULER_TIMEOUT,
     record: SearchRecord | None = None,
+    on_progress: Callable[[float, int, float], object] | None = None,
 ) -> Margin:
     """The largest scale alpha of the box whose worst case found meets ``spec``.
 
@@ -251,6 +252,8 @@ def robustness_margin(
         scheduler_timeout: As for :func:`worst_case`.
         record: As for :func:`worst_case`: each search's members are
             labelled by its alpha.
+        on_progress: Called after each batch of a search with its alpha,
+            the members it evaluated so far and the worst value among them.
 
     Returns:
         The margin; ``passing`` meets the spec at ``alpha`` and ``breaking``
@@ -261,6 +264,8 @@ def robustness_margin(
             :data:`~robust_ctrl.caps.MAX_BUDGET` too), steps or tolerance.
         CampaignIncomplete: If a search's member was lost (see
             :func:`worst_case`).
+        SearchInterrupted: On Ctrl-C, with the interrupted search's worst so
+            far (see :func:`worst_case`).
     """
     check_type("problem", problem, TrackingProblem, "robust_ctrl.TrackingProblem")
     spec = problem.spec if spec is None else spec
@@ -302,6 +307,9 @@ def robustness_margin(
             scheduler_timeout=scheduler_timeout,
             start=_fresh(starts),
             record=record,
+            on_progress=None
+            if on_progress is None
+            else lambda n, value: on_progress(alpha, n, value),
         )
         found[alpha] = worst
         starts.append(worst.trace[int(np.argmax([e.value for e in worst.trace]))].unit)

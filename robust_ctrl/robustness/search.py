@@ -24,6 +24,13 @@ evaluated so far (CMA-ES included: its state is the replay of its
 generations' values), so a search resumed from its record asks for the
 same members, finds their rows there, and goes on as if never stopped.
 
+Beside its worst, a search reports the runs it took and how much its worst
+grew over the last quarter of its budget (:func:`last_quarter_gain`: a gain
+there says more budget would likely find worse); ``on_progress`` sees the
+worst so far after each batch, and Ctrl-C raises
+:class:`~robust_ctrl.errors.SearchInterrupted` carrying the worst member
+evaluated before it.
+
 The members are the campaign's draws (:class:`~robust_ctrl.campaign.draw.Draw`)
 and their rows the campaign table's, so a worst member is re-run by the
 same code as any campaign row, and :attr:`WorstCase.problem` gives its
@@ -36,7 +43,7 @@ import dataclasses
 import math
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Literal
@@ -69,7 +76,11 @@ from robust_ctrl.caps import MAX_BUDGET, MAX_DRAWS
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers.registry import controller_names
 from robust_ctrl.engine.spec import TrackingSpec
-from robust_ctrl.errors import CampaignIncomplete, ConfigurationError
+from robust_ctrl.errors import (
+    CampaignIncomplete,
+    ConfigurationError,
+    SearchInterrupted,
+)
 from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.robustness.box import UncertaintyBox
@@ -94,6 +105,9 @@ _DIVERGED = 1e300
 WORKER_RETRIES = 1
 #: Label of the Monte Carlo baseline's rows in a search record.
 MONTE_CARLO = "monte_carlo"
+#: Share of the budget at the end of a search whose gain on the worst is
+#: reported (:func:`last_quarter_gain`).
+LAST_SHARE = 0.25
 
 
 @dataclass(frozen=True)
@@ -133,6 +147,14 @@ class WorstCase:
         evaluations: Runs the search took.
         trace: Every evaluation, in order.
         passed: Whether the worst member meets the spec (None without one).
+        budget: Runs it was allowed.
+        improvement_last_quarter: How much the worst grew over the last
+            quarter of the budget (:func:`last_quarter_gain`), in the
+            metric's unit: a gain there says more budget would likely find
+            worse.
+        relative_improvement_last_quarter: That gain over the worst before
+            it, |.| (0 when nothing grew; inf from a worst of 0 or to a
+            diverged member).
     """
 
     law: str
@@ -146,6 +168,9 @@ class WorstCase:
     evaluations: int
     trace: tuple[Evaluation, ...]
     passed: bool | None
+    budget: int
+    improvement_last_quarter: float
+    relative_improvement_last_quarter: float
 
     def describe(self) -> str:
         """The searched parameters of the member, ``name=value, ...``."""
@@ -153,6 +178,32 @@ class WorstCase:
             f"{name}={float(self.parameters[name]):.4g}"  # type: ignore[arg-type]
             for name in self.box.names
         )
+
+
+def last_quarter_gain(values: Sequence[float], budget: int) -> tuple[float, float]:
+    """How much the running worst of ``values`` grew over the budget's last quarter.
+
+    The worst before the last quarter is the largest of the first
+    ``ceil((1 - LAST_SHARE) * budget)`` values (at least one); the gain is
+    the worst of all minus it, and its relative size the gain over |that
+    worst|. A search that ended early (a diverged member) gains nothing
+    after its end.
+
+    Args:
+        values: The metric of each evaluation, in order; at least one.
+        budget: Runs the search was allowed; >= 1.
+
+    Returns:
+        (absolute gain in the metric's unit, relative gain): (0, 0) when the
+        worst did not grow; the relative gain is inf from a worst of 0, and
+        both are inf when the worst became a diverged member (inf).
+    """
+    cut = max(1, math.ceil((1.0 - LAST_SHARE) * budget))
+    before, after = max(values[:cut]), max(values)
+    if after <= before:
+        return 0.0, 0.0
+    gain = after - before
+    return gain, math.inf if before == 0.0 else gain / abs(before)
 
 
 def score(row: Row, metric: str, nv: int) -> float:
@@ -240,6 +291,8 @@ class Evaluator:
             s, before the members it had are lost.
         record: Where evaluated members are kept and found again, or None.
         search: This search's label in ``record`` (e.g. ``"alpha=1.0"``).
+        on_progress: Called after each batch with the members evaluated and
+            the worst value so far, or None.
     """
 
     def __init__(
@@ -255,6 +308,7 @@ class Evaluator:
         scheduler_timeout: float = SCHEDULER_TIMEOUT,
         record: SearchRecord | None = None,
         search: str = "",
+        on_progress: Callable[[int, float], object] | None = None,
     ) -> None:
         self.base = lean_problem(
             problem if spec is None else dataclasses.replace(problem, spec=spec)
@@ -266,6 +320,7 @@ class Evaluator:
         self.workers = workers
         self.scheduler_timeout = scheduler_timeout
         self.record, self.search = record, search
+        self.on_progress = on_progress
         self.trace: list[Evaluation] = []
 
     def __call__(self, units: FloatArray) -> FloatArray:
@@ -311,6 +366,8 @@ class Evaluator:
             unit = np.full(self.box.dimension, np.nan) if units is None else units[i]
             self.trace.append(Evaluation(np.array(unit, dtype=float), value, row))
             values.append(value)
+        if self.on_progress is not None:
+            self.on_progress(len(self.trace), max(e.value for e in self.trace))
         return np.array(values)
 
     def _lost(self, lost: int, total: int) -> str:
@@ -391,6 +448,7 @@ def worst_case(
     scheduler_timeout: float = SCHEDULER_TIMEOUT,
     start: Sequence[FloatArray] = (),
     record: SearchRecord | None = None,
+    on_progress: Callable[[int, float], object] | None = None,
 ) -> WorstCase:
     """The member of the declared box that maximises ``metric`` for ``law``.
 
@@ -429,9 +487,13 @@ def worst_case(
         record: Where the evaluated members are kept as they finish and
             found again (a resumed search), labelled by ``alpha``; see
             :func:`~robust_ctrl.robustness.study.run_study`'s ``out``.
+        on_progress: Called after each batch of runs with the members
+            evaluated so far and the worst value among them (e.g. to show
+            it on a progress bar).
 
     Returns:
-        The worst member found.
+        The worst member found, with the runs it took and how much its
+        worst grew over the last quarter of the budget.
 
     Raises:
         ConfigurationError: On an unknown law or metric, a budget < 1 or
@@ -440,6 +502,10 @@ def worst_case(
             holds another search of this label.
         CampaignIncomplete: If a member's run was lost (see
             :class:`Evaluator`); the members evaluated are in ``record``.
+        SearchInterrupted: On Ctrl-C (``KeyboardInterrupt``, SIGINT) during
+            the search, after the workers are ended; its ``partial`` is the
+            worst of the members evaluated so far (None before the first),
+            as this function would return it.
     """
     metric = metric or ("violation" if spec is not None else "settled_max_error")
     budget = _check(
@@ -466,15 +532,41 @@ def worst_case(
         scheduler_timeout,
         record,
         f"alpha={float(box.alpha)!r}",
+        on_progress,
     )
     starts = [as_vector("start[i]", s, box.dimension) for s in start]
-    _search(evaluate, box, budget, seed, starts)
+    try:
+        _search(evaluate, box, budget, seed, starts)
+    except KeyboardInterrupt:
+        judged = spec is not None
+        partial = _result(evaluate, budget, judged) if evaluate.trace else None
+        if partial is None:
+            found = "before any member was evaluated"
+        else:
+            found = (
+                f"with its worst so far {partial.value:.6g} ({metric}) after "
+                f"{partial.evaluations} of {budget} members"
+            )
+        raise SearchInterrupted(
+            f"interrupted the {law} search ({evaluate.search}) {found}", partial
+        ) from None
+    return _result(evaluate, budget, spec is not None)
+
+
+def _result(evaluate: Evaluator, budget: int, judged: bool) -> WorstCase:
+    """The worst member evaluated so far, as :func:`worst_case` gives it.
+
+    ``judged``: whether a spec was given (the worst's ``passed`` is None
+    without one).
+    """
     trace = evaluate.trace
+    box = evaluate.box
     worst = max(trace, key=lambda e: e.value)
     member = evaluate.member(worst)
+    gain, relative = last_quarter_gain([e.value for e in trace], budget)
     return WorstCase(
-        law=law,
-        metric=metric,
+        law=evaluate.law,
+        metric=evaluate.metric,
         value=worst.value,
         parameters=box.parameters(worst.unit),
         model=member.true,
@@ -483,7 +575,10 @@ def worst_case(
         box=box,
         evaluations=len(trace),
         trace=tuple(trace),
-        passed=None if spec is None else worst.value <= 1.0,
+        passed=worst.value <= 1.0 if judged else None,
+        budget=budget,
+        improvement_last_quarter=gain,
+        relative_improvement_last_quarter=relative,
     )
 
 

@@ -27,7 +27,7 @@ from robust_ctrl.campaign.table import Row
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers.registry import label
 from robust_ctrl.engine.spec import TrackingSpec
-from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.errors import ConfigurationError, SearchInterrupted
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.progress import progress_bar
 from robust_ctrl.robustness.box import UncertaintyBox
@@ -141,7 +141,8 @@ def run_study(
             (but the wall times). The stored rows must be of this study
             (conditions, laws, seed, budget and box; each member's drawn
             parameters).
-        progress: A progress bar per law (tqdm, on stderr).
+        progress: A progress bar per law (tqdm, on stderr), showing the
+            worst value the running search has found so far.
 
     Returns:
         The study.
@@ -152,8 +153,10 @@ def run_study(
             ``resume``, holds another study — before any run.
         CampaignIncomplete: If a run was lost (a worker died twice, the
             executor lost it); the runs done are in ``out``.
-        KeyboardInterrupt: On SIGINT, after the workers are ended and the
-            runs done written to ``out``.
+        SearchInterrupted: On SIGINT, after the workers are ended and the
+            runs done written to ``out``; it carries the running law's worst
+            so far (its search's, when the search was done and its Monte Carlo
+            baseline was running).
     """
     declared = problem.design.basis.uncertainty if uncertainty is None else uncertainty
     if out is None and (overwrite or resume):
@@ -219,6 +222,13 @@ def _study_laws(
     laws = []
     with progress_bar(len(controllers), "law", "robustness", progress) as advance:
         for law in controllers:
+
+            def show(alpha: float, n: int, value: float, law: str = law) -> None:
+                advance(
+                    0,
+                    f"{law} alpha {alpha:.3g}: worst {_value(value)} after {n} runs",
+                )
+
             start = time.perf_counter()
             margin = robustness_margin(
                 problem,
@@ -228,6 +238,7 @@ def _study_laws(
                 budget,
                 seed,
                 steps=steps,
+                on_progress=show,
                 **where,
             )
             # when even the nominal arm fails, the margin stops at alpha = 0:
@@ -240,6 +251,7 @@ def _study_laws(
                 "violation",
                 budget,
                 seed,
+                on_progress=lambda n, value: show(1.0, n, value),
                 **where,
             )
             seconds = time.perf_counter() - start
@@ -247,16 +259,24 @@ def _study_laws(
             start = time.perf_counter()
             # one sample of the largest size: the first n draws are the
             # campaign of n (same seed)
-            draws = monte_carlo(
-                problem,
-                law,
-                declared,
-                spec,
-                "violation",
-                sizes[-1],
-                seed,
-                **where,
-            )
+            try:
+                draws = monte_carlo(
+                    problem,
+                    law,
+                    declared,
+                    spec,
+                    "violation",
+                    sizes[-1],
+                    seed,
+                    **where,
+                )
+            except KeyboardInterrupt:
+                # the law's search is done: its worst is what the study found
+                raise SearchInterrupted(
+                    f"interrupted the Monte Carlo baseline of {law}, its search "
+                    f"done: worst {worst.value:.6g} after {worst.evaluations} runs",
+                    worst,
+                ) from None
             each = (time.perf_counter() - start) / len(draws)
             samples = []
             for runs in sizes:
@@ -276,6 +296,20 @@ def _study_laws(
 
 def _value(value: float) -> str:
     return "inf (diverged)" if math.isinf(value) else f"{value:.3g}"
+
+
+def _gain(worst: WorstCase) -> str:
+    """The runs a search took and what its last quarter of budget added."""
+    spent = f"found in {worst.evaluations} of {worst.budget} runs"
+    if worst.improvement_last_quarter == 0.0:
+        return f"{spent}; the last quarter of the budget did not raise the worst"
+    relative = worst.relative_improvement_last_quarter
+    share = "" if math.isinf(relative) else f", {relative:.1%}"
+    return (
+        f"{spent}; the last quarter of the budget raised the worst by "
+        f"{_value(worst.improvement_last_quarter)}{share} (more budget may "
+        "find worse)"
+    )
 
 
 def format_study(study: RobustnessStudy) -> str:
@@ -325,6 +359,7 @@ def format_study(study: RobustnessStudy) -> str:
             f"{entry.law}: {entry.margin.sufficient}",
             f"  worst member of the declared box ({verdict}, violation "
             f"{_value(w.value)}): {w.describe()}",
+            f"  {_gain(w)}",
         ]
         if w.value > 1.0:
             why = w.row.get("spec_reason") or w.row.get("message") or ""
@@ -365,6 +400,14 @@ def study_to_json(study: RobustnessStudy) -> dict:
                     n: entry.worst.parameters[n] for n in entry.worst.box.names
                 },
                 "worst_reason": entry.worst.row.get("spec_reason"),
+                "worst_evaluations": entry.worst.evaluations,
+                "worst_budget": entry.worst.budget,
+                "worst_improvement_last_quarter": finite(
+                    entry.worst.improvement_last_quarter
+                ),
+                "worst_relative_improvement_last_quarter": finite(
+                    entry.worst.relative_improvement_last_quarter
+                ),
                 "monte_carlo": [
                     {"runs": mc.runs, "worst": finite(mc.value), "seconds": mc.seconds}
                     for mc in entry.monte_carlo
