@@ -15,18 +15,15 @@ from robust_ctrl.campaign.table import campaign_columns
 from robust_ctrl.closed_loop.inputs import instants_of
 from robust_ctrl.closed_loop.simulation import simulate_many
 from robust_ctrl.controllers.base import Controller
-from robust_ctrl.controllers.pd import PDController
 from robust_ctrl.controllers.pd_smc import PDSlidingModeController
 from robust_ctrl.controllers.smc import SlidingModeController
 from robust_ctrl.engine.log import SimulationLog
 from robust_ctrl.engine.sensor import Sensor
 from robust_ctrl.errors import CompiledLoopNotice, ControllerFailed
 from robust_ctrl.model.plant import Plant
-from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.native.extension import law_rows, native_available
 from robust_ctrl.paper.scenario import PaperScenario
-from robust_ctrl.reference.poses import default_reference
 
 pytestmark = pytest.mark.skipif(
     not native_available(), reason="the compiled engine was not built"
@@ -228,27 +225,3 @@ def test_a_campaign_row_says_what_ran(distribution, engine, compiled):
     assert {(r["engine"], r["compiled"]) for r in result.rows} == {(engine, compiled)}
     # the columns say it; the messages stay the runs' own
     assert not any("Python engine" in str(r["message"]) for r in result.rows)
-
-
-def test_a_continuous_joint_runs_its_laws_in_python_and_says_all_of_them():
-    # the compiled loop takes Euclidean joints only: no law of such a batch
-    # runs compiled, and the notice must not claim that the others do
-    robot = RobotModel.from_example_robot_data("double_pendulum_continuous")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        outcomes = simulate_many(
-            Plant.from_model(robot),
-            [
-                PDController(robot.nv, kp=10.0, kd=1.0),
-                PDController(robot.nv, kp=20.0, kd=1.0),
-            ],
-            default_reference(robot),
-            0.01,
-            engine="native",
-            control_period=1e-3,
-        )
-    notices = [str(w.message) for w in caught if w.category is CompiledLoopNotice]
-    assert len(notices) == 1 and "Euclidean joints only" in notices[0]
-    assert "every law runs in Python" in notices[0]
-    assert "other laws stay compiled" not in notices[0]
-    assert [(o.engine, o.compiled) for o in outcomes] == [("native", False)] * 2

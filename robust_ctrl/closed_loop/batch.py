@@ -200,7 +200,12 @@ class Batch:
         self.queued = self.sensors is not None or options.delay > 0
         # what the laws see of each run at a row of the compiled loop when
         # sensed or delayed (written by _measure_row): q, dq, the reference
-        self.seen = (np.empty((runs, nq)), np.empty((runs, nv)), np.empty((3, nv)))
+        # (q_d, dq_d, ddq_d end to end: q_d has nq entries, nv on continuous joints)
+        self.seen = (
+            np.empty((runs, nq)),
+            np.empty((runs, nv)),
+            np.empty((1, nq + 2 * nv)),
+        )
         self.seen_states: list[TrackingState | None] = [None] * runs
         self.pending: list[deque[TrackingState]] = [
             deque(maxlen=options.delay + 1) for _ in controllers
@@ -596,23 +601,16 @@ class Batch:
     def _compiled_loop(self) -> Any:
         """The compiled loop of this batch, or None where the Python rows run.
 
-        On the native engine with Euclidean joints: every law batch with a
-        compiled twin (:meth:`LawBatch.native`) computes there; the other
-        laws (a batch without a twin, the runs that compute one by one) are
-        called back for their runs only (:meth:`_python_row`), and a sensed
-        or delayed batch is measured row by row in Python
-        (:meth:`_measure_row`). A run whose law computes in Python is
-        recorded so (``SimulationLog.compiled``), and said once.
+        On the native engine (continuous joints too: the loop takes each
+        run's q_d ⊖ q by ``pinocchio::difference``, as :meth:`_difference`):
+        every law batch with a compiled twin (:meth:`LawBatch.native`)
+        computes there; the other laws (a batch without a twin, the runs
+        that compute one by one) are called back for their runs only
+        (:meth:`_python_row`), and a sensed or delayed batch is measured row
+        by row in Python (:meth:`_measure_row`). A run whose law computes in
+        Python is recorded so (``SimulationLog.compiled``), and said once.
         """
         if not isinstance(self.physics, NativePhysics):
-            return None
-        if not self.dynamics.euclidean:
-            self._in_python(
-                self.active,
-                "the compiled loop takes Euclidean joints only (a continuous "
-                "joint's configuration is a circle)",
-                "the physics stays compiled, every law runs in Python",
-            )
             return None
         laws, python = [], []
         for group in self.groups:
@@ -682,8 +680,7 @@ class Batch:
         q_d, dq_d = self.q_ref[j], self.dq_ref[j]
         r = ReferencePoint(q_d, dq_d, self.ddq_ref[j])
         Q, V = self.buffer.q[j], self.buffer.dq[j]
-        # Euclidean joints (the compiled loop's): q_d ⊖ q is q_d - q
-        E, DE = q_d - Q, dq_d - V
+        E, DE = self._difference(Q, q_d), dq_d - V
         seen_q, seen_dq, reference = self.seen
         x = None
         for b in self.active:
@@ -695,7 +692,7 @@ class Batch:
         if x is None:
             return t
         # every run is delayed alike: one time, one reference
-        reference[0], reference[1], reference[2] = x.reference
+        np.concatenate(x.reference, out=reference[0])
         return x.t
 
     def _python_row(self, j: int) -> bool:
@@ -710,7 +707,7 @@ class Batch:
         r = ReferencePoint(q_d, dq_d, self.ddq_ref[j])
         log = self.buffer
         Q, V, tau = log.q[j], log.dq[j], log.tau[j]
-        E, DE = q_d - Q, dq_d - V  # Euclidean joints, as in _measure_row
+        E, DE = self._difference(Q, q_d), dq_d - V
         queued = self.queued
         self._compute_groups(
             j, k, t, r, Q, V, E, DE, q_d, dq_d, tau, self.python_groups, queued

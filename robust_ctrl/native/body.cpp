@@ -116,6 +116,10 @@ Vector Body::integrate(const Vector &q, const Vector &dv) const {
   return integrate_configuration(impl_->model, q, dv);
 }
 
+void Body::difference(const double *q0, const double *q1, double *out) const {
+  configuration_difference(impl_->model, q0, q1, out);
+}
+
 Vector Body::aba(const Vector &q, const Vector &v, const Vector &tau) {
   check_args(q, v, tau);
   return forward(*data_, q, v, tau);

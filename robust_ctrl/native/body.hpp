@@ -65,6 +65,9 @@ class Body {
                         const Vector &a) const;
   // q (+) dv on the configuration manifold, (nq,).
   Vector integrate(const Vector &q, const Vector &dv) const;
+  // q1 (-) q0 on the configuration manifold (pinocchio::difference): the
+  // tangent (nv,) from q0 to q1 (nq,) each, into out.
+  void difference(const double *q0, const double *q1, double *out) const;
 
   // Frictionless ABA, shape (nv,).
   Vector aba(const Vector &q, const Vector &v, const Vector &tau);

@@ -23,4 +23,11 @@ Vector integrate_configuration(const Model &model, const Vector &q, const Vector
   return pinocchio::integrate(model, q, dv);
 }
 
+void configuration_difference(const Model &model, const double *q0, const double *q1,
+                              double *out) {
+  const Eigen::Map<const Vector> from(q0, model.nq), to(q1, model.nq);
+  Eigen::Map<Vector> tangent(out, model.nv);
+  pinocchio::difference(model, from, to, tangent);
+}
+
 }  // namespace robust_ctrl_native

@@ -1,5 +1,5 @@
 // Pinocchio as the engine uses it: the joint types it builds, as a joint
-// collection; the Model, Data and JointModel over it; and the three
+// collection; the Model, Data and JointModel over it; and the four
 // algorithms it runs, declared here and instantiated once, in dynamics.cpp.
 //
 // Pinocchio's default collection holds 25 joint types (free-flyer,
@@ -81,5 +81,9 @@ const Vector &inverse_dynamics(const Model &model, Data &data, const Vector &q, 
                                const Vector &a);
 // pinocchio::integrate: q (+) dv, (nq,).
 Vector integrate_configuration(const Model &model, const Vector &q, const Vector &dv);
+// pinocchio::difference: q1 (-) q0, the tangent from q0 to q1, (nv,), into out
+// (q0 and q1 (nq,)); written in place, so that the loop allocates nothing.
+void configuration_difference(const Model &model, const double *q0, const double *q1,
+                              double *out);
 
 }  // namespace robust_ctrl_native

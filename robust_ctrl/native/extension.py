@@ -173,8 +173,8 @@ def compiled_loop(
             chunk row j into ``seen`` and returns its time, in s. None: the
             laws see the true state.
         seen: With ``measure``: the seen configurations (B, nq), velocities
-            (B, nv) and reference (3, nv: q_d, dq_d, ddq_d), C-contiguous
-            float64, read by the compiled laws.
+            (B, nv) and reference (1, nq + 2 nv: q_d, dq_d, ddq_d end to
+            end), C-contiguous float64, read by the compiled laws.
 
     Raises:
         ConfigurationError: If a law's twin refuses its batch, e.g. a gain or

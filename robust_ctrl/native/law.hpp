@@ -27,6 +27,9 @@
 //
 // r is the run's row in the law's group (its gains' row: gains are (B, nv),
 // B the group's runs); a Point is what the run's law sees at one instant.
+// Its e is q_d (-) q on the joints' manifold (pinocchio::difference, as the
+// Python laws' TrackingState.e), so a law that reads e and de, never q_d - q,
+// takes continuous joints (nq = 2 per joint, nv = 1) as it takes the others.
 // torque is called once per run per control instant, then (unless it is
 // the run's last instant) advance with the control period dt. A stateful
 // law's state row (nv,) is the Python batch's own array, written in place;
@@ -53,7 +56,7 @@ struct Point {
   double t;                             // time, s
   const double *q, *dq;                 // measured state, (nq,) and (nv,)
   const double *q_d, *dq_d, *ddq_d;     // reference, (nq,), (nv,), (nv,)
-  const double *e, *de;                 // errors q_d - q and dq_d - dq, (nv,)
+  const double *e, *de;                 // errors q_d (-) q and dq_d - dq, (nv,)
   Eigen::Index nq, nv;
 };
 

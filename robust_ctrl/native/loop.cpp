@@ -66,17 +66,12 @@ void LawGroup::check(const Stepper &stepper, Eigen::Index runs, Eigen::Index ins
 
 bool LawGroup::control(const Row &row) {
   const Eigen::Index nv = row.tau.cols(), nq = row.Q.cols();
-  e_.resize(nv);
-  de_.resize(nv);
   for (std::size_t i = 0; i < runs_.size(); ++i) {
     const Eigen::Index b = runs_[i];
     const auto r = static_cast<Eigen::Index>(i);
     const double *q = row.Q.row(b).data(), *dq = row.V.row(b).data();
-    for (Eigen::Index n = 0; n < nv; ++n) {
-      e_[n] = row.q_d[n] - q[n];
-      de_[n] = row.dq_d[n] - dq[n];
-    }
-    const Point x{row.t, q, dq, row.q_d, row.dq_d, row.ddq_d, e_.data(), de_.data(), nq, nv};
+    const double *e = row.E.row(b).data(), *de = row.DE.row(b).data();
+    const Point x{row.t, q, dq, row.q_d, row.dq_d, row.ddq_d, e, de, nq, nv};
     double *state = state_.size() ? state_.mutable_data() + r * nv : nullptr;
     law_->torque(r, x, state, row.tau.row(b).data());
     if (state) {
@@ -100,8 +95,11 @@ ControlLoop::ControlLoop(Stepper &stepper, std::vector<std::shared_ptr<Group>> g
     const Eigen::Index runs = stepper.logs().runs;
     seen_q_ = seen_buffer(seen_q, "seen_q", runs, stepper.nq());
     seen_dq_ = seen_buffer(seen_dq, "seen_dq", runs, stepper.nv());
-    seen_reference_ = seen_buffer(seen_reference, "seen_reference", 3, stepper.nv());
+    seen_reference_ = seen_buffer(seen_reference, "seen_reference", 1,
+                                  stepper.nq() + 2 * stepper.nv());
   }
+  errors_.resize(stepper.logs().runs, stepper.nv());
+  rates_.resize(stepper.logs().runs, stepper.nv());
   for (const auto &group : groups_) {
     if (!group) throw std::invalid_argument("laws must not hold None");
     group->check(stepper, stepper.logs().runs, stepper.logs().instants);
@@ -139,13 +137,16 @@ std::tuple<Eigen::Index, int, double> ControlLoop::run(Eigen::Index j0, Eigen::I
     if (measure_) {
       const double seen_t = measure_(j).cast<double>();
       const RowsIn seen_Q(seen_q_.data(), runs, nq), seen_V(seen_dq_.data(), runs, nv);
-      const double *reference = seen_reference_.data();
-      const Row row{j,      seen_t, reference, reference + nv, reference + 2 * nv,
-                    seen_Q, seen_V, tau,       period_,        last};
+      const double *q_d = seen_reference_.data(), *dq_d = q_d + nq, *ddq_d = dq_d + nv;
+      errors(q_d, dq_d, seen_Q, seen_V);
+      const Row row{j, seen_t, q_d, dq_d, ddq_d, seen_Q, seen_V, errors_, rates_, tau, period_,
+                    last};
       for (auto &group : groups_) handed = group->control(row) || handed;
     } else {
-      const Row row{j, t, q_ref.row(j).data(), dq_ref.row(j).data(), ddq_ref.row(j).data(),
-                    Q, V, tau,                 period_,              last};
+      const double *q_d = q_ref.row(j).data(), *dq_d = dq_ref.row(j).data();
+      errors(q_d, dq_d, Q, V);
+      const Row row{j, t, q_d, dq_d, ddq_ref.row(j).data(), Q, V, errors_, rates_, tau, period_,
+                    last};
       for (auto &group : groups_) handed = group->control(row) || handed;
     }
     if (handed) return {j, static_cast<int>(Event::TORQUE), 0.0};
@@ -164,6 +165,22 @@ std::tuple<Eigen::Index, int, double> ControlLoop::run(Eigen::Index j0, Eigen::I
     if (!(peak <= speed_)) return {j, static_cast<int>(Event::DIVERGED), peak};
   }
   return {j1, static_cast<int>(Event::CHUNK), 0.0};
+}
+
+void ControlLoop::errors(const double *q_d, const double *dq_d, const RowsIn &Q,
+                         const RowsIn &V) {
+  const Eigen::Index runs = Q.rows(), nv = V.cols();
+  const bool euclidean = stepper_.euclidean();
+  const Body &body = stepper_.body();
+  for (Eigen::Index b = 0; b < runs; ++b) {
+    double *e = errors_.row(b).data(), *de = rates_.row(b).data();
+    const double *q = Q.row(b).data(), *dq = V.row(b).data();
+    if (euclidean)
+      for (Eigen::Index n = 0; n < nv; ++n) e[n] = q_d[n] - q[n];
+    else
+      body.difference(q, q_d, e);
+    for (Eigen::Index n = 0; n < nv; ++n) de[n] = dq_d[n] - dq[n];
+  }
 }
 
 LogArray ControlLoop::seen_buffer(py::object array, const char *name, Eigen::Index rows,

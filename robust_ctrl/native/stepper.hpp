@@ -104,6 +104,11 @@ class Stepper {
   int threads() const { return threads_; }
   int plants() const { return static_cast<int>(plants_.size()); }
   bool auto_step() const { return auto_step_; }
+  // Whether every joint is Euclidean: q (+) v is q + v and q1 (-) q0 is q1 - q0.
+  bool euclidean() const { return euclidean_; }
+  // The batch's first plant's body: its joints (the same for every plant) are
+  // what the configuration difference needs.
+  const Body &body() const { return *plants_.front().body; }
   Logs &logs() { return logs_; }
 
   // (periods, min, max, total, limit hits, rejected) of run b's automatic step.
