@@ -198,14 +198,15 @@ class Batch:
             [sensor.start(p.dynamics, period) for p in plants] if sensor else None
         )
         self.queued = self.sensors is not None or options.delay > 0
-        # what the laws see of each run at a row of the compiled loop when
-        # sensed or delayed (written by _measure_row): q, dq, the reference
-        # (q_d, dq_d, ddq_d end to end: q_d has nq entries, nv on continuous joints)
+        # what the laws see of each run at a row of the compiled loop when sensed
+        # or delayed (written by _measure_row): q, dq, and q_d, dq_d, ddq_d end to end
         self.seen = (
             np.empty((runs, nq)),
             np.empty((runs, nv)),
             np.empty((1, nq + 2 * nv)),
         )
+        # each row's errors E, DE, written by the compiled loop (see _python_row)
+        self.errors = np.empty((2, runs, nv))
         self.seen_states: list[TrackingState | None] = [None] * runs
         self.pending: list[deque[TrackingState]] = [
             deque(maxlen=options.delay + 1) for _ in controllers
@@ -641,6 +642,7 @@ class Batch:
             python=self._python_row if python or self.python_lanes else None,
             measure=self._measure_row if self.queued else None,
             seen=self.seen,
+            errors=self.errors,
         )
 
     def _in_python(
@@ -707,7 +709,8 @@ class Batch:
         r = ReferencePoint(q_d, dq_d, self.ddq_ref[j])
         log = self.buffer
         Q, V, tau = log.q[j], log.dq[j], log.tau[j]
-        E, DE = self._difference(Q, q_d), dq_d - V
+        # the loop's errors of row j (unread when queued: seen states have theirs)
+        E, DE = self.errors
         queued = self.queued
         self._compute_groups(
             j, k, t, r, Q, V, E, DE, q_d, dq_d, tau, self.python_groups, queued

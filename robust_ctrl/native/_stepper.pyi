@@ -107,6 +107,7 @@ class ControlLoop:
         seen_q: FloatArray | None = None,
         seen_dq: FloatArray | None = None,
         seen_reference: FloatArray | None = None,
+        errors: FloatArray | None = None,
     ) -> None: ...
     def run(
         self,

@@ -145,6 +145,7 @@ def compiled_loop(
     python: Callable[[int], bool] | None = None,
     measure: Callable[[int], float] | None = None,
     seen: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+    errors: FloatArray | None = None,
 ) -> Any:
     """The compiled closed loop (``_stepper.ControlLoop``) of a native batch.
 
@@ -175,6 +176,11 @@ def compiled_loop(
         seen: With ``measure``: the seen configurations (B, nq), velocities
             (B, nv) and reference (1, nq + 2 nv: q_d, dq_d, ddq_d end to
             end), C-contiguous float64, read by the compiled laws.
+        errors: A (2, B, nv) C-contiguous float64 array the loop writes each
+            row's errors into before any law computes: ``errors[0]`` the
+            position errors q_d ⊖ q (``pinocchio::difference`` on continuous
+            joints), ``errors[1]`` the velocity errors dq_d - dq, of what the
+            laws see (the seen states under ``measure``). None: kept inside.
 
     Raises:
         ConfigurationError: If a law's twin refuses its batch, e.g. a gain or
@@ -215,6 +221,7 @@ def compiled_loop(
             seen_q=seen_q,
             seen_dq=seen_dq,
             seen_reference=seen_reference,
+            errors=errors,
         )
     )
 

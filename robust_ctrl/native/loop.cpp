@@ -87,7 +87,7 @@ bool LawGroup::control(const Row &row) {
 ControlLoop::ControlLoop(Stepper &stepper, std::vector<std::shared_ptr<Group>> groups,
                          py::object limits, double speed, double period, Eigen::Index instants,
                          py::object measure, py::object seen_q, py::object seen_dq,
-                         py::object seen_reference)
+                         py::object seen_reference, py::object errors)
     : stepper_(stepper), groups_(std::move(groups)), speed_(speed), period_(period),
       n_(instants) {
   if (!measure.is_none()) {
@@ -98,8 +98,19 @@ ControlLoop::ControlLoop(Stepper &stepper, std::vector<std::shared_ptr<Group>> g
     seen_reference_ = seen_buffer(seen_reference, "seen_reference", 1,
                                   stepper.nq() + 2 * stepper.nv());
   }
-  errors_.resize(stepper.logs().runs, stepper.nv());
-  rates_.resize(stepper.logs().runs, stepper.nv());
+  const Eigen::Index runs = stepper.logs().runs, nv = stepper.nv();
+  if (errors.is_none()) {
+    errors_ = LogArray(std::vector<py::ssize_t>{2, runs, nv});
+  } else {
+    if (!py::isinstance<LogArray>(errors))
+      throw std::invalid_argument("errors must be a C-contiguous float64 array");
+    errors_ = errors.cast<LogArray>();
+    if (errors_.ndim() != 3 || errors_.shape(0) != 2 || errors_.shape(1) != runs ||
+        errors_.shape(2) != nv)
+      throw std::invalid_argument("errors must be (2, " + std::to_string(runs) + ", " +
+                                  std::to_string(nv) + ")");
+  }
+  errors_.mutable_data();  // raises unless writeable
   for (const auto &group : groups_) {
     if (!group) throw std::invalid_argument("laws must not hold None");
     group->check(stepper, stepper.logs().runs, stepper.logs().instants);
@@ -119,6 +130,7 @@ std::tuple<Eigen::Index, int, double> ControlLoop::run(Eigen::Index j0, Eigen::I
                                                        const Eigen::Ref<const Rows> &ddq_ref) {
   Logs &logs = stepper_.logs();
   const Eigen::Index runs = logs.runs, nq = stepper_.nq(), nv = stepper_.nv();
+  const RowsIn E(errors_.data(), runs, nv), DE(errors_.data() + runs * nv, runs, nv);
   if (j0 < 0 || j1 < j0 || j1 >= logs.instants)
     throw std::invalid_argument("run: rows [j0, j1) must lie in [0, T - 1)");
   for (const auto *ref : {&q_ref, &dq_ref, &ddq_ref})
@@ -139,14 +151,12 @@ std::tuple<Eigen::Index, int, double> ControlLoop::run(Eigen::Index j0, Eigen::I
       const RowsIn seen_Q(seen_q_.data(), runs, nq), seen_V(seen_dq_.data(), runs, nv);
       const double *q_d = seen_reference_.data(), *dq_d = q_d + nq, *ddq_d = dq_d + nv;
       errors(q_d, dq_d, seen_Q, seen_V);
-      const Row row{j, seen_t, q_d, dq_d, ddq_d, seen_Q, seen_V, errors_, rates_, tau, period_,
-                    last};
+      const Row row{j, seen_t, q_d, dq_d, ddq_d, seen_Q, seen_V, E, DE, tau, period_, last};
       for (auto &group : groups_) handed = group->control(row) || handed;
     } else {
       const double *q_d = q_ref.row(j).data(), *dq_d = dq_ref.row(j).data();
       errors(q_d, dq_d, Q, V);
-      const Row row{j, t, q_d, dq_d, ddq_ref.row(j).data(), Q, V, errors_, rates_, tau, period_,
-                    last};
+      const Row row{j, t, q_d, dq_d, ddq_ref.row(j).data(), Q, V, E, DE, tau, period_, last};
       for (auto &group : groups_) handed = group->control(row) || handed;
     }
     if (handed) return {j, static_cast<int>(Event::TORQUE), 0.0};
@@ -172,8 +182,9 @@ void ControlLoop::errors(const double *q_d, const double *dq_d, const RowsIn &Q,
   const Eigen::Index runs = Q.rows(), nv = V.cols();
   const bool euclidean = stepper_.euclidean();
   const Body &body = stepper_.body();
+  double *E = errors_.mutable_data(), *DE = E + runs * nv;
   for (Eigen::Index b = 0; b < runs; ++b) {
-    double *e = errors_.row(b).data(), *de = rates_.row(b).data();
+    double *e = E + b * nv, *de = DE + b * nv;
     const double *q = Q.row(b).data(), *dq = V.row(b).data();
     if (euclidean)
       for (Eigen::Index n = 0; n < nv; ++n) e[n] = q_d[n] - q[n];

@@ -32,7 +32,7 @@ struct Row {
   double t;                              // its time, s
   const double *q_d, *dq_d, *ddq_d;      // reference (nq,), (nv,), (nv,)
   const RowsIn &Q, &V;                   // measured states (B, nq), (B, nv)
-  const Rows &E, &DE;                    // their errors q_d (-) q, dq_d - dq, (B, nv)
+  const RowsIn &E, &DE;                  // their errors q_d (-) q, dq_d - dq, (B, nv)
   Eigen::Map<Rows> &tau;                 // torques (B, nv), written
   double dt;                             // control period, s
   bool last;                             // the run's last instant: no advance
@@ -92,10 +92,13 @@ class ControlLoop {
   // measure(j) -> t_seen that writes what the laws see at chunk row j into
   // seen_q (B, nq), seen_dq (B, nv) and seen_reference (1, nq + 2 nv: q_d,
   // dq_d, ddq_d end to end), and returns the time of that measurement
-  // (earlier under a delay).
+  // (earlier under a delay). errors: None, or a (2, B, nv) array the loop
+  // writes each row's errors E and DE into (before any group computes, so a
+  // Python callback reads them rather than taking the differences again).
   ControlLoop(Stepper &stepper, std::vector<std::shared_ptr<Group>> groups, py::object limits,
               double speed, double period, Eigen::Index instants, py::object measure,
-              py::object seen_q, py::object seen_dq, py::object seen_reference);
+              py::object seen_q, py::object seen_dq, py::object seen_reference,
+              py::object errors);
 
   // Walks chunk rows j0 .. j1 - 1 (control instants base + j) until an
   // event; returns (row, event, peak): CHUNK (row j1 reached), TORQUE (row
@@ -112,7 +115,7 @@ class ControlLoop {
   static LogArray seen_buffer(py::object array, const char *name, Eigen::Index rows,
                               Eigen::Index cols);
 
-  // errors_ and rates_ of states Q (B, nq), V (B, nv) against one reference:
+  // The errors E (errors_[0]) and DE (errors_[1]) of states Q (B, nq), V (B, nv) against one reference:
   // q_d (-) q on the joints' manifold (pinocchio::difference; q_d - q where
   // every joint is Euclidean, as the Python loop's Batch._difference), dq_d - dq.
   void errors(const double *q_d, const double *dq_d, const RowsIn &Q, const RowsIn &V);
@@ -122,7 +125,7 @@ class ControlLoop {
   py::function measure_;
   LogArray seen_q_, seen_dq_, seen_reference_;  // written by measure_, read here
   Rows limits_;
-  Rows errors_, rates_;  // the row's E and DE, (B, nv): computed once per instant
+  LogArray errors_;  // the row's E and DE, (2, B, nv): computed once per instant
   bool limited_ = false;
   double speed_, period_;
   Eigen::Index n_;

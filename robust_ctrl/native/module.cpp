@@ -75,11 +75,12 @@ PYBIND11_MODULE(_stepper, m) {
       .def(py::init<py::function>(), py::arg("compute"));
   py::class_<ControlLoop>(m, "ControlLoop")
       .def(py::init<Stepper &, std::vector<std::shared_ptr<Group>>, py::object, double, double,
-                    Eigen::Index, py::object, py::object, py::object, py::object>(),
+                    Eigen::Index, py::object, py::object, py::object, py::object, py::object>(),
            py::arg("stepper"), py::arg("groups"), py::arg("limits"), py::arg("speed"),
            py::arg("period"), py::arg("instants"), py::arg("measure") = py::none(),
            py::arg("seen_q") = py::none(), py::arg("seen_dq") = py::none(),
-           py::arg("seen_reference") = py::none(), py::keep_alive<1, 2>())
+           py::arg("seen_reference") = py::none(), py::arg("errors") = py::none(),
+           py::keep_alive<1, 2>())
       .def("run", &ControlLoop::run, py::arg("j0"), py::arg("j1"), py::arg("base"),
            py::arg("q_ref"), py::arg("dq_ref"), py::arg("ddq_ref"));
 }
