@@ -10,22 +10,22 @@ they give the same trajectory.
 
 1. One closed-loop step against the bare ``pin.aba`` calls it makes, and
    the same without the controller's own Python work.
-2. Eight controllers on one plant: sequential, batched row by row, through
-   ``pin.abaInParallel``, natively on one and two threads.
+2. Every registered controller (10) on one plant: sequential, batched row
+   by row, through ``pin.abaInParallel``, natively on one and two threads.
 3. MuJoCo (``pip install 'robust_ctrl[mujoco]'``) stepping the twin of the
    true arm (:func:`robust_ctrl.mujoco.run_in_mujoco`) with the same Python
    controller through ``OnlineController`` and RK4 at the same step, checked
    to follow the same trajectory before it is timed. Its time is MuJoCo's
    stepping plus the law's own compute + advance (the whole loop through
    ``OnlineController``, whose per-call checks cost more, printed beside).
-4. Campaign throughput (64 draws x 8 controllers, tasks of 16 draws) on 1
+4. Campaign throughput (64 draws x the 10 controllers, tasks of 16 draws) on 1
    and 2 worker processes and through Dask, and a worker's peak memory.
 5. The whole IAE benchmark against the bare ABA calls it needs: its
    simulations, and the ``robust-ctrl benchmark`` command end to end.
 6. The compiled loop against its physical limit: one run's cost per
    run-step (set-up included) over four ABA calls timed inside the
    extension (``Body.time_aba``, no Python in between), on the SCARA and
-   on UR5; and a mixed batch (7 built-in laws + 1 user law in Python)
+   on UR5; and a mixed batch (9 built-in laws + 1 user law in Python)
    against the all-built-in batch. ``--only-compiled-loop`` runs this
    section alone (about a minute).
 7. Per simulated second on example-robot-data's UR5 (computed torque, kp
@@ -36,6 +36,9 @@ they give the same trajectory.
    extra); ours with ``physics_step="auto"``, fixed RK4 1e-4 s and
    semi-implicit Euler 1e-3 s; each trajectory's max difference from a
    fixed 1e-5 s RK4 run; and an 8-run batch against eight single calls.
+   Beside the UR5, as figures: the Kinova Jaco2 (three continuous joints,
+   about its neutral pose) on the same law and reference, automatic and
+   fixed RK4 1e-4 s steps, and its automatic step's cost over the UR5's.
    ``--only-drake`` runs this section alone, ``--skip-drake`` skips it.
 
 Timings are the best of a few repeats; the machine is shared and noisy, so
@@ -68,37 +71,38 @@ its core count are not to be trusted. ``<law>`` is ``pd``,
 - ``mujoco.ours_over_mujoco.<engine>``: our wall time over MuJoCo's.
 - ``campaign.per_run_step.1_worker``: one worker's wall time per run-step
   (pool start-up and each draw's set-up included) over 4 ABA calls, for a
-  campaign of 64 draws x the 8 controllers x ``--duration`` in tasks of 16
+  campaign of 64 draws x the 10 controllers x ``--duration`` in tasks of 16
   draws; ``campaign.2_over_1_workers``: throughput of 2 workers over 1;
   ``campaign.dask_over_1_worker``: a 2-worker Dask LocalCluster over 1 worker.
-- ``iae_benchmark.simulations.<engine>``: the benchmark's 8 runs of 6 s over
+- ``iae_benchmark.simulations.<engine>``: the benchmark's 10 runs of 6 s over
   their bare ABA calls; ``iae_benchmark.command``: ``robust-ctrl benchmark``
   end to end, timed as a subprocess, over the same ABA calls.
 - ``closed_loop.<robot>.<law>.vs_cpp_aba`` (``<robot>`` ``scara`` or
   ``ur5``): one native run's wall time per run-step, set-up included, over
   four C++ ABA calls timed in the extension; ``mixed_batch.vs_builtin``: the
-  wall time of 7 built-in laws + 1 Python law over that of the 8 built-in
+  wall time of 9 built-in laws + 1 Python law over that of the 10 built-in
   laws, both batched on the native engine.
 
 The figures: ``campaign.draws_per_s.1_worker``, ``campaign.draws_per_s.2_workers``,
 ``campaign.draws_per_s.dask``, ``campaign.worker_peak_rss_mib`` (peak
 resident set of the worker of a one-worker campaign of one task, 16 draws x
-8 controllers x 6 s, metrics only, run from a fresh interpreter, from
+10 controllers x 6 s, metrics only, run from a fresh interpreter, from
 ``resource.getrusage(RUSAGE_CHILDREN)``) and
 ``campaign.parent_peak_rss_mib`` (that interpreter's own). The checks:
 ``engines_max_q_gap_rad`` and ``mujoco_max_q_gap_rad``.
 
-Targets: ``closed_loop.<law>.<engine>`` <= 2.0, ``iae_benchmark.simulations.<engine>``
+Targets: ``closed_loop.<law>.native`` <= 2.0, ``iae_benchmark.simulations.native``
 <= 1.5, ``iae_benchmark.command`` <= 1.7, ``campaign.per_run_step.1_worker``
 <= 1.0, ``campaign.2_over_1_workers`` >= 1.9, ``campaign.dask_over_1_worker``
 >= 1.8, ``campaign.worker_peak_rss_mib`` <= 300 and
-``mujoco.ours_over_mujoco.<engine>`` <= 1.0,
+``mujoco.ours_over_mujoco.native`` <= 1.0,
 ``closed_loop.<robot>.pd.vs_cpp_aba`` and ``.adaptive_additive.`` <= 1.3,
 ``.smc_sgn.`` <= 1.45 (SMC also pays a nominal RNEA per period) and
-``mixed_batch.vs_builtin`` <= 1.5. The Python engine's ratios are figures,
-not targets it is expected to meet. A target whose section was
-skipped (or whose optional dependency is missing) has ``value`` and ``met``
-null.
+``mixed_batch.vs_builtin`` <= 1.5. The Python engine's ratios of the same
+names (``.python``) are figures, kept in ``figures`` beside ``ratios`` and
+outside the target list: it is the fallback, not held to these. A target
+whose section was skipped (or whose optional dependency is missing) has
+``value`` and ``met`` null.
 """
 
 from __future__ import annotations
@@ -187,6 +191,21 @@ class Record:
             }
         )
         return verdict
+
+    def engine_target(
+        self, engine: str, name: str, value: float | None, limit: float, comparison: str
+    ) -> str:
+        """A target of the native engine; the Python engine's value is a figure.
+
+        The Python engine is the fallback, not held to the speed targets: its
+        ratio is kept among the figures (when measured), outside the targets.
+        """
+        if engine != "python":
+            return self.target(name, value, limit, comparison)
+        if value is None:
+            return "skipped"
+        self.figures[name] = value
+        return "a figure: the Python engine has no target"
 
 
 def best_of(function, repeats: int = REPEATS) -> float:
@@ -444,25 +463,36 @@ def drake_run(urdf: str, duration: float, time_step: float, logged: bool = True)
     return logger.FindLog(context).data()[:nv].T, wall
 
 
-def ur5_problem(duration: float):
-    """Ours on the same case: the UR5, computed torque, 0.1 sin t, no friction."""
+def ur5_problem(duration: float, arm: str = "ur5"):
+    """Ours on the same case: the UR5, computed torque, 0.1 sin t, no friction.
+
+    ``arm`` another example-robot-data arm on the same law and reference
+    (about its neutral pose: the Kinova's continuous joints are (cos, sin)).
+    """
     from robust_ctrl.controllers.computed_torque import ComputedTorqueController
     from robust_ctrl.model.nominal import NominalModel
     from robust_ctrl.reference.joint_space import Sinusoid
 
-    robot = RobotModel.from_example_robot_data("ur5")
+    robot = RobotModel.from_example_robot_data(arm)
     nv = robot.nv
     plant = Plant(RigidBodyDynamics(robot))
     law = ComputedTorqueController(
         NominalModel(robot), np.full(nv, UR5_KP), np.full(nv, UR5_KD)
     )
-    reference = Sinusoid(np.zeros(robot.nq), np.full(nv, UR5_AMPLITUDE))
+    if robot.nq == nv:
+        reference = Sinusoid(np.zeros(robot.nq), np.full(nv, UR5_AMPLITUDE))
+    else:
+        reference = Sinusoid(
+            pin.neutral(robot.model), np.full(nv, UR5_AMPLITUDE), model=robot.model
+        )
     return plant, law, reference
 
 
-def ours_ur5(duration: float, runs: int = 1, calls: int = 1, **options):
-    """Our UR5 run (``runs`` laws batched, ``calls`` times); (q log, wall s)."""
-    plant, law, reference = ur5_problem(duration)
+def ours_ur5(
+    duration: float, runs: int = 1, calls: int = 1, arm: str = "ur5", **options
+):
+    """Our run on ``arm`` (``runs`` laws batched, ``calls`` times); (q log, wall s)."""
+    plant, law, reference = ur5_problem(duration, arm)
     laws = [copy.deepcopy(law) for _ in range(runs)]
 
     def once():
@@ -546,6 +576,7 @@ def drake_section(args, record: Record) -> None:
             f"max |q - q(RK4 1e-5 s)| = {gap:.1e} rad"
         )
         record.figures[f"per_simulated_second.ur5.ms.{label}"] = per_second * 1e3
+    kinova_section(duration, rows["ours, auto step"][0], record)
     auto, auto_gap = rows["ours, auto step"]
     accurate = auto_gap <= UR5_ACCURACY
     if not accurate:
@@ -576,6 +607,35 @@ def drake_section(args, record: Record) -> None:
         f"  {UR5_BATCH} runs as one batch ({usable_cores()} cores) / "
         f"{UR5_BATCH} single calls = {ratio:.2f} "
         f"({record.target(names[2], ratio, limits[2], '<=')})"
+    )
+
+
+def kinova_section(duration: float, ur5_auto: float, record: Record) -> None:
+    """The Kinova (3 continuous joints) on section 7's case, beside the UR5."""
+    reference, _ = ours_ur5(duration, arm="kinova", physics_step=1e-5)
+    per_second = {}
+    for label, step in (("auto step", "auto"), ("RK4 1e-4 s", 1e-4)):
+        log, wall = ours_ur5(duration, arm="kinova", physics_step=step)
+        walls = [wall] + [
+            ours_ur5(duration, arm="kinova", physics_step=step)[1]
+            for _ in range(REPEATS - 1)
+        ]
+        per_second[label] = min(walls) / duration
+        gap = float(np.abs(log - reference).max())
+        print(
+            f"  {'Kinova, ours, ' + label:<46}{per_second[label] * 1e3:7.1f} ms per "
+            f"simulated s, max |q - q(RK4 1e-5 s)| = {gap:.1e} rad"
+        )
+        record.figures[f"per_simulated_second.kinova.ms.ours, {label}"] = (
+            per_second[label] * 1e3
+        )
+    ratio = per_second["auto step"] / ur5_auto
+    record.figures["per_simulated_second.kinova_over_ur5.auto"] = ratio
+    fixed = per_second["auto step"] / per_second["RK4 1e-4 s"]
+    record.figures["per_simulated_second.kinova.auto_vs_fixed"] = fixed
+    print(
+        f"  Kinova / UR5 per simulated second, auto step = {ratio:.2f}; "
+        f"Kinova auto / fixed 1e-4 s = {fixed:.2f} (figures)"
     )
 
 
@@ -660,7 +720,8 @@ def compiled_loop_section(args, record: Record) -> None:
         together = best_of(lambda: batch(True))
     ratio = record.ratio("mixed_batch.vs_builtin", together / alone, None)
     print(
-        f"  mixed batch (7 built-in + 1 Python law) {together:.2f} s against 8 "
+        f"  mixed batch ({len(mixed)} built-in + 1 Python law) {together:.2f} s "
+        f"against {len(built_in)} "
         f"built-in {alone:.2f} s: {ratio:.2f}x "
         f"({record.target('mixed_batch.vs_builtin', ratio, 1.5, '<=')})"
     )
@@ -745,7 +806,10 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
         float(np.abs(a.q - b.q).max())
         for a, b in zip(logs["python"], logs[engines[-1]], strict=True)
     )
-    print(f"engines agree: max |q_python - q_native| over 8 runs = {gap:.1e} rad")
+    print(
+        f"engines agree: max |q_python - q_native| over {len(names)} runs = "
+        f"{gap:.1e} rad"
+    )
 
     print("\n1. One closed loop (RK4, 4 ABA calls per step)")
     for name in LAWS:
@@ -759,7 +823,8 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
             ratio = record.ratio(key, per_step / (4 * aba), aba)
             line = (
                 f"  {name:<18} {engine:<7}{per_step * 1e6:7.1f} µs/step = "
-                f"{ratio:4.1f}x its ABA calls ({record.target(key, ratio, 2.0, '<=')})"
+                f"{ratio:4.1f}x its ABA calls "
+                f"({record.engine_target(engine, key, ratio, 2.0, '<=')})"
             )
             if engine == "python":
                 # natively the law is compiled: its numpy work is not run
@@ -773,7 +838,7 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
                 )
             print(line)
 
-    print("\n2. Eight controllers on one plant (per run-step)")
+    print(f"\n2. {len(names)} controllers on one plant (per run-step)")
     runs = len(names)
     per = steps * runs
     aba_before = aba_call_time(model)
@@ -826,7 +891,9 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
 
     if args.skip_mujoco:
         for engine in engines:
-            record.target(f"mujoco.ours_over_mujoco.{engine}", None, 1.0, "<=")
+            record.engine_target(
+                engine, f"mujoco.ours_over_mujoco.{engine}", None, 1.0, "<="
+            )
     else:
         print("\n3. MuJoCo RK4 with the same Python controller (adaptive_additive)")
         ours = logs["python"][names.index("adaptive_additive")]
@@ -838,7 +905,9 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
         if gap > 1e-6:
             print("  MISMATCH: timing skipped")
             for engine in engines:
-                record.target(f"mujoco.ours_over_mujoco.{engine}", None, 1.0, "<=")
+                record.engine_target(
+                    engine, f"mujoco.ours_over_mujoco.{engine}", None, 1.0, "<="
+                )
         else:
             fastest = min(
                 (
@@ -866,7 +935,7 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
                 print(
                     f"  per simulated second: ours ({engine}) {wall / args.duration:.3f} s, "
                     f"MuJoCo {wall_mj / args.duration:.3f} s: ours / MuJoCo = "
-                    f"{ratio:.2f} ({record.target(key, ratio, 1.0, '<=')})"
+                    f"{ratio:.2f} ({record.engine_target(engine, key, ratio, 1.0, '<=')})"
                 )
 
     if args.skip_campaign:
@@ -877,7 +946,7 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
     else:
         campaign_section(args, record, model)
 
-    print("\n5. The whole IAE benchmark (8 controllers x 6 s, batched)")
+    print(f"\n5. The whole IAE benchmark ({len(names)} controllers x 6 s, batched)")
     full = PaperScenario().problem()
     calls = 4 * round(full.duration / full.physics_step) * len(names)
     for engine in engines:
@@ -887,7 +956,7 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
         print(
             f"  simulations, {engine:<7}{wall:5.1f} s = {ratio:.1f}x "
             f"its {calls / 1e6:.2f} M bare ABA calls ({calls * aba:.1f} s; "
-            f"{record.target(key, ratio, 1.5, '<=')})"
+            f"{record.engine_target(engine, key, ratio, 1.5, '<=')})"
         )
     command = [sys.executable, "-m", "robust_ctrl.cli", "benchmark"]
 
