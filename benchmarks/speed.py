@@ -55,10 +55,12 @@ work is printed beside its figure: met or not, and by how much.
 where ``aba_call_s`` of a ratio is the bare ``pin.aba`` call time taken
 around that timing (the mean of just before and just after; null for a ratio
 of two of our own timings). ``conditions.load_average_1_min`` is the
-machine's load at the start and at the end: ratios taken under a load above
-its core count are not to be trusted. ``<law>`` is ``pd``,
-``adaptive_additive`` or ``smc_sgn``, ``<engine>`` ``python`` or
-``native``. The ratios:
+machine's load at the start and at the end, ``conditions.sections`` each
+section's before and after it: a section that ran with the load above
+``LOAD_LIMIT`` (1.5) is run once more and its second figures kept
+(``reruns`` 1), rather than failing; its load is reported either way.
+``<law>`` is ``pd``, ``adaptive_additive`` or ``smc_sgn``, ``<engine>``
+``python`` or ``native``. The ratios:
 
 - ``closed_loop.<law>.<engine>``: wall time per step of one closed loop over
   its 4 bare ABA calls (natively the law runs compiled, in the loop);
@@ -161,6 +163,8 @@ class Record:
         self.ratios: dict[str, dict[str, float | None]] = {}
         self.figures: dict[str, float] = {}
         self.targets: list[dict] = []
+        #: per section: the 1-minute load before and after it, and its reruns
+        self.loads: dict[str, dict[str, float]] = {}
 
     def ratio(self, name: str, value: float, aba: float | None) -> float:
         self.ratios[name] = {"value": value, "aba_call_s": aba}
@@ -206,6 +210,37 @@ class Record:
             return "skipped"
         self.figures[name] = value
         return "a figure: the Python engine has no target"
+
+
+#: The 1-minute load average above which a section's figures are not trusted:
+#: the section is run once more (and its load reported either way).
+LOAD_LIMIT = 1.5
+
+
+def measured(record: Record, name: str, section, skipped: bool = False) -> None:
+    """Run ``section()``; once more if the load was above LOAD_LIMIT around it.
+
+    The second run's ratios, figures and targets replace the first's; the
+    load before and after the run kept is in ``record.loads[name]``. A
+    ``skipped`` section only records its targets as skipped: no load.
+    """
+    if skipped:
+        section()
+        return
+    for attempt in range(2):
+        mark = len(record.targets)
+        before = os.getloadavg()[0]
+        section()
+        after = os.getloadavg()[0]
+        record.loads[name] = {"before": before, "after": after, "reruns": attempt}
+        if max(before, after) <= LOAD_LIMIT or attempt == 1:
+            break
+        print(
+            f"  (load {before:.2f} -> {after:.2f}, above {LOAD_LIMIT:g}: "
+            f"section {name!r} once more)"
+        )
+        del record.targets[mark:]
+    print(f"  (load {before:.2f} before, {after:.2f} after)")
 
 
 def best_of(function, repeats: int = REPEATS) -> float:
@@ -755,15 +790,16 @@ def main() -> None:
         print("native engine not built: only the Python engine is timed")
     engines = ("python", "native") if native.native_available() else ("python",)
     record = Record()
-    if args.only_drake:
-        drake_section(args, record)
-        return
     checks: dict[str, float] = {}
     # a shared machine's other work makes every ratio noisy: say how busy
     load_before = os.getloadavg()[0]
     aba_first = None
-    if args.only_compiled_loop:
-        compiled_loop_section(args, record)
+    if args.only_drake:
+        measured(record, "7. Drake", lambda: drake_section(args, record))
+    elif args.only_compiled_loop:
+        measured(
+            record, "6. compiled loop", lambda: compiled_loop_section(args, record)
+        )
     else:
         aba_first = all_sections(args, record, checks, engines)
     if json_path is not None:
@@ -778,6 +814,8 @@ def main() -> None:
                 "cpus": os.cpu_count(),
                 "load_average_1_min": [load_before, os.getloadavg()[0]],
                 "only_compiled_loop": args.only_compiled_loop,
+                "only_drake": args.only_drake,
+                "sections": record.loads,
             },
             "aba_call_s": aba_first,
             "checks": checks,
@@ -811,169 +849,182 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
         f"{gap:.1e} rad"
     )
 
-    print("\n1. One closed loop (RK4, 4 ABA calls per step)")
-    for name in LAWS:
-        own = controller_work(problem, name, 20000)
-        for engine in engines:
-            wall, aba = against_aba(
-                model, lambda n=name, e=engine: run_with(problem, [n], e)
-            )
-            per_step = wall / steps
-            key = f"closed_loop.{name}.{engine}"
-            ratio = record.ratio(key, per_step / (4 * aba), aba)
-            line = (
-                f"  {name:<18} {engine:<7}{per_step * 1e6:7.1f} µs/step = "
-                f"{ratio:4.1f}x its ABA calls "
-                f"({record.engine_target(engine, key, ratio, 2.0, '<=')})"
-            )
-            if engine == "python":
-                # natively the law is compiled: its numpy work is not run
-                bare = record.ratio(
-                    f"closed_loop_own_work_removed.{name}.{engine}",
-                    (per_step - own) / (4 * aba),
-                    aba,
+    def closed_loops() -> None:
+        print("\n1. One closed loop (RK4, 4 ABA calls per step)")
+        for name in LAWS:
+            own = controller_work(problem, name, 20000)
+            for engine in engines:
+                wall, aba = against_aba(
+                    model, lambda n=name, e=engine: run_with(problem, [n], e)
                 )
-                line += (
-                    f"; without the controller's own {own * 1e6:.1f} µs: {bare:4.1f}x"
+                per_step = wall / steps
+                key = f"closed_loop.{name}.{engine}"
+                ratio = record.ratio(key, per_step / (4 * aba), aba)
+                line = (
+                    f"  {name:<18} {engine:<7}{per_step * 1e6:7.1f} µs/step = "
+                    f"{ratio:4.1f}x its ABA calls "
+                    f"({record.engine_target(engine, key, ratio, 2.0, '<=')})"
                 )
-            print(line)
+                if engine == "python":
+                    # natively the law is compiled: its numpy work is not run
+                    bare = record.ratio(
+                        f"closed_loop_own_work_removed.{name}.{engine}",
+                        (per_step - own) / (4 * aba),
+                        aba,
+                    )
+                    line += f"; without the controller's own {own * 1e6:.1f} µs: {bare:4.1f}x"
+                print(line)
 
-    print(f"\n2. {len(names)} controllers on one plant (per run-step)")
-    runs = len(names)
-    per = steps * runs
-    aba_before = aba_call_time(model)
-    rows = {
-        "sequential_native": best_of(
-            lambda: [
-                dataclasses.replace(problem, engine="native").run(n) for n in names
-            ],
-            1,
-        )
-        if "native" in engines
-        else None,
-        "batched_python_rows": run_with(problem, names, "python"),
-    }
-    plant = problem.plant()
-    parallel_plant = Plant(
-        RigidBodyDynamics(problem.true, parallel_batches=True), plant.friction
-    )
-    rows["batched_python_aba_in_parallel"] = best_of(
-        lambda: simulate_many(
-            parallel_plant,
-            [problem.controller(n) for n in names],
-            problem.reference,
-            args.duration,
-            q0=problem.q0,
-            dq0=problem.dq0,
-            engine="python",
-        )
-    )
-    if "native" in engines:
-        rows["batched_native_1_thread"] = run_with(problem, names, "native", 1)
-        rows["batched_native_2_threads"] = run_with(problem, names, "native", 2)
-    aba = 0.5 * (aba_before + aba_call_time(model))
-    labels = {
-        "sequential_native": "sequential, native",
-        "batched_python_rows": "batched, python row by row",
-        "batched_python_aba_in_parallel": "batched, python pin.abaInParallel",
-        "batched_native_1_thread": "batched, native 1 thread (default)",
-        "batched_native_2_threads": "batched, native 2 threads",
-    }
-    for key, wall in rows.items():
-        if wall is not None:
-            ratio = record.ratio(
-                f"eight_controllers.{key}", wall / per / (4 * aba), aba
-            )
-            print(
-                f"  {labels[key]:<36}{wall / per * 1e6:6.1f} µs = "
-                f"{ratio:4.1f}x the ABA calls of one run-step"
-            )
+    measured(record, "1. one closed loop", closed_loops)
 
-    if args.skip_mujoco:
-        for engine in engines:
-            record.engine_target(
-                engine, f"mujoco.ours_over_mujoco.{engine}", None, 1.0, "<="
+    def all_laws() -> None:
+        print(f"\n2. {len(names)} controllers on one plant (per run-step)")
+        runs = len(names)
+        per = steps * runs
+        aba_before = aba_call_time(model)
+        rows = {
+            "sequential_native": best_of(
+                lambda: [
+                    dataclasses.replace(problem, engine="native").run(n) for n in names
+                ],
+                1,
             )
-    else:
-        print("\n3. MuJoCo RK4 with the same Python controller (adaptive_additive)")
-        ours = logs["python"][names.index("adaptive_additive")]
-        log = run_in_mujoco(problem, "adaptive_additive", args.duration)
-        gap = checks["mujoco_max_q_gap_rad"] = float(np.abs(log.q - ours.q).max())
-        print(
-            f"  trajectory check: max |q_mujoco - q_pinocchio| = {gap:.2e} (tolerance 1e-6)"
+            if "native" in engines
+            else None,
+            "batched_python_rows": run_with(problem, names, "python"),
+        }
+        plant = problem.plant()
+        parallel_plant = Plant(
+            RigidBodyDynamics(problem.true, parallel_batches=True), plant.friction
         )
-        if gap > 1e-6:
-            print("  MISMATCH: timing skipped")
+        rows["batched_python_aba_in_parallel"] = best_of(
+            lambda: simulate_many(
+                parallel_plant,
+                [problem.controller(n) for n in names],
+                problem.reference,
+                args.duration,
+                q0=problem.q0,
+                dq0=problem.dq0,
+                engine="python",
+            )
+        )
+        if "native" in engines:
+            rows["batched_native_1_thread"] = run_with(problem, names, "native", 1)
+            rows["batched_native_2_threads"] = run_with(problem, names, "native", 2)
+        aba = 0.5 * (aba_before + aba_call_time(model))
+        labels = {
+            "sequential_native": "sequential, native",
+            "batched_python_rows": "batched, python row by row",
+            "batched_python_aba_in_parallel": "batched, python pin.abaInParallel",
+            "batched_native_1_thread": "batched, native 1 thread (default)",
+            "batched_native_2_threads": "batched, native 2 threads",
+        }
+        for key, wall in rows.items():
+            if wall is not None:
+                ratio = record.ratio(
+                    f"eight_controllers.{key}", wall / per / (4 * aba), aba
+                )
+                print(
+                    f"  {labels[key]:<36}{wall / per * 1e6:6.1f} µs = "
+                    f"{ratio:4.1f}x the ABA calls of one run-step"
+                )
+
+    measured(record, "2. every law on one plant", all_laws)
+
+    def mujoco() -> None:
+        if args.skip_mujoco:
             for engine in engines:
                 record.engine_target(
                     engine, f"mujoco.ours_over_mujoco.{engine}", None, 1.0, "<="
                 )
         else:
-            fastest = min(
-                (
-                    run_in_mujoco(problem, "adaptive_additive", args.duration)
-                    for _ in range(REPEATS)
-                ),
-                key=lambda run: run.step_time,
-            )
-            # MuJoCo's side is its stepping plus the bare law's compute +
-            # advance, as ours is: OnlineController's checks are a user loop's
-            # cost, not the simulator's
-            periods = round(args.duration / problem.control_period)
-            law = periods * controller_work(problem, "adaptive_additive", periods)
-            wall_mj = fastest.step_time + law
+            print("\n3. MuJoCo RK4 with the same Python controller (adaptive_additive)")
+            ours = logs["python"][names.index("adaptive_additive")]
+            log = run_in_mujoco(problem, "adaptive_additive", args.duration)
+            gap = checks["mujoco_max_q_gap_rad"] = float(np.abs(log.q - ours.q).max())
             print(
-                f"  MuJoCo's loop through OnlineController: "
-                f"{fastest.wall_time / args.duration:.3f} s per simulated second, "
-                f"of which mj_step {fastest.step_time / args.duration:.3f} s; "
-                f"with the bare law {wall_mj / args.duration:.3f} s"
+                f"  trajectory check: max |q_mujoco - q_pinocchio| = {gap:.2e} (tolerance 1e-6)"
             )
-            for engine in engines:
-                wall = run_with(problem, ["adaptive_additive"], engine)
-                key = f"mujoco.ours_over_mujoco.{engine}"
-                ratio = record.ratio(key, wall / wall_mj, None)
-                print(
-                    f"  per simulated second: ours ({engine}) {wall / args.duration:.3f} s, "
-                    f"MuJoCo {wall_mj / args.duration:.3f} s: ours / MuJoCo = "
-                    f"{ratio:.2f} ({record.engine_target(engine, key, ratio, 1.0, '<=')})"
+            if gap > 1e-6:
+                print("  MISMATCH: timing skipped")
+                for engine in engines:
+                    record.engine_target(
+                        engine, f"mujoco.ours_over_mujoco.{engine}", None, 1.0, "<="
+                    )
+            else:
+                fastest = min(
+                    (
+                        run_in_mujoco(problem, "adaptive_additive", args.duration)
+                        for _ in range(REPEATS)
+                    ),
+                    key=lambda run: run.step_time,
                 )
+                # MuJoCo's side is its stepping plus the bare law's compute +
+                # advance, as ours is: OnlineController's checks are a user loop's
+                # cost, not the simulator's
+                periods = round(args.duration / problem.control_period)
+                law = periods * controller_work(problem, "adaptive_additive", periods)
+                wall_mj = fastest.step_time + law
+                print(
+                    f"  MuJoCo's loop through OnlineController: "
+                    f"{fastest.wall_time / args.duration:.3f} s per simulated second, "
+                    f"of which mj_step {fastest.step_time / args.duration:.3f} s; "
+                    f"with the bare law {wall_mj / args.duration:.3f} s"
+                )
+                for engine in engines:
+                    wall = run_with(problem, ["adaptive_additive"], engine)
+                    key = f"mujoco.ours_over_mujoco.{engine}"
+                    ratio = record.ratio(key, wall / wall_mj, None)
+                    print(
+                        f"  per simulated second: ours ({engine}) {wall / args.duration:.3f} s, "
+                        f"MuJoCo {wall_mj / args.duration:.3f} s: ours / MuJoCo = "
+                        f"{ratio:.2f} ({record.engine_target(engine, key, ratio, 1.0, '<=')})"
+                    )
 
-    if args.skip_campaign:
-        record.target("campaign.per_run_step.1_worker", None, 1.0, "<=")
-        record.target("campaign.2_over_1_workers", None, 1.9, ">=")
-        record.target("campaign.worker_peak_rss_mib", None, 300.0, "<=")
-        record.target("campaign.dask_over_1_worker", None, 1.8, ">=")
-    else:
-        campaign_section(args, record, model)
+    measured(record, "3. MuJoCo", mujoco, skipped=args.skip_mujoco)
 
-    print(f"\n5. The whole IAE benchmark ({len(names)} controllers x 6 s, batched)")
-    full = PaperScenario().problem()
-    calls = 4 * round(full.duration / full.physics_step) * len(names)
-    for engine in engines:
-        wall, aba = against_aba(model, lambda e=engine: run_with(full, names, e))
-        key = f"iae_benchmark.simulations.{engine}"
-        ratio = record.ratio(key, wall / (calls * aba), aba)
+    def campaign() -> None:
+        if args.skip_campaign:
+            record.target("campaign.per_run_step.1_worker", None, 1.0, "<=")
+            record.target("campaign.2_over_1_workers", None, 1.9, ">=")
+            record.target("campaign.worker_peak_rss_mib", None, 300.0, "<=")
+            record.target("campaign.dask_over_1_worker", None, 1.8, ">=")
+        else:
+            campaign_section(args, record, model)
+
+    measured(record, "4. campaign", campaign, skipped=args.skip_campaign)
+
+    def iae_benchmark() -> None:
+        print(f"\n5. The whole IAE benchmark ({len(names)} controllers x 6 s, batched)")
+        full = PaperScenario().problem()
+        calls = 4 * round(full.duration / full.physics_step) * len(names)
+        for engine in engines:
+            wall, aba = against_aba(model, lambda e=engine: run_with(full, names, e))
+            key = f"iae_benchmark.simulations.{engine}"
+            ratio = record.ratio(key, wall / (calls * aba), aba)
+            print(
+                f"  simulations, {engine:<7}{wall:5.1f} s = {ratio:.1f}x "
+                f"its {calls / 1e6:.2f} M bare ABA calls ({calls * aba:.1f} s; "
+                f"{record.engine_target(engine, key, ratio, 1.5, '<=')})"
+            )
+        command = [sys.executable, "-m", "robust_ctrl.cli", "benchmark"]
+
+        def whole_command() -> float:
+            start = time.perf_counter()
+            subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+            return time.perf_counter() - start
+
+        wall, aba = against_aba(model, whole_command)
+        ratio = record.ratio("iae_benchmark.command", wall / (calls * aba), aba)
         print(
-            f"  simulations, {engine:<7}{wall:5.1f} s = {ratio:.1f}x "
-            f"its {calls / 1e6:.2f} M bare ABA calls ({calls * aba:.1f} s; "
-            f"{record.engine_target(engine, key, ratio, 1.5, '<=')})"
+            f"  'robust-ctrl benchmark' end to end (import, runs, metrics, bounds, "
+            f"report): {wall:.1f} s = {ratio:.1f}x "
+            f"({record.target('iae_benchmark.command', ratio, 1.7, '<=')})"
         )
-    command = [sys.executable, "-m", "robust_ctrl.cli", "benchmark"]
 
-    def whole_command() -> float:
-        start = time.perf_counter()
-        subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
-        return time.perf_counter() - start
+    measured(record, "5. IAE benchmark", iae_benchmark)
 
-    wall, aba = against_aba(model, whole_command)
-    ratio = record.ratio("iae_benchmark.command", wall / (calls * aba), aba)
-    print(
-        f"  'robust-ctrl benchmark' end to end (import, runs, metrics, bounds, "
-        f"report): {wall:.1f} s = {ratio:.1f}x "
-        f"({record.target('iae_benchmark.command', ratio, 1.7, '<=')})"
-    )
-
-    compiled_loop_section(args, record)
+    measured(record, "6. compiled loop", lambda: compiled_loop_section(args, record))
     if args.skip_drake:
         for name, limit in (
             ("per_simulated_second.ur5.vs_drake_discrete", 0.4),
@@ -982,7 +1033,7 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
         ):
             record.target(name, None, limit, "<=")
     else:
-        drake_section(args, record)
+        measured(record, "7. Drake", lambda: drake_section(args, record))
     return aba_first
 
 
