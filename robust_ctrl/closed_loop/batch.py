@@ -202,9 +202,15 @@ class Batch:
             [sensor.start(p.dynamics, period) for p in plants] if sensor else None
         )
         self.queued = self.sensors is not None or options.delay > 0
-        # what the laws see of each run at a row of the compiled loop when
-        # sensed or delayed (written by _measure_row): q, dq, the reference
-        self.seen = (np.empty((runs, nq)), np.empty((runs, nv)), np.empty((3, nv)))
+        # what the laws see of each run at a row of the compiled loop when sensed
+        # or delayed (written by _measure_row): q, dq, and q_d, dq_d, ddq_d end to end
+        self.seen = (
+            np.empty((runs, nq)),
+            np.empty((runs, nv)),
+            np.empty((1, nq + 2 * nv)),
+        )
+        # each row's errors E, DE, written by the compiled loop (see _python_row)
+        self.errors = np.empty((2, runs, nv))
         self.seen_states: list[TrackingState | None] = [None] * runs
         self.pending: list[deque[TrackingState]] = [
             deque(maxlen=options.delay + 1) for _ in controllers
@@ -600,23 +606,16 @@ class Batch:
     def _compiled_loop(self) -> Any:
         """The compiled loop of this batch, or None where the Python rows run.
 
-        On the native engine with Euclidean joints: every law batch with a
-        compiled twin (:meth:`LawBatch.native`) computes there; the other
-        laws (a batch without a twin, the runs that compute one by one) are
-        called back for their runs only (:meth:`_python_row`), and a sensed
-        or delayed batch is measured row by row in Python
-        (:meth:`_measure_row`). A run whose law computes in Python is
-        recorded so (``SimulationLog.compiled``), and said once.
+        On the native engine (continuous joints too: the loop takes each
+        run's q_d ⊖ q by ``pinocchio::difference``, as :meth:`_difference`):
+        every law batch with a compiled twin (:meth:`LawBatch.native`)
+        computes there; the other laws (a batch without a twin, the runs
+        that compute one by one) are called back for their runs only
+        (:meth:`_python_row`), and a sensed or delayed batch is measured row
+        by row in Python (:meth:`_measure_row`). A run whose law computes in
+        Python is recorded so (``SimulationLog.compiled``), and said once.
         """
         if not isinstance(self.physics, NativePhysics):
-            return None
-        if not self.dynamics.euclidean:
-            self._in_python(
-                self.active,
-                "the compiled loop takes Euclidean joints only (a continuous "
-                "joint's configuration is a circle)",
-                "the physics stays compiled, every law runs in Python",
-            )
             return None
         laws, python = [], []
         for group in self.groups:
@@ -647,6 +646,7 @@ class Batch:
             python=self._python_row if python or self.python_lanes else None,
             measure=self._measure_row if self.queued else None,
             seen=self.seen,
+            errors=self.errors,
         )
 
     def _in_python(
@@ -686,8 +686,7 @@ class Batch:
         q_d, dq_d = self.q_ref[j], self.dq_ref[j]
         r = ReferencePoint(q_d, dq_d, self.ddq_ref[j])
         Q, V = self.buffer.q[j], self.buffer.dq[j]
-        # Euclidean joints (the compiled loop's): q_d ⊖ q is q_d - q
-        E, DE = q_d - Q, dq_d - V
+        E, DE = self._difference(Q, q_d), dq_d - V
         seen_q, seen_dq, reference = self.seen
         x = None
         for b in self.active:
@@ -699,7 +698,7 @@ class Batch:
         if x is None:
             return t
         # every run is delayed alike: one time, one reference
-        reference[0], reference[1], reference[2] = x.reference
+        np.concatenate(x.reference, out=reference[0])
         return x.t
 
     def _python_row(self, j: int) -> bool:
@@ -714,7 +713,8 @@ class Batch:
         r = ReferencePoint(q_d, dq_d, self.ddq_ref[j])
         log = self.buffer
         Q, V, tau = log.q[j], log.dq[j], log.tau[j]
-        E, DE = q_d - Q, dq_d - V  # Euclidean joints, as in _measure_row
+        # the loop's errors of row j (unread when queued: seen states have theirs)
+        E, DE = self.errors
         queued = self.queued
         self._compute_groups(
             j, k, t, r, Q, V, E, DE, q_d, dq_d, tau, self.python_groups, queued
