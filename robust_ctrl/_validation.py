@@ -64,6 +64,25 @@ def floats(name: str, value: Any, expected: str) -> FloatArray:
         ) from None
 
 
+def at_most(name: str, value: int, cap: str, most: int) -> int:
+    """Return ``value``, refusing one above the cap ``cap`` of robust_ctrl.caps.
+
+    Args:
+        name: Argument name used in the error message.
+        value: A whole number, already checked as one.
+        cap: The cap's name in :mod:`robust_ctrl.caps` (``"MAX_BUDGET"``).
+        most: Its value.
+
+    Raises:
+        ConfigurationError: If ``value`` > ``most``, naming the cap.
+    """
+    if value > most:
+        raise ConfigurationError(
+            f"{name} must be at most {cap} = {most} (robust_ctrl.caps), got {value}"
+        )
+    return value
+
+
 def as_count(name: str, value: Any, least: int = 1) -> int:
     """Return ``value`` as a whole number >= ``least`` (e.g. ``nv``).
 

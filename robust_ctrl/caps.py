@@ -49,6 +49,11 @@ MAX_TASK_SIZE = 128
 #: Largest process pool (a count, ``--workers``): more processes than this
 #: only contend for the cores and each holds a copy of the model.
 MAX_WORKERS = 4 * (os.cpu_count() or 1)
+#: Most characters of one cell of a campaign table (a count): a message is
+#: cut there when written, and a stored cell past it (no table this version
+#: writes) is refused on resume, so that a hostile partial cannot make a
+#: resume hold megabytes per row.
+MAX_FIELD = 16_384
 
 # --- ranges of the command line's numbers --------------------------------------
 

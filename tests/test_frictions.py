@@ -272,6 +272,16 @@ def test_a_folder_that_permissions_allow_but_the_system_refuses_is_found_first(
     assert result.stdout == ""
 
 
+def test_robustness_json_dash_is_standard_output_and_the_report_stderr(tmp_path):
+    argv = ["robustness", "--duration", "0.2", "--budget", "4", "--steps", "1"]
+    result = run([*argv, "--controllers", "pd", "--json", "-"], cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    study = json.loads(result.stdout)  # the JSON alone
+    assert list(study["laws"]) == ["pd"]
+    assert "Robustness of 'scara'" in result.stderr
+    assert list(tmp_path.iterdir()) == []  # no file named '-'
+
+
 # --- track --spec and --fail-on-spec ------------------------------------------
 
 TRACK = ["track", "--controllers", "pd_smc", "pd", "--duration", "1"]

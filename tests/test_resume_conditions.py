@@ -402,3 +402,24 @@ def test_a_resume_of_a_valid_partial_equals_a_straight_campaign(
     assert out.read_bytes() == smooth_partial
     rows = list(csv.DictReader(out.read_text().splitlines()))
     assert all(math.isfinite(float(r[f"{m}_1"])) for r in rows for m in ROW_METRICS)
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ("montecarlo", "--runs", "1"),
+        ("robustness", "--budget", "4", "--steps", "1", "--duration", "0.2"),
+    ],
+)
+def test_a_resume_with_nothing_to_resume_is_refused_before_any_run(
+    command, capsys, tmp_path
+):
+    # a mistyped --out must not start the campaign again from its first draw
+    out = tmp_path / "typo.csv"
+    code, err = _cli(capsys, *command, "--out", str(out), "--resume")
+    assert code == 2
+    assert err == [
+        f"robust-ctrl: error: --out: nothing to resume at {str(out)!r} (neither "
+        "it nor 'typo.csv.partial.csv' exists); drop --resume to start"
+    ]
+    assert list(tmp_path.iterdir()) == []

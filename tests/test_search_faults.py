@@ -384,3 +384,19 @@ def test_a_budget_above_its_cap_is_refused_naming_it(problem):
         monte_carlo(problem, "smc_sat", runs=10**12)
     with pytest.raises(ConfigurationError, match=f"MAX_DRAWS = {MAX_DRAWS}"):
         run_campaign(problem, UncertaintyDistribution(), ("smc_sat",), MAX_DRAWS + 1)
+
+
+def test_pool_and_task_sizes_above_their_caps_are_refused_by_the_library(problem):
+    from robust_ctrl.caps import MAX_TASK_SIZE, MAX_WORKERS
+
+    declared = UncertaintyDistribution()
+    big = {"workers": MAX_WORKERS + 1}
+    with pytest.raises(ConfigurationError, match=f"MAX_WORKERS = {MAX_WORKERS}"):
+        run_campaign(problem, declared, ("smc_sat",), 2, **big)
+    with pytest.raises(ConfigurationError, match=f"MAX_WORKERS = {MAX_WORKERS}"):
+        worst_case(problem, "smc_sat", budget=4, **big)
+    tasks = {"task_size": MAX_TASK_SIZE + 1}
+    with pytest.raises(ConfigurationError, match=f"MAX_TASK_SIZE = {MAX_TASK_SIZE}"):
+        run_campaign(problem, declared, ("smc_sat",), 2, **tasks)
+    with pytest.raises(ConfigurationError, match=f"MAX_TASK_SIZE = {MAX_TASK_SIZE}"):
+        monte_carlo(problem, "smc_sat", runs=4, **tasks)

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from robust_ctrl._validation import FloatArray
+from robust_ctrl._validation import FloatArray, at_most
 from robust_ctrl.analysis.zoh import check_control_period
 from robust_ctrl.campaign.table import (
     ROW_METRICS,
@@ -34,7 +34,7 @@ from robust_ctrl.campaign.table import (
     Row,
     one_line,
 )
-from robust_ctrl.caps import MAX_DRAWS
+from robust_ctrl.caps import MAX_DRAWS, MAX_TASK_SIZE
 from robust_ctrl.closed_loop.inputs import instants_of
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.closed_loop.simulation import simulate_many
@@ -120,6 +120,7 @@ def tasks_of(draws: Sequence[Draw], size: int) -> list[Task]:
         ConfigurationError: If ``size`` < 1.
     """
     require_whole("task_size", size, 1)
+    at_most("task_size", size, "MAX_TASK_SIZE", MAX_TASK_SIZE)
     return [Task(tuple(draws[i : i + size])) for i in range(0, len(draws), size)]
 
 
@@ -142,11 +143,7 @@ def draw_conditions(
             number >= 0 (before any draw is made).
     """
     require_whole("runs", runs, 1)
-    if runs > MAX_DRAWS:
-        raise ConfigurationError(
-            f"runs must be at most MAX_DRAWS = {MAX_DRAWS} (robust_ctrl.caps), "
-            f"got {runs}"
-        )
+    at_most("runs", runs, "MAX_DRAWS", MAX_DRAWS)
     require_whole("seed", seed, 0)
     rng = np.random.default_rng(seed)
     n_links = len(robot.joint_names)

@@ -60,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robust_ctrl._validation import FloatArray, as_positive
+from robust_ctrl._validation import FloatArray, as_positive, at_most
 from robust_ctrl.campaign.draw import (
     TASK_SIZE,
     check_study,
@@ -91,6 +91,7 @@ from robust_ctrl.campaign.table import (
     read_table,
     table_shape,
 )
+from robust_ctrl.caps import MAX_WORKERS
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers.registry import controller_names, registration
 from robust_ctrl.engine.spec import TrackingSpec
@@ -376,6 +377,7 @@ def run_campaign(
         )
     if workers is not None:
         require_whole("workers", workers, 1)
+        at_most("workers", workers, "MAX_WORKERS", MAX_WORKERS)
     if task_size is not None:
         require_whole("task_size", task_size, 1)
     require_whole("worker_retries", worker_retries, 0)

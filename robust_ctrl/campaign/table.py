@@ -20,6 +20,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from robust_ctrl.caps import MAX_FIELD
 from robust_ctrl.errors import ConfigurationError, OutputFull
 from robust_ctrl.outputs import FULL_ERRORS, atomic_write, check_output_file, require
 
@@ -42,9 +43,6 @@ ROW_METRICS = (
 #: (older: without the column) is not continued. 4: the Coulomb model,
 #: effort limits, sensor, reference, initial state and model are recorded.
 TABLE_FORMAT = 4
-#: Most characters of one cell: a message is cut there when written, and a
-#: stored cell past it (no table this version writes) is refused on reading.
-MAX_FIELD = 16_384
 #: Output formats, by suffix.
 FORMATS = (".csv", ".parquet")
 #: Conditions of the base study, the same in every row of one campaign but

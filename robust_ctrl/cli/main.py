@@ -46,22 +46,18 @@ from robust_ctrl.cli import (
     urdf,
 )
 from robust_ctrl.cli.advice import Option, in_cli_terms, option_table
+from robust_ctrl.cli.exits import (
+    EXIT_BROKEN_PIPE,
+    EXIT_BUG,
+    EXIT_INCOMPLETE,
+    EXIT_INTERRUPTED,
+    EXIT_USAGE,
+)
 from robust_ctrl.cli.parsers import PROG, Parser, UsageError, robot_options
 from robust_ctrl.closed_loop.problem import DEFAULT_CONTROL_PERIOD
 from robust_ctrl.errors import CampaignIncomplete, RobustCtrlError
 from robust_ctrl.paper.scenario import PaperScenario
 
-#: Exit status of a refused command line or configuration (argparse's).
-EXIT_USAGE = 2
-#: Exit status of an error that is a bug (its traceback shown).
-EXIT_BUG = 1
-#: Exit status of a campaign whose executor lost draws (``--resume`` runs them).
-EXIT_INCOMPLETE = 3
-#: Exit status after Ctrl-C (128 + SIGINT).
-EXIT_INTERRUPTED = 130
-#: Exit status when stdout's reader has gone (``| head``): 128 + SIGPIPE, as a
-#: program the signal stopped.
-EXIT_BROKEN_PIPE = 141
 #: The commands that take the robot options.
 ROBOT_COMMANDS = ("design", "track", "montecarlo", "robustness")
 #: Each command's module (its SUMMARY, DESCRIPTION, build and run), in the

@@ -36,6 +36,7 @@ from robust_ctrl.cli.arguments import (
     path,
     positive,
 )
+from robust_ctrl.cli.exits import EXIT_FAILED
 from robust_ctrl.cli.output_files import (
     check_json,
     check_output,
@@ -110,8 +111,6 @@ campaign once every controller's rate is shown below a target."""
 
 #: Controllers of a campaign unless told: the paper's three and a baseline.
 CAMPAIGN_CONTROLLERS = ("smc_sgn", "pd_smc", "adaptive_additive", "computed_torque")
-#: Exit status of a campaign whose every run failed with an error.
-EXIT_FAILED = 1
 
 
 def build(parser: argparse.ArgumentParser) -> None:
@@ -332,10 +331,17 @@ def check_resume(out: Path, columns: list[str]) -> None:
     """Read the table ``--resume`` continues, so that a file that is none fails now.
 
     The library's own reading would let pyarrow's or the codec's message out
-    as it is.
+    as it is. A ``--resume`` with nothing to resume is refused: a mistyped
+    path would start the night's campaign again from its first draw.
     """
+    table = TableFile(out, columns)
+    if not out.exists() and not table.log.exists():
+        raise ConfigurationError(
+            f"--out: nothing to resume at {str(out)!r} (neither it nor "
+            f"{table.log.name!r} exists); drop --resume to start"
+        )
     try:
-        TableFile(out, columns).read()
+        table.read()
     except RobustCtrlError:
         raise
     except (ValueError, OSError) as error:

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from robust_ctrl.caps import MAX_BUDGET, MAX_DRAWS, MAX_PAYLOAD, MAX_WORKERS
 from robust_ctrl.cli.arguments import count, fraction, non_negative, path
+from robust_ctrl.cli.exits import EXIT_INTERRUPTED
 from robust_ctrl.cli.montecarlo import (
     add_scheduler,
     check_resume,
@@ -16,10 +16,11 @@ from robust_ctrl.cli.montecarlo import (
     table_output,
 )
 from robust_ctrl.cli.output_files import (
-    check_output,
+    check_json,
     distinct_outputs,
     make_folder_of,
-    writing,
+    report_stream,
+    write_json,
 )
 from robust_ctrl.cli.parsers import (
     PROG,
@@ -52,15 +53,12 @@ from robust_ctrl.cli.runs import (
 )
 from robust_ctrl.controllers.registry import label
 from robust_ctrl.errors import ConfigurationError, SearchInterrupted
-from robust_ctrl.outputs import atomic_write
 from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.robots.scara import load_scara
 from robust_ctrl.robustness.record import search_columns
 from robust_ctrl.robustness.study import format_study, run_study, study_to_json
 
 SUMMARY = "margins and worst cases of each law over the declared box"
-#: Exit status after Ctrl-C: the shell's for SIGINT, as every command's.
-EXIT_INTERRUPTED = 130
 DESCRIPTION = """\
 How robust is each law on the paper's SCARA (Section 6's gains)? For every
 chosen controller: the robustness margin alpha found (the largest scale of
@@ -196,7 +194,9 @@ def build(parser: argparse.ArgumentParser) -> None:
         "--json",
         type=path,
         metavar="PATH",
-        help="also write the study as JSON to this file (default: none)",
+        help="also write the study as JSON to this file (its folder made if "
+        "missing; '-': to stdout, the report then goes to stderr; default: "
+        "none)",
     )
     add_replay(
         outputs,
@@ -219,13 +219,10 @@ def run(args: argparse.Namespace) -> int:
         RobustCtrlError: On an option refused, naming it.
     """
     names = distinct(args.controllers)
-    if args.json is not None:
-        check_output(args.json, "--json")
+    check_json(args.json)
     out = None
     if args.out is not None:
         out = table_output(args)
-        if args.json is not None:
-            distinct_outputs([("--out", out), ("--json", args.json)])
     elif args.overwrite or args.resume:
         raise ConfigurationError(
             f"{'--resume' if args.resume else '--overwrite'} needs --out: the "
@@ -280,17 +277,17 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if client is not None:
             client.close()
-    print(format_study(study))
+    report = report_stream(args.json)
+    print(format_study(study), file=report)
     if args.json is not None:
-        with writing("--json", args.json), atomic_write(args.json) as handle:
-            json.dump(study_to_json(study), handle, indent=2)
+        write_json(args.json, study_to_json(study))
     if replay is not None:
         shown = study.laws[0]
         write_replay(
             args,
             problem.nominal,
-            worst_member_runs(problem, shown.law, shown.worst.problem, sys.stdout),
-            sys.stdout,
+            worst_member_runs(problem, shown.law, shown.worst.problem, report),
+            report,
             title=f"{problem.nominal.name}: worst member found for "
             f"{label(shown.law)} (violation {shown.worst.value:.3g}; <= 1 passes)",
         )

@@ -9,6 +9,7 @@ import sys
 from typing import Any
 
 from robust_ctrl.cli.arguments import path
+from robust_ctrl.cli.exits import EXIT_SPEC_FAILED
 from robust_ctrl.cli.output_files import (
     check_json,
     distinct_outputs,
@@ -70,9 +71,6 @@ status 4 when a run fails it. --json, --plot (IAE bars) and --replay (a 3D
 page) also write files; they are checked before anything runs. A reference
 the arm cannot follow is refused before any run, with a centre pose where it
 fits."""
-
-#: Exit status when a run fails the spec and --fail-on-spec was given.
-EXIT_SPEC_FAILED = 4
 
 
 def build(parser: argparse.ArgumentParser) -> None:

@@ -115,8 +115,8 @@ def simulate_many(
     plant, spread over the cores the process may use), and the runs of each law
     compute in one call (:class:`~robust_ctrl.controllers.base.LawBatch`,
     arrays (B, nv); laws without a batch, and subclasses that do not define
-    their own, compute run by run). On the native engine (Euclidean
-    joints) the loop runs compiled between events
+    their own, compute run by run). On the native engine (continuous
+    joints included) the loop runs compiled between events
     (:func:`robust_ctrl.native.compiled_loop`): every law with a compiled
     twin (the built-in laws, any switching) computes there, a law without
     one (a user's) is called back in Python for its runs only, and sensed

@@ -22,7 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robust_ctrl._validation import FloatArray, as_count, as_positive, check_type
+from robust_ctrl._validation import (
+    FloatArray,
+    as_count,
+    as_positive,
+    at_most,
+    check_type,
+)
 from robust_ctrl.campaign.scheduler import SCHEDULER_TIMEOUT
 from robust_ctrl.caps import MAX_BUDGET
 from robust_ctrl.closed_loop.problem import TrackingProblem
@@ -275,12 +281,7 @@ def robustness_margin(
             "problem that carries one (TrackingProblem.for_robot does)"
         )
     check_type("spec", spec, TrackingSpec, "robust_ctrl.TrackingSpec")
-    budget = as_count("budget", budget, 1)
-    if budget > MAX_BUDGET:
-        raise ConfigurationError(
-            f"budget must be at most MAX_BUDGET = {MAX_BUDGET} (robust_ctrl.caps), "
-            f"got {budget}"
-        )
+    budget = at_most("budget", as_count("budget", budget, 1), "MAX_BUDGET", MAX_BUDGET)
     as_count("seed", seed, 0)
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
         raise ConfigurationError(f"steps must be a whole number >= 0, got {steps!r}")

@@ -56,6 +56,7 @@ from robust_ctrl._validation import (
     as_finite,
     as_positive,
     as_vector,
+    at_most,
     check_type,
 )
 from robust_ctrl.campaign.draw import (
@@ -72,7 +73,7 @@ from robust_ctrl.campaign.draw import (
 from robust_ctrl.campaign.pool import run_draws
 from robust_ctrl.campaign.scheduler import SCHEDULER_TIMEOUT
 from robust_ctrl.campaign.table import Row
-from robust_ctrl.caps import MAX_BUDGET, MAX_DRAWS
+from robust_ctrl.caps import MAX_BUDGET, MAX_DRAWS, MAX_TASK_SIZE, MAX_WORKERS
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.controllers.registry import controller_names
 from robust_ctrl.engine.spec import TrackingSpec
@@ -234,6 +235,7 @@ def _check(
     uncertainty: UncertaintyDistribution | None,
     workers: int,
     scheduler_timeout: float,
+    task_size: int | None,
     cap: tuple[str, str, int] = ("budget", "MAX_BUDGET", MAX_BUDGET),
 ) -> int:
     """Refuse bad search input by name; the budget (or ``cap``'s count) as an int.
@@ -260,16 +262,13 @@ def _check(
         )
     if metric not in METRICS:
         raise ConfigurationError(f"metric must be one of {METRICS}, got {metric!r}")
-    as_count("workers", workers, 1)
+    at_most("workers", as_count("workers", workers, 1), "MAX_WORKERS", MAX_WORKERS)
+    if task_size is not None:
+        size = as_count("task_size", task_size, 1)
+        at_most("task_size", size, "MAX_TASK_SIZE", MAX_TASK_SIZE)
     as_positive("scheduler_timeout", scheduler_timeout)
     name, cap_name, most = cap
-    count = as_count(name, budget, 1)
-    if count > most:
-        raise ConfigurationError(
-            f"{name} must be at most {cap_name} = {most} (robust_ctrl.caps), "
-            f"got {count}"
-        )
-    return count
+    return at_most(name, as_count(name, budget, 1), cap_name, most)
 
 
 class Evaluator:
@@ -284,7 +283,9 @@ class Evaluator:
         executor: Where a batch's tasks run (a Dask client's executor);
             process pools of ``workers`` when None.
         task_size: Members per task with workers or an executor: at most
-            :data:`TASK_SIZE`, fewer so that every worker gets one, when None.
+            :data:`TASK_SIZE`, fewer so that every worker gets one, when None
+            (an executor does not say how many workers it has: its tasks are
+            sized for this machine's cores). Results do not depend on it.
         workers: Process-pool size when ``executor`` is None; 1: in this
             process, as one batch.
         scheduler_timeout: How long a lost Dask scheduler is waited for, in
@@ -509,7 +510,15 @@ def worst_case(
     """
     metric = metric or ("violation" if spec is not None else "settled_max_error")
     budget = _check(
-        problem, law, metric, budget, seed, uncertainty, workers, scheduler_timeout
+        problem,
+        law,
+        metric,
+        budget,
+        seed,
+        uncertainty,
+        workers,
+        scheduler_timeout,
+        task_size,
     )
     if metric == "violation" and spec is None:
         raise ConfigurationError('metric="violation" needs a spec')
@@ -712,6 +721,7 @@ def monte_carlo(
         uncertainty,
         workers,
         scheduler_timeout,
+        task_size,
         ("runs", "MAX_DRAWS", MAX_DRAWS),
     )
     declared = problem.design.basis.uncertainty if uncertainty is None else uncertainty
