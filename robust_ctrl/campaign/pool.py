@@ -197,9 +197,11 @@ class _Pool:
         When no worker died of anything but SIGTERM (e.g. a result that
         could not be read), every lost draw is blamed.
         """
+        ended_here = self.end_stuck_workers()
         self.shutdown()
         self.drain()
         codes = {pid: p.exitcode for pid, p in self.processes.items()}
+        codes.update(dict.fromkeys(ended_here, -signal.SIGTERM))
         worker = {index: pid for pid, index in self.running.items()}
         ended = (-signal.SIGTERM, 0, None)  # by the pool, or not at all
         culprits = {
@@ -218,6 +220,25 @@ class _Pool:
             # an idle worker died: no draw is to blame
             return {}
         return {index: _death(codes.get(worker.get(index, -1))) for index in lost}
+
+    def end_stuck_workers(self) -> list[int]:
+        """After a break: kill the workers SIGTERM has not ended; their pids.
+
+        The executor ends a broken pool's workers with SIGTERM and then waits
+        for them with no timeout; a worker forked with the signals held (see
+        :meth:`submit`) that is stuck before its initializer cannot take that
+        SIGTERM, and the wait would last forever. Killed here, it counts as
+        ended by the pool (no draw is blamed on it).
+        """
+        self.keep_workers()
+        stuck = []
+        for pid, process in self.processes.items():
+            process.join(TERMINATE_GRACE)
+            if process.is_alive():
+                process.kill()
+                process.join()
+                stuck.append(pid)
+        return stuck
 
     def terminate(self) -> None:
         """End every worker now (SIGTERM, then SIGKILL after a grace period)."""

@@ -56,6 +56,11 @@ from robust_ctrl.errors import ConfigurationError, SearchInterrupted
 from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.robots.scara import load_scara
 from robust_ctrl.robustness.record import search_columns
+from robust_ctrl.robustness.reference_box import (
+    SINUSOID_KEYS,
+    ReferenceBox,
+    check_bounds,
+)
 from robust_ctrl.robustness.study import format_study, run_study, study_to_json
 
 SUMMARY = "margins and worst cases of each law over the declared box"
@@ -134,6 +139,17 @@ def build(parser: argparse.ArgumentParser) -> None:
         help="seed of every search and draw, >= 0 (default %(default)s)",
     )
     add_spec(search, "the design's default spec, printed with the results")
+    search.add_argument(
+        "--reference-box",
+        type=reference_box,
+        metavar="KEY=LOW:HIGH,...",
+        help="also search the reference: factors of the nominal sinusoid's "
+        f"{' and '.join(SINUSOID_KEYS)} (every joint's together), e.g. "
+        "amplitude=0.5:1.5,frequency=0.5:2; the gains stay designed for the "
+        "nominal reference and the spec is the nominal one's, in absolute "
+        "units; infeasible candidates are moved to the feasible point nearest "
+        "them (default: the reference is fixed)",
+    )
     box = parser.add_argument_group("the declared box (alpha = 1)")
     box.add_argument(
         "--mass",
@@ -207,6 +223,33 @@ def build(parser: argparse.ArgumentParser) -> None:
     robot_control_period(parser)
 
 
+def reference_box(text: str) -> dict[str, tuple[float, float]]:
+    """``amplitude=0.5:1.5,frequency=0.5:2``: factor ranges by key."""
+    bounds: dict[str, tuple[float, float]] = {}
+    for part in text.split(","):
+        key, equals, span = part.strip().partition("=")
+        low, colon, high = span.partition(":")
+        if not equals or not colon:
+            raise argparse.ArgumentTypeError(
+                f"expected KEY=LOW:HIGH,... (keys {', '.join(SINUSOID_KEYS)}), "
+                f"got {part!r}"
+            )
+        if key in bounds:
+            raise argparse.ArgumentTypeError(f"{key!r} is given twice")
+        try:
+            bounds[key] = (float(low), float(high))
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected numbers LOW:HIGH for {key!r}, got {span!r}"
+            ) from None
+    try:
+        return check_bounds(bounds)
+    except ConfigurationError as error:
+        raise argparse.ArgumentTypeError(
+            str(error).removeprefix("reference_box: ")
+        ) from None
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the study ``args`` asks for; print it, write its JSON.
 
@@ -245,7 +288,17 @@ def run(args: argparse.Namespace) -> int:
         check_run(problem, "--duration, --control-period")
         check_feasible(problem)
     check_spec(args.spec, args.duration, problem.nominal.nv)
+    # the nominal motion's spec, held for every candidate reference: a
+    # larger amplitude must not loosen its thresholds
     spec = args.spec or problem.design.default_spec()
+    references = None
+    if args.reference_box is not None:
+        try:
+            references = ReferenceBox.of(args.reference_box, problem)
+        except ConfigurationError as error:
+            raise ConfigurationError(
+                "--reference-box: " + str(error).removeprefix("reference_box: ")
+            ) from None
     if out is not None and args.resume:
         nominal = problem.nominal
         check_resume(out, search_columns(nominal.nv, len(nominal.joint_names)))
@@ -270,6 +323,7 @@ def run(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             resume=args.resume,
             progress=progress,
+            reference_box=references,
         )
     except SearchInterrupted as stopped:
         print(f"{PROG}: {_interrupted(stopped, out)}", file=sys.stderr)

@@ -9,6 +9,10 @@
   generation one batch of runs, with the runs it took and what the last
   quarter of its budget added (a Ctrl-C raises
   :class:`~robust_ctrl.errors.SearchInterrupted` with the worst so far);
+* :class:`ReferenceBox` (:mod:`.reference_box`): the reference's amplitude
+  and frequency as factors a search moves in beside the plant's
+  (``worst_case(..., reference_box=...)``), each candidate checked for
+  feasibility before it runs;
 * :func:`robustness_margin` (:mod:`.margin`): the largest alpha for which the
   worst case found still meets the spec, beside the sufficient margin the
   continuous-time theory gives;
@@ -19,12 +23,14 @@
 from robust_ctrl.engine.spec import TrackingSpec, Verdict, default_spec
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.margin import Margin, robustness_margin, sufficient_margin
+from robust_ctrl.robustness.reference_box import ReferenceBox
 from robust_ctrl.robustness.search import Evaluation, WorstCase, worst_case
 from robust_ctrl.robustness.verify import Verification, verify
 
 __all__ = [
     "Evaluation",
     "Margin",
+    "ReferenceBox",
     "TrackingSpec",
     "UncertaintyBox",
     "Verdict",

@@ -16,7 +16,7 @@ zero-order-hold limit).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 
@@ -39,6 +39,7 @@ from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.robustness.box import UncertaintyBox, scaled_distribution
 from robust_ctrl.robustness.record import SearchRecord
+from robust_ctrl.robustness.reference_box import ReferenceBox
 from robust_ctrl.robustness.search import WorstCase, worst_case
 
 #: Largest alpha tried when the box has no relative half-width (only a
@@ -233,6 +234,7 @@ def robustness_margin(
     scheduler_timeout: float = SCHEDULER_TIMEOUT,
     record: SearchRecord | None = None,
     on_progress: Callable[[float, int, float], object] | None = None,
+    reference_box: Mapping[str, tuple[float, float]] | ReferenceBox | None = None,
 ) -> Margin:
     """The largest scale alpha of the box whose worst case found meets ``spec``.
 
@@ -260,6 +262,8 @@ def robustness_margin(
             labelled by its alpha.
         on_progress: Called after each batch of a search with its alpha,
             the members it evaluated so far and the worst value among them.
+        reference_box: As for :func:`worst_case`: searched at every alpha
+            (alpha scales the plant's box only).
 
     Returns:
         The margin; ``passing`` meets the spec at ``alpha`` and ``breaking``
@@ -290,6 +294,11 @@ def robustness_margin(
     largest = _largest(declared)
     found: dict[float, WorstCase] = {}
     starts: list[FloatArray] = []
+    references = (
+        reference_box
+        if reference_box is None or isinstance(reference_box, ReferenceBox)
+        else ReferenceBox.of(reference_box, problem)
+    )
 
     def search(alpha: float) -> WorstCase:
         worst = worst_case(
@@ -298,8 +307,9 @@ def robustness_margin(
             declared,
             spec,
             "violation",
-            # at alpha = 0 every member is the nominal arm
-            budget if alpha > 0.0 else 1,
+            # at alpha = 0 every member is the nominal arm (on the nominal
+            # reference, unless the reference is searched too)
+            budget if alpha > 0.0 or references is not None else 1,
             seed,
             alpha=alpha,
             executor=executor,
@@ -308,6 +318,7 @@ def robustness_margin(
             scheduler_timeout=scheduler_timeout,
             start=_fresh(starts),
             record=record,
+            reference_box=references,
             on_progress=None
             if on_progress is None
             else lambda n, value: on_progress(alpha, n, value),

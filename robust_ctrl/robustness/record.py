@@ -75,6 +75,7 @@ class SearchRecord:
         *,
         overwrite: bool = False,
         resume: bool = False,
+        varies: Sequence[str] = (),
     ) -> SearchRecord:
         """Check and open a study's output before any run.
 
@@ -86,6 +87,10 @@ class SearchRecord:
             overwrite: Replace an existing ``out``.
             resume: Continue the study an existing ``out`` (and its log)
                 holds.
+            varies: Condition columns that differ from member to member
+                (``reference``, for a search over the reference): not
+                compared with the study's, but member by member at
+                :meth:`lookup`.
 
         Returns:
             The record, its log started with the stored rows.
@@ -122,7 +127,10 @@ class SearchRecord:
                             f"{plan!r}; resume with the same seed, budget and "
                             "box, or pass overwrite=True (--overwrite)"
                         )
-                    differ = stored_conditions_differ(table.path, row, conditions[law])
+                    shared = {
+                        k: v for k, v in conditions[law].items() if k not in varies
+                    }
+                    differ = stored_conditions_differ(table.path, row, shared)
                     if differ is not None:
                         raise ConfigurationError(differ)
                     # the last copy wins, as in a campaign's log
@@ -139,17 +147,31 @@ class SearchRecord:
         search: str,
         draw: Draw,
         distribution: UncertaintyDistribution,
+        reference: str | None = None,
     ) -> Row | None:
         """The stored row of a member; None if it was not evaluated.
 
+        Args:
+            law: Controller key.
+            search: The search's label.
+            draw: The member asked for.
+            distribution: The box it is drawn from.
+            reference: The member's own reference fingerprint
+                (:func:`~robust_ctrl.campaign.draw.reference_fingerprint`)
+                when the reference varies by member; None: the study's.
+
         Raises:
             ConfigurationError: If the stored member is not ``draw`` (its
-                drawn parameters differ: another box or start).
+                drawn parameters or its reference differ: another box or
+                start).
         """
         row = self.stored.get((law, search, draw.index))
         if row is None:
             return None
-        for column, value in draw_parameters(draw, distribution).items():
+        asked = draw_parameters(draw, distribution)
+        if reference is not None:
+            asked["reference"] = reference
+        for column, value in asked.items():
             if row[column] != value:
                 raise ConfigurationError(
                     f"out: {str(self.path)!r} was searched differently: member "

@@ -31,6 +31,12 @@ worst so far after each batch, and Ctrl-C raises
 :class:`~robust_ctrl.errors.SearchInterrupted` carrying the worst member
 evaluated before it.
 
+With ``reference_box=`` (:mod:`robust_ctrl.robustness.reference_box`) the
+reference's amplitude and frequency are searched too, as coordinates after
+the plant's: each member then runs on its own reference (a task of its own),
+checked for feasibility first, on the nominal design's gains and the spec
+given.
+
 The members are the campaign's draws (:class:`~robust_ctrl.campaign.draw.Draw`)
 and their rows the campaign table's, so a worst member is re-run by the
 same code as any campaign row, and :attr:`WorstCase.problem` gives its
@@ -43,7 +49,7 @@ import dataclasses
 import math
 import os
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Literal
@@ -67,6 +73,7 @@ from robust_ctrl.campaign.draw import (
     draw_conditions,
     lean_problem,
     problem_for,
+    reference_fingerprint,
     run_task,
     tasks_of,
 )
@@ -84,8 +91,10 @@ from robust_ctrl.errors import (
 )
 from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
+from robust_ctrl.reference.base import Reference
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.record import SearchRecord
+from robust_ctrl.robustness.reference_box import ReferenceBox
 
 Metric = Literal["settled_max_error", "iae", "violation"]
 METRICS: tuple[str, ...] = ("settled_max_error", "iae", "violation")
@@ -116,7 +125,8 @@ class Evaluation:
     """One member run.
 
     Attributes:
-        unit: Its unit coordinates in the box, shape (d,).
+        unit: Its unit coordinates in the box, shape (d,): the plant's, then
+            the reference box's when there is one.
         value: The metric (inf for a run that did not finish).
         row: Its campaign-table row (parameters, metrics, status, verdict).
     """
@@ -156,6 +166,13 @@ class WorstCase:
         relative_improvement_last_quarter: That gain over the worst before
             it, |.| (0 when nothing grew; inf from a worst of 0 or to a
             diverged member).
+        reference: The worst member's reference factors by name
+            (``reference_amplitude``, ``reference_frequency``: factors of
+            the nominal reference's values); empty without a reference box.
+        reference_box: The reference box searched, or None.
+        refused: Candidate references the feasibility check refused (each
+            moved towards the nominal reference and run there: no run
+            was spent on a refused one).
     """
 
     law: str
@@ -172,12 +189,18 @@ class WorstCase:
     budget: int
     improvement_last_quarter: float
     relative_improvement_last_quarter: float
+    reference: dict[str, float] = dataclasses.field(default_factory=dict)
+    reference_box: ReferenceBox | None = None
+    refused: int = 0
 
     def describe(self) -> str:
         """The searched parameters of the member, ``name=value, ...``."""
         return ", ".join(
-            f"{name}={float(self.parameters[name]):.4g}"  # type: ignore[arg-type]
-            for name in self.box.names
+            [
+                f"{name}={float(self.parameters[name]):.4g}"  # type: ignore[arg-type]
+                for name in self.box.names
+            ]
+            + [f"{name}={value:.4g}" for name, value in self.reference.items()]
         )
 
 
@@ -294,6 +317,10 @@ class Evaluator:
         search: This search's label in ``record`` (e.g. ``"alpha=1.0"``).
         on_progress: Called after each batch with the members evaluated and
             the worst value so far, or None.
+        reference_box: The reference's coordinates after the plant's, or
+            None (every member on the problem's reference). A member's
+            reference is checked before it runs (:meth:`ReferenceBox.repair`);
+            the refused ones are counted in ``refused``.
     """
 
     def __init__(
@@ -310,6 +337,7 @@ class Evaluator:
         record: SearchRecord | None = None,
         search: str = "",
         on_progress: Callable[[int, float], object] | None = None,
+        reference_box: ReferenceBox | None = None,
     ) -> None:
         self.base = lean_problem(
             problem if spec is None else dataclasses.replace(problem, spec=spec)
@@ -322,14 +350,48 @@ class Evaluator:
         self.scheduler_timeout = scheduler_timeout
         self.record, self.search = record, search
         self.on_progress = on_progress
+        self.reference_box = reference_box
+        self.refused = 0
         self.trace: list[Evaluation] = []
 
+    @property
+    def dimension(self) -> int:
+        """The search's coordinates: the plant box's and the reference box's."""
+        extra = 0 if self.reference_box is None else self.reference_box.dimension
+        return self.box.dimension + extra
+
     def __call__(self, units: FloatArray) -> FloatArray:
-        """Run the members at ``units`` (n, d); their values, (n,)."""
-        units = np.atleast_2d(np.asarray(units, dtype=float))
+        """Run the members at ``units`` (n, d); their values, (n,).
+
+        With a reference box, a member whose reference is refused runs at the
+        feasible point :meth:`ReferenceBox.repair` moves it to (its unit in
+        the trace is that point's).
+        """
+        units = np.array(np.atleast_2d(np.asarray(units, dtype=float)))
+        if self.reference_box is not None:
+            d = self.box.dimension
+            for unit in units:
+                unit[d:], refused = self.reference_box.repair(unit[d:])
+                self.refused += refused
         first = len(self.trace)
-        draws = [self.box.draw(u, first + i) for i, u in enumerate(units)]
+        draws = [
+            self.box.draw(u[: self.box.dimension], first + i)
+            for i, u in enumerate(units)
+        ]
         return self.run(draws, units)
+
+    def reference_of(self, unit: FloatArray) -> Reference | None:
+        """The reference of the member at ``unit``; None: the problem's."""
+        if self.reference_box is None:
+            return None
+        return self.reference_box.reference(unit[self.box.dimension :])
+
+    def _base_of(self, unit: FloatArray | None) -> TrackingProblem:
+        """The study a member runs in: the base, on its own reference."""
+        reference = None if unit is None else self.reference_of(unit)
+        if reference is None:
+            return self.base
+        return dataclasses.replace(self.base, reference=reference)
 
     def run(self, draws: list[Draw], units: FloatArray | None = None) -> FloatArray:
         """Run ``draws`` (indexed from the trace's length on); their values.
@@ -343,15 +405,32 @@ class Evaluator:
                 that came back are recorded.
         """
         distribution = self.box.distribution()
+        bases = {
+            draw.index: self._base_of(units[i])
+            for i, draw in enumerate(draws)
+            if units is not None and self.reference_box is not None
+        }
         by_draw: dict[int, Row] = {}
         if self.record is not None:
             for draw in draws:
-                row = self.record.lookup(self.law, self.search, draw, distribution)
+                own = bases.get(draw.index)
+                row = self.record.lookup(
+                    self.law,
+                    self.search,
+                    draw,
+                    distribution,
+                    None if own is None else reference_fingerprint(own),
+                )
                 if row is not None:
                     by_draw[draw.index] = row
         todo = [d for d in draws if d.index not in by_draw]
         if todo:
-            by_draw.update({int(str(r["draw"])): r for r in self._rows(todo)})
+            own_references = {
+                d.index: bases[d.index].reference for d in todo if d.index in bases
+            }
+            by_draw.update(
+                {int(str(r["draw"])): r for r in self._rows(todo, own_references)}
+            )
         lost = [d.index for d in draws if d.index not in by_draw]
         if lost:
             raise CampaignIncomplete(
@@ -385,11 +464,16 @@ class Evaluator:
             f"executor lost them){kept}"
         )
 
-    def _rows(self, draws: list[Draw]) -> list[Row]:
-        """The rows of ``draws`` that came back, each recorded as it arrives."""
+    def _rows(self, draws: list[Draw], references: dict[int, Reference]) -> list[Row]:
+        """The rows of ``draws`` that came back, each recorded as it arrives.
+
+        ``references``: each draw's own reference, by index (a task of such
+        draws holds one: a batch shares its reference).
+        """
         distribution = self.box.distribution()
         controllers = (self.law,)
         rows: list[Row] = []
+        runner = _TaskRunner(self.base, distribution, controllers, references)
 
         def accept(task_rows: list[Row]) -> None:
             rows.extend(task_rows)
@@ -397,13 +481,17 @@ class Evaluator:
                 self.record.append(task_rows, self.search)
 
         if self.executor is None and self.workers == 1:
-            accept(run_task(self.base, distribution, Task(tuple(draws)), controllers))
+            if references:
+                for draw in draws:
+                    accept(runner(Task((draw,))))
+            else:
+                accept(runner(Task(tuple(draws))))
             return rows
         pool_size = self.workers if self.executor is None else os.cpu_count() or 1
         size = self.task_size or max(1, min(TASK_SIZE, -(-len(draws) // pool_size)))
         run_draws(
-            _TaskRunner(self.base, distribution, controllers),
-            tasks_of(draws, size),
+            runner,
+            tasks_of(draws, 1 if references else size),
             # a member whose run was lost is no result: it is missing
             lambda task, message: [],
             accept,
@@ -417,20 +505,34 @@ class Evaluator:
 
     def member(self, evaluation: Evaluation) -> TrackingProblem:
         """The study of an evaluated member (what its run simulated)."""
-        draw = self.box.draw(evaluation.unit, int(str(evaluation.row["draw"])))
-        return problem_for(self.base, self.box.distribution(), draw)
+        unit = evaluation.unit
+        draw = self.box.draw(
+            unit[: self.box.dimension], int(str(evaluation.row["draw"]))
+        )
+        return problem_for(self._base_of(unit), self.box.distribution(), draw)
 
 
 @dataclass(frozen=True)
 class _TaskRunner:
-    """run_task of one study and law, picklable for process pools."""
+    """run_task of one study and law, picklable for process pools.
+
+    A task whose draw has its own reference (``references``, by draw index;
+    such a task holds that draw alone) runs on it.
+    """
 
     base: TrackingProblem
     distribution: UncertaintyDistribution
     controllers: tuple[str, ...]
+    references: dict[int, Reference] = dataclasses.field(default_factory=dict)
 
     def __call__(self, task: Task) -> list[Row]:
-        return run_task(self.base, self.distribution, task, self.controllers)
+        reference = self.references.get(task.index)
+        base = (
+            self.base
+            if reference is None
+            else dataclasses.replace(self.base, reference=reference)
+        )
+        return run_task(base, self.distribution, task, self.controllers)
 
 
 def worst_case(
@@ -450,6 +552,7 @@ def worst_case(
     start: Sequence[FloatArray] = (),
     record: SearchRecord | None = None,
     on_progress: Callable[[int, float], object] | None = None,
+    reference_box: Mapping[str, tuple[float, float]] | ReferenceBox | None = None,
 ) -> WorstCase:
     """The member of the declared box that maximises ``metric`` for ``law``.
 
@@ -484,13 +587,26 @@ def worst_case(
             ``montecarlo``'s,
             :data:`~robust_ctrl.campaign.scheduler.SCHEDULER_TIMEOUT`).
         start: Unit coordinates to evaluate first (e.g. the worst member
-            of a smaller box), each shape (d,).
+            of a smaller box), each shape (d,): the plant box's
+            coordinates, then the reference box's.
         record: Where the evaluated members are kept as they finish and
             found again (a resumed search), labelled by ``alpha``; see
             :func:`~robust_ctrl.robustness.study.run_study`'s ``out``.
         on_progress: Called after each batch of runs with the members
             evaluated so far and the worst value among them (e.g. to show
             it on a progress bar).
+        reference_box: The reference's parameters searched beside the
+            plant's, as factors of the nominal reference's values, e.g.
+            ``{"amplitude": (0.5, 1.5), "frequency": (0.5, 2.0)}`` (a
+            joint-space sinusoid's; every joint scaled together), or a
+            :class:`~robust_ctrl.robustness.reference_box.ReferenceBox`.
+            The gains stay the nominal design's and ``spec`` is held as
+            given (pass one fixed in absolute units: the design's default
+            spec of the nominal motion, not one per candidate). A
+            candidate the design's feasibility check refuses runs at the
+            feasible point nearest it towards the nominal reference
+            (counted in ``refused``, no run spent on it). None: the
+            problem's reference only.
 
     Returns:
         The worst member found, with the runs it took and how much its
@@ -499,8 +615,9 @@ def worst_case(
     Raises:
         ConfigurationError: On an unknown law or metric, a budget < 1 or
             above :data:`~robust_ctrl.caps.MAX_BUDGET`, an alpha out of
-            range, ``metric="violation"`` without a spec, or a record that
-            holds another search of this label.
+            range, ``metric="violation"`` without a spec, a record that
+            holds another search of this label, or a bad reference box
+            (:meth:`ReferenceBox.of`).
         CampaignIncomplete: If a member's run was lost (see
             :class:`Evaluator`); the members evaluated are in ``record``.
         SearchInterrupted: On Ctrl-C (``KeyboardInterrupt``, SIGINT) during
@@ -529,6 +646,11 @@ def worst_case(
         as_finite("alpha", alpha),
         int(np.random.default_rng([seed, 1]).integers(2**31)),
     )
+    references = (
+        reference_box
+        if reference_box is None or isinstance(reference_box, ReferenceBox)
+        else ReferenceBox.of(reference_box, problem)
+    )
     evaluate = Evaluator(
         problem,
         law,
@@ -542,8 +664,9 @@ def worst_case(
         record,
         f"alpha={float(box.alpha)!r}",
         on_progress,
+        references,
     )
-    starts = [as_vector("start[i]", s, box.dimension) for s in start]
+    starts = [as_vector("start[i]", s, evaluate.dimension) for s in start]
     try:
         _search(evaluate, box, budget, seed, starts)
     except KeyboardInterrupt:
@@ -573,11 +696,12 @@ def _result(evaluate: Evaluator, budget: int, judged: bool) -> WorstCase:
     worst = max(trace, key=lambda e: e.value)
     member = evaluate.member(worst)
     gain, relative = last_quarter_gain([e.value for e in trace], budget)
+    references = evaluate.reference_box
     return WorstCase(
         law=evaluate.law,
         metric=evaluate.metric,
         value=worst.value,
-        parameters=box.parameters(worst.unit),
+        parameters=box.parameters(worst.unit[: box.dimension]),
         model=member.true,
         problem=member,
         row=worst.row,
@@ -588,6 +712,11 @@ def _result(evaluate: Evaluator, budget: int, judged: bool) -> WorstCase:
         budget=budget,
         improvement_last_quarter=gain,
         relative_improvement_last_quarter=relative,
+        reference={}
+        if references is None
+        else references.factors(worst.unit[box.dimension :]),
+        reference_box=references,
+        refused=evaluate.refused,
     )
 
 
@@ -598,17 +727,29 @@ def _search(
     seed: int,
     start: list[FloatArray],
 ) -> None:
-    """Vertices and a Latin hypercube, then CMA-ES, then a snap, in ``budget`` runs."""
-    d = box.dimension
+    """Vertices and a Latin hypercube, then CMA-ES, then a snap, in ``budget`` runs.
+
+    With a reference box, each plant vertex is run on the nominal reference
+    (the fixed-reference search's first members) and the first vertex (all
+    heavy) on each corner of the reference box too; the hypercube and
+    CMA-ES move in the plant's and the reference's coordinates at once.
+    """
+    d = evaluate.dimension
     if d == 0:
         evaluate(np.zeros((1, 0)))
         return
     rng = np.random.default_rng(seed)
-    first = [*start, *box.vertices()][:budget]
+    vertices = box.vertices()
+    if evaluate.reference_box is not None:
+        references = evaluate.reference_box
+        nominal = [np.concatenate([v, references.anchor()]) for v in vertices]
+        corners = [np.concatenate([vertices[0], c]) for c in references.corners()]
+        vertices = [*nominal, *corners]
+    first = [*start, *vertices][:budget]
     hypercube = max(0, min(budget - len(first), int(SPACE_FILLING_SHARE * budget)))
     points = np.array(first).reshape(-1, d)
     if hypercube:
-        points = np.vstack([points, box.space_filling(hypercube, rng)])
+        points = np.vstack([points, _latin_hypercube(hypercube, d, rng)])
     values = evaluate(points)
     # the last run snaps the worst member onto the faces it is near
     left = budget - len(values) - 1
@@ -622,6 +763,15 @@ def _search(
     if left > 0:
         _cma(evaluate, d, left, int(rng.integers(1, 2**31)))
     _snap(evaluate)
+
+
+def _latin_hypercube(count: int, d: int, rng: np.random.Generator) -> FloatArray:
+    """``count`` points of a Latin hypercube of the unit box, (count, d).
+
+    :meth:`UncertaintyBox.space_filling`'s design, in ``d`` coordinates.
+    """
+    strata = np.array([rng.permutation(count) for _ in range(d)]).T
+    return (strata + rng.uniform(size=(count, d))) / count
 
 
 def _snap(evaluate: Evaluator) -> None:
@@ -669,8 +819,10 @@ def _cma(evaluate: Evaluator, d: int, budget: int, seed: int) -> None:
                 left -= len(values)
                 if math.isinf(values.max()) or len(values) < population:
                     return
-                # CMA-ES minimises; inf is out of its arithmetic
-                strategy.tell(list(units), list(-np.minimum(values, _DIVERGED)))
+                # CMA-ES minimises; inf is out of its arithmetic. It is told
+                # the points run (a refused reference's were moved)
+                ran = [e.unit for e in evaluate.trace[-len(values) :]]
+                strategy.tell(ran, list(-np.minimum(values, _DIVERGED)))
                 if strategy.stop():
                     fresh = np.random.default_rng(seed + len(evaluate.trace))
                     evaluate(fresh.uniform(size=(left, d)))

@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +33,7 @@ from robust_ctrl.progress import progress_bar
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.margin import Margin, robustness_margin
 from robust_ctrl.robustness.record import SearchRecord
+from robust_ctrl.robustness.reference_box import ReferenceBox
 from robust_ctrl.robustness.search import WorstCase, monte_carlo, worst_case
 
 
@@ -87,6 +88,8 @@ class RobustnessStudy:
         seed: Seed of the searches and of the Monte Carlo draws.
         laws: Per law, its robustness.
         duration: Of each run, in s.
+        reference_box: The reference box searched beside the plant's
+            (:meth:`ReferenceBox.describe`); "" when the reference was fixed.
     """
 
     robot: str
@@ -96,6 +99,7 @@ class RobustnessStudy:
     seed: int
     laws: tuple[LawRobustness, ...]
     duration: float
+    reference_box: str = ""
 
 
 def run_study(
@@ -115,6 +119,7 @@ def run_study(
     overwrite: bool = False,
     resume: bool = False,
     progress: bool = False,
+    reference_box: Mapping[str, tuple[float, float]] | ReferenceBox | None = None,
 ) -> RobustnessStudy:
     """Margin, worst case and Monte Carlo baselines of every law.
 
@@ -143,6 +148,11 @@ def run_study(
             parameters).
         progress: A progress bar per law (tqdm, on stderr), showing the
             worst value the running search has found so far.
+        reference_box: The reference's parameters searched beside the
+            plant's (see :func:`worst_case`), e.g. ``{"amplitude": (0.5,
+            1.5)}``; part of the study's plan (a resume under another box is
+            refused). The Monte Carlo baselines keep the problem's
+            reference.
 
     Returns:
         The study.
@@ -161,6 +171,12 @@ def run_study(
     declared = problem.design.basis.uncertainty if uncertainty is None else uncertainty
     if out is None and (overwrite or resume):
         raise ConfigurationError("overwrite and resume need an out file")
+    references = (
+        reference_box
+        if reference_box is None or isinstance(reference_box, ReferenceBox)
+        else ReferenceBox.of(reference_box, problem)
+    )
+    described = "" if references is None else references.describe()
     record = None
     if out is not None:
         record = SearchRecord.open(
@@ -168,9 +184,11 @@ def run_study(
             dataclasses.replace(problem, spec=spec),
             controllers,
             f"seed={seed} budget={budget} box="
-            + UncertaintyBox.of(declared, problem.nominal).describe(),
+            + UncertaintyBox.of(declared, problem.nominal).describe()
+            + ("" if references is None else f"; {described}"),
             overwrite=overwrite,
             resume=resume,
+            varies=() if references is None else ("reference",),
         )
     complete = False
     try:
@@ -190,6 +208,7 @@ def run_study(
                 "record": record,
             },
             progress,
+            references,
         )
         complete = True
     finally:
@@ -203,6 +222,7 @@ def run_study(
         seed=seed,
         laws=tuple(laws),
         duration=problem.duration,
+        reference_box=described,
     )
 
 
@@ -217,8 +237,13 @@ def _study_laws(
     samples_of: Sequence[int],
     where: dict,
     progress: bool,
+    references: ReferenceBox | None,
 ) -> list[LawRobustness]:
-    """Each law's robustness, in order; ``where``: the searches' keywords."""
+    """Each law's robustness, in order; ``where``: the searches' keywords.
+
+    ``references``: the reference box of the searches (not of the Monte
+    Carlo baselines), or None.
+    """
     laws = []
     with progress_bar(len(controllers), "law", "robustness", progress) as advance:
         for law in controllers:
@@ -239,6 +264,7 @@ def _study_laws(
                 seed,
                 steps=steps,
                 on_progress=show,
+                reference_box=references,
                 **where,
             )
             # when even the nominal arm fails, the margin stops at alpha = 0:
@@ -252,6 +278,7 @@ def _study_laws(
                 budget,
                 seed,
                 on_progress=lambda n, value: show(1.0, n, value),
+                reference_box=references,
                 **where,
             )
             seconds = time.perf_counter() - start
@@ -295,7 +322,13 @@ def _study_laws(
 
 
 def _value(value: float) -> str:
-    return "inf (diverged)" if math.isinf(value) else f"{value:.3g}"
+    if math.isinf(value):
+        return "inf (diverged)"
+    digits = 3
+    # a failing violation must not print as the threshold it fails (1.002)
+    while value > 1.0 and float(f"{value:.{digits}g}") <= 1.0 and digits < 12:
+        digits += 1
+    return f"{value:.{digits}g}"
 
 
 def _gain(worst: WorstCase) -> str:
@@ -315,8 +348,11 @@ def _gain(worst: WorstCase) -> str:
 def format_study(study: RobustnessStudy) -> str:
     """The study as text: a table per law, then each worst member."""
     width = 2 + max(len(label(entry.law)) for entry in study.laws)
+    searched = (
+        f"{study.box}; {study.reference_box}" if study.reference_box else study.box
+    )
     lines = [
-        f"Robustness of {study.robot!r}: {study.box}; {study.duration:g} s runs, "
+        f"Robustness of {study.robot!r}: {searched}; {study.duration:g} s runs, "
         f"{study.budget} runs per search, seed {study.seed}",
         f"spec: {study.spec.describe()} (violation <= 1 passes)",
         "",
@@ -361,6 +397,13 @@ def format_study(study: RobustnessStudy) -> str:
             f"{_value(w.value)}): {w.describe()}",
             f"  {_gain(w)}",
         ]
+        if w.reference_box is not None:
+            lines.append(
+                f"  {w.reference_box.describe()} (factors of the nominal's; "
+                f"gains as designed for it): {w.refused} candidate "
+                "references refused as infeasible, moved to the feasible point "
+                "nearest them (no run spent on them)"
+            )
         if w.value > 1.0:
             why = w.row.get("spec_reason") or w.row.get("message") or ""
             lines.append(f"  why: {why}")
@@ -384,6 +427,7 @@ def study_to_json(study: RobustnessStudy) -> dict:
         "budget": study.budget,
         "seed": study.seed,
         "duration": study.duration,
+        "reference_box": study.reference_box,
         "laws": {
             entry.law: {
                 "alpha_found": entry.margin.alpha,
@@ -399,6 +443,8 @@ def study_to_json(study: RobustnessStudy) -> dict:
                 "worst_member": {
                     n: entry.worst.parameters[n] for n in entry.worst.box.names
                 },
+                "worst_reference": entry.worst.reference,
+                "reference_refused": entry.worst.refused,
                 "worst_reason": entry.worst.row.get("spec_reason"),
                 "worst_evaluations": entry.worst.evaluations,
                 "worst_budget": entry.worst.budget,
