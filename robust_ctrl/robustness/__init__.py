@@ -22,9 +22,10 @@
 
 from robust_ctrl.engine.spec import TrackingSpec, Verdict, default_spec
 from robust_ctrl.robustness.box import UncertaintyBox
+from robust_ctrl.robustness.evaluator import Evaluation
 from robust_ctrl.robustness.margin import Margin, robustness_margin, sufficient_margin
 from robust_ctrl.robustness.reference_box import ReferenceBox
-from robust_ctrl.robustness.search import Evaluation, WorstCase, worst_case
+from robust_ctrl.robustness.search import WorstCase, worst_case
 from robust_ctrl.robustness.verify import Verification, verify
 
 __all__ = [
