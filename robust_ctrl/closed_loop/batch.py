@@ -61,13 +61,8 @@ from robust_ctrl.errors import (
     SimulationDiverged,
 )
 from robust_ctrl.model.plant import Plant
-from robust_ctrl.native.extension import (
-    CHUNK_WALKED,
-    LAST_INSTANT,
-    NON_FINITE_TORQUE,
-    compiled_loop,
-    native_available,
-)
+from robust_ctrl.native import extension
+from robust_ctrl.native.extension import compiled_loop, native_available
 from robust_ctrl.reference.base import Reference, ReferencePoint
 
 #: Control instants per chunk: physics, reference and law states held at a time.
@@ -586,13 +581,13 @@ class Batch:
                 j, event, peak = self.loop.run(
                     j, count, self.base, self.q_ref, self.dq_ref, self.ddq_ref
                 )
-                if event == CHUNK_WALKED:
+                if event == extension.CHUNK_WALKED:
                     return False
-                if event == LAST_INSTANT:
+                if event == extension.LAST_INSTANT:
                     return True
                 ended = (
                     self._rest_of_row(j)
-                    if event == NON_FINITE_TORQUE
+                    if event == extension.NON_FINITE_TORQUE
                     else self._after_step(j, peak)
                 )
             else:
