@@ -1,4 +1,7 @@
 import os
+import socket
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -70,3 +73,33 @@ def no_meshcat_server_outlives_the_tests():
     while (left := _meshcat_processes() - before) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not left, f"meshcat server processes left running: {sorted(left)}"
+
+
+def dask_processes():
+    """A local Dask scheduler and one single-threaded worker, as processes.
+
+    Returns:
+        The scheduler's address and the two processes (each in its own
+        session, so that a test can kill the scheduler alone).
+    """
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    scheduler = subprocess.Popen(
+        [
+            *(sys.executable, "-m", "distributed.cli.dask_scheduler"),
+            *("--host", "127.0.0.1", "--port", str(port), "--no-dashboard"),
+        ],
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    worker = subprocess.Popen(
+        [
+            *(sys.executable, "-m", "distributed.cli.dask_worker", address),
+            *("--nthreads", "1", "--nworkers", "1", "--no-dashboard"),
+        ],
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    return address, scheduler, worker

@@ -21,6 +21,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+from conftest import dask_processes
 
 from robust_ctrl.campaign.montecarlo import read_campaign, run_campaign
 from robust_ctrl.campaign.scheduler import connect_scheduler, parse_scheduler_address
@@ -806,12 +807,6 @@ def test_draws_an_executor_cancels_are_missing_and_resume_runs_them(
     assert resumed.rows == _rows_of(straight, range(RUNS))
 
 
-def _free_port():
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
 def test_a_killed_dask_scheduler_leaves_missing_draws_that_resume_runs(tmp_path):
     pytest.importorskip("distributed")
     from robust_ctrl.cli.main import main
@@ -832,29 +827,11 @@ def test_a_killed_dask_scheduler_leaves_missing_draws_that_resume_runs(tmp_path)
     ]
     uninterrupted = tmp_path / "straight.csv"
     assert main([*common, "--out", str(uninterrupted), "--workers", "2"]) == 0
-    address = f"tcp://127.0.0.1:{_free_port()}"
     out = tmp_path / "mc.csv"
     started = []
     try:
-        scheduler = subprocess.Popen(
-            [
-                *(sys.executable, "-m", "distributed.cli.dask_scheduler"),
-                *("--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1]),
-                "--no-dashboard",
-            ],
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        started.append(scheduler)
-        worker = subprocess.Popen(
-            [
-                *(sys.executable, "-m", "distributed.cli.dask_worker", address),
-                *("--nthreads", "1", "--nworkers", "1", "--no-dashboard"),
-            ],
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        started.append(worker)
+        address, scheduler, worker = dask_processes()
+        started += [scheduler, worker]
         campaign = subprocess.Popen(
             [
                 *(sys.executable, "-m", "robust_ctrl.cli", *common),

@@ -11,7 +11,6 @@ run's numbers), compared in every JSON field but the wall times.
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -19,6 +18,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+from conftest import dask_processes
 
 from robust_ctrl.campaign.montecarlo import run_campaign
 from robust_ctrl.caps import MAX_BUDGET, MAX_DRAWS
@@ -216,41 +216,17 @@ def test_a_killed_search_resumes_to_the_uninterrupted_study(straight, tmp_path):
     assert not log.exists()
 
 
-def _free_port():
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
 def test_a_lost_dask_scheduler_ends_the_search_within_its_timeout(straight, tmp_path):
     # today: a bare KeyError, or a hang in the client's loop
     pytest.importorskip("distributed")
     from robust_ctrl.cli.main import main
 
-    address = f"tcp://127.0.0.1:{_free_port()}"
     out, report = tmp_path / "study.csv", tmp_path / "study.json"
     log = tmp_path / "study.csv.partial.csv"
     started = []
     try:
-        scheduler = subprocess.Popen(
-            [
-                *(sys.executable, "-m", "distributed.cli.dask_scheduler"),
-                *("--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1]),
-                "--no-dashboard",
-            ],
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        started.append(scheduler)
-        worker = subprocess.Popen(
-            [
-                *(sys.executable, "-m", "distributed.cli.dask_worker", address),
-                *("--nthreads", "1", "--nworkers", "1", "--no-dashboard"),
-            ],
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        started.append(worker)
+        address, scheduler, worker = dask_processes()
+        started += [scheduler, worker]
         study = _command(
             *("--scheduler", address, "--scheduler-timeout", "5"),
             *("--out", str(out)),
