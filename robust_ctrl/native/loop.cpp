@@ -31,10 +31,10 @@ LawGroup::LawGroup(const std::string &kind, const std::string &switching,
     spec.flags[item.first.cast<std::string>()] = item.second.cast<bool>();
   if (!nominal.is_none()) spec.nominal = nominal.cast<std::shared_ptr<Body>>();
   if (spec.nominal) check_size("nominal nv", spec.nominal->nv(), nv_);
-  law_ = entry_.make(spec);
-  if (law_->needs_nominal() && !spec.nominal)
+  laws_.push_back(entry_.make(spec));
+  if (laws_[0]->needs_nominal() && !spec.nominal)
     throw std::invalid_argument(kind + " needs its nominal Body");
-  const bool stateful = law_->stateful();
+  const bool stateful = laws_[0]->stateful();
   if (stateful != !state.is_none())
     throw std::invalid_argument(kind + (stateful ? " needs" : " has no") + " state");
   if (stateful) {
@@ -43,8 +43,8 @@ LawGroup::LawGroup(const std::string &kind, const std::string &switching,
       throw std::invalid_argument("state and state_log must be C-contiguous float64 arrays");
     state_ = state.cast<LogArray>();
     log_ = state_log.cast<LogArray>();
-    state_.mutable_data();
-    log_.mutable_data();
+    state_data_ = state_.mutable_data();
+    log_data_ = log_.mutable_data();
     if (state_.ndim() != 2 || state_.shape(0) != spec.runs || state_.shape(1) != nv_)
       throw std::invalid_argument("state must be (B, nv), one row per run");
     if (log_.ndim() != 3 || log_.shape(2) != nv_)
@@ -54,6 +54,32 @@ LawGroup::LawGroup(const std::string &kind, const std::string &switching,
         throw std::invalid_argument("slots must lie in [0, B0)");
   }
   nominal_ = spec.nominal;
+  spec_ = spec;
+}
+
+void LawGroup::split(int threads) {
+  while (static_cast<int>(laws_.size()) < threads) laws_.push_back(entry_.make(spec_));
+}
+
+void LawGroup::run_one(int thread, std::size_t i, Eigen::Index j, const Point &x, double *tau,
+                       double dt, bool last) {
+  Law &law = *laws_[static_cast<std::size_t>(thread)];
+  const auto r = static_cast<Eigen::Index>(i);
+  double *state = state_data_ ? state_data_ + r * nv_ : nullptr;
+  law.torque(r, x, state, tau);
+  if (state) {
+    double *logged = log_data_ + (j * log_.shape(1) + slots_[i]) * nv_;
+    std::copy(state, state + nv_, logged);
+    if (!last) law.advance(r, x, state, dt);
+  }
+}
+
+void LawGroup::save() {
+  if (state_data_) saved_.assign(state_data_, state_data_ + state_.size());
+}
+
+void LawGroup::restore() {
+  if (state_data_) std::copy(saved_.begin(), saved_.end(), state_data_);
 }
 
 void LawGroup::check(const Stepper &stepper, Eigen::Index runs, Eigen::Index instants) const {
@@ -68,19 +94,12 @@ bool LawGroup::control(const Row &row) {
   const Eigen::Index nv = row.tau.cols(), nq = row.Q.cols();
   for (std::size_t i = 0; i < runs_.size(); ++i) {
     const Eigen::Index b = runs_[i];
-    const auto r = static_cast<Eigen::Index>(i);
     const double *q = row.Q.row(b).data(), *dq = row.V.row(b).data();
     const double *e = row.E.row(b).data(), *de = row.DE.row(b).data();
     const Point x{row.t, q, dq, row.q_d, row.dq_d, row.ddq_d, e, de, nq, nv};
-    double *state = state_.size() ? state_.mutable_data() + r * nv : nullptr;
-    law_->torque(r, x, state, row.tau.row(b).data());
-    if (state) {
-      double *logged = log_.mutable_data() + (row.j * log_.shape(1) + slots_[i]) * nv;
-      std::copy(state, state + nv, logged);
-      if (!row.last) law_->advance(r, x, state, row.dt);
-    }
+    run_one(0, i, row.j, x, row.tau.row(b).data(), row.dt, row.last);
   }
-  entry_.rows += static_cast<long long>(runs_.size());
+  count(1);
   return false;
 }
 
@@ -110,7 +129,8 @@ ControlLoop::ControlLoop(Stepper &stepper, std::vector<std::shared_ptr<Group>> g
       throw std::invalid_argument("errors must be (2, " + std::to_string(runs) + ", " +
                                   std::to_string(nv) + ")");
   }
-  errors_.mutable_data();  // raises unless writeable
+  errors_data_ = errors_.mutable_data();  // raises unless writeable
+  tau_data_ = stepper.logs().tau.mutable_data();
   for (const auto &group : groups_) {
     if (!group) throw std::invalid_argument("laws must not hold None");
     group->check(stepper, stepper.logs().runs, stepper.logs().instants);
@@ -121,6 +141,22 @@ ControlLoop::ControlLoop(Stepper &stepper, std::vector<std::shared_ptr<Group>> g
     check_size("limits rows", limits_.rows(), stepper.logs().runs);
     check_size("limits columns", limits_.cols(), stepper.nv());
   }
+  // a measured batch, or one with a Python callback, walks in lock: those
+  // see every run at once, row by row
+  if (measure_) return;
+  std::vector<std::pair<LawGroup *, std::size_t>> owner(static_cast<std::size_t>(runs),
+                                                         {nullptr, 0});
+  for (const auto &group : groups_) {
+    auto *laws = dynamic_cast<LawGroup *>(group.get());
+    if (!laws) return;
+    for (std::size_t i = 0; i < laws->runs().size(); ++i) {
+      auto &slot = owner[static_cast<std::size_t>(laws->runs()[i])];
+      if (slot.first) return;  // a run in two groups: their order matters
+      slot = {laws, i};
+    }
+  }
+  for (const auto &group : groups_) static_cast<LawGroup *>(group.get())->split(stepper.threads());
+  owner_ = std::move(owner);
 }
 
 std::tuple<Eigen::Index, int, double> ControlLoop::run(Eigen::Index j0, Eigen::Index j1,
@@ -138,6 +174,17 @@ std::tuple<Eigen::Index, int, double> ControlLoop::run(Eigen::Index j0, Eigen::I
   check_size("q_ref columns", q_ref.cols(), nq);
   check_size("dq_ref columns", dq_ref.cols(), nv);
   check_size("ddq_ref columns", ddq_ref.cols(), nv);
+  if (!owner_.empty()) {
+    const int threads = usable_threads(static_cast<int>(std::min<Eigen::Index>(stepper_.threads(), runs)));
+    // the last instant (no advance, DONE) is the lock's
+    const Eigen::Index ahead = std::min(j1, n_ - base);
+    // in slices: a thread slowed by other work holds the rest up for at most one run's slice
+    while (threads > 1 && j0 < ahead) {
+      const Eigen::Index end = std::min(ahead, j0 + WALK_SLICE);
+      if (!walk(j0, end, base, q_ref, dq_ref, ddq_ref, threads)) break;
+      j0 = end;
+    }
+  }
   for (Eigen::Index j = j0; j < j1; ++j) {
     const Eigen::Index k = base + j;
     const bool last = k >= n_;
@@ -180,18 +227,98 @@ std::tuple<Eigen::Index, int, double> ControlLoop::run(Eigen::Index j0, Eigen::I
 void ControlLoop::errors(const double *q_d, const double *dq_d, const RowsIn &Q,
                          const RowsIn &V) {
   const Eigen::Index runs = Q.rows(), nv = V.cols();
-  const bool euclidean = stepper_.euclidean();
-  const Body &body = stepper_.body();
   double *E = errors_.mutable_data(), *DE = E + runs * nv;
-  for (Eigen::Index b = 0; b < runs; ++b) {
-    double *e = E + b * nv, *de = DE + b * nv;
-    const double *q = Q.row(b).data(), *dq = V.row(b).data();
-    if (euclidean)
-      for (Eigen::Index n = 0; n < nv; ++n) e[n] = q_d[n] - q[n];
-    else
-      body.difference(q, q_d, e);
-    for (Eigen::Index n = 0; n < nv; ++n) de[n] = dq_d[n] - dq[n];
+  for (Eigen::Index b = 0; b < runs; ++b)
+    error_of(q_d, dq_d, Q.row(b).data(), V.row(b).data(), E + b * nv, DE + b * nv);
+}
+
+void ControlLoop::error_of(const double *q_d, const double *dq_d, const double *q,
+                           const double *dq, double *e, double *de) const {
+  const Eigen::Index nv = stepper_.nv();
+  if (stepper_.euclidean())
+    for (Eigen::Index n = 0; n < nv; ++n) e[n] = q_d[n] - q[n];
+  else
+    stepper_.body().difference(q, q_d, e);
+  for (Eigen::Index n = 0; n < nv; ++n) de[n] = dq_d[n] - dq[n];
+}
+
+bool ControlLoop::walk(Eigen::Index j0, Eigen::Index j1, Eigen::Index base,
+                       const Eigen::Ref<const Rows> &q_ref, const Eigen::Ref<const Rows> &dq_ref,
+                       const Eigen::Ref<const Rows> &ddq_ref, int threads) {
+  const Eigen::Index runs = stepper_.logs().runs;
+  for (const auto &group : groups_) static_cast<LawGroup *>(group.get())->save();
+  const std::vector<AutoRecord> records = stepper_.records();
+  // the logs put a row's runs side by side: handed out in this order, the
+  // runs walked at once lie a block apart, and no cache line is written by two threads
+  const Eigen::Index span = (runs + threads - 1) / threads;
+  std::vector<Eigen::Index> order;
+  order.reserve(static_cast<std::size_t>(runs));
+  for (Eigen::Index r = 0; r < span; ++r)
+    for (Eigen::Index block = 0; block < threads; ++block)
+      if (block * span + r < runs) order.push_back(block * span + r);
+  // the earliest row at which a run met an event (or threw): no run need walk past it
+  std::atomic<Eigen::Index> first{j1};
+  const auto lower = [&first](Eigen::Index j) {
+    Eigen::Index seen = first.load();
+    while (j < seen && !first.compare_exchange_weak(seen, j)) {
+    }
+  };
+  {
+    py::gil_scoped_release release;
+#ifdef _OPENMP
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
+#endif
+    for (Eigen::Index at = 0; at < runs; ++at) {
+      const Eigen::Index b = order[static_cast<std::size_t>(at)];
+#ifdef _OPENMP
+      const int thread = omp_get_thread_num();
+#else
+      const int thread = 0;
+#endif
+      Eigen::Index j = j0;
+      try {
+        for (; j < first.load(std::memory_order_relaxed); ++j)
+          if (!walk_row(b, j, base, q_ref.row(j).data(), dq_ref.row(j).data(),
+                        ddq_ref.row(j).data(), thread)) {
+            lower(j);
+            break;
+          }
+      } catch (...) {  // the lock's walk raises it again, with the GIL held
+        lower(j0);
+      }
+    }
   }
+  if (first.load() == j1) {
+    for (const auto &group : groups_) static_cast<LawGroup *>(group.get())->count(j1 - j0);
+    return true;
+  }
+  for (const auto &group : groups_) static_cast<LawGroup *>(group.get())->restore();
+  stepper_.restore(records);
+  return false;
+}
+
+bool ControlLoop::walk_row(Eigen::Index b, Eigen::Index j, Eigen::Index base, const double *q_d,
+                           const double *dq_d, const double *ddq_d, int thread) {
+  Logs &logs = stepper_.logs();
+  const Eigen::Index runs = logs.runs, nq = stepper_.nq(), nv = stepper_.nv();
+  const double t = static_cast<double>(base + j) * period_;
+  const double *q = logs.q_data + (j * runs + b) * nq, *dq = logs.dq_data + (j * runs + b) * nv;
+  double *e = errors_data_ + b * nv, *de = errors_data_ + (runs + b) * nv;
+  error_of(q_d, dq_d, q, dq, e, de);
+  double *tau = tau_data_ + (j * runs + b) * nv;
+  const auto &[group, i] = owner_[static_cast<std::size_t>(b)];
+  if (group) group->run_one(thread, i, j, Point{t, q, dq, q_d, dq_d, ddq_d, e, de, nq, nv}, tau,
+                            period_, false);
+  if (limited_) {
+    for (Eigen::Index n = 0; n < nv; ++n)
+      if (!std::isfinite(tau[n])) return false;
+    for (Eigen::Index n = 0; n < nv; ++n) {
+      const double top = limits_(b, n), x = tau[n];
+      const double low = (x < -top) ? -top : x;
+      tau[n] = (top < low) ? top : low;
+    }
+  }
+  return stepper_.advance_run(b, j, stepper_.space(thread)) <= speed_;
 }
 
 LogArray ControlLoop::seen_buffer(py::object array, const char *name, Eigen::Index rows,

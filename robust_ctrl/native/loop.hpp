@@ -11,10 +11,13 @@
 #pragma once
 
 #include <algorithm>
+#include <atomic>
+#include <cmath>
 #include <memory>
 #include <stdexcept>
 #include <string>
 #include <tuple>
+#include <utility>
 #include <vector>
 
 #include "common.hpp"
@@ -25,6 +28,10 @@
 namespace robust_ctrl_native {
 
 enum class Event { CHUNK = 0, TORQUE = 1, DIVERGED = 2, DONE = 3 };
+
+// Rows a batch's threads walk its runs through between two meetings
+// (ControlLoop::walk): a meeting costs far less than a slice of runs.
+constexpr Eigen::Index WALK_SLICE = 256;
 
 // One control instant of the batch, as the groups see it.
 struct Row {
@@ -77,12 +84,37 @@ class LawGroup : public Group {
 
   bool control(const Row &row) override;
 
+  // The batch's runs this group computes.
+  const std::vector<int> &runs() const { return runs_; }
+
+  // One twin of the law per thread (0 .. threads - 1), for run_one: a law's
+  // scratch (its nominal BodyData) is not to be shared between threads.
+  void split(int threads);
+
+  // Run runs()[i] at chunk row j, on thread `thread`'s twin: what control
+  // does for it, the same operations. Thread-safe for distinct runs.
+  void run_one(int thread, std::size_t i, Eigen::Index j, const Point &x, double *tau,
+               double dt, bool last);
+
+  // The law states as they are now (save), put back (restore): a walk ahead
+  // that is undone (ControlLoop::walk).
+  void save();
+  void restore();
+
+  // `instants` rows of every run counted as computed (law_rows()).
+  void count(long long instants) {
+    entry_.rows += instants * static_cast<long long>(runs_.size());
+  }
+
  private:
   std::vector<int> runs_, slots_;
   LawEntry &entry_;
-  std::unique_ptr<Law> law_;
+  LawSpec spec_;
+  std::vector<std::unique_ptr<Law>> laws_;  // laws_[0] for control, one per thread
   Eigen::Index nv_ = -1;
   LogArray state_, log_;
+  double *state_data_ = nullptr, *log_data_ = nullptr;
+  std::vector<double> saved_;
   std::shared_ptr<Body> nominal_;
 };
 
@@ -112,6 +144,23 @@ class ControlLoop {
                                             const Eigen::Ref<const Rows> &ddq_ref);
 
  private:
+  // Walks rows j0 .. j1 - 1 (all before the last instant) with each thread
+  // taking whole runs through every row, no meeting per row; true when no
+  // run met an event. Otherwise every law state and step record is put back
+  // as at j0 and false returned: the rows are then walked in lock (the
+  // event's row, and every run's state at it, exactly as they would be).
+  bool walk(Eigen::Index j0, Eigen::Index j1, Eigen::Index base, const Eigen::Ref<const Rows> &q_ref,
+            const Eigen::Ref<const Rows> &dq_ref, const Eigen::Ref<const Rows> &ddq_ref,
+            int threads);
+
+  // Run b at chunk row j of walk, on thread `thread`; false at an event.
+  bool walk_row(Eigen::Index b, Eigen::Index j, Eigen::Index base, const double *q_d,
+                const double *dq_d, const double *ddq_d, int thread);
+
+  // Run b's errors e = q_d (-) q and de = dq_d - dq into e, de (nv,).
+  void error_of(const double *q_d, const double *dq_d, const double *q, const double *dq,
+                double *e, double *de) const;
+
   static LogArray seen_buffer(py::object array, const char *name, Eigen::Index rows,
                               Eigen::Index cols);
 
@@ -126,9 +175,14 @@ class ControlLoop {
   LogArray seen_q_, seen_dq_, seen_reference_;  // written by measure_, read here
   Rows limits_;
   LogArray errors_;  // the row's E and DE, (2, B, nv): computed once per instant
+  double *errors_data_ = nullptr, *tau_data_ = nullptr;  // for use without the GIL
   bool limited_ = false;
   double speed_, period_;
   Eigen::Index n_;
+  // run b's law group and its index there (null group: no law computes it);
+  // empty unless the batch can be walked run by run (walk): every group
+  // compiled, none measured
+  std::vector<std::pair<LawGroup *, std::size_t>> owner_;
 };
 
 }  // namespace robust_ctrl_native

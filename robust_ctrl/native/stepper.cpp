@@ -102,31 +102,13 @@ double Stepper::advance(Eigen::Index k, double t) {
   if (k < 0 || k + 1 >= logs_.instants)
     throw std::invalid_argument("advance: k = " + std::to_string(k) + " outside [0, " +
                                 std::to_string(logs_.instants - 1) + ")");
-  const Eigen::Index runs = logs_.runs, nq = this->nq(), nv = this->nv();
-  const RowsIn Q(logs_.q.data() + k * runs * nq, runs, nq);
-  const RowsIn V(logs_.dq.data() + k * runs * nv, runs, nv);
-  const RowsIn tau(logs_.tau.data() + k * runs * nv, runs, nv);
-  Eigen::Map<Rows> Q_next(logs_.q.mutable_data() + (k + 1) * runs * nq, runs, nq);
-  Eigen::Map<Rows> V_next(logs_.dq.mutable_data() + (k + 1) * runs * nv, runs, nv);
+  const Eigen::Index runs = logs_.runs, nv = this->nv();
+  const RowsIn V_next(logs_.dq.data() + (k + 1) * runs * nv, runs, nv);
   double peak = 0.0;
   bool not_a_number = false;
   {
     py::gil_scoped_release release;
-    const auto run = [&](Eigen::Index b, Workspace &w) {
-      const auto p = static_cast<std::size_t>(plant_of_run_[static_cast<std::size_t>(b)]);
-      w.q = Q.row(b).transpose();
-      w.v = V.row(b).transpose();
-      if (auto_step_) {
-        auto_period(w, p, tau.row(b).data(), records_[static_cast<std::size_t>(b)]);
-      } else {
-        for (int i = 0; i < substeps_; ++i) {
-          w.torque = tau.row(b).transpose();
-          step_one(w, plants_[p], w.datas[p]);
-        }
-      }
-      Q_next.row(b) = w.q.transpose();
-      V_next.row(b) = w.v.transpose();
-    };
+    const auto run = [&](Eigen::Index b, Workspace &w) { step_run(b, k, w); };
     const int threads = usable_threads(static_cast<int>(std::min<Eigen::Index>(threads_, runs)));
     if (threads > 1) {
 #ifdef _OPENMP
@@ -152,6 +134,29 @@ double Stepper::advance(Eigen::Index k, double t) {
     }
   }
   return not_a_number ? std::numeric_limits<double>::quiet_NaN() : peak;
+}
+
+void Stepper::step_run(Eigen::Index b, Eigen::Index k, Workspace &w) {
+  const Eigen::Index runs = logs_.runs, nq = this->nq(), nv = this->nv();
+  const auto p = static_cast<std::size_t>(plant_of_run_[static_cast<std::size_t>(b)]);
+  const double *tau = logs_.tau_data + (k * runs + b) * nv;
+  w.q = Eigen::Map<const Vector>(logs_.q_data + (k * runs + b) * nq, nq);
+  w.v = Eigen::Map<const Vector>(logs_.dq_data + (k * runs + b) * nv, nv);
+  if (auto_step_) {
+    auto_period(w, p, tau, records_[static_cast<std::size_t>(b)]);
+  } else {
+    for (int i = 0; i < substeps_; ++i) {
+      w.torque = Eigen::Map<const Vector>(tau, nv);
+      step_one(w, plants_[p], w.datas[p]);
+    }
+  }
+  Eigen::Map<Vector>(logs_.q_data + ((k + 1) * runs + b) * nq, nq) = w.q;
+  Eigen::Map<Vector>(logs_.dq_data + ((k + 1) * runs + b) * nv, nv) = w.v;
+}
+
+double Stepper::advance_run(Eigen::Index b, Eigen::Index k, Workspace &w) {
+  step_run(b, k, w);
+  return peak_of(w.v);
 }
 
 void Stepper::acceleration(Workspace &w, const PlantModel &plant, BodyData &data,

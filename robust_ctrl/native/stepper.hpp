@@ -60,10 +60,14 @@ struct Logs {
     if (dq.shape(0) != instants || tau.shape(0) != instants || dq.shape(1) != runs ||
         tau.shape(1) != runs)
       throw std::invalid_argument("logs q, dq and tau must have the same (T, B)");
-    q.mutable_data();  // raises unless writeable
-    dq.mutable_data();
+    q_data = q.mutable_data();  // raises unless writeable
+    dq_data = dq.mutable_data();
+    tau_data = tau.data();
   }
   LogArray q, dq, tau;  // references held: the buffers outlive the stepper's use
+  // their data, for use without the GIL
+  double *q_data = nullptr, *dq_data = nullptr;
+  const double *tau_data = nullptr;
   Eigen::Index instants = 0, runs = 0;
 };
 
@@ -123,6 +127,19 @@ class Stepper {
   // any is NaN). Runs are independent, so any thread count gives the same bits.
   double advance(Eigen::Index k, double t);
 
+  // Run b alone from log row k to row k + 1 on workspace w, as advance steps
+  // it (no check of k: the caller's); returns max |dq| of its row k + 1 (NaN
+  // if any is NaN). Thread-safe for distinct runs on distinct workspaces.
+  double advance_run(Eigen::Index b, Eigen::Index k, Workspace &w);
+
+  // The workspace of OpenMP thread i (0 <= i < threads()).
+  Workspace &space(int i) { return spaces_[static_cast<std::size_t>(i)]; }
+
+  // Every run's automatic-step record, to put back after a walk ahead that
+  // is undone (ControlLoop::walk).
+  const std::vector<AutoRecord> &records() const { return records_; }
+  void restore(const std::vector<AutoRecord> &records) { records_ = records; }
+
  private:
   // Friction-loaded ABA at one stage; w.torque already holds a held Coulomb term.
   void acceleration(Workspace &w, const PlantModel &plant, BodyData &data,
@@ -133,6 +150,9 @@ class Stepper {
 
   // One fixed step of (w.q, w.v) in place, under w.torque.
   void step_one(Workspace &w, const PlantModel &plant, BodyData &data) const;
+
+  // Run b from row k to row k + 1 on workspace w (the period's arithmetic).
+  void step_run(Eigen::Index b, Eigen::Index k, Workspace &w);
 
   // max |x| over x, NaN if any is NaN (np.max(np.abs(x))).
   static double peak_of(const Vector &x);
