@@ -45,7 +45,7 @@ def best_of(functions, repeats: int) -> list[float]:
     """
     times = [[] for _ in functions]
     for _ in range(repeats):
-        for function, kept in zip(functions, times):
+        for function, kept in zip(functions, times, strict=True):
             start = time.perf_counter()
             function()
             kept.append(time.perf_counter() - start)

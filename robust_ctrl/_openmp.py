@@ -2,7 +2,9 @@
 
 Imported first by the package, before anything loads Pinocchio, which loads
 GNU libgomp: libgomp reads its settings once, when it is loaded. A batch on
-two threads meets them at a barrier every control period; libgomp's default
+two threads with a law called back in Python, or measured, meets them at a
+barrier every control period (an all-compiled one every 1024 periods, see
+robust_ctrl.native's ControlLoop::walk); libgomp's default
 spin (300 000 iterations) then has a thread that waits burn its core, which on
 a machine busier than its cores takes the core the other thread needs. The
 paper benchmark (10 runs, 60 000 periods, 2 threads, 2 cores) measured on

@@ -248,14 +248,11 @@ bool ControlLoop::walk(Eigen::Index j0, Eigen::Index j1, Eigen::Index base,
   const Eigen::Index runs = stepper_.logs().runs;
   for (const auto &group : groups_) static_cast<LawGroup *>(group.get())->save();
   const std::vector<AutoRecord> records = stepper_.records();
-  // the logs put a row's runs side by side: handed out in this order, the
-  // runs walked at once lie a block apart, and no cache line is written by two threads
+  // thread t walks its own block of runs, one run after another (the logs
+  // put a row's runs side by side: blocks keep two threads' writes on
+  // different cache lines); once through, it takes other blocks' runs from
+  // their far end
   const Eigen::Index span = (runs + threads - 1) / threads;
-  std::vector<Eigen::Index> order;
-  order.reserve(static_cast<std::size_t>(runs));
-  for (Eigen::Index r = 0; r < span; ++r)
-    for (Eigen::Index block = 0; block < threads; ++block)
-      if (block * span + r < runs) order.push_back(block * span + r);
   // the earliest row at which a run met an event (or threw): no run need walk past it
   std::atomic<Eigen::Index> first{j1};
   const auto lower = [&first](Eigen::Index j) {
@@ -263,29 +260,78 @@ bool ControlLoop::walk(Eigen::Index j0, Eigen::Index j1, Eigen::Index base,
     while (j < seen && !first.compare_exchange_weak(seen, j)) {
     }
   };
+  // each run's next row, and whether a thread holds it (for good once the
+  // run is through): runs are taken WALK_UNIT rows at a time, so a thread
+  // that other work holds up keeps the others from at most the run it holds
+  std::vector<Eigen::Index> next(static_cast<std::size_t>(runs), j0);
+  std::unique_ptr<std::atomic<bool>[]> held(new std::atomic<bool>[static_cast<std::size_t>(runs)]);
+  for (Eigen::Index b = 0; b < runs; ++b) held[b].store(false);
+  std::atomic<Eigen::Index> open{runs};  // runs not yet through
+  std::atomic<int> waiting{0};           // threads that found no free run
+  const auto unit = [&](Eigen::Index b, int thread) {  // run b held by the caller
+    auto &j = next[static_cast<std::size_t>(b)];
+    try {
+      for (const Eigen::Index end = j + WALK_UNIT; j < end && j < first.load(); ++j)
+        if (!walk_row(b, j, base, q_ref.row(j).data(), dq_ref.row(j).data(),
+                      ddq_ref.row(j).data(), thread)) {
+          lower(j);
+          break;
+        }
+    } catch (...) {  // the lock's walk raises it again, with the GIL held
+      lower(j0);
+    }
+  };
   {
     py::gil_scoped_release release;
 #ifdef _OPENMP
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
+#pragma omp parallel num_threads(threads)
 #endif
-    for (Eigen::Index at = 0; at < runs; ++at) {
-      const Eigen::Index b = order[static_cast<std::size_t>(at)];
+    {
 #ifdef _OPENMP
       const int thread = omp_get_thread_num();
 #else
       const int thread = 0;
 #endif
-      Eigen::Index j = j0;
-      try {
-        for (; j < first.load(std::memory_order_relaxed); ++j)
-          if (!walk_row(b, j, base, q_ref.row(j).data(), dq_ref.row(j).data(),
-                        ddq_ref.row(j).data(), thread)) {
-            lower(j);
+      std::vector<Eigen::Index> order;  // own block first, then the others' far ends
+      for (Eigen::Index b = thread * span; b < std::min(runs, (thread + 1) * span); ++b)
+        order.push_back(b);
+      for (int other = 1; other < threads; ++other) {
+        const Eigen::Index block = (thread + other) % threads;
+        for (Eigen::Index b = std::min(runs, (block + 1) * span) - 1; b >= block * span; --b)
+          order.push_back(b);
+      }
+      // a thread with no free run waits for one: a run a slowed thread
+      // releases goes to it, not back to the slowed thread
+      Eigen::Index passed = -1;
+      bool waits = false;
+      while (open.load() > 0) {
+        Eigen::Index pick = -1;
+        for (const Eigen::Index b : order) {
+          bool free = false;
+          if (b != passed && !held[b].load(std::memory_order_relaxed) &&
+              held[b].compare_exchange_strong(free, true, std::memory_order_acquire)) {
+            pick = b;
             break;
           }
-      } catch (...) {  // the lock's walk raises it again, with the GIL held
-        lower(j0);
+        }
+        passed = -1;
+        if (pick < 0) {
+          if (!waits) waiting.fetch_add(1);
+          waits = true;
+          std::this_thread::yield();
+          continue;
+        }
+        if (waits) waiting.fetch_sub(1);
+        waits = false;
+        unit(pick, thread);
+        if (next[static_cast<std::size_t>(pick)] >= first.load()) {
+          open.fetch_sub(1);  // through: held for good
+          continue;
+        }
+        held[pick].store(false, std::memory_order_release);
+        if (waiting.load() > 0) passed = pick;
       }
+      if (waits) waiting.fetch_sub(1);
     }
   }
   if (first.load() == j1) {

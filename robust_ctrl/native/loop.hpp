@@ -16,6 +16,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <tuple>
 #include <utility>
 #include <vector>
@@ -30,8 +31,9 @@ namespace robust_ctrl_native {
 enum class Event { CHUNK = 0, TORQUE = 1, DIVERGED = 2, DONE = 3 };
 
 // Rows a batch's threads walk its runs through between two meetings
-// (ControlLoop::walk): a meeting costs far less than a slice of runs.
-constexpr Eigen::Index WALK_SLICE = 256;
+// (ControlLoop::walk; an event undoes at most one slice), and rows a thread
+// walks a run through before it takes the least advanced free run again.
+constexpr Eigen::Index WALK_SLICE = 1024, WALK_UNIT = 32;
 
 // One control instant of the batch, as the groups see it.
 struct Row {
@@ -145,8 +147,9 @@ class ControlLoop {
 
  private:
   // Walks rows j0 .. j1 - 1 (all before the last instant) with each thread
-  // taking whole runs through every row, no meeting per row; true when no
-  // run met an event. Otherwise every law state and step record is put back
+  // taking a run through WALK_UNIT rows at a time, no meeting per row (the
+  // runs of an all-compiled batch are independent); true when no run met
+  // an event. Otherwise every law state and step record is put back
   // as at j0 and false returned: the rows are then walked in lock (the
   // event's row, and every run's state at it, exactly as they would be).
   bool walk(Eigen::Index j0, Eigen::Index j1, Eigen::Index base, const Eigen::Ref<const Rows> &q_ref,
