@@ -49,6 +49,7 @@ from robust_ctrl.errors import (
 )
 from robust_ctrl.model.friction import JointFriction
 from robust_ctrl.model.limits import JointLimits
+from robust_ctrl.model.motor import JointMotor
 from robust_ctrl.model.nominal import NominalModel
 from robust_ctrl.model.plant import Plant
 from robust_ctrl.model.robot_model import RobotModel
@@ -106,6 +107,7 @@ __all__ = [
     "InfeasibleReferenceError",
     "JointFriction",
     "JointLimits",
+    "JointMotor",
     "MeshcatServerError",
     "MissingFileError",
     "ModelNameWarning",

@@ -4,8 +4,9 @@
 checked on every load path: :mod:`.checks`, :mod:`.loading`), its rigid-body
 dynamics (:mod:`.dynamics`), what a model-based law may know
 (:mod:`.nominal`), the true plant of eq. (1) (:mod:`.plant`), joint friction
-(:mod:`.friction`, :mod:`.sign`), disturbances, joint limits, units per
-degree of freedom and the declared uncertainty (:mod:`.uncertainty`).
+(:mod:`.friction`, :mod:`.sign`), joint motors (:mod:`.motor`),
+disturbances, joint limits, units per degree of freedom and the declared
+uncertainty (:mod:`.uncertainty`).
 """
 
 from robust_ctrl.model.checks import check_model
@@ -13,6 +14,7 @@ from robust_ctrl.model.disturbance import SinusoidalDisturbance
 from robust_ctrl.model.dynamics import RigidBodyDynamics
 from robust_ctrl.model.friction import CoulombModel, JointFriction, friction_torque
 from robust_ctrl.model.limits import JointLimits
+from robust_ctrl.model.motor import JointMotor
 from robust_ctrl.model.nominal import NominalModel
 from robust_ctrl.model.plant import Plant
 from robust_ctrl.model.robot_model import RobotModel
@@ -31,6 +33,7 @@ __all__ = [
     "DofUnits",
     "JointFriction",
     "JointLimits",
+    "JointMotor",
     "NominalModel",
     "Plant",
     "RigidBodyDynamics",

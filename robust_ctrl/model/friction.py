@@ -1,4 +1,9 @@
-"""Joint friction: viscous plus Coulomb, F = v dq + h sgn(dq) (paper eq. 61)."""
+"""Joint friction: viscous plus Coulomb, F = v dq + h sgn(dq) (paper eq. 61).
+
+Beyond the paper, a joint may declare static friction Fs >= h (stiction: the
+torque a joint at rest holds before it breaks free) and a Stribeck velocity
+vs, the scale of the dip from Fs to h once it slides.
+"""
 
 from __future__ import annotations
 
@@ -73,17 +78,30 @@ class JointFriction:
     ``F(dq) = v dq + h tanh(dq / eps)`` with ``coulomb_model="smooth"``
     (Lipschitz, so fixed-step integrators converge at their design order).
 
+    Stiction (not in the paper; URDF has no field for it): ``static`` Fs >= h
+    is the static band, the torque a joint at rest holds before it breaks
+    free; ``stribeck_velocity`` vs sets the Stribeck curve of the sliding
+    friction, ``h + (Fs - h) exp(-(dq / vs)^2)`` (vs = 0: none, the friction
+    drops from Fs to h as the joint breaks free). The defaults (Fs = h,
+    vs = 0) are the paper's model.
+
     Attributes:
         viscous: v, shape (nv,), in N m s / rad; >= 0.
         coulomb: h, shape (nv,), in N m; >= 0.
         coulomb_model: ``"sign"`` or ``"smooth"``.
         smoothing_velocity: eps of the smooth model, in rad / s; > 0.
+        static: Fs, shape (nv,), in N m; >= ``coulomb`` entry by entry;
+            ``coulomb`` when None.
+        stribeck_velocity: vs, shape (nv,) or a scalar, in rad / s; >= 0
+            (0: no Stribeck curve); 0 when None.
     """
 
     viscous: FloatArray
     coulomb: FloatArray
     coulomb_model: CoulombModel = "sign"
     smoothing_velocity: float = DEFAULT_SMOOTHING_VELOCITY
+    static: FloatArray | None = None
+    stribeck_velocity: FloatArray | None = None
 
     def __post_init__(self) -> None:
         viscous = floats("viscous", self.viscous, "shape (nv,)")
@@ -107,6 +125,34 @@ class JointFriction:
             "smoothing_velocity",
             as_positive("smoothing_velocity", self.smoothing_velocity),
         )
+        static = (
+            self.coulomb.copy()
+            if self.static is None
+            else as_gain("static", self.static, nv, allow_zero=True)
+        )
+        if np.any(static < self.coulomb):
+            index = int(np.flatnonzero(static < self.coulomb)[0])
+            raise ConfigurationError(
+                f"static must be >= coulomb in every entry (static friction is "
+                f"at least the sliding one), got {static[index]} < "
+                f"{self.coulomb[index]} at index {index}"
+            )
+        object.__setattr__(self, "static", static)
+        object.__setattr__(
+            self,
+            "stribeck_velocity",
+            np.zeros(nv)
+            if self.stribeck_velocity is None
+            else as_gain(
+                "stribeck_velocity", self.stribeck_velocity, nv, allow_zero=True
+            ),
+        )
+
+    @property
+    def has_stiction(self) -> bool:
+        """Whether a joint declares static friction above its Coulomb level."""
+        assert self.static is not None
+        return bool(np.any(self.static > self.coulomb))
 
     @classmethod
     def from_model(
