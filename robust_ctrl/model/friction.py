@@ -161,8 +161,19 @@ class JointFriction:
         coulomb_model: CoulombModel = "sign",
         smoothing_velocity: float = DEFAULT_SMOOTHING_VELOCITY,
     ) -> JointFriction:
-        """Friction read from ``model.damping`` (v) and ``model.friction`` (h)."""
-        return cls(robot.viscous, robot.coulomb, coulomb_model, smoothing_velocity)
+        """Friction read from ``model.damping`` (v) and ``model.friction`` (h).
+
+        Static friction and the Stribeck velocity are the robot's
+        (:meth:`RobotModel.with_stiction`), none when it declares none.
+        """
+        return cls(
+            robot.viscous,
+            robot.coulomb,
+            coulomb_model,
+            smoothing_velocity,
+            robot.static_friction,
+            robot.stribeck_velocity,
+        )
 
     @classmethod
     def none(cls, nv: int) -> JointFriction:

@@ -7,6 +7,11 @@ Pinocchio's own fields: ``model.damping`` holds the viscous coefficients and
 the reflected rotor inertia (``RobotModel.with_armature``), which Pinocchio's
 CRBA and ABA add to the diagonal of M. Every load path refuses a model that
 is not what it says (:mod:`robust_ctrl.model.checks`).
+
+What a URDF has no field for rides beside the Pinocchio model and follows it
+through every copy: static friction and the Stribeck velocity
+(:meth:`RobotModel.with_stiction`) and the joints' motors
+(:meth:`RobotModel.with_motor`).
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from robust_ctrl._validation import FloatArray, check_type
+from robust_ctrl._validation import FloatArray, as_gain, check_type
 from robust_ctrl.errors import (
     ConfigurationError,
     FolderGivenError,
@@ -41,6 +46,7 @@ from robust_ctrl.model.loading import (
     scan_urdf,
     with_armature,
 )
+from robust_ctrl.model.motor import JointMotor
 
 
 @dataclass
@@ -53,6 +59,13 @@ class RobotModel:
         collision_model: Collision geometry, or None.
         visual_model: Visual geometry, or None.
         name: Human-readable name.
+        static_friction: Static friction Fs per degree of freedom, shape
+            (nv,), in N m; >= 0; the Coulomb level (no stiction) when None.
+            :class:`~robust_ctrl.model.friction.JointFriction` checks
+            Fs >= h.
+        stribeck_velocity: Stribeck velocity vs, shape (nv,), in rad / s;
+            >= 0 (0: no Stribeck curve); none when None.
+        motor: The joints' motors; the paper's (ideal) when None.
 
     The order is Pinocchio's, ``(model, collision_model, visual_model)`` as
     returned by ``pin.buildModelsFromUrdf`` and taken by
@@ -74,6 +87,9 @@ class RobotModel:
     collision_model: pin.GeometryModel | None = None
     visual_model: pin.GeometryModel | None = None
     name: str = ""
+    static_friction: FloatArray | None = None
+    stribeck_velocity: FloatArray | None = None
+    motor: JointMotor | None = None
 
     def __post_init__(self) -> None:
         self.model, self.collision_model, self.visual_model = _unwrapped(
@@ -82,6 +98,17 @@ class RobotModel:
         check_model(self.model)
         if not self.name:
             self.name = self.model.name
+        nv = int(self.model.nv)
+        for field in ("static_friction", "stribeck_velocity"):
+            value = getattr(self, field)
+            if value is not None:
+                setattr(self, field, as_gain(field, value, nv, allow_zero=True))
+        if self.motor is not None:
+            check_type("motor", self.motor, JointMotor, "JointMotor or None")
+            if self.motor.nv != nv:
+                raise ConfigurationError(
+                    f"motor must have nv = {nv} entries, got {self.motor.nv}"
+                )
 
     @classmethod
     def from_pinocchio(
@@ -420,9 +447,95 @@ class RobotModel:
 
     def copy(self) -> RobotModel:
         """Deep copy of the dynamics; geometry is shared (it is not perturbed)."""
+        return self._with_model(self.model.copy())
+
+    def _with_model(
+        self,
+        model: pin.Model,
+        collision_model: pin.GeometryModel | None = None,
+        visual_model: pin.GeometryModel | None = None,
+        kept: list[int] | None = None,
+    ) -> RobotModel:
+        """This robot on ``model``: its stiction and motors follow.
+
+        Args:
+            model: The new dynamics.
+            collision_model: Its collision geometry; this robot's when None.
+            visual_model: Its visual geometry; this robot's when None.
+            kept: The degrees of freedom of this robot that ``model`` keeps,
+                in order; all when None.
+        """
+
+        def part(values: FloatArray | None) -> FloatArray | None:
+            if values is None:
+                return None
+            return values.copy() if kept is None else values[kept]
+
+        motor = self.motor
+        if motor is not None and kept is not None:
+            assert motor.time_constant is not None
+            assert motor.delay is not None and motor.resolution is not None
+            motor = JointMotor(
+                len(kept),
+                motor.time_constant[kept],
+                motor.delay[kept],
+                motor.resolution[kept],
+            )
         return RobotModel(
-            self.model.copy(), self.collision_model, self.visual_model, self.name
+            model,
+            self.collision_model if collision_model is None else collision_model,
+            self.visual_model if visual_model is None else visual_model,
+            self.name,
+            part(self.static_friction),
+            part(self.stribeck_velocity),
+            motor,
         )
+
+    def with_stiction(
+        self, static: ArrayLike, stribeck_velocity: ArrayLike | None = None
+    ) -> RobotModel:
+        """A copy whose joints declare static friction and a Stribeck velocity.
+
+        Args:
+            static: Fs, a scalar or shape (nv,), in N m; >= the model's
+                Coulomb level entry by entry.
+            stribeck_velocity: vs, a scalar or shape (nv,), in rad / s;
+                >= 0 (0: no Stribeck curve); the robot's when None.
+
+        Returns:
+            The robot with that stiction (a deep copy of the dynamics).
+
+        Raises:
+            ConfigurationError: On a wrong shape or a value that is negative,
+                not finite, or (static) below the Coulomb level.
+        """
+        robot = self.copy()
+        robot.static_friction = as_gain("static", static, self.nv, allow_zero=True)
+        if stribeck_velocity is not None:
+            robot.stribeck_velocity = as_gain(
+                "stribeck_velocity", stribeck_velocity, self.nv, allow_zero=True
+            )
+        below = robot.static_friction < self.coulomb
+        if np.any(below):
+            index = int(np.flatnonzero(below)[0])
+            raise ConfigurationError(
+                f"static must be >= the Coulomb level in every entry, got "
+                f"{robot.static_friction[index]} < {self.coulomb[index]} at "
+                f"index {index} ({self.dof_names[index]})"
+            )
+        return robot
+
+    def with_motor(self, motor: JointMotor | None) -> RobotModel:
+        """A copy whose joints have ``motor`` (None: the paper's ideal motor)."""
+        robot = self.copy()
+        if motor is not None:
+            check_type("motor", motor, JointMotor, "JointMotor or None")
+            if motor.nv != self.nv:
+                raise ConfigurationError(
+                    f"motor must have nv = {self.nv} entries, got {motor.nv}"
+                )
+        robot.motor = motor
+        return robot
 
     def with_armature(self, values: Armature) -> RobotModel:
         """A copy whose rotors have reflected inertia ``values``.
@@ -446,12 +559,7 @@ class RobotModel:
                 listed), or a value that is negative or not finite.
             InconsistentModelError: If a joint still moves no inertia.
         """
-        return RobotModel(
-            with_armature(self.model, values),
-            self.collision_model,
-            self.visual_model,
-            self.name,
-        )
+        return self._with_model(with_armature(self.model, values))
 
     def locked(
         self, joint_names: Iterable[str], configuration: ArrayLike | None = None
@@ -485,7 +593,9 @@ class RobotModel:
             configuration,
             "joint_names",
         )
-        return RobotModel(model, collision, visual, self.name)
+        names_before = self.dof_names
+        kept = [names_before.index(n) for n in dof_names(model)]
+        return self._with_model(model, collision, visual, kept)
 
 
 def _unwrapped(
