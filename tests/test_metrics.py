@@ -3,6 +3,7 @@ import pytest
 
 from robust_ctrl.engine.metrics import (
     TrackingMetrics,
+    chattering_fraction,
     control_energy,
     integral_absolute_error,
     integral_squared_error,
@@ -11,6 +12,7 @@ from robust_ctrl.engine.metrics import (
     root_mean_square,
     total_variation,
 )
+from robust_ctrl.errors import ConfigurationError
 
 GAMMA, E0, T = 5.0, np.array([0.1, -0.2]), 6.0
 
@@ -67,3 +69,35 @@ def test_bad_shapes_are_refused():
         integral_absolute_error(np.zeros((5, 1)), np.zeros((5, 2)))
     with pytest.raises(ValueError, match="tau must have shape"):
         total_variation(np.zeros(5))
+
+
+def test_chattering_fraction_is_the_power_share_of_the_fast_sinusoids():
+    # a sinusoid of amplitude a carries power a^2 / 2 whatever its frequency
+    # (Parseval): with 20 Hz of amplitude 1 and 200 Hz of amplitude 2 above a
+    # 7 N m mean, the share above 50 Hz is 2^2 / (1^2 + 2^2) = 0.8
+    t = np.arange(0.0, 2.0, 1e-3)
+    slow = np.sin(2 * np.pi * 20 * t)
+    fast = np.sin(2 * np.pi * 200 * t)
+    tau = np.column_stack([7 + slow + 2 * fast, 3 + slow, fast, np.full_like(t, 4.0)])
+    share = chattering_fraction(t, tau, cutoff=50.0, window=1.0)
+    np.testing.assert_allclose(share, [0.8, 0.0, 1.0, 0.0], atol=1e-3)
+    # no motor lag: nothing lies above an infinite bandwidth
+    np.testing.assert_array_equal(chattering_fraction(t, tau, np.inf), 0.0)
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        ({"cutoff": 0.0}, "cutoff must be > 0"),
+        ({"window": -1.0}, "window must be a finite time > 0"),
+        ({"t": np.r_[np.arange(0.0, 1.0, 1e-3), 1.5]}, "evenly spaced"),
+    ],
+)
+def test_chattering_fraction_refuses_bad_input(change, words):
+    t = np.arange(0.0, 1.0, 1e-3)
+    arguments = {"t": t, "tau": np.ones((t.shape[0], 2)), "cutoff": 10.0}
+    arguments.update(change)
+    if "t" in change:
+        arguments["tau"] = np.ones((change["t"].shape[0], 2))
+    with pytest.raises(ConfigurationError, match=words):
+        chattering_fraction(**arguments)

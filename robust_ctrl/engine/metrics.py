@@ -106,6 +106,70 @@ def total_variation(tau: FloatArray) -> FloatArray:
     return np.sum(np.abs(np.diff(tau, axis=0)), axis=0)
 
 
+#: Samples per Welch segment of :func:`chattering_fraction` (at most).
+WELCH_SEGMENT = 256
+
+
+def chattering_fraction(
+    t: FloatArray, tau: FloatArray, cutoff: float, window: float = 1.0
+) -> FloatArray:
+    """Share of the torque's power above ``cutoff`` over the last ``window`` s.
+
+    The power spectral density is Welch's (Hann segments of
+    :data:`WELCH_SEGMENT` samples, half overlapping) of the torque less its
+    mean over the window: a constant torque such as gravity's is no
+    chattering. (A mean removed per segment would also take most of a slow
+    reference's own torque out of the total.) With
+    cutoff = 1 / (2 pi tau_m), a motor's lag bandwidth, it is the share of
+    the commanded torque the motor cannot follow.
+
+    Args:
+        t: Sample instants, shape (T,), in s, evenly spaced (a log's).
+        tau: Torques, shape (T, nv), in N m.
+        cutoff: Frequency, in Hz; > 0 (inf: none above it).
+        window: The last seconds analysed, > 0 (the whole log if shorter).
+
+    Returns:
+        Per joint, shape (nv,), in [0, 1]: the power above ``cutoff`` over
+        the total; 0 for a joint whose torque is constant over the window,
+        and 0 when ``cutoff`` is at or above the Nyquist frequency.
+
+    Raises:
+        ConfigurationError: On a wrong shape, uneven or too few samples (at
+            least 8 in the window), a cutoff that is not > 0, or a window
+            that is not > 0.
+    """
+    from scipy.signal import welch
+
+    t, tau = _arrays(t, tau, "tau")
+    _check(t, tau)
+    if not cutoff > 0.0:
+        raise ConfigurationError(f"cutoff must be > 0 Hz, got {cutoff}")
+    if not (window > 0.0 and np.isfinite(window)):
+        raise ConfigurationError(f"window must be a finite time > 0 s, got {window}")
+    steps = np.diff(t)
+    dt = float(np.median(steps))
+    if not (dt > 0.0 and np.allclose(steps, dt, rtol=1e-6, atol=0.0)):
+        raise ConfigurationError("t must be evenly spaced (a log's instants)")
+    last = t >= t[-1] - window - 0.5 * dt
+    if int(last.sum()) < 8:
+        raise ConfigurationError(
+            f"window must hold at least 8 samples, got {int(last.sum())}"
+        )
+    part = tau[last] - tau[last].mean(axis=0)
+    frequency, power = welch(
+        part,
+        fs=1.0 / dt,
+        nperseg=min(WELCH_SEGMENT, part.shape[0]),
+        detrend=False,
+        axis=0,
+    )
+    total = power.sum(axis=0)
+    above = power[frequency > cutoff].sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0.0, above / total, 0.0)
+
+
 def settled(t: FloatArray, settle_time: float) -> BoolArray:
     """Which instants of ``t`` (T,) count as settled (t >= settle_time), (T,)."""
     return t >= settle_time - SETTLE_TOLERANCE * max(1.0, abs(settle_time))
