@@ -1,10 +1,12 @@
 """One draw of a campaign or a search: its conditions, its plant, its runs, its rows.
 
 A :class:`Draw` is one random (or chosen) member of the declared set: the
-mass, friction and payload factors, the disturbance, the sensor noise and the
-initial error. :func:`problem_for` builds its tracking problem from a base
-study, :func:`run_task` simulates every controller on a group of draws in one
-batch and returns their table rows (a failed run is a row saying so). The
+mass, friction and payload factors, the disturbance, the sensor noise, the
+initial error and, where declared, the stiction, motors and armature
+(:data:`~robust_ctrl.model.model_data.MODEL_DATA`). :func:`problem_for`
+builds its tracking problem from a base study, :func:`run_task` simulates
+every controller on a group of draws in one batch and returns their table
+rows (a failed run is a row saying so). The
 Monte Carlo campaign (:mod:`robust_ctrl.campaign.montecarlo`) and the
 worst-case search (:mod:`robust_ctrl.robustness.search`) both run draws
 through here.
@@ -13,7 +15,6 @@ through here.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import itertools
 import math
 import threading
@@ -28,6 +29,12 @@ import pinocchio as pin
 
 from robust_ctrl._validation import FloatArray, at_most
 from robust_ctrl.analysis.zoh import check_control_period
+from robust_ctrl.campaign.fingerprint import (
+    digest,
+    gains_fingerprint,
+    model_fingerprint,
+    reference_fingerprint,
+)
 from robust_ctrl.campaign.table import (
     ROW_METRICS,
     TABLE_FORMAT,
@@ -47,6 +54,7 @@ from robust_ctrl.errors import (
     SimulationDiverged,
 )
 from robust_ctrl.model.disturbance import SinusoidalDisturbance
+from robust_ctrl.model.model_data import MODEL_DATA, with_model_data
 from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.model.uncertainty import (
     UncertaintyDistribution,
@@ -83,6 +91,16 @@ class Draw:
             shape (nv,), in N m s / rad; None when drawn as factors.
         coulomb_abs: Drawn Coulomb levels that replace the model's, shape
             (nv,), in N m; None when drawn as factors.
+        stiction: Drawn static friction Fs, shape (nv,), in N m, at least
+            this draw's Coulomb level; None when not drawn (Fs follows the
+            Coulomb level: :func:`~robust_ctrl.model.model_data.static_following`).
+        stribeck_velocity: Drawn Stribeck velocity, shape (nv,), in rad / s;
+            None: the model's.
+        motor_lag: Drawn motor lag time constant, shape (nv,), in s; None:
+            the model's.
+        motor_delay: Drawn sub-period motor delay, shape (nv,), in s.
+        torque_resolution: Drawn torque resolution, shape (nv,), in N m.
+        armature: Drawn armature, shape (nv,), in kg m^2.
     """
 
     index: int
@@ -95,6 +113,38 @@ class Draw:
     sensor_seed: int
     viscous_abs: FloatArray | None = None
     coulomb_abs: FloatArray | None = None
+    stiction: FloatArray | None = None
+    stribeck_velocity: FloatArray | None = None
+    motor_lag: FloatArray | None = None
+    motor_delay: FloatArray | None = None
+    torque_resolution: FloatArray | None = None
+    armature: FloatArray | None = None
+
+    def model_data(self) -> dict[str, FloatArray]:
+        """The drawn :data:`~robust_ctrl.model.model_data.MODEL_DATA`, by name."""
+        return {
+            name: value
+            for name in MODEL_DATA
+            if (value := getattr(self, name)) is not None
+        }
+
+
+def drawn_static(
+    robot: RobotModel,
+    static: FloatArray,
+    coulomb: FloatArray,
+    coulomb_abs: FloatArray | None,
+) -> FloatArray:
+    """A drawn Fs, raised to its draw's Coulomb level where it is below it.
+
+    Args:
+        robot: The nominal robot.
+        static: The Fs drawn, shape (nv,), in N m.
+        coulomb: The draw's Coulomb factors, shape (nv,).
+        coulomb_abs: Its absolute Coulomb levels (None: drawn as factors).
+    """
+    level = robot.coulomb * coulomb if coulomb_abs is None else coulomb_abs
+    return np.maximum(static, level)
 
 
 @dataclass(frozen=True)
@@ -137,6 +187,11 @@ def draw_conditions(
 ) -> list[Draw]:
     """Sample ``runs`` draws from one seed (the same list for the same seed).
 
+    The model data the distribution declares (its ``declared_data``) are
+    drawn after every other quantity of a draw, in the order of
+    :data:`~robust_ctrl.model.model_data.MODEL_DATA`: a distribution that
+    declares none draws the numbers it drew before they existed.
+
     Raises:
         ConfigurationError: If ``runs`` < 1 or above
             :data:`~robust_ctrl.caps.MAX_DRAWS`, or ``seed`` is not a whole
@@ -149,6 +204,7 @@ def draw_conditions(
     n_links = len(robot.joint_names)
     nv = robot.nv
     viscous_bounds, coulomb_bounds = distribution.friction_bounds(robot)
+    data_bounds = distribution.data_bounds(robot)
     draws = []
 
     def friction(bounds: tuple[FloatArray, FloatArray], absolute: bool):
@@ -170,18 +226,27 @@ def draw_conditions(
         mass = 1.0 + rng.uniform(-d.mass, d.mass, n_links)
         viscous, viscous_abs = friction(viscous_bounds, d.viscous is not None)
         coulomb, coulomb_abs = friction(coulomb_bounds, d.coulomb is not None)
+        payload = float(rng.uniform(0.0, d.payload_mass))
+        initial_error = rng.uniform(-d.initial_error, d.initial_error, nv)
+        sensor_seed = int(rng.integers(2**31))
+        data = {name: rng.uniform(*bounds) for name, bounds in data_bounds.items()}
+        if "stiction" in data:
+            data["stiction"] = drawn_static(
+                robot, data["stiction"], coulomb, coulomb_abs
+            )
         draws.append(
             Draw(
                 index=index,
                 mass=mass,
                 viscous=viscous,
                 coulomb=coulomb,
-                payload=float(rng.uniform(0.0, d.payload_mass)),
+                payload=payload,
                 disturbance=disturbance,
-                initial_error=rng.uniform(-d.initial_error, d.initial_error, nv),
-                sensor_seed=int(rng.integers(2**31)),
+                initial_error=initial_error,
+                sensor_seed=sensor_seed,
                 viscous_abs=viscous_abs,
                 coulomb_abs=coulomb_abs,
+                **data,
             )
         )
     return draws
@@ -207,7 +272,11 @@ def draw_parameters(draw: Draw, distribution: UncertaintyDistribution) -> Row:
         (kg), ``disturbance_amplitude_j`` (N m), ``disturbance_frequency_j``
         (rad / s), ``disturbance_phase_j`` (rad), ``initial_error_j`` (rad),
         ``sensor_seed``, ``position_noise`` (rad), ``velocity_noise``
-        (rad / s), ``inertia_scaling`` and ``payload_frame`` ("" for none).
+        (rad / s), ``inertia_scaling``, ``payload_frame`` ("" for none), then
+        per joint each of :data:`~robust_ctrl.model.model_data.MODEL_DATA`
+        (``stiction_j`` N m, ``stribeck_velocity_j`` rad / s, ``motor_lag_j``
+        s, ``motor_delay_j`` s, ``torque_resolution_j`` N m, ``armature_j``
+        kg m^2; None where not drawn: the model's value).
     """
     nv = len(draw.viscous)
     tau_d = draw.disturbance
@@ -232,85 +301,12 @@ def draw_parameters(draw: Draw, distribution: UncertaintyDistribution) -> Row:
         "velocity_noise": float(distribution.velocity_noise),
         "inertia_scaling": distribution.inertia_scaling,
         "payload_frame": distribution.payload_frame or "",
+        **{
+            column: value
+            for name in MODEL_DATA
+            for column, value in _per_joint(name, getattr(draw, name), nv).items()
+        },
     }
-
-
-def gains_fingerprint(parameters: Mapping[str, object]) -> str:
-    """A short digest of a controller's gains, the same in every process.
-
-    The names and the float64 bytes (and shapes) of every parameter, in
-    name order, go through SHA-256 (Python's ``hash`` is salted per
-    process); a parameter that is not numeric enters by its ``repr``.
-
-    Args:
-        parameters: Constructor keyword arguments, e.g.
-            ``problem.design.parameters("smc_sat")``.
-
-    Returns:
-        16 hexadecimal digits.
-    """
-    digest = hashlib.sha256()
-    for name in sorted(parameters):
-        value = parameters[name]
-        digest.update(name.encode() + b"=")
-        try:
-            array = np.ascontiguousarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            digest.update(b"repr:" + repr(value).encode())
-        else:
-            digest.update(repr(array.shape).encode() + array.tobytes())
-        digest.update(b";")
-    return digest.hexdigest()[:16]
-
-
-#: Most reference samples a study's fingerprint takes: every control
-#: instant of a run up to this many, else this many evenly spread.
-REFERENCE_SAMPLES = 4097
-
-
-def _digest(*parts: object) -> str:
-    """16 hexadecimal digits of SHA-256 over ``parts`` (arrays by their bytes)."""
-    return gains_fingerprint({f"{i:04d}": part for i, part in enumerate(parts)})
-
-
-def model_fingerprint(robot: RobotModel) -> str:
-    """A digest of what a simulation reads of a robot model.
-
-    Its joints' kinds and placements, its links' inertias, its limits,
-    armature and friction: two models with the same digest simulate alike.
-    Geometry is not simulated and does not enter.
-    """
-    model = robot.model
-    inertias = [
-        np.concatenate([[i.mass], i.lever, np.asarray(i.inertia).ravel()])
-        for i in model.inertias
-    ]
-    placements = [np.asarray(p.homogeneous) for p in model.jointPlacements]
-    return _digest(
-        "|".join(j.shortname() for j in model.joints),
-        np.array(inertias),
-        np.array(placements),
-        model.effortLimit,
-        model.velocityLimit,
-        model.lowerPositionLimit,
-        model.upperPositionLimit,
-        model.armature,
-        robot.viscous,
-        robot.coulomb,
-        np.asarray(model.gravity.linear),
-    )
-
-
-def reference_fingerprint(base: TrackingProblem) -> str:
-    """A digest of the reference as the runs see it: q, dq, ddq at its instants.
-
-    The control instants of the run, or :data:`REFERENCE_SAMPLES` of them
-    evenly spread over a longer one.
-    """
-    n = instants_of(base.duration, base.options.control_period)
-    count = min(n + 1, REFERENCE_SAMPLES)
-    times = np.linspace(0.0, n * base.options.control_period, count)
-    return _digest(*base.reference.sample_many(times))
 
 
 def _feasibility(base: TrackingProblem) -> str:
@@ -401,7 +397,7 @@ def study_conditions(
         "initial_state": (
             ""
             if base.q0 is None and base.dq0 is None
-            else _digest(
+            else digest(
                 "" if base.q0 is None else base.q0, "" if base.dq0 is None else base.dq0
             )
         ),
@@ -424,6 +420,12 @@ def problem_for(
 ) -> TrackingProblem:
     """The study of one draw: its true model, disturbance, initial state, noise.
 
+    The true model is the nominal one scaled by the draw's factors (static
+    friction scaled with the Coulomb level), its absolute friction, its
+    payload, then its drawn stiction, motors and armature
+    (:func:`~robust_ctrl.model.model_data.with_model_data`); what the draw
+    leaves out is the nominal's.
+
     Runs record metrics only, on one thread (a campaign worker is a core).
     """
     true = scale_links(
@@ -437,6 +439,7 @@ def problem_for(
         true = with_friction(true, draw.viscous_abs, draw.coulomb_abs)
     if draw.payload > 0.0 and distribution.payload_frame is not None:
         true = add_payload(true, distribution.payload_frame, draw.payload)
+    true = with_model_data(true, draw.model_data())
     start = base.reference.sample(0.0)
     q0 = base.q0 if base.q0 is not None else start.q
     # the base study's sensor (encoder resolution, velocity estimate) is

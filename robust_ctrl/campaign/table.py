@@ -22,6 +22,7 @@ from typing import Any
 
 from robust_ctrl.caps import MAX_FIELD
 from robust_ctrl.errors import ConfigurationError, OutputFull
+from robust_ctrl.model.model_data import MODEL_DATA
 from robust_ctrl.outputs import FULL_ERRORS, atomic_write, check_output_file, require
 
 #: One row of a campaign table, by column.
@@ -41,8 +42,11 @@ ROW_METRICS = (
 )
 #: Layout of the table this version writes; a table of another layout
 #: (older: without the column) is not continued. 4: the Coulomb model,
-#: effort limits, sensor, reference, initial state and model are recorded.
-TABLE_FORMAT = 4
+#: effort limits, sensor, reference, initial state and model are recorded;
+#: 5: the drawn stiction, motors and armature (``stiction_j`` ...,
+#: :data:`~robust_ctrl.model.model_data.MODEL_DATA`), and the model's digest
+#: covers them.
+TABLE_FORMAT = 5
 #: Output formats, by suffix.
 FORMATS = (".csv", ".parquet")
 #: Conditions of the base study, the same in every row of one campaign but
@@ -137,7 +141,8 @@ def campaign_columns(nv: int, n_links: int) -> list[str]:
         ``python``; ``compiled``: 1 when the law ran in the compiled loop,
         else 0; both empty for a run that never started), then
         :data:`CONDITION_COLUMNS`, then the drawn parameters'
-        (:func:`~robust_ctrl.campaign.draw.draw_parameters`), then
+        (:func:`~robust_ctrl.campaign.draw.draw_parameters`, the model data
+        of :data:`~robust_ctrl.model.model_data.MODEL_DATA` last), then
         ``{metric}_{j}`` for each of :data:`ROW_METRICS`.
     """
     columns = [
@@ -172,6 +177,8 @@ def campaign_columns(nv: int, n_links: int) -> list[str]:
         "inertia_scaling",
         "payload_frame",
     ]
+    for name in MODEL_DATA:
+        columns += [f"{name}_{j + 1}" for j in range(nv)]
     for metric in ROW_METRICS:
         columns += [f"{metric}_{j + 1}" for j in range(nv)]
     return columns

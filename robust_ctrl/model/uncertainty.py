@@ -21,6 +21,7 @@ from robust_ctrl._validation import (
     floats,
 )
 from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.model.model_data import MODEL_DATA, model_values, static_following
 from robust_ctrl.model.robot_model import RobotModel
 
 InertiaScaling = Literal["none", "with_mass"]
@@ -74,7 +75,10 @@ def scale_links(
             stays where it is.
         viscous: Factors on ``model.damping``, shape (nv,) or a mapping from
             degree-of-freedom name (:attr:`RobotModel.dof_names`); >= 0.
-        coulomb: Factors on ``model.friction``, like ``viscous``; >= 0.
+        coulomb: Factors on ``model.friction``, like ``viscous``; >= 0. A
+            robot's static friction scales with them
+            (:func:`~robust_ctrl.model.model_data.static_following`), so
+            Fs >= h holds; its Stribeck velocity and motors are kept.
         inertia_scaling: ``"none"`` keeps each rotational inertia about the
             centre of mass (the paper perturbs masses only); ``"with_mass"``
             scales it by the mass factor (a uniform change of density).
@@ -111,6 +115,7 @@ def scale_links(
         model.friction = model.friction * _factors(
             "coulomb", coulomb, robot.dof_names, True
         )
+        perturbed.static_friction = static_following(robot, perturbed.coulomb)
     return perturbed
 
 
@@ -283,6 +288,28 @@ def _bounds_of(name: str, value: object) -> Bounds:
     return parts[0], parts[1]
 
 
+#: A declared range of one of :data:`~robust_ctrl.model.model_data.MODEL_DATA`:
+#: a relative half-width r in [0, 1) about the model's value (v (1 +- r)) or
+#: absolute :data:`Bounds`.
+DataRange = float | Bounds
+
+
+def _per_joint(
+    name: str, bounds: Bounds, robot: RobotModel
+) -> tuple[FloatArray, FloatArray]:
+    """Absolute ``bounds`` on ``robot``: each end shape (nv,)."""
+    pair = []
+    for end, bound in zip(("lo", "hi"), bounds, strict=True):
+        array = np.asarray(bound, dtype=float)
+        if array.ndim == 1 and array.shape != (robot.nv,):
+            raise ConfigurationError(
+                f"{name} {end} must be a scalar or shape ({robot.nv},) for "
+                f"{robot.name!r}, got shape {array.shape}"
+            )
+        pair.append(np.broadcast_to(array, (robot.nv,)).copy())
+    return pair[0], pair[1]
+
+
 @dataclass(frozen=True)
 class UncertaintyDistribution:
     """What is drawn for each run (independent uniform draws).
@@ -311,6 +338,27 @@ class UncertaintyDistribution:
             relative to the model's.
         coulomb: Absolute bounds (lo, hi) of the true Coulomb levels, in
             N m (N), like ``viscous``.
+        stiction: The true static friction Fs, in N m (N): a relative
+            half-width r in [0, 1) about the model's Fs (its Coulomb level
+            where it declares none), or absolute bounds (lo, hi), each end at
+            least the Coulomb level's same end (lo >= h_lo, hi >= h_hi);
+            None: not drawn, Fs follows the drawn Coulomb level
+            (:func:`~robust_ctrl.model.model_data.static_following`: scaled
+            by the same factor). A drawn Fs below its own draw's Coulomb
+            level is raised to it (stiction is at least the sliding
+            friction).
+        stribeck_velocity: The true Stribeck velocity vs, in rad / s (m / s),
+            a half-width about the model's or bounds; None: the model's.
+        motor_lag: The true motor lag time constant tau_m, in s, likewise
+            (:class:`~robust_ctrl.model.motor.JointMotor`; a factor on a
+            robot without a motor changes nothing).
+        motor_delay: The true sub-period motor delay, in s, likewise.
+        torque_resolution: The true torque resolution, in N m (N), likewise.
+        armature: The true armature, in kg m^2 (kg), likewise (the nominal
+            keeps the model's: a datasheet's value the design knows).
+
+    None of the last six is drawn unless declared: a campaign that declares
+    none draws exactly what it drew before they existed.
     """
 
     mass: float = 0.15
@@ -324,6 +372,12 @@ class UncertaintyDistribution:
     initial_error: float = 0.0
     viscous: Bounds | None = None
     coulomb: Bounds | None = None
+    stiction: DataRange | None = None
+    stribeck_velocity: DataRange | None = None
+    motor_lag: DataRange | None = None
+    motor_delay: DataRange | None = None
+    torque_resolution: DataRange | None = None
+    armature: DataRange | None = None
 
     def __post_init__(self) -> None:
         absolute = [n for n in ("viscous", "coulomb") if getattr(self, n) is not None]
@@ -354,6 +408,86 @@ class UncertaintyDistribution:
                 raise ConfigurationError(f"{name} must be finite and >= 0, got {value}")
         if self.payload_mass > 0.0 and self.payload_frame is None:
             raise ConfigurationError("payload_mass > 0 needs a payload_frame")
+        for name in MODEL_DATA:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if isinstance(value, (tuple, list, np.ndarray)):
+                object.__setattr__(self, name, _bounds_of(name, value))
+                continue
+            half = as_real(name, value)
+            if not 0.0 <= half < 1.0:
+                raise ConfigurationError(
+                    f"{name} must be a relative half-width in [0, 1) or a pair "
+                    f"(lo, hi) of absolute bounds, got {value!r}"
+                )
+            object.__setattr__(self, name, half)
+
+    @property
+    def declared_data(self) -> tuple[str, ...]:
+        """The names of :data:`~robust_ctrl.model.model_data.MODEL_DATA` declared."""
+        return tuple(n for n in MODEL_DATA if getattr(self, n) is not None)
+
+    def data_bounds(
+        self, robot: RobotModel
+    ) -> dict[str, tuple[FloatArray, FloatArray]]:
+        """The range of each declared model datum on ``robot``.
+
+        A half-width r gives the model's value times (1 +- r), absolute
+        bounds themselves.
+
+        Returns:
+            By name of :attr:`declared_data`, (lo, hi) each shape (nv,), in
+            the datum's unit.
+
+        Raises:
+            ConfigurationError: If a bound is a vector of another length than
+                nv, or declared stiction lies below the Coulomb level at
+                either end (naming the joint).
+        """
+        out = {}
+        for name in self.declared_data:
+            value = getattr(self, name)
+            if isinstance(value, float):
+                nominal = model_values(robot, name)
+                out[name] = ((1.0 - value) * nominal, (1.0 + value) * nominal)
+            else:
+                out[name] = _per_joint(name, value, robot)
+        if "stiction" in out:
+            _, coulomb = self.friction_bounds(robot)
+            for end, static, level in zip(
+                ("lo", "hi"), out["stiction"], coulomb, strict=True
+            ):
+                below = static < level
+                if np.any(below):
+                    j = int(np.flatnonzero(below)[0])
+                    raise ConfigurationError(
+                        f"stiction {end} must be at least the Coulomb level's "
+                        f"{end} on every joint (static friction is at least the "
+                        f"sliding one), got {static[j]:g} < {level[j]:g} N m on "
+                        f"{robot.dof_names[j]!r}"
+                    )
+        return out
+
+    def static_bounds(self, robot: RobotModel) -> tuple[FloatArray, FloatArray]:
+        """The range of the true static friction Fs on ``robot``, in N m.
+
+        Declared stiction's bounds, or, when it is not drawn, Fs following
+        the Coulomb level's bounds (the Coulomb bounds themselves on a robot
+        without stiction).
+
+        Returns:
+            (lo, hi), each shape (nv,), with lo >= the Coulomb level's lo and
+            hi >= its hi.
+        """
+        _, (coulomb_lo, coulomb_hi) = self.friction_bounds(robot)
+        if self.stiction is not None:
+            return self.data_bounds(robot)["stiction"]
+        lo = static_following(robot, coulomb_lo)
+        hi = static_following(robot, coulomb_hi)
+        if lo is None or hi is None:
+            return coulomb_lo, coulomb_hi
+        return lo, hi
 
     def friction_bounds(
         self, robot: RobotModel
@@ -378,16 +512,7 @@ class UncertaintyDistribution:
                     ((1.0 - self.friction) * nominal, (1.0 + self.friction) * nominal)
                 )
                 continue
-            pair = []
-            for end, bound in zip(("lo", "hi"), bounds, strict=True):
-                array = np.asarray(bound, dtype=float)
-                if array.ndim == 1 and array.shape != (robot.nv,):
-                    raise ConfigurationError(
-                        f"{name} {end} must be a scalar or shape ({robot.nv},) for "
-                        f"{robot.name!r}, got shape {array.shape}"
-                    )
-                pair.append(np.broadcast_to(array, (robot.nv,)).copy())
-            out.append((pair[0], pair[1]))
+            out.append(_per_joint(name, bounds, robot))
         return out[0], out[1]
 
 
@@ -401,7 +526,10 @@ def with_friction(
     Args:
         robot: The robot; left unchanged.
         viscous: Viscous coefficients, shape (nv,), in N m s / rad; >= 0.
-        coulomb: Coulomb levels, shape (nv,), in N m; >= 0.
+        coulomb: Coulomb levels, shape (nv,), in N m; >= 0. A robot's
+            static friction follows them
+            (:func:`~robust_ctrl.model.model_data.static_following`), so
+            Fs >= h holds.
 
     Raises:
         ConfigurationError: On a wrong shape or a negative entry.
@@ -411,4 +539,5 @@ def with_friction(
         changed.model.damping = as_gain("viscous", viscous, robot.nv, allow_zero=True)
     if coulomb is not None:
         changed.model.friction = as_gain("coulomb", coulomb, robot.nv, allow_zero=True)
+        changed.static_friction = static_following(robot, changed.coulomb)
     return changed

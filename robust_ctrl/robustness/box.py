@@ -11,6 +11,15 @@ and alpha f, payload up to alpha P, amplitude up to alpha D, initial error up
 to alpha e0. Frequencies and phases are not scaled: they are free within
 their range at every alpha.
 
+The declared model data (stiction, Stribeck velocity, motor lag, motor
+delay, torque resolution, armature:
+:data:`~robust_ctrl.model.model_data.MODEL_DATA`) are dimensions
+``stiction_j``, ``stribeck_velocity_j``, ``motor_lag_j``, ``motor_delay_j``,
+``torque_resolution_j`` and ``armature_j`` in their units, their bounds
+scaled by alpha about the model's value as absolute friction bounds are
+(:func:`scaled_bounds`); a member's stiction below its Coulomb level is
+raised to it, as in a campaign.
+
 Only the parameters that can change a run are searched: a friction factor
 on a joint whose nominal friction is zero, or a range of zero width, is
 left out (its value stays nominal), so a search moves in as few dimensions
@@ -30,6 +39,7 @@ from robust_ctrl._validation import FloatArray
 from robust_ctrl.campaign.draw import DISTURBANCE_FREQUENCIES, Draw, draw_parameters
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model.disturbance import SinusoidalDisturbance
+from robust_ctrl.model.model_data import MODEL_DATA, model_values
 from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.model.uncertainty import Bounds, UncertaintyDistribution
 
@@ -54,19 +64,51 @@ def scaled_bounds(
     )
 
 
+def coulomb_at(
+    declared: UncertaintyDistribution, robot: RobotModel, alpha: float
+) -> tuple[FloatArray, FloatArray]:
+    """The range of the Coulomb levels at scale ``alpha``, each shape (nv,), N m."""
+    _, bounds = declared.friction_bounds(robot)
+    if declared.coulomb is not None:
+        return scaled_bounds(bounds, robot.coulomb, alpha)
+    half = alpha * declared.friction
+    return (1.0 - half) * robot.coulomb, (1.0 + half) * robot.coulomb
+
+
+def scaled_data(
+    declared: UncertaintyDistribution, robot: RobotModel, alpha: float
+) -> dict[str, tuple[FloatArray, FloatArray]]:
+    """Each declared model datum's bounds at scale ``alpha``, about the model's.
+
+    Stiction's ends are held at least the Coulomb level's ends at the same
+    alpha (:func:`coulomb_at`), so every member keeps Fs >= h.
+
+    Returns:
+        By name of ``declared.declared_data``, (lo, hi) each shape (nv,).
+    """
+    out = {}
+    for name, bounds in declared.data_bounds(robot).items():
+        out[name] = scaled_bounds(bounds, model_values(robot, name), alpha)
+    if "stiction" in out:
+        floor = coulomb_at(declared, robot, alpha)
+        lo, hi = out["stiction"]
+        out["stiction"] = (np.maximum(lo, floor[0]), np.maximum(hi, floor[1]))
+    return out
+
+
 def scaled_distribution(
     declared: UncertaintyDistribution, alpha: float, robot: RobotModel | None = None
 ) -> UncertaintyDistribution:
     """``declared`` with every range scaled by ``alpha`` (frequencies, noise kept).
 
     Half-widths of the mass and friction factors, the largest payload, the
-    disturbance amplitude and the initial error are multiplied by ``alpha``;
-    absolute friction bounds are scaled about ``robot``'s values
-    (:func:`scaled_bounds`).
+    disturbance amplitude, the initial error and the model data's relative
+    half-widths are multiplied by ``alpha``; absolute friction and model data
+    bounds are scaled about ``robot``'s values (:func:`scaled_bounds`).
 
     Raises:
-        ConfigurationError: If absolute friction bounds are declared and
-            ``robot`` is None.
+        ConfigurationError: If absolute bounds are declared and ``robot`` is
+            None.
     """
     absolute: dict[str, Bounds | None] = {
         "viscous": declared.viscous,
@@ -85,6 +127,22 @@ def scaled_distribution(
             if getattr(declared, name) is not None:
                 lo, hi = scaled_bounds(bounds[k], nominal, alpha)
                 absolute[name] = (tuple(lo.tolist()), tuple(hi.tolist()))
+    data: dict[str, object] = {}
+    relative = all(
+        isinstance(getattr(declared, n), float) for n in declared.declared_data
+    )
+    if relative and "stiction" not in declared.declared_data:
+        data = {n: alpha * getattr(declared, n) for n in declared.declared_data}
+    elif robot is None:
+        raise ConfigurationError(
+            "scaling absolute model data bounds or stiction needs the robot "
+            "(their nominal values): pass robot="
+        )
+    else:
+        data = {
+            name: (tuple(lo.tolist()), tuple(hi.tolist()))
+            for name, (lo, hi) in scaled_data(declared, robot, alpha).items()
+        }
     return dataclasses.replace(
         declared,
         mass=alpha * declared.mass,
@@ -94,6 +152,7 @@ def scaled_distribution(
         initial_error=alpha * declared.initial_error,
         viscous=absolute["viscous"],
         coulomb=absolute["coulomb"],
+        **data,  # type: ignore[arg-type]
     )
 
 
@@ -119,6 +178,12 @@ class UncertaintyBox:
             shape (nv,) (the value of those not searched), or None when
             declared as factors.
         coulomb_abs: Likewise for the Coulomb levels.
+        data_lowest: Per declared model datum (its name in
+            :data:`~robust_ctrl.model.model_data.MODEL_DATA`), its lowest
+            values at this alpha, shape (nv,) (the value of those not
+            searched).
+        coulomb_model: The robot's Coulomb levels, shape (nv,), in N m: a
+            member's stiction is raised to its Coulomb level.
     """
 
     declared: UncertaintyDistribution
@@ -131,6 +196,8 @@ class UncertaintyBox:
     sensor_seed: int
     viscous_abs: FloatArray | None = None
     coulomb_abs: FloatArray | None = None
+    data_lowest: dict[str, FloatArray] = dataclasses.field(default_factory=dict)
+    coulomb_model: FloatArray | None = None
 
     @classmethod
     def of(
@@ -187,6 +254,13 @@ class UncertaintyBox:
                     1.0 - a * d.friction,
                     1.0 + a * d.friction,
                 )
+        declared_data = d.data_bounds(robot)
+        data_lowest = {}
+        for name, (lo, hi) in scaled_data(d, robot, a).items():
+            data_lowest[name] = lo
+            for j in range(robot.nv):
+                searched = declared_data[name][1][j] > declared_data[name][0][j]
+                add(f"{name}_{j + 1}", searched, lo[j], hi[j])
         payload = d.payload_frame is not None and d.payload_mass > 0.0
         add("payload", payload, 0.0, a * d.payload_mass)
         disturbed = d.disturbance > 0.0
@@ -214,17 +288,24 @@ class UncertaintyBox:
             int(sensor_seed),
             lowest["viscous"],
             lowest["coulomb"],
+            data_lowest,
+            robot.coulomb,
         )
 
     @staticmethod
     def largest_alpha_of(declared: UncertaintyDistribution) -> float:
         """The largest scale of ``declared``: a factor would reach zero past it.
 
-        :data:`ALPHA_LIMIT_FRACTION` / max(mass, friction), and never below 1
-        (what was declared: every half-width < 1); inf when neither is
-        declared.
+        :data:`ALPHA_LIMIT_FRACTION` / the widest relative half-width (mass,
+        friction, a model datum's), and never below 1 (what was declared:
+        every half-width < 1); inf when none is declared.
         """
-        widest = max(declared.mass, declared.friction)
+        halves = [getattr(declared, n) for n in declared.declared_data]
+        widest = max(
+            declared.mass,
+            declared.friction,
+            *(h for h in halves if isinstance(h, float)),
+        )
         return math.inf if widest == 0.0 else max(1.0, ALPHA_LIMIT_FRACTION / widest)
 
     @property
@@ -244,26 +325,31 @@ class UncertaintyBox:
     def distribution(self) -> UncertaintyDistribution:
         """The declared distribution at this alpha (what a campaign would draw)."""
         d = self.declared
-        if self.viscous_abs is None and self.coulomb_abs is None:
+        if (
+            self.viscous_abs is None
+            and self.coulomb_abs is None
+            and not self.data_lowest
+        ):
             return scaled_distribution(d, self.alpha)
         absolute: dict[str, Bounds | None] = {"viscous": None, "coulomb": None}
+        absolute |= {name: None for name in d.declared_data}
         for name, lowest in (
             ("viscous", self.viscous_abs),
             ("coulomb", self.coulomb_abs),
+            *self.data_lowest.items(),
         ):
             if lowest is not None:
                 highest = lowest.copy()
+                prefix = name if name in MODEL_DATA else f"{name}_abs"
                 for j in range(self.nv):
-                    column = f"{name}_abs_{j + 1}"
+                    column = f"{prefix}_{j + 1}"
                     if column in self.names:
                         highest[j] = self.upper[self.names.index(column)]
                 absolute[name] = (tuple(lowest.tolist()), tuple(highest.tolist()))
+        cleared = {name: None for name in absolute}
         return dataclasses.replace(
-            scaled_distribution(
-                dataclasses.replace(d, viscous=None, coulomb=None), self.alpha
-            ),
-            viscous=absolute["viscous"],
-            coulomb=absolute["coulomb"],
+            scaled_distribution(dataclasses.replace(d, **cleared), self.alpha),
+            **absolute,  # type: ignore[arg-type]
         )
 
     def values(self, unit: FloatArray) -> FloatArray:
@@ -293,17 +379,30 @@ class UncertaintyBox:
                 joints("disturbance_frequency", nv, middle),
                 joints("disturbance_phase", nv, 0.0),
             )
+        data = {
+            name: np.array(
+                [chosen.get(f"{name}_{j + 1}", lowest[j]) for j in range(nv)]
+            )
+            for name, lowest in self.data_lowest.items()
+        }
+        coulomb = joints("coulomb", nv, 1.0)
+        coulomb_abs = self._absolute("coulomb", self.coulomb_abs, chosen)
+        if "stiction" in data and self.coulomb_model is not None:
+            robot_levels = self.coulomb_model * coulomb
+            levels = robot_levels if coulomb_abs is None else coulomb_abs
+            data["stiction"] = np.maximum(data["stiction"], levels)
         return Draw(
             index=index,
             mass=joints("mass", self.n_links, 1.0),
             viscous=joints("viscous", nv, 1.0),
-            coulomb=joints("coulomb", nv, 1.0),
+            coulomb=coulomb,
             payload=float(chosen.get("payload", 0.0)),
             disturbance=disturbance,
             initial_error=joints("initial_error", nv, 0.0),
             sensor_seed=self.sensor_seed,
             viscous_abs=self._absolute("viscous", self.viscous_abs, chosen),
-            coulomb_abs=self._absolute("coulomb", self.coulomb_abs, chosen),
+            coulomb_abs=coulomb_abs,
+            **data,
         )
 
     def _absolute(
@@ -332,7 +431,11 @@ class UncertaintyBox:
         """
         groups = {
             "mass": [n.startswith("mass_") for n in self.names],
-            "friction": [n.startswith(("viscous_", "coulomb_")) for n in self.names],
+            # the model data (stiction, motors, armature) go with friction:
+            # the heavy vertex has the most of every loss and lag
+            "friction": [
+                n.startswith(("viscous_", "coulomb_", *MODEL_DATA)) for n in self.names
+            ],
             "payload": [n == "payload" for n in self.names],
             "error": [n.startswith("initial_error_") for n in self.names],
         }
@@ -389,6 +492,10 @@ class UncertaintyBox:
                 lo, hi = getattr(self.distribution(), name)
                 low, high = np.round(lo, 4).tolist(), np.round(hi, 4).tolist()
                 parts.append(f"{name} {low}-{high} {unit}")
+        for name in self.data_lowest:
+            lo, hi = getattr(self.distribution(), name)
+            low, high = np.round(lo, 6).tolist(), np.round(hi, 6).tolist()
+            parts.append(f"{name} {low}-{high} {MODEL_DATA[name]}")
         if d.payload_frame is not None and d.payload_mass > 0.0:
             parts.append(
                 f"payload 0-{self.alpha * d.payload_mass:.3g} kg on {d.payload_frame!r}"
