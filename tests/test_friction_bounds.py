@@ -110,7 +110,7 @@ def test_draws_replace_the_urdf_values_in_the_true_plant_only(base):
 
 
 def test_campaign_tables_hold_the_drawn_values_beside_the_factors(base):
-    assert TABLE_FORMAT == 4
+    assert TABLE_FORMAT == 5
     columns = campaign_columns(4, 4)
     for name in ("viscous_1", "coulomb_4", "viscous_abs_1", "coulomb_abs_4"):
         assert name in columns

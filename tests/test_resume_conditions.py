@@ -40,6 +40,7 @@ from robust_ctrl.engine.sensor import Sensor
 from robust_ctrl.engine.spec import TrackingSpec
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model.disturbance import SinusoidalDisturbance
+from robust_ctrl.model.model_data import MODEL_DATA
 from robust_ctrl.model.uncertainty import UncertaintyDistribution, scale_links
 from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.reference.joint_space import Sinusoid
@@ -321,8 +322,8 @@ BAD_ROWS = {
     ),
     "a negative draw": (_set("draw", "-1"), "column 'draw' holds -1"),
     "an older table format": (
-        _set("table_format", "3"),
-        "a campaign table of format 3, this version writes format 4",
+        _set("table_format", "4"),
+        "a campaign table of format 4, this version writes format 5",
     ),
 }
 
@@ -343,20 +344,30 @@ def test_a_malformed_partial_is_refused_in_one_line_before_anything_is_written(
     _unchanged(tmp_path, log, data)
 
 
+#: The columns each table format added (format 5: the model data, per joint).
+ADDED_BY_FORMAT = {
+    4: {"coulomb_model", "effort_limits", "feasibility", "sensor"}
+    | {"reference", "initial_state", "model"},
+    5: {f"{name}_{j}" for name in MODEL_DATA for j in range(1, 5)},
+}
+
+
+@pytest.mark.parametrize("older", [3, 4])
 def test_a_partial_of_the_older_layout_is_refused_in_one_line(
-    smooth_partial, tmp_path, capsys
+    smooth_partial, tmp_path, capsys, older
 ):
-    # format 3 had none of the columns format 4 added
+    # an older format had none of the columns the later ones added
     lines = smooth_partial.decode().splitlines(keepends=True)
     header = next(csv.reader([lines[0]]))
-    added = {"coulomb_model", "effort_limits", "feasibility", "sensor"}
-    added |= {"reference", "initial_state", "model"}
+    added = set().union(*(c for f, c in ADDED_BY_FORMAT.items() if f > older))
+    assert added <= set(header)
     keep = [i for i, c in enumerate(header) if c not in added]
 
     def cut(number, line):
         values = next(csv.reader([line]))
         return _line(
-            "3" if number and header[i] == "table_format" else values[i] for i in keep
+            str(older) if number and header[i] == "table_format" else values[i]
+            for i in keep
         )
 
     data = "".join(cut(n, line) for n, line in enumerate(lines)).encode()
@@ -366,7 +377,7 @@ def test_a_partial_of_the_older_layout_is_refused_in_one_line(
     )
     assert code == 2
     (line,) = err
-    assert "format 3" in line and "format 4" in line
+    assert f"format {older}" in line and "format 5" in line
     _unchanged(tmp_path, log, data)
 
 

@@ -20,6 +20,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
+from robust_ctrl.analysis.motor import motor_findings
 from robust_ctrl.analysis.zoh import held_mode
 from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.controllers.registry import (
@@ -404,12 +405,18 @@ class DesignReport:
     def warn(self, stacklevel: int = 2) -> None:
         """Emit the report's DesignWarnings (infeasible joints, unmet bandwidth).
 
+        And one per law and kind where the declared motor cannot follow its
+        switching or bandwidth, or takes much of its phase margin
+        (:func:`~robust_ctrl.analysis.motor.motor_findings`).
+
         Args:
             stacklevel: As for :func:`warnings.warn`, counted from the caller.
         """
         error = self.infeasibility_error()
         if error is not None:
             warnings.warn(str(error), DesignWarning, stacklevel=stacklevel)
+        for finding in motor_findings(self.basis, self.laws):
+            warnings.warn(finding, DesignWarning, stacklevel=stacklevel)
         overdriven = self.overdriven()
         if overdriven:
             limit, names = self.effort_limit(), self.joint_names

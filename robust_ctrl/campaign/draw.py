@@ -229,7 +229,7 @@ def draw_conditions(
         payload = float(rng.uniform(0.0, d.payload_mass))
         initial_error = rng.uniform(-d.initial_error, d.initial_error, nv)
         sensor_seed = int(rng.integers(2**31))
-        data = {name: rng.uniform(*bounds) for name, bounds in data_bounds.items()}
+        data: dict[str, Any] = {n: rng.uniform(*b) for n, b in data_bounds.items()}
         if "stiction" in data:
             data["stiction"] = drawn_static(
                 robot, data["stiction"], coulomb, coulomb_abs

@@ -50,6 +50,40 @@ PATH_KEYS = {
 }
 
 
+#: The model data options: (option, what, unit), read into the
+#: UncertaintyDistribution field of the option's name.
+MODEL_DATA_OPTIONS = (
+    (
+        "--stiction",
+        "static friction Fs (the torque a joint at rest holds before it "
+        "breaks free; at least the Coulomb level at both ends)",
+        "N m (N)",
+    ),
+    (
+        "--stribeck-velocity",
+        "Stribeck velocity vs (sliding friction h + (Fs - h) exp(-(dq/vs)^2); 0: none)",
+        "rad/s (m/s)",
+    ),
+    (
+        "--motor-lag",
+        "motor torque lag time constant tau_m (first order; bandwidth "
+        "1/(2 pi tau_m) Hz; 0: none)",
+        "s",
+    ),
+    (
+        "--motor-delay",
+        "motor transport delay, any fraction of a control period (beside "
+        "--delay, the controller's latency in whole periods; 0: none)",
+        "s",
+    ),
+    (
+        "--torque-resolution",
+        "motor torque resolution (the command rounded to a multiple; 0: continuous)",
+        "N m (N)",
+    ),
+)
+
+
 def _number(text: str, expected: str = "a number") -> float:
     try:
         return float(text)
@@ -298,3 +332,29 @@ def friction_bounds_argument(text: str) -> tuple[Any, Any]:
             f"expected LO <= HI in every entry, got {text!r}"
         )
     return bounds[0], bounds[1]
+
+
+def model_data_argument(text: str) -> tuple[Any, Any]:
+    """``--stiction``, ``--motor-lag`` ...: ``VALUE`` or ``LO,HI``.
+
+    Each a number or a bracketed list per joint, finite and >= 0; one value
+    is a range of zero width (the true arm's value). Read as
+    :func:`friction_bounds_argument` reads a pair.
+    """
+    parts = re.split(r",(?![^\[]*\])", text.strip())
+    if len(parts) == 1:
+        try:
+            value = numbers("", "VALUE", text.strip())
+        except ConfigurationError:
+            raise argparse.ArgumentTypeError(
+                "expected VALUE or LO,HI (each a number or '[v1 v2 ...]' per "
+                f"joint, >= 0), got {text!r}"
+            ) from None
+        array = np.asarray(value)
+        if not (np.all(np.isfinite(array)) and np.all(array >= 0.0)):
+            raise argparse.ArgumentTypeError(
+                f"expected values finite and >= 0, got {text!r}"
+            )
+        point = value if isinstance(value, float) else tuple(value)
+        return point, point
+    return friction_bounds_argument(text)

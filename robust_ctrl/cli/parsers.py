@@ -16,9 +16,11 @@ from typing import Any, NoReturn
 
 from robust_ctrl.caps import MAX_DURATION, MAX_PAYLOAD
 from robust_ctrl.cli.arguments import (
+    MODEL_DATA_OPTIONS,
     armature_argument,
     fraction,
     friction_bounds_argument,
+    model_data_argument,
     non_negative,
     path,
     path_argument,
@@ -319,6 +321,27 @@ def add_friction(group: argparse._ArgumentGroup, relative: str) -> None:
             "keeps the model's, the true plant's lies in [LO, HI] (a campaign "
             "draws it uniformly) "
             "(default: relative to the model's)",
+        )
+    add_model_data(group)
+
+
+def add_model_data(group: argparse._ArgumentGroup) -> None:
+    """The options of the true arm's stiction and motors (:data:`MODEL_DATA_OPTIONS`).
+
+    Read by :func:`~robust_ctrl.cli.robot.uncertainty_from` into the
+    declared uncertainty's fields of the same names.
+    """
+    for option, what, unit in MODEL_DATA_OPTIONS:
+        group.add_argument(
+            option,
+            type=model_data_argument,
+            metavar="VALUE|LO,HI",
+            help=f"the true arm's {what} in {unit}: one value, or LO,HI a range "
+            "of the declared set (a campaign draws it uniformly, track's "
+            "--true-arm heavy takes HI and light LO, robustness searches it); "
+            "each a number or '[v1 v2 ...]' per joint, >= 0; the nominal the "
+            "laws know keeps the model's (a URDF has none), as with --viscous "
+            "and --coulomb (default: the model's, none)",
         )
 
 

@@ -15,10 +15,12 @@ from typing import Any
 import numpy as np
 
 from robust_ctrl.analysis.feasibility import with_proposal
+from robust_ctrl.cli.arguments import MODEL_DATA_OPTIONS
 from robust_ctrl.cli.run_options import run_options_from
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.engine.options import RunOptions
 from robust_ctrl.errors import ConfigurationError, RobustCtrlError
+from robust_ctrl.model.model_data import with_model_data
 from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.reference.base import Reference
@@ -194,7 +196,10 @@ def uncertainty_from(
     ``--friction`` or the absolute ``--viscous`` and ``--coulomb`` (a
     relative factor beside absolute bounds is refused: both would declare
     the same coefficients), ``--payload`` on ``--payload-frame`` (tool0 on
-    the SCARA), and the command's own ``fields`` (a campaign's disturbance,
+    the SCARA), the true arm's stiction and motors (``--stiction``,
+    ``--stribeck-velocity``, ``--motor-lag``, ``--motor-delay``,
+    ``--torque-resolution``: a value or a range each, checked against the
+    arm here), and the command's own ``fields`` (a campaign's disturbance,
     noise, initial error; a box's inertia reading).
 
     Args:
@@ -239,15 +244,56 @@ def uncertainty_from(
             raise ConfigurationError(
                 f"--payload-frame: {robot.name!r} has no frame {frame!r}"
             )
-    return UncertaintyDistribution(
+    data = {
+        option.removeprefix("--").replace("-", "_"): option
+        for option, _, _ in MODEL_DATA_OPTIONS
+    }
+    declared = UncertaintyDistribution(
         mass=args.mass,
         friction=args.friction,
         payload_frame=frame,
         payload_mass=args.payload,
         viscous=args.viscous,
         coulomb=args.coulomb,
+        **{name: getattr(args, name) for name in data},
         **fields,
     )
+    try:
+        declared.data_bounds(robot)
+    except ConfigurationError as error:
+        name = str(error).partition(" ")[0]
+        option = data.get(name)
+        if option is None:
+            raise
+        raise ConfigurationError(f"{option}: {error}") from error
+    return declared
+
+
+def with_declared_data(
+    arm: RobotModel,
+    nominal: RobotModel,
+    declared: UncertaintyDistribution,
+    which: str,
+) -> RobotModel:
+    """``arm`` (a member of ``declared``) with its declared stiction and motors.
+
+    Args:
+        arm: The true arm :func:`~robust_ctrl.closed_loop.track.declared_member`
+            built (masses, friction, payload).
+        nominal: The nominal arm the bounds are of.
+        declared: The declared set.
+        which: ``"heavy"`` (every declared datum at its upper end, as the
+            friction), ``"light"`` (lower ends) or ``"nominal"`` (``arm``
+            itself: the nominal's).
+
+    Returns:
+        The true arm.
+    """
+    if which == "nominal":
+        return arm
+    end = 1 if which == "heavy" else 0
+    bounds = declared.data_bounds(nominal)
+    return with_model_data(arm, {name: pair[end] for name, pair in bounds.items()})
 
 
 def robot_problem(

@@ -36,6 +36,7 @@ from robust_ctrl.cli.robot import (
     load_robot,
     robot_problem,
     uncertainty_from,
+    with_declared_data,
 )
 from robust_ctrl.cli.runs import check_run, check_spec, distinct
 from robust_ctrl.closed_loop.track import (
@@ -83,8 +84,10 @@ def build(parser: argparse.ArgumentParser) -> None:
         default="heavy",
         help="the arm simulated: the heaviest member of the declared set (every "
         "link's mass +mass, friction at its upper bound, +friction or the HI "
-        "of --viscous and --coulomb, the full payload, as the paper's +15 %%), "
-        "the lightest, or the nominal arm (default %(default)s)",
+        "of --viscous and --coulomb, the full payload, the HI of --stiction, "
+        "--stribeck-velocity, --motor-lag, --motor-delay and "
+        "--torque-resolution, as the paper's +15 %%), the lightest (every LO), "
+        "or the nominal arm (default %(default)s)",
     )
     add_robot_run(parser, 2.0)
     judged = parser.add_argument_group("pass or fail")
@@ -138,7 +141,9 @@ def run(args: argparse.Namespace) -> int:
     robot = load_robot(args)
     check_spec(args.spec, args.duration, robot.nv)
     declared = uncertainty_from(args, robot)
-    true = declared_member(robot, declared, args.true_arm)
+    true = with_declared_data(
+        declared_member(robot, declared, args.true_arm), robot, declared, args.true_arm
+    )
     problem = robot_problem(args, robot, declared, names, true)
     check_run(problem, "--duration, --control-period")
     check_feasible(problem)

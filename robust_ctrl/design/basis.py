@@ -14,6 +14,13 @@ rate — never the true plant. Everything it needs is computed here once:
   (what SMC's switching term must dominate): inverse dynamics is affine in
   each link's mass factor and in the payload mass, so its extremes over the
   box are sums of per-parameter extremes, exact at each sample;
+* the stiction, torque resolution and armature the set declares
+  (:data:`~robust_ctrl.model.model_data.MODEL_DATA`): the friction a law's
+  nominal Coulomb compensation misses reaches the static level Fs (while
+  sticking, and on the Stribeck curve from Fs down to h), a motor's rounding
+  misses up to half its resolution, an armature off its nominal value adds
+  (a - a_o) ddq; the largest motor lag and delay of the set are kept for the
+  design's checks;
 * the coupling factors that turn a per-joint gain budget into a bound on the
   zero-order-hold loop, computed with the full M^-1 (not its diagonal);
 * where the reference leaves the joints' position and velocity limits,
@@ -33,6 +40,7 @@ from robust_ctrl.engine.metrics import worst_excess
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model.dynamics import RigidBodyDynamics
 from robust_ctrl.model.limits import JointLimits
+from robust_ctrl.model.model_data import model_values
 from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.model.uncertainty import (
     UncertaintyDistribution,
@@ -137,6 +145,9 @@ class DesignBasis:
         position_reached: The position there, in rad (m) (NaN: none).
         velocity_excess: Worst |dq_d| past the velocity limit, rad / s (m / s).
         velocity_excess_time: When it is first reached, in s (NaN: none).
+        motor_lag: Largest motor lag time constant over the set, in s
+            (0: none), shape (nv,).
+        motor_delay: Largest sub-period motor delay over the set, in s.
     """
 
     nominal: RobotModel
@@ -162,6 +173,8 @@ class DesignBasis:
     position_reached: FloatArray
     velocity_excess: FloatArray
     velocity_excess_time: FloatArray
+    motor_lag: FloatArray
+    motor_delay: FloatArray
 
     @classmethod
     def build(
@@ -185,7 +198,8 @@ class DesignBasis:
                 friction within (1 +- ``friction``) or their absolute bounds
                 (:meth:`UncertaintyDistribution.friction_bounds`), a payload up to
                 ``payload_mass`` on ``payload_frame``, a disturbance up to
-                ``disturbance`` (noise and initial error do not enter).
+                ``disturbance``, the declared stiction, torque resolution and
+                armature (noise and initial error do not enter).
             control_period: T, in s; > 0.
             bandwidth: Requested bandwidth, in rad / s; > 0.
             duration: Span of the samples, in s; > 0.
@@ -223,13 +237,19 @@ class DesignBasis:
         times = np.linspace(0.0, duration, samples)
         q_d, dq_d, ddq_d = reference.sample_many(times)
 
-        def scaled(factor: float) -> RobotModel:
-            return scale_links(
+        data = u.data_bounds(nominal)
+
+        def scaled(factor: float, end: int) -> RobotModel:
+            robot = scale_links(
                 nominal, mass=np.full(len(links), factor), inertia_scaling="with_mass"
             )
+            if "armature" in data:
+                # M grows with the armature: its ends are the set's ends
+                robot = robot.with_armature(data["armature"][end])
+            return robot
 
-        light = RigidBodyDynamics(scaled(1.0 - u.mass))
-        heavy_robot = scaled(1.0 + u.mass)
+        light = RigidBodyDynamics(scaled(1.0 - u.mass, 0))
+        heavy_robot = scaled(1.0 + u.mass, 1)
         if payload > 0.0 and frame is not None:
             heavy_robot = add_payload(heavy_robot, frame, payload)
         heavy = RigidBodyDynamics(heavy_robot)
@@ -258,6 +278,21 @@ class DesignBasis:
             if u.coulomb is None
             else np.maximum(np.abs(coulomb_lo - coulomb), np.abs(coulomb_hi - coulomb))
         )
+        # what the Coulomb part may reach: Fs, while sticking and on the
+        # Stribeck curve (a law compensates h_o, never the static band)
+        coulomb_peak = coulomb_hi
+        if u.stiction is not None or nominal.static_friction is not None:
+            coulomb_peak = u.static_bounds(nominal)[1]
+            coulomb_mismatch = np.maximum(
+                coulomb_mismatch, np.abs(coulomb_peak - coulomb)
+            )
+        motor = {
+            name: data[name][1] if name in data else model_values(nominal, name)
+            for name in ("motor_lag", "motor_delay", "torque_resolution")
+        }
+        # the applied torque is the command rounded: off by up to r / 2
+        coulomb_mismatch = coulomb_mismatch + 0.5 * motor["torque_resolution"]
+        armature = nominal.armature
         nv = nominal.nv
         light_mass = np.empty((samples, nv, nv))
         nominal_mass = np.empty((samples, nv, nv))
@@ -281,6 +316,12 @@ class DesignBasis:
                 s = (unit_payload.inverse_dynamics(q, dq, ddq) - base) * payload
                 low += np.minimum(s, 0.0)
                 high += np.maximum(s, 0.0)
+            if "armature" in data:
+                # (a - a_o) ddq_d is affine in a: its extremes are at lo and hi
+                below = (data["armature"][0] - armature) * ddq
+                above = (data["armature"][1] - armature) * ddq
+                low += np.minimum(below, above)
+                high += np.maximum(below, above)
             if u.viscous is None:
                 viscous_spread = u.friction * np.abs(viscous * dq)
                 low -= viscous_spread
@@ -292,7 +333,7 @@ class DesignBasis:
                 low += np.minimum(below, above)
                 high += np.maximum(below, above)
             # the Coulomb sign flips wherever dq_d crosses 0: count it whole
-            coulomb_total = coulomb_hi + u.disturbance
+            coulomb_total = coulomb_peak + u.disturbance
             centre = base + viscous * dq
             required = np.maximum(
                 required,
@@ -354,6 +395,8 @@ class DesignBasis:
             position_reached=reached,
             velocity_excess=velocity_excess,
             velocity_excess_time=velocity_time,
+            motor_lag=motor["motor_lag"],
+            motor_delay=motor["motor_delay"],
         )
 
     @property

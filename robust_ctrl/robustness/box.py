@@ -32,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -346,7 +347,7 @@ class UncertaintyBox:
                     if column in self.names:
                         highest[j] = self.upper[self.names.index(column)]
                 absolute[name] = (tuple(lowest.tolist()), tuple(highest.tolist()))
-        cleared = {name: None for name in absolute}
+        cleared: dict[str, Any] = {name: None for name in absolute}
         return dataclasses.replace(
             scaled_distribution(dataclasses.replace(d, **cleared), self.alpha),
             **absolute,  # type: ignore[arg-type]
