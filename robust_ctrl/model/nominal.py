@@ -16,6 +16,19 @@ class NominalModel(RigidBodyDynamics):
 
     Controllers get this object, never the plant's.
 
+    Stiction: the laws' friction compensation is v_o dq + h_o sgn(dq) of
+    this model (``friction.viscous`` and ``friction.coulomb``, in both
+    engines), never its static friction or Stribeck curve. The static band
+    is no torque a law can add (a joint at rest holds any torque within
+    +-Fs: the friction there is whatever balances it), and the Stribeck
+    excess (Fs - h) exp(-(dq / vs)^2) while sliding is left to the robust
+    part, whose design bounds it as model mismatch (Fs enters
+    :class:`~robust_ctrl.design.basis.DesignBasis`'s mismatch). A nominal
+    robot that declares stiction
+    (:meth:`~robust_ctrl.model.RobotModel.with_stiction`) therefore
+    commands the same torques as one that does not: with none declared,
+    every law is the paper's to the bit.
+
     Args:
         robot: The nominal robot (e.g. Table 2, unperturbed).
         friction: Nominal friction F_o; the model's own when None. Pass
