@@ -466,3 +466,19 @@ def test_the_design_warns_when_the_bandwidth_is_beyond_the_motor(scara):
     # computed torque's double pole at 50 rad/s, 50 / (2 pi) Hz, on each joint
     assert f"{50 / (2 * math.pi):.4g} Hz > {1 / (2 * math.pi * lag):.4g} Hz" in message
     assert all(name in message for name in scara.dof_names)
+
+
+def test_a_held_mode_past_the_motor_is_warned_of_and_one_at_it_is_not(scara):
+    # the design holds every law's fastest held mode at T lambda <= 1, so a
+    # lag tau_m = T (bandwidth 1 / (2 pi T)) follows it and 2 T does not
+    period = 1e-3
+    for lag, warned in ((period, False), (2 * period, True)):
+        found = design_warnings(
+            scara, UncertaintyDistribution(motor_lag=(lag, lag)), ["smc_sat"]
+        )
+        held = [m for m in found if "fastest held mode" in m]
+        assert bool(held) is warned
+        if warned:
+            (message,) = held
+            assert f"= {1 / (2 * math.pi * lag):.4g} Hz" in message
+            assert "(layer term)" in message and "widen the boundary layer" in message

@@ -38,6 +38,10 @@ CROSSOVER_RATIO = math.sqrt(2.0 + math.sqrt(5.0))
 PHASE_MARGIN = math.atan(2.0 * CROSSOVER_RATIO)
 #: Share of :data:`PHASE_MARGIN` the motor may take before the design warns.
 PHASE_SHARE = 0.5
+#: How far past the motor's bandwidth a rate must be to count as beyond it:
+#: the design's own target T lambda = 1 lands a held mode on 1 / T to
+#: rounding, which a lag tau_m = T must not be warned of.
+BEYOND = 1.01
 
 
 class _Law(Protocol):
@@ -102,7 +106,7 @@ def motor_findings(basis: DesignBasis, laws: Mapping[str, _Law]) -> list[str]:
             )
             if getattr(controller, "switching", None) == "sign":
                 rate = 1.0 / (2.0 * period)
-                slow = [j for j in range(basis.nv) if follows[j] < rate]
+                slow = [j for j in range(basis.nv) if rate > BEYOND * follows[j]]
                 if slow:
                     found.append(
                         f"{name} switches its relay up to 1/(2T) = {rate:.4g} Hz, "
@@ -114,7 +118,7 @@ def motor_findings(basis: DesignBasis, laws: Mapping[str, _Law]) -> list[str]:
             else:
                 mode = law.zoh / period / (2.0 * np.pi)
                 j = law.zoh_joint
-                if mode > follows[j]:
+                if mode > BEYOND * follows[j]:
                     way = (
                         "widen the boundary layer"
                         if law.zoh_term == "layer"
@@ -127,7 +131,7 @@ def motor_findings(basis: DesignBasis, laws: Mapping[str, _Law]) -> list[str]:
                         f"{way}"
                     )
             reached = np.asarray(law.reached) / (2.0 * np.pi)
-            beyond = [j for j in range(basis.nv) if reached[j] > follows[j]]
+            beyond = [j for j in range(basis.nv) if reached[j] > BEYOND * follows[j]]
             if beyond:
                 found.append(
                     f"{name}'s closed-loop bandwidth is beyond the declared motor "
