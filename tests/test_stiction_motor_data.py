@@ -482,3 +482,19 @@ def test_a_held_mode_past_the_motor_is_warned_of_and_one_at_it_is_not(scara):
             (message,) = held
             assert f"= {1 / (2 * math.pi * lag):.4g} Hz" in message
             assert "(layer term)" in message and "widen the boundary layer" in message
+
+
+def test_the_design_report_states_the_declared_data(scara):
+    declared = UncertaintyDistribution(stiction=(12.0, 13.0), motor_lag=0.0)
+    problem = TrackingProblem.for_robot(
+        scara,
+        duration=0.2,
+        control_period=1e-3,
+        uncertainty=declared,
+        controllers=["pd"],
+    )
+    assert "stiction in [12, 13] N m" in str(problem.design)
+    assert "motor_lag in [0, 0] s" in str(problem.design)
+    data = problem.design.to_json()["uncertainty"]
+    assert data["stiction"] == [[12.0] * 4, [13.0] * 4]
+    assert "armature" not in data

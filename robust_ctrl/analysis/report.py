@@ -36,6 +36,7 @@ from robust_ctrl.errors import (
     InfeasibleReferenceError,
 )
 from robust_ctrl.model.limits import JointLimits
+from robust_ctrl.model.model_data import MODEL_DATA
 from robust_ctrl.model.nominal import NominalModel
 from robust_ctrl.model.units import dof_units
 from robust_ctrl.reference.base import ReferencePoint
@@ -472,7 +473,9 @@ class DesignReport:
         the reference needs, the effort limit (null where unknown) and the
         model mismatch; per law its gains, the zero-order-hold check, the bound
         its switching gain must exceed, its torque envelope, the bandwidth it
-        reaches and what bound each gain.
+        reaches and what bound each gain. The uncertainty holds the declared
+        model data's bounds too (``stiction``, ``motor_lag`` ..., [lo, hi]
+        per joint), those declared only.
         """
         b = self.basis
         names = self.joint_names
@@ -515,6 +518,10 @@ class DesignReport:
                 "coulomb": [_plain(coulomb[0]), _plain(coulomb[1])],
                 "payload_mass": u.payload_mass,
                 "payload_frame": u.payload_frame,
+                **{
+                    name: [_plain(lo), _plain(hi)]
+                    for name, (lo, hi) in u.data_bounds(b.nominal).items()
+                },
             },
             "diagonal_coupling": b.diagonal_coupling,
             "full_coupling": b.full_coupling,
@@ -559,6 +566,9 @@ class DesignReport:
             if getattr(u, name) is not None:
                 lo, hi = bounds[k]
                 friction.append(f"{name} in [{_entries(lo)}, {_entries(hi)}] {unit}")
+        for name, (lo, hi) in u.data_bounds(b.nominal).items():
+            unit = MODEL_DATA[name]
+            friction.append(f"{name} in [{_entries(lo)}, {_entries(hi)}] {unit}")
         lines = [
             f"Design of {b.nominal.name!r}: {self.source}",
             f"  control period {b.control_period:g} s, physics step "
