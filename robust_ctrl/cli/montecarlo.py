@@ -105,8 +105,11 @@ a reference the arm cannot follow is refused before any draw, with a
 centre pose where it fits. Friction is drawn as factors on the model's
 (--friction) or, for a URDF that ships none, within absolute bounds
 (--viscous, --coulomb), whose draws get their own columns (viscous_abs_j,
-coulomb_abs_j). With a spec, each controller's failure rate is printed
-with its exact 95 % Clopper-Pearson interval; --target-failure stops the
+coulomb_abs_j); the true arm's stiction and motors (--stiction,
+--stribeck-velocity, --motor-lag, --motor-delay, --torque-resolution, each
+LO,HI) are drawn uniformly into stiction_j, motor_lag_j, ... With a spec,
+each controller's failure rate is printed with its exact 95 %
+Clopper-Pearson interval; --target-failure stops the
 campaign once every controller's rate is shown below a target."""
 
 #: Controllers of a campaign unless told: the paper's three and a baseline.

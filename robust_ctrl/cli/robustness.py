@@ -79,8 +79,10 @@ error (after half the duration) at most 5 % of each joint's motion, at most
 5 % of the time at an effort limit, joint limits held. With the defaults (5
 laws, --budget 32, 2 s runs) it takes a few minutes on one core. With
 --robot the study is of that arm, its laws designed for it and the box as
-TrackingProblem.for_robot does (1e-3 s control period unless told). The
-runs go through the campaign's machinery (--workers, --scheduler): a
+TrackingProblem.for_robot does (1e-3 s control period unless told). A
+range LO,HI of --stiction, --stribeck-velocity, --motor-lag, --motor-delay
+or --torque-resolution is a dimension of the box per joint. The runs go
+through the campaign's machinery (--workers, --scheduler): a
 killed worker's runs run again, a run lost for good ends the study with
 exit status 3 and one line. With --out every run is a campaign row written
 as it finishes, and --resume continues a stopped study (Ctrl-C, kill -9, a
