@@ -100,8 +100,10 @@ def _gravity_ratio(
     speed = np.abs(reference.amplitude * reference.frequency)
     # the upper ends of the true coefficients: (1 + friction) times the
     # model's, or the absolute bounds' upper ends (the model's may be 0)
-    (_, viscous), (_, coulomb) = u.friction_bounds(nominal)
-    friction = viscous * speed + coulomb
+    (_, viscous), _ = u.friction_bounds(nominal)
+    # a joint that sticks must break free: the static level Fs >= h
+    _, static = u.static_bounds(nominal)
+    friction = viscous * speed + static
     limit = np.asarray(nominal.effort_limit, dtype=float)
     limit = np.where(limit > 0.0, limit, np.inf)
     return np.array(
