@@ -130,7 +130,7 @@ class Draw:
 
 
 def drawn_static(
-    robot: RobotModel,
+    nominal: FloatArray,
     static: FloatArray,
     coulomb: FloatArray,
     coulomb_abs: FloatArray | None,
@@ -138,12 +138,12 @@ def drawn_static(
     """A drawn Fs, raised to its draw's Coulomb level where it is below it.
 
     Args:
-        robot: The nominal robot.
+        nominal: The nominal robot's Coulomb levels, shape (nv,), in N m.
         static: The Fs drawn, shape (nv,), in N m.
         coulomb: The draw's Coulomb factors, shape (nv,).
         coulomb_abs: Its absolute Coulomb levels (None: drawn as factors).
     """
-    level = robot.coulomb * coulomb if coulomb_abs is None else coulomb_abs
+    level = nominal * coulomb if coulomb_abs is None else coulomb_abs
     return np.maximum(static, level)
 
 
@@ -232,7 +232,7 @@ def draw_conditions(
         data: dict[str, Any] = {n: rng.uniform(*b) for n, b in data_bounds.items()}
         if "stiction" in data:
             data["stiction"] = drawn_static(
-                robot, data["stiction"], coulomb, coulomb_abs
+                robot.coulomb, data["stiction"], coulomb, coulomb_abs
             )
         draws.append(
             Draw(

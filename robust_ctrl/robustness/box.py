@@ -37,7 +37,12 @@ from typing import Any
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
-from robust_ctrl.campaign.draw import DISTURBANCE_FREQUENCIES, Draw, draw_parameters
+from robust_ctrl.campaign.draw import (
+    DISTURBANCE_FREQUENCIES,
+    Draw,
+    draw_parameters,
+    drawn_static,
+)
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model.disturbance import SinusoidalDisturbance
 from robust_ctrl.model.model_data import MODEL_DATA, model_values
@@ -389,9 +394,9 @@ class UncertaintyBox:
         coulomb = joints("coulomb", nv, 1.0)
         coulomb_abs = self._absolute("coulomb", self.coulomb_abs, chosen)
         if "stiction" in data and self.coulomb_model is not None:
-            robot_levels = self.coulomb_model * coulomb
-            levels = robot_levels if coulomb_abs is None else coulomb_abs
-            data["stiction"] = np.maximum(data["stiction"], levels)
+            data["stiction"] = drawn_static(
+                self.coulomb_model, data["stiction"], coulomb, coulomb_abs
+            )
         return Draw(
             index=index,
             mass=joints("mass", self.n_links, 1.0),
