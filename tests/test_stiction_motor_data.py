@@ -28,10 +28,14 @@ from robust_ctrl.cli.robot import (
 )
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.closed_loop.track import declared_member
+from robust_ctrl.controllers.base import TrackingState
+from robust_ctrl.controllers.registry import registration
 from robust_ctrl.design.basis import DesignBasis
 from robust_ctrl.errors import ConfigurationError, DesignWarning
+from robust_ctrl.model.friction import JointFriction
 from robust_ctrl.model.model_data import MODEL_DATA, with_model_data
 from robust_ctrl.model.motor import JointMotor
+from robust_ctrl.model.nominal import NominalModel
 from robust_ctrl.model.uncertainty import (
     UncertaintyDistribution,
     add_payload,
@@ -39,6 +43,7 @@ from robust_ctrl.model.uncertainty import (
     with_friction,
 )
 from robust_ctrl.paper.scenario import PaperScenario
+from robust_ctrl.reference.base import ReferencePoint
 from robust_ctrl.reference.poses import default_reference
 from robust_ctrl.robustness.box import UncertaintyBox
 
@@ -498,3 +503,27 @@ def test_the_design_report_states_the_declared_data(scara):
     data = problem.design.to_json()["uncertainty"]
     assert data["stiction"] == [[12.0] * 4, [13.0] * 4]
     assert "armature" not in data
+
+
+# the nominal model the laws know -------------------------------------------
+
+
+def test_a_nominal_declaring_stiction_commands_the_sliding_compensation(scara):
+    sticky = scara.with_stiction(14.0, 0.05)
+    nominal = NominalModel(sticky, JointFriction.from_model(sticky, "smooth"))
+    # the laws add v dq + h sgn(dq) (or tanh): Fs = h, no Stribeck curve
+    np.testing.assert_array_equal(nominal.friction.static, nominal.friction.coulomb)
+    np.testing.assert_array_equal(nominal.friction.stribeck_velocity, np.zeros(4))
+    assert nominal.friction.coulomb_model == "smooth"
+    assert nominal.robot.static_friction is not None
+    plain = NominalModel(scara, JointFriction.from_model(scara, "smooth"))
+    rng = np.random.default_rng(0)
+    q, dq, e, de = (rng.uniform(-1, 1, 4) for _ in range(4))
+    x = TrackingState(0.0, q, dq, ReferencePoint(q, dq, rng.uniform(-1, 1, 4)), e, de)
+    for name, gains in (
+        ("computed_torque", {"kp": 100.0, "kd": 20.0}),
+        ("smc_sat", {"gamma": 10.0, "k": 5.0, "phi": 0.1}),
+    ):
+        entry = registration(name)
+        torque = entry.build(nominal, gains).compute(x)
+        np.testing.assert_array_equal(torque, entry.build(plain, gains).compute(x))

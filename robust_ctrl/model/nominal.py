@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import cast
+
+import numpy as np
 
 from robust_ctrl._validation import FloatArray, check_type
 from robust_ctrl.errors import ConfigurationError
@@ -18,7 +21,10 @@ class NominalModel(RigidBodyDynamics):
 
     Stiction: the laws' friction compensation is v_o dq + h_o sgn(dq) of
     this model (``friction.viscous`` and ``friction.coulomb``, in both
-    engines), never its static friction or Stribeck curve. The static band
+    engines), never its static friction or Stribeck curve: :attr:`friction`
+    is the friction given (or the model's) with Fs = h and no Stribeck
+    velocity, so that a single run's law (which adds ``friction.torque``)
+    and a batch's (which adds v dq + h sgn(dq)) agree. The static band
     is no torque a law can add (a joint at rest holds any torque within
     +-Fs: the friction there is whatever balances it), and the Stribeck
     excess (Fs - h) exp(-(dq / vs)^2) while sliding is left to the robust
@@ -33,6 +39,8 @@ class NominalModel(RigidBodyDynamics):
         robot: The nominal robot (e.g. Table 2, unperturbed).
         friction: Nominal friction F_o; the model's own when None. Pass
             ``JointFriction.none(nv)`` for a controller that ignores friction.
+            Its static friction and Stribeck velocity are not kept (see
+            above); the robot's stay on ``robot``.
     """
 
     def __init__(self, robot: RobotModel, friction: JointFriction | None = None):
@@ -41,8 +49,12 @@ class NominalModel(RigidBodyDynamics):
             "friction", friction, JointFriction, "JointFriction or None", optional=True
         )
         super().__init__(robot)
+        given = friction if friction is not None else JointFriction.from_model(robot)
+        # the laws add the sliding model v dq + h sgn(dq) only (see above)
         self.friction = (
-            friction if friction is not None else JointFriction.from_model(robot)
+            dataclasses.replace(given, static=None, stribeck_velocity=None)
+            if given.has_stiction or np.any(given.stribeck_velocity)
+            else given
         )
         if self.friction.nv != self.nv:
             raise ConfigurationError(
