@@ -169,6 +169,18 @@ def test_tracks_true_arm_sits_at_the_absolute_bounds(ur5):
             "--friction",
         ),
         (["robustness", "--friction", "0.2", "--viscous", "0,1"], "--friction"),
+        (["design", "--stiction", "-1"], "--stiction"),
+        (["design", "--coulomb", "1,2", "--stiction", "0.5,3"], "--stiction"),
+        (["track", "--stribeck-velocity", "0.1,0.01"], "--stribeck-velocity"),
+        (
+            [
+                *("montecarlo", "--runs", "1", "--out", "x.csv"),
+                *("--motor-lag", "[1e-3 2e-3]"),
+            ],
+            "--motor-lag",
+        ),
+        (["robustness", "--motor-delay", "inf"], "--motor-delay"),
+        (["robustness", "--torque-resolution", "[1 2],[1 2]"], "--torque-resolution"),
     ],
 )
 def test_bad_path_and_friction_options_are_one_line_naming_the_option(
