@@ -19,9 +19,7 @@ from typing import Any, cast
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
-from robust_ctrl.analysis.zoh import (
-    check_control_period,
-)
+from robust_ctrl.analysis.zoh import check_control_period
 from robust_ctrl.closed_loop.inputs import (
     check_encoder,
     check_memory,
@@ -43,10 +41,7 @@ from robust_ctrl.engine.log import (
     SimulationLog,
     SummaryRecorder,
 )
-from robust_ctrl.engine.options import (
-    MULTIPLE_TOLERANCE,
-    RunOptions,
-)
+from robust_ctrl.engine.options import MULTIPLE_TOLERANCE, RunOptions
 from robust_ctrl.engine.physics import (
     BatchLog,
     NativePhysics,
@@ -151,15 +146,16 @@ class Batch:
                 f"settle_time ({settle:g} s) must not be past the end of the run "
                 f"({n * period:g} s): no instant would count as settled"
             )
+        # the motors' applied torque is logged where a plant has a motor
+        motors = [p.motor is not None and not p.motor.is_ideal for p in plants]
+        every = options.record_every
         self.recorders: list[LogRecorder | SummaryRecorder] = [
-            LogRecorder(
-                n + 1, options.record_every, nq, nv, k, gamma, names, p.limits, settle
-            )
+            LogRecorder(n + 1, every, nq, nv, k, gamma, names, p.limits, settle, m)
             if options.record == "full"
             else SummaryRecorder(nq, nv, k, gamma, names, p.limits, settle)
-            for k, gamma, p in zip(sizes, gammas, plants, strict=True)
+            for k, gamma, p, m in zip(sizes, gammas, plants, motors, strict=True)
         ]
-        self.buffer = BatchLog.empty(self.chunk + 1, runs, nq, nv)
+        self.buffer = BatchLog.empty(self.chunk + 1, runs, nq, nv, any(motors))
         self.buffer.q[0], self.buffer.dq[0] = self.start, start_velocity
         self.states = [np.empty((self.chunk + 1, k)) for k in sizes]
         self.physics = make_physics(
@@ -313,6 +309,7 @@ class Batch:
         q, dq, tau = (
             x[:rows, b] for x in (self.buffer.q, self.buffer.dq, self.buffer.tau)
         )
+        applied = self.buffer.tau_applied
         q_ref, dq_ref, ddq_ref = (
             self.q_ref[:rows],
             self.dq_ref[:rows],
@@ -330,6 +327,7 @@ class Batch:
             dq_ref - dq,
             tau,
             self.states[b][:rows],
+            applied=None if applied is None else applied[:rows, b],
         )
 
     def _stop(
@@ -584,6 +582,7 @@ class Batch:
                 if event == extension.CHUNK_WALKED:
                     return False
                 if event == extension.LAST_INSTANT:
+                    self.physics.finish(j)
                     return True
                 ended = (
                     self._rest_of_row(j)
@@ -759,6 +758,8 @@ class Batch:
                 self._non_finite_torques(k, t, tau)
             if limits is not None:
                 np.clip(tau, -limits, limits, out=tau)
+        if k == self.n:
+            self.physics.finish(j)
         if not self.active or k == self.n:
             return True
         peak = self.advance_physics(j, t)

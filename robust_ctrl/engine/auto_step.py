@@ -41,6 +41,13 @@ sign flips every substep, then chatters as under a fixed step of the floor's
 length, at most T / floor substeps per period and no retries, never refined
 without end nor up to ``max_substeps``.
 
+A motor (:mod:`robust_ctrl.engine.motor_step`) splits the period into
+pieces where a delayed command takes over: a substep lands on each piece's
+end as on the control instant (each piece takes at least one substep, so
+``max_substeps`` binds per period plus one per further piece). Its lag is
+solved exactly: each stage takes the applied torque at its own time, and
+the lag's state carries no error of its own.
+
 :class:`AutoStep` is the reference arithmetic, numpy around ``pin.aba``; the
 compiled ``Stepper`` repeats it operation for operation.
 """
@@ -54,6 +61,7 @@ import numpy as np
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.engine.fixed_step import PlantStep
 from robust_ctrl.engine.log import SubstepCounts
+from robust_ctrl.engine.motor_step import MotorState, MotorTiming
 from robust_ctrl.model.plant import Plant
 
 # Dormand-Prince 5(4) (Hairer, Norsett, Wanner, Table 5.2): nodes c, stage
@@ -137,6 +145,15 @@ class AutoStep:
         )
         #: The next trial step, in s: carried from period to period.
         self.h = period
+        motor = plant.motor
+        #: The run's motor state, None for an ideal motor; the mean torque
+        #: it applied over the last period, (nv,).
+        self.motor = (
+            None
+            if motor is None or motor.is_ideal
+            else MotorState(MotorTiming(motor, period), (plant.nv,))
+        )
+        self.motor_mean = np.zeros(plant.nv)
         #: (periods, min, max, total, limit hits, rejected) so far.
         self.totals = [0, 0, 0, 0, 0, 0]
 
@@ -160,12 +177,23 @@ class AutoStep:
         taken = rejected = 0
         hit = False
         held = self.direction(v)
-        torque = tau - self.coulomb * held
+        motor = self.motor
+        ends, later, inputs = (T,), 0, [tau]
+        if motor is not None:
+            inputs = motor.take(tau)
+            motor.enter(inputs[0])
+            ends = tuple(float(end) for end in motor.timing.ends)
+            later = len(ends) - 1
+            lagsum = np.zeros(tau.shape)
+            tau = motor.applied
+        torque = t6 = tau - self.coulomb * held
         a1 = stage.acceleration(t, q, v, torque)
         h = self.h
+        piece = 0
         while True:
-            remaining = T - done
-            least = remaining / (self.max_substeps - taken)
+            remaining = ends[piece] - done
+            # every piece after this one needs a substep of its own
+            least = (T - done) / max(1, self.max_substeps - taken - later + piece)
             forced = h < least
             if forced:
                 h = least
@@ -176,22 +204,31 @@ class AutoStep:
             if last:
                 h = remaining
             s = t + done
+            t2 = t3 = t4 = t5 = t6 = torque
+            if motor is not None:
+                u, gap, factors = inputs[piece], motor.applied - inputs[piece], None
+                if motor.timing.lagged.size:
+                    factors = motor.timing.stage_factors(h, (C2, C3, C4, C5, 1.0))
+                    held_term = self.coulomb * held
+                    t2, t3, t4, t5, t6 = (
+                        u + gap * factors[n] - held_term for n in range(5)
+                    )
             Q, V, A = stage.integrate, stage.acceleration, a1
             v2 = v + h * (A21 * A)
-            a2 = V(s + C2 * h, Q(q, h * (A21 * v)), v2, torque)
+            a2 = V(s + C2 * h, Q(q, h * (A21 * v)), v2, t2)
             v3 = v + h * (A31 * A + A32 * a2)
-            a3 = V(s + C3 * h, Q(q, h * (A31 * v + A32 * v2)), v3, torque)
+            a3 = V(s + C3 * h, Q(q, h * (A31 * v + A32 * v2)), v3, t3)
             v4 = v + h * (A41 * A + A42 * a2 + A43 * a3)
-            a4 = V(s + C4 * h, Q(q, h * (A41 * v + A42 * v2 + A43 * v3)), v4, torque)
+            a4 = V(s + C4 * h, Q(q, h * (A41 * v + A42 * v2 + A43 * v3)), v4, t4)
             v5 = v + h * (A51 * A + A52 * a2 + A53 * a3 + A54 * a4)
             q5 = Q(q, h * (A51 * v + A52 * v2 + A53 * v3 + A54 * v4))
-            a5 = V(s + C5 * h, q5, v5, torque)
+            a5 = V(s + C5 * h, q5, v5, t5)
             v6 = v + h * (A61 * A + A62 * a2 + A63 * a3 + A64 * a4 + A65 * a5)
             q6 = Q(q, h * (A61 * v + A62 * v2 + A63 * v3 + A64 * v4 + A65 * v5))
-            a6 = V(s + h, q6, v6, torque)
+            a6 = V(s + h, q6, v6, t6)
             v_new = v + h * (B1 * A + B3 * a3 + B4 * a4 + B5 * a5 + B6 * a6)
             q_new = Q(q, h * (B1 * v + B3 * v3 + B4 * v4 + B5 * v5 + B6 * v6))
-            a7 = V(s + h, q_new, v_new, torque)
+            a7 = V(s + h, q_new, v_new, t6)
             e_q = h * (E1 * v + E3 * v3 + E4 * v4 + E5 * v5 + E6 * v6 + E7 * v_new)
             e_v = h * (E1 * A + E3 * a3 + E4 * a4 + E5 * a5 + E6 * a6 + E7 * a7)
             ratio = error_ratio(e_q, e_v, self.q_tol, self.dq_tol, T, h)
@@ -215,15 +252,28 @@ class AutoStep:
                 # back within the next one, which then needs no retry
                 proposal = min(proposal, self.floor)
             q, v = q_new, v_new
-            if last:
+            if motor is not None:
+                if factors is not None:
+                    lagsum = lagsum + gap * factors[5]
+                    motor.applied = u + gap * factors[4]
+            if last and piece == later:
                 # a shortened last substep says little about the next period's
                 self.h = max(wanted, proposal) if wanted > h else proposal
                 break
-            done = done + h
-            h = proposal
+            if last:
+                done = ends[piece]
+                piece += 1
+                assert motor is not None
+                motor.enter(inputs[piece])
+                h = max(wanted, proposal) if wanted > h else proposal
+            else:
+                done = done + h
+                h = proposal
             held = self.direction(v)
+            if motor is not None:
+                tau = motor.applied
             new_torque = tau - self.coulomb * held
-            if np.array_equal(new_torque, torque):
+            if np.array_equal(new_torque, t6):
                 a1 = a7  # FSAL: the last stage is the next substep's first
             else:
                 torque = new_torque
@@ -235,6 +285,8 @@ class AutoStep:
         totals[3] += taken
         totals[4] += hit
         totals[5] += rejected
+        if motor is not None:
+            self.motor_mean = motor.piece_mean(inputs) + lagsum / T
         return q, v
 
     def counts(self) -> SubstepCounts | None:

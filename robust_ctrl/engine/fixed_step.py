@@ -77,22 +77,42 @@ class PlantStep:
                 )
         return self.forward(Q, V, applied)
 
-    def step(self, t: float, Q: FloatArray, V: FloatArray, tau: FloatArray):
-        """(Q, V) one step h later under the held torques ``tau``."""
-        h = self.h
+    def step(
+        self,
+        t: float,
+        Q: FloatArray,
+        V: FloatArray,
+        tau: FloatArray,
+        h: float | None = None,
+        middle: FloatArray | None = None,
+        end: FloatArray | None = None,
+    ):
+        """(Q, V) one step h later under the held torques ``tau``.
+
+        With a motor's lag (:mod:`robust_ctrl.engine.motor_step`) the torque
+        varies over the step: ``tau`` is the one at its start, ``middle``
+        and ``end`` those at its middle and end (RK4's stages 2-3 and 4;
+        Euler takes the start's); ``h`` the step, ``self.h`` when None.
+        """
+        h = self.h if h is None else h
         torque = tau
         if self.hold_sign:
-            torque = tau - self.coulomb * self.direction(V)
+            held = self.coulomb * self.direction(V)
+            torque = tau - held
+            if middle is not None and end is not None:
+                middle, end = middle - held, end - held
+        if middle is None or end is None:
+            middle = end = torque
         if not self.rk4:  # semi-implicit Euler
             V_next = V + h * self.acceleration(t, Q, V, torque)
             return self.integrate(Q, h * V_next), V_next
         half, sixth = 0.5 * h, h / 6.0
         a1 = self.acceleration(t, Q, V, torque)
         V2 = V + half * a1
-        a2 = self.acceleration(t + half, self.integrate(Q, half * V), V2, torque)
+        a2 = self.acceleration(t + half, self.integrate(Q, half * V), V2, middle)
         V3 = V + half * a2
-        a3 = self.acceleration(t + half, self.integrate(Q, half * V2), V3, torque)
+        a3 = self.acceleration(t + half, self.integrate(Q, half * V2), V3, middle)
         V4 = V + h * a3
-        a4 = self.acceleration(t + h, self.integrate(Q, h * V3), V4, torque)
+        a4 = self.acceleration(t + h, self.integrate(Q, h * V3), V4, end)
         Q_next = self.integrate(Q, sixth * (V + 2.0 * (V2 + V3) + V4))
         return Q_next, V + sixth * (a1 + 2.0 * (a2 + a3) + a4)

@@ -102,7 +102,9 @@ class SimulationLog:
         ddq_ref: Desired acceleration, shape (T, nv).
         e: True position error ``q_ref ⊖ q``, shape (T, nv).
         de: True velocity error, shape (T, nv).
-        tau: Torque applied over the period that starts at ``t``, (T, nv).
+        tau: Torque commanded over the period that starts at ``t``, after
+            the effort limits, (T, nv), in N m: what the joints get when the
+            plant's motor is ideal (the paper's), and then the only torque.
         S: Sliding variable ``gamma e + de`` of the true state, (T, nv).
         controller_state: e.g. rho_hat, shape (T, k).
         gamma: The controller's gamma used for S, shape (nv,).
@@ -120,6 +122,11 @@ class SimulationLog:
         substeps: With ``physics_step="auto"``, the substeps the run took
             per control period (min / mean / max, hits of ``max_substeps``);
             None for fixed steps. Not saved by :meth:`save`.
+        tau_applied: With a plant's motor (:mod:`robust_ctrl.model.motor`),
+            the torque the joints got: its mean over the period that starts
+            at ``t`` (delayed, rounded, lagged; the last row's over the
+            period the last command would start), (T, nv), in N m. None
+            when the motor is ideal: the joints got ``tau``.
     """
 
     t: FloatArray
@@ -140,6 +147,12 @@ class SimulationLog:
     engine: str | None = None
     compiled: bool | None = None
     substeps: SubstepCounts | None = None
+    tau_applied: FloatArray | None = None
+
+    @property
+    def applied_torque(self) -> FloatArray:
+        """The torque the joints got, (T, nv): ``tau_applied``, else ``tau``."""
+        return self.tau if self.tau_applied is None else self.tau_applied
 
     def truncated(self, rows: int) -> SimulationLog:
         """The first ``rows`` rows of every time series."""
@@ -152,6 +165,7 @@ class SimulationLog:
             settle_time=self.settle_time,
             engine=self.engine,
             compiled=self.compiled,
+            tau_applied=None if self.tau_applied is None else self.tau_applied[:rows],
         )
 
     @property
@@ -182,8 +196,9 @@ class SimulationLog:
         Columns are ``t`` and, per series, one column per coordinate named
         ``<series>[<dof name>]`` (``q[joint1]``, ``tau[joint1]``, ...) where
         the coordinate is a degree of freedom and the log knows the names,
-        else ``<series>[<index>]``; ``controller_state[<index>]`` last.
-        ``gamma`` is in ``frame.attrs["gamma"]``.
+        else ``<series>[<index>]``; ``controller_state[<index>]``, then
+        ``tau_applied[...]`` when the log has it, last. ``gamma`` is in
+        ``frame.attrs["gamma"]``.
 
         Raises:
             ConfigurationError: If pandas is not installed.
@@ -198,7 +213,8 @@ class SimulationLog:
             else [str(i) for i in range(nv)]
         )
         columns: dict[str, FloatArray] = {"t": self.t}
-        for series in SERIES[1:]:
+        extra = () if self.tau_applied is None else ("tau_applied",)
+        for series in (*SERIES[1:], *extra):
             values = getattr(self, series)
             width = values.shape[1]
             labels = (
@@ -451,8 +467,9 @@ class LogRecorder:
         dof_names: tuple[str, ...] | None,
         limits: JointLimits | None = None,
         settle_time: float | None = None,
+        applied: bool = False,
     ) -> None:
-        needed = self.bytes_needed(instants, every, nq, nv, states)
+        needed = self.bytes_needed(instants, every, nq, nv, states + nv * applied)
         if needed > MAX_LOG_BYTES:
             raise ConfigurationError(
                 f"a full log of {recorded_rows(instants, every)} recorded instants "
@@ -469,13 +486,21 @@ class LogRecorder:
         self.t = np.empty(rows)
         self.series = [np.empty((rows, width)) for width in widths]
         self.S = np.empty((rows, nv))
+        #: A motor's applied torque (``SimulationLog.tau_applied``), or None.
+        self.applied = np.empty((rows, nv)) if applied else None
 
     @staticmethod
     def bytes_needed(instants: int, every: int, nq: int, nv: int, states: int) -> int:
         """Bytes the arrays of one run's log take."""
         return 8 * recorded_rows(instants, every) * (1 + 2 * nq + 7 * nv + states)
 
-    def take(self, first: int, t: FloatArray, *series: FloatArray) -> None:
+    def take(
+        self,
+        first: int,
+        t: FloatArray,
+        *series: FloatArray,
+        applied: FloatArray | None = None,
+    ) -> None:
         """Take instants ``first, first + 1, ...`` of every series.
 
         Args:
@@ -483,6 +508,8 @@ class LogRecorder:
             t: Their times, shape (m,).
             *series: q, dq, q_ref, dq_ref, ddq_ref, e, de, tau, controller
                 state, each with m rows.
+            applied: The motor's applied torque, (m, nv), when the recorder
+                keeps it.
         """
         m = t.shape[0]
         if m == 0:
@@ -491,15 +518,20 @@ class LogRecorder:
         start = -(-first // every) * every
         source = slice(start - first, m, every)
         target = slice(start // every, (end - 1) // every + 1)
+        kept = list(self.series)
+        if self.applied is not None:
+            assert applied is not None
+            kept.append(self.applied)
+            series = (*series, applied)
         self.t[target] = t[source]
-        for out, values in zip(self.series, series, strict=True):
+        for out, values in zip(kept, series, strict=True):
             out[target] = values[source]
         e, de = series[5], series[6]
         self.S[target] = self.gamma * e[source] + de[source]
         if (end - 1) % every:
             slot = (end - 1) // every + 1
             self.t[slot] = t[-1]
-            for out, values in zip(self.series, series, strict=True):
+            for out, values in zip(kept, series, strict=True):
                 out[slot] = values[-1]
             self.S[slot] = self.gamma * e[-1] + de[-1]
 
@@ -532,6 +564,7 @@ class LogRecorder:
             settle_time=self.settle_time,
             engine=engine,
             compiled=compiled,
+            tau_applied=None if self.applied is None else self.applied[:rows],
         )
 
 
@@ -564,8 +597,17 @@ class SummaryRecorder:
         self.final = (np.full(nq, np.nan), np.full(nv, np.nan), np.zeros(states))
         self.t_end = 0.0
 
-    def take(self, first: int, t: FloatArray, *series: FloatArray) -> None:
-        """Take a chunk of instants; arguments as for :meth:`LogRecorder.take`."""
+    def take(
+        self,
+        first: int,
+        t: FloatArray,
+        *series: FloatArray,
+        applied: FloatArray | None = None,
+    ) -> None:
+        """Take a chunk of instants; arguments as for :meth:`LogRecorder.take`.
+
+        The metrics read the command ``tau`` (``applied`` is not kept).
+        """
         if t.shape[0] == 0:
             return
         q, dq, e, tau, state = (series[i] for i in (0, 1, 5, 7, 8))

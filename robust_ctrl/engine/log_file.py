@@ -2,7 +2,8 @@
 
 A saved :class:`~robust_ctrl.engine.log.SimulationLog` is one ``.npz``
 archive: every series (:data:`SERIES`), ``gamma``, what the log knows beside
-them (names, joint limits, settle time, engine, compiled) and a format mark,
+them (names, joint limits, settle time, engine, compiled, a motor's applied
+torque ``tau_applied``) and a format mark,
 each as an ``.npy`` member. The file may come from anyone, so
 :func:`read_log_file` checks every member's header (dtype, dimensions, size
 against the archive and :data:`~robust_ctrl.caps.MAX_LOG_BYTES`) and the
@@ -44,6 +45,8 @@ SERIES = (
 _FORMAT_KEY = "robust_ctrl_simulation_log"
 _FORMAT_VERSION = 3
 #: Formats :func:`read_log_file` reads: 2 lacks ``engine`` and ``compiled``.
+#: ``tau_applied`` is an optional member of format 3 (a log of an ideal
+#: motor, and any written before motors, has none): no new format.
 _READABLE_FORMATS = (2, 3)
 #: The engines a run may have stepped on (``SimulationLog.engine``).
 ENGINES = ("native", "python")
@@ -61,12 +64,15 @@ _MEMBERS = {
     "settle_time": ("f", 0),
     "engine": ("U", 0),
     "compiled": ("b", 0),
+    "tau_applied": ("f", 2),
     _FORMAT_KEY: ("iu", 0),
 }
 #: The arrays a log may lack: names, and the limits and settle time (a log
 #: run without them); the limits come all together or not at all.
 _LIMITS = tuple(n for n in _MEMBERS if n.startswith("limits_"))
-_OPTIONAL = frozenset({"dof_names", "settle_time", "engine", "compiled", *_LIMITS})
+_OPTIONAL = frozenset(
+    {"dof_names", "settle_time", "engine", "compiled", "tau_applied", *_LIMITS}
+)
 _KIND_NAMES = {"f": "floats", "U": "text", "iu": "a whole number", "b": "a bool"}
 #: What reading a damaged or forged archive raises.
 _UNREADABLE = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)
@@ -84,7 +90,8 @@ def write_log_file(path: str | Path, fields: Mapping[str, Any]) -> None:
         fields: The log's fields by name, as
             :class:`~robust_ctrl.engine.log.SimulationLog` has them: every
             series of :data:`SERIES`, ``gamma``, ``dof_names``, ``limits``,
-            ``settle_time``, ``engine`` and ``compiled`` (None: not saved).
+            ``settle_time``, ``engine``, ``compiled`` and ``tau_applied``
+            (None: not saved).
 
     Raises:
         ConfigurationError: If the folder of ``path`` does not exist.
@@ -104,6 +111,8 @@ def write_log_file(path: str | Path, fields: Mapping[str, Any]) -> None:
         arrays["engine"] = np.array(fields["engine"], dtype=str)
     if fields["compiled"] is not None:
         arrays["compiled"] = np.array(bool(fields["compiled"]))
+    if fields.get("tau_applied") is not None:
+        arrays["tau_applied"] = fields["tau_applied"]
     arrays[_FORMAT_KEY] = np.array(_FORMAT_VERSION)
     with atomic_write(target, "wb") as handle:
         np.savez(handle, **arrays)
@@ -177,6 +186,7 @@ def read_log_file(path: str | Path) -> dict[str, Any]:
     settle = stored.pop("settle_time", None)
     engine = stored.pop("engine", None)
     compiled = stored.pop("compiled", None)
+    applied = stored.pop("tau_applied", None)
     if engine is not None and str(engine) not in ENGINES:
         raise _not_a_log(source, f"its engine is {str(engine)!r}, not one of {ENGINES}")
     return {
@@ -188,6 +198,7 @@ def read_log_file(path: str | Path) -> dict[str, Any]:
         "settle_time": None if settle is None else float(settle),
         "engine": None if engine is None else str(engine),
         "compiled": None if compiled is None else bool(compiled),
+        "tau_applied": applied,
     }
 
 
@@ -290,6 +301,7 @@ def _check_layout(source: Path, shapes: dict[str, tuple[int, ...]]) -> None:
         for name in SERIES
         if name not in ("t", "controller_state")
     }
+    expected["tau_applied"] = (rows, nv)
     expected["controller_state"] = (rows, None)
     expected["gamma"] = (nv,)
     expected["dof_names"] = (nv,)

@@ -34,6 +34,7 @@ from robust_ctrl._validation import FloatArray, IntArray
 from robust_ctrl.engine.auto_step import AutoStep
 from robust_ctrl.engine.fixed_step import PlantStep
 from robust_ctrl.engine.log import SubstepCounts
+from robust_ctrl.engine.motor_step import MotorState, MotorTiming
 from robust_ctrl.engine.options import (
     DEFAULT_MAX_SUBSTEPS,
     CoulombSign,
@@ -66,21 +67,29 @@ class BatchLog:
     Attributes:
         q: Configurations, shape (T, B, nq), C-contiguous float64.
         dq: Velocities, shape (T, B, nv).
-        tau: Torques applied over the period that starts at each instant,
-            shape (T, B, nv), in N m.
+        tau: Torques commanded over the period that starts at each instant
+            (after the effort limits), shape (T, B, nv), in N m; what the
+            joints get where the motor is ideal.
+        tau_applied: With a motor, the mean torque the joints got over that
+            period (:mod:`robust_ctrl.engine.motor_step`), (T, B, nv), in
+            N m, written by the engine; None when every motor is ideal.
     """
 
     q: FloatArray
     dq: FloatArray
     tau: FloatArray
+    tau_applied: FloatArray | None = None
 
     @classmethod
-    def empty(cls, instants: int, runs: int, nq: int, nv: int) -> BatchLog:
-        """Logs with torques zero and states unset."""
+    def empty(
+        cls, instants: int, runs: int, nq: int, nv: int, applied: bool = False
+    ) -> BatchLog:
+        """Logs with torques zero and states unset; ``applied``: a motor's too."""
         return cls(
             np.empty((instants, runs, nq)),
             np.empty((instants, runs, nv)),
             np.zeros((instants, runs, nv)),
+            np.zeros((instants, runs, nv)) if applied else None,
         )
 
 
@@ -101,6 +110,15 @@ class Physics(Protocol):
         Returns:
             ``max |dq|`` over row k + 1 (NaN if any is NaN), for the
             divergence check.
+        """
+        ...
+
+    def finish(self, k: int) -> None:
+        """Write the motors' applied torque of row k, the run's last.
+
+        No period follows it in the run: the mean over the period its
+        command would start (the motor does not depend on the arm). Nothing
+        without a motor.
         """
         ...
 
@@ -147,6 +165,12 @@ def native_unsupported(plant: Plant) -> str | None:
     return model_unsupported(plant.dynamics.model)
 
 
+def motor_timing(plant: Plant, period: float) -> MotorTiming | None:
+    """The plant's motor inside a period of length ``period``; None when ideal."""
+    motor = plant.motor
+    return None if motor is None or motor.is_ideal else MotorTiming(motor, period)
+
+
 class PythonPhysics:
     """The step in numpy around ``pin.aba``; every plant.
 
@@ -182,22 +206,32 @@ class PythonPhysics:
         self.log = log
         self.substeps = substeps
         self.h = step
+        self.period = period = step * substeps
         unique, index = plant_index(plants, log.q.shape[1])
         self.autos = (
             None
             if step_tolerance is None
             else [
-                AutoStep(unique[p], step * substeps, *step_tolerance, max_substeps)
+                AutoStep(unique[p], period, *step_tolerance, max_substeps)
                 for p in index
             ]
         )
         runs = np.asarray(index)
         self.groups = []
+        #: Per plant with a motor: its runs' state, fixed steps and rows.
+        self.motors: list[tuple[MotorState, tuple, slice | IntArray]] = []
         for p, plant in enumerate(unique):
             mine = np.flatnonzero(runs == p)
             steps = PlantStep(plant, step, integrator, coulomb_sign, mine.size == 1)
             rows = rows_of(mine)
-            self.groups.append((steps, rows))
+            timing = motor_timing(plant, period)
+            if timing is None:
+                self.groups.append((steps, rows))
+                continue
+            shape = (plant.nv,) if steps.single else (mine.size, plant.nv)
+            state = MotorState(timing, shape)
+            self.motors.append((state, timing.fixed_steps(substeps), rows))
+            self.groups.append((steps, rows, state, self.motors[-1][1]))
 
     def advance(self, k: int, t: float) -> float:
         """Integrate row k of the logs to row k + 1; see :class:`Physics`."""
@@ -207,16 +241,62 @@ class PythonPhysics:
                 log.q[k + 1, b], log.dq[k + 1, b] = auto.advance(
                     t, log.q[k, b], log.dq[k, b], log.tau[k, b]
                 )
+                if auto.motor is not None:
+                    assert log.tau_applied is not None
+                    log.tau_applied[k, b] = auto.motor_mean
             return float(np.abs(log.dq[k + 1]).max())
-        for steps, rows in self.groups:
+        for steps, rows, *motor in self.groups:
             tau = log.tau[k, rows]
             q, v = log.q[k, rows], log.dq[k, rows]
             if steps.single:
                 q, v, tau = q.reshape(-1), v.reshape(-1), tau.reshape(-1)
-            for i in range(self.substeps):
-                q, v = steps.step(t + i * self.h, q, v, tau)
+            if motor:
+                q, v = self._motor_period(k, t, steps, rows, q, v, tau, *motor)
+            else:
+                for i in range(self.substeps):
+                    q, v = steps.step(t + i * self.h, q, v, tau)
             log.q[k + 1, rows], log.dq[k + 1, rows] = q, v
         return float(np.abs(log.dq[k + 1]).max())
+
+    def _motor_period(self, k, t, steps, rows, q, v, tau, state, schedule):
+        """One period of fixed steps under a motor's applied torque.
+
+        The steps of :meth:`MotorTiming.fixed_steps` (split where a piece
+        starts), each under the lag's exact torque at its start, middle and
+        end; the period's mean applied torque into ``tau_applied``.
+        """
+        inputs = state.take(tau)
+        lagsum = np.zeros_like(state.applied)
+        piece = -1
+        for offset, length, p, half, full, gain in zip(*schedule, strict=True):
+            if p != piece:
+                piece = int(p)
+                state.enter(inputs[piece])
+            u, start = inputs[piece], state.applied
+            gap = start - u
+            end = u + gap * full
+            q, v = steps.step(t + offset, q, v, start, length, u + gap * half, end)
+            lagsum = lagsum + gap * gain
+            state.applied = end
+        assert self.log.tau_applied is not None
+        mean = state.piece_mean(inputs) + lagsum / self.period
+        self.log.tau_applied[k, rows] = mean.reshape(-1, mean.shape[-1])
+        return q, v
+
+    def finish(self, k: int) -> None:
+        """The motors' applied torque of row k, the last; see :class:`Physics`."""
+        log = self.log
+        if self.autos is not None:
+            for b, auto in enumerate(self.autos):
+                if auto.motor is not None:
+                    assert log.tau_applied is not None
+                    log.tau_applied[k, b] = auto.motor.tail(log.tau[k, b])
+            return
+        for state, _, rows in self.motors:
+            assert log.tau_applied is not None
+            tau = log.tau[k, rows]
+            mean = state.tail(tau.reshape(state.applied.shape))
+            log.tau_applied[k, rows] = mean.reshape(-1, mean.shape[-1])
 
     def substep_counts(self, run: int) -> SubstepCounts | None:
         """Run ``run``'s automatic substeps so far; None for fixed steps."""

@@ -18,6 +18,7 @@ from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model.dynamics import RigidBodyDynamics
 from robust_ctrl.model.friction import CoulombModel, JointFriction
 from robust_ctrl.model.limits import JointLimits
+from robust_ctrl.model.motor import JointMotor
 from robust_ctrl.model.robot_model import RobotModel
 
 #: External disturbance tau_d(t, q, dq) -> shape (nv,), in N m (eq. 1).
@@ -83,9 +84,16 @@ class Plant:
         effort_limit: Actuator limits, shape (nv,) or scalar, in N m; > 0
             (inf leaves a joint unlimited).
             None applies torques unlimited (the paper states no limits).
+            They clip the command, before the motor's delay, rounding and
+            lag.
+        motor: The joints' motors (:mod:`robust_ctrl.model.motor`), which
+            the engines apply between the command and the joint
+            (:mod:`robust_ctrl.engine.motor_step`); None (or an ideal one):
+            the command reaches the joint at once and exactly, the paper's.
 
     Raises:
-        ValueError: If the friction or limits do not match ``dynamics.nv``.
+        ValueError: If the friction, limits or motor do not match
+            ``dynamics.nv``.
     """
 
     def __init__(
@@ -94,6 +102,7 @@ class Plant:
         friction: JointFriction | None = None,
         disturbance: Disturbance | None = None,
         effort_limit: ArrayLike | None = None,
+        motor: JointMotor | None = None,
     ) -> None:
         self.dynamics = dynamics
         self.nq = dynamics.nq
@@ -109,6 +118,16 @@ class Plant:
         self.effort_limit = (
             None if effort_limit is None else _effort_limit(effort_limit, self.nv)
         )
+        if motor is not None:
+            if not isinstance(motor, JointMotor):
+                raise ConfigurationError(
+                    f"motor must be a JointMotor or None, got {type(motor).__name__}"
+                )
+            if motor.nv != self.nv:
+                raise ConfigurationError(
+                    f"motor must have nv = {self.nv} entries, got {motor.nv}"
+                )
+        self.motor = motor
 
     @classmethod
     def from_model(
@@ -118,7 +137,7 @@ class Plant:
         disturbance: Disturbance | None = None,
         effort_limit: ArrayLike | None = None,
     ) -> Plant:
-        """Plant with Pinocchio ABA dynamics and the model's own friction.
+        """Plant with Pinocchio ABA dynamics, the model's own friction and motor.
 
         Args:
             robot: The true (perturbed) robot.
@@ -134,6 +153,7 @@ class Plant:
             JointFriction.from_model(robot, coulomb_model),
             disturbance,
             effort_limit,
+            robot.motor,
         )
 
     def external_torque(self, t: float, q: FloatArray, dq: FloatArray) -> FloatArray:
