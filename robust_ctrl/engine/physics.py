@@ -25,7 +25,7 @@ import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Protocol, cast
+from typing import Any, Literal, Protocol, cast
 
 import numpy as np
 import pinocchio as pin
@@ -48,6 +48,7 @@ from robust_ctrl.native.extension import (
     model_unsupported,
     native_available,
     native_body,
+    native_motor,
     native_stepper,
 )
 
@@ -327,7 +328,9 @@ class NativePhysics:
     then. Tests hold the engines together over whole runs.
 
     ``advance`` is the compiled ``Stepper.advance`` itself (one call per
-    control period, substeps included); the stepper holds the logs.
+    control period, substeps included); the stepper holds the logs, and
+    each run's motor state (:mod:`robust_ctrl.engine.motor_step`, its
+    constants computed here and handed over: :func:`compiled_motor`).
 
     Args:
         plants: The true robot of each run, shape (B,) (the same object for
@@ -396,15 +399,41 @@ class NativePhysics:
             q_tolerance=1.0 if step_tolerance is None else step_tolerance[0],
             dq_tolerance=1.0 if step_tolerance is None else step_tolerance[1],
             max_substeps=max_substeps,
+            motors=[compiled_motor(plant, step * substeps, substeps) for plant in unique],
+            log_tau_applied=log.tau_applied,
         )
         # the compiled method itself, not a Python wrapper: called every period
         self.advance = self.stepper.advance
+        self.finish = self.stepper.finish
 
     def substep_counts(self, run: int) -> SubstepCounts | None:
         """Run ``run``'s automatic substeps so far; None for fixed steps."""
         if not self.stepper.auto_step:
             return None
         return SubstepCounts.from_totals(self.stepper.substep_totals(run))
+
+
+def compiled_motor(plant: Plant, period: float, substeps: int) -> Any:
+    """The plant's motor for the compiled step (:func:`native_motor`), or None."""
+    timing = motor_timing(plant, period)
+    if timing is None:
+        return None
+    offsets, lengths, piece, half, full, gain = timing.fixed_steps(substeps)
+    return native_motor(
+        lag=timing.lag,
+        rate=timing.rate,
+        resolution=timing.resolution,
+        whole=timing.whole.tolist(),
+        ends=timing.ends.tolist(),
+        weights=timing.weights.tolist(),
+        newer=timing.newer.astype(float),
+        offsets=offsets.tolist(),
+        lengths=lengths.tolist(),
+        piece=piece.tolist(),
+        half=half,
+        full=full,
+        gain=gain,
+    )
 
 
 def resolve_engine(

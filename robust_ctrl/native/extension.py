@@ -3,7 +3,7 @@
 Everything that touches the extension goes through here: whether it was
 built (:func:`native_available`), a Pinocchio model rebuilt in it
 (:func:`native_body`, :func:`model_unsupported`), the compiled plant step
-(:func:`native_stepper`), the descriptors of the laws' compiled twins
+(:func:`native_stepper`) and its motors (:func:`native_motor`), the descriptors of the laws' compiled twins
 (:class:`NativeLaw`) and the compiled closed loop (:func:`compiled_loop`).
 The C++ sources are ``robust_ctrl/native/*`` (bindings, physics, loop, the
 law interface ``law.hpp``) and each law's twin beside its Python module
@@ -123,6 +123,19 @@ def native_body(model: pin.Model) -> Any:
         gravity_angular=model.gravity.angular,
         armature=np.asarray(model.armature, dtype=float),
     )
+
+
+def native_motor(**arguments: Any) -> Any:
+    """A plant's motor in the compiled engine (``_stepper.Motor``).
+
+    Its constants as :class:`robust_ctrl.engine.motor_step.MotorTiming`
+    computed them (keywords as the signature: ``lag``, ``rate``,
+    ``resolution``, ``whole``, ``ends``, ``weights``, ``newer`` and the
+    fixed steps' ``offsets``, ``lengths``, ``piece``, ``half``, ``full``,
+    ``gain``), handed over as they are: both engines step on the same
+    doubles.
+    """
+    return _stepper.Motor(**arguments)
 
 
 def native_stepper(**arguments: Any) -> Any:

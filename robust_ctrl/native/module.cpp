@@ -10,6 +10,7 @@
 #include "body.hpp"
 #include "law.hpp"
 #include "loop.hpp"
+#include "motor.hpp"
 #include "pybind.hpp"
 #include "stepper.hpp"
 
@@ -45,24 +46,38 @@ PYBIND11_MODULE(_stepper, m) {
       .def("time_aba", &Body::time_aba, py::arg("q"), py::arg("v"), py::arg("tau"),
            py::arg("repeats"), py::call_guard<py::gil_scoped_release>())
       .def("rnea", &Body::rnea, py::arg("Q"), py::arg("V"), py::arg("A"));
+  py::class_<Motor, std::shared_ptr<Motor>>(m, "Motor")
+      .def(py::init<const Vector &, const Vector &, const Vector &, const std::vector<int> &,
+                    const std::vector<double> &, const std::vector<double> &, const Rows &,
+                    const std::vector<double> &, const std::vector<double> &,
+                    const std::vector<int> &, const Rows &, const Rows &, const Rows &>(),
+           py::arg("lag"), py::arg("rate"), py::arg("resolution"), py::arg("whole"),
+           py::arg("ends"), py::arg("weights"), py::arg("newer"), py::arg("offsets"),
+           py::arg("lengths"), py::arg("piece"), py::arg("half"), py::arg("full"),
+           py::arg("gain"))
+      .def_property_readonly("depth", [](const Motor &motor) { return motor.depth; });
   py::class_<Stepper>(m, "Stepper")
       .def(py::init<const std::vector<std::shared_ptr<Body>> &, const Rows &, const Rows &,
                     const Vector &, const std::vector<int> &, bool, bool, bool, double, int, int,
-                    LogArray, LogArray, LogArray, bool, double, double, int>(),
+                    LogArray, LogArray, LogArray, bool, double, double, int,
+                    const std::vector<std::shared_ptr<Motor>> &, py::object>(),
            py::arg("bodies"), py::arg("viscous"), py::arg("coulomb"),
            py::arg("smoothing_velocity"), py::arg("plant_of_run"), py::arg("rk4"),
            py::arg("hold_sign"), py::arg("euclidean"), py::arg("step"), py::arg("substeps"),
            py::arg("threads"), py::arg("log_q").noconvert(), py::arg("log_dq").noconvert(),
            py::arg("log_tau").noconvert(), py::arg("auto_step") = false,
            py::arg("q_tolerance") = 1.0, py::arg("dq_tolerance") = 1.0,
-           py::arg("max_substeps") = 1)
+           py::arg("max_substeps") = 1,
+           py::arg("motors") = std::vector<std::shared_ptr<Motor>>{},
+           py::arg("log_tau_applied") = py::none())
       .def_property_readonly("nq", &Stepper::nq)
       .def_property_readonly("auto_step", &Stepper::auto_step)
       .def("substep_totals", &Stepper::substep_totals, py::arg("run"))
       .def_property_readonly("nv", &Stepper::nv)
       .def_property_readonly("threads", &Stepper::threads)
       .def_property_readonly("plants", &Stepper::plants)
-      .def("advance", &Stepper::advance, py::arg("k"), py::arg("t"));
+      .def("advance", &Stepper::advance, py::arg("k"), py::arg("t"))
+      .def("finish", &Stepper::finish, py::arg("k"));
   py::class_<Group, std::shared_ptr<Group>>(m, "Group");
   py::class_<LawGroup, Group, std::shared_ptr<LawGroup>>(m, "LawGroup")
       .def(py::init<const std::string &, const std::string &, const std::vector<int> &,

@@ -32,8 +32,10 @@ Workspace::Workspace(const std::vector<PlantModel> &plants) {
   stage_q.resize(body.nq());
   q_new.resize(body.nq());
   for (Vector *work : {&v, &torque, &applied, &a1, &a2, &a3, &a4, &v2, &v3, &v4, &a5, &a6,
-                       &a7, &v5, &v6, &v_new, &held, &e_q, &e_v})
+                       &a7, &v5, &v6, &v_new, &held, &e_q, &e_v, &gap, &middle, &end, &lagsum,
+                       &mean, &held_term})
     work->resize(body.nv());
+  for (Vector &work : stage_torque) work.resize(body.nv());
 }
 
 Stepper::Stepper(const std::vector<std::shared_ptr<Body>> &bodies, const Rows &viscous,
@@ -41,14 +43,15 @@ Stepper::Stepper(const std::vector<std::shared_ptr<Body>> &bodies, const Rows &v
                  const std::vector<int> &plant_of_run, bool rk4, bool hold_sign, bool euclidean,
                  double h, int substeps, int threads, LogArray log_q, LogArray log_dq,
                  LogArray log_tau, bool auto_step, double q_tolerance, double dq_tolerance,
-                 int max_substeps)
+                 int max_substeps, const std::vector<std::shared_ptr<Motor>> &motors,
+                 py::object log_tau_applied)
     : rk4_(rk4),
       hold_sign_(hold_sign),
       euclidean_(euclidean),
       h_(h),
       substeps_(substeps),
       threads_(threads),
-      logs_(log_q, log_dq, log_tau),
+      logs_(log_q, log_dq, log_tau, log_tau_applied),
       plant_of_run_(plant_of_run),
       auto_step_(auto_step),
       q_tol_(q_tolerance),
@@ -73,8 +76,20 @@ Stepper::Stepper(const std::vector<std::shared_ptr<Body>> &bodies, const Rows &v
       throw std::invalid_argument("every plant of a batch must have the same joints");
     check_size("viscous columns", viscous.cols(), first.nv());
     check_size("coulomb columns", coulomb.cols(), first.nv());
-    plants_.push_back(
-        {body, viscous.row(p).transpose(), coulomb.row(p).transpose(), smoothing_velocity[p]});
+    std::shared_ptr<Motor> motor;
+    if (!motors.empty()) {
+      check_size("motors", static_cast<Eigen::Index>(motors.size()), count);
+      motor = motors[static_cast<std::size_t>(p)];
+      if (motor) {
+        check_size("motor nv", motor->nv(), first.nv());
+        if (!logs_.applied_data)
+          throw std::invalid_argument("a plant with a motor needs log_tau_applied");
+        if (!auto_step && motor->offsets.empty())
+          throw std::invalid_argument("a motor under fixed steps needs its steps");
+      }
+    }
+    plants_.push_back({body, viscous.row(p).transpose(), coulomb.row(p).transpose(),
+                       smoothing_velocity[p], motor});
   }
   check_size("plant_of_run", static_cast<Eigen::Index>(plant_of_run.size()), logs_.runs);
   for (int p : plant_of_run)
@@ -89,7 +104,15 @@ Stepper::Stepper(const std::vector<std::shared_ptr<Body>> &bodies, const Rows &v
   period_ = h * substeps;
   floor_ = period_ / std::min(max_substeps, dp::CROSSING_DIVISIONS);
   records_.assign(static_cast<std::size_t>(logs_.runs), AutoRecord{});
-  for (AutoRecord &r : records_) r.h = period_;
+  for (std::size_t b = 0; b < records_.size(); ++b) {
+    AutoRecord &r = records_[b];
+    r.h = period_;
+    const Motor *motor = plants_[static_cast<std::size_t>(plant_of_run_[b])].motor.get();
+    if (motor) {
+      r.motor.applied = Vector::Zero(motor->nv());
+      r.motor.queue.assign(static_cast<std::size_t>(motor->nv() * motor->depth), 0.0);
+    }
+  }
   for (const PlantModel &p : plants_) {
     bool any = false;
     for (Eigen::Index i = 0; i < p.coulomb.size(); ++i) any = any || p.coulomb[i] != 0.0;
@@ -142,16 +165,62 @@ void Stepper::step_run(Eigen::Index b, Eigen::Index k, Workspace &w) {
   const double *tau = logs_.tau_data + (k * runs + b) * nv;
   w.q = Eigen::Map<const Vector>(logs_.q_data + (k * runs + b) * nq, nq);
   w.v = Eigen::Map<const Vector>(logs_.dq_data + (k * runs + b) * nv, nv);
+  double *applied = plants_[p].motor ? logs_.applied_data + (k * runs + b) * nv : nullptr;
   if (auto_step_) {
-    auto_period(w, p, tau, records_[static_cast<std::size_t>(b)]);
+    auto_period(w, p, tau, records_[static_cast<std::size_t>(b)], applied);
+  } else if (applied) {
+    motor_period(w, plants_[p], w.datas[p], tau, records_[static_cast<std::size_t>(b)].motor,
+                 applied);
   } else {
     for (int i = 0; i < substeps_; ++i) {
       w.torque = Eigen::Map<const Vector>(tau, nv);
-      step_one(w, plants_[p], w.datas[p]);
+      step_one(w, plants_[p], w.datas[p], h_);
     }
   }
   Eigen::Map<Vector>(logs_.q_data + ((k + 1) * runs + b) * nq, nq) = w.q;
   Eigen::Map<Vector>(logs_.dq_data + ((k + 1) * runs + b) * nv, nv) = w.v;
+}
+
+void Stepper::finish(Eigen::Index k) {
+  if (k < 0 || k >= logs_.instants)
+    throw std::invalid_argument("finish: k = " + std::to_string(k) + " outside [0, " +
+                                std::to_string(logs_.instants) + ")");
+  const Eigen::Index runs = logs_.runs, nv = this->nv();
+  for (Eigen::Index b = 0; b < runs; ++b) {
+    const auto p = static_cast<std::size_t>(plant_of_run_[static_cast<std::size_t>(b)]);
+    const Motor *motor = plants_[p].motor.get();
+    if (!motor) continue;
+    motor_tail(*motor, records_[static_cast<std::size_t>(b)].motor,
+               logs_.tau_data + (k * runs + b) * nv, period_,
+               logs_.applied_data + (k * runs + b) * nv);
+  }
+}
+
+void Stepper::motor_period(Workspace &w, const PlantModel &plant, BodyData &data,
+                           const double *tau, MotorRun &run, double *applied) {
+  const Motor &m = *plant.motor;
+  const Eigen::Index nv = w.v.size();
+  motor_take(m, run, tau, w.inputs);
+  w.lagsum.setZero();
+  int piece = -1;
+  for (std::size_t s = 0; s < m.offsets.size(); ++s) {
+    if (m.piece[s] != piece) {
+      piece = m.piece[s];
+      motor_enter(m, run, w.inputs.row(piece).data());
+    }
+    const auto row = static_cast<Eigen::Index>(s);
+    for (Eigen::Index i = 0; i < nv; ++i) {
+      const double u = w.inputs(piece, i), gap = run.applied[i] - u;
+      w.torque[i] = run.applied[i];
+      w.end[i] = u + gap * m.full(row, i);
+      w.middle[i] = u + gap * m.half(row, i);
+      w.lagsum[i] = w.lagsum[i] + gap * m.gain(row, i);
+      run.applied[i] = w.end[i];
+    }
+    step_one(w, plant, data, m.lengths[s], true);
+  }
+  motor_piece_mean(m, w.inputs, w.mean);
+  for (Eigen::Index i = 0; i < nv; ++i) applied[i] = w.mean[i] + w.lagsum[i] / period_;
 }
 
 double Stepper::advance_run(Eigen::Index b, Eigen::Index k, Workspace &w) {
@@ -176,11 +245,17 @@ void Stepper::integrate(const PlantModel &plant, const Vector &q, const Vector &
     out = plant.body->integrate(q, dv);
 }
 
-void Stepper::step_one(Workspace &w, const PlantModel &plant, BodyData &data) const {
+void Stepper::step_one(Workspace &w, const PlantModel &plant, BodyData &data, double h,
+                       bool varying) const {
   if (hold_sign_)
-    for (Eigen::Index i = 0; i < w.v.size(); ++i)
-      w.torque[i] = w.torque[i] - plant.coulomb[i] * coulomb_direction(plant.smoothing, w.v[i]);
-  const double h = h_;
+    for (Eigen::Index i = 0; i < w.v.size(); ++i) {
+      const double held = plant.coulomb[i] * coulomb_direction(plant.smoothing, w.v[i]);
+      w.torque[i] = w.torque[i] - held;
+      if (varying) {
+        w.middle[i] = w.middle[i] - held;
+        w.end[i] = w.end[i] - held;
+      }
+    }
   if (!rk4_) {  // semi-implicit Euler
     acceleration(w, plant, data, w.q, w.v, w.a1);
     w.v2 = w.v + h * w.a1;
@@ -193,12 +268,14 @@ void Stepper::step_one(Workspace &w, const PlantModel &plant, BodyData &data) co
   acceleration(w, plant, data, w.q, w.v, w.a1);
   w.v2 = w.v + half * w.a1;
   integrate(plant, w.q, half * w.v, w.stage_q);
+  if (varying) w.torque.swap(w.middle);  // w.torque is read by acceleration
   acceleration(w, plant, data, w.stage_q, w.v2, w.a2);
   w.v3 = w.v + half * w.a2;
   integrate(plant, w.q, half * w.v2, w.stage_q);
   acceleration(w, plant, data, w.stage_q, w.v3, w.a3);
   w.v4 = w.v + h * w.a3;
   integrate(plant, w.q, h * w.v3, w.stage_q);
+  if (varying) w.torque.swap(w.end);
   acceleration(w, plant, data, w.stage_q, w.v4, w.a4);
   integrate(plant, w.q, sixth * (w.v + 2.0 * (w.v2 + w.v3) + w.v4), w.stage_q);
   w.v = w.v + sixth * (w.a1 + 2.0 * (w.a2 + w.a3) + w.a4);
@@ -247,7 +324,7 @@ double Stepper::crossing_time(const Workspace &w, const PlantModel &plant, doubl
 }
 
 void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
-                          AutoRecord &record) const {
+                          AutoRecord &record, double *applied) const {
   using namespace dp;
   const PlantModel &plant = plants_[p];
   BodyData &data = w.datas[p];
@@ -257,36 +334,75 @@ void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
   double done = 0.0;
   long long taken = 0, rejected = 0;
   bool hit = false;
+  // a motor: its pieces (each landed on), its input tau_a, the stage torques
+  // of its lag (robust_ctrl.engine.auto_step, robust_ctrl.engine.motor_step)
+  const Motor *motor = plant.motor.get();
+  MotorRun &run = record.motor;
+  const bool lagged = motor && motor->lagged;
+  const long long later = motor ? motor->pieces() - 1 : 0;
+  long long piece = 0;
+  if (motor) {
+    motor_take(*motor, run, tau, w.inputs);
+    motor_enter(*motor, run, w.inputs.row(0).data());
+    w.lagsum.setZero();
+    tau = run.applied.data();
+  }
+  static const double nodes[5] = {C2, C3, C4, C5, 1.0};
   for (Eigen::Index i = 0; i < nv; ++i) {
     w.held[i] = coulomb_direction(plant.smoothing, w.v[i]);
     w.torque[i] = tau[i] - plant.coulomb[i] * w.held[i];
   }
   acceleration(w, plant, data, w.q, w.v, w.a1);
   double h = record.h;
+  // the torque of the last stage (FSAL): the held one without a lag
+  const Vector &last_torque = lagged ? w.stage_torque[4] : w.torque;
+  // each stage's torque, where a lag makes it vary (the first stage's is
+  // read only by a1, computed before the stages)
+  const auto at = [&](int n) {
+    if (lagged) w.torque = w.stage_torque[n];
+  };
   while (true) {
-    const double remaining = T - done;
-    const double least = remaining / static_cast<double>(max_substeps_ - taken);
+    const double end = motor ? motor->ends[static_cast<std::size_t>(piece)] : T;
+    const double remaining = end - done;
+    // every piece after this one needs a substep of its own
+    const double least =
+        (T - done) / static_cast<double>(std::max<long long>(1, max_substeps_ - taken - later + piece));
     const bool forced = h < least;
     if (forced) h = least;
     const double wanted = h;
     const bool last = h >= LAND * remaining;
     if (last) h = remaining;
+    if (lagged) {
+      motor_factors(*motor, h, nodes, 5, w.factors);
+      for (Eigen::Index i = 0; i < nv; ++i) {
+        const double u = w.inputs(piece, i);
+        w.gap[i] = run.applied[i] - u;
+        w.held_term[i] = plant.coulomb[i] * w.held[i];
+        for (int n = 0; n < 5; ++n)
+          w.stage_torque[n][i] = u + w.gap[i] * w.factors(n, i) - w.held_term[i];
+      }
+    }
     w.v2 = w.v + h * (A21 * w.a1);
     integrate(plant, w.q, h * (A21 * w.v), w.stage_q);
+    at(0);
     acceleration(w, plant, data, w.stage_q, w.v2, w.a2);
     w.v3 = w.v + h * (A31 * w.a1 + A32 * w.a2);
     integrate(plant, w.q, h * (A31 * w.v + A32 * w.v2), w.stage_q);
+    at(1);
     acceleration(w, plant, data, w.stage_q, w.v3, w.a3);
     w.v4 = w.v + h * (A41 * w.a1 + A42 * w.a2 + A43 * w.a3);
     integrate(plant, w.q, h * (A41 * w.v + A42 * w.v2 + A43 * w.v3), w.stage_q);
+    at(2);
     acceleration(w, plant, data, w.stage_q, w.v4, w.a4);
     w.v5 = w.v + h * (A51 * w.a1 + A52 * w.a2 + A53 * w.a3 + A54 * w.a4);
     integrate(plant, w.q, h * (A51 * w.v + A52 * w.v2 + A53 * w.v3 + A54 * w.v4), w.stage_q);
+    at(3);
     acceleration(w, plant, data, w.stage_q, w.v5, w.a5);
     w.v6 = w.v + h * (A61 * w.a1 + A62 * w.a2 + A63 * w.a3 + A64 * w.a4 + A65 * w.a5);
     integrate(plant, w.q,
               h * (A61 * w.v + A62 * w.v2 + A63 * w.v3 + A64 * w.v4 + A65 * w.v5),
               w.stage_q);
+    at(4);
     acceleration(w, plant, data, w.stage_q, w.v6, w.a6);
     w.v_new = w.v + h * (B1 * w.a1 + B3 * w.a3 + B4 * w.a4 + B5 * w.a5 + B6 * w.a6);
     integrate(plant, w.q, h * (B1 * w.v + B3 * w.v3 + B4 * w.v4 + B5 * w.v5 + B6 * w.v6),
@@ -321,17 +437,29 @@ void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
     }
     w.q.swap(w.q_new);
     w.v.swap(w.v_new);
-    if (last) {
+    if (lagged)
+      for (Eigen::Index i = 0; i < nv; ++i) {
+        w.lagsum[i] = w.lagsum[i] + w.gap[i] * w.factors(5, i);
+        run.applied[i] = w.inputs(piece, i) + w.gap[i] * w.factors(4, i);
+      }
+    if (last && piece == later) {
       record.h = wanted > h ? std::max(wanted, proposal) : proposal;
       break;
     }
-    done = done + h;
-    h = proposal;
+    if (last) {
+      done = end;
+      ++piece;
+      motor_enter(*motor, run, w.inputs.row(piece).data());
+      h = wanted > h ? std::max(wanted, proposal) : proposal;
+    } else {
+      done = done + h;
+      h = proposal;
+    }
     bool same = true;
     for (Eigen::Index i = 0; i < nv; ++i) {
       w.held[i] = coulomb_direction(plant.smoothing, w.v[i]);
       w.e_q[i] = tau[i] - plant.coulomb[i] * w.held[i];  // scratch: the next torque
-      same = same && w.e_q[i] == w.torque[i];
+      same = same && w.e_q[i] == last_torque[i];
     }
     if (same) {
       w.a1.swap(w.a7);  // FSAL: the last stage is the next substep's first
@@ -339,6 +467,10 @@ void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
       w.torque = w.e_q;
       acceleration(w, plant, data, w.q, w.v, w.a1);
     }
+  }
+  if (motor) {
+    motor_piece_mean(*motor, w.inputs, w.mean);
+    for (Eigen::Index i = 0; i < nv; ++i) applied[i] = w.mean[i] + w.lagsum[i] / T;
   }
   long long *totals = record.totals;
   totals[1] = totals[0] == 0 ? taken : std::min(totals[1], taken);

@@ -22,6 +22,7 @@
 
 #include "body.hpp"
 #include "common.hpp"
+#include "motor.hpp"
 #include "pybind.hpp"
 
 namespace robust_ctrl_native {
@@ -49,9 +50,11 @@ inline int usable_threads(int wanted) {
 }
 
 // The instant-major logs of a batch, (T, B, n) C-contiguous float64, written
-// in place: row k + 1 of q and dq is what advance(k) integrates to.
+// in place: row k + 1 of q and dq is what advance(k) integrates to; row k of
+// tau_applied (a motor's mean applied torque, when given) too.
 struct Logs {
-  Logs(LogArray q_, LogArray dq_, LogArray tau_) : q(q_), dq(dq_), tau(tau_) {
+  Logs(LogArray q_, LogArray dq_, LogArray tau_, py::object applied_)
+      : q(q_), dq(dq_), tau(tau_) {
     const std::initializer_list<const py::array *> arrays = {&q, &dq, &tau};
     for (const py::array *a : arrays)
       if (a->ndim() != 3) throw std::invalid_argument("logs must be (T, B, n) arrays");
@@ -63,19 +66,29 @@ struct Logs {
     q_data = q.mutable_data();  // raises unless writeable
     dq_data = dq.mutable_data();
     tau_data = tau.data();
+    if (!applied_.is_none()) {
+      if (!py::isinstance<LogArray>(applied_))
+        throw std::invalid_argument("log_tau_applied must be a C-contiguous float64 array");
+      applied = applied_.cast<LogArray>();
+      if (applied.ndim() != 3 || applied.shape(0) != instants || applied.shape(1) != runs ||
+          applied.shape(2) != tau.shape(2))
+        throw std::invalid_argument("log_tau_applied must have the shape of log_tau");
+      applied_data = applied.mutable_data();
+    }
   }
-  LogArray q, dq, tau;  // references held: the buffers outlive the stepper's use
+  LogArray q, dq, tau, applied;  // references held: the buffers outlive the stepper's use
   // their data, for use without the GIL
-  double *q_data = nullptr, *dq_data = nullptr;
+  double *q_data = nullptr, *dq_data = nullptr, *applied_data = nullptr;
   const double *tau_data = nullptr;
   Eigen::Index instants = 0, runs = 0;
 };
 
-// One run's plant: its body and its friction.
+// One run's plant: its body, its friction and its motor (null: ideal).
 struct PlantModel {
   std::shared_ptr<Body> body;
   Vector viscous, coulomb;
   double smoothing = 0.0;  // 0: sgn; else the tanh velocity scale
+  std::shared_ptr<Motor> motor;
 };
 
 // What one thread needs to step one run: a BodyData per plant and the stages.
@@ -85,13 +98,20 @@ struct Workspace {
   Vector q, stage_q, v, torque, applied, a1, a2, a3, a4, v2, v3, v4;
   // the automatic step's further stages (robust_ctrl.engine.auto_step)
   Vector q_new, a5, a6, a7, v5, v6, v_new, held, e_q, e_v;
+  // a motor's: each piece's u, the lag's gap, the torque at a step's middle
+  // and end, the lag's integral, the stage torques t2 .. t6 and factors
+  Rows inputs, factors;
+  Vector gap, middle, end, lagsum, mean, held_term;
+  Vector stage_torque[5];
 };
 
-// One run's automatic-step record: the next trial step and
-// (periods, min, max, total, limit hits, rejected) substeps.
+// One run's record carried from period to period: the automatic step's next
+// trial step and (periods, min, max, total, limit hits, rejected) substeps,
+// and the state of its motor (if its plant has one).
 struct AutoRecord {
   double h = 0.0;
   long long totals[6] = {0, 0, 0, 0, 0, 0};
+  MotorRun motor;
 };
 
 class Stepper {
@@ -101,7 +121,8 @@ class Stepper {
           const std::vector<int> &plant_of_run, bool rk4, bool hold_sign, bool euclidean,
           double h, int substeps, int threads, LogArray log_q, LogArray log_dq,
           LogArray log_tau, bool auto_step, double q_tolerance, double dq_tolerance,
-          int max_substeps);
+          int max_substeps, const std::vector<std::shared_ptr<Motor>> &motors,
+          py::object log_tau_applied);
 
   int nq() const { return plants_.front().body->nq(); }
   int nv() const { return plants_.front().body->nv(); }
@@ -127,6 +148,10 @@ class Stepper {
   // any is NaN). Runs are independent, so any thread count gives the same bits.
   double advance(Eigen::Index k, double t);
 
+  // Row k's applied torque of every run with a motor, the run's last row:
+  // the mean over the period its command would start (motor_tail).
+  void finish(Eigen::Index k);
+
   // Run b alone from log row k to row k + 1 on workspace w, as advance steps
   // it (no check of k: the caller's); returns max |dq| of its row k + 1 (NaN
   // if any is NaN). Thread-safe for distinct runs on distinct workspaces.
@@ -148,8 +173,14 @@ class Stepper {
   void integrate(const PlantModel &plant, const Vector &q, const Vector &dv,
                  Vector &out) const;
 
-  // One fixed step of (w.q, w.v) in place, under w.torque.
-  void step_one(Workspace &w, const PlantModel &plant, BodyData &data) const;
+  // One fixed step h of (w.q, w.v) in place, under w.torque; with `varying`
+  // (a motor's lag), w.middle and w.end at RK4's middle and last stages.
+  void step_one(Workspace &w, const PlantModel &plant, BodyData &data, double h,
+                bool varying = false) const;
+
+  // One period of fixed steps under run b's motor (PythonPhysics._motor_period).
+  void motor_period(Workspace &w, const PlantModel &plant, BodyData &data, const double *tau,
+                    MotorRun &run, double *applied);
 
   // Run b from row k to row k + 1 on workspace w (the period's arithmetic).
   void step_run(Eigen::Index b, Eigen::Index k, Workspace &w);
@@ -171,7 +202,9 @@ class Stepper {
 
   // One control period of (w.q, w.v) in automatic substeps: auto_step.AutoStep.advance,
   // operation for operation.
-  void auto_period(Workspace &w, std::size_t p, const double *tau, AutoRecord &record) const;
+  // With a motor, its mean applied torque over the period into `applied`.
+  void auto_period(Workspace &w, std::size_t p, const double *tau, AutoRecord &record,
+                   double *applied) const;
 
   bool rk4_, hold_sign_, euclidean_;
   double h_;
