@@ -56,8 +56,9 @@ def test_save_and_load_round_trip_exactly(log, tmp_path):
         ours, theirs = getattr(log, field.name), getattr(loaded, field.name)
         if field.name in ("dof_names", "settle_time", "engine", "compiled", "substeps"):
             assert ours == theirs
+        elif ours is None:  # tau_applied of a run without a motor
+            assert theirs is None, field.name
         elif field.name == "limits":
-            assert ours is not None
             for name, array in ours.arrays().items():
                 stored = theirs.arrays()[name]
                 assert np.array_equal(array, stored), name

@@ -178,7 +178,8 @@ class AutoStep:
         hit = False
         held = self.direction(v)
         motor = self.motor
-        ends, later, inputs = (T,), 0, [tau]
+        ends: tuple[float, ...] = (T,)
+        later, inputs = 0, [tau]
         if motor is not None:
             inputs = motor.take(tau)
             motor.enter(inputs[0])

@@ -228,6 +228,7 @@ class MotorState:
         """
         timing = self.timing
         rounded = self.rounded(command)
+        applied: FloatArray
         if self.started:
             queue = np.concatenate((rounded[..., None], self.queue[..., :-1]), -1)
             applied = self.applied

@@ -218,7 +218,9 @@ class PythonPhysics:
             ]
         )
         runs = np.asarray(index)
-        self.groups = []
+        #: Per plant: its step and rows, and with a motor its runs' motor
+        #: state and fixed steps (:meth:`MotorTiming.fixed_steps`).
+        self.groups: list[tuple[Any, ...]] = []
         #: Per plant with a motor: its runs' state, fixed steps and rows.
         self.motors: list[tuple[MotorState, tuple, slice | IntArray]] = []
         for p, plant in enumerate(unique):
@@ -246,6 +248,7 @@ class PythonPhysics:
                     assert log.tau_applied is not None
                     log.tau_applied[k, b] = auto.motor_mean
             return float(np.abs(log.dq[k + 1]).max())
+        motor: list[Any]
         for steps, rows, *motor in self.groups:
             tau = log.tau[k, rows]
             q, v = log.q[k, rows], log.dq[k, rows]
@@ -399,7 +402,7 @@ class NativePhysics:
             q_tolerance=1.0 if step_tolerance is None else step_tolerance[0],
             dq_tolerance=1.0 if step_tolerance is None else step_tolerance[1],
             max_substeps=max_substeps,
-            motors=[compiled_motor(plant, step * substeps, substeps) for plant in unique],
+            motors=[compiled_motor(p, step * substeps, substeps) for p in unique],
             log_tau_applied=log.tau_applied,
         )
         # the compiled method itself, not a Python wrapper: called every period

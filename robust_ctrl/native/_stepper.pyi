@@ -40,6 +40,26 @@ class Body:
     ) -> float: ...
     def rnea(self, Q: FloatArray, V: FloatArray, A: FloatArray) -> FloatArray: ...
 
+class Motor:
+    def __init__(
+        self,
+        lag: FloatArray,
+        rate: FloatArray,
+        resolution: FloatArray,
+        whole: Sequence[int],
+        ends: Sequence[float],
+        weights: Sequence[float],
+        newer: FloatArray,
+        offsets: Sequence[float],
+        lengths: Sequence[float],
+        piece: Sequence[int],
+        half: FloatArray,
+        full: FloatArray,
+        gain: FloatArray,
+    ) -> None: ...
+    @property
+    def depth(self) -> int: ...
+
 class Stepper:
     def __init__(
         self,
@@ -61,6 +81,8 @@ class Stepper:
         q_tolerance: float = 1.0,
         dq_tolerance: float = 1.0,
         max_substeps: int = 1,
+        motors: Sequence[Motor | None] = (),
+        log_tau_applied: FloatArray | None = None,
     ) -> None: ...
     @property
     def auto_step(self) -> bool: ...
@@ -74,6 +96,7 @@ class Stepper:
     @property
     def plants(self) -> int: ...
     def advance(self, k: int, t: float) -> float: ...
+    def finish(self, k: int) -> None: ...
 
 class Group: ...
 

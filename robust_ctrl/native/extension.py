@@ -3,9 +3,10 @@
 Everything that touches the extension goes through here: whether it was
 built (:func:`native_available`), a Pinocchio model rebuilt in it
 (:func:`native_body`, :func:`model_unsupported`), the compiled plant step
-(:func:`native_stepper`) and its motors (:func:`native_motor`), the descriptors of the laws' compiled twins
-(:class:`NativeLaw`) and the compiled closed loop (:func:`compiled_loop`).
-The C++ sources are ``robust_ctrl/native/*`` (bindings, physics, loop, the
+(:func:`native_stepper`) and its motors (:func:`native_motor`), the
+descriptors of the laws' compiled twins (:class:`NativeLaw`) and the
+compiled closed loop (:func:`compiled_loop`). The C++ sources are
+``robust_ctrl/native/*`` (bindings, physics, the motor, loop, the
 law interface ``law.hpp``) and each law's twin beside its Python module
 (``robust_ctrl/controllers/<law>.hpp``), registered there under the key a
 :class:`NativeLaw` names (:func:`compiled_laws`).
