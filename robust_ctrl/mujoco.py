@@ -155,6 +155,16 @@ def mujoco_model(
     the toolkit evaluates it); gravity is ``model.gravity``. There is no
     geometry, no contact and no joint limit (the toolkit's plant has none).
 
+    A robot whose motor has a lag (``robot.motor.time_constant``) gets one
+    actuator per degree of freedom, in the robot's order: a first-order
+    filter (``dyntype="filter"``, ``dynprm[0]`` = tau_m; gain 1, so its
+    force is its activation, the applied torque tau_a) where the joint has
+    a lag, the command itself where it has none; the command is the
+    actuator's ``ctrl``. MuJoCo integrates the activation with its
+    integrator (RK4: its stages, within 1e-9 N m of the toolkit's exact
+    lag at a 1e-4 s step; Euler: to first order in step / tau_m). A transport delay or a torque resolution has no
+    MuJoCo actuator: a motor with either is refused.
+
     MuJoCo cannot take every inertia :class:`RobotModel` accepts; the twin
     changes those by amounts below any physical meaning, with the principal
     axes kept: a principal moment below :data:`MINIMUM_INERTIA` is raised to
@@ -190,8 +200,9 @@ def mujoco_model(
             ``integrator`` is not one of its names or ``timestep`` is not a
             finite number > 0.
         UnsupportedModelError: If a joint is not revolute, continuous or
-            prismatic, moves a body without mass (MuJoCo refuses one), or
-            MuJoCo's compiler refuses the twin otherwise.
+            prismatic, moves a body without mass (MuJoCo refuses one), its
+            motor has a delay or a resolution (named), or MuJoCo's compiler
+            refuses the twin otherwise.
     """
     check_type(
         "robot",
@@ -210,6 +221,7 @@ def mujoco_model(
             f"integrator must be one of {INTEGRATORS}, got {integrator!r}"
         )
     timestep = as_positive("timestep", timestep)
+    lags = _motor_lags(robot)
     model = robot.model
     spec = mj.MjSpec()
     spec.modelname = robot.name or model.name or "robot"
@@ -268,6 +280,17 @@ def mujoco_model(
             frictionloss=float(model.friction[v]) if coulomb == "frictionloss" else 0.0,
         )
         bodies[j] = body
+    for j in range(1, model.njoints) if lags is not None else ():
+        lag = float(lags[model.joints[j].idx_v])
+        actuator = spec.add_actuator(
+            name=model.names[j],
+            target=model.names[j],
+            trntype=mj.mjtTrn.mjTRN_JOINT,
+            dyntype=mj.mjtDyn.mjDYN_FILTER if lag > 0.0 else mj.mjtDyn.mjDYN_NONE,
+        )
+        actuator.dynprm[0] = lag
+        actuator.gainprm[0] = 1.0
+        actuator.gear[0] = 1.0
     try:
         return spec.compile()
     except ValueError as error:
@@ -435,6 +458,29 @@ class MujocoLog:
     step_time: float
 
 
+def _motor_lags(robot: RobotModel) -> FloatArray | None:
+    """The lag time constants of ``robot``'s motor, (nv,) in s; None without one.
+
+    Raises:
+        UnsupportedModelError: If the motor has a delay or a resolution,
+            which no MuJoCo actuator models (the field named).
+    """
+    motor = robot.motor
+    if motor is None or motor.is_ideal:
+        return None
+    for field, what in (("delay", "a transport delay"), ("resolution", "a resolution")):
+        values = getattr(motor, field)
+        if np.any(values != 0.0):
+            index = int(np.flatnonzero(values)[0])
+            raise UnsupportedModelError(
+                f"robot.motor.{field} is {values[index]!r} on "
+                f"{robot.dof_names[index]!r}: the MuJoCo twin has no actuator "
+                f"with {what} (it models a motor's lag only)"
+            )
+    assert motor.time_constant is not None
+    return motor.time_constant
+
+
 def _whole(name: str, value: float, unit: str, length: float) -> int:
     """How many ``length`` long ``unit`` steps make ``value``, both in s.
 
@@ -471,6 +517,9 @@ def run_in_mujoco(
     the problem's initial state. With the problem's RK4 and physics step it
     follows :meth:`TrackingProblem.run` to rounding; noise and delay of the
     problem's sensor are not applied (as by :meth:`TrackingProblem.online`).
+    A true robot whose motor has a lag drives the twin's filter actuators
+    (:func:`mujoco_model`), started at rest with the first command as the
+    toolkit's motor is; one with a motor delay or resolution is refused.
 
     Args:
         problem: The problem; its ``disturbance`` must be None.
@@ -579,6 +628,10 @@ def run_in_mujoco(
             t[:rows], q[:rows], dq[:rows], tau[:rows], q_ref, e, model, wall, stepping
         )
 
+    # a lagged motor's filters (mujoco_model): the command is their ctrl,
+    # started at rest with the first command (as the toolkit's motor)
+    actuated = model.nu > 0
+    filters = np.flatnonzero(model.actuator_actadr >= 0) if actuated else []
     for k in range(periods + 1):
         q[k] = twin._q(data.qpos)
         dq[k] = data.qvel[dofs]
@@ -586,10 +639,15 @@ def run_in_mujoco(
         if k == periods:
             break
         started = time.perf_counter()
+        if actuated:
+            data.ctrl[:] = tau[k]
+            if k == 0:
+                data.act[model.actuator_actadr[filters]] = tau[0][filters]
+        command = 0.0 if actuated else tau[k]
         for _ in range(substeps):
             # the Coulomb sign of the step's start, held over its RK4 stages
             direction = friction.coulomb_direction(data.qvel[dofs])
-            data.qfrc_applied[dofs] = tau[k] - held * direction
+            data.qfrc_applied[dofs] = command - held * direction
             mj.mj_step(model, data)
         stepping += time.perf_counter() - started
         # as the toolkit's simulator: NaN fails the comparison too

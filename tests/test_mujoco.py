@@ -350,3 +350,37 @@ def test_an_auto_step_problem_is_refused_without_a_timestep():
     problem = TrackingProblem.for_robot(robot, control_period=1e-3, duration=0.01)
     with pytest.raises(ConfigurationError, match="physics_step='auto'"):
         run_in_mujoco(problem, "pd")
+
+
+def test_a_lagged_motor_is_a_filter_actuator_that_follows_the_toolkit():
+    from robust_ctrl.model.motor import JointMotor
+
+    lag = np.array([3e-3, 0.0, 2e-3, 1e-3])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DesignWarning)
+        problem = TrackingProblem.for_robot(
+            load_scara(), control_period=PERIOD, duration=DURATION, physics_step=STEP
+        )
+    problem = dataclasses.replace(
+        problem, true=problem.true.with_motor(JointMotor(4, time_constant=lag))
+    )
+    model = mujoco_model(problem.true)
+    filtered = model.actuator_dyntype == mujoco.mjtDyn.mjDYN_FILTER
+    assert filtered.tolist() == [True, False, True, True]
+    assert np.array_equal(model.actuator_dynprm[:, 0], lag)
+    twin = run_in_mujoco(problem, "pd")
+    log = problem.run("pd")
+    # MuJoCo's RK4 integrates the lag the toolkit solves exactly: measured
+    # 1.9e-12 rad apart over 0.3 s (without the lag in the twin, 1.2e-4)
+    np.testing.assert_allclose(twin.e, log.e, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("field", ["delay", "resolution"])
+def test_a_motor_delay_or_resolution_is_refused_naming_it(field):
+    from robust_ctrl.model.motor import JointMotor
+
+    robot = load_scara().with_motor(JointMotor(4, **{field: [0.0, 1e-4, 0.0, 0.0]}))
+    with pytest.raises(
+        UnsupportedModelError, match=rf"robot\.motor\.{field} .* 'joint2'"
+    ):
+        mujoco_model(robot)
