@@ -162,8 +162,9 @@ def mujoco_model(
     a lag, the command itself where it has none; the command is the
     actuator's ``ctrl``. MuJoCo integrates the activation with its
     integrator (RK4: its stages, within 1e-9 N m of the toolkit's exact
-    lag at a 1e-4 s step; Euler: to first order in step / tau_m). A transport delay or a torque resolution has no
-    MuJoCo actuator: a motor with either is refused.
+    lag at a 1e-4 s step; Euler: to first order in step / tau_m). A
+    transport delay or a torque resolution has no MuJoCo actuator: a motor
+    with either is refused.
 
     MuJoCo cannot take every inertia :class:`RobotModel` accepts; the twin
     changes those by amounts below any physical meaning, with the principal
