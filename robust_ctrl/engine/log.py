@@ -151,7 +151,10 @@ class SimulationLog:
 
     @property
     def applied_torque(self) -> FloatArray:
-        """The torque the joints got, (T, nv): ``tau_applied``, else ``tau``."""
+        """The torque the joints got, in N m; ``tau_applied``, else ``tau``.
+
+        Shape (T, nv), as ``tau``.
+        """
         return self.tau if self.tau_applied is None else self.tau_applied
 
     def truncated(self, rows: int) -> SimulationLog:
