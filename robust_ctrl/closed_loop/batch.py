@@ -130,7 +130,10 @@ class Batch:
             probe = options.sensor.start(dynamics, period)
             check_encoder(probe.resolution, reference, n, period, dynamics.dof_names)
         sizes = [c.state.shape[0] for c in controllers]
-        check_memory(options, n, runs, nq, nv, sizes)
+        # a plant's motor logs its applied torque too: nv more per row
+        motors = [p.motor is not None and not p.motor.is_ideal for p in plants]
+        widths = [k + nv * m for k, m in zip(sizes, motors, strict=True)]
+        check_memory(options, n, runs, nq, nv, widths)
         if options.check_period:
             check_control_period(plants, controllers, reference, n, period)
         # every run starts from its law's initial state (the check above
@@ -146,8 +149,6 @@ class Batch:
                 f"settle_time ({settle:g} s) must not be past the end of the run "
                 f"({n * period:g} s): no instant would count as settled"
             )
-        # the motors' applied torque is logged where a plant has a motor
-        motors = [p.motor is not None and not p.motor.is_ideal for p in plants]
         every = options.record_every
         self.recorders: list[LogRecorder | SummaryRecorder] = [
             LogRecorder(n + 1, every, nq, nv, k, gamma, names, p.limits, settle, m)
@@ -310,11 +311,8 @@ class Batch:
             x[:rows, b] for x in (self.buffer.q, self.buffer.dq, self.buffer.tau)
         )
         applied = self.buffer.tau_applied
-        q_ref, dq_ref, ddq_ref = (
-            self.q_ref[:rows],
-            self.dq_ref[:rows],
-            self.ddq_ref[:rows],
-        )
+        references = (self.q_ref, self.dq_ref, self.ddq_ref)
+        q_ref, dq_ref, ddq_ref = (x[:rows] for x in references)
         self.recorders[b].take(
             self.base,
             self.times[:rows],

@@ -236,7 +236,8 @@ def check_memory(
         runs: Runs in the batch.
         nq: Configuration size.
         nv: Velocity size.
-        sizes: Each run's law state size.
+        sizes: Each run's law state size (plus nv where a motor's applied
+            torque is logged too).
 
     Raises:
         ConfigurationError: Saying how much is needed and how to need less.

@@ -13,6 +13,11 @@ with tau_c the command held over each control period, sat the effort limits
 and tau_a the torque applied to the joint. A zero entry switches its part
 off; :meth:`JointMotor.ideal` (all zeros) is the paper's motor. The armature
 (reflected rotor inertia) stays Pinocchio model data (``model.armature``).
+
+The true robot's motor is its plant's (``Plant.from_model``); both engines
+apply it between the command and the joint, the lag solved exactly and the
+motor started at rest under the first command
+(:mod:`robust_ctrl.engine.motor_step`; docs/guides/motors.md).
 """
 
 from __future__ import annotations
