@@ -218,6 +218,45 @@ def test_runs_on_their_own_plants_are_each_run_alone(paper, engine):
     assert not np.array_equal(together[0].q, together[3].q)
 
 
+@pytest.mark.parametrize("engine", ENGINES)
+def test_runs_on_plants_with_and_without_motors_are_each_run_alone(paper, engine):
+    from robust_ctrl.model.motor import JointMotor
+
+    plain = draws(paper, 2)
+    motors = [
+        None,
+        JointMotor(4, time_constant=2e-3, delay=0.4e-3),
+        JointMotor(4, delay=[0.0, 1.5e-3, 0.0, 0.2e-3], resolution=0.05),
+    ]
+    plants = [
+        Plant(p.dynamics, p.friction, effort_limit=p.effort_limit, motor=m)
+        for p in plain
+        for m in motors
+    ]
+    names = ["smc_sat", "computed_torque"] * 3
+    options = dataclasses.replace(paper.options, engine=engine)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ControlPeriodWarning)
+        together = simulate_many(
+            plants,
+            [paper.controller(n) for n in names],
+            paper.reference,
+            0.1,
+            options=options,
+        )
+        for b, (plant, name) in enumerate(zip(plants, names, strict=True)):
+            alone = simulate(
+                plant, paper.controller(name), paper.reference, 0.1, options=options
+            )
+            for field in ("q", "dq", "tau", "tau_applied"):
+                np.testing.assert_array_equal(
+                    getattr(together[b], field), getattr(alone, field)
+                )
+            assert (alone.tau_applied is None) == (plant.motor is None)
+    # a motor changes the run
+    assert not np.array_equal(together[0].q, together[1].q)
+
+
 def test_a_run_that_stops_leaves_its_batch_bit_identical(paper):
     # the second run starts faster than the divergence limit on joint 2 and
     # stops at once; the runs of the same law (and batch) go on
