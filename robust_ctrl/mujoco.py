@@ -281,7 +281,8 @@ def mujoco_model(
             frictionloss=float(model.friction[v]) if coulomb == "frictionloss" else 0.0,
         )
         bodies[j] = body
-    for j in range(1, model.njoints) if lags is not None else ():
+    for j in range(1, model.njoints if lags is not None else 1):
+        assert lags is not None
         lag = float(lags[model.joints[j].idx_v])
         actuator = spec.add_actuator(
             name=model.names[j],
@@ -632,7 +633,7 @@ def run_in_mujoco(
     # a lagged motor's filters (mujoco_model): the command is their ctrl,
     # started at rest with the first command (as the toolkit's motor)
     actuated = model.nu > 0
-    filters = np.flatnonzero(model.actuator_actadr >= 0) if actuated else []
+    filters = np.flatnonzero(model.actuator_actadr >= 0)
     for k in range(periods + 1):
         q[k] = twin._q(data.qpos)
         dq[k] = data.qvel[dofs]
