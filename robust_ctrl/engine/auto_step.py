@@ -166,7 +166,9 @@ class AutoStep:
             t: Start of the period, in s.
             q: Configuration, shape (nq,).
             v: Velocity, shape (nv,).
-            tau: Torques held over the period, shape (nv,), in N m.
+            tau: Torques held over the period, shape (nv,), in N m: the
+                command, which the plant's motor (if any) delays, rounds and
+                lags; its mean applied torque is then :attr:`motor_mean`.
 
         Returns:
             Configuration (nq,) and velocity (nv,) at t + T.

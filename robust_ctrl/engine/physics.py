@@ -179,6 +179,10 @@ class PythonPhysics:
     plant are stepped together (:class:`PlantStep`), the Coulomb sign taken
     per stage or held per step. With a ``step_tolerance`` the substeps are
     automatic (:class:`~robust_ctrl.engine.auto_step.AutoStep`), run by run.
+    A plant's motor (:mod:`robust_ctrl.engine.motor_step`) is stepped with
+    its runs: fixed steps split where a delayed command takes over, each
+    under the lag's exact torque; its mean over each period goes to the
+    logs' ``tau_applied``.
 
     Args:
         plants: The true robot of each run, shape (B,) (the same object for
