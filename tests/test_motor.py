@@ -303,3 +303,31 @@ def test_the_log_file_keeps_the_applied_torque(arms, tmp_path):
     assert np.array_equal(loaded.tau, log.tau)
     frame = log.to_dataframe()
     assert "tau_applied[joint1]" in frame.columns or "tau_applied[0]" in frame.columns
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_every_piece_of_a_period_takes_a_substep_even_at_max_substeps(arms, engine):
+    # delays whose fractions cut each period at 0.2, 0.5 and 0.7 T: four pieces
+    motor = JointMotor(4, time_constant=1e-3, delay=[0.2e-3, 0.5e-3, 0.0, 1.7e-3])
+    friction = JointFriction(np.full(4, 0.5), np.full(4, 2.0))
+    plant = Plant(RigidBodyDynamics(arms["scara"]), friction, motor=motor)
+    n = 10
+    log = BatchLog.empty(n + 1, 1, 4, 4, applied=True)
+    log.q[0], log.dq[0] = 0.1, 0.5
+    log.tau[:] = np.random.default_rng(1).uniform(-30.0, 30.0, (n + 1, 1, 4))
+    physics = make_physics(
+        plant,
+        log,
+        PERIOD,
+        1,
+        "rk4",
+        "per_step",
+        engine,
+        step_tolerance=(1e-10, 1e-8),
+        max_substeps=2,
+    )
+    for k in range(n):
+        physics.advance(k, k * PERIOD)
+    counts = physics.substep_counts(0)
+    assert counts.min == counts.max == 4
+    assert counts.limit_hits > 0
