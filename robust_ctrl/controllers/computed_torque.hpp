@@ -31,6 +31,7 @@ class ComputedTorqueLaw : public Law {
   }
 
   bool needs_nominal() const override { return true; }
+  long long nominal_calls() const override { return nominal_.calls(); }
 
  private:
   Rows kp_, kd_, viscous_, coulomb_, smoothing_;

@@ -43,6 +43,7 @@ class SMCLaw : public Law {
   }
 
   bool needs_nominal() const override { return true; }
+  long long nominal_calls() const override { return nominal_.calls(); }
 
  private:
   Rows gamma_, k_, phi_, viscous_, coulomb_, smoothing_;

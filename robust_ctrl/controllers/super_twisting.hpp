@@ -63,6 +63,7 @@ class SuperTwistingLaw : public Law {
 
   bool stateful() const override { return true; }
   bool needs_nominal() const override { return !pd_; }
+  long long nominal_calls() const override { return nominal_ ? nominal_->calls() : 0; }
 
  private:
   Rows gamma_, k1_, k2_, kp_, kd_, viscous_, coulomb_;

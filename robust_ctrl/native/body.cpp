@@ -112,8 +112,8 @@ const Vector &Body::inverse(BodyData &data, const Vector &q, const Vector &v,
   return inverse_dynamics(impl_->model, data.impl_->data, q, v, a);
 }
 
-Vector Body::integrate(const Vector &q, const Vector &dv) const {
-  return integrate_configuration(impl_->model, q, dv);
+void Body::integrate(const Vector &q, const Vector &dv, Vector &out) const {
+  integrate_configuration(impl_->model, q, dv, out);
 }
 
 void Body::difference(const double *q0, const double *q1, double *out) const {
@@ -131,6 +131,15 @@ double Body::time_aba(const Vector &q, const Vector &v, const Vector &tau, int r
   const auto start = std::chrono::steady_clock::now();
   // summed into a member, so that the calls cannot be optimised away
   for (int i = 0; i < repeats; ++i) checksum_ += forward(*data_, q, v, tau)[0];
+  const auto stop = std::chrono::steady_clock::now();
+  return std::chrono::duration<double>(stop - start).count() / repeats;
+}
+
+double Body::time_rnea(const Vector &q, const Vector &v, const Vector &a, int repeats) {
+  check_args(q, v, a, "a");
+  if (repeats < 1) throw std::invalid_argument("repeats must be >= 1");
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 0; i < repeats; ++i) checksum_ += inverse(*data_, q, v, a)[0];
   const auto stop = std::chrono::steady_clock::now();
   return std::chrono::duration<double>(stop - start).count() / repeats;
 }

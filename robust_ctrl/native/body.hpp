@@ -63,8 +63,8 @@ class Body {
   // RNEA, (nv,): valid until the next call on data.
   const Vector &inverse(BodyData &data, const Vector &q, const Vector &v,
                         const Vector &a) const;
-  // q (+) dv on the configuration manifold, (nq,).
-  Vector integrate(const Vector &q, const Vector &dv) const;
+  // q (+) dv on the configuration manifold, (nq,), into out (sized nq).
+  void integrate(const Vector &q, const Vector &dv, Vector &out) const;
   // q1 (-) q0 on the configuration manifold (pinocchio::difference): the
   // tangent (nv,) from q0 to q1 (nq,) each, into out.
   void difference(const double *q0, const double *q1, double *out) const;
@@ -76,16 +76,21 @@ class Body {
   // timed here (no Python in between): the physical floor of a step.
   double time_aba(const Vector &q, const Vector &v, const Vector &tau, int repeats);
 
+  // Seconds per RNEA call at (q, v, a), timed as time_aba: the floor of a
+  // model-based law's own Pinocchio work.
+  double time_rnea(const Vector &q, const Vector &v, const Vector &a, int repeats);
+
   // RNEA row by row: Q (B, nq), V and A (B, nv); returns (B, nv).
   Rows rnea(const Eigen::Ref<const Rows> &Q, const Eigen::Ref<const Rows> &V,
             const Eigen::Ref<const Rows> &A);
 
  private:
   friend class BodyData;
-  void check_args(const Vector &q, const Vector &v, const Vector &tau) const {
+  void check_args(const Vector &q, const Vector &v, const Vector &tau,
+                  const char *third = "tau") const {
     check_size("q", q.size(), nq_);
     check_size("v", v.size(), nv_);
-    check_size("tau", tau.size(), nv_);
+    check_size(third, tau.size(), nv_);
   }
 
   struct Impl;  // the Pinocchio model

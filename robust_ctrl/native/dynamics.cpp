@@ -19,8 +19,8 @@ const Vector &inverse_dynamics(const Model &model, Data &data, const Vector &q, 
   return pinocchio::rnea(model, data, q, v, a);
 }
 
-Vector integrate_configuration(const Model &model, const Vector &q, const Vector &dv) {
-  return pinocchio::integrate(model, q, dv);
+void integrate_configuration(const Model &model, const Vector &q, const Vector &dv, Vector &out) {
+  pinocchio::integrate(model, q, dv, out);
 }
 
 void configuration_difference(const Model &model, const double *q0, const double *q1,

@@ -79,8 +79,9 @@ const Vector &forward_dynamics(const Model &model, Data &data, const Vector &q, 
 // pinocchio::rnea: data.tau, (nv,).
 const Vector &inverse_dynamics(const Model &model, Data &data, const Vector &q, const Vector &v,
                                const Vector &a);
-// pinocchio::integrate: q (+) dv, (nq,).
-Vector integrate_configuration(const Model &model, const Vector &q, const Vector &dv);
+// pinocchio::integrate: q (+) dv, (nq,), into out (written in place, so that
+// the loop allocates nothing).
+void integrate_configuration(const Model &model, const Vector &q, const Vector &dv, Vector &out);
 // pinocchio::difference: q1 (-) q0, the tangent from q0 to q1, (nv,), into out
 // (q0 and q1 (nq,)); written in place, so that the loop allocates nothing.
 void configuration_difference(const Model &model, const double *q0, const double *q1,

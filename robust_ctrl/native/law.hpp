@@ -22,6 +22,7 @@
 //                  double dt) override;      // optional: state (nv,) in place
 //     bool stateful() const override;        // optional: it has a state (nv,)
 //     bool needs_nominal() const override;   // optional: it reads spec.nominal
+//     long long nominal_calls() const override;  // with a NominalDynamics: its calls()
 //   };
 //   REGISTER_LAW("my_law", MyLaw)            // the Python NativeLaw's kind
 //
@@ -129,6 +130,9 @@ class Law {
   virtual bool stateful() const { return false; }
   // Whether the law reads the nominal model.
   virtual bool needs_nominal() const { return false; }
+  // The Pinocchio calls (RNEA) this twin has made on the nominal model: the
+  // law's own share of a period's floor (benchmarks/speed.py).
+  virtual long long nominal_calls() const { return 0; }
 };
 
 // RNEA on the nominal model at one run's measured state, for model-based
@@ -142,13 +146,18 @@ class NominalDynamics {
   const Vector &inverse(const Point &x, const Vector &ddq) {
     q_ = Eigen::Map<const Vector>(x.q, x.nq);
     v_ = Eigen::Map<const Vector>(x.dq, x.nv);
+    ++calls_;
     return body_->inverse(data_, q_, v_, ddq);
   }
+
+  // RNEA calls made (inverse).
+  long long calls() const { return calls_; }
 
  private:
   std::shared_ptr<Body> body_;
   BodyData data_;
   Vector q_, v_;
+  long long calls_ = 0;
 };
 
 using LawFactory = std::function<std::unique_ptr<Law>(const LawSpec &)>;
@@ -158,6 +167,7 @@ using LawFactory = std::function<std::unique_ptr<Law>(const LawSpec &)>;
 struct LawEntry {
   LawFactory make;
   long long rows = 0;  // touched with the GIL held (ControlLoop::run)
+  long long nominal_calls = 0;  // its twins' RNEA calls (Law::nominal_calls), likewise
 };
 
 inline std::map<std::string, LawEntry> &law_registry() {

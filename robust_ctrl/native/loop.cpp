@@ -99,7 +99,6 @@ bool LawGroup::control(const Row &row) {
     const Point x{row.t, q, dq, row.q_d, row.dq_d, row.ddq_d, e, de, nq, nv};
     run_one(0, i, row.j, x, row.tau.row(b).data(), row.dt, row.last);
   }
-  count(1);
   return false;
 }
 
@@ -141,6 +140,8 @@ ControlLoop::ControlLoop(Stepper &stepper, std::vector<std::shared_ptr<Group>> g
     check_size("limits rows", limits_.rows(), stepper.logs().runs);
     check_size("limits columns", limits_.cols(), stepper.nv());
   }
+  python_ = static_cast<bool>(measure_);
+  for (const auto &group : groups_) python_ = python_ || !dynamic_cast<LawGroup *>(group.get());
   // a measured batch, or one with a Python callback, walks in lock: those
   // see every run at once, row by row
   if (measure_) return;
@@ -166,7 +167,6 @@ std::tuple<Eigen::Index, int, double> ControlLoop::run(Eigen::Index j0, Eigen::I
                                                        const Eigen::Ref<const Rows> &ddq_ref) {
   Logs &logs = stepper_.logs();
   const Eigen::Index runs = logs.runs, nq = stepper_.nq(), nv = stepper_.nv();
-  const RowsIn E(errors_.data(), runs, nv), DE(errors_.data() + runs * nv, runs, nv);
   if (j0 < 0 || j1 < j0 || j1 >= logs.instants)
     throw std::invalid_argument("run: rows [j0, j1) must lie in [0, T - 1)");
   for (const auto *ref : {&q_ref, &dq_ref, &ddq_ref})
@@ -185,13 +185,41 @@ std::tuple<Eigen::Index, int, double> ControlLoop::run(Eigen::Index j0, Eigen::I
       j0 = end;
     }
   }
+  Eigen::Index computed = 0;
+  const auto count = [&] {
+    for (const auto &group : groups_)
+      if (auto *laws = dynamic_cast<LawGroup *>(group.get())) laws->count(computed);
+  };
+  std::tuple<Eigen::Index, int, double> result;
+  try {
+    if (python_) {
+      result = lock_rows(j0, j1, base, q_ref, dq_ref, ddq_ref, computed);
+    } else {
+      py::gil_scoped_release release;
+      result = lock_rows(j0, j1, base, q_ref, dq_ref, ddq_ref, computed);
+    }
+  } catch (...) {  // the GIL is held again here: the rows computed still count
+    count();
+    throw;
+  }
+  count();
+  return result;
+}
+
+std::tuple<Eigen::Index, int, double> ControlLoop::lock_rows(
+    Eigen::Index j0, Eigen::Index j1, Eigen::Index base, const Eigen::Ref<const Rows> &q_ref,
+    const Eigen::Ref<const Rows> &dq_ref, const Eigen::Ref<const Rows> &ddq_ref,
+    Eigen::Index &computed) {
+  Logs &logs = stepper_.logs();
+  const Eigen::Index runs = logs.runs, nq = stepper_.nq(), nv = stepper_.nv();
+  const RowsIn E(errors_data_, runs, nv), DE(errors_data_ + runs * nv, runs, nv);
   for (Eigen::Index j = j0; j < j1; ++j) {
     const Eigen::Index k = base + j;
     const bool last = k >= n_;
     const double t = static_cast<double>(k) * period_;
-    const RowsIn Q(logs.q.data() + j * runs * nq, runs, nq);
-    const RowsIn V(logs.dq.data() + j * runs * nv, runs, nv);
-    Eigen::Map<Rows> tau(logs.tau.mutable_data() + j * runs * nv, runs, nv);
+    const RowsIn Q(logs.q_data + j * runs * nq, runs, nq);
+    const RowsIn V(logs.dq_data + j * runs * nv, runs, nv);
+    Eigen::Map<Rows> tau(tau_data_ + j * runs * nv, runs, nv);
     bool handed = false;
     if (measure_) {
       const double seen_t = measure_(j).cast<double>();
@@ -206,6 +234,7 @@ std::tuple<Eigen::Index, int, double> ControlLoop::run(Eigen::Index j0, Eigen::I
       const Row row{j, t, q_d, dq_d, ddq_ref.row(j).data(), Q, V, E, DE, tau, period_, last};
       for (auto &group : groups_) handed = group->control(row) || handed;
     }
+    ++computed;
     if (handed) return {j, static_cast<int>(Event::TORQUE), 0.0};
     if (limited_ || last) {
       if (!tau.allFinite()) return {j, static_cast<int>(Event::TORQUE), 0.0};
@@ -218,7 +247,7 @@ std::tuple<Eigen::Index, int, double> ControlLoop::run(Eigen::Index j0, Eigen::I
           }
     }
     if (last) return {j, static_cast<int>(Event::DONE), 0.0};
-    const double peak = stepper_.advance(j, t);
+    const double peak = python_ ? stepper_.advance(j, t) : stepper_.step_rows(j);
     if (!(peak <= speed_)) return {j, static_cast<int>(Event::DIVERGED), peak};
   }
   return {j1, static_cast<int>(Event::CHUNK), 0.0};
@@ -227,7 +256,7 @@ std::tuple<Eigen::Index, int, double> ControlLoop::run(Eigen::Index j0, Eigen::I
 void ControlLoop::errors(const double *q_d, const double *dq_d, const RowsIn &Q,
                          const RowsIn &V) {
   const Eigen::Index runs = Q.rows(), nv = V.cols();
-  double *E = errors_.mutable_data(), *DE = E + runs * nv;
+  double *E = errors_data_, *DE = E + runs * nv;
   for (Eigen::Index b = 0; b < runs; ++b)
     error_of(q_d, dq_d, Q.row(b).data(), V.row(b).data(), E + b * nv, DE + b * nv);
 }

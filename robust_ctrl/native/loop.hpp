@@ -55,7 +55,8 @@ class Group {
   virtual void check(const Stepper &stepper, Eigen::Index runs, Eigen::Index instants) const = 0;
   // Torques of this group's runs at `row`, their states logged and (unless
   // last) advanced by dt. True when the Python loop must take the rest of
-  // the row (a Python law stopped a run: the batch's groups change).
+  // the row (a Python law stopped a run: the batch's groups change). A
+  // LawGroup's runs without the GIL (ControlLoop::run counts its rows).
   virtual bool control(const Row &row) = 0;
 };
 
@@ -103,9 +104,14 @@ class LawGroup : public Group {
   void save();
   void restore();
 
-  // `instants` rows of every run counted as computed (law_rows()).
+  // `instants` rows of every run counted as computed (law_rows()), and the
+  // twins' RNEA calls since the last count (nominal_calls()). GIL held.
   void count(long long instants) {
     entry_.rows += instants * static_cast<long long>(runs_.size());
+    long long calls = 0;
+    for (const auto &law : laws_) calls += law->nominal_calls();
+    entry_.nominal_calls += calls - nominal_counted_;
+    nominal_counted_ = calls;
   }
 
  private:
@@ -118,6 +124,7 @@ class LawGroup : public Group {
   double *state_data_ = nullptr, *log_data_ = nullptr;
   std::vector<double> saved_;
   std::shared_ptr<Body> nominal_;
+  long long nominal_counted_ = 0;  // of the twins' nominal_calls(), what count() has added
 };
 
 class ControlLoop {
@@ -146,6 +153,16 @@ class ControlLoop {
                                             const Eigen::Ref<const Rows> &ddq_ref);
 
  private:
+  // run's rows j0 .. j1 - 1 in lock, every run at each row; `computed` counts
+  // the rows whose torques the groups computed. With the GIL released
+  // unless a row calls Python (python_).
+  std::tuple<Eigen::Index, int, double> lock_rows(Eigen::Index j0, Eigen::Index j1,
+                                                  Eigen::Index base,
+                                                  const Eigen::Ref<const Rows> &q_ref,
+                                                  const Eigen::Ref<const Rows> &dq_ref,
+                                                  const Eigen::Ref<const Rows> &ddq_ref,
+                                                  Eigen::Index &computed);
+
   // Walks rows j0 .. j1 - 1 (all before the last instant) with each thread
   // taking a run through WALK_UNIT rows at a time, no meeting per row (the
   // runs of an all-compiled batch are independent); true when no run met
@@ -180,6 +197,9 @@ class ControlLoop {
   LogArray errors_;  // the row's E and DE, (2, B, nv): computed once per instant
   double *errors_data_ = nullptr, *tau_data_ = nullptr;  // for use without the GIL
   bool limited_ = false;
+  // whether a row calls Python (a measure, a callback group): the lock's rows
+  // then hold the GIL, released only around the physics
+  bool python_ = true;
   double speed_, period_;
   Eigen::Index n_;
   // run b's law group and its index there (null group: no law computes it);

@@ -30,6 +30,14 @@ PYBIND11_MODULE(_stepper, m) {
         return rows;
       },
       "Run-instants each compiled law has computed in this process, by key.");
+  m.def(
+      "nominal_calls",
+      [] {
+        std::map<std::string, long long> calls;
+        for (const auto &entry : law_registry()) calls[entry.first] = entry.second.nominal_calls;
+        return calls;
+      },
+      "RNEA calls each compiled law has made on its nominal model in this process, by key.");
   py::class_<Body, std::shared_ptr<Body>>(m, "Body")
       .def(py::init<const std::vector<std::string> &, const std::vector<int> &,
                     const std::vector<Vector3> &, const std::vector<Matrix3> &,
@@ -43,6 +51,8 @@ PYBIND11_MODULE(_stepper, m) {
       .def_property_readonly("nv", &Body::nv)
       .def("aba", &Body::aba, py::arg("q"), py::arg("v"), py::arg("tau"))
       .def("time_aba", &Body::time_aba, py::arg("q"), py::arg("v"), py::arg("tau"),
+           py::arg("repeats"), py::call_guard<py::gil_scoped_release>())
+      .def("time_rnea", &Body::time_rnea, py::arg("q"), py::arg("v"), py::arg("a"),
            py::arg("repeats"), py::call_guard<py::gil_scoped_release>())
       .def("rnea", &Body::rnea, py::arg("Q"), py::arg("V"), py::arg("A"));
   py::class_<Stepper>(m, "Stepper")
@@ -59,6 +69,7 @@ PYBIND11_MODULE(_stepper, m) {
       .def_property_readonly("nq", &Stepper::nq)
       .def_property_readonly("auto_step", &Stepper::auto_step)
       .def("substep_totals", &Stepper::substep_totals, py::arg("run"))
+      .def("aba_calls", &Stepper::aba_calls, py::arg("run"))
       .def_property_readonly("nv", &Stepper::nv)
       .def_property_readonly("threads", &Stepper::threads)
       .def_property_readonly("plants", &Stepper::plants)

@@ -102,36 +102,38 @@ double Stepper::advance(Eigen::Index k, double t) {
   if (k < 0 || k + 1 >= logs_.instants)
     throw std::invalid_argument("advance: k = " + std::to_string(k) + " outside [0, " +
                                 std::to_string(logs_.instants - 1) + ")");
+  py::gil_scoped_release release;
+  return step_rows(k);
+}
+
+double Stepper::step_rows(Eigen::Index k) {
   const Eigen::Index runs = logs_.runs, nv = this->nv();
-  const RowsIn V_next(logs_.dq.data() + (k + 1) * runs * nv, runs, nv);
+  const auto run = [&](Eigen::Index b, Workspace &w) { step_run(b, k, w); };
+  const int threads = usable_threads(static_cast<int>(std::min<Eigen::Index>(threads_, runs)));
+  if (threads > 1) {
+#ifdef _OPENMP
+    if (auto_step_) {
+      // runs take their own substeps: hand them out one at a time
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
+      for (Eigen::Index b = 0; b < runs; ++b) run(b, spaces_[omp_get_thread_num()]);
+    } else {
+#pragma omp parallel for num_threads(threads) schedule(static)
+      for (Eigen::Index b = 0; b < runs; ++b) run(b, spaces_[omp_get_thread_num()]);
+    }
+#endif
+  } else {
+    // no OpenMP construct at all: see usable_threads
+    for (Eigen::Index b = 0; b < runs; ++b) run(b, spaces_[0]);
+  }
+  const double *V_next = logs_.dq_data + (k + 1) * runs * nv;
   double peak = 0.0;
   bool not_a_number = false;
-  {
-    py::gil_scoped_release release;
-    const auto run = [&](Eigen::Index b, Workspace &w) { step_run(b, k, w); };
-    const int threads = usable_threads(static_cast<int>(std::min<Eigen::Index>(threads_, runs)));
-    if (threads > 1) {
-#ifdef _OPENMP
-      if (auto_step_) {
-        // runs take their own substeps: hand them out one at a time
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
-        for (Eigen::Index b = 0; b < runs; ++b) run(b, spaces_[omp_get_thread_num()]);
-      } else {
-#pragma omp parallel for num_threads(threads) schedule(static)
-        for (Eigen::Index b = 0; b < runs; ++b) run(b, spaces_[omp_get_thread_num()]);
-      }
-#endif
-    } else {
-      // no OpenMP construct at all: see usable_threads
-      for (Eigen::Index b = 0; b < runs; ++b) run(b, spaces_[0]);
-    }
-    for (Eigen::Index i = 0; i < V_next.size(); ++i) {
-      const double speed = std::abs(V_next.data()[i]);
-      if (std::isnan(speed))
-        not_a_number = true;
-      else if (speed > peak)
-        peak = speed;
-    }
+  for (Eigen::Index i = 0; i < runs * nv; ++i) {
+    const double speed = std::abs(V_next[i]);
+    if (std::isnan(speed))
+      not_a_number = true;
+    else if (speed > peak)
+      peak = speed;
   }
   return not_a_number ? std::numeric_limits<double>::quiet_NaN() : peak;
 }
@@ -140,6 +142,7 @@ void Stepper::step_run(Eigen::Index b, Eigen::Index k, Workspace &w) {
   const Eigen::Index runs = logs_.runs, nq = this->nq(), nv = this->nv();
   const auto p = static_cast<std::size_t>(plant_of_run_[static_cast<std::size_t>(b)]);
   const double *tau = logs_.tau_data + (k * runs + b) * nv;
+  const long long calls = w.aba_calls;
   w.q = Eigen::Map<const Vector>(logs_.q_data + (k * runs + b) * nq, nq);
   w.v = Eigen::Map<const Vector>(logs_.dq_data + (k * runs + b) * nv, nv);
   if (auto_step_) {
@@ -152,6 +155,7 @@ void Stepper::step_run(Eigen::Index b, Eigen::Index k, Workspace &w) {
   }
   Eigen::Map<Vector>(logs_.q_data + ((k + 1) * runs + b) * nq, nq) = w.q;
   Eigen::Map<Vector>(logs_.dq_data + ((k + 1) * runs + b) * nv, nv) = w.v;
+  records_[static_cast<std::size_t>(b)].aba_calls += w.aba_calls - calls;
 }
 
 double Stepper::advance_run(Eigen::Index b, Eigen::Index k, Workspace &w) {
@@ -166,14 +170,7 @@ void Stepper::acceleration(Workspace &w, const PlantModel &plant, BodyData &data
     for (Eigen::Index i = 0; i < v.size(); ++i)
       w.applied[i] -= plant.coulomb[i] * coulomb_direction(plant.smoothing, v[i]);
   out = plant.body->forward(data, q, v, w.applied);
-}
-
-void Stepper::integrate(const PlantModel &plant, const Vector &q, const Vector &dv,
-                        Vector &out) const {
-  if (euclidean_)
-    out = q + dv;
-  else
-    out = plant.body->integrate(q, dv);
+  ++w.aba_calls;
 }
 
 void Stepper::step_one(Workspace &w, const PlantModel &plant, BodyData &data) const {

@@ -85,13 +85,17 @@ struct Workspace {
   Vector q, stage_q, v, torque, applied, a1, a2, a3, a4, v2, v3, v4;
   // the automatic step's further stages (robust_ctrl.engine.auto_step)
   Vector q_new, a5, a6, a7, v5, v6, v_new, held, e_q, e_v;
+  // ABA calls made on this workspace (Stepper::step_run gives each run its share)
+  long long aba_calls = 0;
 };
 
 // One run's automatic-step record: the next trial step and
-// (periods, min, max, total, limit hits, rejected) substeps.
+// (periods, min, max, total, limit hits, rejected) substeps; and, at any
+// step, the ABA calls its physics made (rejected substeps included).
 struct AutoRecord {
   double h = 0.0;
   long long totals[6] = {0, 0, 0, 0, 0, 0};
+  long long aba_calls = 0;
 };
 
 class Stepper {
@@ -122,10 +126,20 @@ class Stepper {
     return std::vector<long long>(r.totals, r.totals + 6);
   }
 
+  // ABA calls run b's physics has made (every stage of every substep tried).
+  long long aba_calls(Eigen::Index b) const {
+    if (b < 0 || b >= logs_.runs) throw std::invalid_argument("aba_calls: run out of range");
+    return records_[static_cast<std::size_t>(b)].aba_calls;
+  }
+
   // Integrates every run from log row k to row k + 1 (substeps fixed steps
   // under the held torques of row k); returns max |dq| of row k + 1 (NaN if
   // any is NaN). Runs are independent, so any thread count gives the same bits.
   double advance(Eigen::Index k, double t);
+
+  // advance's work, without its check of k and with the GIL as the caller
+  // holds it: the compiled loop, which releases the GIL once for its rows.
+  double step_rows(Eigen::Index k);
 
   // Run b alone from log row k to row k + 1 on workspace w, as advance steps
   // it (no check of k: the caller's); returns max |dq| of its row k + 1 (NaN
@@ -145,8 +159,19 @@ class Stepper {
   void acceleration(Workspace &w, const PlantModel &plant, BodyData &data,
                     const Vector &q, const Vector &v, Vector &out) const;
 
-  void integrate(const PlantModel &plant, const Vector &q, const Vector &dv,
-                 Vector &out) const;
+  // q (+) dv into out; dv an Eigen expression, evaluated once, into no temporary.
+  template <typename Tangent>
+  void integrate(const PlantModel &plant, const Vector &q, const Eigen::MatrixBase<Tangent> &dv,
+                 Vector &out) const {
+    if (euclidean_) {
+      out = q + dv;
+      return;
+    }
+    // one per thread (runs on OpenMP threads share a plant): sized at its first use
+    thread_local Vector tangent;
+    tangent = dv;
+    plant.body->integrate(q, tangent, out);
+  }
 
   // One fixed step of (w.q, w.v) in place, under w.torque.
   void step_one(Workspace &w, const PlantModel &plant, BodyData &data) const;
