@@ -257,6 +257,78 @@ def test_the_engines_agree_on_a_period_of_every_joint_kind(arms, name):
     assert np.array_equal(ends["python"][1], ends["native"][1])
 
 
+def aba_calls_of(
+    plant: Plant, robot: RobotModel, engine: str, monkeypatch, push: float = 0.5
+):
+    """ABA calls of 6 automatic periods from rest under gravity + ``push`` N m.
+
+    The Python engine's are counted at ``pin.aba`` itself, the compiled
+    one's by its stepper. Returns (calls, substep counts).
+    """
+    periods = 6
+    log = BatchLog.empty(periods + 1, 1, robot.nq, robot.nv)
+    q = pin.neutral(robot.model)
+    gravity = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), q)
+    log.q[0, 0], log.dq[0, 0] = q, 0.0
+    log.tau[:, 0] = gravity + push
+    calls = [0]
+    aba = pin.aba
+
+    def counted(*arguments):
+        calls[0] += 1
+        return aba(*arguments)
+
+    physics = make_physics(
+        plant, log, PERIOD, 1, "rk4", "per_step", engine, step_tolerance=(Q_TOL, DQ_TOL)
+    )
+    with monkeypatch.context() as patch:
+        patch.setattr(pin, "aba", counted)
+        for k in range(periods):
+            physics.advance(k, k * PERIOD)
+    counts = physics.substep_counts(0)
+    if engine == "native":
+        assert calls[0] == 0
+        calls[0] = physics.stepper.aba_calls(0)
+    return calls[0], counts
+
+
+@native
+def test_the_aba_calls_counted_are_those_dormand_prince_makes(arms, monkeypatch):
+    robot = arms["scara"]
+    # frictionless, the held torque never changes: first same as last, so a
+    # period costs its first stage and six stages per substep tried
+    calls, counts = aba_calls_of(
+        plant_of(robot, 0.0), robot, "native", monkeypatch, push=300.0
+    )
+    substeps = round(counts.mean * counts.periods)
+    assert counts.rejected > 0 and substeps > counts.periods
+    assert calls == counts.periods + 6 * (substeps + counts.rejected)
+    # with Coulomb friction a sign change refreshes the first stage: more
+    # calls than that, as many as the Python engine makes at pin.aba
+    plant = plant_of(robot, 2.0)
+    calls, counts = aba_calls_of(plant, robot, "native", monkeypatch)
+    python, python_counts = aba_calls_of(plant, robot, "python", monkeypatch)
+    assert counts == python_counts
+    substeps = round(counts.mean * counts.periods)
+    assert calls > counts.periods + 6 * (substeps + counts.rejected)
+    assert calls == python
+
+
+@native
+def test_a_fixed_step_counts_its_stages(arms):
+    robot = arms["ur5"]
+    for integrator, stages in (("rk4", 4), ("semi_implicit_euler", 1)):
+        log = BatchLog.empty(4, 2, robot.nq, robot.nv)
+        log.q[0] = pin.neutral(robot.model)
+        log.dq[0], log.tau[:] = 0.0, 1.0
+        physics = make_physics(
+            plant_of(robot, 2.0), log, PERIOD / 5, 5, integrator, "per_step", "native"
+        )
+        for k in range(3):
+            physics.advance(k, k * PERIOD)
+        assert physics.stepper.aba_calls(1) == 3 * 5 * stages
+
+
 @native
 def test_a_native_batch_spreads_over_the_usable_cores(arms):
     robot = arms["scara"]

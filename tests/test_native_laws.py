@@ -5,7 +5,9 @@ gains once (``Controller.GAINS``); the extension registers the twin under that
 key (``REGISTER_LAW`` in the law's ``.hpp``), takes the declared gains by name
 and refuses one it does not read. The counter the extension keeps per twin
 (run-instants computed, :func:`robust_ctrl.native.law_rows`) tells whether a
-run's law ran compiled, with no timing involved.
+run's law ran compiled, with no timing involved; another
+(:func:`robust_ctrl.native.nominal_calls`) counts the RNEA calls a twin makes
+on its nominal model.
 """
 
 import warnings
@@ -25,6 +27,7 @@ from robust_ctrl.native.extension import (
     compiled_loop,
     law_rows,
     native_available,
+    nominal_calls,
 )
 from robust_ctrl.paper.scenario import PaperScenario
 
@@ -83,18 +86,46 @@ def test_each_declared_twin_runs_in_the_compiled_loop(paper, name):
     assert law_rows()[key] - before == runs * (n + 1)
 
 
-def test_the_python_engine_leaves_the_counters_alone(paper):
-    before = law_rows()
+#: The laws whose torque takes one RNEA on the nominal model per instant:
+#: computed torque, SMC's equivalent control u_eq (eq. 23), and the
+#: super-twisting law's u_0 on the model-based reading (the PD reading is
+#: model-free, eq. 26).
+MODEL_BASED = {"smc_sgn", "smc_sat", "computed_torque", "super_twisting"}
+
+
+@pytest.mark.parametrize("name", COMPILED)
+def test_a_model_based_twin_makes_one_nominal_rnea_per_instant(paper, name):
+    key = twin_of(name)
+    runs = 2
+    before = nominal_calls()[key]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         simulate_many(
             paper.plant(),
-            [paper.controller("pd_smc")],
+            [paper.controller(name) for _ in range(runs)],
+            paper.reference,
+            paper.duration,
+            options=paper.options.replace(engine="native", threads=1),
+        )
+    n = instants_of(paper.duration, paper.options.control_period)
+    expected = runs * (n + 1) if name in MODEL_BASED else 0
+    assert nominal_calls()[key] - before == expected
+
+
+def test_the_python_engine_leaves_the_counters_alone(paper):
+    before = law_rows()
+    calls = nominal_calls()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        simulate_many(
+            paper.plant(),
+            [paper.controller("smc_sgn")],
             paper.reference,
             paper.duration,
             options=paper.options.replace(engine="python"),
         )
     assert law_rows() == before
+    assert nominal_calls() == calls
 
 
 @pytest.mark.parametrize("name", COMPILED)

@@ -17,6 +17,7 @@ from robust_ctrl.native.extension import (
     model_unsupported,
     native_available,
     native_body,
+    nominal_calls,
 )
 
 __all__ = [
@@ -27,4 +28,5 @@ __all__ = [
     "model_unsupported",
     "native_available",
     "native_body",
+    "nominal_calls",
 ]

@@ -73,6 +73,18 @@ def law_rows() -> dict[str, int]:
     return {} if _stepper is None else dict(_stepper.law_rows())
 
 
+def nominal_calls() -> dict[str, int]:
+    """RNEA calls each compiled twin has made on its nominal model, by key.
+
+    A count, as :func:`law_rows`: the model-based laws' own Pinocchio work
+    (computed torque, SMC's equivalent control: one call per run-instant),
+    which a period's floor adds to its physics' ABA calls
+    (``Stepper.aba_calls``, ``benchmarks/speed.py``). Empty when the
+    extension was not built.
+    """
+    return {} if _stepper is None else dict(_stepper.nominal_calls())
+
+
 def model_unsupported(model: pin.Model) -> str | None:
     """Why the compiled engine cannot rebuild ``model``, or None when it can."""
     if _stepper is None:
@@ -97,7 +109,7 @@ def native_body(model: pin.Model) -> Any:
     Its ``rnea(Q, V, A)`` evaluates RNEA on a batch of rows, (B, n) each,
     in one call; its ``aba(q, v, tau)`` is frictionless ABA and
     ``time_aba(q, v, tau, repeats)`` the seconds one such call takes, timed
-    inside the extension.
+    inside the extension (``time_rnea(q, v, a, repeats)`` likewise for RNEA).
 
     Raises:
         ConfigurationError: If the engine was not built or cannot rebuild a
@@ -130,7 +142,9 @@ def native_stepper(**arguments: Any) -> Any:
 
     Called by :class:`robust_ctrl.engine.physics.NativePhysics`, which documents
     and checks the arguments; it holds the batch's logs and its ``advance``
-    is called every control period.
+    is called every control period. Its ``aba_calls(run)`` counts the ABA
+    calls a run's physics has made (every stage of every substep tried,
+    rejected ones included).
     """
     return _stepper.Stepper(**arguments)
 
