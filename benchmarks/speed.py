@@ -4,30 +4,36 @@
                                [--skip-drake] [--only-compiled-loop]
                                [--only-drake] [--json PATH]
 
+Run it with the checkout first on the path (``PYTHONPATH=.``, or from an
+install of it): as a script, its own folder comes first, not the current one.
 Both physics engines run side by side: ``python`` (numpy around ``pin.aba``)
 and ``native`` (the compiled ``robust_ctrl.native._stepper``), after a check that
 they give the same trajectory.
 
 1. One closed-loop step against the bare ``pin.aba`` calls it makes, and
    the same without the controller's own Python work.
-2. Every registered controller (10) on one plant: sequential, batched row
-   by row, through ``pin.abaInParallel``, natively on one and two threads.
+2. Every registered controller (``CONTROLLER_NAMES``) on one plant:
+   sequential, batched row by row, through ``pin.abaInParallel``, natively
+   on one and two threads.
 3. MuJoCo (``pip install 'robust_ctrl[mujoco]'``) stepping the twin of the
    true arm (:func:`robust_ctrl.mujoco.run_in_mujoco`) with the same Python
    controller through ``OnlineController`` and RK4 at the same step, checked
    to follow the same trajectory before it is timed. Its time is MuJoCo's
    stepping plus the law's own compute + advance (the whole loop through
    ``OnlineController``, whose per-call checks cost more, printed beside).
-4. Campaign throughput (64 draws x the 10 controllers, tasks of 16 draws) on 1
-   and 2 worker processes and through Dask, and a worker's peak memory.
+4. Campaign throughput (64 draws x every registered controller, tasks of 16
+   draws) on 1 and 2 worker processes and through Dask, and a worker's peak
+   memory.
 5. The whole IAE benchmark against the bare ABA calls it needs: its
    simulations, and the ``robust-ctrl benchmark`` command end to end.
-6. The compiled loop against its physical limit: one run's cost per
-   run-step (set-up included) over four ABA calls timed inside the
-   extension (``Body.time_aba``, no Python in between), on the SCARA and
-   on UR5; and a mixed batch (9 built-in laws + 1 user law in Python)
-   against the all-built-in batch. ``--only-compiled-loop`` runs this
-   section alone (about a minute).
+6. The compiled loop per RK4 step against its physical limit, four ABA
+   calls timed inside the extension (``Body.time_aba``, no Python in
+   between), on the SCARA and on the UR5: the time one run spends in the
+   compiled loop (``SlicedLoop.seconds``) per step, and beside it the whole
+   run's (set-up, the reference's sampling and the recording in); and a
+   mixed batch (every built-in law but PID + 1 user law in Python) against
+   the all-built-in batch. ``--only-compiled-loop`` runs this section alone
+   (about a minute).
 7. Per simulated second on example-robot-data's UR5 (computed torque, kp
    100, kd 20, 0.1 sin t on every joint, 1 kHz, no friction, the same
    URDF): Drake's ``InverseDynamicsController`` on its continuous plant
@@ -35,30 +41,44 @@ they give the same trajectory.
    1 ms discrete plant, when ``pydrake`` is importable (the ``bench``
    extra); ours with ``physics_step="auto"``, fixed RK4 1e-4 s and
    semi-implicit Euler 1e-3 s; each trajectory's max difference from a
-   fixed 1e-5 s RK4 run; and an 8-run batch against eight single calls.
-   Beside the UR5, as figures: the Kinova Jaco2 (three continuous joints,
-   about its neutral pose) on the same law and reference, automatic and
-   fixed RK4 1e-4 s steps, and its automatic step's cost over the UR5's.
-   ``--only-drake`` runs this section alone, ``--skip-drake`` skips it.
+   fixed 1e-5 s RK4 run; an 8-run batch against eight single calls; and
+   the automatic step's cost per period against its floor, for computed
+   torque and SMC (sgn, gamma 5, k 2 N m): the ABA calls its physics made
+   (``Stepper.aba_calls``, rejected substeps included) and the law's RNEA
+   calls (:func:`robust_ctrl.native.nominal_calls`), each at its C++ time
+   (``Body.time_aba``, ``Body.time_rnea``). Beside the UR5, as figures: the
+   Kinova Jaco2 (three continuous joints, about its neutral pose) on the
+   same law and reference, automatic and fixed RK4 1e-4 s steps, and its
+   automatic step's cost over the UR5's.
+8. Section 7's 8-run batch against eight single calls while a child process
+   spins on core 0 (pinned there), the way other work holds a core of a
+   shared machine. ``--only-drake`` runs sections 7 and 8 alone,
+   ``--skip-drake`` skips them.
 
-Timings are the best of a few repeats; the machine is shared and noisy, so
-only ratios measured in the same run are meaningful. Each target of the speed
-work is printed beside its figure: met or not, and by how much.
+Targets are the median of ``MEDIAN_OF`` (5) timings, other figures the best
+of ``REPEATS`` (3); the machine is shared and noisy, so only ratios measured
+in the same run are meaningful. Each target of the speed work is printed
+beside its figure: met or not, and by how much; the last line gives the
+script's wall time and the sections that ran above the load limit.
 
 ``--json PATH`` (checked before anything is timed) writes::
 
     {"conditions": {...}, "aba_call_s": s, "checks": {...},
      "ratios": {NAME: {"value": x, "aba_call_s": s or null}, ...},
      "figures": {NAME: x, ...},
-     "targets": [{"name", "value", "limit", "comparison", "met"}, ...]}
+     "targets": [{"name", "value", "limit", "comparison", "met", "section"}, ...]}
 
-where ``aba_call_s`` of a ratio is the bare ``pin.aba`` call time taken
-around that timing (the mean of just before and just after; null for a ratio
-of two of our own timings). ``conditions.load_average_1_min`` is the
-machine's load at the start and at the end, ``conditions.sections`` each
-section's before and after it: a section that ran with the load above
-``LOAD_LIMIT`` (1.5) is run once more and its second figures kept
-(``reruns`` 1), rather than failing; its load is reported either way.
+where ``aba_call_s`` of a ratio is the bare ABA call time taken around that
+timing (the mean of just before and just after; from Python for sections 1
+to 5, in C++ for 6 and 7; null for a ratio of two of our own timings).
+``conditions.load_average_1_min`` is the machine's load at the start and at
+the end, ``conditions.sections`` each section's before and after it: a
+section that ran with the load above ``LOAD_LIMIT`` (1.5) is run once more
+and its second figures kept (``reruns`` 1, the first run's load as
+``first_run``), rather than failing; its load is reported either way, and
+``conditions.sections_above_load_limit`` lists the sections whose kept run
+was still above it (section 8 always is: its own spinning child). Each
+target names its ``section``. ``conditions.wall_time_s`` is the script's.
 ``<law>`` is ``pd``, ``adaptive_additive`` or ``smc_sgn``, ``<engine>``
 ``python`` or ``native``. The ratios:
 
@@ -66,56 +86,76 @@ section's before and after it: a section that ran with the load above
   its 4 bare ABA calls (natively the law runs compiled, in the loop);
   ``closed_loop_own_work_removed.<law>.python`` the same less the
   controller's own numpy compute + advance.
-- ``eight_controllers.<row>``: per run-step over 4 ABA calls, ``<row>`` one of
+- ``every_controller.<row>``: per run-step over 4 ABA calls, ``<row>`` one of
   ``sequential_native``, ``batched_python_rows``,
   ``batched_python_aba_in_parallel``, ``batched_native_1_thread``,
   ``batched_native_2_threads``.
 - ``mujoco.ours_over_mujoco.<engine>``: our wall time over MuJoCo's.
 - ``campaign.per_run_step.1_worker``: one worker's wall time per run-step
   (pool start-up and each draw's set-up included) over 4 ABA calls, for a
-  campaign of 64 draws x the 10 controllers x ``--duration`` in tasks of 16
+  campaign of 64 draws x every controller x ``--duration`` in tasks of 16
   draws; ``campaign.2_over_1_workers``: throughput of 2 workers over 1;
   ``campaign.dask_over_1_worker``: a 2-worker Dask LocalCluster over 1 worker.
-- ``iae_benchmark.simulations.<engine>``: the benchmark's 10 runs of 6 s over
-  their bare ABA calls; ``iae_benchmark.command``: ``robust-ctrl benchmark``
-  end to end, timed as a subprocess, over the same ABA calls.
+- ``iae_benchmark.simulations.<engine>``: the benchmark's runs of 6 s (one
+  per controller) over their bare ABA calls; ``iae_benchmark.command``:
+  ``robust-ctrl benchmark`` end to end, timed as a subprocess, over the same
+  ABA calls.
 - ``closed_loop.<robot>.<law>.vs_cpp_aba`` (``<robot>`` ``scara`` or
-  ``ur5``): one native run's wall time per run-step, set-up included, over
-  four C++ ABA calls timed in the extension; ``mixed_batch.vs_builtin``: the
-  wall time of 9 built-in laws + 1 Python law over that of the 10 built-in
-  laws, both batched on the native engine.
+  ``ur5``): one native run's time in the compiled loop per RK4 step over
+  four C++ ABA calls timed in the extension (the whole run's, set-up in, is
+  the figure ``<name>.whole_run``); ``mixed_batch.vs_builtin``: the wall
+  time of the built-in laws but PID + 1 Python law over that of every
+  built-in law, both batched on the native engine.
+- ``per_simulated_second.ur5.vs_drake_discrete`` and ``.auto_vs_fixed``:
+  the automatic step's wall time per simulated second over Drake's discrete
+  plant's and over our fixed RK4 1e-4 s step's;
+  ``batch.ur5.8_runs_vs_8_calls`` (``.busy_core``: section 8's) an 8-run
+  batch over eight single calls.
+- ``per_period.ur5.auto.<ur5 law>.over_floor`` (``<ur5 law>``
+  ``computed_torque`` or ``smc_sgn``): the whole run's wall time per period
+  over its floor, less 1; the floor's parts are figures of the same stem
+  (``.aba_calls`` and ``.rnea_calls`` per period, ``.cpp_aba_us``,
+  ``.cpp_rnea_us``, ``.floor_us``, ``.wall_us``, ``.loop_us``: the compiled
+  loop's share, and ``.loop_over_floor``).
 
-The figures: ``campaign.draws_per_s.1_worker``, ``campaign.draws_per_s.2_workers``,
-``campaign.draws_per_s.dask``, ``campaign.worker_peak_rss_mib`` (peak
-resident set of the worker of a one-worker campaign of one task, 16 draws x
-10 controllers x 6 s, metrics only, run from a fresh interpreter, from
-``resource.getrusage(RUSAGE_CHILDREN)``) and
-``campaign.parent_peak_rss_mib`` (that interpreter's own). The checks:
+The figures also hold ``campaign.draws_per_s.1_worker``,
+``campaign.draws_per_s.2_workers``, ``campaign.draws_per_s.dask``,
+``campaign.worker_peak_rss_mib`` (peak resident set of the worker of a
+one-worker campaign of one task, 16 draws x every controller x 6 s, metrics
+only, run from a fresh interpreter, from
+``resource.getrusage(RUSAGE_CHILDREN)``), ``campaign.parent_peak_rss_mib``
+(that interpreter's own), the milliseconds per simulated second of section
+7's rows (``per_simulated_second.ur5.ms.<row>``, and the Kinova's
+``per_simulated_second.kinova.ms.<row>``), and the Kinova's automatic step
+over the UR5's (``per_simulated_second.kinova_over_ur5.auto``) and over its
+fixed step (``per_simulated_second.kinova.auto_vs_fixed``). The checks:
 ``engines_max_q_gap_rad`` and ``mujoco_max_q_gap_rad``.
 
 Targets: ``closed_loop.<law>.native`` <= 2.0, ``iae_benchmark.simulations.native``
 <= 1.5, ``iae_benchmark.command`` <= 1.7, ``campaign.per_run_step.1_worker``
 <= 1.0, ``campaign.2_over_1_workers`` >= 1.9, ``campaign.dask_over_1_worker``
->= 1.8, ``campaign.worker_peak_rss_mib`` <= 300 and
+>= 1.8, ``campaign.worker_peak_rss_mib`` <= 300,
 ``mujoco.ours_over_mujoco.native`` <= 1.0,
-``closed_loop.<robot>.pd.vs_cpp_aba`` and ``.adaptive_additive.`` <= 1.3,
-``.smc_sgn.`` <= 1.45 (SMC also pays a nominal RNEA per period) and
-``mixed_batch.vs_builtin`` <= 1.5. The Python engine's ratios of the same
-names (``.python``) are figures, kept in ``figures`` beside ``ratios`` and
-outside the target list: it is the fallback, not held to these. A target
-whose section was skipped (or whose optional dependency is missing) has
-``value`` and ``met`` null.
+``closed_loop.<robot>.pd.vs_cpp_aba`` and ``.adaptive_additive.`` <= 1.15,
+``.smc_sgn.`` <= 1.25 (SMC also pays a nominal RNEA per period),
+``mixed_batch.vs_builtin`` <= 1.5,
+``per_simulated_second.ur5.vs_drake_discrete`` <= 0.4, ``.auto_vs_fixed``
+<= 0.3, ``batch.ur5.8_runs_vs_8_calls`` <= 0.6 (``.busy_core`` <= 1.0) and
+``per_period.ur5.auto.<ur5 law>.over_floor`` <= 0.15. The Python engine's
+ratios of the same names (``.python``) are figures, kept in ``figures``
+beside ``ratios`` and outside the target list: it is the fallback, not held
+to these. A target whose section was skipped (or whose optional dependency
+is missing) has ``value`` and ``met`` null.
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
 import dataclasses
 import json
-import math
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import time
@@ -123,14 +163,22 @@ import warnings
 
 import numpy as np
 import pinocchio as pin
+from speed_record import (
+    LOAD_LIMIT,
+    MEDIAN_OF,
+    REPEATS,
+    Record,
+    best_of,
+    measured,
+)
+from speed_ur5 import busy_section, drake_section
 
 from robust_ctrl.campaign.montecarlo import run_campaign
+from robust_ctrl.closed_loop.batch import Batch
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.closed_loop.simulation import simulate_many
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import Controller, TrackingState
-from robust_ctrl.engine.options import RunOptions
-from robust_ctrl.engine.physics import usable_cores
 from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model.dynamics import RigidBodyDynamics
 from robust_ctrl.model.plant import Plant
@@ -141,7 +189,6 @@ from robust_ctrl.native import extension as native
 from robust_ctrl.outputs import atomic_write, check_output_file
 from robust_ctrl.paper.scenario import PaperScenario
 
-REPEATS = 3
 #: Draws of the throughput campaign: two tasks of TASK_DRAWS per worker, so
 #: that pool start-up is amortised and two workers share the work evenly.
 DRAWS = 64
@@ -150,106 +197,11 @@ TASK_DRAWS = 16
 #: Duration of the runs whose worker memory is measured, in s (the paper's).
 MEMORY_DURATION = 6.0
 LAWS = ("pd", "adaptive_additive", "smc_sgn")
-#: Targets of the compiled loop over four C++ ABA calls, per law.
-VS_CPP_ABA = {"pd": 1.3, "adaptive_additive": 1.3, "smc_sgn": 1.45}
+#: Targets of the compiled loop per RK4 step over four C++ ABA calls, per law
+#: (issue 31, item 3; SMC also pays a nominal RNEA per period).
+VS_CPP_ABA = {"pd": 1.15, "adaptive_additive": 1.15, "smc_sgn": 1.25}
 #: Calls of one C++ ABA timing (inside the extension).
-CPP_ABA_CALLS = 200_000
-
-
-class Record:
-    """The ratios, figures and targets of one run, printed and kept for JSON."""
-
-    def __init__(self) -> None:
-        self.ratios: dict[str, dict[str, float | None]] = {}
-        self.figures: dict[str, float] = {}
-        self.targets: list[dict] = []
-        #: per section: the 1-minute load before and after it, and its reruns
-        self.loads: dict[str, dict[str, float]] = {}
-
-    def ratio(self, name: str, value: float, aba: float | None) -> float:
-        self.ratios[name] = {"value": value, "aba_call_s": aba}
-        return value
-
-    def target(
-        self, name: str, value: float | None, limit: float | None, comparison: str
-    ) -> str:
-        """Record a target; returns its verdict for the printed line."""
-        if value is None or limit is None:
-            met = None
-            verdict = "skipped" if value is None else "no limit"
-        else:
-            met = value <= limit if comparison == "<=" else value >= limit
-            margin = abs(value / limit - 1.0) * 100.0
-            side = "under" if value < limit else "over"
-            verdict = (
-                f"target {comparison} {limit:g}: {'met' if met else 'NOT met'}, "
-                f"{margin:.0f}% {side} the limit"
-            )
-        self.targets.append(
-            {
-                "name": name,
-                "value": value,
-                "limit": limit,
-                "comparison": comparison,
-                "met": met,
-            }
-        )
-        return verdict
-
-    def engine_target(
-        self, engine: str, name: str, value: float | None, limit: float, comparison: str
-    ) -> str:
-        """A target of the native engine; the Python engine's value is a figure.
-
-        The Python engine is the fallback, not held to the speed targets: its
-        ratio is kept among the figures (when measured), outside the targets.
-        """
-        if engine != "python":
-            return self.target(name, value, limit, comparison)
-        if value is None:
-            return "skipped"
-        self.figures[name] = value
-        return "a figure: the Python engine has no target"
-
-
-#: The 1-minute load average above which a section's figures are not trusted:
-#: the section is run once more (and its load reported either way).
-LOAD_LIMIT = 1.5
-
-
-def measured(record: Record, name: str, section, skipped: bool = False) -> None:
-    """Run ``section()``; once more if the load was above LOAD_LIMIT around it.
-
-    The second run's ratios, figures and targets replace the first's; the
-    load before and after the run kept is in ``record.loads[name]``. A
-    ``skipped`` section only records its targets as skipped: no load.
-    """
-    if skipped:
-        section()
-        return
-    for attempt in range(2):
-        mark = len(record.targets)
-        before = os.getloadavg()[0]
-        section()
-        after = os.getloadavg()[0]
-        record.loads[name] = {"before": before, "after": after, "reruns": attempt}
-        if max(before, after) <= LOAD_LIMIT or attempt == 1:
-            break
-        print(
-            f"  (load {before:.2f} -> {after:.2f}, above {LOAD_LIMIT:g}: "
-            f"section {name!r} once more)"
-        )
-        del record.targets[mark:]
-    print(f"  (load {before:.2f} before, {after:.2f} after)")
-
-
-def best_of(function, repeats: int = REPEATS) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return min(times)
+CPP_ABA_CALLS = 20_000
 
 
 def aba_call_time(model: pin.Model, calls: int = 20000) -> float:
@@ -406,274 +358,6 @@ def campaign_section(args, record: Record, model: pin.Model) -> None:
     )
 
 
-# --- 7. Per simulated second on the UR5, against Drake -----------------------
-
-#: The Drake comparison's case (issue 22): UR5, computed torque, 1 kHz.
-UR5_KP, UR5_KD = 100.0, 20.0
-UR5_AMPLITUDE = 0.1
-UR5_PERIOD = 1e-3
-#: Trajectory tolerance of the automatic step against the 1e-5 s RK4 run, rad.
-UR5_ACCURACY = 1e-8
-#: Runs of the batch-against-calls timing.
-UR5_BATCH = 8
-
-
-def ur5_urdf() -> str:
-    """example-robot-data's UR5 URDF without its geometry (Drake needs no meshes)."""
-    import re
-
-    from example_robot_data.robots_loader import UR5Loader
-
-    with open(UR5Loader().df_path, encoding="utf-8") as handle:
-        text = handle.read()
-    return re.sub(r"<(visual|collision)\b.*?</\1>", "", text, flags=re.DOTALL)
-
-
-def drake_run(urdf: str, duration: float, time_step: float, logged: bool = True):
-    """Drake's InverseDynamicsController on the UR5; returns (q log, wall s).
-
-    ``time_step`` 0 is Drake's continuous plant under the default integrator
-    (the controller evaluated at every stage); > 0 its discrete plant, the
-    controller sampled once per step. With ``logged`` q is logged every
-    control period (which makes the continuous integrator stop there, so
-    it is timed unlogged, the q log then None).
-    """
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import MultibodyPlant
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.controllers import InverseDynamicsController
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import LogVectorOutput, Multiplexer, Sine
-
-    def arm(step: float) -> MultibodyPlant:
-        plant = MultibodyPlant(time_step=step)
-        Parser(plant).AddModelsFromString(urdf, "urdf")
-        plant.Finalize()
-        return plant
-
-    builder = DiagramBuilder()
-    plant = builder.AddSystem(arm(time_step))
-    nv = plant.num_velocities()
-    control = builder.AddSystem(
-        InverseDynamicsController(
-            arm(0.0),
-            kp=np.full(nv, UR5_KP),
-            ki=np.zeros(nv),
-            kd=np.full(nv, UR5_KD),
-            has_reference_acceleration=True,
-        )
-    )
-    sine = builder.AddSystem(
-        Sine(np.full(nv, UR5_AMPLITUDE), np.ones(nv), np.zeros(nv))
-    )
-    desired = builder.AddSystem(Multiplexer([nv, nv]))
-    builder.Connect(sine.get_output_port(0), desired.get_input_port(0))
-    builder.Connect(sine.get_output_port(1), desired.get_input_port(1))
-    builder.Connect(desired.get_output_port(0), control.get_input_port_desired_state())
-    builder.Connect(
-        sine.get_output_port(2), control.get_input_port_desired_acceleration()
-    )
-    builder.Connect(
-        plant.get_state_output_port(), control.get_input_port_estimated_state()
-    )
-    builder.Connect(control.get_output_port_control(), plant.get_actuation_input_port())
-    logger = (
-        LogVectorOutput(plant.get_state_output_port(), builder, UR5_PERIOD)
-        if logged
-        else None
-    )
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    plant.SetPositionsAndVelocities(
-        plant.GetMyMutableContextFromRoot(context),
-        np.concatenate([np.zeros(nv), np.full(nv, UR5_AMPLITUDE)]),
-    )
-    simulator.Initialize()
-    start = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    wall = time.perf_counter() - start
-    if logger is None:
-        return None, wall
-    return logger.FindLog(context).data()[:nv].T, wall
-
-
-def ur5_problem(duration: float, arm: str = "ur5"):
-    """Ours on the same case: the UR5, computed torque, 0.1 sin t, no friction.
-
-    ``arm`` another example-robot-data arm on the same law and reference
-    (about its neutral pose: the Kinova's continuous joints are (cos, sin)).
-    """
-    from robust_ctrl.controllers.computed_torque import ComputedTorqueController
-    from robust_ctrl.model.nominal import NominalModel
-    from robust_ctrl.reference.joint_space import Sinusoid
-
-    robot = RobotModel.from_example_robot_data(arm)
-    nv = robot.nv
-    plant = Plant(RigidBodyDynamics(robot))
-    law = ComputedTorqueController(
-        NominalModel(robot), np.full(nv, UR5_KP), np.full(nv, UR5_KD)
-    )
-    if robot.nq == nv:
-        reference = Sinusoid(np.zeros(robot.nq), np.full(nv, UR5_AMPLITUDE))
-    else:
-        reference = Sinusoid(
-            pin.neutral(robot.model), np.full(nv, UR5_AMPLITUDE), model=robot.model
-        )
-    return plant, law, reference
-
-
-def ours_ur5(
-    duration: float, runs: int = 1, calls: int = 1, arm: str = "ur5", **options
-):
-    """Our run on ``arm`` (``runs`` laws batched, ``calls`` times); (q log, wall s)."""
-    plant, law, reference = ur5_problem(duration, arm)
-    laws = [copy.deepcopy(law) for _ in range(runs)]
-
-    def once():
-        return simulate_many(
-            plant,
-            laws,
-            reference,
-            duration,
-            options=RunOptions(
-                control_period=UR5_PERIOD, check_period=False, **options
-            ),
-        )
-
-    for _ in range(calls - 1):
-        once()
-    start = time.perf_counter()
-    outcome = once()
-    wall = time.perf_counter() - start
-    return outcome[0].q, wall
-
-
-def drake_section(args, record: Record) -> None:
-    """UR5 per simulated second: Drake, our automatic and fixed steps."""
-    names = (
-        "per_simulated_second.ur5.vs_drake_discrete",
-        "per_simulated_second.ur5.auto_vs_fixed",
-        "batch.ur5.8_runs_vs_8_calls",
-    )
-    limits = (0.4, 0.3, 0.6)
-    print(
-        "\n7. UR5, computed torque (kp 100, kd 20) on 0.1 sin t, 1 kHz, no "
-        f"friction, {args.duration:g} s: per simulated second"
-    )
-    if not native.native_available():
-        print("  native engine not built: skipped")
-        for name, limit in zip(names, limits, strict=True):
-            record.target(name, None, limit, "<=")
-        return
-    duration = args.duration
-    reference, _ = ours_ur5(duration, physics_step=1e-5)
-    rows: dict[str, tuple[float, float]] = {}
-
-    def timed(label: str, run, unlogged=None) -> None:
-        """Best of REPEATS of ``unlogged`` (else ``run``); the gap from ``run``."""
-        log, wall = run()
-        walls = [wall] if unlogged is None else []
-        for _ in range(REPEATS - len(walls)):
-            walls.append((unlogged or run)()[1])
-        gap = float(np.abs(log - reference).max())
-        rows[label] = (min(walls) / duration, gap)
-
-    try:
-        import pydrake  # noqa: F401
-
-        have_drake = True
-    except ImportError:
-        have_drake = False
-        print(
-            "  pydrake not importable (pip install 'robust_ctrl[bench]'): Drake skipped"
-        )
-    if have_drake:
-        urdf = ur5_urdf()
-        for label, step in (
-            ("Drake, continuous plant (default integrator)", 0.0),
-            ("Drake, discrete plant 1 ms", UR5_PERIOD),
-        ):
-            timed(
-                label,
-                lambda s=step: drake_run(urdf, duration, s),
-                lambda s=step: drake_run(urdf, duration, s, logged=False),
-            )
-    timed("ours, auto step", lambda: ours_ur5(duration, physics_step="auto"))
-    timed("ours, RK4 1e-4 s", lambda: ours_ur5(duration, physics_step=1e-4))
-    timed(
-        "ours, semi-implicit Euler 1e-3 s",
-        lambda: ours_ur5(duration, integrator="semi_implicit_euler"),
-    )
-    for label, (per_second, gap) in rows.items():
-        print(
-            f"  {label:<46}{per_second * 1e3:7.1f} ms per simulated s, "
-            f"max |q - q(RK4 1e-5 s)| = {gap:.1e} rad"
-        )
-        record.figures[f"per_simulated_second.ur5.ms.{label}"] = per_second * 1e3
-    kinova_section(duration, rows["ours, auto step"][0], record)
-    auto, auto_gap = rows["ours, auto step"]
-    accurate = auto_gap <= UR5_ACCURACY
-    if not accurate:
-        print(f"  auto step off the reference by more than {UR5_ACCURACY:g} rad")
-    discrete = rows.get("Drake, discrete plant 1 ms")
-    value = None
-    if discrete is not None:
-        value = (
-            record.ratio(names[0], auto / discrete[0], None) if accurate else math.inf
-        )
-    print(
-        f"  auto / Drake discrete = {'n/a' if value is None else f'{value:.2f}'} "
-        f"({record.target(names[0], value, limits[0], '<=')})"
-    )
-    fixed = record.ratio(names[1], auto / rows["ours, RK4 1e-4 s"][0], None)
-    value = fixed if accurate else math.inf
-    print(
-        f"  auto / fixed 1e-4 s = {fixed:.2f} "
-        f"({record.target(names[1], value, limits[1], '<=')})"
-    )
-    _, batch = ours_ur5(duration, runs=UR5_BATCH, calls=REPEATS, physics_step="auto")
-    calls = min(
-        sum(ours_ur5(duration, physics_step="auto")[1] for _ in range(UR5_BATCH))
-        for _ in range(REPEATS)
-    )
-    ratio = record.ratio(names[2], batch / calls, None)
-    print(
-        f"  {UR5_BATCH} runs as one batch ({usable_cores()} cores) / "
-        f"{UR5_BATCH} single calls = {ratio:.2f} "
-        f"({record.target(names[2], ratio, limits[2], '<=')})"
-    )
-
-
-def kinova_section(duration: float, ur5_auto: float, record: Record) -> None:
-    """The Kinova (3 continuous joints) on section 7's case, beside the UR5."""
-    reference, _ = ours_ur5(duration, arm="kinova", physics_step=1e-5)
-    per_second = {}
-    for label, step in (("auto step", "auto"), ("RK4 1e-4 s", 1e-4)):
-        log, wall = ours_ur5(duration, arm="kinova", physics_step=step)
-        walls = [wall] + [
-            ours_ur5(duration, arm="kinova", physics_step=step)[1]
-            for _ in range(REPEATS - 1)
-        ]
-        per_second[label] = min(walls) / duration
-        gap = float(np.abs(log - reference).max())
-        print(
-            f"  {'Kinova, ours, ' + label:<46}{per_second[label] * 1e3:7.1f} ms per "
-            f"simulated s, max |q - q(RK4 1e-5 s)| = {gap:.1e} rad"
-        )
-        record.figures[f"per_simulated_second.kinova.ms.ours, {label}"] = (
-            per_second[label] * 1e3
-        )
-    ratio = per_second["auto step"] / ur5_auto
-    record.figures["per_simulated_second.kinova_over_ur5.auto"] = ratio
-    fixed = per_second["auto step"] / per_second["RK4 1e-4 s"]
-    record.figures["per_simulated_second.kinova.auto_vs_fixed"] = fixed
-    print(
-        f"  Kinova / UR5 per simulated second, auto step = {ratio:.2f}; "
-        f"Kinova auto / fixed 1e-4 s = {fixed:.2f} (figures)"
-    )
-
-
 class UserPD(Controller):
     """A user's own law (no batch, so no compiled twin): PD plus a tanh term."""
 
@@ -689,17 +373,57 @@ class UserPD(Controller):
         return np.diag(np.full(self.nv, 60.0))
 
 
-def cpp_aba_call_time(problem: TrackingProblem) -> float:
-    """Seconds per frictionless ABA call of the true arm, timed in C++."""
+def loop_and_run(problem: TrackingProblem, law: str) -> dict[str, list[float]]:
+    """MEDIAN_OF native runs of ``law``, each over four C++ ABA calls per step.
+
+    The run is ``problem.run_many([law])`` on one thread, its batch built here
+    so that the time spent in its compiled loop (``SlicedLoop.seconds``:
+    without the reference's sampling and the recording around it) can be read.
+    Each run's ratio takes the C++ ABA call time measured just before and
+    just after it: a shared machine's speed drifts within seconds.
+
+    Returns:
+        ``"loop"`` and ``"whole_run"`` ratios, one per run, and ``"aba"``,
+        the ABA call times, in s.
+    """
+    steps = round(problem.duration / problem.physics_step)
+    cpp_aba = cpp_aba_timer(problem)
+    out: dict[str, list[float]] = {"loop": [], "whole_run": [], "aba": []}
+    for _ in range(MEDIAN_OF):
+        before = cpp_aba()
+        start = time.perf_counter()
+        plant, laws = problem.closed_loops([law])
+        batch = Batch(
+            plant,
+            laws,
+            problem.reference,
+            problem.duration,
+            problem.q0,
+            problem.dq0,
+            problem.options.replace(engine="native", threads=1),
+        )
+        batch.run()
+        wall = time.perf_counter() - start
+        aba = 0.5 * (before + cpp_aba())
+        out["loop"].append(batch.loop.seconds / steps / (4 * aba))
+        out["whole_run"].append(wall / steps / (4 * aba))
+        out["aba"].append(aba)
+    return out
+
+
+def cpp_aba_timer(problem: TrackingProblem):
+    """A function: seconds per frictionless ABA call of the true arm, timed in C++."""
     body = native.native_body(problem.true.model)
     r = problem.reference.sample(0.1)
     tau = problem.nominal_model().inverse_dynamics(r.q, r.dq, r.ddq)
-    return min(body.time_aba(r.q, r.dq, tau, CPP_ABA_CALLS) for _ in range(REPEATS))
+    return lambda: min(
+        body.time_aba(r.q, r.dq, tau, CPP_ABA_CALLS) for _ in range(REPEATS)
+    )
 
 
 def compiled_loop_section(args, record: Record) -> None:
     """Section 6: the compiled loop against C++ ABA, and a mixed batch."""
-    print("\n6. The compiled loop against four C++ ABA calls (one run, set-up in)")
+    print("\n6. The compiled loop per RK4 step against four C++ ABA calls (one run)")
     if not native.native_available():
         for robot in ("scara", "ur5"):
             for law, limit in VS_CPP_ABA.items():
@@ -719,17 +443,20 @@ def compiled_loop_section(args, record: Record) -> None:
         ),
     }
     for robot, problem in problems.items():
-        steps = round(problem.duration / problem.physics_step)
         for law, limit in VS_CPP_ABA.items():
-            aba = cpp_aba_call_time(problem)
-            wall = run_with(problem, [law], "native", 1)
-            aba = 0.5 * (aba + cpp_aba_call_time(problem))
+            runs = loop_and_run(problem, law)
+            aba = statistics.median(runs["aba"])
             key = f"closed_loop.{robot}.{law}.vs_cpp_aba"
-            ratio = record.ratio(key, wall / steps / (4 * aba), aba)
+            ratio = record.ratio(key, statistics.median(runs["loop"]), aba)
+            low = record.figures[f"{key}.min"] = min(runs["loop"])
+            whole = record.figures[f"{key}.whole_run"] = statistics.median(
+                runs["whole_run"]
+            )
             print(
-                f"  {robot:<6}{law:<18}{wall / steps * 1e6:6.2f} µs/step, C++ ABA "
-                f"{aba * 1e6:.3f} µs: {ratio:.2f}x "
-                f"({record.target(key, ratio, limit, '<=')})"
+                f"  {robot:<6}{law:<18}{ratio * 4 * aba * 1e6:6.2f} µs/step, C++ ABA "
+                f"{aba * 1e6:.3f} µs: {ratio:.2f}x, min {low:.2f}x "
+                f"({record.target(key, ratio, limit, '<=')}); the whole run, "
+                f"set-up and recording in: {whole:.2f}x"
             )
     problem = problems["scara"]
     built_in = list(CONTROLLER_NAMES)
@@ -769,7 +496,9 @@ def main() -> None:
     parser.add_argument("--skip-campaign", action="store_true")
     parser.add_argument("--skip-drake", action="store_true")
     parser.add_argument(
-        "--only-drake", action="store_true", help="run section 7 alone (Drake)"
+        "--only-drake",
+        action="store_true",
+        help="run sections 7 and 8 alone (Drake, the UR5's floor, a busy core)",
     )
     parser.add_argument(
         "--only-compiled-loop",
@@ -793,15 +522,26 @@ def main() -> None:
     checks: dict[str, float] = {}
     # a shared machine's other work makes every ratio noisy: say how busy
     load_before = os.getloadavg()[0]
+    started = time.perf_counter()
     aba_first = None
     if args.only_drake:
-        measured(record, "7. Drake", lambda: drake_section(args, record))
+        ur5_sections(args, record)
     elif args.only_compiled_loop:
         measured(
             record, "6. compiled loop", lambda: compiled_loop_section(args, record)
         )
     else:
         aba_first = all_sections(args, record, checks, engines)
+    wall = time.perf_counter() - started
+    loaded = sorted(
+        name
+        for name, load in record.loads.items()
+        if max(load["before"], load["after"]) > LOAD_LIMIT
+    )
+    print(
+        f"\n{wall / 60:.1f} min; sections run above load {LOAD_LIMIT:g}: "
+        f"{', '.join(loaded) or 'none'}"
+    )
     if json_path is not None:
         document = {
             "conditions": {
@@ -809,6 +549,10 @@ def main() -> None:
                 "engines": list(engines),
                 "campaign_draws": DRAWS,
                 "repeats": REPEATS,
+                "median_of": MEDIAN_OF,
+                "wall_time_s": wall,
+                "load_limit": LOAD_LIMIT,
+                "sections_above_load_limit": loaded,
                 "python": platform.python_version(),
                 "pinocchio": pin.__version__,
                 "cpus": os.cpu_count(),
@@ -830,7 +574,7 @@ def main() -> None:
 
 
 def all_sections(args, record: Record, checks: dict, engines) -> float:
-    """Sections 1 to 7; returns the first bare pin.aba call time, in s."""
+    """Sections 1 to 8; returns the first bare pin.aba call time, in s."""
     scenario = PaperScenario(duration=args.duration)
     problem = scenario.problem()
     steps = round(args.duration / problem.physics_step)
@@ -922,7 +666,7 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
         for key, wall in rows.items():
             if wall is not None:
                 ratio = record.ratio(
-                    f"eight_controllers.{key}", wall / per / (4 * aba), aba
+                    f"every_controller.{key}", wall / per / (4 * aba), aba
                 )
                 print(
                     f"  {labels[key]:<36}{wall / per * 1e6:6.1f} µs = "
@@ -1030,11 +774,24 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
             ("per_simulated_second.ur5.vs_drake_discrete", 0.4),
             ("per_simulated_second.ur5.auto_vs_fixed", 0.3),
             ("batch.ur5.8_runs_vs_8_calls", 0.6),
+            ("per_period.ur5.auto.computed_torque.over_floor", 0.15),
+            ("per_period.ur5.auto.smc_sgn.over_floor", 0.15),
+            ("batch.ur5.8_runs_vs_8_calls.busy_core", 1.0),
         ):
             record.target(name, None, limit, "<=")
     else:
-        measured(record, "7. Drake", lambda: drake_section(args, record))
+        ur5_sections(args, record)
     return aba_first
+
+
+def ur5_sections(args, record: Record) -> None:
+    """Sections 7 and 8 (speed_ur5.py): the UR5 and Kinova, a busy core last.
+
+    Section 8's spinning child raises the load it runs under: it runs last,
+    so that no other section's load reading carries it.
+    """
+    measured(record, "7. Drake", lambda: drake_section(args, record))
+    measured(record, "8. busy core", lambda: busy_section(args, record), busy=True)
 
 
 if __name__ == "__main__":

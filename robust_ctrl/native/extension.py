@@ -262,11 +262,17 @@ class SlicedLoop:
 
     Args:
         loop: The extension's ``ControlLoop``.
+
+    Attributes:
+        seconds: Wall time spent in the extension's ``run`` so far, in s:
+            the compiled loop alone, without the Python around it (the
+            reference's sampling, the logs' recording; benchmarks/speed.py).
     """
 
     def __init__(self, loop: Any) -> None:
         self._loop = loop
         self._rows = 16
+        self.seconds = 0.0
 
     def run(
         self,
@@ -287,9 +293,10 @@ class SlicedLoop:
             stop = min(j1, j + self._rows)
             started = time.perf_counter()
             j, event, peak = self._loop.run(j, stop, base, q_ref, dq_ref, ddq_ref)
+            elapsed = time.perf_counter() - started
+            self.seconds += elapsed
             if event != CHUNK_WALKED or j >= j1:
                 return j, event, peak
-            elapsed = time.perf_counter() - started
             wanted = self._rows * SLICE_SECONDS / max(elapsed, 1e-9)
             self._rows = max(1, min(2 * self._rows, int(wanted)))
 
