@@ -55,8 +55,8 @@ they give the same trajectory.
    shared machine. ``--only-drake`` runs sections 7 and 8 alone,
    ``--skip-drake`` skips them.
 
-Targets are the median of ``MEDIAN_OF`` (5) timings, other figures the best
-of ``REPEATS`` (3); the machine is shared and noisy, so only ratios measured
+Targets are the median of ``MEDIAN_OF`` (5) timings (those of issue 31) or
+the best of ``REPEATS`` (3), the Python engine's figures one timing; the machine is shared and noisy, so only ratios measured
 in the same run are meaningful. Each target of the speed work is printed
 beside its figure: met or not, and by how much; the last line gives the
 script's wall time and the sections that ran above the load limit.
@@ -72,10 +72,11 @@ where ``aba_call_s`` of a ratio is the bare ABA call time taken around that
 timing (the mean of just before and just after; from Python for sections 1
 to 5, in C++ for 6 and 7; null for a ratio of two of our own timings).
 ``conditions.load_average_1_min`` is the machine's load at the start and at
-the end, ``conditions.sections`` each section's before and after it: a
-section that ran with the load above ``LOAD_LIMIT`` (1.5) is run once more
-and its second figures kept (``reruns`` 1, the first run's load as
-``first_run``), rather than failing; its load is reported either way, and
+the end, ``conditions.sections`` each section's before and after it and its
+wall time (``seconds``): a section that ran with the load above
+``LOAD_LIMIT`` (1.5) is run once more and its second figures kept
+(``reruns`` 1, the first run's load and time as ``first_run``), rather
+than failing; its load is reported either way, and
 ``conditions.sections_above_load_limit`` lists the sections whose kept run
 was still above it (section 8 always is: its own spinning child). Each
 target names its ``section``. ``conditions.wall_time_s`` is the script's.
@@ -242,10 +243,18 @@ def controller_work(problem, name: str, steps: int) -> float:
     return best_of(loop) / steps
 
 
+#: Timings of a Python-engine figure (it has no target): one, the slowest runs.
+PYTHON_REPEATS = 1
+
+
 def run_with(problem, names, engine: str, threads: int | None = None):
-    """Wall time of ``problem.run_many(names)`` on an engine (and thread count)."""
+    """Wall time of ``problem.run_many(names)`` on an engine (and thread count).
+
+    The best of REPEATS natively, one run on the Python engine (a figure).
+    """
     staged = dataclasses.replace(problem, engine=engine, threads=threads)
-    return best_of(lambda: staged.run_many(names))
+    repeats = PYTHON_REPEATS if engine == "python" else REPEATS
+    return best_of(lambda: staged.run_many(names), repeats)
 
 
 #: Runs a one-worker campaign in a fresh interpreter; prints the peak RSS
@@ -650,7 +659,8 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
                 q0=problem.q0,
                 dq0=problem.dq0,
                 engine="python",
-            )
+            ),
+            PYTHON_REPEATS,
         )
         if "native" in engines:
             rows["batched_native_1_thread"] = run_with(problem, names, "native", 1)

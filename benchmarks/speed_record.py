@@ -88,8 +88,8 @@ def measured(
     """Run ``section()``; once more if the load was above LOAD_LIMIT around it.
 
     The second run's ratios, figures and targets replace the first's; the
-    load before and after the run kept is in ``record.loads[name]`` (the
-    first run's too, when it was run again). A ``skipped`` section only
+    load before and after the run kept and its wall time in s are in
+    ``record.loads[name]`` (the first run's too, when it was run again). A ``skipped`` section only
     records its targets as skipped: no load. A ``busy`` section loads the
     machine itself (a spinning child): its load is reported, never a reason
     to run it again.
@@ -103,21 +103,28 @@ def measured(
     for attempt in range(2):
         mark = len(record.targets)
         before = os.getloadavg()[0]
+        start = time.perf_counter()
         section()
+        seconds = time.perf_counter() - start
         after = os.getloadavg()[0]
-        record.loads[name] = {"before": before, "after": after, "reruns": attempt}
+        record.loads[name] = {
+            "before": before,
+            "after": after,
+            "reruns": attempt,
+            "seconds": seconds,
+        }
         if first is not None:
             record.loads[name]["first_run"] = first
         if busy or max(before, after) <= LOAD_LIMIT or attempt == 1:
             break
-        first = {"before": before, "after": after}
+        first = {"before": before, "after": after, "seconds": seconds}
         print(
             f"  (load {before:.2f} -> {after:.2f}, above {LOAD_LIMIT:g}: "
             f"section {name!r} once more)"
         )
         del record.targets[mark:]
     record.section = None
-    print(f"  (load {before:.2f} before, {after:.2f} after)")
+    print(f"  (load {before:.2f} before, {after:.2f} after; {seconds:.0f} s)")
 
 
 def timings(function, repeats: int) -> list[float]:
