@@ -13,6 +13,9 @@ import os
 import statistics
 import time
 
+import numpy as np
+import pinocchio as pin
+
 #: Timings a figure without a target is the best of.
 REPEATS = 3
 #: Timings a target is the median of.
@@ -143,3 +146,26 @@ def best_of(function, repeats: int = REPEATS) -> float:
 
 def median_of(function, repeats: int = MEDIAN_OF) -> float:
     return statistics.median(timings(function, repeats))
+
+
+def aba_call_time(model: pin.Model, calls: int = 20000) -> float:
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    q, v, tau = rng.uniform(-1, 1, (3, model.nv))
+
+    def loop():
+        for _ in range(calls):
+            pin.aba(model, data, q, v, tau)
+
+    return best_of(loop) / calls
+
+
+def against_aba(model: pin.Model, timed):
+    """(result of ``timed()``, bare ABA time measured just before and after).
+
+    The machine's speed drifts by tens of percent over minutes, so each
+    ratio gets its own baseline, taken around the timing it divides.
+    """
+    before = aba_call_time(model)
+    result = timed()
+    return result, 0.5 * (before + aba_call_time(model))
