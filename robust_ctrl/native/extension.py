@@ -74,6 +74,18 @@ def law_rows() -> dict[str, int]:
     return {} if _stepper is None else dict(_stepper.law_rows())
 
 
+def nominal_calls() -> dict[str, int]:
+    """RNEA calls each compiled twin has made on its nominal model, by key.
+
+    A count, as :func:`law_rows`: the model-based laws' own Pinocchio work
+    (computed torque, SMC's equivalent control: one call per run-instant),
+    which a period's floor adds to its physics' ABA calls
+    (``Stepper.aba_calls``, ``benchmarks/speed.py``). Empty when the
+    extension was not built.
+    """
+    return {} if _stepper is None else dict(_stepper.nominal_calls())
+
+
 def model_unsupported(model: pin.Model) -> str | None:
     """Why the compiled engine cannot rebuild ``model``, or None when it can."""
     if _stepper is None:
@@ -98,7 +110,7 @@ def native_body(model: pin.Model) -> Any:
     Its ``rnea(Q, V, A)`` evaluates RNEA on a batch of rows, (B, n) each,
     in one call; its ``aba(q, v, tau)`` is frictionless ABA and
     ``time_aba(q, v, tau, repeats)`` the seconds one such call takes, timed
-    inside the extension.
+    inside the extension (``time_rnea(q, v, a, repeats)`` likewise for RNEA).
 
     Raises:
         ConfigurationError: If the engine was not built or cannot rebuild a
@@ -144,7 +156,9 @@ def native_stepper(**arguments: Any) -> Any:
 
     Called by :class:`robust_ctrl.engine.physics.NativePhysics`, which documents
     and checks the arguments; it holds the batch's logs and its ``advance``
-    is called every control period.
+    is called every control period. Its ``aba_calls(run)`` counts the ABA
+    calls a run's physics has made (every stage of every substep tried,
+    rejected ones included).
     """
     return _stepper.Stepper(**arguments)
 
@@ -262,11 +276,17 @@ class SlicedLoop:
 
     Args:
         loop: The extension's ``ControlLoop``.
+
+    Attributes:
+        seconds: Wall time spent in the extension's ``run`` so far, in s:
+            the compiled loop alone, without the Python around it (the
+            reference's sampling, the logs' recording; benchmarks/speed.py).
     """
 
     def __init__(self, loop: Any) -> None:
         self._loop = loop
         self._rows = 16
+        self.seconds = 0.0
 
     def run(
         self,
@@ -287,9 +307,10 @@ class SlicedLoop:
             stop = min(j1, j + self._rows)
             started = time.perf_counter()
             j, event, peak = self._loop.run(j, stop, base, q_ref, dq_ref, ddq_ref)
+            elapsed = time.perf_counter() - started
+            self.seconds += elapsed
             if event != CHUNK_WALKED or j >= j1:
                 return j, event, peak
-            elapsed = time.perf_counter() - started
             wanted = self._rows * SLICE_SECONDS / max(elapsed, 1e-9)
             self._rows = max(1, min(2 * self._rows, int(wanted)))
 
