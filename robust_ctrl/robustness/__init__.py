@@ -16,6 +16,9 @@
 * :func:`robustness_margin` (:mod:`.margin`): the largest alpha for which the
   worst case found still meets the spec, beside the sufficient margin the
   continuous-time theory gives;
+* :func:`motor_margin` (:mod:`.motor_margin`): the largest motor lag (or
+  delay) at which a law designed for the ideal motor still meets the spec,
+  by doubling then bisection, with the chattering at the margin lag;
 * :func:`verify` (:mod:`.verify`): design, then verify, redesigning while
   the spec fails.
 """
@@ -24,6 +27,12 @@ from robust_ctrl.engine.spec import TrackingSpec, Verdict, default_spec
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.evaluator import Evaluation
 from robust_ctrl.robustness.margin import Margin, robustness_margin, sufficient_margin
+from robust_ctrl.robustness.motor_margin import (
+    MotorMargin,
+    lag_chattering,
+    motor_margin,
+    with_motor_value,
+)
 from robust_ctrl.robustness.reference_box import ReferenceBox
 from robust_ctrl.robustness.search import WorstCase, worst_case
 from robust_ctrl.robustness.verify import Verification, verify
@@ -31,6 +40,7 @@ from robust_ctrl.robustness.verify import Verification, verify
 __all__ = [
     "Evaluation",
     "Margin",
+    "MotorMargin",
     "ReferenceBox",
     "TrackingSpec",
     "UncertaintyBox",
@@ -38,8 +48,11 @@ __all__ = [
     "Verification",
     "WorstCase",
     "default_spec",
+    "lag_chattering",
+    "motor_margin",
     "robustness_margin",
     "sufficient_margin",
     "verify",
+    "with_motor_value",
     "worst_case",
 ]
