@@ -145,9 +145,7 @@ def rerun_passes(problem: TrackingProblem, quantity: str, value: float) -> bool:
 
 
 @pytest.mark.parametrize("quantity", ["delay", "lag"])
-def test_the_margin_brackets_where_the_sampled_loop_loses_stability(
-    joint, quantity
-):
+def test_the_margin_brackets_where_the_sampled_loop_loses_stability(joint, quantity):
     problem, inertia, kp, kd = joint
     found = motor_margin(problem, "pd", quantity, steps=STEPS)
     assert isinstance(found, MotorMargin) and found.failing is not None

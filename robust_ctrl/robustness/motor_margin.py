@@ -231,7 +231,7 @@ def lag_chattering(log: SimulationLog, lag: float) -> FloatArray | None:
     lag = as_positive("lag", lag)
     cutoff = 1.0 / (2.0 * math.pi * lag)
     rate = 1.0 / float(log.t[1] - log.t[0])
-    samples = min(WELCH_SEGMENT, int(round(CHATTERING_WINDOW * rate)) + 1)
+    samples = min(WELCH_SEGMENT, round(CHATTERING_WINDOW * rate) + 1)
     if cutoff < RESOLVED_BINS * rate / samples or cutoff >= 0.5 * rate:
         return None
     return chattering_fraction(log.t, log.tau, cutoff, CHATTERING_WINDOW)
