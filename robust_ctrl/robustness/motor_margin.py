@@ -120,7 +120,11 @@ def with_motor_value(
     true = problem.true
     motor = true.motor if true.motor is not None else JointMotor.ideal(true.nv)
     values = np.full(true.nv, float(value))
-    changed = dataclasses.replace(motor, **{FIELDS[quantity]: values})
+    changed = (
+        dataclasses.replace(motor, time_constant=values)
+        if quantity == "lag"
+        else dataclasses.replace(motor, delay=values)
+    )
     return dataclasses.replace(problem, true=true.with_motor(changed))
 
 
