@@ -91,7 +91,7 @@ def arm(name: str) -> TrackingProblem:
 def worst(
     shares: np.ndarray | None, log: SimulationLog, names: tuple[str, ...]
 ) -> dict | None:
-    """The largest share and its joint, with every joint's share and RMS above.
+    """The largest share and the largest RMS above the cutoff, each with its joint.
 
     The RMS above the cutoff is sqrt(share x the command's variance over the
     window), N m (N on a prismatic joint): Welch's spectrum sums to about
@@ -101,11 +101,12 @@ def worst(
         return None
     last = log.t >= log.t[-1] - CHATTERING_WINDOW - 0.5 * (log.t[1] - log.t[0])
     rms = np.sqrt(shares * log.tau[last].var(axis=0))
-    j = int(np.argmax(shares))
+    j, k = int(np.argmax(shares)), int(np.argmax(rms))
     return {
         "max": float(shares[j]),
         "joint": names[j],
-        "rms_above": float(rms[j]),
+        "rms_max": float(rms[k]),
+        "rms_joint": names[k],
         "per_joint": shares.tolist(),
         "rms_above_per_joint": rms.tolist(),
     }
@@ -172,7 +173,10 @@ def ms(value: float | None) -> str:
 def share(entry: dict | None) -> str:
     if entry is None:
         return "-"
-    return f"{entry['max']:.2f} {entry['joint']} ({entry['rms_above']:.2g})"
+    return (
+        f"{entry['max']:.2f} {entry['joint'].removesuffix('_joint')}, "
+        f"{entry['rms_max']:.2g} {entry['rms_joint'].removesuffix('_joint')}"
+    )
 
 
 def table(name: str, rows: list[dict]) -> None:
@@ -186,20 +190,23 @@ def table(name: str, rows: list[dict]) -> None:
     print(f"   spec: {spec.describe()}")
     print(
         f"   {'law':20}{'lag margin':>12}{'fails at':>11}{'delay margin':>14}"
-        f"{'fails at':>11}  {'chat. margin':32}{'chat. 1 ms':32}{'ideal >159Hz':32}"
+        f"{'fails at':>11}  {'chat. margin':40}{'chat. 1 ms':40}{'ideal >159Hz':40}"
     )
     for row in rows:
         lag, delay = row["lag"], row["delay"]
-        if lag["margin"] == 0.0 and lag["failing"] == 0.0:
-            print(f"   {row['law']:20}{'fails with the ideal motor':>48}")
-            continue
+        ideal_fails = lag["margin"] == 0.0 and lag["failing"] == 0.0
         typical = row["at_typical_lag"]
         at_1ms = share(typical["chattering"]) + ("" if typical["passed"] else "*")
-        print(
-            f"   {row['law']:20}{ms(lag['margin']):>12}{ms(lag['failing']):>11}"
+        margins = (
+            f"{'fails with the ideal motor':>48}"
+            if ideal_fails
+            else f"{ms(lag['margin']):>12}{ms(lag['failing']):>11}"
             f"{ms(delay['margin']):>14}{ms(delay['failing']):>11}"
-            f"  {share(row['chattering_at_margin']):32}{at_1ms:32}"
-            f"{share(row['ideal_motor']['chattering']):32}"
+        )
+        print(
+            f"   {row['law']:20}{margins}"
+            f"  {share(row['chattering_at_margin']):40}{at_1ms:40}"
+            f"{share(row['ideal_motor']['chattering']):40}"
         )
 
 
@@ -233,8 +240,9 @@ def main() -> None:
         table(name, [r for r in rows if r["arm"] == name])
     print(
         "\n   chattering: the largest joint's share of the commanded torque's power "
-        "above 1 / (2 pi tau_m) over the last second (Welch), its joint, and in "
-        "brackets the RMS above the cutoff (N m; N on a prismatic joint), at the margin lag "
+        "above 1 / (2 pi tau_m) over the last second (Welch) and its joint, then the "
+        "largest RMS above the cutoff (N m; N on a prismatic joint) and its joint, "
+        "at the margin lag "
         "(- where the window cannot resolve its cutoff), at tau_m = 1 ms (159 Hz; "
         "* the run fails its spec there), and on the ideal motor above 159 Hz"
     )
