@@ -205,7 +205,7 @@ def table(name: str, rows: list[dict]) -> None:
         )
         print(
             f"   {row['law']:20}{margins}"
-            f"  {share(row['chattering_at_margin']):40}{at_1ms:40}"
+            f"  {share(row['chattering_at_margin']):40} {at_1ms:40} "
             f"{share(row['ideal_motor']['chattering']):40}"
         )
 
