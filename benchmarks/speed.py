@@ -2,7 +2,7 @@
 
     python benchmarks/speed.py [--duration 2] [--skip-mujoco] [--skip-campaign]
                                [--skip-drake] [--only-compiled-loop]
-                               [--only-drake] [--json PATH]
+                               [--only-drake] [--only-friction] [--json PATH]
 
 Both physics engines run side by side: ``python`` (numpy around ``pin.aba``)
 and ``native`` (the compiled ``robust_ctrl.native._stepper``), after a check that
@@ -40,6 +40,13 @@ they give the same trajectory.
    about its neutral pose) on the same law and reference, automatic and
    fixed RK4 1e-4 s steps, and its automatic step's cost over the UR5's.
    ``--only-drake`` runs this section alone, ``--skip-drake`` skips it.
+8. The automatic step under Coulomb friction (issue 29's audit: UR5,
+   armature 0.05, masses x 1.15, 1 kg payload, viscous 0.5 and Coulomb
+   2 N m per joint, 1 kHz, computed torque, compiled engine): wall time per
+   control period over one C++ ABA call, against :data:`FRICTION_BASELINE`,
+   the same ratio on the code before Coulomb events were located to the
+   tolerance (target: within 1.5x of it), and the same run without Coulomb
+   friction beside it. ``--only-friction`` runs this section alone.
 
 Timings are the best of a few repeats; the machine is shared and noisy, so
 only ratios measured in the same run are meaningful. Each target of the speed
@@ -154,6 +161,10 @@ LAWS = ("pd", "adaptive_additive", "smc_sgn")
 VS_CPP_ABA = {"pd": 1.3, "adaptive_additive": 1.3, "smc_sgn": 1.45}
 #: Calls of one C++ ABA timing (inside the extension).
 CPP_ABA_CALLS = 200_000
+#: Section 8's ratio (wall per period / C++ ABA call) before issue 29's events,
+#: measured on commit d42ea3c (2 s; 17.0 and 17.3 at load 2.2-2.4 on 2 shared
+#: cores; 7.9 and 9.2 without Coulomb friction).
+FRICTION_BASELINE: float | None = 17.2
 
 
 class Record:
@@ -762,6 +773,29 @@ def compiled_loop_section(args, record: Record) -> None:
     )
 
 
+def friction_section(args, record: Record) -> None:
+    """Section 8: the automatic step under Coulomb friction, per C++ ABA call."""
+    from friction_reference import audit_cost
+
+    print("\n8. Automatic step under Coulomb friction (issue 29's audit, UR5)")
+    key = "auto_step.ur5_coulomb.vs_cpp_aba"
+    if not native.native_available():
+        record.target(key, None, None, "<=")
+        print("  skipped: the native engine was not built")
+        return
+    for coulomb in (0.0, 2.0):
+        wall, aba, periods = audit_cost(args.duration, coulomb)
+        ratio = wall / periods / aba
+        name = key if coulomb else "auto_step.ur5_no_coulomb.vs_cpp_aba"
+        record.ratio(name, ratio, aba)
+        limit = None if FRICTION_BASELINE is None else 1.5 * FRICTION_BASELINE
+        verdict = record.target(key, ratio, limit, "<=") if coulomb else "a figure"
+        print(
+            f"  Coulomb {coulomb:g} N m: {wall / periods * 1e6:7.1f} µs per period, "
+            f"C++ ABA {aba * 1e6:.3f} µs: {ratio:6.1f} ABA calls ({verdict})"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=2.0)
@@ -775,6 +809,11 @@ def main() -> None:
         "--only-compiled-loop",
         action="store_true",
         help="run section 6 alone (the compiled loop's limits)",
+    )
+    parser.add_argument(
+        "--only-friction",
+        action="store_true",
+        help="run section 8 alone (the automatic step under Coulomb friction)",
     )
     parser.add_argument(
         "--json", metavar="PATH", help="also write every ratio and target here"
@@ -800,6 +839,8 @@ def main() -> None:
         measured(
             record, "6. compiled loop", lambda: compiled_loop_section(args, record)
         )
+    elif args.only_friction:
+        measured(record, "8. friction", lambda: friction_section(args, record))
     else:
         aba_first = all_sections(args, record, checks, engines)
     if json_path is not None:
@@ -815,6 +856,7 @@ def main() -> None:
                 "load_average_1_min": [load_before, os.getloadavg()[0]],
                 "only_compiled_loop": args.only_compiled_loop,
                 "only_drake": args.only_drake,
+                "only_friction": args.only_friction,
                 "sections": record.loads,
             },
             "aba_call_s": aba_first,
@@ -1034,6 +1076,7 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
             record.target(name, None, limit, "<=")
     else:
         measured(record, "7. Drake", lambda: drake_section(args, record))
+    measured(record, "8. friction", lambda: friction_section(args, record))
     return aba_first
 
 
