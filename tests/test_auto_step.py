@@ -150,23 +150,22 @@ def test_a_sign_change_makes_more_substeps_than_the_same_period_without_friction
         counts[coulomb] = auto.counts()
     assert counts[2.0].max > counts[0.0].max
     assert counts[2.0].rejected > 0
-    # located to within the floor (T / 100), not refined without end
-    assert counts[2.0].max <= 100
 
 
-def test_a_joint_held_by_friction_costs_at_most_the_floor_substeps(arms):
+def test_a_joint_held_by_friction_stays_exactly_at_rest_in_one_substep(arms):
     robot = arms["scara"]
     # at rest, gravity held, pushed with less than its 2 N m of Coulomb
-    # friction: it sticks
+    # friction: it sticks, exactly, the right-hand side smooth
     auto = AutoStep(plant_of(robot, 2.0), PERIOD, Q_TOL, DQ_TOL, 1000)
     q, v = np.zeros(robot.nq), np.zeros(robot.nv)
     gravity = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), q)
     for k in range(3):
         q, v = auto.advance(k * PERIOD, q, v, gravity + 0.5)
     counts = auto.counts()
-    assert counts.max <= round(PERIOD / auto.floor) + 1
+    assert counts.max == 1
     assert counts.limit_hits == 0
-    assert np.abs(v).max() < 1e-2  # chatters about rest, as a fixed step would
+    assert np.array_equal(v, np.zeros(robot.nv))
+    assert np.array_equal(q, np.zeros(robot.nq))
 
 
 def test_max_substeps_binds_and_is_counted(arms):

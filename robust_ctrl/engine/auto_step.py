@@ -25,21 +25,18 @@ period: once the error control asks for a step below remaining time /
 substeps left, that step is taken regardless and the period counts as a
 hit of the limit.
 
-Coulomb friction is held over each substep (sgn(dq) of its start; the
-smooth tanh model likewise), so the right-hand side is smooth inside a
-substep and the error estimate sees the held model. A joint whose velocity
-changes sign inside a substep (sgn model; or a joint held at rest, sgn(0) = 0,
-that moves off) has its held sign wrong from the crossing on. The substep is
-taken only if the crossing lies in its last T / :data:`CROSSING_DIVISIONS`
-(the floor, 1e-5 s at 1 kHz); else it is retried ending half a floor past
-the crossing estimated on the velocity's straight line between the
-substep's ends (but never shorter than the floor), which the shorter
-substep estimates again. The crossing is so located to within the floor,
-and the new sign is held from the next substep on. The substep after a
-crossing is tried at the floor: a joint held at rest by friction, whose held
-sign flips every substep, then chatters as under a fixed step of the floor's
-length, at most T / floor substeps per period and no retries, never refined
-without end nor up to ``max_substeps``.
+Friction. Under the smooth tanh model the Coulomb term, h tanh(dq / eps)
+(times the Stribeck magnitude h + (Fs - h) exp(-(dq / vs)^2) over h when a
+joint declares one), is held over each substep at its start's velocity: the
+right-hand side is smooth inside a substep and the error estimate sees the
+held model; nothing sticks. Under the sign model with friction, velocity
+reversals, sticking and breaking free are events located to the tolerance,
+each substep ending exactly on one and the next starting in the new
+friction state (:mod:`robust_ctrl.engine.friction_events`): a joint at rest
+is held exactly (dq = 0, ddq = 0) while the torque it needs stays within
+its static band Fs (h without stiction), several stuck joints solved
+together. Without any friction the substeps are those of the same arm
+frictionless, at the same cost.
 
 :class:`AutoStep` is the reference arithmetic, numpy around ``pin.aba``; the
 compiled ``Stepper`` repeats it operation for operation.
@@ -53,6 +50,16 @@ import numpy as np
 
 from robust_ctrl._validation import FloatArray
 from robust_ctrl.engine.fixed_step import PlantStep
+from robust_ctrl.engine.friction_events import (
+    BREAKAWAY,
+    EVENT_SHARE,
+    REVERSAL,
+    StickSlip,
+    dense_coefficients,
+    dense_entry,
+    dense_offset,
+    illinois,
+)
 from robust_ctrl.engine.log import SubstepCounts
 from robust_ctrl.model.plant import Plant
 
@@ -96,10 +103,6 @@ E1, E3, E4, E5, E6, E7 = (
 SAFETY = 0.9
 #: Least and most a step may change from one substep to the next.
 SHRINK, GROW = 0.2, 5.0
-#: A velocity sign change is located to within T / this (1e-5 s at 1 kHz:
-#: the resolution of a fixed step of that length), or T / max_substeps if
-#: that is longer.
-CROSSING_DIVISIONS = 100
 #: A substep this close to the remaining time (relative) ends on the instant.
 LAND = 1.0 - 1e-6
 
@@ -127,13 +130,15 @@ class AutoStep:
         self.period = period
         self.q_tol, self.dq_tol = q_tol, dq_tol
         self.max_substeps = max_substeps
-        #: Shortest substep a velocity sign change is refined to, in s.
-        self.floor = period / min(max_substeps, CROSSING_DIVISIONS)
         friction = plant.friction
         self.coulomb = friction.coulomb
         self.direction = friction.coulomb_direction
-        self.locates = friction.coulomb_model == "sign" and bool(
-            np.any(friction.coulomb != 0.0)
+        assert friction.static is not None
+        #: Reversals and sticking are events (the sign model with friction).
+        self.slip = (
+            StickSlip(plant, self.stage)
+            if friction.coulomb_model == "sign" and bool(np.any(friction.static > 0.0))
+            else None
         )
         #: The next trial step, in s: carried from period to period.
         self.h = period
@@ -154,13 +159,14 @@ class AutoStep:
         Returns:
             Configuration (nq,) and velocity (nv,) at t + T.
         """
+        if self.slip is not None:
+            return self.event_period(t, q, v, tau)
         stage = self.stage
         T = self.period
         done = 0.0
         taken = rejected = 0
         hit = False
-        held = self.direction(v)
-        torque = tau - self.coulomb * held
+        torque = stage.held_torque(tau, v)
         a1 = stage.acceleration(t, q, v, torque)
         h = self.h
         while True:
@@ -176,44 +182,22 @@ class AutoStep:
             if last:
                 h = remaining
             s = t + done
-            Q, V, A = stage.integrate, stage.acceleration, a1
-            v2 = v + h * (A21 * A)
-            a2 = V(s + C2 * h, Q(q, h * (A21 * v)), v2, torque)
-            v3 = v + h * (A31 * A + A32 * a2)
-            a3 = V(s + C3 * h, Q(q, h * (A31 * v + A32 * v2)), v3, torque)
-            v4 = v + h * (A41 * A + A42 * a2 + A43 * a3)
-            a4 = V(s + C4 * h, Q(q, h * (A41 * v + A42 * v2 + A43 * v3)), v4, torque)
-            v5 = v + h * (A51 * A + A52 * a2 + A53 * a3 + A54 * a4)
-            q5 = Q(q, h * (A51 * v + A52 * v2 + A53 * v3 + A54 * v4))
-            a5 = V(s + C5 * h, q5, v5, torque)
-            v6 = v + h * (A61 * A + A62 * a2 + A63 * a3 + A64 * a4 + A65 * a5)
-            q6 = Q(q, h * (A61 * v + A62 * v2 + A63 * v3 + A64 * v4 + A65 * v5))
-            a6 = V(s + h, q6, v6, torque)
-            v_new = v + h * (B1 * A + B3 * a3 + B4 * a4 + B5 * a5 + B6 * a6)
-            q_new = Q(q, h * (B1 * v + B3 * v3 + B4 * v4 + B5 * v5 + B6 * v6))
-            a7 = V(s + h, q_new, v_new, torque)
-            e_q = h * (E1 * v + E3 * v3 + E4 * v4 + E5 * v5 + E6 * v6 + E7 * v_new)
-            e_v = h * (E1 * A + E3 * a3 + E4 * a4 + E5 * a5 + E6 * a6 + E7 * a7)
+
+            def acceleration(time, Q, V, torque=torque):
+                return stage.acceleration(time, Q, V, torque)
+
+            q_new, v_new, e_q, e_v, stages = dormand_prince(
+                acceleration, stage.integrate, s, q, v, a1, h
+            )
             ratio = error_ratio(e_q, e_v, self.q_tol, self.dq_tol, T, h)
             factor = step_factor(ratio)
             if not forced and ratio > 1.0:
                 rejected += 1
                 h = h * min(1.0, factor)
                 continue
-            if self.locates and not forced and h > self.floor:
-                crossing = crossing_time(v, v_new, held, self.coulomb, h)
-                if crossing < h - self.floor:
-                    rejected += 1
-                    aim = crossing + 0.5 * self.floor
-                    h = max(self.floor, min(h * min(1.0, factor), aim))
-                    continue
             taken += 1
             hit = hit or forced
             proposal = min(T, h * factor)
-            if self.locates and changed_sign(v_new, held, self.coulomb).any():
-                # a sign taken at the floor: a joint held by friction flips
-                # back within the next one, which then needs no retry
-                proposal = min(proposal, self.floor)
             q, v = q_new, v_new
             if last:
                 # a shortened last substep says little about the next period's
@@ -221,13 +205,205 @@ class AutoStep:
                 break
             done = done + h
             h = proposal
-            held = self.direction(v)
-            new_torque = tau - self.coulomb * held
+            new_torque = stage.held_torque(tau, v)
             if np.array_equal(new_torque, torque):
-                a1 = a7  # FSAL: the last stage is the next substep's first
+                a1 = stages[1][-1]  # FSAL: the last stage is the next substep's first
             else:
                 torque = new_torque
                 a1 = stage.acceleration(t + done, q, v, torque)
+        self.count(taken, hit, rejected)
+        return q, v
+
+    def event_period(
+        self, t: float, q: FloatArray, v: FloatArray, tau: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`advance` under the sign model with friction: friction events.
+
+        Each substep holds one friction state (signs, stuck joints); an
+        event found at a substep's end is located on its dense output and
+        the substep taken again to end on it (one more rejection); see
+        :mod:`robust_ctrl.engine.friction_events`.
+        """
+        slip = self.slip
+        assert slip is not None
+        stage = self.stage
+        static = slip.static
+        nv = slip.nv
+        T = self.period
+        done = 0.0
+        taken = rejected = 0
+        hit = False
+        at_rest = [j for j in range(nv) if slip.rubs[j] and v[j] == 0.0]
+        held, stuck, torque, a1, need1 = slip.settle(
+            t, q, v, tau, self.direction(v), at_rest, []
+        )
+        h = self.h
+        pinned: tuple[int, int] | None = None  # (joint, kind) a trial ends on
+        found = 0.0  # the substep that found it, in s
+        while True:
+            remaining = T - done
+            least = remaining / (self.max_substeps - taken)
+            forced = h < least
+            if forced:
+                h = least
+            wanted = h
+            last = h >= LAND * remaining
+            if last:
+                h = remaining
+            s = t + done
+            ends: list[float] = []
+
+            def acceleration(time, Q, V, torque=torque, held=held, stuck=stuck):
+                a, needed = slip.acceleration(time, Q, V, torque, held, stuck)
+                ends[:] = needed  # the last call is the last stage's
+                return a
+
+            q_new, v_new, e_q, e_v, stages = dormand_prince(
+                acceleration, stage.integrate, s, q, v, a1, h
+            )
+            need7 = list(ends)
+            ratio = error_ratio(e_q, e_v, self.q_tol, self.dq_tol, T, h)
+            factor = step_factor(ratio)
+            if not forced and ratio > 1.0:
+                rejected += 1
+                h = h * min(1.0, factor)
+                pinned = None
+                continue
+            reversing = [
+                j
+                for j in range(nv)
+                if slip.rubs[j] and held[j] != 0.0 and held[j] * v_new[j] <= 0.0
+            ]
+            breaking = [
+                j for c, j in enumerate(stuck) if abs(need7[c]) > float(static[j])
+            ]
+            if pinned is None and not forced and (reversing or breaking):
+                theta, joint, kind = self.first_event(
+                    s,
+                    q,
+                    v,
+                    q_new,
+                    v_new,
+                    stages,
+                    h,
+                    torque,
+                    held,
+                    stuck,
+                    (reversing, breaking, need1),
+                )
+                pinned = (joint, kind)
+                if theta < 1.0:
+                    rejected += 1
+                    found = h
+                    h = h * theta
+                    continue
+            taken += 1
+            hit = hit or forced
+            proposal = min(T, h * factor)
+            q, v = q_new, v_new.copy()
+            changed = bool(reversing or breaking) or pinned is not None
+            released: list[int] = []
+            if changed:
+                if pinned is not None:
+                    proposal = min(T, max(proposal, found - h))
+                    joint, kind = pinned
+                    if kind == REVERSAL and joint not in reversing:
+                        reversing.append(joint)
+                    if kind == BREAKAWAY and joint not in breaking:
+                        breaking.append(joint)
+                for j in breaking:
+                    c = stuck.index(j)
+                    held[j] = 1.0 if need7[c] > 0.0 else -1.0
+                    released.append(j)
+                stuck = [j for j in stuck if j not in released]
+                for j in reversing:
+                    if forced and pinned is None:
+                        # taken whole: it slides on past the crossing
+                        held[j] = float(np.sign(v[j]))
+                        if held[j] != 0.0:
+                            continue
+                    v[j] = 0.0
+                    held[j] = 0.0
+                    stuck.append(j)
+                stuck.sort()
+            pinned = None
+            if last:
+                self.h = max(wanted, proposal) if wanted > h else proposal
+                break
+            done = done + h
+            h = proposal
+            if changed:
+                held, stuck, torque, a1, need1 = slip.settle(
+                    t + done, q, v, tau, held, stuck, released
+                )
+            else:
+                a1 = stages[1][-1]  # FSAL
+                need1 = need7
+        self.count(taken, hit, rejected)
+        return q, v
+
+    def first_event(self, s, q, v, q_new, v_new, stages, h, torque, held, stuck, found):
+        """(theta, joint, kind) of a substep's first event, theta in (0, 1].
+
+        Args:
+            s: The substep's start, in s.
+            q, v: State at its start; q_new, v_new: at its end.
+            stages: (velocity stages, acceleration stages) of
+                :func:`dormand_prince`.
+            h: The substep, in s.
+            torque, held, stuck: Its friction state.
+            found: (reversing joints, breaking joints, the stuck joints'
+                needed torques at its start).
+        """
+        slip = self.slip
+        assert slip is not None
+        reversing, breaking, need1 = found
+        (v1, v3, v4, v5, v6, v7), (a1, a3, a4, a5, a6, a7) = stages
+        rate = max(
+            max(float(np.max(np.abs(a1))), float(np.max(np.abs(a7)))) / self.dq_tol,
+            max(float(np.max(np.abs(v))), float(np.max(np.abs(v_new)))) / self.q_tol,
+        )
+        span = h * rate / EVENT_SHARE
+        dense_v = dense_coefficients(v, v_new, a1, a3, a4, a5, a6, a7, h)
+        best, joint, kind = math.inf, -1, REVERSAL
+        for j in reversing:
+            g0, g1 = float(held[j] * v[j]), float(held[j] * v_new[j])
+            if g0 <= 0.0:
+                theta = 1.0  # released from rest this substep: taken whole
+            else:
+
+                def reversal(theta, j=j):
+                    return float(held[j] * (v[j] + dense_entry(dense_v, j, theta)))
+
+                theta = illinois(reversal, g0, g1, span)
+            if theta < best:
+                best, joint, kind = theta, j, REVERSAL
+        if breaking:
+            tangent = h * (B1 * v1 + B3 * v3 + B4 * v4 + B5 * v5 + B6 * v6)
+            dense_q = dense_coefficients(
+                np.zeros_like(v), tangent, v1, v3, v4, v5, v6, v7, h
+            )
+            stage = self.stage
+            for j in breaking:
+                c = stuck.index(j)
+                band = float(slip.static[j])
+
+                def breakaway(theta, c=c, band=band):
+                    Q = stage.integrate(q, dense_offset(dense_q, theta))
+                    V = v + dense_offset(dense_v, theta)
+                    needed = slip.acceleration(
+                        s + theta * h, Q, V, torque, held, stuck
+                    )[1]
+                    return band - abs(needed[c])
+
+                g0 = band - abs(need1[c])
+                theta = 1.0 if g0 <= 0.0 else illinois(breakaway, g0, -1.0, span)
+                if theta < best:
+                    best, joint, kind = theta, j, BREAKAWAY
+        return best, joint, kind
+
+    def count(self, taken: int, hit: bool, rejected: int) -> None:
+        """Adds one period's substeps to :attr:`totals`."""
         totals = self.totals
         totals[1] = taken if totals[0] == 0 else min(totals[1], taken)
         totals[2] = max(totals[2], taken)
@@ -235,7 +411,6 @@ class AutoStep:
         totals[3] += taken
         totals[4] += hit
         totals[5] += rejected
-        return q, v
 
     def counts(self) -> SubstepCounts | None:
         """The substeps taken so far, or None before the first period."""
@@ -288,42 +463,40 @@ def step_factor(ratio: float) -> float:
     return GROW if factor > GROW else (SHRINK if factor < SHRINK else factor)
 
 
-def changed_sign(v1: FloatArray, held: FloatArray, coulomb: FloatArray) -> FloatArray:
-    """Joints with Coulomb friction whose sign at v1 is not the held one, (nv,)."""
-    return (coulomb != 0.0) & ((held * v1 < 0.0) | ((held == 0.0) & (v1 != 0.0)))
-
-
-def crossing_time(
-    v0: FloatArray,
-    v1: FloatArray,
-    held: FloatArray,
-    coulomb: FloatArray,
-    h: float,
-) -> float:
-    """When the first velocity that changes sign in a substep reaches 0.
-
-    Only joints with Coulomb friction count; one held at 0 that moves off
-    crosses at 0.
+def dormand_prince(acceleration, integrate, s, q, v, a1, h):
+    """One Dormand-Prince 5(4) substep of length h from (q, v) at time s.
 
     Args:
-        v0: Velocity at the substep's start, shape (nv,).
-        v1: Velocity at its end, shape (nv,).
-        held: The sign held over it, shape (nv,), entries -1, 0 or 1.
-        coulomb: Coulomb torques, shape (nv,), in N m.
+        acceleration: (time, q, v) -> ddq, the substep's held model.
+        integrate: (q, tangent) -> q moved along it.
+        s: The substep's start, in s.
+        q: Configuration, shape (nq,).
+        v: Velocity, shape (nv,).
+        a1: ddq at (s, q, v) (FSAL: the last substep's last stage).
         h: The substep, in s.
 
     Returns:
-        The time after the substep's start, in s, on the straight line
-        between v0 and v1; infinity when no counted joint changes sign.
+        (q_new, v_new, e_q, e_v, stages): the fifth-order solution, the error
+        estimates of q (tangent) and dq, and the stages
+        ((v, v3, v4, v5, v6, v_new), (a1, a3, a4, a5, a6, a7)) the dense
+        output is made of (a7 at the end: the next substep's first).
     """
-    # a joint held at 0 (at rest at the substep's start) that moves off has
-    # its sign wrong from the start: its crossing is at 0
-    counted = changed_sign(v1, held, coulomb)
-    if not counted.any():
-        return math.inf
-    first = math.inf
-    for i in np.flatnonzero(counted):
-        start, end = held[i] * v0[i], held[i] * v1[i]
-        at = 0.0 if held[i] == 0.0 else h * (start / (start - end))
-        first = at if at < first else first
-    return float(first)
+    Q, V, A = integrate, acceleration, a1
+    v2 = v + h * (A21 * A)
+    a2 = V(s + C2 * h, Q(q, h * (A21 * v)), v2)
+    v3 = v + h * (A31 * A + A32 * a2)
+    a3 = V(s + C3 * h, Q(q, h * (A31 * v + A32 * v2)), v3)
+    v4 = v + h * (A41 * A + A42 * a2 + A43 * a3)
+    a4 = V(s + C4 * h, Q(q, h * (A41 * v + A42 * v2 + A43 * v3)), v4)
+    v5 = v + h * (A51 * A + A52 * a2 + A53 * a3 + A54 * a4)
+    q5 = Q(q, h * (A51 * v + A52 * v2 + A53 * v3 + A54 * v4))
+    a5 = V(s + C5 * h, q5, v5)
+    v6 = v + h * (A61 * A + A62 * a2 + A63 * a3 + A64 * a4 + A65 * a5)
+    q6 = Q(q, h * (A61 * v + A62 * v2 + A63 * v3 + A64 * v4 + A65 * v5))
+    a6 = V(s + h, q6, v6)
+    v_new = v + h * (B1 * A + B3 * a3 + B4 * a4 + B5 * a5 + B6 * a6)
+    q_new = Q(q, h * (B1 * v + B3 * v3 + B4 * v4 + B5 * v5 + B6 * v6))
+    a7 = V(s + h, q_new, v_new)
+    e_q = h * (E1 * v + E3 * v3 + E4 * v4 + E5 * v5 + E6 * v6 + E7 * v_new)
+    e_v = h * (E1 * A + E3 * a3 + E4 * a4 + E5 * a5 + E6 * a6 + E7 * a7)
+    return q_new, v_new, e_q, e_v, ((v, v3, v4, v5, v6, v_new), (A, a3, a4, a5, a6, a7))

@@ -3,6 +3,13 @@
 The Python engine's step (:class:`~robust_ctrl.engine.physics.PythonPhysics`), and
 the stages of the automatic step (:mod:`robust_ctrl.engine.auto_step`): the one
 place where the plant's friction and disturbance enter an acceleration.
+
+A joint with a Stribeck curve slides against h + (Fs - h) exp(-(dq / vs)^2)
+in the Coulomb term's direction (sgn or tanh); under ``"per_step"`` the whole
+term, magnitude included, is that of the step's start, under
+``"per_stage"`` each stage's. A fixed step has no static band: a joint at
+rest feels sgn(0) = 0 and moves off (sticking needs the automatic step's
+events, :mod:`robust_ctrl.engine.friction_events`).
 """
 
 from __future__ import annotations
@@ -46,6 +53,9 @@ class PlantStep:
         self.viscous = plant.friction.viscous
         self.coulomb = plant.friction.coulomb
         self.direction = plant.friction.coulomb_direction
+        self.friction = plant.friction
+        #: Joints with a Stribeck curve (none in the paper's model).
+        self.stribeck = plant.friction.stribeck_joints
         self.disturbance = plant.disturbance
         self.single = single
         self.forward = (
@@ -63,11 +73,39 @@ class PlantStep:
             [self.dynamics.integrate(q, v) for q, v in zip(Q, V, strict=True)]
         )
 
+    def held_torque(self, tau: FloatArray, V: FloatArray) -> FloatArray:
+        """Tau minus the Coulomb term at V (its Stribeck excess included)."""
+        direction = self.direction(V)
+        torque = tau - self.coulomb * direction
+        if self.stribeck:
+            torque = self.less_stribeck(torque, V, direction)
+        return torque
+
+    def less_stribeck(
+        self, torque: FloatArray, V: FloatArray, direction: FloatArray
+    ) -> FloatArray:
+        """``torque`` less each Stribeck joint's excess at V times its direction.
+
+        Entry by entry (``math.exp``), as the compiled engine does it.
+        """
+        torque = torque.copy()
+        excess = self.friction.stribeck_excess
+        for i in self.stribeck:
+            if self.single:
+                torque[i] = torque[i] - excess(i, float(V[i])) * direction[i]
+            else:
+                for b in range(V.shape[0]):
+                    extra = excess(i, float(V[b, i]))
+                    torque[b, i] = torque[b, i] - extra * direction[b, i]
+        return torque
+
     def acceleration(self, t: float, Q: FloatArray, V: FloatArray, torque: FloatArray):
         """Accelerations; ``torque`` is tau minus any held Coulomb term."""
         applied = torque - self.viscous * V
         if not self.hold_sign:
             applied -= self.coulomb * self.direction(V)
+            if self.stribeck:
+                applied = self.less_stribeck(applied, V, self.direction(V))
         if self.disturbance is not None:
             if self.single:
                 applied -= self.disturbance(t, Q, V)
@@ -82,7 +120,7 @@ class PlantStep:
         h = self.h
         torque = tau
         if self.hold_sign:
-            torque = tau - self.coulomb * self.direction(V)
+            torque = self.held_torque(tau, V)
         if not self.rk4:  # semi-implicit Euler
             V_next = V + h * self.acceleration(t, Q, V, torque)
             return self.integrate(Q, h * V_next), V_next

@@ -7,6 +7,7 @@ vs, the scale of the dip from Fs to h once it slides.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -180,6 +181,25 @@ class JointFriction:
         """No friction on ``nv`` degrees of freedom."""
         nv = as_count("nv", nv)
         return cls(np.zeros(nv), np.zeros(nv))
+
+    @property
+    def stribeck_joints(self) -> list[int]:
+        """Joints with a Stribeck curve: vs > 0 and Fs > h, in ascending order."""
+        assert self.static is not None and self.stribeck_velocity is not None
+        dips = (self.stribeck_velocity > 0.0) & (self.static > self.coulomb)
+        return [int(i) for i in np.flatnonzero(dips)]
+
+    def stribeck_excess(self, joint: int, dq: float) -> float:
+        """(Fs - h) exp(-(dq / vs)^2) of one joint with a Stribeck curve, in N m.
+
+        What the sliding friction exceeds the Coulomb level by at velocity
+        ``dq`` (rad / s). ``math.exp``, the C library's: the compiled engine
+        calls the same ``exp``, so the engines agree to the bit.
+        """
+        assert self.static is not None and self.stribeck_velocity is not None
+        ratio = dq / float(self.stribeck_velocity[joint])
+        gap = float(self.static[joint] - self.coulomb[joint])
+        return gap * math.exp(-(ratio * ratio))
 
     @property
     def nv(self) -> int:

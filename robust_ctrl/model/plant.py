@@ -174,6 +174,9 @@ class Plant:
     ) -> FloatArray:
         """Ddq = M^-1 (tau - C dq - F(dq) - G - tau_d), shape (nv,), eq. (16).
 
+        F is the sliding friction (its Stribeck curve included); a joint at
+        rest feels sgn(0) = 0 (the static band is the automatic step's).
+
         Args:
             t: Time, in s (for the disturbance).
             q: Configuration, shape (nq,).
@@ -193,13 +196,19 @@ class Plant:
         tau = as_vector("tau", tau, self.nv)
         if coulomb_velocity is not None:
             coulomb_velocity = as_vector("coulomb_velocity", coulomb_velocity, self.nv)
-        return self.dynamics.acceleration(
-            q,
-            dq,
+        applied = (
             tau
             - self.friction.torque(dq, coulomb_velocity)
-            - self.external_torque(t, q, dq),
+            - self.external_torque(t, q, dq)
         )
+        sign_from = dq if coulomb_velocity is None else coulomb_velocity
+        direction = self.friction.coulomb_direction(sign_from)
+        for i in self.friction.stribeck_joints:
+            # the sliding friction's Stribeck excess, in the Coulomb direction
+            applied[i] -= self.friction.stribeck_excess(i, float(sign_from[i])) * (
+                direction[i]
+            )
+        return self.dynamics.acceleration(q, dq, applied)
 
     def inverse_mass_matrix(self, q: FloatArray) -> FloatArray:
         """M(q)^-1, shape (nv, nv), read off the forward dynamics column by column.
