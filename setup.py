@@ -27,7 +27,14 @@ NATIVE = "robust_ctrl/native"
 #: Its translation units, the longest first, so that they start first:
 #: Pinocchio's algorithms, the model's construction, the bindings, the loop,
 #: the steppers (the laws' unit, written at build time, comes last).
-SOURCES = ("dynamics.cpp", "body.cpp", "module.cpp", "loop.cpp", "stepper.cpp")
+SOURCES = (
+    "dynamics.cpp",
+    "body.cpp",
+    "module.cpp",
+    "loop.cpp",
+    "stepper.cpp",
+    "friction_events.cpp",
+)
 #: Each law's compiled twin, beside its Python module: every header here is
 #: compiled in (a new law's .hpp needs no edit of this file).
 LAW_HEADERS = "robust_ctrl/controllers/*.hpp"

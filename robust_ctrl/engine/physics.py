@@ -316,6 +316,8 @@ class NativePhysics:
             q_tolerance=1.0 if step_tolerance is None else step_tolerance[0],
             dq_tolerance=1.0 if step_tolerance is None else step_tolerance[1],
             max_substeps=max_substeps,
+            static_friction=np.array([f.static for f in frictions]),
+            stribeck_velocity=np.array([f.stribeck_velocity for f in frictions]),
         )
         # the compiled method itself, not a Python wrapper: called every period
         self.advance = self.stepper.advance

@@ -48,14 +48,16 @@ PYBIND11_MODULE(_stepper, m) {
   py::class_<Stepper>(m, "Stepper")
       .def(py::init<const std::vector<std::shared_ptr<Body>> &, const Rows &, const Rows &,
                     const Vector &, const std::vector<int> &, bool, bool, bool, double, int, int,
-                    LogArray, LogArray, LogArray, bool, double, double, int>(),
+                    LogArray, LogArray, LogArray, bool, double, double, int, const Rows &,
+                    const Rows &>(),
            py::arg("bodies"), py::arg("viscous"), py::arg("coulomb"),
            py::arg("smoothing_velocity"), py::arg("plant_of_run"), py::arg("rk4"),
            py::arg("hold_sign"), py::arg("euclidean"), py::arg("step"), py::arg("substeps"),
            py::arg("threads"), py::arg("log_q").noconvert(), py::arg("log_dq").noconvert(),
            py::arg("log_tau").noconvert(), py::arg("auto_step") = false,
            py::arg("q_tolerance") = 1.0, py::arg("dq_tolerance") = 1.0,
-           py::arg("max_substeps") = 1)
+           py::arg("max_substeps") = 1, py::arg("static_friction") = Rows(),
+           py::arg("stribeck_velocity") = Rows())
       .def_property_readonly("nq", &Stepper::nq)
       .def_property_readonly("auto_step", &Stepper::auto_step)
       .def("substep_totals", &Stepper::substep_totals, py::arg("run"))

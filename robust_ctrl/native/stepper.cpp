@@ -22,10 +22,10 @@ constexpr double E1 = 71.0 / 57600.0, E3 = -71.0 / 16695.0, E4 = 71.0 / 1920.0,
                  E5 = -17253.0 / 339200.0, E6 = 22.0 / 525.0, E7 = -1.0 / 40.0;
 constexpr double SAFETY = 0.9, SHRINK = 0.2, GROW = 5.0;
 constexpr double LAND = 1.0 - 1e-6;
-constexpr int CROSSING_DIVISIONS = 100;
 }  // namespace dp
 
-Workspace::Workspace(const std::vector<PlantModel> &plants) {
+Workspace::Workspace(const std::vector<PlantModel> &plants)
+    : events(plants.front().body->nv()) {
   const Body &body = *plants.front().body;
   for (const PlantModel &p : plants) datas.emplace_back(*p.body);
   q.resize(body.nq());
@@ -41,7 +41,7 @@ Stepper::Stepper(const std::vector<std::shared_ptr<Body>> &bodies, const Rows &v
                  const std::vector<int> &plant_of_run, bool rk4, bool hold_sign, bool euclidean,
                  double h, int substeps, int threads, LogArray log_q, LogArray log_dq,
                  LogArray log_tau, bool auto_step, double q_tolerance, double dq_tolerance,
-                 int max_substeps)
+                 int max_substeps, const Rows &static_friction, const Rows &stribeck_velocity)
     : rk4_(rk4),
       hold_sign_(hold_sign),
       euclidean_(euclidean),
@@ -73,8 +73,25 @@ Stepper::Stepper(const std::vector<std::shared_ptr<Body>> &bodies, const Rows &v
       throw std::invalid_argument("every plant of a batch must have the same joints");
     check_size("viscous columns", viscous.cols(), first.nv());
     check_size("coulomb columns", coulomb.cols(), first.nv());
-    plants_.push_back(
-        {body, viscous.row(p).transpose(), coulomb.row(p).transpose(), smoothing_velocity[p]});
+    PlantModel plant{body, viscous.row(p).transpose(), coulomb.row(p).transpose(),
+                     smoothing_velocity[p]};
+    // none given: Fs = coulomb, vs = 0 (the paper's friction)
+    plant.static_friction = plant.coulomb;
+    plant.stribeck = Vector::Zero(first.nv());
+    if (static_friction.size() > 0) {
+      check_size("static_friction rows", static_friction.rows(), count);
+      check_size("static_friction columns", static_friction.cols(), first.nv());
+      plant.static_friction = static_friction.row(p).transpose();
+    }
+    if (stribeck_velocity.size() > 0) {
+      check_size("stribeck_velocity rows", stribeck_velocity.rows(), count);
+      check_size("stribeck_velocity columns", stribeck_velocity.cols(), first.nv());
+      plant.stribeck = stribeck_velocity.row(p).transpose();
+    }
+    for (int i = 0; i < first.nv(); ++i)
+      if (plant.stribeck[i] > 0.0 && plant.static_friction[i] > plant.coulomb[i])
+        plant.stribeck_joints.push_back(i);
+    plants_.push_back(plant);
   }
   check_size("plant_of_run", static_cast<Eigen::Index>(plant_of_run.size()), logs_.runs);
   for (int p : plant_of_run)
@@ -87,12 +104,12 @@ Stepper::Stepper(const std::vector<std::shared_ptr<Body>> &bodies, const Rows &v
   spaces_.reserve(static_cast<std::size_t>(threads));
   for (int i = 0; i < threads; ++i) spaces_.emplace_back(plants_);
   period_ = h * substeps;
-  floor_ = period_ / std::min(max_substeps, dp::CROSSING_DIVISIONS);
   records_.assign(static_cast<std::size_t>(logs_.runs), AutoRecord{});
   for (AutoRecord &r : records_) r.h = period_;
   for (const PlantModel &p : plants_) {
     bool any = false;
-    for (Eigen::Index i = 0; i < p.coulomb.size(); ++i) any = any || p.coulomb[i] != 0.0;
+    for (Eigen::Index i = 0; i < p.static_friction.size(); ++i)
+      any = any || p.static_friction[i] > 0.0;
     locates_.push_back(p.smoothing <= 0.0 && any);
   }
 }
@@ -142,7 +159,9 @@ void Stepper::step_run(Eigen::Index b, Eigen::Index k, Workspace &w) {
   const double *tau = logs_.tau_data + (k * runs + b) * nv;
   w.q = Eigen::Map<const Vector>(logs_.q_data + (k * runs + b) * nq, nq);
   w.v = Eigen::Map<const Vector>(logs_.dq_data + (k * runs + b) * nv, nv);
-  if (auto_step_) {
+  if (auto_step_ && locates_[p]) {
+    event_period(w, p, tau, records_[static_cast<std::size_t>(b)]);
+  } else if (auto_step_) {
     auto_period(w, p, tau, records_[static_cast<std::size_t>(b)]);
   } else {
     for (int i = 0; i < substeps_; ++i) {
@@ -162,9 +181,13 @@ double Stepper::advance_run(Eigen::Index b, Eigen::Index k, Workspace &w) {
 void Stepper::acceleration(Workspace &w, const PlantModel &plant, BodyData &data,
                            const Vector &q, const Vector &v, Vector &out) const {
   w.applied = w.torque - plant.viscous.cwiseProduct(v);
-  if (!hold_sign_)
+  if (!hold_sign_) {
     for (Eigen::Index i = 0; i < v.size(); ++i)
       w.applied[i] -= plant.coulomb[i] * coulomb_direction(plant.smoothing, v[i]);
+    for (int i : plant.stribeck_joints)
+      w.applied[i] = w.applied[i] -
+                     plant.stribeck_excess(i, v[i]) * coulomb_direction(plant.smoothing, v[i]);
+  }
   out = plant.body->forward(data, q, v, w.applied);
 }
 
@@ -177,9 +200,13 @@ void Stepper::integrate(const PlantModel &plant, const Vector &q, const Vector &
 }
 
 void Stepper::step_one(Workspace &w, const PlantModel &plant, BodyData &data) const {
-  if (hold_sign_)
+  if (hold_sign_) {
     for (Eigen::Index i = 0; i < w.v.size(); ++i)
       w.torque[i] = w.torque[i] - plant.coulomb[i] * coulomb_direction(plant.smoothing, w.v[i]);
+    for (int i : plant.stribeck_joints)
+      w.torque[i] = w.torque[i] - plant.stribeck_excess(i, w.v[i]) *
+                                      coulomb_direction(plant.smoothing, w.v[i]);
+  }
   const double h = h_;
   if (!rk4_) {  // semi-implicit Euler
     acceleration(w, plant, data, w.q, w.v, w.a1);
@@ -231,19 +258,12 @@ double Stepper::step_factor(double ratio) {
   return factor > dp::GROW ? dp::GROW : (factor < dp::SHRINK ? dp::SHRINK : factor);
 }
 
-bool Stepper::changed_sign(double v1, double held, double coulomb) {
-  return coulomb != 0.0 && (held * v1 < 0.0 || (held == 0.0 && v1 != 0.0));
-}
-
-double Stepper::crossing_time(const Workspace &w, const PlantModel &plant, double h) {
-  double first = std::numeric_limits<double>::infinity();
-  for (Eigen::Index i = 0; i < w.v.size(); ++i) {
-    if (!changed_sign(w.v_new[i], w.held[i], plant.coulomb[i])) continue;
-    const double start = w.held[i] * w.v[i], end = w.held[i] * w.v_new[i];
-    const double at = w.held[i] == 0.0 ? 0.0 : h * (start / (start - end));
-    first = at < first ? at : first;
-  }
-  return first;
+void Stepper::held_torque(const PlantModel &plant, const double *tau, const Vector &v,
+                          Vector &out) const {
+  for (Eigen::Index i = 0; i < v.size(); ++i)
+    out[i] = tau[i] - plant.coulomb[i] * coulomb_direction(plant.smoothing, v[i]);
+  for (int i : plant.stribeck_joints)
+    out[i] = out[i] - plant.stribeck_excess(i, v[i]) * coulomb_direction(plant.smoothing, v[i]);
 }
 
 void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
@@ -251,16 +271,12 @@ void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
   using namespace dp;
   const PlantModel &plant = plants_[p];
   BodyData &data = w.datas[p];
-  const bool locates = locates_[p];
   const double T = period_;
   const Eigen::Index nv = w.v.size();
   double done = 0.0;
   long long taken = 0, rejected = 0;
   bool hit = false;
-  for (Eigen::Index i = 0; i < nv; ++i) {
-    w.held[i] = coulomb_direction(plant.smoothing, w.v[i]);
-    w.torque[i] = tau[i] - plant.coulomb[i] * w.held[i];
-  }
+  held_torque(plant, tau, w.v, w.torque);
   acceleration(w, plant, data, w.q, w.v, w.a1);
   double h = record.h;
   while (true) {
@@ -301,24 +317,9 @@ void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
       h = h * std::min(1.0, factor);
       continue;
     }
-    if (locates && !forced && h > floor_) {
-      const double crossing = crossing_time(w, plant, h);
-      if (crossing < h - floor_) {
-        ++rejected;
-        const double aim = crossing + 0.5 * floor_;
-        h = std::max(floor_, std::min(h * std::min(1.0, factor), aim));
-        continue;
-      }
-    }
     ++taken;
     hit = hit || forced;
-    double proposal = std::min(T, h * factor);
-    if (locates) {
-      bool changed = false;
-      for (Eigen::Index i = 0; i < nv; ++i)
-        changed = changed || changed_sign(w.v_new[i], w.held[i], plant.coulomb[i]);
-      if (changed) proposal = std::min(proposal, floor_);
-    }
+    const double proposal = std::min(T, h * factor);
     w.q.swap(w.q_new);
     w.v.swap(w.v_new);
     if (last) {
@@ -327,12 +328,9 @@ void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
     }
     done = done + h;
     h = proposal;
+    held_torque(plant, tau, w.v, w.e_q);  // scratch: the next torque
     bool same = true;
-    for (Eigen::Index i = 0; i < nv; ++i) {
-      w.held[i] = coulomb_direction(plant.smoothing, w.v[i]);
-      w.e_q[i] = tau[i] - plant.coulomb[i] * w.held[i];  // scratch: the next torque
-      same = same && w.e_q[i] == w.torque[i];
-    }
+    for (Eigen::Index i = 0; i < nv; ++i) same = same && w.e_q[i] == w.torque[i];
     if (same) {
       w.a1.swap(w.a7);  // FSAL: the last stage is the next substep's first
     } else {

@@ -76,6 +76,29 @@ struct PlantModel {
   std::shared_ptr<Body> body;
   Vector viscous, coulomb;
   double smoothing = 0.0;  // 0: sgn; else the tanh velocity scale
+  // static friction Fs (>= coulomb) and Stribeck velocity vs (0: none);
+  // the joints with a Stribeck curve (vs > 0, Fs > coulomb), ascending
+  Vector static_friction, stribeck;
+  std::vector<int> stribeck_joints;
+  // (Fs - coulomb) exp(-(dq / vs)^2) of joint i: JointFriction.stribeck_excess
+  double stribeck_excess(int i, double dq) const {
+    const double ratio = dq / stribeck[i];
+    const double gap = static_friction[i] - coulomb[i];
+    return gap * std::exp(-(ratio * ratio));
+  }
+};
+
+// The friction state and scratch of the automatic step's events
+// (robust_ctrl.engine.friction_events), one per workspace.
+struct EventSpace {
+  explicit EventSpace(Eigen::Index nv);
+  std::vector<int> stuck, released, reversing, breaking;
+  std::vector<double> needed, need1, need7, block, rhs;
+  Vector stage_torque, pushed, a0, tangent, dense_q, dense_v, offset;
+  Rows columns;  // (nv, nv): Minv's columns of the stuck joints
+  // the continuous extension's coefficients (ydiff, bspl, r4, r5) of v and q
+  Vector cv[4], cq[4];
+  Vector q_pin;  // a configuration on the dense output
 };
 
 // What one thread needs to step one run: a BodyData per plant and the stages.
@@ -85,6 +108,7 @@ struct Workspace {
   Vector q, stage_q, v, torque, applied, a1, a2, a3, a4, v2, v3, v4;
   // the automatic step's further stages (robust_ctrl.engine.auto_step)
   Vector q_new, a5, a6, a7, v5, v6, v_new, held, e_q, e_v;
+  EventSpace events;
 };
 
 // One run's automatic-step record: the next trial step and
@@ -101,7 +125,7 @@ class Stepper {
           const std::vector<int> &plant_of_run, bool rk4, bool hold_sign, bool euclidean,
           double h, int substeps, int threads, LogArray log_q, LogArray log_dq,
           LogArray log_tau, bool auto_step, double q_tolerance, double dq_tolerance,
-          int max_substeps);
+          int max_substeps, const Rows &static_friction, const Rows &stribeck_velocity);
 
   int nq() const { return plants_.front().body->nq(); }
   int nv() const { return plants_.front().body->nv(); }
@@ -163,15 +187,38 @@ class Stepper {
   // auto_step.step_factor
   static double step_factor(double ratio);
 
-  // auto_step.changed_sign, joint i
-  static bool changed_sign(double v1, double held, double coulomb);
-
-  // auto_step.crossing_time
-  static double crossing_time(const Workspace &w, const PlantModel &plant, double h);
+  // tau less the Coulomb term at w.v (Stribeck excess included), into out:
+  // PlantStep.held_torque.
+  void held_torque(const PlantModel &plant, const double *tau, const Vector &v,
+                   Vector &out) const;
 
   // One control period of (w.q, w.v) in automatic substeps: auto_step.AutoStep.advance,
   // operation for operation.
   void auto_period(Workspace &w, std::size_t p, const double *tau, AutoRecord &record) const;
+
+  // The same under the sign model with friction, events located
+  // (AutoStep.event_period; friction_events.cpp).
+  void event_period(Workspace &w, std::size_t p, const double *tau, AutoRecord &record) const;
+
+  // friction_events: StickSlip.acceleration at (q, v) under w.torque, w.held and
+  // w.events.stuck, into out; the needed torques into needed.
+  void constrained(Workspace &w, const PlantModel &plant, BodyData &data, const Vector &q,
+                   const Vector &v, Vector &out, std::vector<double> &needed) const;
+
+  // StickSlip.settle at (w.q, w.v): w.held, w.events.stuck, w.torque, w.a1, need1.
+  void settle(Workspace &w, const PlantModel &plant, BodyData &data, const double *tau) const;
+
+  // One Dormand-Prince trial of (w.q, w.v) over h under the constrained
+  // model: auto_step.dormand_prince (w.q_new, w.v_new, stages, e_q, e_v;
+  // the last stage's needed torques into need7).
+  void event_trial(Workspace &w, const PlantModel &plant, BodyData &data, double h) const;
+
+  // AutoStep.first_event: theta in (0, 1], and the joint and kind.
+  double first_event(Workspace &w, const PlantModel &plant, BodyData &data, double s,
+                     double h, int &joint, int &kind) const;
+
+  // AutoStep.count
+  static void count(AutoRecord &record, long long taken, bool hit, long long rejected);
 
   bool rk4_, hold_sign_, euclidean_;
   double h_;
@@ -181,7 +228,7 @@ class Stepper {
   bool auto_step_;
   double q_tol_, dq_tol_;
   int max_substeps_;
-  double period_ = 0.0, floor_ = 0.0;
+  double period_ = 0.0;
   std::vector<bool> locates_;
   std::vector<AutoRecord> records_;
   std::vector<PlantModel> plants_;
