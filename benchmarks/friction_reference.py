@@ -147,13 +147,18 @@ class ReferencePlant:
         return signs, stuck
 
     def period(self, q, v, tau, duration):
-        """(q, dq, events) one period later under the held torques ``tau``."""
+        """(q, dq, events) one period later under the held torques ``tau``.
+
+        ``events`` lists (kind, joint) in order: kind ``"stick"`` (a reversal
+        after which the joint stays at rest), ``"reversal"`` (one after which
+        it slides the other way) or ``"breakaway"``.
+        """
         nv = self.nv
         q, v = np.array(q, dtype=float), np.array(v, dtype=float)
         rest = (v == 0.0) & (self.static > 0.0)
         signs = np.sign(v)
         signs, stuck = self.settle(q, v, tau, signs, rest)
-        t, events = 0.0, 0
+        t, events = 0.0, []
         while t < duration:
 
             def rhs(_, x, signs=signs, stuck=stuck):
@@ -193,7 +198,6 @@ class ReferencePlant:
             t = float(solution.t[-1])
             if solution.status != 1:
                 break
-            events += 1
             hit = next(
                 index for index, times in enumerate(solution.t_events) if times.size
             )
@@ -203,10 +207,12 @@ class ReferencePlant:
                 stuck[joint] = True
                 signs[joint] = 0.0
                 signs, stuck = self.settle(q, v, tau, signs, stuck)
+                events.append(("stick" if stuck[joint] else "reversal", joint))
             else:
                 needed = self.constrained(q, v, tau, signs, stuck)[1]
                 signs[joint] = np.sign(needed[joint])
                 signs, stuck = self.settle(q, v, tau, signs, stuck, forced=(joint,))
+                events.append(("breakaway", joint))
         return q, v, events
 
 

@@ -243,7 +243,11 @@ class AutoStep:
         while True:
             remaining = T - done
             least = remaining / (self.max_substeps - taken)
-            forced = h < least
+            # a trial ending on a located event keeps its length, unless it
+            # is the last substep the period has left
+            forced = h < least and (
+                pinned is None or taken + 1 >= self.max_substeps
+            )
             if forced:
                 h = least
             wanted = h
@@ -269,6 +273,13 @@ class AutoStep:
                 h = h * min(1.0, factor)
                 pinned = None
                 continue
+            if pinned is not None and pinned[1] == REVERSAL:
+                j = pinned[0]
+                rate = self.event_rate(v, v_new, stages[1][0], stages[1][-1])
+                if abs(v_new[j]) * rate > EVENT_SHARE * abs(stages[1][-1][j]):
+                    # the long substep's dense output missed: located again
+                    # on this shorter one's (or at the next one's start)
+                    pinned = None
             reversing = [
                 j
                 for j in range(nv)
@@ -359,11 +370,7 @@ class AutoStep:
         assert slip is not None
         reversing, breaking, need1 = found
         (v1, v3, v4, v5, v6, v7), (a1, a3, a4, a5, a6, a7) = stages
-        rate = max(
-            max(float(np.max(np.abs(a1))), float(np.max(np.abs(a7)))) / self.dq_tol,
-            max(float(np.max(np.abs(v))), float(np.max(np.abs(v_new)))) / self.q_tol,
-        )
-        span = h * rate / EVENT_SHARE
+        span = h * self.event_rate(v, v_new, a1, a7) / EVENT_SHARE
         dense_v = dense_coefficients(v, v_new, a1, a3, a4, a5, a6, a7, h)
         best, joint, kind = math.inf, -1, REVERSAL
         for j in reversing:
@@ -401,6 +408,17 @@ class AutoStep:
                 if theta < best:
                     best, joint, kind = theta, j, BREAKAWAY
         return best, joint, kind
+
+    def event_rate(self, v, v_new, a1, a7) -> float:
+        """How fast a substep moves the state, in tolerances per s.
+
+        max(|ddq| / dq_tol, |dq| / q_tol) over the substep's two ends: an
+        event located to within dt moves the state by about dt times this.
+        """
+        return max(
+            max(float(np.max(np.abs(a1))), float(np.max(np.abs(a7)))) / self.dq_tol,
+            max(float(np.max(np.abs(v))), float(np.max(np.abs(v_new)))) / self.q_tol,
+        )
 
     def count(self, taken: int, hit: bool, rejected: int) -> None:
         """Adds one period's substeps to :attr:`totals`."""

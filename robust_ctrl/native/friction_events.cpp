@@ -221,9 +221,7 @@ double Stepper::first_event(Workspace &w, const PlantModel &plant, BodyData &dat
                             double h, int &joint, int &kind) const {
   static_cast<void>(s);  // time enters only through disturbances, kept in Python
   EventSpace &ev = w.events;
-  const double rate = py_max(py_max(peak_of(w.a1), peak_of(w.a7)) / dq_tol_,
-                             py_max(peak_of(w.v), peak_of(w.v_new)) / q_tol_);
-  const double span = h * rate / EVENT_SHARE;
+  const double span = h * event_rate(w) / EVENT_SHARE;
   dense_coefficients(w.v, w.v_new, w.a1, w.a3, w.a4, w.a5, w.a6, w.a7, h, ev.cv);
   double best = std::numeric_limits<double>::infinity();
   joint = -1;
@@ -268,6 +266,11 @@ double Stepper::first_event(Workspace &w, const PlantModel &plant, BodyData &dat
   return best;
 }
 
+double Stepper::event_rate(const Workspace &w) const {
+  return py_max(py_max(peak_of(w.a1), peak_of(w.a7)) / dq_tol_,
+                py_max(peak_of(w.v), peak_of(w.v_new)) / q_tol_);
+}
+
 void Stepper::count(AutoRecord &record, long long taken, bool hit, long long rejected) {
   long long *totals = record.totals;
   totals[1] = totals[0] == 0 ? taken : std::min(totals[1], taken);
@@ -302,7 +305,7 @@ void Stepper::event_period(Workspace &w, std::size_t p, const double *tau,
   while (true) {
     const double remaining = T - done;
     const double least = remaining / static_cast<double>(max_substeps_ - taken);
-    const bool forced = h < least;
+    const bool forced = h < least && (!pinned || taken + 1 >= max_substeps_);
     if (forced) h = least;
     const double wanted = h;
     const bool last = h >= LAND * remaining;
@@ -316,6 +319,9 @@ void Stepper::event_period(Workspace &w, std::size_t p, const double *tau,
       pinned = false;
       continue;
     }
+    if (pinned && pinned_kind == REVERSAL &&
+        std::abs(w.v_new[pinned_joint]) * event_rate(w) > EVENT_SHARE * std::abs(w.a7[pinned_joint]))
+      pinned = false;  // the long substep's dense output missed: located again
     ev.reversing.clear();
     ev.breaking.clear();
     for (Eigen::Index j = 0; j < nv; ++j)

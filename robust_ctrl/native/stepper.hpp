@@ -217,6 +217,9 @@ class Stepper {
   double first_event(Workspace &w, const PlantModel &plant, BodyData &data, double s,
                      double h, int &joint, int &kind) const;
 
+  // AutoStep.event_rate of the trial in w
+  double event_rate(const Workspace &w) const;
+
   // AutoStep.count
   static void count(AutoRecord &record, long long taken, bool hit, long long rejected);
 
