@@ -43,7 +43,8 @@ they give the same trajectory.
 8. The automatic step under Coulomb friction (issue 29's audit: UR5,
    armature 0.05, masses x 1.15, 1 kg payload, viscous 0.5 and Coulomb
    2 N m per joint, 1 kHz, computed torque, compiled engine): wall time per
-   control period over one C++ ABA call, against :data:`FRICTION_BASELINE`,
+   control period over one C++ ABA call, against ``FRICTION_BASELINE``
+   (``benchmarks/friction_reference.py``),
    the same ratio on the code before Coulomb events were located to the
    tolerance (target: within 1.5x of it), and the same run without Coulomb
    friction beside it. ``--only-friction`` runs this section alone.
@@ -161,10 +162,6 @@ LAWS = ("pd", "adaptive_additive", "smc_sgn")
 VS_CPP_ABA = {"pd": 1.3, "adaptive_additive": 1.3, "smc_sgn": 1.45}
 #: Calls of one C++ ABA timing (inside the extension).
 CPP_ABA_CALLS = 200_000
-#: Section 8's ratio (wall per period / C++ ABA call) before issue 29's events,
-#: measured on commit d42ea3c (2 s; 17.0 and 17.3 at load 2.2-2.4 on 2 shared
-#: cores; 7.9 and 9.2 without Coulomb friction).
-FRICTION_BASELINE: float | None = 17.2
 
 
 class Record:
@@ -775,7 +772,7 @@ def compiled_loop_section(args, record: Record) -> None:
 
 def friction_section(args, record: Record) -> None:
     """Section 8: the automatic step under Coulomb friction, per C++ ABA call."""
-    from friction_reference import audit_cost
+    from friction_reference import FRICTION_BASELINE, audit_cost
 
     print("\n8. Automatic step under Coulomb friction (issue 29's audit, UR5)")
     key = "auto_step.ur5_coulomb.vs_cpp_aba"

@@ -224,7 +224,8 @@ def test_the_engines_agree_bit_for_bit(scara_problem):
         assert np.array_equal(a.q, b.q)
         assert np.array_equal(a.dq, b.dq)
         assert a.substeps == b.substeps
-        assert a.substeps.mean > 1.0  # friction made it refine somewhere
+        # friction events ran: a joint held exactly at rest, or an event located
+        assert np.any(a.dq[1:] == 0.0) or a.substeps.rejected > 0
 
 
 @native
