@@ -1,10 +1,11 @@
 """How a run is carried out and what it leaves behind.
 
 The physics of a batch (:mod:`.physics`: the Python and native engines, one
-fixed step in :mod:`.fixed_step`, the automatic step in :mod:`.auto_step`),
-the sensor (:mod:`.sensor`), the run options (:mod:`.options`), the log and
-its summary (:mod:`.log`), the metrics (:mod:`.metrics`, IAE of eq. 71 among
-them) and what a run must achieve (:mod:`.spec`).
+fixed step in :mod:`.fixed_step`, the automatic step in :mod:`.auto_step` and
+its friction events in :mod:`.friction_events`), the sensor (:mod:`.sensor`),
+the run options (:mod:`.options`), the log and its summary (:mod:`.log`), the
+metrics (:mod:`.metrics`, IAE of eq. 71 among them) and what a run must
+achieve (:mod:`.spec`).
 """
 
 from robust_ctrl.engine.log import RunSummary, SimulationLog, SubstepCounts

@@ -245,9 +245,7 @@ class AutoStep:
             least = remaining / (self.max_substeps - taken)
             # a trial ending on a located event keeps its length, unless it
             # is the last substep the period has left
-            forced = h < least and (
-                pinned is None or taken + 1 >= self.max_substeps
-            )
+            forced = h < least and (pinned is None or taken + 1 >= self.max_substeps)
             if forced:
                 h = least
             wanted = h
@@ -257,7 +255,9 @@ class AutoStep:
             s = t + done
             ends: list[float] = []
 
-            def acceleration(time, Q, V, torque=torque, held=held, stuck=stuck):
+            def acceleration(
+                time, Q, V, torque=torque, held=held, stuck=stuck, ends=ends
+            ):
                 a, needed = slip.acceleration(time, Q, V, torque, held, stuck)
                 ends[:] = needed  # the last call is the last stage's
                 return a
@@ -358,11 +358,16 @@ class AutoStep:
 
         Args:
             s: The substep's start, in s.
-            q, v: State at its start; q_new, v_new: at its end.
+            q: Configuration at its start, shape (nq,).
+            v: Velocity at its start, shape (nv,).
+            q_new: Configuration at its end, shape (nq,).
+            v_new: Velocity at its end, shape (nv,).
             stages: (velocity stages, acceleration stages) of
                 :func:`dormand_prince`.
             h: The substep, in s.
-            torque, held, stuck: Its friction state.
+            torque: tau less the held Coulomb levels, shape (nv,), in N m.
+            held: The sliding signs, shape (nv,).
+            stuck: The stuck joints, ascending.
             found: (reversing joints, breaking joints, the stuck joints'
                 needed torques at its start).
         """

@@ -78,17 +78,16 @@ class PlantStep:
         direction = self.direction(V)
         torque = tau - self.coulomb * direction
         if self.stribeck:
-            torque = self.less_stribeck(torque, V, direction)
+            self.less_stribeck(torque, V, direction)
         return torque
 
     def less_stribeck(
         self, torque: FloatArray, V: FloatArray, direction: FloatArray
-    ) -> FloatArray:
-        """``torque`` less each Stribeck joint's excess at V times its direction.
+    ) -> None:
+        """Subtracts each Stribeck joint's excess at V times its direction.
 
-        Entry by entry (``math.exp``), as the compiled engine does it.
+        In place, entry by entry (``math.exp``), as the compiled engine does it.
         """
-        torque = torque.copy()
         excess = self.friction.stribeck_excess
         for i in self.stribeck:
             if self.single:
@@ -97,7 +96,6 @@ class PlantStep:
                 for b in range(V.shape[0]):
                     extra = excess(i, float(V[b, i]))
                     torque[b, i] = torque[b, i] - extra * direction[b, i]
-        return torque
 
     def acceleration(self, t: float, Q: FloatArray, V: FloatArray, torque: FloatArray):
         """Accelerations; ``torque`` is tau minus any held Coulomb term."""
@@ -105,7 +103,7 @@ class PlantStep:
         if not self.hold_sign:
             applied -= self.coulomb * self.direction(V)
             if self.stribeck:
-                applied = self.less_stribeck(applied, V, self.direction(V))
+                self.less_stribeck(applied, V, self.direction(V))
         if self.disturbance is not None:
             if self.single:
                 applied -= self.disturbance(t, Q, V)

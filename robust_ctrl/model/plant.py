@@ -205,8 +205,8 @@ class Plant:
         direction = self.friction.coulomb_direction(sign_from)
         for i in self.friction.stribeck_joints:
             # the sliding friction's Stribeck excess, in the Coulomb direction
-            applied[i] -= self.friction.stribeck_excess(i, float(sign_from[i])) * (
-                direction[i]
+            applied[i] -= (
+                self.friction.stribeck_excess(i, float(sign_from[i])) * (direction[i])
             )
         return self.dynamics.acceleration(q, dq, applied)
 
