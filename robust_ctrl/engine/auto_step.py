@@ -23,7 +23,8 @@ Landing. A substep that would pass the control instant is shortened to end on
 it (never stepped over); at most ``max_substeps`` substeps are taken per
 period: once the error control asks for a step below remaining time /
 substeps left, that step is taken regardless and the period counts as a
-hit of the limit.
+hit of the limit (a trial ending on a located friction event keeps its
+length, unless it is the last substep the period has left).
 
 Friction. Under the smooth tanh model the Coulomb term, h tanh(dq / eps)
 (times the Stribeck magnitude h + (Fs - h) exp(-(dq / vs)^2) over h when a

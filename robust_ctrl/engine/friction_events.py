@@ -32,10 +32,13 @@ variant of regula falsi, for a needed torque at the dense output's states.
 The bracket is refined until its width moves the state by less than
 :data:`EVENT_SHARE` of the tolerance (max |ddq| / dq_tol and max |dq| /
 q_tol over the substep's ends as rates), or :data:`ROOT_ITERATIONS` times.
-The substep is then taken again ending at the bracket's far side; at its
-end a reversing joint is set to dq = 0 and the active set decides whether
-it sticks or slides on the other way, a joint breaking free slides in its
-needed torque's direction.
+The substep is then taken again ending at the bracket's far side. If a
+reversing joint's velocity there is still above that share (the long
+substep's dense output was not close enough), the event is located again
+on the shorter substep's own dense output, or at the start of the next
+one. At the end a reversing joint is set to dq = 0 and the active set
+decides whether it sticks or slides on the other way; a joint breaking free
+slides in its needed torque's direction.
 """
 
 from __future__ import annotations
