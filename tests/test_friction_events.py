@@ -266,3 +266,44 @@ def test_smooth_coulomb_with_stribeck_agrees_across_engines_and_never_sticks():
     # tanh: libm's against numpy's, which may differ in the last bit
     np.testing.assert_allclose(ends["python"], ends["native"], rtol=1e-12, atol=1e-15)
     assert not np.any(ends["python"] == 0.0)
+
+
+def test_a_stuck_joint_dragged_past_its_band_breaks_free_within_the_period():
+    # joint 2 pushed hard slides; joint 1 is held just inside its band
+    # (1e-3 N m from -Fs, by the reference's own constrained dynamics), and
+    # joint 2's growing speed drags it out within the first period
+    robot, plant, q, gravity = resting_scara(3.0, stribeck=0.05)
+    reference = ReferencePlant(robot, robot.static_friction, robot.stribeck_velocity)
+    tau = gravity.copy()
+    tau[1] += 8.0
+    sliding = np.array([0.0, 1.0, 0.0, 0.0])
+    stuck = np.array([True, False, True, True])
+    needed = reference.constrained(q, np.zeros(4), tau, sliding, stuck)[1][0]
+    tau[0] += -(3.0 - 1e-3) - needed
+    logs = {}
+    for engine in ("python", "native") if native_available() else ("python",):
+        log = BatchLog.empty(4, 1, robot.nq, robot.nv)
+        log.q[0, 0], log.dq[0, 0] = q, 0.0
+        log.tau[:, 0] = tau
+        physics = make_physics(
+            plant,
+            log,
+            PERIOD,
+            1,
+            "rk4",
+            "per_step",
+            engine,
+            step_tolerance=(Q_TOL, DQ_TOL),
+        )
+        for k in range(3):
+            physics.advance(k, k * PERIOD)
+        logs[engine] = log
+    log = logs["python"]
+    q_ref, v_ref, events = reference.period(q, np.zeros(4), tau, PERIOD)
+    assert ("breakaway", 0) in events
+    assert log.dq[1, 0, 0] != 0.0
+    assert np.abs(log.q[1, 0] - q_ref).max() <= Q_TOL
+    assert np.abs(log.dq[1, 0] - v_ref).max() <= DQ_TOL
+    if "native" in logs:
+        assert np.array_equal(logs["native"].q, log.q)
+        assert np.array_equal(logs["native"].dq, log.dq)
