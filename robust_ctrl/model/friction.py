@@ -84,7 +84,10 @@ class JointFriction:
     free; ``stribeck_velocity`` vs sets the Stribeck curve of the sliding
     friction, ``h + (Fs - h) exp(-(dq / vs)^2)`` (vs = 0: none, the friction
     drops from Fs to h as the joint breaks free). The defaults (Fs = h,
-    vs = 0) are the paper's model.
+    vs = 0) are the paper's model. The Stribeck curve acts under every step;
+    the static band (a joint at rest held while the torque it needs is
+    within [-Fs, Fs]) only in the automatic step under the sign model, whose
+    events bring a joint exactly to rest (``robust_ctrl.engine.friction_events``).
 
     Attributes:
         viscous: v, shape (nv,), in N m s / rad; >= 0.
