@@ -1,6 +1,7 @@
 """Issue 29's friction audit: the automatic step's error in every control period.
 
     python benchmarks/friction_events.py [--duration 2] [--stiction FS VS]
+                                         [--sinusoid W]
 
 The audit's case (``friction_reference.audit_problem``: example-robot-data's
 UR5, armature 0.05, masses x 1.15, a 1 kg payload, viscous 0.5 and Coulomb
@@ -15,7 +16,9 @@ events and their kinds, and the run's cost per period in C++ ABA calls
 beside speed.py's baseline before the events (``FRICTION_BASELINE``), the
 same run without Coulomb friction next to it. ``--stiction FS VS`` gives
 every joint of the true arm static friction FS (N m) and Stribeck velocity
-VS (rad / s).
+VS (rad / s); ``--sinusoid W`` tracks 0.05 sin(W t + phi_j) rad about a
+bent pose instead of the default reference (the tests' window at W = 15:
+joints turn and stick every few tens of periods).
 """
 
 from __future__ import annotations
@@ -44,8 +47,19 @@ def main() -> None:
     parser.add_argument(
         "--stiction", nargs=2, type=float, metavar=("FS", "VS"), default=None
     )
+    parser.add_argument("--sinusoid", type=float, metavar="W", default=None)
     args = parser.parse_args()
-    problem = audit_problem(args.duration, engine="native", threads=1)
+    fields = {}
+    if args.sinusoid is not None:
+        from robust_ctrl.reference.joint_space import Sinusoid
+
+        fields["reference"] = Sinusoid(
+            np.array([0.0, -1.0, 1.0, 0.0, 1.0, 0.0]),
+            np.full(6, 0.05),
+            args.sinusoid,
+            np.linspace(0.0, 2.5, 6),
+        )
+    problem = audit_problem(args.duration, engine="native", threads=1, **fields)
     if args.stiction is not None:
         fs, vs = args.stiction
         nv = problem.true.nv

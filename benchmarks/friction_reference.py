@@ -51,14 +51,19 @@ def audit_robots(coulomb: float = COULOMB) -> tuple[RobotModel, RobotModel]:
     return nominal, add_payload(heavier, "tool0", PAYLOAD_KG)
 
 
-def audit_problem(duration: float, coulomb: float = COULOMB, **fields):
-    """The audit's study: computed torque on the audit's UR5, automatic step."""
+def audit_problem(duration: float, coulomb: float = COULOMB, reference=None, **fields):
+    """The audit's study: computed torque on the audit's UR5, automatic step.
+
+    ``reference`` the trajectory (the design's default when None); ``fields``
+    the problem's other fields (engine, threads, ...).
+    """
     from robust_ctrl.closed_loop.problem import TrackingProblem
 
     nominal, true = audit_robots(coulomb)
     return TrackingProblem.for_robot(
         nominal,
         true,
+        reference,
         duration=duration,
         control_period=PERIOD,
         physics_step="auto",
