@@ -36,8 +36,9 @@ PERIOD = 1e-3
 #: The automatic step's default tolerance per period (RunOptions).
 Q_TOL, DQ_TOL = 1e-10, 1e-8
 #: speed.py section 8's ratio (wall per period / C++ ABA call) before issue
-#: 29's events, measured on commit d42ea3c (2 s; 17.0 and 17.3 at load
-#: 2.2-2.4 on 2 shared cores; 7.9 and 9.2 without Coulomb friction).
+#: 29's events (commit d42ea3c): 17.0 and 17.3 at load 2.2-2.4 on 2 shared
+#: cores (7.9 and 9.2 without Coulomb friction); rebuilt and timed side by
+#: side with the events at load 7-8: 18.0 and 20.3 (the events: 14.7, 12.6).
 FRICTION_BASELINE: float | None = 17.2
 
 
