@@ -26,7 +26,7 @@ HERE = Path(__file__).resolve().parent
 NATIVE = "robust_ctrl/native"
 #: Its translation units, the longest first, so that they start first:
 #: Pinocchio's algorithms, the model's construction, the bindings, the loop,
-#: the steppers (the laws' unit, written at build time, comes last).
+#: the steppers, the motor (the laws' unit, written at build time, comes last).
 SOURCES = (
     "dynamics.cpp",
     "body.cpp",
@@ -34,6 +34,7 @@ SOURCES = (
     "loop.cpp",
     "stepper.cpp",
     "friction_events.cpp",
+    "motor.cpp",
 )
 #: Each law's compiled twin, beside its Python module: every header here is
 #: compiled in (a new law's .hpp needs no edit of this file).

@@ -133,9 +133,9 @@ class ReferencePlant:
         """Active set at a state: which joints at rest stick, the others' signs.
 
         Joints in ``forced`` (a needed torque that just left its band) are
-        released; then, at most nv passes: release the stuck joint whose
-        needed torque exceeds its band the most, or stick a joint released
-        from rest whose acceleration opposes its sign.
+        released, and not stuck again here; then, at most nv passes: release
+        the stuck joint whose needed torque exceeds its band the most, or
+        stick a joint released from rest whose acceleration opposes its sign.
         """
         stuck, signs = stuck.copy(), signs.copy()
         for i in forced:
@@ -149,6 +149,7 @@ class ReferencePlant:
                 signs[worst] = np.sign(needed[worst])
                 continue
             wrong = (~stuck) & (v == 0.0) & (self.static > 0.0) & (signs * ddq < 0.0)
+            wrong[list(forced)] = False
             if wrong.any():
                 stuck[int(np.flatnonzero(wrong)[0])] = True
                 continue
@@ -156,35 +157,59 @@ class ReferencePlant:
         signs = np.where(stuck, 0.0, signs)
         return signs, stuck
 
-    def period(self, q, v, tau, duration):
+    def period(self, q, v, tau, duration, pieces=None):
         """(q, dq, events) one period later under the held torques ``tau``.
+
+        ``pieces``: a motor's applied torque instead, a list of (end, torque)
+        in order, ``torque(t)`` (nv,) the torque over [previous end, end)
+        (t from the period's start, the last end ``duration``); the friction
+        state is settled again where a piece starts.
 
         ``events`` lists (kind, joint) in order: kind ``"stick"`` (a reversal
         after which the joint stays at rest), ``"reversal"`` (one after which
         it slides the other way) or ``"breakaway"``.
         """
-        nv = self.nv
         q, v = np.array(q, dtype=float), np.array(v, dtype=float)
-        rest = (v == 0.0) & (self.static > 0.0)
+        if pieces is None:
+            pieces = [(duration, lambda _t: tau)]
         signs = np.sign(v)
-        signs, stuck = self.settle(q, v, tau, signs, rest)
+        stuck = (v == 0.0) & (self.static > 0.0)
         t, events = 0.0, []
-        while t < duration:
+        for end, torque in pieces:
+            signs, stuck = self.settle(q, v, torque(t), signs, stuck)
+            q, v, t, signs, stuck = self.piece(
+                q, v, torque, t, end, signs, stuck, events
+            )
+        return q, v, events
 
-            def rhs(_, x, signs=signs, stuck=stuck):
-                ddq, _needed = self.constrained(x[:nv], x[nv:], tau, signs, stuck)
+    def piece(self, q, v, torque, t, end, signs, stuck, events):
+        """(q, dq, t, signs, stuck) at ``end`` from t under ``torque(t)``.
+
+        The events on the way are appended to ``events``.
+        """
+        nv = self.nv
+        while t < end:
+
+            def rhs(time, x, signs=signs, stuck=stuck):
+                ddq, _needed = self.constrained(
+                    x[:nv], x[nv:], torque(time), signs, stuck
+                )
                 return np.concatenate([x[nv:] * ~stuck, ddq])
 
             checks = []
             for i in range(nv):
                 if stuck[i]:
 
-                    def leaves(_, x, i=i, signs=signs, stuck=stuck):
-                        needed = self.constrained(x[:nv], x[nv:], tau, signs, stuck)[1]
+                    def leaves(time, x, i=i, signs=signs, stuck=stuck):
+                        needed = self.constrained(
+                            x[:nv], x[nv:], torque(time), signs, stuck
+                        )[1]
                         return self.static[i] - abs(needed[i])
 
                     checks.append((i, "band", leaves))
-                elif signs[i] != 0.0 and self.static[i] > 0.0:
+                elif signs[i] * v[i] > 0.0 and self.static[i] > 0.0:
+                    # (one just released from rest, v = 0, is not checked:
+                    # its reversal would be located at the start)
 
                     def reverses(_, x, i=i, s=signs[i]):
                         return s * x[nv + i]
@@ -196,7 +221,7 @@ class ReferencePlant:
                 functions.append(g)
             solution = solve_ivp(
                 rhs,
-                (t, duration),
+                (t, end),
                 np.concatenate([q, v]),
                 method="DOP853",
                 rtol=1e-12,
@@ -212,6 +237,7 @@ class ReferencePlant:
                 index for index, times in enumerate(solution.t_events) if times.size
             )
             joint, kind = checks[hit][0], checks[hit][1]
+            tau = torque(t)
             if kind == "velocity":
                 v[joint] = 0.0
                 stuck[joint] = True
@@ -223,7 +249,7 @@ class ReferencePlant:
                 signs[joint] = np.sign(needed[joint])
                 signs, stuck = self.settle(q, v, tau, signs, stuck, forced=(joint,))
                 events.append(("breakaway", joint))
-        return q, v, events
+        return q, v, t, signs, stuck
 
 
 def audit_cost(duration: float, coulomb: float = COULOMB, repeats: int = 3):

@@ -14,6 +14,7 @@ the torque that is not gravity's; the Stribeck curve), and the other engine.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 
 import numpy as np
@@ -30,6 +31,7 @@ from benchmarks.friction_reference import (
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.engine.auto_step import AutoStep
 from robust_ctrl.engine.physics import BatchLog, make_physics
+from robust_ctrl.model.motor import JointMotor
 from robust_ctrl.model.plant import Plant
 from robust_ctrl.model.uncertainty import with_friction
 from robust_ctrl.native import native_available
@@ -307,3 +309,82 @@ def test_a_stuck_joint_dragged_past_its_band_breaks_free_within_the_period():
     if "native" in logs:
         assert np.array_equal(logs["native"].q, log.q)
         assert np.array_equal(logs["native"].dq, log.dq)
+
+
+def motor_periods(commands, lag: float, delay: float):
+    """Per period, the applied torque of a lag ``lag`` and a delay ``delay`` < T.
+
+    The motor model in closed form, written here: over [0, delay) the joint
+    takes the previous command (the first before t = 0), then this one;
+    tau_a = u + (tau_a(start) - u) exp(-(t - start) / lag), from tau_a(0) =
+    the first command (tau_a = u at once when ``lag`` is 0). Returns per
+    period (the pieces as :meth:`ReferencePlant.period` takes them, the mean
+    of tau_a over it).
+    """
+    applied = commands[0].copy()
+    periods = []
+    for k in range(len(commands) - 1):
+        older, newer = (commands[k - 1] if k else commands[0]), commands[k]
+        if lag == 0.0:
+            pieces = [(delay, lambda t, u=older: u), (PERIOD, lambda t, u=newer: u)]
+            mean = (older * delay + newer * (PERIOD - delay)) / PERIOD
+            periods.append((pieces, mean))
+            continue
+        start = applied
+        middle = older + (start - older) * math.exp(-delay / lag)
+        applied = newer + (middle - newer) * math.exp(-(PERIOD - delay) / lag)
+        pieces = [
+            (delay, lambda t, u=older, a=start: u + (a - u) * math.exp(-t / lag)),
+            (
+                PERIOD,
+                lambda t, u=newer, a=middle: u + (a - u) * math.exp(-(t - delay) / lag),
+            ),
+        ]
+        integral = (
+            older * delay
+            + newer * (PERIOD - delay)
+            + lag * (start - older) * -math.expm1(-delay / lag)
+            + lag * (middle - newer) * -math.expm1(-(PERIOD - delay) / lag)
+        )
+        periods.append((pieces, integral / PERIOD))
+    return periods
+
+
+@pytest.mark.parametrize("lag", [2e-3, 0.0], ids=["lag-delay", "delay"])
+def test_events_under_a_lagged_and_delayed_motor_meet_the_reference_on_both_engines(
+    lag,
+):
+    # stiction and Stribeck on the UR5 under a 2 ms lag and a 0.3 ms delay:
+    # the stages and the events' needed torques take the varying applied
+    # torque; the delay's switch is a substep end, where without a lag the
+    # applied torque jumps and the friction state is settled again
+    delay = 0.3e-3
+    motor = JointMotor(6, time_constant=lag, delay=delay)
+    logs = {}
+    for engine in ("python", "native") if native_available() else ("python",):
+        problem = ur5_window(True, engine)
+        problem = dataclasses.replace(problem, true=problem.true.with_motor(motor))
+        logs[engine] = problem.run("computed_torque")
+    log = logs["python"]
+    assert log.tau_applied is not None
+    true = problem.true
+    plant = ReferencePlant(true, true.static_friction, true.stribeck_velocity)
+    worst, kinds = 0.0, collections.Counter()
+    for k, (pieces, mean) in enumerate(motor_periods(log.tau, lag, delay)):
+        np.testing.assert_allclose(log.tau_applied[k], mean, rtol=1e-12, atol=1e-11)
+        q, v, events = plant.period(log.q[k], log.dq[k], None, PERIOD, pieces)
+        kinds.update(kind for kind, _ in events)
+        gap = max(
+            float(np.abs(q - log.q[k + 1]).max()) / Q_TOL,
+            float(np.abs(v - log.dq[k + 1]).max()) / DQ_TOL,
+        )
+        worst = max(worst, gap)
+    assert kinds["stick"] >= 1
+    assert np.any(log.dq[1:] == 0.0)  # held exactly while stuck
+    assert worst <= 1.0
+    if "native" in logs:
+        compiled = logs["native"]
+        assert np.array_equal(compiled.q, log.q)
+        assert np.array_equal(compiled.dq, log.dq)
+        assert np.array_equal(compiled.tau_applied, log.tau_applied)
+        assert compiled.substeps == log.substeps

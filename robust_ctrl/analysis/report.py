@@ -20,6 +20,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 
 from robust_ctrl._validation import FloatArray
+from robust_ctrl.analysis.motor import motor_findings
 from robust_ctrl.analysis.zoh import held_mode
 from robust_ctrl.controllers.base import TrackingState
 from robust_ctrl.controllers.registry import (
@@ -35,6 +36,7 @@ from robust_ctrl.errors import (
     InfeasibleReferenceError,
 )
 from robust_ctrl.model.limits import JointLimits
+from robust_ctrl.model.model_data import MODEL_DATA
 from robust_ctrl.model.nominal import NominalModel
 from robust_ctrl.model.units import dof_units
 from robust_ctrl.reference.base import ReferencePoint
@@ -404,12 +406,18 @@ class DesignReport:
     def warn(self, stacklevel: int = 2) -> None:
         """Emit the report's DesignWarnings (infeasible joints, unmet bandwidth).
 
+        And one per law and kind where the declared motor cannot follow its
+        switching or bandwidth, or takes much of its phase margin
+        (:func:`~robust_ctrl.analysis.motor.motor_findings`).
+
         Args:
             stacklevel: As for :func:`warnings.warn`, counted from the caller.
         """
         error = self.infeasibility_error()
         if error is not None:
             warnings.warn(str(error), DesignWarning, stacklevel=stacklevel)
+        for finding in motor_findings(self.basis, self.laws):
+            warnings.warn(finding, DesignWarning, stacklevel=stacklevel)
         overdriven = self.overdriven()
         if overdriven:
             limit, names = self.effort_limit(), self.joint_names
@@ -465,7 +473,9 @@ class DesignReport:
         the reference needs, the effort limit (null where unknown) and the
         model mismatch; per law its gains, the zero-order-hold check, the bound
         its switching gain must exceed, its torque envelope, the bandwidth it
-        reaches and what bound each gain.
+        reaches and what bound each gain. The uncertainty holds the declared
+        model data's bounds too (``stiction``, ``motor_lag`` ..., [lo, hi]
+        per joint), those declared only.
         """
         b = self.basis
         names = self.joint_names
@@ -508,6 +518,10 @@ class DesignReport:
                 "coulomb": [_plain(coulomb[0]), _plain(coulomb[1])],
                 "payload_mass": u.payload_mass,
                 "payload_frame": u.payload_frame,
+                **{
+                    name: [_plain(lo), _plain(hi)]
+                    for name, (lo, hi) in u.data_bounds(b.nominal).items()
+                },
             },
             "diagonal_coupling": b.diagonal_coupling,
             "full_coupling": b.full_coupling,
@@ -552,6 +566,9 @@ class DesignReport:
             if getattr(u, name) is not None:
                 lo, hi = bounds[k]
                 friction.append(f"{name} in [{_entries(lo)}, {_entries(hi)}] {unit}")
+        for name, (lo, hi) in u.data_bounds(b.nominal).items():
+            unit = MODEL_DATA[name]
+            friction.append(f"{name} in [{_entries(lo)}, {_entries(hi)}] {unit}")
         lines = [
             f"Design of {b.nominal.name!r}: {self.source}",
             f"  control period {b.control_period:g} s, physics step "

@@ -39,6 +39,20 @@ its static band Fs (h without stiction), several stuck joints solved
 together. Without any friction the substeps are those of the same arm
 frictionless, at the same cost.
 
+A motor (:mod:`robust_ctrl.engine.motor_step`) splits the period into
+pieces where a delayed command takes over: a substep lands on each piece's
+end as on the control instant (each piece takes at least one substep, so
+``max_substeps`` binds per period plus one per further piece). Its lag is
+solved exactly: each stage takes the applied torque at its own time, and
+the lag's state carries no error of its own. With friction events the same
+holds: each trial's stages take the lag's torque at their times, an
+event's needed torque on the dense output is taken under the applied
+torque at its instant (the dense output interpolates the state under the
+varying torque to the step's order), and a piece's end, where a delayed
+command changes the applied torque at once, is a known event instant: the
+friction state is settled again there (a stuck joint pushed past its band
+breaks free on it).
+
 :class:`AutoStep` is the reference arithmetic, numpy around ``pin.aba``; the
 compiled ``Stepper`` repeats it operation for operation.
 """
@@ -62,6 +76,7 @@ from robust_ctrl.engine.friction_events import (
     illinois,
 )
 from robust_ctrl.engine.log import SubstepCounts
+from robust_ctrl.engine.motor_step import MotorState, MotorTiming
 from robust_ctrl.model.plant import Plant
 
 # Dormand-Prince 5(4) (Hairer, Norsett, Wanner, Table 5.2): nodes c, stage
@@ -143,6 +158,15 @@ class AutoStep:
         )
         #: The next trial step, in s: carried from period to period.
         self.h = period
+        motor = plant.motor
+        #: The run's motor state, None for an ideal motor; the mean torque
+        #: it applied over the last period, (nv,).
+        self.motor = (
+            None
+            if motor is None or motor.is_ideal
+            else MotorState(MotorTiming(motor, period), (plant.nv,))
+        )
+        self.motor_mean = np.zeros(plant.nv)
         #: (periods, min, max, total, limit hits, rejected) so far.
         self.totals = [0, 0, 0, 0, 0, 0]
 
@@ -155,7 +179,9 @@ class AutoStep:
             t: Start of the period, in s.
             q: Configuration, shape (nq,).
             v: Velocity, shape (nv,).
-            tau: Torques held over the period, shape (nv,), in N m.
+            tau: Torques held over the period, shape (nv,), in N m: the
+                command, which the plant's motor (if any) delays, rounds and
+                lags; its mean applied torque is then :attr:`motor_mean`.
 
         Returns:
             Configuration (nq,) and velocity (nv,) at t + T.
@@ -167,12 +193,20 @@ class AutoStep:
         done = 0.0
         taken = rejected = 0
         hit = False
+        motor = self.motor
+        ends, inputs = self.pieces(tau)
+        later = len(ends) - 1
+        lagsum: FloatArray = np.zeros(tau.shape)
+        if motor is not None:
+            tau = motor.applied
         torque = stage.held_torque(tau, v)
         a1 = stage.acceleration(t, q, v, torque)
         h = self.h
+        piece = 0
         while True:
-            remaining = T - done
-            least = remaining / (self.max_substeps - taken)
+            remaining = ends[piece] - done
+            # every piece after this one needs a substep of its own
+            least = (T - done) / max(1, self.max_substeps - taken - later + piece)
             forced = h < least
             if forced:
                 h = least
@@ -183,12 +217,13 @@ class AutoStep:
             if last:
                 h = remaining
             s = t + done
-
-            def acceleration(time, Q, V, torque=torque):
-                return stage.acceleration(time, Q, V, torque)
-
+            torques = (torque,) * 6
+            lag = self.lag(inputs[piece], h)
+            if lag is not None:
+                t2, t3, t4, t5, t6 = (stage.held_torque(x, v) for x in lag[0])
+                torques = (t2, t3, t4, t5, t6, t6)
             q_new, v_new, e_q, e_v, stages = dormand_prince(
-                acceleration, stage.integrate, s, q, v, a1, h
+                stage.acceleration, stage.integrate, s, q, v, a1, h, torques
             )
             ratio = error_ratio(e_q, e_v, self.q_tol, self.dq_tol, T, h)
             factor = step_factor(ratio)
@@ -200,20 +235,79 @@ class AutoStep:
             hit = hit or forced
             proposal = min(T, h * factor)
             q, v = q_new, v_new
-            if last:
+            if lag is not None:
+                lagsum = self.lag_taken(lag, lagsum)
+            if last and piece == later:
                 # a shortened last substep says little about the next period's
                 self.h = max(wanted, proposal) if wanted > h else proposal
                 break
-            done = done + h
-            h = proposal
+            if last:
+                done = ends[piece]
+                piece += 1
+                assert motor is not None
+                motor.enter(inputs[piece])
+                h = max(wanted, proposal) if wanted > h else proposal
+            else:
+                done = done + h
+                h = proposal
+            if motor is not None:
+                tau = motor.applied
             new_torque = stage.held_torque(tau, v)
-            if np.array_equal(new_torque, torque):
+            if np.array_equal(new_torque, torques[-1]):
                 a1 = stages[1][-1]  # FSAL: the last stage is the next substep's first
             else:
                 torque = new_torque
                 a1 = stage.acceleration(t + done, q, v, torque)
         self.count(taken, hit, rejected)
+        self.motor_done(inputs, lagsum)
         return q, v
+
+    def pieces(self, tau: FloatArray) -> tuple[tuple[float, ...], list[FloatArray]]:
+        """The period's piece ends (s) and each piece's motor input u (nv,).
+
+        Without a motor one piece, the period, under ``tau``; with one, the
+        command is queued (:meth:`MotorState.take`) and the first piece
+        entered.
+        """
+        motor = self.motor
+        if motor is None:
+            return (self.period,), [tau]
+        inputs = motor.take(tau)
+        motor.enter(inputs[0])
+        return tuple(float(end) for end in motor.timing.ends), inputs
+
+    def lag(
+        self, u: FloatArray, h: float
+    ) -> tuple[list[FloatArray], FloatArray, FloatArray] | None:
+        """A trial's applied torques under a lag; None without one.
+
+        Args:
+            u: The piece's motor input, shape (nv,).
+            h: The trial substep, in s.
+
+        Returns:
+            (tau_a at the stage nodes c2, c3, c4, c5 and at the end, each
+            (nv,); the gap tau_a - u at the start; the factors of
+            :meth:`MotorTiming.stage_factors`).
+        """
+        motor = self.motor
+        if motor is None or not motor.timing.lagged.size:
+            return None
+        factors = motor.timing.stage_factors(h, (C2, C3, C4, C5, 1.0))
+        gap = motor.applied - u
+        return [u + gap * factors[n] for n in range(5)], gap, factors
+
+    def lag_taken(self, lag, lagsum: FloatArray) -> FloatArray:
+        """An accepted trial's lag: tau_a moves to its end; the lag's integral."""
+        assert self.motor is not None
+        applied, gap, factors = lag
+        self.motor.applied = applied[4]
+        return lagsum + gap * factors[5]
+
+    def motor_done(self, inputs: list[FloatArray], lagsum: FloatArray) -> None:
+        """The period's mean applied torque into :attr:`motor_mean`."""
+        if self.motor is not None:
+            self.motor_mean = self.motor.piece_mean(inputs) + lagsum / self.period
 
     def event_period(
         self, t: float, q: FloatArray, v: FloatArray, tau: FloatArray
@@ -223,7 +317,10 @@ class AutoStep:
         Each substep holds one friction state (signs, stuck joints); an
         event found at a substep's end is located on its dense output and
         the substep taken again to end on it (one more rejection); see
-        :mod:`robust_ctrl.engine.friction_events`.
+        :mod:`robust_ctrl.engine.friction_events`. Under a motor the
+        trials' stages take the lag's applied torque, and a piece's end
+        (where a delayed command takes over) settles the friction state
+        again when the applied torque jumps there.
         """
         slip = self.slip
         assert slip is not None
@@ -234,6 +331,12 @@ class AutoStep:
         done = 0.0
         taken = rejected = 0
         hit = False
+        motor = self.motor
+        ends_of, inputs = self.pieces(tau)
+        later = len(ends_of) - 1
+        lagsum: FloatArray = np.zeros(tau.shape)
+        if motor is not None:
+            tau = motor.applied
         at_rest = [j for j in range(nv) if slip.rubs[j] and v[j] == 0.0]
         held, stuck, torque, a1, need1 = slip.settle(
             t, q, v, tau, self.direction(v), at_rest, []
@@ -241,12 +344,15 @@ class AutoStep:
         h = self.h
         pinned: tuple[int, int] | None = None  # (joint, kind) a trial ends on
         found = 0.0  # the substep that found it, in s
+        piece = 0
         while True:
-            remaining = T - done
-            least = remaining / (self.max_substeps - taken)
+            remaining = ends_of[piece] - done
+            # every piece after this one needs a substep of its own
+            left = self.max_substeps - taken - later + piece
+            least = (T - done) / max(1, left)
             # a trial ending on a located event keeps its length, unless it
             # is the last substep the period has left
-            forced = h < least and (pinned is None or taken + 1 >= self.max_substeps)
+            forced = h < least and (pinned is None or left <= 1)
             if forced:
                 h = least
             wanted = h
@@ -256,15 +362,19 @@ class AutoStep:
             s = t + done
             ends: list[float] = []
 
-            def acceleration(
-                time, Q, V, torque=torque, held=held, stuck=stuck, ends=ends
-            ):
+            def acceleration(time, Q, V, torque, held=held, stuck=stuck, ends=ends):
                 a, needed = slip.acceleration(time, Q, V, torque, held, stuck)
                 ends[:] = needed  # the last call is the last stage's
                 return a
 
+            torques = (torque,) * 6
+            lag = self.lag(inputs[piece], h)
+            if lag is not None:
+                held_term = self.coulomb * held
+                t2, t3, t4, t5, t6 = (x - held_term for x in lag[0])
+                torques = (t2, t3, t4, t5, t6, t6)
             q_new, v_new, e_q, e_v, stages = dormand_prince(
-                acceleration, stage.integrate, s, q, v, a1, h
+                acceleration, stage.integrate, s, q, v, a1, h, torques
             )
             need7 = list(ends)
             ratio = error_ratio(e_q, e_v, self.q_tol, self.dq_tol, T, h)
@@ -298,7 +408,7 @@ class AutoStep:
                     v_new,
                     stages,
                     h,
-                    torque,
+                    self.torque_at(torque, held, inputs[piece], lag, h),
                     held,
                     stuck,
                     (reversing, breaking, need1),
@@ -339,11 +449,27 @@ class AutoStep:
                     stuck.append(j)
                 stuck.sort()
             pinned = None
-            if last:
+            if lag is not None:
+                lagsum = self.lag_taken(lag, lagsum)
+            if last and piece == later:
                 self.h = max(wanted, proposal) if wanted > h else proposal
                 break
-            done = done + h
-            h = proposal
+            if last:
+                done = ends_of[piece]
+                piece += 1
+                assert motor is not None
+                motor.enter(inputs[piece])
+                h = max(wanted, proposal) if wanted > h else proposal
+            else:
+                done = done + h
+                h = proposal
+            if motor is not None:
+                tau = motor.applied
+                # a delayed command taking over at a piece's end moves the
+                # applied torque at once: the friction state is settled there
+                changed = changed or not np.array_equal(
+                    tau - self.coulomb * held, torques[-1]
+                )
             if changed:
                 held, stuck, torque, a1, need1 = slip.settle(
                     t + done, q, v, tau, held, stuck, released
@@ -352,7 +478,33 @@ class AutoStep:
                 a1 = stages[1][-1]  # FSAL
                 need1 = need7
         self.count(taken, hit, rejected)
+        self.motor_done(inputs, lagsum)
         return q, v
+
+    def torque_at(self, torque, held, u, lag, h):
+        """A trial's torque less the held Coulomb levels, as a function of theta.
+
+        At s + theta h: ``torque`` (its start's) without a lag; under one,
+        the lag's exact applied torque there, u + gap exp(-theta h / tau_m),
+        less ``coulomb * held``.
+
+        Args:
+            torque: The trial's start torque less the held levels, (nv,).
+            held: The sliding signs, (nv,).
+            u: The piece's motor input, (nv,).
+            lag: :meth:`lag` of the trial, or None.
+            h: The trial substep, in s.
+        """
+        if lag is None:
+            return lambda theta: torque
+        gap, held_term = lag[1], self.coulomb * held
+        assert self.motor is not None
+        timing = self.motor.timing
+
+        def at(theta: float) -> FloatArray:
+            return u + gap * timing.stage_factors(h, (theta,))[0] - held_term
+
+        return at
 
     def first_event(self, s, q, v, q_new, v_new, stages, h, torque, held, stuck, found):
         """(theta, joint, kind) of a substep's first event, theta in (0, 1].
@@ -366,7 +518,8 @@ class AutoStep:
             stages: (velocity stages, acceleration stages) of
                 :func:`dormand_prince`.
             h: The substep, in s.
-            torque: tau less the held Coulomb levels, shape (nv,), in N m.
+            torque: theta -> tau less the held Coulomb levels at s + theta h,
+                shape (nv,), in N m (:meth:`torque_at`).
             held: The sliding signs, shape (nv,).
             stuck: The stuck joints, ascending.
             found: (reversing joints, breaking joints, the stuck joints'
@@ -405,7 +558,7 @@ class AutoStep:
                     Q = stage.integrate(q, dense_offset(dense_q, theta))
                     V = v + dense_offset(dense_v, theta)
                     needed = slip.acceleration(
-                        s + theta * h, Q, V, torque, held, stuck
+                        s + theta * h, Q, V, torque(theta), held, stuck
                     )[1]
                     return band - abs(needed[c])
 
@@ -487,17 +640,20 @@ def step_factor(ratio: float) -> float:
     return GROW if factor > GROW else (SHRINK if factor < SHRINK else factor)
 
 
-def dormand_prince(acceleration, integrate, s, q, v, a1, h):
+def dormand_prince(acceleration, integrate, s, q, v, a1, h, torques):
     """One Dormand-Prince 5(4) substep of length h from (q, v) at time s.
 
     Args:
-        acceleration: (time, q, v) -> ddq, the substep's held model.
+        acceleration: (time, q, v, torque) -> ddq, the substep's held model.
         integrate: (q, tangent) -> q moved along it.
         s: The substep's start, in s.
         q: Configuration, shape (nq,).
         v: Velocity, shape (nv,).
         a1: ddq at (s, q, v) (FSAL: the last substep's last stage).
         h: The substep, in s.
+        torques: The torques of stages 2 to 7, each (nv,) (one held torque
+            six times; under a motor's lag each stage's own, the last two
+            both at s + h).
 
     Returns:
         (q_new, v_new, e_q, e_v, stages): the fifth-order solution, the error
@@ -506,21 +662,22 @@ def dormand_prince(acceleration, integrate, s, q, v, a1, h):
         output is made of (a7 at the end: the next substep's first).
     """
     Q, V, A = integrate, acceleration, a1
+    t2, t3, t4, t5, t6, t7 = torques
     v2 = v + h * (A21 * A)
-    a2 = V(s + C2 * h, Q(q, h * (A21 * v)), v2)
+    a2 = V(s + C2 * h, Q(q, h * (A21 * v)), v2, t2)
     v3 = v + h * (A31 * A + A32 * a2)
-    a3 = V(s + C3 * h, Q(q, h * (A31 * v + A32 * v2)), v3)
+    a3 = V(s + C3 * h, Q(q, h * (A31 * v + A32 * v2)), v3, t3)
     v4 = v + h * (A41 * A + A42 * a2 + A43 * a3)
-    a4 = V(s + C4 * h, Q(q, h * (A41 * v + A42 * v2 + A43 * v3)), v4)
+    a4 = V(s + C4 * h, Q(q, h * (A41 * v + A42 * v2 + A43 * v3)), v4, t4)
     v5 = v + h * (A51 * A + A52 * a2 + A53 * a3 + A54 * a4)
     q5 = Q(q, h * (A51 * v + A52 * v2 + A53 * v3 + A54 * v4))
-    a5 = V(s + C5 * h, q5, v5)
+    a5 = V(s + C5 * h, q5, v5, t5)
     v6 = v + h * (A61 * A + A62 * a2 + A63 * a3 + A64 * a4 + A65 * a5)
     q6 = Q(q, h * (A61 * v + A62 * v2 + A63 * v3 + A64 * v4 + A65 * v5))
-    a6 = V(s + h, q6, v6)
+    a6 = V(s + h, q6, v6, t6)
     v_new = v + h * (B1 * A + B3 * a3 + B4 * a4 + B5 * a5 + B6 * a6)
     q_new = Q(q, h * (B1 * v + B3 * v3 + B4 * v4 + B5 * v5 + B6 * v6))
-    a7 = V(s + h, q_new, v_new)
+    a7 = V(s + h, q_new, v_new, t7)
     e_q = h * (E1 * v + E3 * v3 + E4 * v4 + E5 * v5 + E6 * v6 + E7 * v_new)
     e_v = h * (E1 * A + E3 * a3 + E4 * a4 + E5 * a5 + E6 * a6 + E7 * a7)
     return q_new, v_new, e_q, e_v, ((v, v3, v4, v5, v6, v_new), (A, a3, a4, a5, a6, a7))

@@ -190,24 +190,34 @@ void Stepper::settle(Workspace &w, const PlantModel &plant, BodyData &data,
   }
 }
 
-void Stepper::event_trial(Workspace &w, const PlantModel &plant, BodyData &data,
-                          double h) const {
+void Stepper::event_trial(Workspace &w, const PlantModel &plant, BodyData &data, double h,
+                          bool lagged) const {
   EventSpace &ev = w.events;
+  // each stage's torque, where a lag makes it vary (w.torque is read by
+  // constrained; the first stage's only by a1, computed before the trial)
+  const auto at = [&](int n) {
+    if (lagged) w.torque = w.stage_torque[n];
+  };
   w.v2 = w.v + h * (A21 * w.a1);
   integrate(plant, w.q, h * (A21 * w.v), w.stage_q);
+  at(0);
   constrained(w, plant, data, w.stage_q, w.v2, w.a2, ev.needed);
   w.v3 = w.v + h * (A31 * w.a1 + A32 * w.a2);
   integrate(plant, w.q, h * (A31 * w.v + A32 * w.v2), w.stage_q);
+  at(1);
   constrained(w, plant, data, w.stage_q, w.v3, w.a3, ev.needed);
   w.v4 = w.v + h * (A41 * w.a1 + A42 * w.a2 + A43 * w.a3);
   integrate(plant, w.q, h * (A41 * w.v + A42 * w.v2 + A43 * w.v3), w.stage_q);
+  at(2);
   constrained(w, plant, data, w.stage_q, w.v4, w.a4, ev.needed);
   w.v5 = w.v + h * (A51 * w.a1 + A52 * w.a2 + A53 * w.a3 + A54 * w.a4);
   integrate(plant, w.q, h * (A51 * w.v + A52 * w.v2 + A53 * w.v3 + A54 * w.v4), w.stage_q);
+  at(3);
   constrained(w, plant, data, w.stage_q, w.v5, w.a5, ev.needed);
   w.v6 = w.v + h * (A61 * w.a1 + A62 * w.a2 + A63 * w.a3 + A64 * w.a4 + A65 * w.a5);
   integrate(plant, w.q, h * (A61 * w.v + A62 * w.v2 + A63 * w.v3 + A64 * w.v4 + A65 * w.v5),
             w.stage_q);
+  at(4);
   constrained(w, plant, data, w.stage_q, w.v6, w.a6, ev.needed);
   w.v_new = w.v + h * (B1 * w.a1 + B3 * w.a3 + B4 * w.a4 + B5 * w.a5 + B6 * w.a6);
   integrate(plant, w.q, h * (B1 * w.v + B3 * w.v3 + B4 * w.v4 + B5 * w.v5 + B6 * w.v6),
@@ -218,7 +228,8 @@ void Stepper::event_trial(Workspace &w, const PlantModel &plant, BodyData &data,
 }
 
 double Stepper::first_event(Workspace &w, const PlantModel &plant, BodyData &data, double s,
-                            double h, int &joint, int &kind) const {
+                            double h, int &joint, int &kind, const Motor *lag,
+                            Eigen::Index piece) const {
   static_cast<void>(s);  // time enters only through disturbances, kept in Python
   EventSpace &ev = w.events;
   const double span = h * event_rate(w) / EVENT_SHARE;
@@ -247,6 +258,13 @@ double Stepper::first_event(Workspace &w, const PlantModel &plant, BodyData &dat
       const auto c = static_cast<std::size_t>(index_of(ev.stuck, j));
       const double band = plant.static_friction[j];
       const auto breakaway = [&](double th) {
+        if (lag) {
+          // the lag's applied torque at s + th h: AutoStep.torque_at
+          motor_factors(*lag, h, &th, 1, ev.lag_at);
+          for (Eigen::Index i = 0; i < w.v.size(); ++i)
+            w.torque[i] = w.inputs(piece, i) + w.gap[i] * ev.lag_at(0, i) -
+                          plant.coulomb[i] * w.held[i];
+        }
         dense_offset(ev.cq, th, ev.offset);
         integrate(plant, w.q, ev.offset, ev.q_pin);
         dense_offset(ev.cv, th, ev.offset);
@@ -282,7 +300,7 @@ void Stepper::count(AutoRecord &record, long long taken, bool hit, long long rej
 }
 
 void Stepper::event_period(Workspace &w, std::size_t p, const double *tau,
-                           AutoRecord &record) const {
+                           AutoRecord &record, double *applied) const {
   const PlantModel &plant = plants_[p];
   BodyData &data = w.datas[p];
   EventSpace &ev = w.events;
@@ -291,6 +309,19 @@ void Stepper::event_period(Workspace &w, std::size_t p, const double *tau,
   double done = 0.0;
   long long taken = 0, rejected = 0;
   bool hit = false;
+  // a motor: its pieces, its input tau_a, its lag's stage torques (AutoStep.pieces, lag)
+  const Motor *motor = plant.motor.get();
+  MotorRun &run = record.motor;
+  const bool lagged = motor && motor->lagged;
+  const long long later = motor ? motor->pieces() - 1 : 0;
+  long long piece = 0;
+  if (motor) {
+    motor_take(*motor, run, tau, w.inputs);
+    motor_enter(*motor, run, w.inputs.row(0).data());
+    w.lagsum.setZero();
+    tau = run.applied.data();
+  }
+  static const double nodes[5] = {C2, C3, C4, C5, 1.0};
   ev.stuck.clear();
   ev.released.clear();
   for (Eigen::Index j = 0; j < nv; ++j) {
@@ -303,14 +334,26 @@ void Stepper::event_period(Workspace &w, std::size_t p, const double *tau,
   int pinned_joint = -1, pinned_kind = REVERSAL;
   double found = 0.0;
   while (true) {
-    const double remaining = T - done;
-    const double least = remaining / static_cast<double>(max_substeps_ - taken);
-    const bool forced = h < least && (!pinned || taken + 1 >= max_substeps_);
+    const double end = motor ? motor->ends[static_cast<std::size_t>(piece)] : T;
+    const double remaining = end - done;
+    // every piece after this one needs a substep of its own
+    const long long left = max_substeps_ - taken - later + piece;
+    const double least = (T - done) / static_cast<double>(std::max<long long>(1, left));
+    const bool forced = h < least && (!pinned || left <= 1);
     if (forced) h = least;
     const double wanted = h;
     const bool last = h >= LAND * remaining;
     if (last) h = remaining;
-    event_trial(w, plant, data, h);
+    if (lagged) {
+      motor_factors(*motor, h, nodes, 5, w.factors);
+      for (Eigen::Index i = 0; i < nv; ++i) {
+        const double u = w.inputs(piece, i);
+        w.gap[i] = run.applied[i] - u;
+        for (int n = 0; n < 5; ++n)
+          w.stage_torque[n][i] = u + w.gap[i] * w.factors(n, i) - plant.coulomb[i] * w.held[i];
+      }
+    }
+    event_trial(w, plant, data, h, lagged);
     const double ratio = error_ratio(w, h);
     const double factor = step_factor(ratio);
     if (!forced && ratio > 1.0) {
@@ -331,7 +374,8 @@ void Stepper::event_period(Workspace &w, std::size_t p, const double *tau,
       if (std::abs(ev.need7[c]) > plant.static_friction[ev.stuck[c]])
         ev.breaking.push_back(ev.stuck[c]);
     if (!pinned && !forced && (!ev.reversing.empty() || !ev.breaking.empty())) {
-      const double theta = first_event(w, plant, data, done, h, pinned_joint, pinned_kind);
+      const double theta = first_event(w, plant, data, done, h, pinned_joint, pinned_kind,
+                                       lagged ? motor : nullptr, piece);
       pinned = true;
       if (theta < 1.0) {
         ++rejected;
@@ -376,18 +420,42 @@ void Stepper::event_period(Workspace &w, std::size_t p, const double *tau,
       std::sort(ev.stuck.begin(), ev.stuck.end());
     }
     pinned = false;
-    if (last) {
+    if (lagged)
+      for (Eigen::Index i = 0; i < nv; ++i) {
+        w.lagsum[i] = w.lagsum[i] + w.gap[i] * w.factors(5, i);
+        run.applied[i] = w.inputs(piece, i) + w.gap[i] * w.factors(4, i);
+      }
+    if (last && piece == later) {
       record.h = wanted > h ? std::max(wanted, proposal) : proposal;
       break;
     }
-    done = done + h;
-    h = proposal;
-    if (changed) {
+    if (last) {
+      done = end;
+      ++piece;
+      motor_enter(*motor, run, w.inputs.row(piece).data());
+      h = wanted > h ? std::max(wanted, proposal) : proposal;
+    } else {
+      done = done + h;
+      h = proposal;
+    }
+    bool moved = changed;
+    if (motor && !moved) {
+      // a delayed command taking over at a piece's end moves the applied
+      // torque at once: the friction state is settled there
+      const Vector &last_torque = lagged ? w.stage_torque[4] : w.torque;
+      for (Eigen::Index i = 0; i < nv; ++i)
+        moved = moved || tau[i] - plant.coulomb[i] * w.held[i] != last_torque[i];
+    }
+    if (moved) {
       settle(w, plant, data, tau);
     } else {
       w.a1.swap(w.a7);  // FSAL
       ev.need1.swap(ev.need7);
     }
+  }
+  if (motor) {
+    motor_piece_mean(*motor, w.inputs, w.mean);
+    for (Eigen::Index i = 0; i < nv; ++i) applied[i] = w.mean[i] + w.lagsum[i] / T;
   }
   count(record, taken, hit, rejected);
 }
