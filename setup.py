@@ -33,6 +33,7 @@ SOURCES = (
     "module.cpp",
     "loop.cpp",
     "stepper.cpp",
+    "friction_events.cpp",
     "motor.cpp",
 )
 #: Each law's compiled twin, beside its Python module: every header here is

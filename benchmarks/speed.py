@@ -2,7 +2,7 @@
 
     python benchmarks/speed.py [--duration 2] [--skip-mujoco] [--skip-campaign]
                                [--skip-drake] [--only-compiled-loop]
-                               [--only-drake] [--json PATH]
+                               [--only-drake] [--only-friction] [--json PATH]
 
 Run it with the checkout first on the path (``PYTHONPATH=.``, or from an
 install of it): as a script, its own folder comes first, not the current one.
@@ -50,9 +50,18 @@ they give the same trajectory.
    Kinova Jaco2 (three continuous joints, about its neutral pose) on the
    same law and reference, automatic and fixed RK4 1e-4 s steps, and its
    automatic step's cost over the UR5's.
-8. Section 7's 8-run batch against eight single calls while a child process
+8. The automatic step under Coulomb friction (issue 29's audit: UR5,
+   armature 0.05, masses x 1.15, 1 kg payload, viscous 0.5 and Coulomb
+   2 N m per joint, 1 kHz, computed torque, compiled engine): wall time per
+   control period over one C++ ABA call, against ``FRICTION_BASELINE``
+   (``benchmarks/friction_reference.py``),
+   the same ratio on the code before Coulomb events were located to the
+   tolerance (target: within 1.5x of it), and the same run without Coulomb
+   friction beside it. ``--only-friction`` runs this section alone.
+9. Section 7's 8-run batch against eight single calls while a child process
    spins on core 0 (pinned there), the way other work holds a core of a
-   shared machine. ``--only-drake`` runs sections 7 and 8 alone,
+   shared machine; last, so that no other section's load reading carries
+   its spinner. ``--only-drake`` runs sections 7 and 9 alone,
    ``--skip-drake`` skips them.
 
 Targets are the median of ``MEDIAN_OF`` (5) timings (those of issue 31) or
@@ -78,7 +87,7 @@ wall time (``seconds``): a section that ran with the load above
 (``reruns`` 1, the first run's load and time as ``first_run``), rather
 than failing; its load is reported either way, and
 ``conditions.sections_above_load_limit`` lists the sections whose kept run
-was still above it (section 8 always is: its own spinning child). Each
+was still above it (section 9 always is: its own spinning child). Each
 target names its ``section``. ``conditions.wall_time_s`` is the script's.
 ``<law>`` is ``pd``, ``adaptive_additive`` or ``smc_sgn``, ``<engine>``
 ``python`` or ``native``. The ratios:
@@ -110,7 +119,7 @@ target names its ``section``. ``conditions.wall_time_s`` is the script's.
 - ``per_simulated_second.ur5.vs_drake_discrete`` and ``.auto_vs_fixed``:
   the automatic step's wall time per simulated second over Drake's discrete
   plant's and over our fixed RK4 1e-4 s step's;
-  ``batch.ur5.8_runs_vs_8_calls`` (``.busy_core``: section 8's) an 8-run
+  ``batch.ur5.8_runs_vs_8_calls`` (``.busy_core``: section 9's) an 8-run
   batch over eight single calls.
 - ``per_period.ur5.auto.<ur5 law>.over_floor`` (``<ur5 law>``
   ``computed_torque`` or ``smc_sgn``): the whole run's wall time per period
@@ -359,6 +368,29 @@ def compiled_loop_section(args, record: Record) -> None:
     )
 
 
+def friction_section(args, record: Record) -> None:
+    """Section 8: the automatic step under Coulomb friction, per C++ ABA call."""
+    from friction_reference import FRICTION_BASELINE, audit_cost
+
+    print("\n8. Automatic step under Coulomb friction (issue 29's audit, UR5)")
+    key = "auto_step.ur5_coulomb.vs_cpp_aba"
+    if not native.native_available():
+        record.target(key, None, None, "<=")
+        print("  skipped: the native engine was not built")
+        return
+    for coulomb in (0.0, 2.0):
+        wall, aba, periods = audit_cost(args.duration, coulomb)
+        ratio = wall / periods / aba
+        name = key if coulomb else "auto_step.ur5_no_coulomb.vs_cpp_aba"
+        record.ratio(name, ratio, aba)
+        limit = None if FRICTION_BASELINE is None else 1.5 * FRICTION_BASELINE
+        verdict = record.target(key, ratio, limit, "<=") if coulomb else "a figure"
+        print(
+            f"  Coulomb {coulomb:g} N m: {wall / periods * 1e6:7.1f} µs per period, "
+            f"C++ ABA {aba * 1e6:.3f} µs: {ratio:6.1f} ABA calls ({verdict})"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=2.0)
@@ -374,6 +406,11 @@ def main() -> None:
         "--only-compiled-loop",
         action="store_true",
         help="run section 6 alone (the compiled loop's limits)",
+    )
+    parser.add_argument(
+        "--only-friction",
+        action="store_true",
+        help="run section 8 alone (the automatic step under Coulomb friction)",
     )
     parser.add_argument(
         "--json", metavar="PATH", help="also write every ratio and target here"
@@ -395,11 +432,14 @@ def main() -> None:
     started = time.perf_counter()
     aba_first = None
     if args.only_drake:
-        ur5_sections(args, record)
+        measured(record, "7. Drake", lambda: drake_section(args, record))
+        measured(record, "9. busy core", lambda: busy_section(args, record), busy=True)
     elif args.only_compiled_loop:
         measured(
             record, "6. compiled loop", lambda: compiled_loop_section(args, record)
         )
+    elif args.only_friction:
+        measured(record, "8. friction", lambda: friction_section(args, record))
     else:
         aba_first = all_sections(args, record, checks, engines)
     wall = time.perf_counter() - started
@@ -429,6 +469,7 @@ def main() -> None:
                 "load_average_1_min": [load_before, os.getloadavg()[0]],
                 "only_compiled_loop": args.only_compiled_loop,
                 "only_drake": args.only_drake,
+                "only_friction": args.only_friction,
                 "sections": record.loads,
             },
             "aba_call_s": aba_first,
@@ -651,18 +692,11 @@ def all_sections(args, record: Record, checks: dict, engines) -> float:
         ):
             record.target(name, None, limit, "<=")
     else:
-        ur5_sections(args, record)
+        measured(record, "7. Drake", lambda: drake_section(args, record))
+    measured(record, "8. friction", lambda: friction_section(args, record))
+    if not args.skip_drake:
+        measured(record, "9. busy core", lambda: busy_section(args, record), busy=True)
     return aba_first
-
-
-def ur5_sections(args, record: Record) -> None:
-    """Sections 7 and 8 (speed_ur5.py): the UR5 and Kinova, a busy core last.
-
-    Section 8's spinning child raises the load it runs under: it runs last,
-    so that no other section's load reading carries it.
-    """
-    measured(record, "7. Drake", lambda: drake_section(args, record))
-    measured(record, "8. busy core", lambda: busy_section(args, record), busy=True)
 
 
 if __name__ == "__main__":

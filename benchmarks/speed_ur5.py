@@ -4,7 +4,7 @@ Example-robot-data's UR5 (computed torque, kp 100, kd 20, 0.1 sin t on every
 joint, 1 kHz, no friction, the same URDF) against Drake, our automatic step
 against its floor (the ABA calls it made and the law's own RNEA calls, each
 at its C++ time), an 8-run batch against eight single calls (quiet, and
-beside a spinning child pinned to core 0: section 8), and the Kinova Jaco2
+beside a spinning child pinned to core 0: section 9), and the Kinova Jaco2
 (three continuous joints) on the same law and reference as figures.
 """
 
@@ -393,7 +393,7 @@ def spin() -> None:
 
 
 def busy_section(args, record: Record) -> None:
-    """Section 8: the 8-run batch against 8 single calls beside a busy core."""
+    """Section 9: the 8-run batch against 8 single calls beside a busy core."""
     name = "batch.ur5.8_runs_vs_8_calls.busy_core"
     print(
         f"\n8. {UR5_BATCH} UR5 runs (section 7's, auto step) as one batch "

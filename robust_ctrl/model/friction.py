@@ -7,6 +7,7 @@ vs, the scale of the dip from Fs to h once it slides.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -83,7 +84,10 @@ class JointFriction:
     free; ``stribeck_velocity`` vs sets the Stribeck curve of the sliding
     friction, ``h + (Fs - h) exp(-(dq / vs)^2)`` (vs = 0: none, the friction
     drops from Fs to h as the joint breaks free). The defaults (Fs = h,
-    vs = 0) are the paper's model.
+    vs = 0) are the paper's model. The Stribeck curve acts under every step;
+    the static band (a joint at rest held while the torque it needs is
+    within [-Fs, Fs]) only in the automatic step under the sign model, whose
+    events bring a joint exactly to rest (``robust_ctrl.engine.friction_events``).
 
     Attributes:
         viscous: v, shape (nv,), in N m s / rad; >= 0.
@@ -180,6 +184,25 @@ class JointFriction:
         """No friction on ``nv`` degrees of freedom."""
         nv = as_count("nv", nv)
         return cls(np.zeros(nv), np.zeros(nv))
+
+    @property
+    def stribeck_joints(self) -> list[int]:
+        """Joints with a Stribeck curve: vs > 0 and Fs > h, in ascending order."""
+        assert self.static is not None and self.stribeck_velocity is not None
+        dips = (self.stribeck_velocity > 0.0) & (self.static > self.coulomb)
+        return [int(i) for i in np.flatnonzero(dips)]
+
+    def stribeck_excess(self, joint: int, dq: float) -> float:
+        """(Fs - h) exp(-(dq / vs)^2) of one joint with a Stribeck curve, in N m.
+
+        What the sliding friction exceeds the Coulomb level by at velocity
+        ``dq`` (rad / s). ``math.exp``, the C library's: the compiled engine
+        calls the same ``exp``, so the engines agree to the bit.
+        """
+        assert self.static is not None and self.stribeck_velocity is not None
+        ratio = dq / float(self.stribeck_velocity[joint])
+        gap = float(self.static[joint] - self.coulomb[joint])
+        return gap * math.exp(-(ratio * ratio))
 
     @property
     def nv(self) -> int:

@@ -85,6 +85,8 @@ class Stepper:
         q_tolerance: float = 1.0,
         dq_tolerance: float = 1.0,
         max_substeps: int = 1,
+        static_friction: FloatArray = ...,
+        stribeck_velocity: FloatArray = ...,
         motors: Sequence[Motor | None] = (),
         log_tau_applied: FloatArray | None = None,
     ) -> None: ...

@@ -22,10 +22,10 @@ constexpr double E1 = 71.0 / 57600.0, E3 = -71.0 / 16695.0, E4 = 71.0 / 1920.0,
                  E5 = -17253.0 / 339200.0, E6 = 22.0 / 525.0, E7 = -1.0 / 40.0;
 constexpr double SAFETY = 0.9, SHRINK = 0.2, GROW = 5.0;
 constexpr double LAND = 1.0 - 1e-6;
-constexpr int CROSSING_DIVISIONS = 100;
 }  // namespace dp
 
-Workspace::Workspace(const std::vector<PlantModel> &plants) {
+Workspace::Workspace(const std::vector<PlantModel> &plants)
+    : events(plants.front().body->nv()) {
   const Body &body = *plants.front().body;
   for (const PlantModel &p : plants) datas.emplace_back(*p.body);
   q.resize(body.nq());
@@ -33,7 +33,7 @@ Workspace::Workspace(const std::vector<PlantModel> &plants) {
   q_new.resize(body.nq());
   for (Vector *work : {&v, &torque, &applied, &a1, &a2, &a3, &a4, &v2, &v3, &v4, &a5, &a6,
                        &a7, &v5, &v6, &v_new, &held, &e_q, &e_v, &gap, &middle, &end, &lagsum,
-                       &mean, &held_term})
+                       &mean})
     work->resize(body.nv());
   for (Vector &work : stage_torque) work.resize(body.nv());
 }
@@ -43,8 +43,8 @@ Stepper::Stepper(const std::vector<std::shared_ptr<Body>> &bodies, const Rows &v
                  const std::vector<int> &plant_of_run, bool rk4, bool hold_sign, bool euclidean,
                  double h, int substeps, int threads, LogArray log_q, LogArray log_dq,
                  LogArray log_tau, bool auto_step, double q_tolerance, double dq_tolerance,
-                 int max_substeps, const std::vector<std::shared_ptr<Motor>> &motors,
-                 py::object log_tau_applied)
+                 int max_substeps, const Rows &static_friction, const Rows &stribeck_velocity,
+                 const std::vector<std::shared_ptr<Motor>> &motors, py::object log_tau_applied)
     : rk4_(rk4),
       hold_sign_(hold_sign),
       euclidean_(euclidean),
@@ -88,8 +88,25 @@ Stepper::Stepper(const std::vector<std::shared_ptr<Body>> &bodies, const Rows &v
           throw std::invalid_argument("a motor under fixed steps needs its steps");
       }
     }
-    plants_.push_back({body, viscous.row(p).transpose(), coulomb.row(p).transpose(),
-                       smoothing_velocity[p], motor});
+    PlantModel plant{body, viscous.row(p).transpose(), coulomb.row(p).transpose(),
+                     smoothing_velocity[p], motor};
+    // none given: Fs = coulomb, vs = 0 (the paper's friction)
+    plant.static_friction = plant.coulomb;
+    plant.stribeck = Vector::Zero(first.nv());
+    if (static_friction.size() > 0) {
+      check_size("static_friction rows", static_friction.rows(), count);
+      check_size("static_friction columns", static_friction.cols(), first.nv());
+      plant.static_friction = static_friction.row(p).transpose();
+    }
+    if (stribeck_velocity.size() > 0) {
+      check_size("stribeck_velocity rows", stribeck_velocity.rows(), count);
+      check_size("stribeck_velocity columns", stribeck_velocity.cols(), first.nv());
+      plant.stribeck = stribeck_velocity.row(p).transpose();
+    }
+    for (int i = 0; i < first.nv(); ++i)
+      if (plant.stribeck[i] > 0.0 && plant.static_friction[i] > plant.coulomb[i])
+        plant.stribeck_joints.push_back(i);
+    plants_.push_back(plant);
   }
   check_size("plant_of_run", static_cast<Eigen::Index>(plant_of_run.size()), logs_.runs);
   for (int p : plant_of_run)
@@ -102,7 +119,6 @@ Stepper::Stepper(const std::vector<std::shared_ptr<Body>> &bodies, const Rows &v
   spaces_.reserve(static_cast<std::size_t>(threads));
   for (int i = 0; i < threads; ++i) spaces_.emplace_back(plants_);
   period_ = h * substeps;
-  floor_ = period_ / std::min(max_substeps, dp::CROSSING_DIVISIONS);
   records_.assign(static_cast<std::size_t>(logs_.runs), AutoRecord{});
   for (std::size_t b = 0; b < records_.size(); ++b) {
     AutoRecord &r = records_[b];
@@ -115,7 +131,8 @@ Stepper::Stepper(const std::vector<std::shared_ptr<Body>> &bodies, const Rows &v
   }
   for (const PlantModel &p : plants_) {
     bool any = false;
-    for (Eigen::Index i = 0; i < p.coulomb.size(); ++i) any = any || p.coulomb[i] != 0.0;
+    for (Eigen::Index i = 0; i < p.static_friction.size(); ++i)
+      any = any || p.static_friction[i] > 0.0;
     locates_.push_back(p.smoothing <= 0.0 && any);
   }
 }
@@ -169,7 +186,9 @@ void Stepper::step_run(Eigen::Index b, Eigen::Index k, Workspace &w) {
   w.q = Eigen::Map<const Vector>(logs_.q_data + (k * runs + b) * nq, nq);
   w.v = Eigen::Map<const Vector>(logs_.dq_data + (k * runs + b) * nv, nv);
   double *applied = plants_[p].motor ? logs_.applied_data + (k * runs + b) * nv : nullptr;
-  if (auto_step_) {
+  if (auto_step_ && locates_[p]) {
+    event_period(w, p, tau, records_[static_cast<std::size_t>(b)], applied);
+  } else if (auto_step_) {
     auto_period(w, p, tau, records_[static_cast<std::size_t>(b)], applied);
   } else if (applied) {
     motor_period(w, plants_[p], w.datas[p], tau, records_[static_cast<std::size_t>(b)].motor,
@@ -235,16 +254,20 @@ double Stepper::advance_run(Eigen::Index b, Eigen::Index k, Workspace &w) {
 void Stepper::acceleration(Workspace &w, const PlantModel &plant, BodyData &data,
                            const Vector &q, const Vector &v, Vector &out) const {
   w.applied = w.torque - plant.viscous.cwiseProduct(v);
-  if (!hold_sign_)
+  if (!hold_sign_) {
     for (Eigen::Index i = 0; i < v.size(); ++i)
       w.applied[i] -= plant.coulomb[i] * coulomb_direction(plant.smoothing, v[i]);
+    for (int i : plant.stribeck_joints)
+      w.applied[i] = w.applied[i] -
+                     plant.stribeck_excess(i, v[i]) * coulomb_direction(plant.smoothing, v[i]);
+  }
   out = plant.body->forward(data, q, v, w.applied);
   ++w.aba_calls;
 }
 
 void Stepper::step_one(Workspace &w, const PlantModel &plant, BodyData &data, double h,
                        bool varying) const {
-  if (hold_sign_)
+  if (hold_sign_) {
     for (Eigen::Index i = 0; i < w.v.size(); ++i) {
       const double held = plant.coulomb[i] * coulomb_direction(plant.smoothing, w.v[i]);
       w.torque[i] = w.torque[i] - held;
@@ -253,6 +276,16 @@ void Stepper::step_one(Workspace &w, const PlantModel &plant, BodyData &data, do
         w.end[i] = w.end[i] - held;
       }
     }
+    for (int i : plant.stribeck_joints) {
+      const double extra =
+          plant.stribeck_excess(i, w.v[i]) * coulomb_direction(plant.smoothing, w.v[i]);
+      w.torque[i] = w.torque[i] - extra;
+      if (varying) {
+        w.middle[i] = w.middle[i] - extra;
+        w.end[i] = w.end[i] - extra;
+      }
+    }
+  }
   if (!rk4_) {  // semi-implicit Euler
     acceleration(w, plant, data, w.q, w.v, w.a1);
     w.v2 = w.v + h * w.a1;
@@ -305,19 +338,12 @@ double Stepper::step_factor(double ratio) {
   return factor > dp::GROW ? dp::GROW : (factor < dp::SHRINK ? dp::SHRINK : factor);
 }
 
-bool Stepper::changed_sign(double v1, double held, double coulomb) {
-  return coulomb != 0.0 && (held * v1 < 0.0 || (held == 0.0 && v1 != 0.0));
-}
-
-double Stepper::crossing_time(const Workspace &w, const PlantModel &plant, double h) {
-  double first = std::numeric_limits<double>::infinity();
-  for (Eigen::Index i = 0; i < w.v.size(); ++i) {
-    if (!changed_sign(w.v_new[i], w.held[i], plant.coulomb[i])) continue;
-    const double start = w.held[i] * w.v[i], end = w.held[i] * w.v_new[i];
-    const double at = w.held[i] == 0.0 ? 0.0 : h * (start / (start - end));
-    first = at < first ? at : first;
-  }
-  return first;
+void Stepper::held_torque(const PlantModel &plant, const double *tau, const Vector &v,
+                          Vector &out) const {
+  for (Eigen::Index i = 0; i < v.size(); ++i)
+    out[i] = tau[i] - plant.coulomb[i] * coulomb_direction(plant.smoothing, v[i]);
+  for (int i : plant.stribeck_joints)
+    out[i] = out[i] - plant.stribeck_excess(i, v[i]) * coulomb_direction(plant.smoothing, v[i]);
 }
 
 void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
@@ -325,7 +351,6 @@ void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
   using namespace dp;
   const PlantModel &plant = plants_[p];
   BodyData &data = w.datas[p];
-  const bool locates = locates_[p];
   const double T = period_;
   const Eigen::Index nv = w.v.size();
   double done = 0.0;
@@ -345,10 +370,7 @@ void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
     tau = run.applied.data();
   }
   static const double nodes[5] = {C2, C3, C4, C5, 1.0};
-  for (Eigen::Index i = 0; i < nv; ++i) {
-    w.held[i] = coulomb_direction(plant.smoothing, w.v[i]);
-    w.torque[i] = tau[i] - plant.coulomb[i] * w.held[i];
-  }
+  held_torque(plant, tau, w.v, w.torque);
   acceleration(w, plant, data, w.q, w.v, w.a1);
   double h = record.h;
   // the torque of the last stage (FSAL): the held one without a lag
@@ -374,10 +396,11 @@ void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
       for (Eigen::Index i = 0; i < nv; ++i) {
         const double u = w.inputs(piece, i);
         w.gap[i] = run.applied[i] - u;
-        w.held_term[i] = plant.coulomb[i] * w.held[i];
-        for (int n = 0; n < 5; ++n)
-          w.stage_torque[n][i] = u + w.gap[i] * w.factors(n, i) - w.held_term[i];
+        for (int n = 0; n < 5; ++n) w.stage_torque[n][i] = u + w.gap[i] * w.factors(n, i);
       }
+      // in place: entry i is read before it is written
+      for (Vector &torque : w.stage_torque)
+        held_torque(plant, torque.data(), w.v, torque);
     }
     w.v2 = w.v + h * (A21 * w.a1);
     integrate(plant, w.q, h * (A21 * w.v), w.stage_q);
@@ -414,24 +437,9 @@ void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
       h = h * std::min(1.0, factor);
       continue;
     }
-    if (locates && !forced && h > floor_) {
-      const double crossing = crossing_time(w, plant, h);
-      if (crossing < h - floor_) {
-        ++rejected;
-        const double aim = crossing + 0.5 * floor_;
-        h = std::max(floor_, std::min(h * std::min(1.0, factor), aim));
-        continue;
-      }
-    }
     ++taken;
     hit = hit || forced;
-    double proposal = std::min(T, h * factor);
-    if (locates) {
-      bool changed = false;
-      for (Eigen::Index i = 0; i < nv; ++i)
-        changed = changed || changed_sign(w.v_new[i], w.held[i], plant.coulomb[i]);
-      if (changed) proposal = std::min(proposal, floor_);
-    }
+    const double proposal = std::min(T, h * factor);
     w.q.swap(w.q_new);
     w.v.swap(w.v_new);
     if (lagged)
@@ -452,12 +460,9 @@ void Stepper::auto_period(Workspace &w, std::size_t p, const double *tau,
       done = done + h;
       h = proposal;
     }
+    held_torque(plant, tau, w.v, w.e_q);  // scratch: the next torque
     bool same = true;
-    for (Eigen::Index i = 0; i < nv; ++i) {
-      w.held[i] = coulomb_direction(plant.smoothing, w.v[i]);
-      w.e_q[i] = tau[i] - plant.coulomb[i] * w.held[i];  // scratch: the next torque
-      same = same && w.e_q[i] == last_torque[i];
-    }
+    for (Eigen::Index i = 0; i < nv; ++i) same = same && w.e_q[i] == last_torque[i];
     if (same) {
       w.a1.swap(w.a7);  // FSAL: the last stage is the next substep's first
     } else {
