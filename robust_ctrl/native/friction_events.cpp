@@ -124,6 +124,7 @@ void Stepper::constrained(Workspace &w, const PlantModel &plant, BodyData &data,
       ev.stage_torque[i] = ev.stage_torque[i] - plant.stribeck_excess(i, v[i]) * w.held[i];
   w.applied = ev.stage_torque - plant.viscous.cwiseProduct(v);
   ev.a0 = plant.body->forward(data, q, v, w.applied);
+  ++w.aba_calls;
   needed.clear();
   const std::size_t k = ev.stuck.size();
   if (k == 0) {
@@ -137,6 +138,7 @@ void Stepper::constrained(Workspace &w, const PlantModel &plant, BodyData &data,
     w.applied = ev.pushed - plant.viscous.cwiseProduct(v);
     ev.columns.row(static_cast<Eigen::Index>(c)) =
         (plant.body->forward(data, q, v, w.applied) - ev.a0).transpose();
+    ++w.aba_calls;
   }
   ev.block.assign(k * k, 0.0);
   ev.rhs.resize(k);
