@@ -306,30 +306,41 @@ def test_a_lost_member_keeps_the_members_evaluated_before(problem, tmp_path):
     )
 
 
-@pytest.fixture(scope="module")
-def full_study(problem, tmp_path_factory):
-    """A study with CMA-ES generations (budget 40), its JSON and its table."""
+#: The studies a resume is checked on: the paper's 12-D box at budget 40
+#: (vertices, hypercube, one pattern poll, CMA-ES), and a 4-D box of the
+#: masses at budget 96 (vertices, hypercube, a pattern search from the worst
+#: vertex, a CMA-ES run, a pattern search from the next worst point).
+RESUMED = {
+    "paper_box": (None, 40),
+    "masses": (UncertaintyDistribution(mass=0.15, friction=0.0), 96),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(RESUMED))
+def full_study(request, problem, tmp_path_factory):
+    """A study past the hypercube, its settings, JSON and table."""
+    declared, budget = RESUMED[request.param]
     out = tmp_path_factory.mktemp("full") / "study.csv"
     spec = problem.design.default_spec()
-    study = run_study(problem, ("smc_sat",), spec, budget=40, steps=1, out=out)
-    return _without_times(study_to_json(study)), out.read_bytes()
+    settings = {"uncertainty": declared, "budget": budget, "steps": 1}
+    study = run_study(problem, ("smc_sat",), spec, out=out, **settings)
+    return settings, _without_times(study_to_json(study)), out.read_bytes()
 
 
-@pytest.mark.parametrize("kept", [0.1, 0.3, 0.5, 0.8])
+@pytest.mark.parametrize("kept", [0.1, 0.3, 0.5, 0.65, 0.8])
 def test_a_search_resumed_from_any_prefix_of_its_rows_is_the_same_study(
     problem, full_study, tmp_path, kept
 ):
-    # the cuts fall in the vertices, the hypercube, CMA-ES and the baseline:
-    # each phase is replayed from the rows (CMA-ES's state included)
-    report, table = full_study
+    # the cuts fall in the vertices, the hypercube, the global phase (the
+    # pattern search and CMA-ES) and the baseline: each phase is replayed
+    # from the rows (CMA-ES's state included)
+    settings, report, table = full_study
     lines = table.decode().splitlines(keepends=True)
     cut = 1 + int(kept * (len(lines) - 1))
     out = tmp_path / "study.csv"
     (tmp_path / "study.csv.partial.csv").write_text("".join(lines[:cut]))
     spec = problem.design.default_spec()
-    resumed = run_study(
-        problem, ("smc_sat",), spec, budget=40, steps=1, out=out, resume=True
-    )
+    resumed = run_study(problem, ("smc_sat",), spec, out=out, resume=True, **settings)
     assert _without_times(study_to_json(resumed)) == report
     assert out.read_bytes() == table
 
@@ -337,12 +348,13 @@ def test_a_search_resumed_from_any_prefix_of_its_rows_is_the_same_study(
 def test_a_resume_of_another_study_is_refused_before_anything_is_written(
     problem, full_study, tmp_path
 ):
-    _, table = full_study
+    settings, _, table = full_study
     out = tmp_path / "study.csv"
     out.write_bytes(table)
     spec = problem.design.default_spec()
-    with pytest.raises(ConfigurationError, match="plan 'seed=0 budget=40") as raised:
-        run_study(problem, ("smc_sat",), spec, budget=40, seed=1, out=out, resume=True)
+    plan = f"plan 'seed=0 budget={settings['budget']}"
+    with pytest.raises(ConfigurationError, match=plan) as raised:
+        run_study(problem, ("smc_sat",), spec, seed=1, out=out, resume=True, **settings)
     assert "\n" not in str(raised.value)
     assert out.read_bytes() == table
     assert sorted(p.name for p in tmp_path.iterdir()) == ["study.csv"]

@@ -4,8 +4,11 @@ Monte Carlo samples a box; its corners, where a controller breaks, are
 rarely drawn once the box has a dozen dimensions. :func:`worst_case`
 *maximises* a run's metric over the box instead: it starts from the box's
 vertices that matter (all heavy, all light, payload at either end) and a
-Latin hypercube, then refines with CMA-ES (the ``cma`` package, ask/tell) in
-the box's unit coordinates. Each generation is one batch of runs
+Latin hypercube, then looks past them (:mod:`robust_ctrl.robustness.phases`:
+CMA-ES with restarts of growing population, each run followed by a pattern
+search around the worst member, the budget going on to the next phase once
+one stops finding worse members) in the box's unit coordinates. Each
+generation or poll is one batch of runs
 (:func:`~robust_ctrl.campaign.draw.run_task`: one
 :func:`~robust_ctrl.closed_loop.simulation.simulate_many`, each member on its own plant,
 all plants stepped in one native call), so a search costs what its
@@ -47,7 +50,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
@@ -81,23 +83,12 @@ from robust_ctrl.model.robot_model import RobotModel
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.evaluator import Evaluation, Evaluator
+from robust_ctrl.robustness.phases import maximise
 from robust_ctrl.robustness.record import SearchRecord
 from robust_ctrl.robustness.reference_box import ReferenceBox
 
 Metric = Literal["settled_max_error", "iae", "violation"]
 METRICS: tuple[str, ...] = ("settled_max_error", "iae", "violation")
-#: Step size of CMA-ES in unit coordinates (a third of the box's width).
-CMA_SIGMA = 0.3
-#: Smallest population of a CMA-ES generation: a batch this large keeps the
-#: per-period work of the batch thin.
-MIN_POPULATION = 16
-#: Share of the budget spent on the Latin hypercube before CMA-ES.
-SPACE_FILLING_SHARE = 0.25
-#: Unit coordinates this close to a face are moved onto it when the worst
-#: member found is snapped to the box's boundary, the search's last run.
-SNAP = 0.2
-#: What CMA-ES is told for a diverged member (it cannot take inf).
-_DIVERGED = 1e300
 #: Label of the Monte Carlo baseline's rows in a search record.
 MONTE_CARLO = "monte_carlo"
 #: Share of the budget at the end of a search whose gain on the worst is
@@ -436,108 +427,21 @@ def _search(
     seed: int,
     start: list[FloatArray],
 ) -> None:
-    """Vertices and a Latin hypercube, then CMA-ES, then a snap, in ``budget`` runs.
+    """The box's vertices, then the phases of :func:`.phases.maximise`.
 
     With a reference box, each plant vertex is run on the nominal reference
     (the fixed-reference search's first members) and the first vertex (all
-    heavy) on each corner of the reference box too; the hypercube and
-    CMA-ES move in the plant's and the reference's coordinates at once.
+    heavy) on each corner of the reference box too; the hypercube and the
+    global phase move in the plant's and the reference's coordinates at
+    once.
     """
-    d = evaluate.dimension
-    if d == 0:
-        evaluate(np.zeros((1, 0)))
-        return
-    rng = np.random.default_rng(seed)
     vertices = box.vertices()
     if evaluate.reference_box is not None:
         references = evaluate.reference_box
         nominal = [np.concatenate([v, references.anchor()]) for v in vertices]
         corners = [np.concatenate([vertices[0], c]) for c in references.corners()]
         vertices = [*nominal, *corners]
-    first = [*start, *vertices][:budget]
-    hypercube = max(0, min(budget - len(first), int(SPACE_FILLING_SHARE * budget)))
-    points = np.array(first).reshape(-1, d)
-    if hypercube:
-        points = np.vstack([points, _latin_hypercube(hypercube, d, rng)])
-    values = evaluate(points)
-    # the last run snaps the worst member onto the faces it is near
-    left = budget - len(values) - 1
-    if left < 0 or math.isinf(values.max()):
-        return
-    if d == 1:
-        # CMA-ES needs two dimensions: a grid over the inside of the one
-        # there is (its two ends are vertices, already run)
-        evaluate(np.linspace(0.0, 1.0, left + 3)[1:-1, None])
-        return
-    if left > 0:
-        _cma(evaluate, d, left, int(rng.integers(1, 2**31)))
-    _snap(evaluate)
-
-
-def _latin_hypercube(count: int, d: int, rng: np.random.Generator) -> FloatArray:
-    """``count`` points of a Latin hypercube of the unit box, (count, d).
-
-    :meth:`UncertaintyBox.space_filling`'s design, in ``d`` coordinates.
-    """
-    strata = np.array([rng.permutation(count) for _ in range(d)]).T
-    return (strata + rng.uniform(size=(count, d))) / count
-
-
-def _snap(evaluate: Evaluator) -> None:
-    """Run the worst member moved onto the box's faces it is near.
-
-    Worst cases of robot dynamics often sit on faces and vertices (the
-    heaviest arm, the least friction), which CMA-ES nears but does not reach.
-    """
-    worst = max(evaluate.trace, key=lambda e: e.value)
-    if math.isinf(worst.value):
-        return
-    unit = worst.unit.copy()
-    unit[unit < SNAP] = 0.0
-    unit[unit > 1.0 - SNAP] = 1.0
-    if not any(np.array_equal(unit, e.unit) for e in evaluate.trace):
-        evaluate(unit[None])
-
-
-def _cma(evaluate: Evaluator, d: int, budget: int, seed: int) -> None:
-    """CMA-ES from the worst member so far, one batch per generation."""
-    import cma
-
-    best = max(evaluate.trace, key=lambda e: e.value).unit
-    population = max(MIN_POPULATION, 4 + int(3 * math.log(d)))
-    state = np.random.get_state()  # noqa: NPY002
-    try:
-        # cma seeds numpy's global generator: keep the caller's untouched
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            strategy = cma.CMAEvolutionStrategy(
-                np.clip(best, 0.05, 0.95),
-                CMA_SIGMA,
-                {
-                    "bounds": [0.0, 1.0],
-                    "popsize": population,
-                    "seed": seed,
-                    "verbose": -9,
-                    "maxfevals": budget,
-                },
-            )
-            left = budget
-            while left > 0:
-                units = np.array(strategy.ask())[:left]
-                values = evaluate(units)
-                left -= len(values)
-                if math.isinf(values.max()) or len(values) < population:
-                    return
-                # CMA-ES minimises; inf is out of its arithmetic. It is told
-                # the points run (a refused reference's were moved)
-                ran = [e.unit for e in evaluate.trace[-len(values) :]]
-                strategy.tell(ran, list(-np.minimum(values, _DIVERGED)))
-                if strategy.stop():
-                    fresh = np.random.default_rng(seed + len(evaluate.trace))
-                    evaluate(fresh.uniform(size=(left, d)))
-                    return
-    finally:
-        np.random.set_state(state)  # noqa: NPY002
+    maximise(evaluate, evaluate.dimension, budget, seed, [*start, *vertices])
 
 
 def monte_carlo(

@@ -1,0 +1,381 @@
+"""The phases of a worst-case search in the unit box, on any objective.
+
+:func:`maximise` spends a budget of evaluations of an :class:`Objective` (a
+batch of unit points in, their values out, every evaluation kept in its
+``trace``) on finding its largest value:
+
+1. the points given first (a caller's start points, the box's vertices);
+2. a Latin hypercube (:data:`SPACE_FILLING_SHARE` of the budget);
+3. a global phase, in rounds until the budget is spent:
+
+   * CMA-ES (the ``cma`` package, ask/tell, one batch per generation), the
+     first run from the worst point so far, each later one (IPOP: a
+     restart with the population doubled) from a uniformly drawn point;
+     a run ends when CMA-ES stops, when its own best has not grown for
+     :data:`STALL_GENERATIONS` generations, or when it has spent its share
+     (:data:`CMA_SHARE` of what is left);
+   * a pattern search (compass search) around the worst point so far: a
+     poll of the 2 d points at +- h along each axis, clipped to the box
+     (so a face is reached exactly), moves to the best of them when it is
+     worse than the centre and halves h when none is, until h falls below
+     :data:`PATTERN_TOLERANCE`; it refines an interior worst that CMA-ES
+     only nears, and runs only when the worst moved since the last one;
+
+   so each phase keeps the budget while it finds worse points and hands
+   it on once it stops finding them;
+4. the worst point snapped onto the faces it is near (:data:`SNAP`).
+
+Every point asked for is a deterministic function of the seed and of the
+values of the points evaluated before it (CMA-ES's state is the replay of
+its generations; the pattern search has no randomness), so a search
+resumed from its rows asks for the same points in the same order.
+
+The objective need not be a simulation: :func:`maximise` runs on a plain
+function of the unit box (``FunctionObjective``), which is how the tests
+check that it finds an interior maximum a vertex search cannot.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from robust_ctrl._validation import FloatArray, as_count
+
+#: Step size of CMA-ES in unit coordinates (a third of the box's width).
+CMA_SIGMA = 0.3
+#: Smallest population of a CMA-ES generation: a batch this large keeps the
+#: per-period work of the batch thin.
+MIN_POPULATION = 16
+#: Share of the budget spent on the Latin hypercube before the global phase.
+SPACE_FILLING_SHARE = 0.25
+#: Largest share of the budget left that one CMA-ES run may spend.
+CMA_SHARE = 0.5
+#: Generations without growth of a CMA-ES run's own best that end the run.
+STALL_GENERATIONS = 3
+#: First step of the pattern search, in unit coordinates.
+PATTERN_STEP = 0.25
+#: The pattern search ends when its step falls below this, in unit coordinates.
+PATTERN_TOLERANCE = 0.01
+#: Unit coordinates this close to a face are moved onto it when the worst
+#: point found is snapped to the box's boundary, the search's last run.
+SNAP = 0.2
+#: What CMA-ES is told for a diverged point (it cannot take inf).
+_DIVERGED = 1e300
+
+
+class Evaluated(Protocol):
+    """One evaluated point: its unit coordinates and its value."""
+
+    @property
+    def unit(self) -> FloatArray:
+        """Unit coordinates, shape (d,)."""
+        ...
+
+    @property
+    def value(self) -> float:
+        """The objective's value there (inf: nothing is worse)."""
+        ...
+
+
+class Objective(Protocol):
+    """What :func:`maximise` maximises: batches of unit points, each kept.
+
+    :class:`~robust_ctrl.robustness.evaluator.Evaluator` is one (each
+    point a simulated member of a box); :class:`FunctionObjective` another.
+    """
+
+    @property
+    def trace(self) -> Sequence[Evaluated]:
+        """Every evaluation so far, in order."""
+        ...
+
+    def __call__(self, units: FloatArray) -> FloatArray:
+        """Evaluate ``units`` (n, d) in [0, 1]; their values, (n,)."""
+        ...
+
+
+@dataclass(frozen=True)
+class Point:
+    """A point a :class:`FunctionObjective` evaluated.
+
+    Attributes:
+        unit: Its unit coordinates, shape (d,).
+        value: The function's value there.
+    """
+
+    unit: FloatArray
+    value: float
+
+
+@dataclass
+class FunctionObjective:
+    """A plain function of the unit box as an :class:`Objective`.
+
+    Attributes:
+        function: Maps a point (d,) in [0, 1] to a float.
+        trace: Every point evaluated, in order.
+    """
+
+    function: Callable[[FloatArray], float]
+    trace: list[Point] = field(default_factory=list)
+
+    def __call__(self, units: FloatArray) -> FloatArray:
+        """Evaluate ``units`` (n, d); their values, (n,)."""
+        values = []
+        for unit in np.atleast_2d(np.asarray(units, dtype=float)):
+            value = float(self.function(unit.copy()))
+            self.trace.append(Point(unit.copy(), value))
+            values.append(value)
+        return np.array(values)
+
+
+def maximise(
+    objective: Objective,
+    dimension: int,
+    budget: int,
+    seed: int,
+    first: Sequence[FloatArray] = (),
+) -> None:
+    """Spend at most ``budget`` evaluations of ``objective`` on its largest value.
+
+    The phases are the module's; the search ends early once a point scores
+    inf (nothing is worse).
+
+    Args:
+        objective: What to maximise; its ``trace`` holds every evaluation.
+        dimension: d, the unit box's dimension; >= 0 (0: one evaluation).
+        budget: Most evaluations; >= 1.
+        seed: Seed of the hypercube and of CMA-ES; >= 0.
+        first: Unit points to evaluate first, each shape (d,) (a caller's
+            start points, then the box's vertices); at most ``budget`` of
+            them are run.
+
+    Raises:
+        ConfigurationError: On a budget < 1 or a negative seed.
+    """
+    budget = as_count("budget", budget, 1)
+    rng = np.random.default_rng(as_count("seed", seed, 0))
+    d = dimension
+    if d == 0:
+        objective(np.zeros((1, 0)))
+        return
+    chosen = list(first)[:budget]
+    hypercube = max(0, min(budget - len(chosen), int(SPACE_FILLING_SHARE * budget)))
+    points = np.array(chosen, dtype=float).reshape(-1, d)
+    if hypercube:
+        points = np.vstack([points, latin_hypercube(hypercube, d, rng)])
+    values = objective(points)
+    # the last run snaps the worst point onto the faces it is near
+    left = budget - len(values) - 1
+    if left < 0 or math.isinf(values.max()):
+        return
+    if d == 1:
+        # CMA-ES needs two dimensions: a grid over the inside of the one
+        # there is (its two ends are vertices, already run)
+        objective(np.linspace(0.0, 1.0, left + 3)[1:-1, None])
+        return
+    spread = (
+        np.array([e.unit for e in objective.trace[len(objective.trace) - hypercube :]])
+        if hypercube
+        else np.zeros((0, d))
+    )
+    if left > 0 and not _global(
+        objective, d, left, int(rng.integers(1, 2**31)), spread
+    ):
+        return
+    _snap(objective)
+
+
+def latin_hypercube(count: int, d: int, rng: np.random.Generator) -> FloatArray:
+    """``count`` points of a Latin hypercube of the unit box, (count, d).
+
+    Every dimension's range is cut into ``count`` strata, each holding one
+    point (:meth:`UncertaintyBox.space_filling`'s design).
+    """
+    strata = np.array([rng.permutation(count) for _ in range(d)]).T
+    return (strata + rng.uniform(size=(count, d))) / count
+
+
+def _worst(objective: Objective) -> Evaluated:
+    """The evaluation of largest value so far (the first of equals)."""
+    return max(objective.trace, key=lambda e: e.value)
+
+
+def _global(
+    objective: Objective, d: int, budget: int, seed: int, spread: FloatArray
+) -> bool:
+    """Pattern searches and CMA-ES runs of growing population, in turn.
+
+    The worst point is refined whenever it moved; a CMA-ES run follows
+    while at least two generations of its population fit in what is left
+    (the first from the worst of ``spread``, the hypercube's points (n, d):
+    the vertices are the pattern search's; later ones from uniform points,
+    the population doubled); what is too little for one refines the best
+    points not yet refined (:func:`_next_centre`), and any rest goes to a
+    last CMA-ES run.
+
+    Returns:
+        False if a point diverged (the search ends), else True.
+    """
+    rng = np.random.default_rng(seed)
+    population = max(MIN_POPULATION, 4 + int(3 * math.log(d)))
+    left = budget
+    centres: list[FloatArray] = []
+    restart = 0
+    while left > 0:
+        worst = _worst(objective)
+        centre = worst if _far(worst.unit, centres) else None
+        if centre is None and left < 2 * population:
+            centre = _next_centre(objective, centres)
+        if centre is not None:
+            centres.append(centre.unit)
+            spent, finite = _pattern(objective, centre, left)
+        else:
+            if restart == 0 and len(spread):
+                values = [_value_at(objective, u) for u in spread]
+                x0 = spread[int(np.argmax(values))]
+            else:
+                x0 = rng.uniform(size=d)
+            share = min(left, max(2 * population, math.ceil(CMA_SHARE * left)))
+            spent, finite = _cma(
+                objective, x0, population, share, int(rng.integers(1, 2**31))
+            )
+            restart += 1
+            if left - spent >= 4 * population:
+                population *= 2
+        left -= spent
+        if not finite:
+            return False
+    return True
+
+
+def _far(unit: FloatArray, centres: list[FloatArray]) -> bool:
+    """Whether ``unit`` is farther than a first pattern step from every centre."""
+    return all(np.max(np.abs(unit - c)) > PATTERN_STEP / 2 for c in centres)
+
+
+def _next_centre(objective: Objective, centres: list[FloatArray]) -> Evaluated | None:
+    """The worst point far from every pattern search's centre so far; None if none."""
+    ranked = sorted(objective.trace, key=lambda e: -e.value)
+    return next((e for e in ranked if _far(e.unit, centres)), None)
+
+
+def _value_at(objective: Objective, unit: FloatArray) -> float:
+    """The value of the first evaluation at ``unit`` (-inf if none)."""
+    key = unit.tobytes()
+    return next(
+        (e.value for e in objective.trace if e.unit.tobytes() == key), -math.inf
+    )
+
+
+def _cma(
+    objective: Objective, x0: FloatArray, population: int, budget: int, seed: int
+) -> tuple[int, bool]:
+    """One CMA-ES run from ``x0``, one batch per generation, in ``budget`` runs.
+
+    Returns:
+        (evaluations spent, whether every value was finite).
+    """
+    import cma
+
+    spent = 0
+    best = -math.inf
+    stalled = 0
+    state = np.random.get_state()  # noqa: NPY002
+    try:
+        # cma seeds numpy's global generator: keep the caller's untouched
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            strategy = cma.CMAEvolutionStrategy(
+                np.clip(x0, 0.05, 0.95),
+                CMA_SIGMA,
+                {
+                    "bounds": [0.0, 1.0],
+                    "popsize": population,
+                    "seed": seed,
+                    "verbose": -9,
+                    "maxfevals": budget,
+                },
+            )
+            while spent < budget:
+                units = np.array(strategy.ask())[: budget - spent]
+                values = objective(units)
+                spent += len(values)
+                if math.isinf(values.max()):
+                    return spent, False
+                if len(values) < population:
+                    break
+                # CMA-ES minimises. It is told the points run (a refused
+                # reference's were moved)
+                ran = [e.unit for e in objective.trace[-len(values) :]]
+                strategy.tell(ran, list(-np.minimum(values, _DIVERGED)))
+                stalled = 0 if values.max() > best else stalled + 1
+                best = max(best, float(values.max()))
+                if strategy.stop() or stalled >= STALL_GENERATIONS:
+                    break
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+    return spent, True
+
+
+def _pattern(objective: Objective, centre: Evaluated, budget: int) -> tuple[int, bool]:
+    """A compass search from ``centre``, in at most ``budget`` runs.
+
+    Points already evaluated are not run again (their values are known).
+
+    Returns:
+        (evaluations spent, whether every value was finite).
+    """
+    seen = {e.unit.tobytes(): e.value for e in objective.trace}
+    x, best = centre.unit.copy(), centre.value
+    d = len(x)
+    step = PATTERN_STEP
+    spent = 0
+    while step >= PATTERN_TOLERANCE and spent < budget:
+        poll = np.clip(
+            np.vstack([x + step * np.eye(d), x - step * np.eye(d)]), 0.0, 1.0
+        )
+        fresh: list[FloatArray] = []
+        for point in poll:
+            key = point.tobytes()
+            if key not in seen and all(key != p.tobytes() for p in fresh):
+                fresh.append(point)
+        known = [(seen[p.tobytes()], p) for p in poll if p.tobytes() in seen]
+        values = np.array([])
+        if fresh:
+            values = objective(np.array(fresh[: budget - spent]))
+            spent += len(values)
+            if math.isinf(values.max()):
+                return spent, False
+            ran = objective.trace[-len(values) :]
+            for e in ran:
+                seen[e.unit.tobytes()] = e.value
+            known += [(e.value, e.unit) for e in ran]
+        top_value, top = max(known, key=lambda pair: pair[0], default=(-math.inf, x))
+        if top_value > best:
+            x, best = np.array(top, dtype=float), top_value
+        else:
+            step *= 0.5
+    return spent, True
+
+
+def _snap(objective: Objective) -> None:
+    """Run the worst point moved onto the box's faces it is near.
+
+    Worst cases of robot dynamics often sit on faces and vertices (the
+    heaviest arm, the least friction), which CMA-ES nears but does not reach.
+    """
+    worst = _worst(objective)
+    if math.isinf(worst.value):
+        return
+    unit = worst.unit.copy()
+    unit[unit < SNAP] = 0.0
+    unit[unit > 1.0 - SNAP] = 1.0
+    if not any(np.array_equal(unit, e.unit) for e in objective.trace):
+        objective(unit[None])
