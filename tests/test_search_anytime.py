@@ -22,8 +22,11 @@ from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.robustness.search import last_quarter_gain, worst_case
 from robust_ctrl.robustness.study import format_study, run_study, study_to_json
 
-#: A friction box whose worst lies inside: CMA-ES improves on the vertices.
+#: A friction box whose worst lies inside: the search improves on the
+#: vertices late (the pattern search around the worst vertex).
 FRICTION = UncertaintyDistribution(mass=0.0, friction=0.5)
+#: A box of the masses alone, whose worst is the heavy vertex, run first.
+MASSES = UncertaintyDistribution(mass=0.15, friction=0.0)
 
 
 @pytest.fixture(scope="module")
@@ -37,10 +40,11 @@ def _gain_of(values, budget):
     return max(values) - max(first)
 
 
-@pytest.mark.parametrize(("seed", "rises"), [(0, False), (1, True)])
-def test_the_last_quarter_gain_is_what_the_search_rows_show(problem, seed, rises):
+@pytest.mark.parametrize(("box", "rises"), [("masses", False), ("friction", True)])
+def test_the_last_quarter_gain_is_what_the_search_rows_show(problem, box, rises):
     spec = problem.design.default_spec()
-    worst = worst_case(problem, "smc_sat", FRICTION, spec, budget=40, seed=seed)
+    declared = MASSES if box == "masses" else FRICTION
+    worst = worst_case(problem, "smc_sat", declared, spec, budget=40, seed=0)
     rows = sorted((e.row for e in worst.trace), key=lambda r: r["draw"])
     values = [float(r["spec_value"]) for r in rows]
     assert worst.evaluations == len(values) <= worst.budget == 40
