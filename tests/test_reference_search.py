@@ -122,7 +122,9 @@ def test_refused_candidates_use_no_budget_and_the_search_is_repeatable(problem, 
 
 def test_bad_reference_boxes_are_refused_by_name(problem):
     for bad, said in (
-        ({"radius": (1.0, 2.0)}, "unknown key 'radius'"),
+        ({"size": (1.0, 2.0)}, "unknown key 'size'"),
+        ({"radius": (0.0, 2.0)}, "radius must be factors 0 < low <= high"),
+        ({"center_x": (0.01, -0.01)}, "center_x must be offsets in m low <= high"),
         ({"amplitude": (1.5, 0.5)}, "amplitude must be factors 0 < low <= high"),
         ({"frequency": (0.0, 2.0)}, "frequency must be factors 0 < low <= high"),
         ({"amplitude": (1.0, math.inf)}, "finite"),
@@ -143,6 +145,12 @@ def test_bad_reference_boxes_are_refused_by_name(problem):
     )
     with pytest.raises(ConfigurationError, match=r"Quintic.*Sinusoid.*amplitude"):
         ReferenceBox.of(BOX, quintic)
+    # a circle's keys on a sinusoid: known, but not this reference's
+    assert check_bounds({"center_x": (-0.02, 0.02)}) == {"center_x": (-0.02, 0.02)}
+    with pytest.raises(ConfigurationError, match=r"'radius' does not apply") as raised:
+        ReferenceBox.of({"radius": (0.8, 1.2)}, problem)
+    assert "joint-space Sinusoid" in str(raised.value)
+    assert "('amplitude', 'frequency')" in str(raised.value)
 
 
 def _cli(*args):
@@ -238,3 +246,124 @@ def test_a_failing_violation_never_prints_as_the_threshold():
     assert _value(1.0000004) == "1.0000004"
     assert _value(0.706) == "0.706" and _value(1.0) == "1"
     assert _value(math.inf) == "inf (diverged)"
+
+
+# -- a task-space circle's radius, angular speed and centre ------------------
+
+UR5_POSE = (0.0, -1.2, 1.5, -1.9, -1.57, 0.0)
+CIRCLE_BOX = {"radius": (0.5, 3.0), "speed": (0.5, 2.0), "center_z": (-0.05, 0.05)}
+
+
+@pytest.fixture(scope="module")
+def circle_problem():
+    import warnings
+
+    from robust_ctrl.closed_loop.problem import TrackingProblem
+    from robust_ctrl.model.robot_model import RobotModel
+    from robust_ctrl.model.uncertainty import UncertaintyDistribution
+    from robust_ctrl.reference.task_space import TaskSpaceReference
+
+    ur5 = RobotModel.from_example_robot_data("ur5").with_armature(0.05)
+    reference = TaskSpaceReference.circle(
+        ur5, "tool0", radius=0.1, frequency=math.pi, pose=UR5_POSE, horizon=1.0
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return TrackingProblem.for_robot(
+            ur5,
+            reference=reference,
+            uncertainty=UncertaintyDistribution(mass=0.15, friction=0.0),
+            control_period=1e-3,
+            duration=1.0,
+            controllers=["smc_sat"],
+        )
+
+
+def test_a_circle_candidate_is_the_nominal_circle_scaled_and_moved(circle_problem):
+    box = ReferenceBox.of(CIRCLE_BOX, circle_problem)
+    assert box.names == (
+        "reference_radius",
+        "reference_speed",
+        "reference_center_z",
+    )
+    nominal = circle_problem.reference.path
+    # the anchor is the nominal circle itself
+    assert box.reference(box.anchor()) is circle_problem.reference
+    np.testing.assert_allclose(box.anchor(), [0.2, 1 / 3, 0.5])
+    unit = np.array([0.2, 0.5, 0.75])
+    member = box.reference(unit).path
+    # radius x (0.5 + 0.2 * 2.5) = x 1, speed x (0.5 + 0.5 * 1.5) = x 1.25,
+    # the centre 0.025 m higher
+    assert member.radius == pytest.approx(nominal.radius, rel=1e-12)
+    assert member.frequency == pytest.approx(1.25 * nominal.frequency, rel=1e-12)
+    np.testing.assert_allclose(
+        member.center, nominal.center + np.array([0.0, 0.0, 0.025]), atol=1e-12
+    )
+    np.testing.assert_array_equal(member.normal, nominal.normal)
+    # the tool follows the candidate's circle (its inverse kinematics)
+    times = np.linspace(0.0, 1.0, 9)
+    assert np.max(box.reference(unit).task_error(times)) < 1e-9
+    assert box.describe() == (
+        "reference radius x 0.5-3, speed x 0.5-2, center_z -0.05 to +0.05 m"
+    )
+    with pytest.raises(ConfigurationError, match=r"'amplitude' does not apply"):
+        ReferenceBox.of({"amplitude": (0.5, 1.5)}, circle_problem)
+
+
+def test_a_circle_out_of_reach_is_refused_and_costs_no_run(circle_problem):
+    spec = circle_problem.design.default_spec()
+    box = ReferenceBox.of(CIRCLE_BOX, circle_problem)
+    # radius x 3 = 0.3 m: past the UR5's reach from this posture (its
+    # inverse kinematics says so), so the all-high corner is refused
+    assert box._infeasibility(np.ones(3)) is not None
+    found = worst_case(
+        circle_problem, "smc_sat", None, spec, budget=8, seed=0, reference_box=box
+    )
+    assert found.refused >= 1
+    assert found.evaluations == len(found.trace) == 8
+    d = found.box.dimension
+    for evaluation in found.trace:
+        reference = box.reference(evaluation.unit[d:])
+        assert _feasible(circle_problem, reference)
+    assert set(found.reference) == set(box.names)
+    again = worst_case(
+        circle_problem, "smc_sat", None, spec, budget=8, seed=0, reference_box=box
+    )
+    assert [e.value for e in again.trace] == [e.value for e in found.trace]
+    # the worst member again from its problem, judged by the held spec
+    assert spec.violation(found.problem.run("smc_sat").metrics) == found.value
+
+
+@pytest.mark.parametrize(
+    ("box", "said"),
+    [
+        ("amplitude=0.5:1.5", "'amplitude' does not apply"),
+        ("center_x=0.02:-0.02", "center_x must be offsets in m"),
+        ("speed=0:2", "speed must be factors"),
+    ],
+)
+def test_the_command_refuses_a_circle_box_that_does_not_fit_in_one_line(box, said):
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "robust_ctrl.cli",
+            "robustness",
+            "--robot",
+            "ur5",
+            "--armature",
+            "0.05",
+            "--path",
+            "circle,frame=tool0,radius=0.1,frequency=3.14,pose=["
+            + " ".join(map(str, UR5_POSE))
+            + "]",
+            "--reference-box",
+            box,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--reference-box" in lines[0] and said in lines[0]

@@ -57,6 +57,7 @@ from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.robots.scara import load_scara
 from robust_ctrl.robustness.record import search_columns
 from robust_ctrl.robustness.reference_box import (
+    CIRCLE_KEYS,
     SINUSOID_KEYS,
     ReferenceBox,
     check_bounds,
@@ -145,7 +146,10 @@ def build(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=LOW:HIGH,...",
         help="also search the reference: factors of the nominal sinusoid's "
         f"{' and '.join(SINUSOID_KEYS)} (every joint's together), e.g. "
-        "amplitude=0.5:1.5,frequency=0.5:2; the gains stay designed for the "
+        "amplitude=0.5:1.5,frequency=0.5:2, or of a --path circle's radius "
+        "and angular speed, and offsets of its centre in m (center_x, "
+        "center_y, center_z), e.g. radius=0.8:1.2,speed=0.5:1.5,"
+        "center_x=-0.02:0.02; the gains stay designed for the "
         "nominal reference and the spec is the nominal one's, in absolute "
         "units; infeasible candidates are moved to the feasible point nearest "
         "them (default: the reference is fixed)",
@@ -231,7 +235,8 @@ def reference_box(text: str) -> dict[str, tuple[float, float]]:
         low, colon, high = span.partition(":")
         if not equals or not colon:
             raise argparse.ArgumentTypeError(
-                f"expected KEY=LOW:HIGH,... (keys {', '.join(SINUSOID_KEYS)}), "
+                f"expected KEY=LOW:HIGH,... (keys {', '.join(SINUSOID_KEYS)}; "
+                f"of a circle {', '.join(CIRCLE_KEYS)}), "
                 f"got {part!r}"
             )
         if key in bounds:

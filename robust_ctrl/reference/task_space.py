@@ -85,6 +85,8 @@ class TaskSpaceReference(Reference):
         robot: The robot, kinematics and dynamics only (no meshes).
         task: The frame's inverse kinematics (:class:`FrameTask`).
         path: The path.
+        knot_spacing: The time between knots asked for, in s (``knots``
+            are spaced by at most this).
         knots: Knot times, shape (K,), in s, K <= ``MAX_KNOTS`` + 1.
         horizon: Last time the reference is defined at, in s: ``math.inf``
             when the whole path was solved.
@@ -137,6 +139,7 @@ class TaskSpaceReference(Reference):
         self.task = FrameTask.at_pose(robot, frame, pose, bool(orientation))
         self.path = path
         self.robot = robot
+        self.knot_spacing = spacing
         whole = span == path.duration
         self.horizon = math.inf if whole else span
         knots = np.linspace(0.0, span, count + 1)

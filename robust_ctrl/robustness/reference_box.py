@@ -3,12 +3,16 @@
 A worst-case search over the plant asks which arm breaks a controller on
 the designed motion. :class:`ReferenceBox` adds the motion itself: factors
 of the nominal reference's values (a joint-space sinusoid's amplitude and
-frequency, every joint's scaled together), bounded by the user and by
-feasibility. The gains stay those designed for the nominal reference; the
+frequency, every joint's scaled together; a task-space circle's radius and
+angular speed) and offsets of a circle's centre, in m, bounded by the user
+and by feasibility. The gains stay those designed for the nominal reference; the
 spec a search judges by is the caller's, fixed in absolute units.
 
 Each candidate reference is checked, before it runs, by the check the
-design refuses a reference with (:meth:`DesignReport.infeasibility_error`
+design refuses a reference with (for a circle, after its inverse
+kinematics: a candidate the arm cannot follow, out of reach, through a
+singularity or past a joint's limit, is refused with the reason the
+reference gives) (:meth:`DesignReport.infeasibility_error`
 on the design's basis rebuilt for the candidate: position and velocity
 limits along it and, when the study enforces effort limits, the worst
 torque over the declared set). A refused candidate is moved towards the
@@ -21,6 +25,7 @@ runs.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Mapping
@@ -32,13 +37,24 @@ from robust_ctrl._validation import FloatArray
 from robust_ctrl.analysis.report import DesignReport
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.errors import ConfigurationError
+from robust_ctrl.reference.base import Reference
 from robust_ctrl.reference.joint_space import Sinusoid
+from robust_ctrl.reference.paths import CirclePath
+from robust_ctrl.reference.task_space import TaskSpaceReference
 
-#: What a reference box can vary, per kind of reference, in search order.
+#: What a reference box can vary on a joint-space sinusoid, in search order:
+#: factors of its amplitude and frequency.
 SINUSOID_KEYS = ("amplitude", "frequency")
+#: What it can vary on a task-space circle, in search order: factors of its
+#: radius and angular speed, offsets of its centre along x, y, z in m.
+CIRCLE_KEYS = ("radius", "speed", "center_x", "center_y", "center_z")
+#: Every key, in search order.
+KEYS = (*SINUSOID_KEYS, *CIRCLE_KEYS)
+#: The keys that are offsets (any sign, in m), not factors (> 0).
+OFFSET_KEYS = ("center_x", "center_y", "center_z")
 #: Halvings of the segment from a refused candidate to the nominal reference.
 REPAIR_STEPS = 10
-#: Prefix of a reference factor's name in results (``reference_amplitude``).
+#: Prefix of a coordinate's name in results (``reference_amplitude``).
 PREFIX = "reference_"
 
 
@@ -48,62 +64,89 @@ def check_bounds(
     """Refuse a bad reference box by name; its ranges in search order.
 
     Args:
-        bounds: Factor ranges by key (:data:`SINUSOID_KEYS`), each (low,
-            high) with 0 < low <= high, finite.
+        bounds: Ranges by key (:data:`KEYS`), each (low, high), finite, low
+            <= high; a factor's (:data:`SINUSOID_KEYS`, radius, speed)
+            with 0 < low, an offset's (:data:`OFFSET_KEYS`) in m of any
+            sign. Which keys apply depends on the reference
+            (:meth:`ReferenceBox.of` checks).
 
     Returns:
-        The ranges as floats, in :data:`SINUSOID_KEYS` order.
+        The ranges as floats, in :data:`KEYS` order.
 
     Raises:
         ConfigurationError: On an unknown key, an empty box, or a range that
-            is not finite, not positive or inverted.
+            is not finite, inverted, or (a factor's) not positive.
     """
     if not isinstance(bounds, Mapping) or not bounds:
         raise ConfigurationError(
-            f"reference_box: expected some of {SINUSOID_KEYS} mapped to (low, high) "
-            f"factors, got {bounds!r}"
+            f"reference_box: expected some of {KEYS} mapped to (low, high), "
+            f"got {bounds!r}"
         )
     for key in bounds:
-        if key not in SINUSOID_KEYS:
+        if key not in KEYS:
             raise ConfigurationError(
                 f"reference_box: unknown key {key!r}; a joint-space sinusoid's "
-                f"are {SINUSOID_KEYS}"
+                f"are {SINUSOID_KEYS}, a task-space circle's {CIRCLE_KEYS}"
             )
     ranges: dict[str, tuple[float, float]] = {}
-    for key in SINUSOID_KEYS:
+    for key in KEYS:
         if key not in bounds:
             continue
+        offset = key in OFFSET_KEYS
+        what = "offsets in m" if offset else "factors"
         try:
             low, high = (float(v) for v in bounds[key])
         except (TypeError, ValueError):
             raise ConfigurationError(
-                f"reference_box: {key} must be (low, high) factors, got {bounds[key]!r}"
+                f"reference_box: {key} must be (low, high) {what}, got {bounds[key]!r}"
             ) from None
-        if not (math.isfinite(low) and math.isfinite(high) and 0.0 < low <= high):
+        if not (
+            math.isfinite(low)
+            and math.isfinite(high)
+            and low <= high
+            and (offset or 0.0 < low)
+        ):
+            rule = "low <= high" if offset else "0 < low <= high"
             raise ConfigurationError(
-                f"reference_box: {key} must be factors 0 < low <= high, finite, "
+                f"reference_box: {key} must be {what} {rule}, finite, "
                 f"got ({low:g}, {high:g})"
             )
         ranges[key] = (low, high)
     return ranges
 
 
+def _kind_keys(reference: Reference) -> tuple[str, tuple[str, ...]] | None:
+    """What a box can vary on ``reference``: (its kind, its keys); None if nothing."""
+    if isinstance(reference, Sinusoid):
+        return "joint-space Sinusoid", SINUSOID_KEYS
+    if isinstance(reference, TaskSpaceReference) and isinstance(
+        reference.path, CirclePath
+    ):
+        return "task-space circle", CIRCLE_KEYS
+    return None
+
+
 @dataclass(frozen=True, eq=False)
 class ReferenceBox:
-    """Factors of the nominal reference's parameters, as unit coordinates.
+    """The nominal reference's parameters, as unit coordinates.
 
     Build it with :meth:`of`.
 
     Attributes:
-        ranges: Factor range (low, high) per key, in :data:`SINUSOID_KEYS`
-            order.
-        nominal: The designed reference (factor 1 everywhere).
+        ranges: Range (low, high) per key, in :data:`KEYS` order: factors,
+            or offsets in m (:data:`OFFSET_KEYS`).
+        nominal: The designed reference (factor 1, offset 0 everywhere): a
+            joint-space :class:`Sinusoid` or a task-space circle.
         problem: The study whose design checks each candidate.
     """
 
     ranges: dict[str, tuple[float, float]]
-    nominal: Sinusoid
+    nominal: Sinusoid | TaskSpaceReference
     problem: TrackingProblem
+    # each candidate built once: a circle's costs its inverse kinematics
+    _built: dict[bytes, Reference | str] = dataclasses.field(
+        default_factory=dict, init=False, repr=False
+    )
 
     @classmethod
     def of(
@@ -113,19 +156,31 @@ class ReferenceBox:
 
         Raises:
             ConfigurationError: On bad ``bounds`` (:func:`check_bounds`), a
-                reference that is not a joint-space sinusoid (naming what a
-                reference box supports), or a nominal point of the box (the
-                factors nearest 1) that the design's feasibility check
-                refuses.
+                key that does not apply to the problem's reference (naming
+                the ones that do), a reference that is neither a joint-space
+                sinusoid nor a task-space circle (naming what a reference
+                box supports), or a nominal point of the box (the factors
+                nearest 1, the offsets nearest 0) that the design's
+                feasibility check refuses.
         """
         ranges = check_bounds(bounds)
         reference = problem.reference
-        if not isinstance(reference, Sinusoid):
+        kind = _kind_keys(reference)
+        if kind is None:
             raise ConfigurationError(
                 "reference_box: the problem's reference is a "
                 f"{type(reference).__name__}; a reference box varies a "
-                f"joint-space Sinusoid's {SINUSOID_KEYS} only"
+                f"joint-space Sinusoid's {SINUSOID_KEYS} or a task-space "
+                f"circle's {CIRCLE_KEYS} only"
             )
+        name, keys = kind
+        for key in ranges:
+            if key not in keys:
+                raise ConfigurationError(
+                    f"reference_box: {key!r} does not apply to the problem's "
+                    f"reference, a {name}: its keys are {keys}"
+                )
+        assert isinstance(reference, Sinusoid | TaskSpaceReference)
         box = cls(ranges, reference, problem)
         error = box._infeasibility(box.anchor())
         if error is not None:
@@ -146,31 +201,82 @@ class ReferenceBox:
         return tuple(PREFIX + key for key in self.ranges)
 
     def factors(self, unit: FloatArray) -> dict[str, float]:
-        """The factors at ``unit`` (k,), by name."""
+        """The factors (and offsets, in m) at ``unit`` (k,), by name."""
         return {
             PREFIX + key: low + float(u) * (high - low)
             for (key, (low, high)), u in zip(self.ranges.items(), unit, strict=True)
         }
 
-    def reference(self, unit: FloatArray) -> Sinusoid:
-        """The reference at ``unit`` (k,): the nominal's shape, scaled."""
-        factors = self.factors(unit)
+    def reference(self, unit: FloatArray) -> Reference:
+        """The reference at ``unit`` (k,): the nominal's shape, changed.
+
+        Raises:
+            ConfigurationError: If it cannot be built (a circle the arm
+                cannot follow: the reason its inverse kinematics gives).
+        """
+        built = self._build(unit)
+        if isinstance(built, str):
+            raise ConfigurationError(f"reference_box: {built}")
+        return built
+
+    def _build(self, unit: FloatArray) -> Reference | str:
+        """The reference at ``unit``, or why it cannot be built (kept per unit)."""
+        key = np.asarray(unit, dtype=float).tobytes()
+        if key not in self._built:
+            self._built[key] = self._make(self.factors(unit))
+        return self._built[key]
+
+    def _make(self, factors: dict[str, float]) -> Reference | str:
+        """The reference of ``factors`` by name, or why it cannot be built."""
         r = self.nominal
-        return Sinusoid(
-            r.origin,
-            r.amplitude * factors.get(PREFIX + "amplitude", 1.0),
-            r.frequency * factors.get(PREFIX + "frequency", 1.0),
-            r.phase,
-            r.model,
-            waveform=r.waveform,
+        if isinstance(r, Sinusoid):
+            return Sinusoid(
+                r.origin,
+                r.amplitude * factors.get(PREFIX + "amplitude", 1.0),
+                r.frequency * factors.get(PREFIX + "frequency", 1.0),
+                r.phase,
+                r.model,
+                waveform=r.waveform,
+            )
+        offset = np.array(
+            [factors.get(PREFIX + key, 0.0) for key in OFFSET_KEYS], dtype=float
         )
+        radius = factors.get(PREFIX + "radius", 1.0)
+        speed = factors.get(PREFIX + "speed", 1.0)
+        if radius == 1.0 and speed == 1.0 and not offset.any():
+            return r
+        path = r.path
+        assert isinstance(path, CirclePath)
+        task = r.task
+        try:
+            return TaskSpaceReference(
+                r.robot,
+                task.frame,
+                CirclePath(
+                    path.center + offset,
+                    path.radius * radius,
+                    path.frequency * speed,
+                    path.normal,
+                    path.phase,
+                ),
+                pose=task.pose,
+                orientation=task.orientation,
+                knot_spacing=r.knot_spacing,
+                # the runs ask for no later time: a slower circle's period
+                # is not solved past them
+                horizon=self.problem.duration,
+            )
+        except ConfigurationError as error:
+            return str(error)
 
     def anchor(self) -> FloatArray:
-        """The unit point nearest the nominal reference (factor 1), (k,)."""
+        """The unit point nearest the nominal reference (factor 1, offset 0), (k,)."""
         return np.array(
             [
-                min(1.0, max(0.0, (1.0 - low) / (high - low))) if high > low else 0.0
-                for low, high in self.ranges.values()
+                min(1.0, max(0.0, (float(key not in OFFSET_KEYS) - low) / (high - low)))
+                if high > low
+                else 0.0
+                for key, (low, high) in self.ranges.items()
             ]
         )
 
@@ -183,8 +289,11 @@ class ReferenceBox:
 
     def _infeasibility(self, unit: FloatArray) -> str | None:
         """Why the design's check refuses the reference at ``unit``; None if not."""
+        reference = self._build(unit)
+        if isinstance(reference, str):
+            return reference
         basis = self.problem.design.basis
-        candidate = basis.rebuilt(self.reference(unit), basis.uncertainty)
+        candidate = basis.rebuilt(reference, basis.uncertainty)
         check = DesignReport("feasibility check", candidate, {}, basis.physics_step())
         error = check.infeasibility_error(torque=self.problem.effort_limits)
         return None if error is None else str(error)
@@ -215,5 +324,8 @@ class ReferenceBox:
     def describe(self) -> str:
         """What is searched, in one line (for reports and a study's plan)."""
         return "reference " + ", ".join(
-            f"{key} x {low:g}-{high:g}" for key, (low, high) in self.ranges.items()
+            f"{key} {low:+g} to {high:+g} m"
+            if key in OFFSET_KEYS
+            else f"{key} x {low:g}-{high:g}"
+            for key, (low, high) in self.ranges.items()
         )
