@@ -11,6 +11,11 @@ the README and docs/paper.md), with the sufficient margin beside it. Every
 figure is measured in this run; the JSON carries a ``targets`` list.
 
     python benchmarks/robustness.py [--json out.json] [--budget 256]
+
+With ``--peers`` it compares the search instead with Monte Carlo, optuna's
+TPE and nevergrad's NGOpt on SCARA boxes whose worst is known
+(``benchmarks/search_peers.py``; ``--peers --make-reference`` rebuilds the
+known worst cases in ``benchmarks/data/``).
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 import warnings
 from collections.abc import Iterator
@@ -240,6 +246,11 @@ def targets(results: dict) -> list[dict]:
 
 
 def main() -> None:
+    if "--peers" in sys.argv[1:]:
+        from search_peers import main as peers
+
+        peers()
+        return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget", type=int, default=256)
     parser.add_argument("--monte-carlo", type=int, nargs="+", default=[256, 1024])

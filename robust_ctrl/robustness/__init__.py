@@ -5,12 +5,16 @@
 * :class:`UncertaintyBox` (:mod:`.box`): the declared uncertainty as a box
   of named parameters, scaled by alpha;
 * :func:`worst_case` (:mod:`.search`): the member of the box that breaks a
-  law the most, found by vertices, a Latin hypercube and CMA-ES, each
-  generation one batch of runs, with the runs it took and what the last
-  quarter of its budget added (a Ctrl-C raises
-  :class:`~robust_ctrl.errors.SearchInterrupted` with the worst so far);
+  law the most, found by vertices, a Latin hypercube, then pattern searches
+  and CMA-ES runs of growing population (:func:`maximise`, :mod:`.phases`,
+  which runs on a plain function of the unit box too:
+  :class:`FunctionObjective`), each generation or poll one batch of runs,
+  with the runs it took and what the last quarter of its budget added (a
+  Ctrl-C raises :class:`~robust_ctrl.errors.SearchInterrupted` with the
+  worst so far);
 * :class:`ReferenceBox` (:mod:`.reference_box`): the reference's amplitude
-  and frequency as factors a search moves in beside the plant's
+  and frequency (a task-space circle's radius, angular speed and centre) as
+  coordinates a search moves in beside the plant's
   (``worst_case(..., reference_box=...)``), each candidate checked for
   feasibility before it runs;
 * :func:`robustness_margin` (:mod:`.margin`): the largest alpha for which the
@@ -24,12 +28,14 @@ from robust_ctrl.engine.spec import TrackingSpec, Verdict, default_spec
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.evaluator import Evaluation
 from robust_ctrl.robustness.margin import Margin, robustness_margin, sufficient_margin
+from robust_ctrl.robustness.phases import FunctionObjective, maximise
 from robust_ctrl.robustness.reference_box import ReferenceBox
 from robust_ctrl.robustness.search import WorstCase, worst_case
 from robust_ctrl.robustness.verify import Verification, verify
 
 __all__ = [
     "Evaluation",
+    "FunctionObjective",
     "Margin",
     "ReferenceBox",
     "TrackingSpec",
@@ -38,6 +44,7 @@ __all__ = [
     "Verification",
     "WorstCase",
     "default_spec",
+    "maximise",
     "robustness_margin",
     "sufficient_margin",
     "verify",

@@ -8,18 +8,22 @@ batch of unit points in, their values out, every evaluation kept in its
 2. a Latin hypercube (:data:`SPACE_FILLING_SHARE` of the budget);
 3. a global phase, in rounds until the budget is spent:
 
-   * CMA-ES (the ``cma`` package, ask/tell, one batch per generation), the
-     first run from the worst point so far, each later one (IPOP: a
+   * a pattern search (compass search) whenever the worst point moved: a
+     poll of the 2 d points at +- h along each axis, clipped to the box
+     (so a face is reached exactly), moves to the best of them when it is
+     worse than the centre and halves h when none is, from
+     :data:`PATTERN_STEP` until h falls below :data:`PATTERN_TOLERANCE`; it
+     refines a worst vertex into the interior worst beside it, and an
+     interior worst that CMA-ES only nears;
+   * a CMA-ES run (the ``cma`` package, ask/tell, one batch per generation)
+     while two generations of its population fit in what is left: the
+     first from the worst of the hypercube, each later one (IPOP: a
      restart with the population doubled) from a uniformly drawn point;
      a run ends when CMA-ES stops, when its own best has not grown for
      :data:`STALL_GENERATIONS` generations, or when it has spent its share
-     (:data:`CMA_SHARE` of what is left);
-   * a pattern search (compass search) around the worst point so far: a
-     poll of the 2 d points at +- h along each axis, clipped to the box
-     (so a face is reached exactly), moves to the best of them when it is
-     worse than the centre and halves h when none is, until h falls below
-     :data:`PATTERN_TOLERANCE`; it refines an interior worst that CMA-ES
-     only nears, and runs only when the worst moved since the last one;
+     (:data:`CMA_SHARE` of what is left, at least two generations);
+   * a rest too small for a CMA-ES run refines the worst points not yet
+     refined (farther than half a first step from every centre so far);
 
    so each phase keeps the budget while it finds worse points and hands
    it on once it stops finding them;
