@@ -61,7 +61,9 @@ WALL_LIMIT = 1800.0
 BOXES: dict[str, tuple[UncertaintyDistribution, str]] = {
     "mass": (UncertaintyDistribution(mass=0.15, friction=0.0), "smc_sat"),
     "viscous": (
-        UncertaintyDistribution(mass=0.0, friction=0.0, viscous=((2.5,) * 4, (7.5,) * 4)),
+        UncertaintyDistribution(
+            mass=0.0, friction=0.0, viscous=((2.5,) * 4, (7.5,) * 4)
+        ),
         "super_twisting",
     ),
     "friction8": (UncertaintyDistribution(mass=0.0, friction=0.15), "pd_smc"),
@@ -75,13 +77,20 @@ def problem() -> TrackingProblem:
 def setting(name: str) -> tuple[TrackingProblem, TrackingSpec, UncertaintyBox, str]:
     study = problem()
     declared, law = BOXES[name]
-    return study, study.design.default_spec(), UncertaintyBox.of(declared, study.nominal), law
+    return (
+        study,
+        study.design.default_spec(),
+        UncertaintyBox.of(declared, study.nominal),
+        law,
+    )
 
 
 def objective(name: str, workers: int = 1) -> Evaluator:
     """The box's runs as a function of unit points (in this process, or a pool)."""
     study, spec, box, law = setting(name)
-    return Evaluator(study, law, box, "violation", spec, None, 64 if workers > 1 else None, workers)
+    return Evaluator(
+        study, law, box, "violation", spec, None, 64 if workers > 1 else None, workers
+    )
 
 
 def best(evaluate: Evaluator) -> tuple[float, list[float]]:
@@ -96,9 +105,13 @@ def run_method(name: str, method: str, budget: int, seed: int) -> dict:
     declared = BOXES[name][0]
     if method == "search":
         found = worst_case(study, law, declared, spec, budget=budget, seed=seed)
-        value, point, runs = found.value, found.trace[
-            [e.value for e in found.trace].index(found.value)
-        ].unit.tolist(), found.evaluations
+        value, point, runs = (
+            found.value,
+            found.trace[
+                [e.value for e in found.trace].index(found.value)
+            ].unit.tolist(),
+            found.evaluations,
+        )
     elif method == "monte_carlo":
         draws = monte_carlo(study, law, declared, spec, runs=budget, seed=seed)
         top = max(draws, key=lambda e: e.value)
@@ -110,8 +123,13 @@ def run_method(name: str, method: str, budget: int, seed: int) -> dict:
         value, point = best(evaluate)
         runs = len(evaluate.trace)
     return {
-        "box": name, "method": method, "seed": seed, "value": value,
-        "point": point, "runs": runs, "seconds": time.perf_counter() - start,
+        "box": name,
+        "method": method,
+        "seed": seed,
+        "value": value,
+        "point": point,
+        "runs": runs,
+        "seconds": time.perf_counter() - start,
     }
 
 
@@ -120,12 +138,15 @@ def tpe(evaluate: Evaluator, d: int, budget: int, seed: int) -> None:
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(
-        direction="maximize", sampler=optuna.samplers.TPESampler(seed=seed, constant_liar=True)
+        direction="maximize",
+        sampler=optuna.samplers.TPESampler(seed=seed, constant_liar=True),
     )
     left = budget
     while left > 0:
         trials = [study.ask() for _ in range(min(BATCH, left))]
-        units = np.array([[t.suggest_float(f"x{i}", 0.0, 1.0) for i in range(d)] for t in trials])
+        units = np.array(
+            [[t.suggest_float(f"x{i}", 0.0, 1.0) for i in range(d)] for t in trials]
+        )
         for trial, value in zip(trials, evaluate(units), strict=True):
             study.tell(trial, float(value))
         left -= len(trials)
@@ -133,7 +154,9 @@ def tpe(evaluate: Evaluator, d: int, budget: int, seed: int) -> None:
 
 def _scalar(value: object) -> float:
     """``float`` of a size-1 array of any shape, as numpy < 2.4 gave it."""
-    return float(np.asarray(value).reshape(-1)[0]) if np.size(value) == 1 else float(value)  # type: ignore[arg-type]
+    return (
+        float(np.asarray(value).reshape(-1)[0]) if np.size(value) == 1 else float(value)
+    )  # type: ignore[arg-type]
 
 
 def ngopt(evaluate: Evaluator, d: int, budget: int, seed: int) -> None:
@@ -146,7 +169,9 @@ def ngopt(evaluate: Evaluator, d: int, budget: int, seed: int) -> None:
 
     parametrization = ng.p.Array(shape=(d,), lower=0.0, upper=1.0)
     parametrization.random_state = np.random.RandomState(seed)
-    optimizer = ng.optimizers.NGOpt(parametrization=parametrization, budget=budget, num_workers=BATCH)
+    optimizer = ng.optimizers.NGOpt(
+        parametrization=parametrization, budget=budget, num_workers=BATCH
+    )
     left = budget
     while left > 0:
         asked = [optimizer.ask() for _ in range(min(BATCH, left))]
@@ -159,11 +184,15 @@ def ngopt(evaluate: Evaluator, d: int, budget: int, seed: int) -> None:
 # -- the known worst ------------------------------------------------------------
 
 
-def compass(evaluate: Evaluator, x: np.ndarray, value: float, step: float, tolerance: float) -> None:
+def compass(
+    evaluate: Evaluator, x: np.ndarray, value: float, step: float, tolerance: float
+) -> None:
     """A bounded compass search from ``x`` (written here, apart from the search's own)."""
     d = len(x)
     while step >= tolerance:
-        poll = np.clip(np.vstack([x + step * np.eye(d), x - step * np.eye(d)]), 0.0, 1.0)
+        poll = np.clip(
+            np.vstack([x + step * np.eye(d), x - step * np.eye(d)]), 0.0, 1.0
+        )
         values = evaluate(poll)
         if values.max() > value:
             x, value = poll[int(values.argmax())], float(values.max())
@@ -173,7 +202,10 @@ def compass(evaluate: Evaluator, x: np.ndarray, value: float, step: float, toler
 
 def commit() -> str:
     return subprocess.run(
-        ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=False,
+        ["git", "rev-parse", "HEAD"],
+        capture_output=True,
+        text=True,
+        check=False,
         cwd=Path(__file__).parent,
     ).stdout.strip()
 
@@ -181,8 +213,12 @@ def commit() -> str:
 def describe_box(name: str) -> dict:
     _, spec, box, law = setting(name)
     return {
-        "name": name, "law": law, "declared": repr(BOXES[name][0]), "parameters": list(box.names),
-        "lower": box.lower.tolist(), "upper": box.upper.tolist(),
+        "name": name,
+        "law": law,
+        "declared": repr(BOXES[name][0]),
+        "parameters": list(box.names),
+        "lower": box.lower.tolist(),
+        "upper": box.upper.tolist(),
         "scenario": f"PaperScenario(duration={DURATION}) (the paper's SCARA, Section 6's gains, its fixed step)",
         "metric": "violation of the design's default spec: " + spec.describe(),
     }
@@ -205,27 +241,37 @@ def reference_grid(name: str, points: int, workers: int) -> dict:
     value, point = best(evaluate)
     return {
         **describe_box(name),
-        "worst": value, "point": point,
+        "worst": value,
+        "point": point,
         "method": f"a {points}^{d} grid, then a compass search (step {0.5 / (points - 1):g} to 1e-3) from its 10 best cells",
         "full_grid": points >= 11,
-        "grid_worst": float(values.max()), "best_vertex": float(values[vertex].max()),
+        "grid_worst": float(values.max()),
+        "best_vertex": float(values[vertex].max()),
         "grid_share_above_best_vertex": float((values > values[vertex].max()).mean()),
-        "runs": len(evaluate.trace), "seconds": time.perf_counter() - start,
+        "runs": len(evaluate.trace),
+        "seconds": time.perf_counter() - start,
     }
 
 
 def reference_bound(name: str, multiple: int, seeds: int, workers: int) -> dict:
     start = time.perf_counter()
-    jobs = [(name, m, multiple * BUDGET, s) for m in ("search", "monte_carlo") for s in range(seeds)]
+    jobs = [
+        (name, m, multiple * BUDGET, s)
+        for m in ("search", "monte_carlo")
+        for s in range(seeds)
+    ]
     with ProcessPoolExecutor(workers) as pool:
         results = list(pool.map(run_method, *zip(*jobs, strict=True)))
     top = max(results, key=lambda r: r["value"])
     return {
         **describe_box(name),
-        "worst": top["value"], "point": top["point"], "lower_bound": True,
+        "worst": top["value"],
+        "point": top["point"],
+        "lower_bound": True,
         "method": f"the best of search and monte_carlo at {multiple} x {BUDGET} runs over seeds 0-{seeds - 1}",
         "by_run": [{k: r[k] for k in ("method", "seed", "value")} for r in results],
-        "runs": sum(r["runs"] for r in results), "seconds": time.perf_counter() - start,
+        "runs": sum(r["runs"] for r in results),
+        "seconds": time.perf_counter() - start,
     }
 
 
@@ -234,26 +280,36 @@ def make_references(args: argparse.Namespace) -> None:
     for name in args.boxes:
         d = setting(name)[2].dimension
         entry = (
-            reference_grid(name, args.grid, args.workers) if d <= 4
-            else reference_bound(name, args.reference_multiple, args.reference_seeds, args.workers)
+            reference_grid(name, args.grid, args.workers)
+            if d <= 4
+            else reference_bound(
+                name, args.reference_multiple, args.reference_seeds, args.workers
+            )
         )
         entry.update(
             script="benchmarks/robustness.py --peers --make-reference "
             f"--grid {args.grid} --reference-multiple {args.reference_multiple} "
             f"--reference-seeds {args.reference_seeds}",
             commit=commit(),
-            date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            date=datetime.datetime.now(datetime.timezone.utc).isoformat(
+                timespec="seconds"
+            ),
         )
         with atomic_write(DATA / f"worst_{name}.json") as handle:
             json.dump(entry, handle, indent=2)
-        print(f"   {name}: known worst {entry['worst']:.6g} ({entry['method']}; {entry['runs']} runs, {entry['seconds']:.0f} s)", flush=True)
+        print(
+            f"   {name}: known worst {entry['worst']:.6g} ({entry['method']}; {entry['runs']} runs, {entry['seconds']:.0f} s)",
+            flush=True,
+        )
 
 
 # -- the comparison --------------------------------------------------------------
 
 
 def compare(args: argparse.Namespace) -> dict:
-    jobs = [(b, m, args.budget, s) for b in args.boxes for m in args.methods for s in SEEDS]
+    jobs = [
+        (b, m, args.budget, s) for b in args.boxes for m in args.methods for s in SEEDS
+    ]
     with ProcessPoolExecutor(args.workers) as pool:
         results = list(pool.map(run_method, *zip(*jobs, strict=True)))
     table: dict = {}
@@ -269,21 +325,51 @@ def targets(table: dict, known: dict, seconds: float) -> list[dict]:
         ours = [r["value"] for r in methods.get("search", [])]
         if worst is not None and setting(name)[2].dimension == 4 and ours:
             share = min(ours) / worst["worst"]
-            found.append({"name": f"{name}.every_seed_share_of_known_worst", "value": share, "limit": SHARE, "met": share >= SHARE})
+            found.append(
+                {
+                    "name": f"{name}.every_seed_share_of_known_worst",
+                    "value": share,
+                    "limit": SHARE,
+                    "met": share >= SHARE,
+                }
+            )
         for method, rows in methods.items():
             if method == "search" or not ours:
                 continue
             gap = float(np.mean(ours) - np.mean([r["value"] for r in rows]))
-            found.append({"name": f"{name}.mean_search_minus_{method}", "value": gap, "limit": 0.0, "met": gap >= 0.0})
-    found.append({"name": "wall_time_s", "value": seconds, "limit": WALL_LIMIT, "met": seconds <= WALL_LIMIT})
+            found.append(
+                {
+                    "name": f"{name}.mean_search_minus_{method}",
+                    "value": gap,
+                    "limit": 0.0,
+                    "met": gap >= 0.0,
+                }
+            )
+    found.append(
+        {
+            "name": "wall_time_s",
+            "value": seconds,
+            "limit": WALL_LIMIT,
+            "met": seconds <= WALL_LIMIT,
+        }
+    )
     return found
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--peers", action="store_true")
-    parser.add_argument("--make-reference", action="store_true", help="rebuild benchmarks/data/worst_*.json first")
-    parser.add_argument("--grid", type=int, default=11, help="grid points per axis of a 4-D box's reference")
+    parser.add_argument(
+        "--make-reference",
+        action="store_true",
+        help="rebuild benchmarks/data/worst_*.json first",
+    )
+    parser.add_argument(
+        "--grid",
+        type=int,
+        default=11,
+        help="grid points per axis of a 4-D box's reference",
+    )
     parser.add_argument("--reference-multiple", type=int, default=50)
     parser.add_argument("--reference-seeds", type=int, default=10)
     parser.add_argument("--budget", type=int, default=BUDGET)
@@ -298,12 +384,15 @@ def main(argv: list[str] | None = None) -> None:
         make_references(args)
     known = {
         name: json.loads((DATA / f"worst_{name}.json").read_text())
-        for name in args.boxes if (DATA / f"worst_{name}.json").exists()
+        for name in args.boxes
+        if (DATA / f"worst_{name}.json").exists()
     }
     begun = time.perf_counter()
     table = compare(args)
     seconds = time.perf_counter() - begun
-    print(f"\n== worst spec violation found, budget {args.budget}, seeds {SEEDS[0]}-{SEEDS[-1]} (mean; min-max)")
+    print(
+        f"\n== worst spec violation found, budget {args.budget}, seeds {SEEDS[0]}-{SEEDS[-1]} (mean; min-max)"
+    )
     header = "".join(f"{m:>24}" for m in args.methods)
     print(f"   {'box':22}{'known worst':>12}{header}")
     for name, methods in table.items():
@@ -314,9 +403,18 @@ def main(argv: list[str] | None = None) -> None:
         )
         print(f"   {name + ' (' + BOXES[name][1] + ')':22}{worst:>12.5g}{cells}")
     found = targets(table, known, seconds)
-    print(f"\nwall time {seconds:.0f} s for the comparison ({time.perf_counter() - start:.0f} s in all)")
+    print(
+        f"\nwall time {seconds:.0f} s for the comparison ({time.perf_counter() - start:.0f} s in all)"
+    )
     for target in found:
-        print(f"  {target['name']}: {target['value']:.4g} (limit {target['limit']:g}) " + ("met" if target["met"] else "NOT MET"))
+        print(
+            f"  {target['name']}: {target['value']:.4g} (limit {target['limit']:g}) "
+            + ("met" if target["met"] else "NOT MET")
+        )
     if args.json:
         with atomic_write(args.json) as handle:
-            json.dump({"known": known, "runs": table, "seconds": seconds, "targets": found}, handle, indent=2)
+            json.dump(
+                {"known": known, "runs": table, "seconds": seconds, "targets": found},
+                handle,
+                indent=2,
+            )

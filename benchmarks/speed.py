@@ -82,12 +82,15 @@ timing (the mean of just before and just after; from Python for sections 1
 to 5, in C++ for 6 and 7; null for a ratio of two of our own timings).
 ``conditions.load_average_1_min`` is the machine's load at the start and at
 the end, ``conditions.sections`` each section's before and after it and its
-wall time (``seconds``): a section that ran with the load above
-``LOAD_LIMIT`` (1.5) is run once more and its second figures kept
-(``reruns`` 1, the first run's load and time as ``first_run``), rather
-than failing; its load is reported either way, and
+wall time (``seconds``) and ``others``, the cores other processes kept busy
+meanwhile (``speed_record.other_work``): a section that ran with the load
+above ``LOAD_LIMIT`` (1.5) while other work took more than
+``OTHER_WORK_LIMIT`` (0.5) of a core is run once more and its second
+figures kept (``reruns`` 1, the first run's load and time as
+``first_run``), rather than failing; its load is reported either way, and
 ``conditions.sections_above_load_limit`` lists the sections whose kept run
-was still above it (section 9 always is: its own spinning child). Each
+was still disturbed so (section 9 is never rerun: its spinning child is its
+own load, and counts as this script's work). Each
 target names its ``section``. ``conditions.wall_time_s`` is the script's.
 ``<law>`` is ``pd``, ``adaptive_additive`` or ``smc_sgn``, ``<engine>``
 ``python`` or ``native``. The ratios:
@@ -182,6 +185,7 @@ from speed_record import (
     aba_call_time,
     against_aba,
     best_of,
+    disturbed_sections,
     measured,
 )
 from speed_ur5 import busy_section, drake_section
@@ -443,14 +447,10 @@ def main() -> None:
     else:
         aba_first = all_sections(args, record, checks, engines)
     wall = time.perf_counter() - started
-    loaded = sorted(
-        name
-        for name, load in record.loads.items()
-        if max(load["before"], load["after"]) > LOAD_LIMIT
-    )
+    loaded = disturbed_sections(record)
     print(
-        f"\n{wall / 60:.1f} min; sections run above load {LOAD_LIMIT:g}: "
-        f"{', '.join(loaded) or 'none'}"
+        f"\n{wall / 60:.1f} min; sections run above load {LOAD_LIMIT:g} with "
+        f"other work: {', '.join(loaded) or 'none'}"
     )
     if json_path is not None:
         document = {

@@ -2,14 +2,21 @@
 
 A target is a figure with a limit (the speed work's); every other number is
 a figure. Each section runs under :func:`measured`, which reads the
-machine's 1-minute load before and after it and, above :data:`LOAD_LIMIT`,
-runs it once more and keeps the second run's numbers (reporting its load
-either way) rather than failing.
+machine's 1-minute load before and after it and the CPU that *other* work
+took while it ran (:func:`other_work`: the machine's busy CPU time less this
+process tree's, over the section's wall time, in cores). A section whose
+load was above :data:`LOAD_LIMIT` while other work took more than
+:data:`OTHER_WORK_LIMIT` of a core is run once more and its second run's
+numbers kept (its load reported either way) rather than failing. The load
+alone would also count the section's own work: a campaign on two workers
+raises the load above the limit on a quiet machine, and the sections after
+it inherit that through the 1-minute average.
 """
 
 from __future__ import annotations
 
 import os
+import resource
 import statistics
 import time
 
@@ -24,6 +31,48 @@ MEDIAN_OF = 5
 #: The 1-minute load average above which a section's figures are not trusted:
 #: the section is run once more (and its load reported either way).
 LOAD_LIMIT = 1.5
+#: Cores other processes may keep busy on average during a section before
+#: its figures are not trusted (with the load above LOAD_LIMIT).
+OTHER_WORK_LIMIT = 0.5
+
+
+def busy_cpu_seconds() -> float | None:
+    """The machine's non-idle CPU time so far, in s (None off Linux)."""
+    try:
+        with open("/proc/stat") as stat:
+            fields = stat.readline().split()[1:]
+    except OSError:
+        return None
+    ticks = [int(value) for value in fields]
+    # user nice system idle iowait irq softirq steal (guest is within user)
+    idle = ticks[3] + (ticks[4] if len(ticks) > 4 else 0)
+    busy = sum(ticks[:8]) - idle
+    return busy / os.sysconf("SC_CLK_TCK")
+
+
+def own_cpu_seconds() -> float:
+    """CPU time of this process and of its children waited for, in s."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def other_work(start: tuple[float | None, float], seconds: float) -> float | None:
+    """Cores other processes kept busy on average since ``start``.
+
+    Args:
+        start: :func:`busy_cpu_seconds` and :func:`own_cpu_seconds` then.
+        seconds: Wall time since then, in s.
+
+    Returns:
+        Average cores, >= 0 (a child not yet waited for counts as other
+        work until it is); None where /proc/stat cannot be read.
+    """
+    busy = busy_cpu_seconds()
+    if busy is None or start[0] is None or seconds <= 0.0:
+        return None
+    others = (busy - start[0]) - (own_cpu_seconds() - start[1])
+    return max(0.0, others / seconds)
 
 
 class Record:
@@ -88,14 +137,17 @@ class Record:
 def measured(
     record: Record, name: str, section, skipped: bool = False, busy: bool = False
 ) -> None:
-    """Run ``section()``; once more if the load was above LOAD_LIMIT around it.
+    """Run ``section()``; once more if other work loaded the machine meanwhile.
 
-    The second run's ratios, figures and targets replace the first's; the
-    load before and after the run kept and its wall time in s are in
-    ``record.loads[name]`` (the first run's too, when it was run again). A ``skipped`` section only
-    records its targets as skipped: no load. A ``busy`` section loads the
-    machine itself (a spinning child): its load is reported, never a reason
-    to run it again.
+    Run again when the load was above LOAD_LIMIT around it and other
+    processes took more than OTHER_WORK_LIMIT of a core during it
+    (:func:`other_work`). The second run's ratios, figures and targets
+    replace the first's; the load before and after the run kept, the other
+    work (``others``, cores) and its wall time in s are in
+    ``record.loads[name]`` (the first run's too, when it was run again). A
+    ``skipped`` section only records its targets as skipped: no load. A
+    ``busy`` section loads the machine itself (a spinning child): its load
+    is reported, never a reason to run it again.
     """
     record.section = name
     if skipped:
@@ -106,28 +158,51 @@ def measured(
     for attempt in range(2):
         mark = len(record.targets)
         before = os.getloadavg()[0]
+        cpu = (busy_cpu_seconds(), own_cpu_seconds())
         start = time.perf_counter()
         section()
         seconds = time.perf_counter() - start
         after = os.getloadavg()[0]
+        others = other_work(cpu, seconds)
         record.loads[name] = {
             "before": before,
             "after": after,
+            "others": others,
             "reruns": attempt,
             "seconds": seconds,
         }
         if first is not None:
             record.loads[name]["first_run"] = first
-        if busy or max(before, after) <= LOAD_LIMIT or attempt == 1:
+        disturbed = max(before, after) > LOAD_LIMIT and (
+            others is None or others > OTHER_WORK_LIMIT
+        )
+        if busy or not disturbed or attempt == 1:
             break
-        first = {"before": before, "after": after, "seconds": seconds}
+        first = {"before": before, "after": after, "others": others, "seconds": seconds}
         print(
-            f"  (load {before:.2f} -> {after:.2f}, above {LOAD_LIMIT:g}: "
+            f"  (load {before:.2f} -> {after:.2f}, other work {_cores(others)}: "
             f"section {name!r} once more)"
         )
         del record.targets[mark:]
     record.section = None
-    print(f"  (load {before:.2f} before, {after:.2f} after; {seconds:.0f} s)")
+    print(
+        f"  (load {before:.2f} before, {after:.2f} after; other work "
+        f"{_cores(others)}; {seconds:.0f} s)"
+    )
+
+
+def disturbed_sections(record: Record) -> list[str]:
+    """The sections whose kept run was above the load with other work."""
+    return sorted(
+        name
+        for name, load in record.loads.items()
+        if max(load["before"], load["after"]) > LOAD_LIMIT
+        and (load["others"] is None or load["others"] > OTHER_WORK_LIMIT)
+    )
+
+
+def _cores(others: float | None) -> str:
+    return "unknown" if others is None else f"{others:.2f} cores"
 
 
 def timings(function, repeats: int) -> list[float]:

@@ -396,7 +396,7 @@ def busy_section(args, record: Record) -> None:
     """Section 9: the 8-run batch against 8 single calls beside a busy core."""
     name = "batch.ur5.8_runs_vs_8_calls.busy_core"
     print(
-        f"\n8. {UR5_BATCH} UR5 runs (section 7's, auto step) as one batch "
+        f"\n9. {UR5_BATCH} UR5 runs (section 7's, auto step) as one batch "
         "against single calls, a child spinning on core 0"
     )
     if not native.native_available() or usable_cores() < 2:

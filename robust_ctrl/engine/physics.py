@@ -47,7 +47,6 @@ from robust_ctrl.model.plant import Plant
 from robust_ctrl.native.extension import (
     model_unsupported,
     native_available,
-    native_body,
     native_motor,
     native_stepper,
 )
@@ -325,14 +324,15 @@ def rows_of(indices: IntArray | Sequence[int]) -> slice | IntArray:
 class NativePhysics:
     """The same step compiled (:mod:`robust_ctrl.native`), one call per period.
 
-    Each distinct plant's model is rebuilt in C++ (:func:`native_body`:
-    joint types and axes, parent tree, placements, link inertias, armature
-    and gravity) with its own friction; every run is stepped on its own
-    plant, all runs in one call. Where Pinocchio's ABA compiles alike here
-    and in the ``pin`` wheel (x86-64 without fused multiply-add) the engines
-    agree bit for bit under sgn Coulomb friction; the smooth model's tanh is
-    libm's here and numpy's there, which differ in the last bit now and
-    then. Tests hold the engines together over whole runs.
+    Each distinct plant's model is rebuilt in C++ once, on its first run
+    (``RigidBodyDynamics.native_body``: joint types and axes, parent tree,
+    placements, link inertias, armature and gravity) with its own friction;
+    every run is stepped on its own plant, all runs in one call. Where
+    Pinocchio's ABA compiles alike here and in the ``pin`` wheel (x86-64
+    without fused multiply-add) the engines agree bit for bit under sgn
+    Coulomb friction; the smooth model's tanh is libm's here and numpy's
+    there, which differ in the last bit now and then. Tests hold the engines
+    together over whole runs.
 
     ``advance`` is the compiled ``Stepper.advance`` itself (one call per
     control period, substeps included); the stepper holds the logs, and
@@ -380,8 +380,9 @@ class NativePhysics:
                 )
         frictions = [plant.friction for plant in unique]
         self.stepper = native_stepper(
+            # the plant's own, built once: a plant run again rebuilds nothing
             bodies=[
-                native_body(cast(RigidBodyDynamics, plant.dynamics).model)
+                cast(RigidBodyDynamics, plant.dynamics).native_body()
                 for plant in unique
             ],
             viscous=np.array([f.viscous for f in frictions]),
