@@ -273,4 +273,3 @@ def test_the_design_as_json_is_strict_json_holding_the_basis_numbers():
             [np.nan if v is None else v for v in data["laws"][name]["envelope"]],
             law.envelope,
         )
-
