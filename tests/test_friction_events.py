@@ -247,27 +247,36 @@ def test_smooth_coulomb_with_stribeck_agrees_across_engines_and_never_sticks():
     nv = robot.nv
     tau = gravity.copy()
     tau[0] += 2.5
-    ends = {}
-    for engine in ("python", "native"):
-        log = BatchLog.empty(4, 1, robot.nq, robot.nv)
-        log.q[0, 0], log.dq[0, 0] = q, np.full(nv, 0.01)
-        log.tau[:, 0] = tau
-        physics = make_physics(
-            plant,
-            log,
-            PERIOD,
-            1,
-            "rk4",
-            "per_step",
-            engine,
-            step_tolerance=(Q_TOL, DQ_TOL),
-        )
-        for k in range(3):
-            physics.advance(k, k * PERIOD)
-        ends[engine] = log.dq[3, 0].copy()
+    ends = {
+        engine: held_periods(robot, plant, q, np.full(nv, 0.01), tau, engine).dq[3, 0]
+        for engine in ("python", "native")
+    }
     # tanh: libm's against numpy's, which may differ in the last bit
     np.testing.assert_allclose(ends["python"], ends["native"], rtol=1e-12, atol=1e-15)
     assert not np.any(ends["python"] == 0.0)
+
+
+def held_periods(robot, plant, q, dq, tau, engine: str, periods: int = 3):
+    """``periods`` automatic-step periods of one run from (q, dq) under ``tau``.
+
+    Returns the batch log, (periods + 1) instants of one run.
+    """
+    log = BatchLog.empty(periods + 1, 1, robot.nq, robot.nv)
+    log.q[0, 0], log.dq[0, 0] = q, dq
+    log.tau[:, 0] = tau
+    physics = make_physics(
+        plant,
+        log,
+        PERIOD,
+        1,
+        "rk4",
+        "per_step",
+        engine,
+        step_tolerance=(Q_TOL, DQ_TOL),
+    )
+    for k in range(periods):
+        physics.advance(k, k * PERIOD)
+    return log
 
 
 def test_a_stuck_joint_dragged_past_its_band_breaks_free_within_the_period():
@@ -282,24 +291,10 @@ def test_a_stuck_joint_dragged_past_its_band_breaks_free_within_the_period():
     stuck = np.array([True, False, True, True])
     needed = reference.constrained(q, np.zeros(4), tau, sliding, stuck)[1][0]
     tau[0] += -(3.0 - 1e-3) - needed
-    logs = {}
-    for engine in ("python", "native") if native_available() else ("python",):
-        log = BatchLog.empty(4, 1, robot.nq, robot.nv)
-        log.q[0, 0], log.dq[0, 0] = q, 0.0
-        log.tau[:, 0] = tau
-        physics = make_physics(
-            plant,
-            log,
-            PERIOD,
-            1,
-            "rk4",
-            "per_step",
-            engine,
-            step_tolerance=(Q_TOL, DQ_TOL),
-        )
-        for k in range(3):
-            physics.advance(k, k * PERIOD)
-        logs[engine] = log
+    logs = {
+        engine: held_periods(robot, plant, q, np.zeros(4), tau, engine)
+        for engine in (("python", "native") if native_available() else ("python",))
+    }
     log = logs["python"]
     q_ref, v_ref, events = reference.period(q, np.zeros(4), tau, PERIOD)
     assert ("breakaway", 0) in events
