@@ -10,13 +10,15 @@ run's law ran compiled, with no timing involved; another
 on its nominal model.
 """
 
+import copy
+import pickle
 import warnings
 
 import numpy as np
 import pytest
 
 from robust_ctrl.closed_loop.inputs import instants_of
-from robust_ctrl.closed_loop.simulation import simulate_many
+from robust_ctrl.closed_loop.simulation import simulate, simulate_many
 from robust_ctrl.controllers import CONTROLLER_NAMES
 from robust_ctrl.controllers.base import Gain, law_batch
 from robust_ctrl.controllers.pd import PDBatch, PDController
@@ -183,3 +185,20 @@ def test_a_flag_the_twin_does_not_read_is_refused_by_name(paper):
     unread = native._replace(flags={"additive": True})
     with pytest.raises(ConfigurationError, match="does not read the flag 'additive'"):
         compiled_loop(None, [(unread, [0, 1], [0, 1], None)], None, 1e3, 1e-4, 10)
+
+
+@pytest.mark.parametrize("name", sorted(MODEL_BASED))
+def test_a_law_that_ran_copies_and_pickles_and_its_copies_run_to_the_bit(paper, name):
+    # the nominal model's compiled rebuild does not pickle: a copy shares it,
+    # a pickle leaves it for the receiving process to make again
+    law = paper.controller(name)
+    first = simulate(paper.plant(), law, paper.reference, paper.duration)
+    copied = copy.deepcopy(law)
+    assert copied.nominal.native_body() is law.nominal.native_body()
+    assert copied.nominal.model is not law.nominal.model
+    unpickled = pickle.loads(pickle.dumps(law))
+    for other in (copied, unpickled):
+        again = simulate(paper.plant(), other, paper.reference, paper.duration)
+        assert again.compiled
+        assert again.q.tobytes() == first.q.tobytes()
+        assert again.tau.tobytes() == first.tau.tobytes()

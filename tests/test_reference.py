@@ -98,6 +98,16 @@ def test_tangent_and_tangent_many_agree_bit_for_bit():
             [0.0, 0.5, -1.0],
             waveform=["cos", "sin", "cos"],
         ),
+        # joints sharing a frequency and phase share their sines and cosines
+        # in tangent_many (a -0.0 phase is not 0.0's pair)
+        Sinusoid(
+            np.zeros(4),
+            [0.3, 0.2, -0.1, 0.4],
+            [2.0, 0.5, 2.0, 2.0],
+            [0.0, 0.0, 0.0, -0.0],
+            waveform="cos",
+        ),
+        Sinusoid(np.zeros(3), [0.3, 0.2, 0.1], -1.5, 0.25),
         Quintic([0.0, 1.0], [1.0, -1.0], duration=2.0),
         SampledTrajectory(
             np.linspace(0.0, 6.0, 41),

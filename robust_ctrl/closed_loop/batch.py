@@ -261,7 +261,6 @@ class Batch:
         """The reference over the chunk that starts at ``self.base``."""
         count = min(self.chunk, self.n + 1 - self.base)
         self.times = np.arange(self.base, self.base + count) * self.period
-        self.t_list = self.times.tolist()
         self.q_ref, self.dq_ref, self.ddq_ref = self.reference.sample_many(self.times)
 
     def run(self) -> list[Outcome]:
@@ -674,7 +673,7 @@ class Batch:
         Python ones. Returns the time of what the laws see (earlier under a
         delay), in s.
         """
-        t = self.t_list[j]
+        t = float(self.times[j])
         q_d, dq_d = self.q_ref[j], self.dq_ref[j]
         r = ReferencePoint(q_d, dq_d, self.ddq_ref[j])
         Q, V = self.buffer.q[j], self.buffer.dq[j]
@@ -700,7 +699,7 @@ class Batch:
         compute there). Returns True when a run stopped or a batch gave up:
         the loop then hands the row back and is built again.
         """
-        k, t = self.base + j, self.t_list[j]
+        k, t = self.base + j, float(self.times[j])
         q_d, dq_d = self.q_ref[j], self.dq_ref[j]
         r = ReferencePoint(q_d, dq_d, self.ddq_ref[j])
         log = self.buffer
@@ -724,7 +723,7 @@ class Batch:
     def _control_row(self, j: int) -> None:
         """Every active run's torque at chunk row j (and its law advanced)."""
         k = self.base + j
-        t = self.t_list[j]
+        t = float(self.times[j])
         q_d, dq_d = self.q_ref[j], self.dq_ref[j]
         r = ReferencePoint(q_d, dq_d, self.ddq_ref[j])
         log = self.buffer
@@ -746,7 +745,7 @@ class Batch:
 
     def _rest_of_row(self, j: int) -> bool:
         """Row j's torques clipped, then one physics step; True when all ended."""
-        k, t = self.base + j, self.t_list[j]
+        k, t = self.base + j, float(self.times[j])
         tau = self.buffer.tau[j]
         limits = self.limits
         # clipping would hide an infinite torque; unclipped, a non-finite
@@ -769,7 +768,7 @@ class Batch:
 
     def _after_step(self, j: int, peak: float) -> bool:
         """Stop the runs row j's step took past the limit; True when all ended."""
-        k, t = self.base + j, self.t_list[j]
+        k, t = self.base + j, float(self.times[j])
         period, speed = self.period, self.options.divergence_speed
         log_q, log_dq, tau = self.buffer.q, self.buffer.dq, self.buffer.tau[j]
         if self.limits is None and not math.isfinite(tau.sum()):

@@ -81,6 +81,12 @@ def instants_of(duration: float, period: float) -> int:
     return n
 
 
+#: Bytes of full logs allocated without asking the OS first: reading
+#: /proc/meminfo costs about 0.1 ms a batch, a 2 s UR5 log is 1 MB, and
+#: numpy names the size itself should so little not fit.
+SMALL_LOGS = 64 * 2**20
+
+
 def available_memory() -> int | None:
     """Bytes of memory available to a new allocation, or None if unknown."""
     try:
@@ -248,6 +254,8 @@ def check_memory(
     needed = sum(
         LogRecorder.bytes_needed(instants + 1, every, nq, nv, k) for k in sizes
     )
+    if needed <= SMALL_LOGS:
+        return
     available = available_memory()
     if available is None or needed <= available:
         return

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 from typing import Any
 
@@ -46,6 +47,28 @@ class RigidBodyDynamics:
         self._pool: pin.ModelPool | None = None
         # the compiled rebuild for batched RNEA (False: none), made when needed
         self._body: Any = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """What a pickle carries: not the compiled rebuild nor the thread pool.
+
+        Neither pickles; the receiving process makes them again when needed.
+        """
+        state = dict(self.__dict__)
+        state["_body"], state["_pool"] = None, None
+        return state
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> RigidBodyDynamics:
+        """A copy of its own model and data that shares the compiled rebuild.
+
+        The rebuild is never written once made, so a law copied for each run
+        of a campaign does not rebuild it (about 0.1 ms on the UR5).
+        """
+        copied = object.__new__(type(self))
+        memo[id(self)] = copied
+        for name, value in self.__getstate__().items():
+            copied.__dict__[name] = copy.deepcopy(value, memo)
+        copied._body = self._body
+        return copied
 
     def acceleration(self, q: FloatArray, dq: FloatArray, tau: FloatArray):
         """Forward dynamics by ABA, shape (nv,), in rad / s^2."""

@@ -60,6 +60,8 @@ class NominalModel(RigidBodyDynamics):
             raise ConfigurationError(
                 f"friction must have nv = {self.nv} entries, got {self.friction.nv}"
             )
+        # built now, so that the copies of a law made for each run share it
+        self.native_body()
 
     def inverse_dynamics_with_friction(
         self, q: FloatArray, dq: FloatArray, ddq: FloatArray

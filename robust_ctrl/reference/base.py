@@ -100,7 +100,9 @@ class Reference(ABC):
             else np.array([self._configuration(row) for row in x])
         )
         for name, values in (("q", q), ("dq", dx), ("ddq", ddx)):
-            if not np.all(np.isfinite(values)):
+            # one pass, no mask, in the common case: a finite sum means finite
+            # entries (an overflowing sum falls through to the entries)
+            if not math.isfinite(values.sum()) and not np.all(np.isfinite(values)):
                 k = int(np.flatnonzero(~np.all(np.isfinite(values), axis=1))[0])
                 raise ConfigurationError(
                     f"reference {name} is not finite at t = {times[k]} s"

@@ -78,26 +78,51 @@ class Sinusoid(Reference):
         self.waveform = _waveforms(waveform, nv)
         self._cosine = np.array([f == "cos" for f in self.waveform])
 
-    def _evaluate(self, angle: FloatArray):
-        """x, dx, ddx at angles w t + phi of shape (..., nv): one formula for both."""
-        s, c = np.sin(angle), np.cos(angle)
-        f = np.where(self._cosine, c, s)  # f(angle)
-        slope = np.where(self._cosine, -s, c)  # f'(angle)
-        w = self.frequency
+    def _evaluate(self, s: FloatArray, c: FloatArray):
+        """x, dx, ddx from the sines and cosines of w t + phi, (..., nv) each.
+
+        One formula for :meth:`tangent` and :meth:`tangent_many`; ``s`` may be
+        overwritten.
+        """
+        cosine = self._cosine
+        # f(angle) and f'(angle); a run samples a chunk of thousands of rows
+        # at a time, where one waveform for every joint spares two selects
+        if not cosine.any():
+            f, slope = s, c
+        elif cosine.all():
+            f, slope = c, np.negative(s, out=s)
+        else:
+            f, slope = np.where(cosine, c, s), np.where(cosine, -s, c)
+        a, w = self.amplitude, self.frequency
+        x, dx, ddx = a * f, (a * w) * slope, ((-a) * w * w) * f
         # + 0.0 turns a -0.0 (e.g. -a w sin 0) into +0.0 (IEEE 754)
-        return (
-            self.amplitude * f + 0.0,
-            self.amplitude * w * slope + 0.0,
-            -self.amplitude * w * w * f + 0.0,
-        )
+        for values in (x, dx, ddx):
+            np.add(values, 0.0, out=values)
+        return x, dx, ddx
 
     def tangent(self, t: float):
         """``a f(w t + phi)`` and its two derivatives, each (nv,)."""
-        return self._evaluate(self.frequency * t + self.phase)
+        angle = self.frequency * t + self.phase
+        return self._evaluate(np.sin(angle), np.cos(angle))
 
     def tangent_many(self, times: FloatArray):
-        """Vectorised :meth:`tangent`, arrays (T, nv), equal to it bit for bit."""
-        return self._evaluate(np.outer(times, self.frequency) + self.phase)
+        """Vectorised :meth:`tangent`, arrays (T, nv), equal to it bit for bit.
+
+        Joints of one frequency and phase turn through the same angles, so
+        the sines and cosines (most of the cost) are taken once per distinct
+        pair: once in all for a reference of one frequency.
+        """
+        pairs: dict[tuple[bytes, bytes], int] = {}
+        column = [
+            pairs.setdefault((w.tobytes(), phi.tobytes()), len(pairs))
+            for w, phi in zip(self.frequency, self.phase, strict=True)
+        ]
+        first = [column.index(k) for k in range(len(pairs))]
+        angle = np.outer(times, self.frequency[first]) + self.phase[first]
+        s, c = np.sin(angle), np.cos(angle)
+        if len(first) < len(column):
+            s, c = s[:, column], c[:, column]
+        return self._evaluate(s, c)
 
 
 def _waveforms(waveform: object, nv: int) -> tuple[Waveform, ...]:
