@@ -18,8 +18,8 @@ campaign's uniform draws), ``tpe`` (optuna's TPE) and ``ngopt``
 search's generations are. The known worst of each box is in
 ``benchmarks/data/`` (``--make-reference`` rebuilds them): for a 4-D box,
 a grid plus a compass search from its 10 best cells; for the 8-D box, the
-best of the search and Monte Carlo at a multiple of the budget over several
-seeds (a lower bound).
+best of every method at a multiple of the budget over several seeds (a
+lower bound).
 
     python benchmarks/robustness.py --peers [--make-reference] [--json out.json]
 """
@@ -255,11 +255,7 @@ def reference_grid(name: str, points: int, workers: int) -> dict:
 
 def reference_bound(name: str, multiple: int, seeds: int, workers: int) -> dict:
     start = time.perf_counter()
-    jobs = [
-        (name, m, multiple * BUDGET, s)
-        for m in ("search", "monte_carlo")
-        for s in range(seeds)
-    ]
+    jobs = [(name, m, multiple * BUDGET, s) for m in METHODS for s in range(seeds)]
     with ProcessPoolExecutor(workers) as pool:
         results = list(pool.map(run_method, *zip(*jobs, strict=True)))
     top = max(results, key=lambda r: r["value"])
@@ -268,7 +264,7 @@ def reference_bound(name: str, multiple: int, seeds: int, workers: int) -> dict:
         "worst": top["value"],
         "point": top["point"],
         "lower_bound": True,
-        "method": f"the best of search and monte_carlo at {multiple} x {BUDGET} runs over seeds 0-{seeds - 1}",
+        "method": f"the best of {', '.join(METHODS)} at {multiple} x {BUDGET} runs over seeds 0-{seeds - 1}",
         "by_run": [{k: r[k] for k in ("method", "seed", "value")} for r in results],
         "runs": sum(r["runs"] for r in results),
         "seconds": time.perf_counter() - start,
