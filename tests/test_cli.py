@@ -407,8 +407,22 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def interruptible(command, **options):
+    """``subprocess.Popen(command)`` whose SIGINT acts, as a terminal's child's does.
+
+    A suite started in the background (``cmd &`` in a script, as CI may
+    start it) ignores SIGINT, and a child inherits an ignored signal: Python
+    then installs no KeyboardInterrupt handler and Ctrl-C does nothing.
+    """
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen(command, **options)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def test_ctrl_c_exits_130_with_one_line():
-    process = subprocess.Popen(
+    process = interruptible(
         # a run far longer than the 2.5 s of CPU the signal waits for (its
         # metrics only: a full log of 3000 s is past MAX_LOG_BYTES)
         [
@@ -440,7 +454,7 @@ def test_ctrl_c_acts_within_two_seconds_inside_a_long_compiled_chunk(tmp_path):
     # ten UR5 laws at a 1e-5 s physics step: one chunk of 4096 control
     # instants takes about 10 s here, so a loop that handed back to Python
     # only between chunks would take seconds to see the signal
-    process = subprocess.Popen(
+    process = interruptible(
         [
             *SCRIPT,
             "track",
