@@ -56,6 +56,11 @@ def ur5_window(stiction: bool, engine: str = "python") -> TrackingProblem:
         15.0,
         np.linspace(0.0, 2.5, 6),
     )
+    return window(nominal, true, reference, engine)
+
+
+def window(nominal, true, reference, engine: str) -> TrackingProblem:
+    """Computed torque on ``true`` over WINDOW at the automatic step."""
     return TrackingProblem.for_robot(
         nominal,
         true,
@@ -78,16 +83,7 @@ def scara_window(engine: str = "python") -> TrackingProblem:
         25.0,
         np.linspace(0.0, 2.5, 4),
     )
-    return TrackingProblem.for_robot(
-        robot,
-        robot,
-        reference,
-        duration=WINDOW,
-        control_period=PERIOD,
-        physics_step="auto",
-        controllers=["computed_torque"],
-        engine=engine,
-    )
+    return window(robot, robot, reference, engine)
 
 
 def audited(problem: TrackingProblem):
