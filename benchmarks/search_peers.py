@@ -304,7 +304,10 @@ def make_references(args: argparse.Namespace) -> None:
 
 def compare(args: argparse.Namespace) -> dict:
     jobs = [
-        (b, m, args.budget, s) for b in args.boxes for m in args.methods for s in SEEDS
+        (b, m, args.budget, s)
+        for b in args.boxes
+        for m in args.methods
+        for s in range(args.seeds)
     ]
     with ProcessPoolExecutor(args.workers) as pool:
         results = list(pool.map(run_method, *zip(*jobs, strict=True)))
@@ -371,9 +374,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--budget", type=int, default=BUDGET)
     parser.add_argument("--boxes", nargs="+", default=list(BOXES))
     parser.add_argument("--methods", nargs="+", default=list(METHODS))
+    parser.add_argument(
+        "--seeds",
+        type=int,
+        default=len(SEEDS),
+        help="seeds 0 to N-1 for every method and box (default: 0-4)",
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", help="also write the results here")
     args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error("--seeds: expected a count >= 1")
     start = time.perf_counter()
     if args.make_reference:
         print("== known worst cases", flush=True)
@@ -387,14 +398,14 @@ def main(argv: list[str] | None = None) -> None:
     table = compare(args)
     seconds = time.perf_counter() - begun
     print(
-        f"\n== worst spec violation found, budget {args.budget}, seeds {SEEDS[0]}-{SEEDS[-1]} (mean; min-max)"
+        f"\n== worst spec violation found, budget {args.budget}, seeds 0-{args.seeds - 1} (mean; min-max)"
     )
-    header = "".join(f"{m:>24}" for m in args.methods)
+    header = "".join(f"{m:>28}" for m in args.methods)
     print(f"   {'box':22}{'known worst':>12}{header}")
     for name, methods in table.items():
         worst = known.get(name, {}).get("worst", math.nan)
         cells = "".join(
-            f"{np.mean(v):>10.5g} ({min(v):.4g}-{max(v):.4g})"[:24].rjust(24)
+            f"{np.mean(v):.5g} ({min(v):.4g}-{max(v):.4g})".rjust(28)
             for v in ([r["value"] for r in methods[m]] for m in args.methods)
         )
         print(f"   {name + ' (' + BOXES[name][1] + ')':22}{worst:>12.5g}{cells}")

@@ -26,6 +26,7 @@ from robust_ctrl.errors import CampaignIncomplete, ConfigurationError
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.robustness.margin import robustness_margin
+from robust_ctrl.robustness.phases import PHASES
 from robust_ctrl.robustness.search import monte_carlo, worst_case
 from robust_ctrl.robustness.study import run_study, study_to_json
 
@@ -357,6 +358,24 @@ def test_a_resume_of_another_study_is_refused_before_anything_is_written(
         run_study(problem, ("smc_sat",), spec, seed=1, out=out, resume=True, **settings)
     assert "\n" not in str(raised.value)
     assert out.read_bytes() == table
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["study.csv"]
+
+
+def test_a_table_the_earlier_phases_searched_is_refused_on_resume(
+    problem, full_study, tmp_path
+):
+    # an edition-1 table (its plan without "phases=") asks for other
+    # members past the hypercube: it must not be continued by these phases
+    settings, _, table = full_study
+    older = table.replace(f" phases={PHASES}".encode(), b"")
+    assert older != table
+    out = tmp_path / "study.csv"
+    out.write_bytes(older)
+    spec = problem.design.default_spec()
+    with pytest.raises(ConfigurationError, match=f"phases={PHASES}") as raised:
+        run_study(problem, ("smc_sat",), spec, out=out, resume=True, **settings)
+    assert "\n" not in str(raised.value)
+    assert out.read_bytes() == older
     assert sorted(p.name for p in tmp_path.iterdir()) == ["study.csv"]
 
 

@@ -6,37 +6,45 @@ batch of unit points in, their values out, every evaluation kept in its
 
 1. the points given first (a caller's start points, the box's vertices);
 2. a Latin hypercube (:data:`SPACE_FILLING_SHARE` of the budget);
-3. a global phase, in rounds until the budget is spent:
+3. a global phase, in turns until the budget is spent:
 
-   * a pattern search (compass search) whenever the worst point moved: a
-     poll of the 2 d points at +- h along each axis, clipped to the box
-     (so a face is reached exactly), moves to the best of them when it is
-     worse than the centre and halves h when none is, from
-     :data:`PATTERN_STEP` until h falls below :data:`PATTERN_TOLERANCE`; it
-     refines a worst vertex into the interior worst beside it, and an
-     interior worst that CMA-ES only nears;
-   * a CMA-ES run (the ``cma`` package, ask/tell, one batch per generation)
-     while two generations of its population fit in what is left: the
-     first from the worst of the hypercube, each later one (IPOP: a
-     restart with the population doubled) from a uniformly drawn point;
-     a run ends when CMA-ES stops, when its own best has not grown for
-     :data:`STALL_GENERATIONS` generations, or when it has spent its share
-     (:data:`CMA_SHARE` of what is left, at least two generations);
-   * a rest too small for a CMA-ES run refines the worst points not yet
-     refined (farther than half a first step from every centre so far);
+   * a climb (a compass search) from the worst point whenever it is far
+     from every climb's path: a poll of the 2 d points at +- h along each
+     axis, clipped to the box (so a face is reached exactly), moves to the
+     best of them when it is worse than the centre and halves h when none
+     is, from :data:`PATTERN_STEP` until h falls below
+     :data:`PATTERN_TOLERANCE`; a climb spends at most
+     :data:`CLIMB_SHARE` of the phase's budget before the search looks for
+     another basin;
+   * a look for another basin: Ursem's hill-valley test of the best points
+     no climb ran against the worst (the midpoint of the two run: a
+     midpoint :data:`VALLEY_DEPTH` below both parts them, a rugged
+     plateau's ripples do not); the first parted starts a climb of its
+     own, capped as the first was, so that a cliff between two plateaus
+     cannot keep the search on the side the hypercube's best fell on;
+   * the climb of highest value resumed, uncapped, to its end;
+   * a CMA-ES run (the ``cma`` package, ask/tell, one batch per
+     generation) while two generations of its population fit in what is
+     left: the first from the worst of the hypercube, each later one
+     (IPOP: a restart with the population doubled) from a uniformly drawn
+     point; a run ends when CMA-ES stops, when its own best has not grown
+     for :data:`STALL_GENERATIONS` generations, or when it has spent its
+     share (:data:`CMA_SHARE` of what is left, at least two generations);
+   * a rest too small for a CMA-ES run is scattered around the worst
+     (Gaussian, :data:`SCATTER_SIGMA` per coordinate);
 
-   so each phase keeps the budget while it finds worse points and hands
-   it on once it stops finding them;
 4. the worst point snapped onto the faces it is near (:data:`SNAP`).
 
 Every point asked for is a deterministic function of the seed and of the
 values of the points evaluated before it (CMA-ES's state is the replay of
-its generations; the pattern search has no randomness), so a search
-resumed from its rows asks for the same points in the same order.
+its generations; the climbs and the looks have no randomness; the scatter
+draws from the seeded generator), so a search resumed from its rows asks
+for the same points in the same order.
 
 The objective need not be a simulation: :func:`maximise` runs on a plain
 function of the unit box (``FunctionObjective``), which is how the tests
-check that it finds an interior maximum a vertex search cannot.
+check that it finds an interior maximum a vertex search cannot, and the
+higher of two plateaus a cliff parts.
 """
 
 from __future__ import annotations
@@ -51,6 +59,11 @@ import numpy as np
 
 from robust_ctrl._validation import FloatArray, as_count
 
+#: The phases' edition, in a search's plan: a table searched by another
+#: edition asks for other members, so it is refused on resume up front.
+#: 2: climbs of every basin found and a last scatter (1: a climb of the
+#: worst, CMA-ES restarts).
+PHASES = 2
 #: Step size of CMA-ES in unit coordinates (a third of the box's width).
 CMA_SIGMA = 0.3
 #: Smallest population of a CMA-ES generation: a batch this large keeps the
@@ -66,6 +79,18 @@ STALL_GENERATIONS = 3
 PATTERN_STEP = 0.25
 #: The pattern search ends when its step falls below this, in unit coordinates.
 PATTERN_TOLERANCE = 0.01
+#: Share of the global phase's budget one climb spends before the search
+#: looks for another basin (the leading climb is resumed afterwards).
+CLIMB_SHARE = 0.3
+#: Most hill-valley tests in one look for another basin.
+VALLEY_TESTS = 8
+#: How far a midpoint must fall below both ends (a share of the worst
+#: value's magnitude) to part two basins: deeper than a rugged plateau's
+#: ripples, far shallower than a cliff.
+VALLEY_DEPTH = 0.02
+#: Spread of the last runs around the worst, in unit coordinates (a few of
+#: the compass search's last steps).
+SCATTER_SIGMA = 0.03
 #: Unit coordinates this close to a face are moved onto it when the worst
 #: point found is snapped to the box's boundary, the search's last run.
 SNAP = 0.2
@@ -211,36 +236,89 @@ def _worst(objective: Objective) -> Evaluated:
     return max(objective.trace, key=lambda e: e.value)
 
 
+@dataclass
+class _Climb:
+    """A compass search's state, so that it can be stopped and resumed.
+
+    Attributes:
+        x: Where it stands, unit coordinates (d,).
+        value: The objective's value there.
+        step: Its poll's step, in unit coordinates.
+        path: Every point it stood on, its start first.
+    """
+
+    x: FloatArray
+    value: float
+    step: float = PATTERN_STEP
+    path: list[FloatArray] = field(default_factory=list)
+
+    @property
+    def done(self) -> bool:
+        """Whether its step fell below :data:`PATTERN_TOLERANCE`."""
+        return self.step < PATTERN_TOLERANCE
+
+
 def _global(
     objective: Objective, d: int, budget: int, seed: int, spread: FloatArray
 ) -> bool:
-    """Pattern searches and CMA-ES runs of growing population, in turn.
+    """Climbs of the basins found, CMA-ES runs, and a scatter, in turn.
 
-    The worst point is refined whenever it moved; a CMA-ES run follows
-    while at least two generations of its population fit in what is left
-    (the first from the worst of ``spread``, the hypercube's points (n, d):
-    the vertices are the pattern search's; later ones from uniform points,
-    the population doubled); what is too little for one refines the best
-    points not yet refined (:func:`_next_centre`), and any rest goes to a
-    last CMA-ES run.
+    While budget is left:
+
+    1. a climb (a compass search) starts from the worst point whenever it
+       is far from every climb's path, and spends at most
+       :data:`CLIMB_SHARE` of ``budget`` before the search looks for
+       another basin;
+    2. a look for another basin (:func:`_other_basin`), while two CMA-ES
+       generations' worth is left: a point the hill-valley test parts from
+       the worst starts a climb of its own, capped as in 1;
+    3. the climb of highest value is resumed, uncapped, until its step
+       falls below :data:`PATTERN_TOLERANCE`; then a new look;
+    4. a CMA-ES run while two generations of its population fit in what is
+       left (the first from the worst of ``spread``, the hypercube's points
+       (n, d); later ones from uniform points, the population doubled);
+    5. what is too little for one scatters around the worst
+       (:func:`_scatter`).
+
+    So a rugged plateau parted by a cliff is climbed on both sides before
+    the budget goes to the higher one, where a single climb stays on the
+    side its start fell on.
 
     Returns:
         False if a point diverged (the search ends), else True.
     """
     rng = np.random.default_rng(seed)
     population = max(MIN_POPULATION, 4 + int(3 * math.log(d)))
+    cap = max(2 * d, math.ceil(CLIMB_SHARE * budget))
     left = budget
-    centres: list[FloatArray] = []
+    climbs: list[_Climb] = []
+    # the points the climbs and the looks ran: none starts a basin
+    local: set[bytes] = set()
+    look = False
     restart = 0
     while left > 0:
         worst = _worst(objective)
-        centre = worst if _far(worst.unit, centres) else None
-        if centre is None and left < 2 * population:
-            centre = _next_centre(objective, centres)
-        if centre is not None:
-            centres.append(centre.unit)
-            spent, finite = _pattern(objective, centre, left)
-        else:
+        path = [u for c in climbs for u in c.path]
+        start: Evaluated | None = worst if _far(worst.unit, path) else None
+        tested = 0
+        if start is None and look and left >= 2 * population:
+            # a basin found with less left could not be climbed
+            look = False
+            start, tested, finite = _other_basin(objective, worst, path, local, left)
+            left -= tested
+            if not finite:
+                return False
+        if start is not None:
+            climbs.append(_Climb(start.unit.copy(), start.value))
+            spent, finite = _pattern(objective, climbs[-1], min(left, cap), local)
+            # a basin a look found is weighed against the leader's next
+            look = not tested
+        elif tested:
+            continue
+        elif not (leader := max(climbs, key=lambda c: c.value)).done:
+            spent, finite = _pattern(objective, leader, left, local)
+            look = True
+        elif left >= 2 * population:
             if restart == 0 and len(spread):
                 values = [_value_at(objective, u) for u in spread]
                 x0 = spread[int(np.argmax(values))]
@@ -251,23 +329,90 @@ def _global(
                 objective, x0, population, share, int(rng.integers(1, 2**31))
             )
             restart += 1
+            look = True
             if left - spent >= 4 * population:
                 population *= 2
+        else:
+            spent, finite = _scatter(objective, left, rng)
         left -= spent
         if not finite:
             return False
     return True
 
 
+def _scatter(
+    objective: Objective, budget: int, rng: np.random.Generator
+) -> tuple[int, bool]:
+    """Batches of Gaussian points around the worst, in at most ``budget`` runs.
+
+    A converged compass search polls 2 d points a few hundredths apart; on
+    a rugged plateau the worst is as likely anywhere that close, so the
+    last runs are drawn around it (:data:`SCATTER_SIGMA` per coordinate,
+    clipped to the box), :data:`MIN_POPULATION` at a time, the spread
+    halved after a batch finds nothing worse.
+
+    Returns:
+        (evaluations spent, whether every value was finite).
+    """
+    spent = 0
+    sigma = SCATTER_SIGMA
+    while spent < budget and sigma >= PATTERN_TOLERANCE / 2:
+        worst = _worst(objective)
+        count = min(MIN_POPULATION, budget - spent)
+        noise = rng.standard_normal((count, len(worst.unit)))
+        values = objective(np.clip(worst.unit + sigma * noise, 0.0, 1.0))
+        spent += count
+        if math.isinf(values.max()):
+            return spent, False
+        if values.max() <= worst.value:
+            sigma *= 0.5
+    return spent, True
+
+
 def _far(unit: FloatArray, centres: list[FloatArray]) -> bool:
-    """Whether ``unit`` is farther than a first pattern step from every centre."""
+    """Whether ``unit`` is farther than half a first pattern step from every centre."""
     return all(np.max(np.abs(unit - c)) > PATTERN_STEP / 2 for c in centres)
 
 
-def _next_centre(objective: Objective, centres: list[FloatArray]) -> Evaluated | None:
-    """The worst point far from every pattern search's centre so far; None if none."""
-    ranked = sorted(objective.trace, key=lambda e: -e.value)
-    return next((e for e in ranked if _far(e.unit, centres)), None)
+def _other_basin(
+    objective: Objective,
+    worst: Evaluated,
+    path: list[FloatArray],
+    local: set[bytes],
+    budget: int,
+) -> tuple[Evaluated | None, int, bool]:
+    """The best point no climb ran that a valley parts from ``worst``.
+
+    Ursem's hill-valley test: the midpoint of a candidate and the worst is
+    run, and a midpoint more than :data:`VALLEY_DEPTH` x |worst| below both
+    parts two basins (a rugged plateau's ripples do not). The candidates are
+    the points no climb or test ran, far from every path, best first, at
+    most :data:`VALLEY_TESTS` (and ``budget``) of them; each one found in
+    the worst's basin joins ``local``, so it is not tested again.
+
+    Returns:
+        (the candidate or None, the runs spent, whether every value was finite).
+    """
+    ranked = sorted(
+        (
+            e
+            for e in objective.trace
+            if e.unit.tobytes() not in local and _far(e.unit, path)
+        ),
+        key=lambda e: -e.value,
+    )
+    tested = 0
+    for candidate in ranked[: min(VALLEY_TESTS, budget)]:
+        middle = 0.5 * (candidate.unit + worst.unit)
+        value = float(objective(middle[None])[0])
+        tested += 1
+        local.add(objective.trace[-1].unit.tobytes())
+        if math.isinf(value):
+            return None, tested, False
+        if value < min(candidate.value, worst.value) - VALLEY_DEPTH * abs(worst.value):
+            return candidate, tested, True
+        local.add(candidate.unit.tobytes())
+    return None, tested, True
 
 
 def _value_at(objective: Objective, unit: FloatArray) -> float:
@@ -328,30 +473,33 @@ def _cma(
     return spent, True
 
 
-def _pattern(objective: Objective, centre: Evaluated, budget: int) -> tuple[int, bool]:
-    """A compass search from ``centre``, in at most ``budget`` runs.
+def _pattern(
+    objective: Objective, climb: _Climb, budget: int, local: set[bytes]
+) -> tuple[int, bool]:
+    """Go on with ``climb``'s compass search, in at most ``budget`` runs.
 
-    Points already evaluated are not run again (their values are known).
+    Points already evaluated are not run again (their values are known);
+    the points run join ``local``.
 
     Returns:
         (evaluations spent, whether every value was finite).
     """
     seen = {e.unit.tobytes(): e.value for e in objective.trace}
-    x, best = centre.unit.copy(), centre.value
-    d = len(x)
-    step = PATTERN_STEP
+    d = len(climb.x)
+    if not climb.path:
+        climb.path.append(climb.x.copy())
     spent = 0
-    while step >= PATTERN_TOLERANCE and spent < budget:
-        poll = np.clip(
-            np.vstack([x + step * np.eye(d), x - step * np.eye(d)]), 0.0, 1.0
-        )
+    while not climb.done and spent < budget:
+        moves = climb.step * np.eye(d)
+        poll = np.clip(np.vstack([climb.x + moves, climb.x - moves]), 0.0, 1.0)
         fresh: list[FloatArray] = []
         for point in poll:
             key = point.tobytes()
             if key not in seen and all(key != p.tobytes() for p in fresh):
                 fresh.append(point)
         known = [(seen[p.tobytes()], p) for p in poll if p.tobytes() in seen]
-        values = np.array([])
+        # the budget may cut the poll short: the rest of it comes on resume
+        whole = len(fresh) <= budget - spent
         if fresh:
             values = objective(np.array(fresh[: budget - spent]))
             spent += len(values)
@@ -360,12 +508,16 @@ def _pattern(objective: Objective, centre: Evaluated, budget: int) -> tuple[int,
             ran = objective.trace[-len(values) :]
             for e in ran:
                 seen[e.unit.tobytes()] = e.value
+                local.add(e.unit.tobytes())
             known += [(e.value, e.unit) for e in ran]
-        top_value, top = max(known, key=lambda pair: pair[0], default=(-math.inf, x))
-        if top_value > best:
-            x, best = np.array(top, dtype=float), top_value
-        else:
-            step *= 0.5
+        top_value, top = max(
+            known, key=lambda pair: pair[0], default=(-math.inf, climb.x)
+        )
+        if top_value > climb.value:
+            climb.x, climb.value = np.array(top, dtype=float), top_value
+            climb.path.append(climb.x.copy())
+        elif whole:
+            climb.step *= 0.5
     return spent, True
 
 

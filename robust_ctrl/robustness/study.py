@@ -32,6 +32,7 @@ from robust_ctrl.model.uncertainty import UncertaintyDistribution
 from robust_ctrl.progress import progress_bar
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.margin import Margin, robustness_margin
+from robust_ctrl.robustness.phases import PHASES
 from robust_ctrl.robustness.record import SearchRecord
 from robust_ctrl.robustness.reference_box import ReferenceBox
 from robust_ctrl.robustness.search import WorstCase, monte_carlo, worst_case
@@ -183,7 +184,7 @@ def run_study(
             out,
             dataclasses.replace(problem, spec=spec),
             controllers,
-            f"seed={seed} budget={budget} box="
+            f"seed={seed} budget={budget} phases={PHASES} box="
             + UncertaintyBox.of(declared, problem.nominal).describe()
             + ("" if references is None else f"; {described}"),
             overwrite=overwrite,
