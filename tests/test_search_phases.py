@@ -89,32 +89,42 @@ def test_an_interior_bump_beats_the_vertex_the_slope_leads_to(seed):
     assert found >= 0.95 * peak
 
 
-def _plateaus(x):
+def _plateaus(x, cliff=0.0):
     """Two plateaus parted by a cliff across x[3]: 1 below 0.4, 0.99 above 0.6.
 
     Each carries the same ridge in x[0] and x[1], highest at 0.5; the
     maximum 1 is on the higher plateau, x[3] <= 0.4; the lower's best is
-    0.99 (x[3] >= 0.6); the cliff between them is 0.
+    0.99 (x[3] >= 0.6); the cliff between them adds ``cliff`` to the ridge.
     """
     ridge = -float((x[0] - 0.5) ** 2 + (x[1] - 0.5) ** 2)
     if x[3] <= 0.4:
         return 1.0 + ridge
     if x[3] >= 0.6:
         return 0.99 + ridge
-    return ridge
+    return cliff + ridge
 
 
+@pytest.mark.parametrize("cliff", [0.0, -np.inf])
 @pytest.mark.parametrize("seed", range(5))
-def test_a_start_on_the_lower_plateau_does_not_keep_the_search_there(seed):
+def test_a_start_on_the_lower_plateau_does_not_keep_the_search_there(seed, cliff):
     # the start is the lower plateau's best point: a compass search from
     # it cannot cross the cliff, so the higher plateau is found only by a
-    # look for another basin (a single climb stayed at 0.99 on seed 3)
-    objective = FunctionObjective(_plateaus)
+    # look for another basin (a single climb stayed at 0.99 on seed 3); a
+    # cliff of -inf is a value, not a divergence: it ends nothing
+    objective = FunctionObjective(lambda x: _plateaus(x, cliff))
     maximise(objective, 4, 128, seed, [np.array([0.5, 0.5, 0.5, 0.8])])
     top = max(objective.trace, key=lambda e: e.value)
     # on the higher plateau, within 0.022 of its ridge
     assert top.value >= 0.9995
     assert top.unit[3] <= 0.4
+    assert len(objective.trace) >= 127
+
+
+@pytest.mark.parametrize("budget", [1, 2, 3])
+def test_a_budget_too_small_for_a_hypercube_still_runs_a_point(budget):
+    objective = FunctionObjective(_bowl)
+    maximise(objective, 4, budget, 0)
+    assert 1 <= len(objective.trace) <= budget
 
 
 @pytest.mark.parametrize("budget", [1, 5, 40, 128, 700])

@@ -14,8 +14,8 @@ batch of unit points in, their values out, every evaluation kept in its
      best of them when it is worse than the centre and halves h when none
      is, from :data:`PATTERN_STEP` until h falls below
      :data:`PATTERN_TOLERANCE`; a climb spends at most
-     :data:`CLIMB_SHARE` of the phase's budget before the search looks for
-     another basin;
+     :data:`CLIMB_SHARE` of the phase's budget (at least one poll) before
+     the search looks for another basin;
    * a look for another basin: Ursem's hill-valley test of the best points
      no climb ran against the worst (the midpoint of the two run: a
      midpoint :data:`VALLEY_DEPTH` below both parts them, a rugged
@@ -174,7 +174,7 @@ def maximise(
     """Spend at most ``budget`` evaluations of ``objective`` on its largest value.
 
     The phases are the module's; the search ends early once a point scores
-    inf (nothing is worse).
+    +inf (nothing is worse); -inf is a value like any other.
 
     Args:
         objective: What to maximise; its ``trace`` holds every evaluation.
@@ -195,14 +195,18 @@ def maximise(
         objective(np.zeros((1, 0)))
         return
     chosen = list(first)[:budget]
-    hypercube = max(0, min(budget - len(chosen), int(SPACE_FILLING_SHARE * budget)))
+    # with no point given, at least one of the hypercube's
+    hypercube = max(
+        0 if chosen else 1,
+        min(budget - len(chosen), int(SPACE_FILLING_SHARE * budget)),
+    )
     points = np.array(chosen, dtype=float).reshape(-1, d)
     if hypercube:
         points = np.vstack([points, latin_hypercube(hypercube, d, rng)])
     values = objective(points)
     # the last run snaps the worst point onto the faces it is near
     left = budget - len(values) - 1
-    if left < 0 or math.isinf(values.max()):
+    if left < 0 or values.max() == math.inf:
         return
     if d == 1:
         # CMA-ES needs two dimensions: a grid over the inside of the one
@@ -267,7 +271,8 @@ def _global(
 
     1. a climb (a compass search) starts from the worst point whenever it
        is far from every climb's path, and spends at most
-       :data:`CLIMB_SHARE` of ``budget`` before the search looks for
+       :data:`CLIMB_SHARE` of ``budget`` (at least one poll) before the
+       search looks for
        another basin;
     2. a look for another basin (:func:`_other_basin`), while two CMA-ES
        generations' worth is left: a point the hill-valley test parts from
@@ -292,7 +297,8 @@ def _global(
     cap = max(2 * d, math.ceil(CLIMB_SHARE * budget))
     left = budget
     climbs: list[_Climb] = []
-    # the points the climbs and the looks ran: none starts a basin
+    # the points the climbs and the looks ran, and those a look found in
+    # the worst's basin: none starts a basin
     local: set[bytes] = set()
     look = False
     restart = 0
@@ -343,29 +349,31 @@ def _global(
 def _scatter(
     objective: Objective, budget: int, rng: np.random.Generator
 ) -> tuple[int, bool]:
-    """Batches of Gaussian points around the worst, in at most ``budget`` runs.
+    """Batches of Gaussian points around the worst, ``budget`` runs in all.
 
     A converged compass search polls 2 d points a few hundredths apart; on
     a rugged plateau the worst is as likely anywhere that close, so the
     last runs are drawn around it (:data:`SCATTER_SIGMA` per coordinate,
-    clipped to the box), :data:`MIN_POPULATION` at a time, the spread
-    halved after a batch finds nothing worse.
+    reflected at the box's faces, so that a worst on a face or a vertex is
+    not drawn again), :data:`MIN_POPULATION` at a time, the spread halved
+    after a batch finds nothing worse, down to half the compass search's
+    last step.
 
     Returns:
         (evaluations spent, whether every value was finite).
     """
     spent = 0
     sigma = SCATTER_SIGMA
-    while spent < budget and sigma >= PATTERN_TOLERANCE / 2:
+    while spent < budget:
         worst = _worst(objective)
         count = min(MIN_POPULATION, budget - spent)
-        noise = rng.standard_normal((count, len(worst.unit)))
-        values = objective(np.clip(worst.unit + sigma * noise, 0.0, 1.0))
+        drawn = worst.unit + sigma * rng.standard_normal((count, len(worst.unit)))
+        values = objective(np.clip(1.0 - np.abs(1.0 - np.abs(drawn)), 0.0, 1.0))
         spent += count
-        if math.isinf(values.max()):
+        if values.max() == math.inf:
             return spent, False
         if values.max() <= worst.value:
-            sigma *= 0.5
+            sigma = max(0.5 * sigma, PATTERN_TOLERANCE / 2)
     return spent, True
 
 
@@ -386,28 +394,37 @@ def _other_basin(
     Ursem's hill-valley test: the midpoint of a candidate and the worst is
     run, and a midpoint more than :data:`VALLEY_DEPTH` x |worst| below both
     parts two basins (a rugged plateau's ripples do not). The candidates are
-    the points no climb or test ran, far from every path, best first, at
-    most :data:`VALLEY_TESTS` (and ``budget``) of them; each one found in
-    the worst's basin joins ``local``, so it is not tested again.
+    the points no climb or test ran, far from every path, each once, best
+    first, until :data:`VALLEY_TESTS` (or ``budget``) midpoints have run (a
+    midpoint run before is not run again); each candidate found in the
+    worst's basin joins ``local``, so it is not tested again.
 
     Returns:
         (the candidate or None, the runs spent, whether every value was finite).
     """
-    ranked = sorted(
-        (
-            e
-            for e in objective.trace
-            if e.unit.tobytes() not in local and _far(e.unit, path)
-        ),
-        key=lambda e: -e.value,
-    )
+    seen: dict[bytes, float] = {}
+    ranked = []
+    for e in objective.trace:
+        key = e.unit.tobytes()
+        # each point once (a start may repeat a vertex)
+        if key not in seen and key not in local and _far(e.unit, path):
+            ranked.append(e)
+        seen.setdefault(key, e.value)
+    ranked.sort(key=lambda e: -e.value)
     tested = 0
-    for candidate in ranked[: min(VALLEY_TESTS, budget)]:
+    for candidate in ranked:
+        if tested >= min(VALLEY_TESTS, budget):
+            break
         middle = 0.5 * (candidate.unit + worst.unit)
-        value = float(objective(middle[None])[0])
-        tested += 1
-        local.add(objective.trace[-1].unit.tobytes())
-        if math.isinf(value):
+        key = middle.tobytes()
+        if key in seen:
+            value = seen[key]
+        else:
+            value = float(objective(middle[None])[0])
+            tested += 1
+            key = objective.trace[-1].unit.tobytes()
+        local.add(key)
+        if value == math.inf:
             return None, tested, False
         if value < min(candidate.value, worst.value) - VALLEY_DEPTH * abs(worst.value):
             return candidate, tested, True
@@ -456,7 +473,7 @@ def _cma(
                 units = np.array(strategy.ask())[: budget - spent]
                 values = objective(units)
                 spent += len(values)
-                if math.isinf(values.max()):
+                if values.max() == math.inf:
                     return spent, False
                 if len(values) < population:
                     break
@@ -503,7 +520,7 @@ def _pattern(
         if fresh:
             values = objective(np.array(fresh[: budget - spent]))
             spent += len(values)
-            if math.isinf(values.max()):
+            if values.max() == math.inf:
                 return spent, False
             ran = objective.trace[-len(values) :]
             for e in ran:
@@ -528,7 +545,7 @@ def _snap(objective: Objective) -> None:
     heaviest arm, the least friction), which CMA-ES nears but does not reach.
     """
     worst = _worst(objective)
-    if math.isinf(worst.value):
+    if worst.value == math.inf:
         return
     unit = worst.unit.copy()
     unit[unit < SNAP] = 0.0
