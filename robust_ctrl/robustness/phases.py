@@ -307,8 +307,9 @@ def _global(
         path = [u for c in climbs for u in c.path]
         start: Evaluated | None = worst if _far(worst.unit, path) else None
         tested = 0
-        if start is None and look and left >= 2 * population:
-            # a basin found with less left could not be climbed
+        looked = start is None and look and left >= 2 * population
+        if looked:
+            # (a basin found with less left could not be climbed)
             look = False
             start, tested, finite = _other_basin(objective, worst, path, local, left)
             left -= tested
@@ -318,7 +319,7 @@ def _global(
             climbs.append(_Climb(start.unit.copy(), start.value))
             spent, finite = _pattern(objective, climbs[-1], min(left, cap), local)
             # a basin a look found is weighed against the leader's next
-            look = not tested
+            look = not looked
         elif tested:
             continue
         elif not (leader := max(climbs, key=lambda c: c.value)).done:
