@@ -49,7 +49,8 @@ from robust_ctrl.robustness.search import monte_carlo, worst_case
 
 DURATION = 1.0
 BUDGET = 128
-SEEDS = (0, 1, 2, 3, 4)
+#: Seeds 0 to SEEDS - 1 for every method and box (the issue's 0-4).
+SEEDS = 5
 METHODS = ("search", "monte_carlo", "tpe", "ngopt")
 #: Points a peer is asked for at once (the search's generation size).
 BATCH = 16
@@ -377,7 +378,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--seeds",
         type=int,
-        default=len(SEEDS),
+        default=SEEDS,
         help="seeds 0 to N-1 for every method and box (default: 0-4)",
     )
     parser.add_argument("--workers", type=int, default=2)

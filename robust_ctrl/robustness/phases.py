@@ -272,8 +272,7 @@ def _global(
     1. a climb (a compass search) starts from the worst point whenever it
        is far from every climb's path, and spends at most
        :data:`CLIMB_SHARE` of ``budget`` (at least one poll) before the
-       search looks for
-       another basin;
+       search looks for another basin;
     2. a look for another basin (:func:`_other_basin`), while two CMA-ES
        generations' worth is left: a point the hill-valley test parts from
        the worst starts a climb of its own, capped as in 1;
@@ -317,13 +316,13 @@ def _global(
                 return False
         if start is not None:
             climbs.append(_Climb(start.unit.copy(), start.value))
-            spent, finite = _pattern(objective, climbs[-1], min(left, cap), local)
+            spent, finite = _advance(objective, climbs[-1], min(left, cap), local)
             # a basin a look found is weighed against the leader's next
             look = not looked
         elif tested:
             continue
         elif not (leader := max(climbs, key=lambda c: c.value)).done:
-            spent, finite = _pattern(objective, leader, left, local)
+            spent, finite = _advance(objective, leader, left, local)
             look = True
         elif left >= 2 * population:
             if restart == 0 and len(spread):
@@ -491,7 +490,7 @@ def _cma(
     return spent, True
 
 
-def _pattern(
+def _advance(
     objective: Objective, climb: _Climb, budget: int, local: set[bytes]
 ) -> tuple[int, bool]:
     """Go on with ``climb``'s compass search, in at most ``budget`` runs.
