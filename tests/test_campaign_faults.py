@@ -17,13 +17,15 @@ import sys
 import textwrap
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 from conftest import dask_processes
 
 from robust_ctrl.campaign.montecarlo import read_campaign, run_campaign
+from robust_ctrl.campaign.pool import run_draws
 from robust_ctrl.campaign.scheduler import connect_scheduler, parse_scheduler_address
 from robust_ctrl.campaign.table import CONDITION_COLUMNS
 from robust_ctrl.engine.options import DEFAULT_PERIOD
@@ -292,6 +294,48 @@ def test_a_draw_that_kills_its_worker_more_than_its_retries_is_failed_rows(
     assert [r["draw"] for r in failed] == [1] * len(CONTROLLERS)
     assert all(r["message"] == "worker died: signal 9" for r in failed)
     assert _rows_of(result, {0, 2, 3}) == _rows_of(straight, {0, 2, 3})
+
+
+@dataclass(frozen=True)
+class _Draw:
+    index: int
+
+
+def _dies_at_draw_0(draw):
+    if draw.index == 0:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return [{"draw": draw.index, "message": None}]
+
+
+def test_a_worker_dead_before_its_pool_could_list_it_is_still_blamed(monkeypatch):
+    # the CI failure: a parent starved of CPU on a loaded machine had not yet
+    # listed the fresh pool's worker when the worker died, so its draw was
+    # failed as "worker died", with no signal; a submit that returns late
+    # stands for the starved parent, the death is a real SIGKILL
+    submit = ProcessPoolExecutor.submit
+
+    def late(self, *args, **kwargs):
+        future = submit(self, *args, **kwargs)
+        time.sleep(0.3)
+        return future
+
+    monkeypatch.setattr(ProcessPoolExecutor, "submit", late)
+    rows = []
+    run_draws(
+        _dies_at_draw_0,
+        [_Draw(i) for i in range(3)],
+        lambda draw, why: [{"draw": draw.index, "message": why}],
+        rows.extend,
+        lambda: None,
+        executor=None,
+        workers=1,
+        worker_retries=0,
+    )
+    assert sorted(rows, key=lambda r: r["draw"]) == [
+        {"draw": 0, "message": "worker died: signal 9"},
+        {"draw": 1, "message": None},
+        {"draw": 2, "message": None},
+    ]
 
 
 #: A campaign: argv is out, runs, and optionally duration and "overwrite".

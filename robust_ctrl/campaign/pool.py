@@ -37,7 +37,8 @@ from concurrent.futures import (
 )
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
-from typing import Any, Protocol, TypeVar
+from multiprocessing.context import BaseContext
+from typing import Any, Protocol, TypeVar, cast
 
 from robust_ctrl.campaign.table import Row
 from robust_ctrl.lifetime import end_with_owner
@@ -142,22 +143,40 @@ def _death(exitcode: int | None) -> str:
     return "worker died"
 
 
+class _KeepingContext:
+    """A multiprocessing context that keeps every process it starts.
+
+    An executor forgets a worker once it has died, and ``active_children``
+    reaps it: a worker killed before anyone listed it would leave no exit
+    code to blame a draw by. Kept from its creation, each one's is read.
+    """
+
+    def __init__(self, context: Any) -> None:
+        self._context = context
+        self.processes: list[Any] = []
+
+    def Process(self, *args: Any, **kwargs: Any) -> Any:  # noqa: N802
+        """A process of the wrapped context, kept once made."""
+        process = self._context.Process(*args, **kwargs)
+        self.processes.append(process)
+        return process
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._context, name)
+
+
 class _Pool:
     """A process pool that knows which draw each of its workers runs."""
 
     def __init__(self, workers: int) -> None:
-        context = multiprocessing.get_context()
-        self.started = context.SimpleQueue()
+        self.context = _KeepingContext(multiprocessing.get_context())
+        self.started = self.context.SimpleQueue()
         self.executor = ProcessPoolExecutor(
             workers,
-            mp_context=context,
+            mp_context=cast(BaseContext, self.context),  # duck-typed
             initializer=_start_worker,
             initargs=(self.started, os.getpid()),
         )
-        # this pool's workers are the children started after it: the ones
-        # alive now belong to earlier pools (ended) or to the caller
-        self.others = {p.pid for p in multiprocessing.active_children()}
-        self.processes: dict[int, Any] = {}
         self.running: dict[int, int] = {}
 
     def submit(self, task: Callable[[Any], list[Row]], draw: Indexed) -> Future:
@@ -167,21 +186,14 @@ class _Pool:
         # the fork (a fork inherits its mask); they reach it once it is done
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
         try:
-            future = self.executor.submit(_run_in_worker, task, draw)
+            return self.executor.submit(_run_in_worker, task, draw)
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-        self.keep_workers()
-        return future
 
-    def keep_workers(self) -> None:
-        """Keep the pool's worker processes, to read how each one ended.
-
-        The executor starts its workers inside ``submit`` and forgets them
-        when it shuts down; ``active_children`` lists them while alive.
-        """
-        for process in multiprocessing.active_children():
-            if process.pid is not None and process.pid not in self.others:
-                self.processes.setdefault(process.pid, process)
+    @property
+    def processes(self) -> dict[int, Any]:
+        """The pool's worker processes by pid, alive or not."""
+        return {p.pid: p for p in self.context.processes if p.pid is not None}
 
     def drain(self) -> None:
         while not self.started.empty():
@@ -230,7 +242,6 @@ class _Pool:
         SIGTERM, and the wait would last forever. Killed here, it counts as
         ended by the pool (no draw is blamed on it).
         """
-        self.keep_workers()
         stuck = []
         for pid, process in self.processes.items():
             process.join(TERMINATE_GRACE)
@@ -242,7 +253,6 @@ class _Pool:
 
     def terminate(self) -> None:
         """End every worker now (SIGTERM, then SIGKILL after a grace period)."""
-        self.keep_workers()
         processes = list(self.processes.values())
         for process in processes:
             if process.is_alive():
