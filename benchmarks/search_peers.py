@@ -33,7 +33,8 @@ import json
 import math
 import subprocess
 import time
-from concurrent.futures import ProcessPoolExecutor
+import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -174,12 +175,16 @@ def ngopt(evaluate: Evaluator, d: int, budget: int, seed: int) -> None:
         parametrization=parametrization, budget=budget, num_workers=BATCH
     )
     left = budget
-    while left > 0:
-        asked = [optimizer.ask() for _ in range(min(BATCH, left))]
-        values = evaluate(np.array([c.value for c in asked]))
-        for candidate, value in zip(asked, values, strict=True):
-            optimizer.tell(candidate, -float(value))
-        left -= len(asked)
+    with warnings.catch_warnings():
+        # its meta-model's line search divides by a flat fit's zero
+        # curvature and moves on: a warning per generation, not a fault
+        warnings.simplefilter("ignore", RuntimeWarning)
+        while left > 0:
+            asked = [optimizer.ask() for _ in range(min(BATCH, left))]
+            values = evaluate(np.array([c.value for c in asked]))
+            for candidate, value in zip(asked, values, strict=True):
+                optimizer.tell(candidate, -float(value))
+            left -= len(asked)
 
 
 # -- the known worst ------------------------------------------------------------
@@ -254,46 +259,122 @@ def reference_grid(name: str, points: int, workers: int) -> dict:
     }
 
 
+def stored_bound(name: str, multiple: int) -> dict:
+    """The box's stored bound to add runs to, or a fresh one.
+
+    Raises:
+        ValueError: When the stored bound is of another box, law, metric or
+            budget, naming what differs (its runs would not bound this one,
+            and hours of them are not overwritten).
+    """
+    path = DATA / f"worst_{name}.json"
+    described = {**describe_box(name), "budget": multiple * BUDGET}
+    if not path.exists():
+        return {**described, "by_run": [], "runs": 0, "seconds": 0.0}
+    stored = json.loads(path.read_text())
+    # the declared distribution's repr is for the reader: what it means is in
+    # the parameters and their bounds
+    for key, value in described.items():
+        if key != "declared" and stored.get(key) != value:
+            raise ValueError(
+                f"{path} holds a bound of another {key} ({stored.get(key)!r}, "
+                f"this run's is {value!r}): move it away to start afresh"
+            )
+    return stored
+
+
 def reference_bound(name: str, multiple: int, seeds: int, workers: int) -> dict:
+    """The best of every method at ``multiple`` x the budget, seeds 0 to seeds - 1.
+
+    A lower bound that takes hours, so it is built by parts: every
+    (method, seed) run is written to the box's file as it ends, and a
+    later call runs only the pairs the file lacks (:func:`stored_bound`).
+    Each run keeps its commit: a value at a point is a bound whatever the
+    search's edition. ``seconds`` adds up the calls' wall times.
+    """
     start = time.perf_counter()
-    jobs = [(name, m, multiple * BUDGET, s) for m in METHODS for s in range(seeds)]
+    path = DATA / f"worst_{name}.json"
+    entry = stored_bound(name, multiple)
+    before = entry["seconds"]
+    done = {(r["method"], r["seed"]) for r in entry["by_run"]}
+    jobs = [
+        (name, m, multiple * BUDGET, s)
+        for s in range(seeds)
+        for m in METHODS
+        if (m, s) not in done
+    ]
+    here = commit()
     with ProcessPoolExecutor(workers) as pool:
-        results = list(pool.map(run_method, *zip(*jobs, strict=True)))
-    top = max(results, key=lambda r: r["value"])
-    return {
-        **describe_box(name),
-        "worst": top["value"],
-        "point": top["point"],
-        "lower_bound": True,
-        "method": f"the best of {', '.join(METHODS)} at {multiple} x {BUDGET} runs over seeds 0-{seeds - 1}",
-        "by_run": [{k: r[k] for k in ("method", "seed", "value")} for r in results],
-        "runs": sum(r["runs"] for r in results),
-        "seconds": time.perf_counter() - start,
-    }
+        futures = [pool.submit(run_method, *job) for job in jobs]
+        for future in as_completed(futures):
+            result = future.result()
+            entry["by_run"].append(
+                {
+                    k: result[k]
+                    for k in ("method", "seed", "value", "point", "runs", "seconds")
+                }
+                | {"commit": here}
+            )
+            entry["runs"] += result["runs"]
+            entry["seconds"] = before + time.perf_counter() - start
+            _bound(entry, path)
+            print(
+                f"   {name}: {result['method']} seed {result['seed']} {result['value']:.6g}"
+                f" ({result['seconds']:.0f} s)",
+                flush=True,
+            )
+    return _bound(entry, path)
+
+
+def _bound(entry: dict, path: Path) -> dict:
+    """``entry``'s worst and the seeds every method ran, written to ``path``."""
+    top = max(entry["by_run"], key=lambda r: r["value"])
+    if "point" in top:
+        entry["point"] = top["point"]
+    entry["worst"] = top["value"]
+    entry["lower_bound"] = True
+    ran = {(r["method"], r["seed"]) for r in entry["by_run"]}
+    complete = 0
+    while all((m, complete) in ran for m in METHODS):
+        complete += 1
+    entry["seeds_complete"] = complete
+    entry["method"] = (
+        f"the best of {', '.join(METHODS)} at {entry['budget'] // BUDGET} x {BUDGET}"
+        f" runs over seeds 0-{complete - 1}"
+        + (
+            " and some runs of later seeds"
+            if len(ran) > complete * len(METHODS)
+            else ""
+        )
+    )
+    with atomic_write(path) as handle:
+        json.dump(entry, handle, indent=2)
+    return entry
 
 
 def make_references(args: argparse.Namespace) -> None:
     DATA.mkdir(exist_ok=True)
     for name in args.boxes:
         d = setting(name)[2].dimension
-        entry = (
-            reference_grid(name, args.grid, args.workers)
-            if d <= 4
-            else reference_bound(
-                name, args.reference_multiple, args.reference_seeds, args.workers
-            )
-        )
-        entry.update(
-            script="benchmarks/robustness.py --peers --make-reference "
+        made = {
+            "script": "benchmarks/robustness.py --peers --make-reference "
             f"--grid {args.grid} --reference-multiple {args.reference_multiple} "
             f"--reference-seeds {args.reference_seeds}",
-            commit=commit(),
-            date=datetime.datetime.now(datetime.timezone.utc).isoformat(
+            "commit": commit(),
+            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(
                 timespec="seconds"
             ),
-        )
-        with atomic_write(DATA / f"worst_{name}.json") as handle:
-            json.dump(entry, handle, indent=2)
+        }
+        if d <= 4:
+            entry = reference_grid(name, args.grid, args.workers) | made
+            with atomic_write(DATA / f"worst_{name}.json") as handle:
+                json.dump(entry, handle, indent=2)
+        else:
+            entry = reference_bound(
+                name, args.reference_multiple, args.reference_seeds, args.workers
+            )
+            entry |= made
+            _bound(entry, DATA / f"worst_{name}.json")
         print(
             f"   {name}: known worst {entry['worst']:.6g} ({entry['method']}; {entry['runs']} runs, {entry['seconds']:.0f} s)",
             flush=True,
@@ -373,8 +454,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--reference-multiple", type=int, default=50)
     parser.add_argument("--reference-seeds", type=int, default=10)
     parser.add_argument("--budget", type=int, default=BUDGET)
-    parser.add_argument("--boxes", nargs="+", default=list(BOXES))
-    parser.add_argument("--methods", nargs="+", default=list(METHODS))
+    parser.add_argument("--boxes", nargs="+", default=list(BOXES), choices=BOXES)
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument(
         "--seeds",
         type=int,
@@ -384,8 +465,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", help="also write the results here")
     args = parser.parse_args(argv)
-    if args.seeds < 1:
-        parser.error("--seeds: expected a count >= 1")
+    for option in ("seeds", "reference_seeds", "reference_multiple", "budget"):
+        if getattr(args, option) < 1:
+            parser.error(f"--{option.replace('_', '-')}: expected a count >= 1")
+    if args.grid < 2:
+        parser.error("--grid: expected at least 2 points per axis")
+    if args.make_reference:
+        for name in args.boxes:
+            if setting(name)[2].dimension > 4:
+                try:
+                    stored_bound(name, args.reference_multiple)
+                except ValueError as error:
+                    parser.error(f"--make-reference: {error}")
     start = time.perf_counter()
     if args.make_reference:
         print("== known worst cases", flush=True)
