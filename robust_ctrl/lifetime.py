@@ -21,6 +21,8 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
+from functools import partial
 
 #: How often a child checks that its parent is its owner, in s (the
 #: parent-death signal, or a lifeline, reports the owner's end at once; this
@@ -49,8 +51,44 @@ def _signal_on_parent_death(signum: int) -> bool:
     return libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0) == 0
 
 
-def _watch(owner: int) -> None:
-    while not owner_gone(owner):
+def _ended(pid: int, started: str | None) -> bool:
+    """Whether process ``pid``, the one that started at ``started``, has ended.
+
+    On Linux from ``/proc`` (a zombie has ended; a start time other than
+    ``started`` is a later process that reuses the id), elsewhere by
+    ``os.kill(pid, 0)``.
+    """
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            # the command name, in parentheses, may hold spaces
+            fields = handle.read().rsplit(")", 1)[1].split()
+    except FileNotFoundError:
+        if os.path.isdir("/proc/self"):
+            return True
+    except OSError:
+        pass
+    else:
+        return fields[0] in ("Z", "X") or fields[19] != started
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        pass
+    return False
+
+
+def _start_time(pid: int) -> str | None:
+    """Process ``pid``'s start time in ``/proc`` (clock ticks after boot)."""
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def _watch(gone: Callable[[], bool]) -> None:
+    while not gone():
         time.sleep(OWNER_POLL_PERIOD)
     # nothing of a dead owner's child is worth keeping: no clean-up
     os._exit(128 + signal.SIGKILL)
@@ -64,13 +102,23 @@ def end_with_owner(owner: int) -> None:
     every :data:`OWNER_POLL_PERIOD` covers the rest, and an owner that died
     before this call.
 
+    A worker of the ``forkserver`` start method (Python 3.14's default on
+    Linux) is not the owner's child but its fork server's, and the server
+    outlives the owner for as long as its workers hold its pipe: the
+    thread watches the owner itself, by its process id and start time.
+
     Args:
-        owner: Process id of the parent, read in the parent
-            (``os.getpid()`` passed down), not ``os.getppid()`` here, which
-            may already be init's.
+        owner: Process id of the process that asked for this one, read
+            there (``os.getpid()`` passed down), not ``os.getppid()`` here,
+            which may already be init's.
     """
     _signal_on_parent_death(signal.SIGKILL)
+    gone: Callable[[], bool] = (
+        partial(owner_gone, owner)
+        if os.getppid() == owner
+        else partial(_ended, owner, _start_time(owner))
+    )
     # the owner may have died before the signal was asked for
-    if owner_gone(owner):
+    if gone():
         os._exit(128 + signal.SIGKILL)
-    threading.Thread(target=_watch, args=(owner,), daemon=True).start()
+    threading.Thread(target=_watch, args=(gone,), daemon=True).start()

@@ -8,6 +8,8 @@ draws of a k-run one).
 """
 
 import csv
+import json
+import multiprocessing
 import os
 import re
 import signal
@@ -18,9 +20,9 @@ import textwrap
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 
+import dying_draws
 import pytest
 from conftest import dask_processes
 
@@ -296,17 +298,6 @@ def test_a_draw_that_kills_its_worker_more_than_its_retries_is_failed_rows(
     assert _rows_of(result, {0, 2, 3}) == _rows_of(straight, {0, 2, 3})
 
 
-@dataclass(frozen=True)
-class _Draw:
-    index: int
-
-
-def _dies_at_draw_0(draw):
-    if draw.index == 0:
-        os.kill(os.getpid(), signal.SIGKILL)
-    return [{"draw": draw.index, "message": None}]
-
-
 def test_a_worker_dead_before_its_pool_could_list_it_is_still_blamed(monkeypatch):
     # the CI failure: a parent starved of CPU on a loaded machine had not yet
     # listed the fresh pool's worker when the worker died, so its draw was
@@ -322,20 +313,50 @@ def test_a_worker_dead_before_its_pool_could_list_it_is_still_blamed(monkeypatch
     monkeypatch.setattr(ProcessPoolExecutor, "submit", late)
     rows = []
     run_draws(
-        _dies_at_draw_0,
-        [_Draw(i) for i in range(3)],
-        lambda draw, why: [{"draw": draw.index, "message": why}],
+        dying_draws.dies_at_draw_0,
+        [dying_draws.Draw(i) for i in range(3)],
+        dying_draws.failed_rows,
         rows.extend,
         lambda: None,
         executor=None,
         workers=1,
         worker_retries=0,
     )
-    assert sorted(rows, key=lambda r: r["draw"]) == [
-        {"draw": 0, "message": "worker died: signal 9"},
-        {"draw": 1, "message": None},
-        {"draw": 2, "message": None},
-    ]
+    assert sorted(rows, key=lambda r: r["draw"]) == dying_draws.BLAMED
+
+
+@pytest.mark.parametrize("method", multiprocessing.get_all_start_methods())
+def test_a_killed_worker_is_blamed_whatever_starts_the_workers(method):
+    # spawn (macOS's default) and forkserver (Linux's from Python 3.14) start
+    # a worker that is not a fork of the campaign, forkserver's not even its
+    # child
+    script = _started_by(method) + textwrap.dedent(
+        """
+        import json
+        import dying_draws as d
+        from robust_ctrl.campaign.pool import run_draws
+
+        if __name__ == "__main__":
+            rows = []
+            draws = [d.Draw(i) for i in range(3)]
+            run_draws(d.dies_at_draw_0, draws, d.failed_rows, rows.extend,
+                      lambda: None, executor=None, workers=2, worker_retries=0)
+            print(json.dumps(sorted(rows, key=lambda r: r["draw"])))
+        """
+    )
+    path = os.pathsep.join(
+        [str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")]
+    )
+    ran = subprocess.run(
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": path},
+        check=False,
+    )
+    assert ran.returncode == 0, ran.stderr
+    assert json.loads(ran.stdout) == dying_draws.BLAMED
 
 
 #: A campaign: argv is out, runs, and optionally duration and "overwrite".
@@ -359,6 +380,16 @@ CAMPAIGN_SCRIPT = textwrap.dedent(
 )
 
 
+def _started_by(method):
+    """A script's first lines: its processes started by ``method``.
+
+    Python 3.14 starts them by forkserver on Linux: the workers are then the
+    fork server's children, and the session also holds the server and the
+    resource tracker.
+    """
+    return f"import multiprocessing\nmultiprocessing.set_start_method({method!r})\n"
+
+
 def _sidecar(out):
     return out.with_name(out.name + ".partial.csv")
 
@@ -377,12 +408,13 @@ def _data_lines(path):
     [(signal.SIGTERM, {143}), (signal.SIGINT, {-signal.SIGINT, 130})],
     ids=["SIGTERM", "SIGINT"],
 )
+@pytest.mark.parametrize("method", multiprocessing.get_all_start_methods())
 def test_a_signal_ends_every_worker_and_keeps_finished_rows(
-    base, straight, tmp_path, stop, codes
+    base, straight, tmp_path, stop, codes, method
 ):
     out = tmp_path / "mc.csv"
     campaign = subprocess.Popen(
-        [sys.executable, "-c", CAMPAIGN_SCRIPT, str(out), "40"],
+        [sys.executable, "-c", _started_by(method) + CAMPAIGN_SCRIPT, str(out), "40"],
         start_new_session=True,
     )
     try:
@@ -391,7 +423,9 @@ def test_a_signal_ends_every_worker_and_keeps_finished_rows(
             assert campaign.poll() is None, "the campaign ended before a row"
             assert time.monotonic() < deadline, "no row within 60 s"
             time.sleep(0.02)
-        workers = _children(campaign.pid)
+        # with forkserver and spawn, the session also holds the fork server
+        # and the resource tracker
+        workers = _group(campaign.pid) - {campaign.pid}
         assert workers
         campaign.send_signal(stop)
         sent = time.monotonic()
@@ -403,8 +437,11 @@ def test_a_signal_ends_every_worker_and_keeps_finished_rows(
             campaign.wait()
     assert code in codes
     assert took < 5.0
-    assert not [pid for pid in workers if _alive(pid)]
-    assert not _group(campaign.pid)
+    # a fork server and a resource tracker end on their pipes' end, just
+    # after the campaign
+    while [pid for pid in workers if _alive(pid)] or _group(campaign.pid):
+        assert time.monotonic() - sent < 5.0, "a process outlived the campaign"
+        time.sleep(0.02)
     # the finished rows, sorted, whole draws only, equal to a straight run's
     table = read_campaign(out)
     draws = sorted({r["draw"] for r in table.rows})
@@ -916,10 +953,11 @@ def test_a_killed_dask_scheduler_leaves_missing_draws_that_resume_runs(tmp_path)
     assert out.read_bytes() == uninterrupted.read_bytes()
 
 
-def test_workers_end_within_seconds_of_their_parents_kill_9(tmp_path):
+@pytest.mark.parametrize("method", multiprocessing.get_all_start_methods())
+def test_workers_end_within_seconds_of_their_parents_kill_9(tmp_path, method):
     out = tmp_path / "mc.csv"
     campaign = subprocess.Popen(
-        [sys.executable, "-c", CAMPAIGN_SCRIPT, str(out), "40"],
+        [sys.executable, "-c", _started_by(method) + CAMPAIGN_SCRIPT, str(out), "40"],
         start_new_session=True,
     )
     try:
@@ -928,13 +966,13 @@ def test_workers_end_within_seconds_of_their_parents_kill_9(tmp_path):
             assert campaign.poll() is None, "the campaign ended before a row"
             assert time.monotonic() < deadline, "no row within 60 s"
             time.sleep(0.02)
-        workers = _children(campaign.pid)
-        assert len(workers) == 2
+        started = _group(campaign.pid) - {campaign.pid}
+        assert len(started) >= 2
         campaign.kill()
         campaign.wait()
         killed = time.monotonic()
-        while [pid for pid in workers if _alive(pid)]:
-            assert time.monotonic() - killed < 5.0, "a worker outlived its parent"
+        while [pid for pid in started if _alive(pid)]:
+            assert time.monotonic() - killed < 5.0, "a process outlived its parent"
             time.sleep(0.02)
     finally:
         # whatever survived: the campaign's session
@@ -944,4 +982,4 @@ def test_workers_end_within_seconds_of_their_parents_kill_9(tmp_path):
             campaign.kill()
             campaign.wait()
     took = time.monotonic() - killed
-    print(f"workers gone {took:.3f} s after the parent's kill -9")
+    print(f"{method}: workers gone {took:.3f} s after the parent's kill -9")

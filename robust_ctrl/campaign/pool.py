@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import asyncio
 import multiprocessing
+import multiprocessing.connection
 import os
 import signal
 import sys
@@ -143,6 +144,17 @@ def _death(exitcode: int | None) -> str:
     return "worker died"
 
 
+def _ends(process: Any, timeout: float) -> bool:
+    """Whether ``process`` has ended or ends within ``timeout`` s.
+
+    Told by its sentinel, which reaps nothing: the executor's own thread
+    may be reaping a broken pool's workers meanwhile, and a second
+    ``join`` racing it finds no child to wait for and calls an ended
+    worker alive (and its draw's signal then reads as SIGTERM).
+    """
+    return bool(multiprocessing.connection.wait([process.sentinel], timeout))
+
+
 class _KeepingContext:
     """A multiprocessing context that keeps every process it starts.
 
@@ -244,10 +256,8 @@ class _Pool:
         """
         stuck = []
         for pid, process in self.processes.items():
-            process.join(TERMINATE_GRACE)
-            if process.is_alive():
+            if not _ends(process, TERMINATE_GRACE):
                 process.kill()
-                process.join()
                 stuck.append(pid)
         return stuck
 
@@ -255,13 +265,11 @@ class _Pool:
         """End every worker now (SIGTERM, then SIGKILL after a grace period)."""
         processes = list(self.processes.values())
         for process in processes:
-            if process.is_alive():
+            if not _ends(process, 0.0):
                 process.terminate()
         for process in processes:
-            process.join(TERMINATE_GRACE)
-            if process.is_alive():
+            if not _ends(process, TERMINATE_GRACE):
                 process.kill()
-                process.join()
         self.shutdown()
 
     def shutdown(self) -> None:
