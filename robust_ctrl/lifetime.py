@@ -51,6 +51,33 @@ def _signal_on_parent_death(signum: int) -> bool:
     return libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0) == 0
 
 
+def _stat(pid: int) -> list[str] | None:
+    """Fields 3 on of ``/proc/<pid>/stat`` (state first); None if unreadable.
+
+    Raises:
+        FileNotFoundError: No such process, on a system with ``/proc``.
+    """
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            # the command name, in parentheses, may hold spaces
+            return handle.read().rsplit(")", 1)[1].split()
+    except FileNotFoundError:
+        if os.path.isdir("/proc/self"):
+            raise
+    except OSError:
+        pass
+    return None
+
+
+def _start_time(pid: int) -> str | None:
+    """Process ``pid``'s start time in ``/proc`` (clock ticks after boot)."""
+    try:
+        fields = _stat(pid)
+    except FileNotFoundError:
+        return None
+    return fields[19] if fields else None
+
+
 def _ended(pid: int, started: str | None) -> bool:
     """Whether process ``pid``, the one that started at ``started``, has ended.
 
@@ -59,15 +86,10 @@ def _ended(pid: int, started: str | None) -> bool:
     ``os.kill(pid, 0)``.
     """
     try:
-        with open(f"/proc/{pid}/stat") as handle:
-            # the command name, in parentheses, may hold spaces
-            fields = handle.read().rsplit(")", 1)[1].split()
+        fields = _stat(pid)
     except FileNotFoundError:
-        if os.path.isdir("/proc/self"):
-            return True
-    except OSError:
-        pass
-    else:
+        return True
+    if fields is not None:
         return fields[0] in ("Z", "X") or fields[19] != started
     try:
         os.kill(pid, 0)
@@ -76,15 +98,6 @@ def _ended(pid: int, started: str | None) -> bool:
     except PermissionError:
         pass
     return False
-
-
-def _start_time(pid: int) -> str | None:
-    """Process ``pid``'s start time in ``/proc`` (clock ticks after boot)."""
-    try:
-        with open(f"/proc/{pid}/stat") as handle:
-            return handle.read().rsplit(")", 1)[1].split()[19]
-    except (OSError, IndexError):
-        return None
 
 
 def _watch(gone: Callable[[], bool]) -> None:
