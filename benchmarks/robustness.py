@@ -251,7 +251,11 @@ def main() -> None:
 
         peers()
         return
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0],
+        epilog="With --peers: the search against Monte Carlo, TPE and NGOpt on "
+        "boxes whose worst is known instead (--peers --help lists its options).",
+    )
     parser.add_argument("--budget", type=int, default=256)
     parser.add_argument("--monte-carlo", type=int, nargs="+", default=[256, 1024])
     parser.add_argument("--margin-budget", type=int, default=64)

@@ -41,8 +41,14 @@ import numpy as np
 
 from robust_ctrl.closed_loop.problem import TrackingProblem
 from robust_ctrl.engine.spec import TrackingSpec
+from robust_ctrl.errors import ConfigurationError
 from robust_ctrl.model.uncertainty import UncertaintyDistribution
-from robust_ctrl.outputs import atomic_write
+from robust_ctrl.outputs import (
+    atomic_write,
+    check_output_file,
+    check_output_folder,
+    require,
+)
 from robust_ctrl.paper.scenario import PaperScenario
 from robust_ctrl.robustness.box import UncertaintyBox
 from robust_ctrl.robustness.evaluator import Evaluator
@@ -439,7 +445,9 @@ def targets(table: dict, known: dict, seconds: float) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--peers", action="store_true")
+    parser.add_argument(
+        "--peers", action="store_true", help="(how benchmarks/robustness.py runs this)"
+    )
     parser.add_argument(
         "--make-reference",
         action="store_true",
@@ -451,9 +459,22 @@ def main(argv: list[str] | None = None) -> None:
         default=11,
         help="grid points per axis of a 4-D box's reference",
     )
-    parser.add_argument("--reference-multiple", type=int, default=50)
-    parser.add_argument("--reference-seeds", type=int, default=10)
-    parser.add_argument("--budget", type=int, default=BUDGET)
+    parser.add_argument(
+        "--reference-multiple",
+        type=int,
+        default=50,
+        help="the 8-D box's bound: every method at this multiple of the budget",
+    )
+    parser.add_argument(
+        "--reference-seeds",
+        type=int,
+        default=10,
+        help="the 8-D box's bound over seeds 0 to N-1; runs only the "
+        "method-and-seed pairs its file lacks (default: 10)",
+    )
+    parser.add_argument(
+        "--budget", type=int, default=BUDGET, help="runs per search (default: 128)"
+    )
     parser.add_argument("--boxes", nargs="+", default=list(BOXES), choices=BOXES)
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument(
@@ -462,14 +483,30 @@ def main(argv: list[str] | None = None) -> None:
         default=SEEDS,
         help="seeds 0 to N-1 for every method and box (default: 0-4)",
     )
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=int, default=2, help="processes (default: 2)")
     parser.add_argument("--json", help="also write the results here")
     args = parser.parse_args(argv)
-    for option in ("seeds", "reference_seeds", "reference_multiple", "budget"):
+    for option in (
+        "seeds",
+        "reference_seeds",
+        "reference_multiple",
+        "budget",
+        "workers",
+    ):
         if getattr(args, option) < 1:
             parser.error(f"--{option.replace('_', '-')}: expected a count >= 1")
     if args.grid < 2:
         parser.error("--grid: expected at least 2 points per axis")
+    try:
+        if args.json:
+            check_output_file(args.json, "--json")
+        if args.make_reference:
+            check_output_folder(DATA, "--make-reference")
+        for method, module in (("tpe", "optuna"), ("ngopt", "nevergrad")):
+            if method in args.methods or args.make_reference:
+                require(module, "bench", f"--methods {method}")
+    except ConfigurationError as error:
+        parser.error(str(error))
     if args.make_reference:
         for name in args.boxes:
             if setting(name)[2].dimension > 4:
