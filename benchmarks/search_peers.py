@@ -19,7 +19,8 @@ search's generations are. The known worst of each box is in
 ``benchmarks/data/`` (``--make-reference`` rebuilds them): for a 4-D box,
 a grid plus a compass search from its 10 best cells; for the 8-D box, the
 best of every method at a multiple of the budget over several seeds (a
-lower bound).
+lower bound, hours of runs, so built by parts: ``--reference-seeds N``
+runs only the method-and-seed pairs the file lacks).
 
     python benchmarks/robustness.py --peers [--make-reference] [--json out.json]
 """
