@@ -62,15 +62,20 @@ def _stat(pid: int) -> list[str] | None:
             # the command name, in parentheses, may hold spaces
             return handle.read().rsplit(")", 1)[1].split()
     except FileNotFoundError:
-        if os.path.isdir("/proc/self"):
+        # illumos and NetBSD have a /proc without the stat files
+        if os.path.exists("/proc/self/stat"):
             raise
     except OSError:
         pass
     return None
 
 
-def _start_time(pid: int) -> str | None:
-    """Process ``pid``'s start time in ``/proc`` (clock ticks after boot)."""
+def start_time(pid: int) -> str | None:
+    """Process ``pid``'s start time in ``/proc`` (clock ticks after boot).
+
+    With its id it names one process: a later one may reuse the id, not the
+    start time. None where there is no ``/proc`` or no such process.
+    """
     try:
         fields = _stat(pid)
     except FileNotFoundError:
@@ -90,7 +95,9 @@ def _ended(pid: int, started: str | None) -> bool:
     except FileNotFoundError:
         return True
     if fields is not None:
-        return fields[0] in ("Z", "X") or fields[19] != started
+        # "x": the dead state of kernels before 3.14
+        reused = started is not None and fields[19] != started
+        return fields[0] in ("Z", "X", "x") or reused
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -107,7 +114,7 @@ def _watch(gone: Callable[[], bool]) -> None:
     os._exit(128 + signal.SIGKILL)
 
 
-def end_with_owner(owner: int) -> None:
+def end_with_owner(owner: int, owner_started: str | None = None) -> None:
     """End this process (as by SIGKILL) as soon as ``owner`` ends.
 
     Call first thing in the child (e.g. a process pool's initializer). The
@@ -124,12 +131,15 @@ def end_with_owner(owner: int) -> None:
         owner: Process id of the process that asked for this one, read
             there (``os.getpid()`` passed down), not ``os.getppid()`` here,
             which may already be init's.
+        owner_started: The owner's :func:`start_time`, read there too (read
+            here, it could be a later process's that took a dead owner's
+            id); None: not known.
     """
     _signal_on_parent_death(signal.SIGKILL)
     gone: Callable[[], bool] = (
         partial(owner_gone, owner)
         if os.getppid() == owner
-        else partial(_ended, owner, _start_time(owner))
+        else partial(_ended, owner, owner_started)
     )
     # the owner may have died before the signal was asked for
     if gone():

@@ -380,6 +380,10 @@ CAMPAIGN_SCRIPT = textwrap.dedent(
 )
 
 
+#: Processes a start method adds to a campaign's session beside its workers.
+HELPERS = {"fork": 0, "spawn": 1, "forkserver": 2}
+
+
 def _started_by(method):
     """A script's first lines: its processes started by ``method``.
 
@@ -967,7 +971,8 @@ def test_workers_end_within_seconds_of_their_parents_kill_9(tmp_path, method):
             assert time.monotonic() < deadline, "no row within 60 s"
             time.sleep(0.02)
         started = _group(campaign.pid) - {campaign.pid}
-        assert len(started) >= 2
+        # two workers, and spawn's resource tracker, forkserver's server too
+        assert len(started) >= 2 + HELPERS[method]
         campaign.kill()
         campaign.wait()
         killed = time.monotonic()

@@ -13,28 +13,32 @@ from pathlib import Path
 
 import pytest
 
-from robust_ctrl.lifetime import _ended, _start_time
+from robust_ctrl.lifetime import _ended, start_time
 
-linux = pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs /proc")
+linux = pytest.mark.skipif(
+    not os.path.exists("/proc/self/stat"), reason="needs /proc/<pid>/stat"
+)
 
 
 @linux
 def test_a_running_process_with_its_own_start_time_has_not_ended():
     me = os.getpid()
-    assert _start_time(me) is not None
-    assert not _ended(me, _start_time(me))
+    assert start_time(me) is not None
+    assert not _ended(me, start_time(me))
 
 
 @linux
 def test_the_same_id_with_another_start_time_is_a_later_process():
     me = os.getpid()
-    assert _ended(me, str(int(_start_time(me)) - 1))
+    assert _ended(me, str(int(start_time(me)) - 1))
+    # an owner whose start time is not known is told by its id alone
+    assert not _ended(me, None)
 
 
 @linux
 def test_a_zombie_has_ended_and_so_has_a_reaped_child():
     child = subprocess.Popen([sys.executable, "-c", "pass"])
-    started = _start_time(child.pid)
+    started = start_time(child.pid)
     deadline = time.monotonic() + 30.0
     stat = Path(f"/proc/{child.pid}/stat")
     while stat.read_text().rsplit(")", 1)[1].split()[0] != "Z":
@@ -43,4 +47,4 @@ def test_a_zombie_has_ended_and_so_has_a_reaped_child():
     assert _ended(child.pid, started)
     child.wait()
     assert _ended(child.pid, started)
-    assert _start_time(child.pid) is None
+    assert start_time(child.pid) is None

@@ -42,7 +42,7 @@ from multiprocessing.context import BaseContext
 from typing import Any, Protocol, TypeVar, cast
 
 from robust_ctrl.campaign.table import Row
-from robust_ctrl.lifetime import end_with_owner
+from robust_ctrl.lifetime import end_with_owner, start_time
 
 #: How long interrupted workers get to exit before they are killed, in s.
 TERMINATE_GRACE = 2.0
@@ -117,11 +117,11 @@ _STARTED: Any = None
 _HELD = {signal.SIGINT, signal.SIGTERM}
 
 
-def _start_worker(started: Any, owner: int) -> None:
+def _start_worker(started: Any, owner: int, owner_started: str | None) -> None:
     global _STARTED
     _STARTED = started
     # a worker of a dead campaign (kill -9 included) would run on forever
-    end_with_owner(owner)
+    end_with_owner(owner, owner_started)
     # the campaign process decides: Ctrl-C reaches the whole process group,
     # and the handlers a forked worker inherits would raise in it
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -174,6 +174,9 @@ class _KeepingContext:
         return process
 
     def __getattr__(self, name: str) -> Any:
+        if name.startswith("_"):
+            # copy and pickle look for hooks before _context is set
+            raise AttributeError(name)
         return getattr(self._context, name)
 
 
@@ -187,7 +190,7 @@ class _Pool:
             workers,
             mp_context=cast(BaseContext, self.context),  # duck-typed
             initializer=_start_worker,
-            initargs=(self.started, os.getpid()),
+            initargs=(self.started, os.getpid(), start_time(os.getpid())),
         )
         self.running: dict[int, int] = {}
 
