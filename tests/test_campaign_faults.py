@@ -231,7 +231,8 @@ def test_a_killed_worker_costs_its_whole_task(base, straight):
 def test_draws_a_broken_pool_took_down_run_again(base, straight):
     # two workers, inside draws 2 and 3 (draws 4 and 5 wait) when one is
     # killed: its draw is failed rows; the other was only taken down with
-    # the pool, and runs again on a fresh one
+    # the pool, and runs again on a fresh one (on a loaded machine the
+    # first pair both inside their draws may be a later one)
     with Killer(arm_after=2, together=True) as killer:
         result = run_campaign(
             base,
@@ -244,10 +245,9 @@ def test_draws_a_broken_pool_took_down_run_again(base, straight):
             on_result=killer.on_result,
         )
     assert len(killer.killed) == 1
-    assert killer.before == {0, 1}
     failed = result.failures()
     (lost,) = {r["draw"] for r in failed}
-    assert lost in {2, 3}
+    assert {0, 1} <= killer.before and lost not in killer.before
     assert all(r["message"] == "worker died: signal 9" for r in failed)
     assert killer.seen_after and not killer.seen_after & set(killer.killed)
     others = set(range(STRAIGHT_RUNS)) - {lost}
