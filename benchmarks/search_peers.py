@@ -290,18 +290,21 @@ def stored_bound(name: str, multiple: int) -> dict:
     return stored
 
 
-def reference_bound(name: str, multiple: int, seeds: int, workers: int) -> dict:
+def reference_bound(
+    name: str, multiple: int, seeds: int, workers: int, made: dict
+) -> dict:
     """The best of every method at ``multiple`` x the budget, seeds 0 to seeds - 1.
 
     A lower bound that takes hours, so it is built by parts: every
     (method, seed) run is written to the box's file as it ends, and a
     later call runs only the pairs the file lacks (:func:`stored_bound`).
     Each run keeps its commit: a value at a point is a bound whatever the
-    search's edition. ``seconds`` adds up the calls' wall times.
+    search's edition. ``seconds`` adds up the calls' wall times; ``made``
+    (the script, commit and date of this call) is written with every run.
     """
     start = time.perf_counter()
     path = DATA / f"worst_{name}.json"
-    entry = stored_bound(name, multiple)
+    entry = stored_bound(name, multiple) | made
     before = entry["seconds"]
     done = {(r["method"], r["seed"]) for r in entry["by_run"]}
     jobs = [
@@ -378,10 +381,8 @@ def make_references(args: argparse.Namespace) -> None:
                 json.dump(entry, handle, indent=2)
         else:
             entry = reference_bound(
-                name, args.reference_multiple, args.reference_seeds, args.workers
+                name, args.reference_multiple, args.reference_seeds, args.workers, made
             )
-            entry |= made
-            _bound(entry, DATA / f"worst_{name}.json")
         print(
             f"   {name}: known worst {entry['worst']:.6g} ({entry['method']}; {entry['runs']} runs, {entry['seconds']:.0f} s)",
             flush=True,
