@@ -313,7 +313,6 @@ def reference_bound(
         for m in METHODS
         if (m, s) not in done
     ]
-    here = commit()
     with ProcessPoolExecutor(workers) as pool:
         futures = [pool.submit(run_method, *job) for job in jobs]
         for future in as_completed(futures):
@@ -323,7 +322,7 @@ def reference_bound(
                     k: result[k]
                     for k in ("method", "seed", "value", "point", "runs", "seconds")
                 }
-                | {"commit": here}
+                | {"commit": made["commit"]}
             )
             entry["runs"] += result["runs"]
             entry["seconds"] = before + time.perf_counter() - start
@@ -350,7 +349,7 @@ def _bound(entry: dict, path: Path) -> dict:
     entry["seeds_complete"] = complete
     entry["method"] = (
         f"the best of {', '.join(METHODS)} at {entry['budget'] // BUDGET} x {BUDGET}"
-        f" runs over seeds 0-{complete - 1}"
+        + (f" runs over seeds 0-{complete - 1}" if complete else " runs, no seed whole")
         + (
             " and some runs of later seeds"
             if len(ran) > complete * len(METHODS)
