@@ -266,6 +266,11 @@ def reference_grid(name: str, points: int, workers: int) -> dict:
     }
 
 
+def known_file(name: str) -> Path:
+    """Where box ``name``'s known worst is stored."""
+    return DATA / f"worst_{name}.json"
+
+
 def stored_bound(name: str, multiple: int) -> dict:
     """The box's stored bound to add runs to, or a fresh one.
 
@@ -274,7 +279,7 @@ def stored_bound(name: str, multiple: int) -> dict:
             budget, naming what differs (its runs would not bound this one,
             and hours of them are not overwritten).
     """
-    path = DATA / f"worst_{name}.json"
+    path = known_file(name)
     described = {**describe_box(name), "budget": multiple * BUDGET}
     if not path.exists():
         return {**described, "by_run": [], "runs": 0, "seconds": 0.0}
@@ -303,7 +308,7 @@ def reference_bound(
     (the script, commit and date of this call) is written with every run.
     """
     start = time.perf_counter()
-    path = DATA / f"worst_{name}.json"
+    path = known_file(name)
     entry = stored_bound(name, multiple) | made
     before = entry["seconds"]
     done = {(r["method"], r["seed"]) for r in entry["by_run"]}
@@ -376,7 +381,7 @@ def make_references(args: argparse.Namespace) -> None:
         }
         if d <= 4:
             entry = reference_grid(name, args.grid, args.workers) | made
-            with atomic_write(DATA / f"worst_{name}.json") as handle:
+            with atomic_write(known_file(name)) as handle:
                 json.dump(entry, handle, indent=2)
         else:
             entry = reference_bound(
@@ -520,9 +525,9 @@ def main(argv: list[str] | None = None) -> None:
         print("== known worst cases", flush=True)
         make_references(args)
     known = {
-        name: json.loads((DATA / f"worst_{name}.json").read_text())
+        name: json.loads(known_file(name).read_text())
         for name in args.boxes
-        if (DATA / f"worst_{name}.json").exists()
+        if known_file(name).exists()
     }
     begun = time.perf_counter()
     table = compare(args)
