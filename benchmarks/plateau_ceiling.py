@@ -44,7 +44,10 @@ def at_least(least: int) -> Callable[[str], int]:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "--draws", type=at_least(2 * max(COUNTS)), default=320, help="uniform draws"
+        "--draws",
+        type=at_least(2 * max(COUNTS)),
+        default=320,
+        help="uniform draws (default: 320)",
     )
     parser.add_argument(
         "--seed", type=at_least(0), default=7, help="seed of the draws (default: 7)"
