@@ -18,10 +18,11 @@ from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Callable
 
 import numpy as np
 import search_peers
+
+from robust_ctrl.cli.arguments import count
 
 LOW = np.array([0.42, 0.42, 0.0, 0.15])
 HIGH = np.array([0.58, 0.58, 1.0, 0.30])
@@ -31,26 +32,16 @@ SEEDS = 5
 RESAMPLES = 4000
 
 
-def at_least(least: int) -> Callable[[str], int]:
-    def integer(text: str) -> int:
-        value = int(text)
-        if value < least:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {least}")
-        return value
-
-    return integer
-
-
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
         "--draws",
-        type=at_least(2 * max(COUNTS)),
+        type=count(2 * max(COUNTS)),
         default=320,
         help="uniform draws (default: 320)",
     )
     parser.add_argument(
-        "--seed", type=at_least(0), default=7, help="seed of the draws (default: 7)"
+        "--seed", type=count(0), default=7, help="seed of the draws (default: 7)"
     )
     args = parser.parse_args(argv)
     start = time.perf_counter()
